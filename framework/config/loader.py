@@ -1,0 +1,279 @@
+"""Read, merge, override and validate experiment files.
+
+``extends:`` (a path or a list of paths, relative to the file) names base files merged first,
+in order; the file's own keys are merged on top. The merge is deliberately small: mappings
+merge key by key, anything else (scalars, lists) is replaced whole. ``--set key.path=value``
+overrides apply after the merge; values are parsed as YAML (``1e-3``, ``[0, 800, 800]``).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pydantic
+import yaml
+
+from framework.config.schema import ExperimentConfig
+from framework.errors import ConfigError, PluginError, UnknownPluginError
+
+Raw = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class LoadedConfig:
+    """A validated experiment and where it came from.
+
+    Attributes:
+        config: The validated experiment.
+        raw: The merged, overridden mapping that validated (what ``config.resolved.yaml`` holds).
+        path: The experiment file.
+        plugin_params: Validated plugin parameters by key path ("controller", "stiffness.A", …).
+    """
+
+    config: ExperimentConfig
+    raw: Raw
+    path: Path
+    plugin_params: dict[str, pydantic.BaseModel] = field(default_factory=dict)
+
+    @property
+    def config_dir(self) -> Path:
+        return self.path.parent
+
+
+def read_yaml(path: Path) -> Raw:
+    """One YAML mapping from ``path`` (``yaml.safe_load``), or a :class:`ConfigError`."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(path, [("", "file not found")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(path, [("", f"cannot read: {exc}")]) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(path, [("", f"not valid YAML: {exc}")]) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(path, [("", f"expected a mapping at top level, got {type(data).__name__}")])
+    return data
+
+
+def merge(base: Raw, top: Raw) -> Raw:
+    """Deep merge: mappings key by key, everything else replaced by ``top``'s value."""
+    out = copy.deepcopy(base)
+    for key, value in top.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _origins(raw: Raw, path: Path, prefix: str = "") -> dict[str, Path]:
+    out = {}
+    for key, value in raw.items():
+        key_path = f"{prefix}{key}"
+        out[key_path] = path
+        if isinstance(value, dict):
+            out.update(_origins(value, path, key_path + "."))
+    return out
+
+
+def resolve_extends(path: Path, _chain: tuple[Path, ...] = ()) -> tuple[Raw, dict[str, Path]]:
+    """The file's mapping with its ``extends:`` bases merged in, and each key's origin file."""
+    path = path.resolve()
+    if path in _chain:
+        cycle = " -> ".join(p.name for p in (*_chain, path))
+        raise ConfigError(_chain[0], [("extends", f"cycle: {cycle}")])
+    data = read_yaml(path)
+    bases = data.pop("extends", [])
+    if isinstance(bases, str):
+        bases = [bases]
+    if not isinstance(bases, list) or not all(isinstance(b, str) for b in bases):
+        raise ConfigError(path, [("extends", "expected a file path or a list of file paths")])
+    merged: Raw = {}
+    origins: dict[str, Path] = {}
+    for base in bases:
+        base_path = path.parent / base
+        if not base_path.is_file():
+            raise ConfigError(path, [("extends", f"base file not found: {base_path}")])
+        base_raw, base_origins = resolve_extends(base_path, (*_chain, path))
+        merged = merge(merged, base_raw)
+        origins.update(base_origins)
+    origins.update(_origins(data, path))
+    return merge(merged, data), origins
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"task.strokes=4"`` → ``("task.strokes", 4)``; the value is parsed as YAML."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(None, [(text, "override must look like key.path=value")])
+    try:
+        return key.strip(), yaml.safe_load(value)
+    except yaml.YAMLError as exc:
+        raise ConfigError(None, [(key, f"value is not valid YAML: {exc}")]) from None
+
+
+def set_path(raw: Raw, key_path: str, value: Any) -> None:
+    """Set ``raw[a][b]…= value`` for ``key_path = "a.b…"``; integer parts index lists."""
+    parts = key_path.split(".")
+    node: Any = raw
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            try:
+                index = int(part)
+                node[index]
+            except (ValueError, IndexError):
+                raise ConfigError(
+                    None, [(".".join(parts[: i + 1]), f"not a valid index into a list of {len(node)}")]
+                ) from None
+            if last:
+                node[index] = value
+            else:
+                node = node[index]
+        elif isinstance(node, dict):
+            if last:
+                node[part] = value
+            elif part not in node and parts[i + 1].isdigit():
+                raise ConfigError(
+                    None,
+                    [(".".join(parts[: i + 1]), "is not in the file, so it has no index to set; "
+                      "set the whole list instead")],
+                )
+            else:
+                node = node.setdefault(part, {})
+        else:
+            raise ConfigError(None, [(".".join(parts[:i]), "is a value, not a mapping or list")])
+
+
+def _format_loc(loc: tuple[Any, ...]) -> str:
+    return ".".join(str(p) for p in loc)
+
+
+def _problems(exc: pydantic.ValidationError, prefix: str = "") -> list[tuple[str, str]]:
+    out = []
+    for err in exc.errors():
+        loc = _format_loc(err["loc"])
+        key = f"{prefix}.{loc}" if prefix and loc else (prefix or loc)
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key (not part of the schema; check its spelling)"
+        elif err["type"] == "missing":
+            msg = "required key is missing"
+        elif "input" in err and err["type"] not in ("value_error", "assertion_error"):
+            msg = f"{msg} (got {err['input']!r})"
+        out.append((key, msg))
+    return out
+
+
+def _annotate(problems: list[tuple[str, str]], origins: dict[str, Path], top: Path):
+    """Say which base file set a key, where it is not the top file."""
+    out = []
+    for key, msg in problems:
+        parts = key.split(".")
+        for n in range(len(parts), 0, -1):
+            origin = origins.get(".".join(parts[:n]))
+            if origin is not None:
+                if origin != top:
+                    msg = f"{msg} [set in {origin}]"
+                break
+        out.append((key, msg))
+    return out
+
+
+def validate_plugins(config: ExperimentConfig) -> tuple[dict[str, pydantic.BaseModel], list]:
+    """Validate every plugin's params with its own schema; returns (params, problems)."""
+    from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
+
+    specs = [("controller", CONTROLLERS, config.controller)]
+    specs += [(f"stiffness.{r}", STIFFNESS_SOURCES, getattr(config.stiffness, r)) for r in "AB"]
+    params: dict[str, pydantic.BaseModel] = {}
+    problems: list[tuple[str, str]] = []
+    for key, registry, spec in specs:
+        try:
+            params[key] = registry.validate_params(spec.plugin, spec.params)
+        except UnknownPluginError as exc:
+            problems.append((f"{key}.plugin", str(exc)))
+        except PluginError as exc:
+            problems.append((f"{key}.plugin", str(exc)))
+        except pydantic.ValidationError as exc:
+            problems += _problems(exc, f"{key}.params")
+    return params, problems
+
+
+def validate(raw: Raw, path: Path, origins: dict[str, Path] | None = None) -> LoadedConfig:
+    """Validate a merged mapping: schema first, then each plugin's parameters."""
+    origins = origins or {}
+    try:
+        config = ExperimentConfig.model_validate(raw)
+    except pydantic.ValidationError as exc:
+        raise ConfigError(path, _annotate(_problems(exc), origins, path)) from None
+    params, problems = validate_plugins(config)
+    if problems:
+        raise ConfigError(path, _annotate(problems, origins, path))
+    return LoadedConfig(config=config, raw=raw, path=path, plugin_params=params)
+
+
+def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> LoadedConfig:
+    """Load an experiment file: ``extends`` merge → ``--set`` overrides → validation.
+
+    Raises:
+        ConfigError: naming the file, the key path and what was expected (CLI exit code 2).
+    """
+    path = Path(path)
+    raw, origins = resolve_extends(path)
+    for text in overrides:
+        key, value = parse_override(text)
+        set_path(raw, key, value)
+        origins[key] = Path("<--set>")
+    return validate(raw, path.resolve(), origins)
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One run of a sweep: the values it sets (``{"key.path": value}``) and its config."""
+
+    index: int
+    assignments: dict[str, Any]
+    loaded: LoadedConfig
+
+
+def expand_sweep(loaded: LoadedConfig) -> list[SweepPoint]:
+    """Expand the ``sweep:`` block into validated runs (zip within an axis, product across)."""
+    axes = loaded.config.sweep
+    if not axes:
+        raise ConfigError(loaded.path, [("sweep", "this experiment has no sweep block")])
+    axis_points = []
+    for i, axis in enumerate(axes):
+        lengths = {k: len(v) for k, v in axis.items()}
+        if not axis or len(set(lengths.values())) != 1 or 0 in lengths.values():
+            raise ConfigError(
+                loaded.path,
+                [(f"sweep.{i}", f"an axis needs non-empty value lists of equal length, got {lengths}")],
+            )
+        n = next(iter(lengths.values()))
+        axis_points.append([{k: v[j] for k, v in axis.items()} for j in range(n)])
+    base = {k: v for k, v in loaded.raw.items() if k != "sweep"}
+    points = []
+    for index, combo in enumerate(itertools.product(*axis_points)):
+        assignments: dict[str, Any] = {}
+        for part in combo:
+            assignments.update(part)
+        raw = copy.deepcopy(base)
+        for key, value in assignments.items():
+            set_path(raw, key, copy.deepcopy(value))
+        try:
+            child = validate(raw, loaded.path)
+        except ConfigError as exc:
+            raise ConfigError(
+                loaded.path, [(f"sweep -> {k}", m) for k, m in exc.problems]
+            ) from None
+        points.append(SweepPoint(index, assignments, child))
+    return points

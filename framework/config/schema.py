@@ -1,0 +1,135 @@
+"""Pydantic models of an experiment file (DESIGN.md "Experiment config").
+
+Every model forbids unknown keys; ranges are physical (no negative stiffness, friction or
+mass, positive durations). SI units throughout: m, s, kg, N, N/m, rad unless a key says
+``_deg``. Plugin parameters (``controller.params``, ``stiffness.<robot>.params``) are validated
+by the plugin's own ``Params`` model, see :func:`framework.config.loader.validate_plugins`.
+Bump :data:`SCHEMA_VERSION` and record it in CHANGELOG.md on any incompatible change.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import pydantic
+from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
+
+SCHEMA_VERSION = 1
+
+Vec3 = tuple[float, float, float]
+PositiveVec3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
+JointVector = tuple[float, float, float, float, float, float, float]
+
+
+class Strict(pydantic.BaseModel):
+    """Base of every config model: unknown keys are errors, values are immutable."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+
+class SawConfig(Strict):
+    """The two-person saw: a rigid blade with a handle at each end, along W's y axis."""
+
+    length: PositiveFloat = 1.0  # [m] blade length, handle to handle
+    mass: PositiveFloat = 0.8  # [kg] blade + handles
+    blade_height: PositiveFloat = 0.08  # [m] along z
+    blade_thickness: PositiveFloat = 0.002  # [m] along x
+    handle_offset: PositiveFloat = 0.05  # [m] handle centre above the blade's top edge
+
+
+class WoodConfig(Strict):
+    """The wood block below the saw, with a kerf slot along y that constrains the blade in x."""
+
+    size: PositiveVec3 = (0.10, 0.30, 0.10)  # [m] x, y, z
+    position: Vec3 = (0.0, 0.0, 0.35)  # [m] centre of the top face in W
+    kerf_width: PositiveFloat = 0.004  # [m] slot width, must exceed the blade thickness
+    friction: NonNegativeFloat = 0.5  # Coulomb coefficient blade–wood [-]
+    cut_coefficient: NonNegativeFloat = 1e-6  # Archard wear coefficient [m/(N·m)]
+
+
+class WorldConfig(Strict):
+    """Physics settings of the simulated world."""
+
+    time_step: Annotated[float, Field(gt=0.0, le=0.01)] = 0.001  # [s] physics and control
+    gravity: Vec3 = (0.0, 0.0, -9.81)  # [m/s²]
+    gui: bool = False
+    saw: SawConfig = SawConfig()
+    wood: WoodConfig = WoodConfig()
+
+
+class RobotConfig(Strict):
+    """Placement and start configuration of one Panda."""
+
+    base_position: Vec3  # [m] in W
+    base_yaw_deg: float = 0.0  # [deg] rotation of the base about W's z axis
+    initial_q: JointVector = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785)  # [rad]
+
+
+class RobotsConfig(Strict):
+    """Robot A stands at the −y end of the saw, robot B at the +y end (DESIGN.md)."""
+
+    A: RobotConfig
+    B: RobotConfig
+
+
+class PluginSpec(Strict):
+    """A plugin by registered name, with the parameters its own schema validates."""
+
+    plugin: str
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class StiffnessConfig(Strict):
+    """Translational stiffness source of each robot."""
+
+    A: PluginSpec
+    B: PluginSpec
+
+
+class TaskConfig(Strict):
+    """The sawing task driven by the planner and FSM."""
+
+    stroke_length: PositiveFloat = 0.20  # [m] travel along y per stroke
+    stroke_period: PositiveFloat = 2.0  # [s] duration of one stroke (pull or push)
+    strokes: PositiveInt = 6
+    desired_force_z: float = -8.0  # [N] feed-forward normal force on the wood (negative = down)
+    approach_time: PositiveFloat = 2.0  # [s]
+    engage_timeout: PositiveFloat = 3.0  # [s]
+
+
+class LoggingConfig(Strict):
+    rate_hz: Annotated[float, Field(gt=0.0, le=1000.0)] = 100.0  # [Hz] log sampling rate
+
+
+class OutputsConfig(Strict):
+    root: str = "runs"  # folder of the run store, relative to the working directory
+    figures: bool = True
+
+
+class ExperimentConfig(Strict):
+    """One experiment: everything a run needs, nothing it does not recognise."""
+
+    schema_version: Literal[1] = SCHEMA_VERSION
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=80)]
+    description: str = ""
+    seed: int = 0
+    duration: PositiveFloat  # [s] simulated time
+    world: WorldConfig = WorldConfig()
+    robots: RobotsConfig
+    controller: PluginSpec
+    stiffness: StiffnessConfig
+    task: TaskConfig = TaskConfig()
+    logging: LoggingConfig = LoggingConfig()
+    outputs: OutputsConfig = OutputsConfig()
+    # Each item is one sweep axis: its key paths take their values together (zipped); the
+    # axes combine as a Cartesian product.
+    sweep: list[dict[str, list[Any]]] | None = None
+
+    @pydantic.model_validator(mode="after")
+    def _kerf_fits_blade(self) -> ExperimentConfig:
+        if self.world.wood.kerf_width <= self.world.saw.blade_thickness:
+            raise ValueError(
+                f"world.wood.kerf_width ({self.world.wood.kerf_width} m) must exceed "
+                f"world.saw.blade_thickness ({self.world.saw.blade_thickness} m)"
+            )
+        return self

@@ -1,0 +1,73 @@
+"""Tables of run metrics, from ``metrics.json`` files or a sweep's ``summary.json``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from framework.errors import StiffcastError
+
+COLUMNS = (
+    ("run", None),
+    ("stable", ("stable",)),
+    ("tilt°", ("max_tilt_deg",)),
+    ("strokes", ("strokes",)),
+    ("switches", ("role_switches",)),
+    ("lead A", ("leader_fraction_A",)),
+    ("A max|Ey| m", ("robots", "A", "max_abs_error_m", "y")),
+    ("B max|Ey| m", ("robots", "B", "max_abs_error_m", "y")),
+    ("A max|Ez| m", ("robots", "A", "max_abs_error_m", "z")),
+    ("B max|Ez| m", ("robots", "B", "max_abs_error_m", "z")),
+    ("cut m", ("cut_depth_m",)),
+    ("RTF", ("real_time_factor",)),
+    ("τ viol", ("torque_limit_violations",)),
+)
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise StiffcastError(f"cannot read {path}: {exc}") from None
+
+
+def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:
+    """``(label, metrics)`` for each run folder, and for each run of each sweep folder."""
+    rows = []
+    for path in paths:
+        if (path / "metrics.json").is_file():
+            rows.append((path.name, _read_json(path / "metrics.json")))
+        elif (path / "summary.json").is_file():
+            for entry in _read_json(path / "summary.json")["runs"]:
+                label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in entry["parameters"].items())
+                rows.append((f"{path.name}/{label}", entry["metrics"]))
+        else:
+            raise StiffcastError(f"{path} holds neither metrics.json nor summary.json")
+    return rows
+
+
+def _cell(metrics: dict[str, Any], keys: tuple[str, ...]) -> str:
+    value: Any = metrics
+    for key in keys:
+        if not isinstance(value, dict) or key not in value:
+            return "-"
+        value = value[key]
+    if isinstance(value, bool):
+        return "yes" if value else "NO"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def table(rows: list[tuple[str, dict[str, Any]]], markdown: bool = False) -> str:
+    """The metrics table, aligned plain text or GitHub markdown."""
+    header = [c for c, _ in COLUMNS]
+    body = [[label] + [_cell(m, keys) for _, keys in COLUMNS[1:]] for label, m in rows]
+    if markdown:
+        lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return "\n".join(fmt.format(*r) for r in [header, *body])

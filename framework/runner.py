@@ -1,0 +1,104 @@
+"""Run one experiment or a sweep of them into the run store.
+
+The physics lives in ``sim``; the runner only wires: it writes ``config.resolved.yaml``, calls
+the backend (which writes ``log.npz`` and ``figures/*.png`` and returns the metrics), checks the
+metrics against DESIGN.md's keys and writes ``metrics.json`` — all inside an atomic run folder.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from tqdm import tqdm
+
+from framework.config.loader import LoadedConfig, expand_sweep
+from framework.errors import RunError
+from framework.metrics import check_metrics
+from framework.run_store import RunStore
+
+#: ``backend(loaded, run_dir, progress) -> metrics``; writes ``log.npz`` and ``figures/`` in run_dir.
+Backend = Callable[[LoadedConfig, Path, bool], dict[str, Any]]
+
+
+def simulation_backend(loaded: LoadedConfig, run_dir: Path, progress: bool) -> dict[str, Any]:
+    """The PyBullet experiment driver of ``sim``."""
+    try:
+        from sim.episode import run_episode
+    except ImportError as exc:
+        raise RunError(
+            f"the simulation backend is not available ({exc}); it is built in issue #5"
+        ) from exc
+    return run_episode(loaded, run_dir, progress=progress)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    path: Path
+    metrics: dict[str, Any]
+
+
+def write_json(path: Path, data: Any) -> None:
+    path.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n", encoding="utf-8")
+
+
+def _run_into(loaded: LoadedConfig, run_dir: Path, backend: Backend, progress: bool) -> dict:
+    (run_dir / "figures").mkdir()
+    (run_dir / "config.resolved.yaml").write_text(
+        yaml.safe_dump(loaded.raw, sort_keys=False), encoding="utf-8"
+    )
+    metrics = check_metrics(backend(loaded, run_dir, progress))
+    if not (run_dir / "log.npz").is_file():
+        raise RunError(f"the backend wrote no log.npz for run {loaded.config.name!r}")
+    write_json(run_dir / "metrics.json", metrics)
+    return metrics
+
+
+def run_experiment(
+    loaded: LoadedConfig,
+    backend: Backend = simulation_backend,
+    progress: bool = True,
+    root: Path | None = None,
+) -> RunResult:
+    """Run one experiment into ``<root>/<name>-<timestamp>/`` (root = ``outputs.root``)."""
+    store = RunStore(root if root is not None else loaded.config.outputs.root)
+    with store.new_run(loaded.config.name) as run_dir:
+        metrics = _run_into(loaded, run_dir, backend, progress)
+    return RunResult(store.last_run, metrics)
+
+
+def run_sweep(
+    loaded: LoadedConfig,
+    backend: Backend = simulation_backend,
+    progress: bool = True,
+    root: Path | None = None,
+) -> RunResult:
+    """Run every point of the ``sweep:`` block; write ``summary.json`` beside the child runs.
+
+    The whole sweep folder is atomic: if one run raises, nothing of the sweep remains.
+    The returned ``metrics`` is the summary (a list of entries under ``"runs"``).
+    """
+    points = expand_sweep(loaded)
+    store = RunStore(root if root is not None else loaded.config.outputs.root)
+    name = loaded.config.name
+    with store.new_run(name) as sweep_dir:
+        entries = []
+        children = RunStore(sweep_dir)
+        for point in tqdm(points, desc=f"sweep {name}", unit="run", disable=not progress):
+            child_name = f"{name}-{point.index:02d}"
+            with children.new_run(child_name) as run_dir:
+                metrics = _run_into(point.loaded, run_dir, backend, progress=False)
+            entries.append(
+                {
+                    "parameters": point.assignments,
+                    "folder": children.last_run.name,
+                    "metrics": metrics,
+                }
+            )
+        summary = {"name": name, "config": str(loaded.path), "runs": entries}
+        write_json(sweep_dir / "summary.json", summary)
+    return RunResult(store.last_run, summary)
