@@ -24,8 +24,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     loaded = load_config(args.file, args.set)
     n = len(expand_sweep(loaded)) if loaded.config.sweep else 0
     sweep = f", sweep of {n} runs" if n else ""
-    print(f"{args.file}: valid (schema v{loaded.config.schema_version}, "
-          f"experiment {loaded.config.name!r}{sweep})")
+    print(
+        f"{args.file}: valid (schema v{loaded.config.schema_version}, "
+        f"experiment {loaded.config.name!r}{sweep})"
+    )
     return 0
 
 
@@ -90,17 +92,28 @@ def build_parser() -> argparse.ArgumentParser:
     def experiment_parser(name: str, help_: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_, description=help_)
         p.add_argument("file", help="experiment YAML file")
-        p.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
-                       help="override one config value (YAML syntax); repeatable")
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY.PATH=VALUE",
+            help="override one config value (YAML syntax); repeatable",
+        )
         return p
 
     p = experiment_parser("validate", "check an experiment file without running it")
     p.set_defaults(func=_cmd_validate)
-    for name, func, help_ in (("run", _cmd_run, "run one experiment"),
-                              ("sweep", _cmd_sweep, "run every point of a config's sweep block")):
+    for name, func, help_ in (
+        ("run", _cmd_run, "run one experiment"),
+        ("sweep", _cmd_sweep, "run every point of a config's sweep block"),
+    ):
         p = experiment_parser(name, help_)
-        p.add_argument("--root", type=Path, default=None,
-                       help="run store folder (default: the config's outputs.root)")
+        p.add_argument(
+            "--root",
+            type=Path,
+            default=None,
+            help="run store folder (default: the config's outputs.root)",
+        )
         p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
         p.set_defaults(func=func)
 

@@ -18,8 +18,10 @@ def _stage_robot_model() -> str:
 
     robot = PandaModel.load()
     p = robot.end_effector_placement(NEUTRAL_Q).translation
-    return (f"Panda from {locked_panda_urdf()} — 7 joints, τ_max {robot.tau_max.tolist()} N·m, "
-            f"TCP at neutral q = {np.round(p, 4).tolist()} m")
+    return (
+        f"Panda from {locked_panda_urdf()} — 7 joints, τ_max {robot.tau_max.tolist()} N·m, "
+        f"TCP at neutral q = {np.round(p, 4).tolist()} m"
+    )
 
 
 def _stage_configs() -> str:

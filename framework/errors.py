@@ -39,9 +39,7 @@ class UnknownPluginError(PluginError):
 
     def __init__(self, kind: str, name: str, available: list[str]):
         self.kind, self.name, self.available = kind, name, available
-        super().__init__(
-            f"unknown {kind} {name!r}; available: {', '.join(available) or '(none)'}"
-        )
+        super().__init__(f"unknown {kind} {name!r}; available: {', '.join(available) or '(none)'}")
 
 
 class RobotModelError(StiffcastError):

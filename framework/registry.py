@@ -83,9 +83,7 @@ class Registry(Generic[T]):
             )
         params = getattr(cls, "Params", None)
         if not (isinstance(params, type) and issubclass(params, pydantic.BaseModel)):
-            raise PluginError(
-                f"{self.kind} {name!r} from {origin} has no pydantic 'Params' class"
-            )
+            raise PluginError(f"{self.kind} {name!r} from {origin} has no pydantic 'Params' class")
 
     # -- discovery ------------------------------------------------------------------------
     def _load_builtins(self) -> None:
@@ -140,8 +138,7 @@ class Registry(Generic[T]):
             cls = ep.load()
         except Exception as exc:  # a third-party import may raise anything
             raise PluginError(
-                f"{self.kind} {name!r} from {origin} failed to load: "
-                f"{type(exc).__name__}: {exc}"
+                f"{self.kind} {name!r} from {origin} failed to load: {type(exc).__name__}: {exc}"
             ) from exc
         self._add(name, cls, origin)
         return cls

@@ -59,7 +59,9 @@ def read_yaml(path: Path) -> Raw:
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(path, [("", f"expected a mapping at top level, got {type(data).__name__}")])
+        raise ConfigError(
+            path, [("", f"expected a mapping at top level, got {type(data).__name__}")]
+        )
     return data
 
 
@@ -132,7 +134,8 @@ def set_path(raw: Raw, key_path: str, value: Any) -> None:
                 node[index]
             except (ValueError, IndexError):
                 raise ConfigError(
-                    None, [(".".join(parts[: i + 1]), f"not a valid index into a list of {len(node)}")]
+                    None,
+                    [(".".join(parts[: i + 1]), f"not a valid index into a list of {len(node)}")],
                 ) from None
             if last:
                 node[index] = value
@@ -144,8 +147,13 @@ def set_path(raw: Raw, key_path: str, value: Any) -> None:
             elif part not in node and parts[i + 1].isdigit():
                 raise ConfigError(
                     None,
-                    [(".".join(parts[: i + 1]), "is not in the file, so it has no index to set; "
-                      "set the whole list instead")],
+                    [
+                        (
+                            ".".join(parts[: i + 1]),
+                            "is not in the file, so it has no index to set; "
+                            "set the whole list instead",
+                        )
+                    ],
                 )
             else:
                 node = node.setdefault(part, {})
@@ -256,7 +264,12 @@ def expand_sweep(loaded: LoadedConfig) -> list[SweepPoint]:
         if not axis or len(set(lengths.values())) != 1 or 0 in lengths.values():
             raise ConfigError(
                 loaded.path,
-                [(f"sweep.{i}", f"an axis needs non-empty value lists of equal length, got {lengths}")],
+                [
+                    (
+                        f"sweep.{i}",
+                        f"an axis needs non-empty value lists of equal length, got {lengths}",
+                    )
+                ],
             )
         n = next(iter(lengths.values()))
         axis_points.append([{k: v[j] for k, v in axis.items()} for j in range(n)])

@@ -16,8 +16,10 @@ class ConstantStiffnessParams(pydantic.BaseModel):
 
     model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
 
-    diagonal: tuple[pydantic.NonNegativeFloat, pydantic.NonNegativeFloat,
-                    pydantic.NonNegativeFloat] | None = None
+    diagonal: (
+        tuple[pydantic.NonNegativeFloat, pydantic.NonNegativeFloat, pydantic.NonNegativeFloat]
+        | None
+    ) = None
     matrix: tuple[Row, Row, Row] | None = None
 
     @pydantic.model_validator(mode="after")

@@ -86,7 +86,9 @@ def test_fk_matches_independent_computation_anywhere(q):
     panda = PandaModel.load()
     q = np.array(q)
     np.testing.assert_allclose(
-        panda.end_effector_placement(q).homogeneous, urdf_forward_kinematics(q, EE_FRAME), atol=1e-12
+        panda.end_effector_placement(q).homogeneous,
+        urdf_forward_kinematics(q, EE_FRAME),
+        atol=1e-12,
     )
 
 

@@ -71,7 +71,9 @@ def test_plugin_params_validated_by_plugin_schema(config_file):
 
 
 def test_unknown_plugin_lists_available(config_file):
-    config_file.write_text(config_file.read_text().replace("plugin: test-zero-torque", "plugin: pid"))
+    config_file.write_text(
+        config_file.read_text().replace("plugin: test-zero-torque", "plugin: pid")
+    )
     found = problems(config_file)
     assert "unknown controller 'pid'" in found["controller.plugin"]
     assert "test-zero-torque" in found["controller.plugin"]
@@ -114,7 +116,11 @@ def test_extends_cycle_and_missing_base(tmp_path):
 def test_overrides(config_file):
     loaded = load_config(
         config_file,
-        ["task.strokes=4", "robots.A.base_position.2=0.25", "stiffness.B.params.diagonal=[1, 2, 3]"],
+        [
+            "task.strokes=4",
+            "robots.A.base_position.2=0.25",
+            "stiffness.B.params.diagonal=[1, 2, 3]",
+        ],
     )
     assert loaded.config.task.strokes == 4
     assert loaded.config.robots.A.base_position == (0.0, -0.9, 0.25)
@@ -151,7 +157,9 @@ def test_sweep_expands_zip_within_axis_product_across(config_file):
         assert (a == b).all()  # zipped, not crossed
         assert p.loaded.config.sweep is None
         assert set(p.assignments) == {
-            "stiffness.A.params.diagonal", "stiffness.B.params.diagonal", "task.desired_force_z"
+            "stiffness.A.params.diagonal",
+            "stiffness.B.params.diagonal",
+            "task.desired_force_z",
         }
 
 

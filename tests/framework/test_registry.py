@@ -105,7 +105,9 @@ def test_entry_point_duplicating_builtin_is_rejected(plugin_path):
 
 
 def _fresh_registry() -> Registry:
-    return Registry("stiffness source", "stiffcast.none", "framework.stiffness.base:StiffnessSource", ())
+    return Registry(
+        "stiffness source", "stiffcast.none", "framework.stiffness.base:StiffnessSource", ()
+    )
 
 
 def test_decorator_rejects_duplicates_and_non_plugins():

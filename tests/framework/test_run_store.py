@@ -16,9 +16,16 @@ def fake_metrics(value: float) -> dict:
     axes = {"x": value, "y": value, "z": value}
     robot = {"max_abs_error_m": axes, "rms_error_m": axes, "max_abs_force_n": axes}
     return {
-        "stable": True, "max_tilt_deg": 1.0, "strokes": 2, "role_switches": 1,
-        "leader_fraction_A": 0.5, "cut_depth_m": 0.0, "real_time_factor": 2.0,
-        "torque_limit_violations": 0, "torque_rate_violations": 0, "qp_infeasible_ticks": 0,
+        "stable": True,
+        "max_tilt_deg": 1.0,
+        "strokes": 2,
+        "role_switches": 1,
+        "leader_fraction_A": 0.5,
+        "cut_depth_m": 0.0,
+        "real_time_factor": 2.0,
+        "torque_limit_violations": 0,
+        "torque_rate_violations": 0,
+        "qp_infeasible_ticks": 0,
         "robots": {"A": robot, "B": robot},
     }
 
@@ -36,7 +43,9 @@ def failing_backend(loaded, run_dir, progress):
 
 
 def test_run_writes_complete_folder(config_file, tmp_path):
-    result = run_experiment(load_config(config_file), backend, progress=False, root=tmp_path / "runs")
+    result = run_experiment(
+        load_config(config_file), backend, progress=False, root=tmp_path / "runs"
+    )
     names = {p.name for p in result.path.iterdir()}
     assert names == {"config.resolved.yaml", "log.npz", "metrics.json", "figures"}
     assert result.path.name.startswith("unit-")
@@ -80,17 +89,22 @@ def test_store_names_are_unique_within_a_second(tmp_path):
 
 
 def test_sweep_summary_and_atomicity(config_file, tmp_path):
-    config_file.write_text(config_file.read_text() + "sweep:\n  - {task.desired_force_z: [-4, -8]}\n")
+    config_file.write_text(
+        config_file.read_text() + "sweep:\n  - {task.desired_force_z: [-4, -8]}\n"
+    )
     loaded = load_config(config_file)
     result = run_sweep(loaded, backend, progress=False, root=tmp_path / "ok")
     summary = json.loads((result.path / "summary.json").read_text())
     assert [e["parameters"] for e in summary["runs"]] == [
-        {"task.desired_force_z": -4}, {"task.desired_force_z": -8}
+        {"task.desired_force_z": -4},
+        {"task.desired_force_z": -8},
     ]
     for entry in summary["runs"]:
         assert (result.path / entry["folder"] / "metrics.json").is_file()
-        assert entry["metrics"]["robots"]["A"]["max_abs_error_m"]["z"] == entry["parameters"][
-            "task.desired_force_z"]
+        assert (
+            entry["metrics"]["robots"]["A"]["max_abs_error_m"]["z"]
+            == entry["parameters"]["task.desired_force_z"]
+        )
 
     calls = []
 
