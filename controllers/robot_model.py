@@ -88,6 +88,11 @@ def locked_panda_urdf() -> Path:
     return target
 
 
+def base_placement(position: tuple[float, float, float], yaw_deg: float) -> pin.SE3:
+    """oMb: a robot base at ``position`` [m] in W, rotated by ``yaw_deg`` [deg] about W's z."""
+    return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, np.deg2rad(yaw_deg)), np.asarray(position, float))
+
+
 @dataclass
 class PandaModel:
     """Pinocchio model and data of one Panda, with its limits.

@@ -182,7 +182,7 @@ CONTROLLERS: Registry = Registry(
     kind="controller",
     group="stiffcast.controllers",
     base="controllers.base:Controller",
-    builtin_modules=(),
+    builtin_modules=("controllers.cartesian_impedance",),
 )
 
 REGISTRIES: dict[str, Registry] = {

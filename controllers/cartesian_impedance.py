@@ -1,0 +1,196 @@
+"""The two registered controllers: ``impedance`` (the law, saturated) and ``qp-impedance``.
+
+Both evaluate :func:`controllers.impedance_law.impedance_torque`; they differ in how they keep
+the Panda's limits. ``impedance`` clips the torque to the torque limits and the torque-rate
+limit (simple, per joint, may distort the Cartesian behaviour when it bites).
+``qp-impedance`` solves :mod:`controllers.torque_qp` for the torque closest to the law's in the
+M⁻¹ metric that also respects the joint position and velocity limits. Both may route the
+commanded stiffness through an energy tank (:mod:`controllers.energy_tank`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import pydantic
+from pydantic import Field, NonNegativeFloat, PositiveFloat
+
+from controllers.arm_dynamics import ArmDynamics, compute_arm_dynamics
+from controllers.base import CartesianReference, Controller, RobotState
+from controllers.energy_tank import EnergyTank
+from controllers.impedance_law import ImpedanceGains, ImpedanceOutput, impedance_torque
+from controllers.joint_limits import joint_acceleration_bounds
+from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
+from controllers.torque_qp import QPSolution, TorqueQPSolver, build_torque_qp, torque_box
+from framework.registry import CONTROLLERS
+
+
+class EnergyTankParams(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = False
+    initial: NonNegativeFloat = 0.5  # [J]
+    floor: NonNegativeFloat = 0.01  # [J]
+    ceiling: PositiveFloat = 1.0  # [J]
+    dissipation_fraction: float = Field(1.0, ge=0.0, le=1.0)
+
+
+class ImpedanceParams(pydantic.BaseModel):
+    """Gains of the Cartesian impedance law (SI units)."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    damping_ratio: PositiveFloat = 1.0  # ζ [-]
+    rotational_stiffness: NonNegativeFloat = 30.0  # [N·m/rad]
+    nullspace_stiffness: NonNegativeFloat = 5.0  # [N·m/rad]
+    nullspace_damping_ratio: NonNegativeFloat = 1.0  # [-]
+    posture: Literal["initial"] | tuple[float, float, float, float, float, float, float] = (
+        "initial"  # null-space target: the episode's initial q, or 7 joint angles [rad]
+    )
+    torque_rate_limit: PositiveFloat = PANDA_TORQUE_RATE_LIMIT  # [N·m/s], Panda: 1000
+    energy_tank: EnergyTankParams = EnergyTankParams()
+
+    def gains(self) -> ImpedanceGains:
+        return ImpedanceGains(
+            damping_ratio=self.damping_ratio,
+            rotational_stiffness=self.rotational_stiffness,
+            nullspace_stiffness=self.nullspace_stiffness,
+            nullspace_damping_ratio=self.nullspace_damping_ratio,
+        )
+
+
+class QPImpedanceParams(ImpedanceParams):
+    limit_horizon: PositiveFloat = 0.02  # [s] look-ahead of the joint limit bounds
+    braking_acceleration: PositiveFloat = 10.0  # [rad/s²] assumed available to stop a joint
+    limit_margin: NonNegativeFloat = 0.02  # [rad] kept clear of each position limit
+    fallback_damping: NonNegativeFloat = 5.0  # [N·m·s/rad] used when the QP is infeasible
+
+
+@dataclass
+class ControllerDiagnostics:
+    """What the last :meth:`compute` did, for logs and fault detection.
+
+    Attributes:
+        law: The impedance law's output (errors, wrench, damping, unconstrained torque).
+        stiffness_commanded: K requested by the stiffness source [N/m] (3, 3).
+        stiffness_applied: K actually used (after the energy tank) [N/m] (3, 3).
+        tank_level: Energy tank level [J] (NaN when no tank).
+        saturated: True when the limits changed the law's torque.
+        qp: The QP solution (``qp-impedance`` only).
+    """
+
+    law: ImpedanceOutput
+    stiffness_commanded: np.ndarray
+    stiffness_applied: np.ndarray
+    tank_level: float
+    saturated: bool
+    qp: QPSolution | None = None
+    dynamics: ArmDynamics | None = field(default=None, repr=False)
+
+    @property
+    def infeasible(self) -> bool:
+        return self.qp is not None and self.qp.infeasible
+
+
+class _ImpedanceBase(Controller):
+    """Shared state handling: posture target, previous torque, energy tank."""
+
+    params: ImpedanceParams
+
+    def __init__(self, params: ImpedanceParams, robot: PandaModel, dt: float):
+        super().__init__(params, robot, dt)
+        self._gains = params.gains()
+        self.posture = np.zeros(7)
+        self.tau_previous = np.zeros(7)
+        self.stiffness_previous: np.ndarray | None = None
+        self.tank: EnergyTank | None = None
+        self.last: ControllerDiagnostics | None = None
+
+    def reset(self, state: RobotState) -> None:
+        p = self.params
+        self.posture = (
+            np.array(state.q, dtype=float) if p.posture == "initial" else np.array(p.posture)
+        )
+        dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
+        self.tau_previous = np.clip(dyn.gravity, -self.robot.tau_max, self.robot.tau_max)
+        self.stiffness_previous = None
+        tank = p.energy_tank
+        self.tank = (
+            EnergyTank(tank.initial, tank.floor, tank.ceiling, tank.dissipation_fraction)
+            if tank.enabled
+            else None
+        )
+        self.last = None
+
+    def _law(
+        self, state: RobotState, reference: CartesianReference, stiffness: np.ndarray
+    ) -> tuple[ArmDynamics, ImpedanceOutput, np.ndarray]:
+        dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
+        applied = np.asarray(stiffness, dtype=float)
+        if self.tank is not None and self.stiffness_previous is not None:
+            probe = impedance_torque(dyn, reference, self.stiffness_previous, self._gains,
+                                     self.posture)  # fmt: skip
+            applied, _ = self.tank.admit(
+                self.stiffness_previous, applied, probe.position_error, probe.velocity_error,
+                probe.damping, self.dt,
+            )  # fmt: skip
+        law = impedance_torque(dyn, reference, applied, self._gains, self.posture)
+        self.stiffness_previous = applied
+        return dyn, law, applied
+
+    def _finish(self, tau, law, stiffness, applied, qp=None, dyn=None) -> np.ndarray:
+        self.last = ControllerDiagnostics(
+            law=law,
+            stiffness_commanded=np.asarray(stiffness, dtype=float),
+            stiffness_applied=applied,
+            tank_level=self.tank.level if self.tank is not None else float("nan"),
+            saturated=not np.array_equal(tau, law.tau),
+            qp=qp,
+            dynamics=dyn,
+        )
+        self.tau_previous = tau
+        return tau
+
+
+@CONTROLLERS.register("impedance")
+class CartesianImpedanceController(_ImpedanceBase):
+    """The impedance law with per-joint torque and torque-rate saturation."""
+
+    Params = ImpedanceParams
+
+    def compute(self, state, reference, stiffness):
+        dyn, law, applied = self._law(state, reference, stiffness)
+        lb, ub = torque_box(self.robot.tau_max, self.tau_previous, self.params.torque_rate_limit,
+                            self.dt)  # fmt: skip
+        return self._finish(np.clip(law.tau, lb, ub), law, stiffness, applied, dyn=dyn)
+
+
+@CONTROLLERS.register("qp-impedance")
+class QPImpedanceController(_ImpedanceBase):
+    """The impedance law projected onto the torque, torque-rate and joint limits by a QP."""
+
+    Params = QPImpedanceParams
+    params: QPImpedanceParams
+
+    def __init__(self, params: QPImpedanceParams, robot: PandaModel, dt: float):
+        super().__init__(params, robot, dt)
+        self.solver = TorqueQPSolver(fallback_damping=params.fallback_damping)
+
+    def reset(self, state: RobotState) -> None:
+        super().reset(state)
+        self.solver.reset()
+
+    def compute(self, state, reference, stiffness):
+        p = self.params
+        dyn, law, applied = self._law(state, reference, stiffness)
+        box = torque_box(self.robot.tau_max, self.tau_previous, p.torque_rate_limit, self.dt)
+        accel = joint_acceleration_bounds(
+            dyn.q, dyn.dq, self.robot.q_min, self.robot.q_max, self.robot.dq_max,
+            p.limit_horizon, p.braking_acceleration, p.limit_margin,
+        )  # fmt: skip
+        problem = build_torque_qp(dyn, law.tau, box, accel)
+        self.last_problem = problem
+        solution = self.solver.solve(problem, dyn)
+        return self._finish(solution.tau, law, stiffness, applied, qp=solution, dyn=dyn)

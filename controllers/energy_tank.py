@@ -1,0 +1,76 @@
+r"""Energy tank (after Ferraguti et al. 2013) that keeps a variable stiffness passive.
+
+A stiffness change at fixed position error e changes the spring's stored energy by
+
+.. math:: \Delta E = \tfrac12 e^T (K_{new} - K_{old}) e \quad [J],
+
+energy that a real spring would not produce: an *increase* of stiffness injects it. The tank
+pays for every increase and is refilled only by energy the damper has dissipated
+(:math:`\sigma\, \dot e^T D \dot e\, \Delta t`, σ ≤ 1) and by the energy stiffness *decreases*
+give back. When the tank would drop below its floor the change is scaled down,
+:math:`K = K_{old} + \beta (K_{new} - K_{old})` with the largest β ∈ [0, 1] that the tank can
+pay. Hence the total energy injected by stiffness variation never exceeds the initial tank
+level plus what was dissipated: the controlled spring is passive. The level never goes below
+the floor (≥ 0) nor above its ceiling.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class EnergyTank:
+    """Tank state and limits, all in joules.
+
+    Attributes:
+        level: Current energy T [J].
+        floor: T_min ≥ 0 [J]; below it stiffness increases are blocked.
+        ceiling: T_max [J]; energy above it is dropped (bounds what may be injected later).
+        dissipation_fraction: σ ∈ [0, 1] of the damping power that refills the tank.
+    """
+
+    level: float = 0.5
+    floor: float = 0.01
+    ceiling: float = 1.0
+    dissipation_fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.floor <= self.level <= self.ceiling:
+            raise ValueError(
+                f"need 0 <= floor <= level <= ceiling, got {self.floor}, {self.level}, {self.ceiling}"
+            )
+        if not 0.0 <= self.dissipation_fraction <= 1.0:
+            raise ValueError("dissipation_fraction must be in [0, 1]")
+
+    def admit(
+        self,
+        k_previous: np.ndarray,
+        k_requested: np.ndarray,
+        position_error: np.ndarray,
+        velocity_error: np.ndarray,
+        damping: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, float]:
+        """Apply one tick: refill from dissipation, then admit as much of the change as paid for.
+
+        Returns:
+            (K applied (3, 3) [N/m], β ∈ [0, 1] the admitted fraction of the change).
+        """
+        dissipated = float(velocity_error @ damping @ velocity_error) * dt
+        self.level = min(
+            self.ceiling, self.level + self.dissipation_fraction * max(dissipated, 0.0)
+        )
+        delta_k = k_requested - k_previous
+        delta_e = 0.5 * float(position_error @ delta_k @ position_error)
+        if delta_e <= 0.0:
+            self.level = min(self.ceiling, self.level - delta_e)
+            return k_requested, 1.0
+        available = self.level - self.floor
+        beta = 1.0 if delta_e <= available else max(0.0, available / delta_e)
+        self.level = max(self.floor, self.level - beta * delta_e)
+        if beta == 1.0:
+            return k_requested, 1.0
+        return k_previous + beta * delta_k, beta

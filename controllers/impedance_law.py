@@ -1,0 +1,127 @@
+r"""The Cartesian impedance law (Albu-Schäffer et al. 2007; franka_ros' example controller).
+
+.. math::
+
+    F = \begin{bmatrix} K_t (x_d - x) + D_t (\dot x_d - \dot x) + f_{ff} \\
+                        K_r\, e_R + D_r (\omega_d - \omega) + m_{ff} \end{bmatrix},\qquad
+    \tau = J^T F + N^T(q)\,\tau_{ns} + C(q,\dot q)\dot q + g(q)
+
+with the orientation error :math:`e_R = \log_3(R_d R^T)` (a rotation vector in W), the
+posture torque :math:`\tau_{ns} = K_{ns}(q_{ns} - q) - D_{ns}\dot q` and the dynamically
+consistent null-space projector :math:`N^T = I - J^T \Lambda J M^{-1}`. Units: K [N/m],
+D [N·s/m], K_r [N·m/rad], F [N, N·m], τ [N·m].
+
+Damping: a full (non-diagonal) learned stiffness needs a matrix design. We use the
+factorisation design (Albu-Schäffer 2003), which for diagonal K and Λ reduces to 2ζ√(kλ):
+
+.. math:: D = 2\zeta\, \Lambda^{1/2} \left(\Lambda^{-1/2} K \Lambda^{-1/2}\right)^{1/2} \Lambda^{1/2}
+
+computed through the Cholesky factor Λ = L Lᵀ as :math:`D = 2ζ L (L^{-1} K L^{-T})^{1/2} L^T`
+(the same matrix: both are the unique SPD solution of :math:`D Λ^{-1} D = 4ζ^2 K`), which
+costs one 3×3 eigendecomposition instead of two.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.arm_dynamics import ArmDynamics
+from controllers.base import CartesianReference
+from controllers.spd_linalg import cholesky_upper, spd_sqrt, triangular_inverse
+
+
+def damping_matrix(stiffness: np.ndarray, inertia: np.ndarray, zeta: float) -> np.ndarray:
+    r"""Factorisation damping design :math:`D = 2ζ Λ^{½}(Λ^{-½} K Λ^{-½})^{½} Λ^{½}` [N·s/m].
+
+    Args:
+        stiffness: K (n, n), symmetric positive semidefinite [N/m].
+        inertia: Λ (n, n), symmetric positive definite [kg].
+        zeta: Damping ratio ζ [-] (1 = critical on every mode of K and Λ).
+    """
+    upper = cholesky_upper(inertia)  # Λ = Uᵀ U, so L = Uᵀ
+    upper_inv = triangular_inverse(upper)  # U⁻¹
+    return 2.0 * zeta * upper.T @ spd_sqrt(upper_inv.T @ stiffness @ upper_inv) @ upper
+
+
+def orientation_error(rotation_desired: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """e_R = log₃(R_d Rᵀ) [rad] (3,) in W: the rotation vector taking R to R_d."""
+    return pin.log3(rotation_desired @ rotation.T)
+
+
+@dataclass(frozen=True)
+class ImpedanceGains:
+    """Gains of the law other than the (variable) translational stiffness.
+
+    Attributes:
+        damping_ratio: ζ of the translational and rotational damping designs [-].
+        rotational_stiffness: K_r = k_r I [N·m/rad].
+        nullspace_stiffness: K_ns [N·m/rad] on every joint.
+        nullspace_damping_ratio: D_ns = 2 ζ_ns √K_ns [N·m·s/rad].
+    """
+
+    damping_ratio: float = 1.0
+    rotational_stiffness: float = 30.0
+    nullspace_stiffness: float = 5.0
+    nullspace_damping_ratio: float = 1.0
+
+
+@dataclass(frozen=True)
+class ImpedanceOutput:
+    """The law's torque and its parts, for logging and for the QP.
+
+    Attributes:
+        tau: Total commanded torque [N·m] (7,) (before any limit).
+        wrench: Task wrench F [N, N·m] (6,) in W.
+        position_error: x_d − x [m] (3,).
+        velocity_error: ẋ_d − ẋ [m/s] (3,).
+        orientation_error: e_R [rad] (3,).
+        damping: Translational damping D_t [N·s/m] (3, 3).
+    """
+
+    tau: np.ndarray
+    wrench: np.ndarray
+    position_error: np.ndarray
+    velocity_error: np.ndarray
+    orientation_error: np.ndarray
+    damping: np.ndarray
+
+
+def impedance_torque(
+    dyn: ArmDynamics,
+    reference: CartesianReference,
+    stiffness: np.ndarray,
+    gains: ImpedanceGains,
+    posture: np.ndarray,
+) -> ImpedanceOutput:
+    """Evaluate the law of this module at one tick.
+
+    Args:
+        dyn: Arm dynamics at the measured state.
+        reference: Desired pose, twist and feed-forward wrench in W.
+        stiffness: Translational stiffness K_t (3, 3) [N/m], symmetric PSD.
+        gains: Damping ratio, rotational and null-space gains.
+        posture: q_ns, the null-space posture target [rad] (7,).
+    """
+    d_t = damping_matrix(stiffness, dyn.Lambda_translational, gains.damping_ratio)
+    k_r = gains.rotational_stiffness
+    d_r = 2.0 * gains.damping_ratio * np.sqrt(k_r) * spd_sqrt(dyn.Lambda_rotational)
+
+    e_p = reference.position - dyn.position
+    e_v = reference.linear_velocity - dyn.twist[:3]
+    e_r = orientation_error(reference.rotation, dyn.rotation)
+    e_w = reference.angular_velocity - dyn.twist[3:]
+    wrench = np.concatenate(
+        [
+            stiffness @ e_p + d_t @ e_v + reference.wrench[:3],
+            k_r * e_r + d_r @ e_w + reference.wrench[3:],
+        ]
+    )
+    k_ns = gains.nullspace_stiffness
+    tau_ns = k_ns * (posture - dyn.q) - 2.0 * gains.nullspace_damping_ratio * np.sqrt(k_ns) * dyn.dq
+    # N^T τ_ns = τ_ns − Jᵀ Λ J M⁻¹ τ_ns, without forming the 7×7 projector
+    tau_ns = tau_ns - dyn.J.T @ (dyn.Lambda @ (dyn.J @ (dyn.M_inv @ tau_ns)))
+    tau = dyn.J.T @ wrench + tau_ns + dyn.nle
+    return ImpedanceOutput(tau, wrench, e_p, e_v, e_r, d_t)

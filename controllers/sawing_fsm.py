@@ -1,0 +1,195 @@
+"""The sawing finite state machine: one shared saw reference for both robots.
+
+approach → engage → saw → retract → done, and safe-stop from any state on a fault.
+
+* **approach**: quintic from the saw's start pose to a hover pose above the kerf, at the +y end
+  of the stroke range (robot A pulls first).
+* **engage**: the reference descends at ``engage_speed`` with the desired normal force as
+  feed-forward, until the measured normal force on the wood reaches
+  ``engage_force_fraction``·|F_z| for ``engage_settle`` seconds; timeout → safe-stop.
+* **saw**: ``strokes`` alternating quintic strokes along y starting from the *measured* saw
+  position at contact (as the paper's planner, which reads the current pose), with the
+  desired F_z as feed-forward on each hand. Even strokes move the saw toward −y (robot A at
+  the −y end pulls), odd strokes toward +y (robot B pulls).
+* **retract**: quintic up by ``retract_height``, no feed-forward; then **done**.
+* **safe-stop**: hold the measured pose, no feed-forward, until the end.
+
+Each robot's hand reference is the saw reference composed with the handle's fixed placement
+in the saw frame (:meth:`SawReference.hand`), so both hands follow one rigid saw.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.base import CartesianReference
+from controllers.trajectory import QuinticSegment, SegmentSequence, stroke_sequence
+
+
+class Phase(enum.Enum):
+    APPROACH = "approach"
+    ENGAGE = "engage"
+    SAW = "saw"
+    RETRACT = "retract"
+    DONE = "done"
+    SAFE_STOP = "safe_stop"
+
+
+@dataclass(frozen=True)
+class SawingPlan:
+    """Task parameters (SI units)."""
+
+    hover_position: np.ndarray  # [m] saw centre above the kerf, at the start of stroke 0
+    rotation: np.ndarray  # desired saw orientation (3, 3) in W
+    stroke_length: float  # [m]
+    stroke_period: float  # [s]
+    strokes: int
+    desired_force_z: float  # [N] on each hand, negative = pushing down
+    approach_time: float = 2.0  # [s]
+    engage_speed: float = 0.02  # [m/s]
+    engage_timeout: float = 3.0  # [s]
+    engage_force_fraction: float = 0.8  # [-]
+    engage_settle: float = 0.1  # [s]
+    retract_height: float = 0.05  # [m]
+    retract_time: float = 1.0  # [s]
+    stroke_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Transition:
+    t: float
+    source: Phase
+    target: Phase
+    reason: str
+
+
+@dataclass(frozen=True)
+class SawReference:
+    """Desired saw-centre motion in W at one tick.
+
+    Attributes:
+        phase: FSM state.
+        position, rotation: Saw centre pose [m].
+        velocity, angular_velocity: Saw centre twist [m/s, rad/s].
+        force_z: Feed-forward normal force of each hand [N].
+        stroke: Index of the current stroke (−1 outside the saw phase).
+        direction: −1 while the saw moves toward −y (A pulls), +1 toward +y (B pulls), 0 otherwise.
+    """
+
+    phase: Phase
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    force_z: float
+    stroke: int = -1
+    direction: int = 0
+
+    def hand(self, handle_in_saw: pin.SE3) -> CartesianReference:
+        """Reference of a hand rigidly holding the handle at ``handle_in_saw`` (placement in saw frame)."""
+        r = self.rotation @ handle_in_saw.translation
+        return CartesianReference(
+            position=self.position + r,
+            rotation=self.rotation @ handle_in_saw.rotation,
+            linear_velocity=self.velocity + np.cross(self.angular_velocity, r),
+            angular_velocity=self.angular_velocity,
+            wrench=np.array([0.0, 0.0, self.force_z, 0.0, 0.0, 0.0]),
+        )
+
+
+@dataclass
+class SawingFSM:
+    """Drives :class:`SawReference` from time, the measured saw pose and the normal force."""
+
+    plan: SawingPlan
+    transitions: list[Transition] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.phase: Phase | None = None
+        self._segment: QuinticSegment | SegmentSequence | None = None
+        self._phase_start = 0.0
+        self._hold: np.ndarray | None = None
+        self._force_since: float | None = None
+
+    def _enter(self, t: float, phase: Phase, reason: str) -> None:
+        if self.phase is not None:
+            self.transitions.append(Transition(t, self.phase, phase, reason))
+        self.phase = phase
+        self._phase_start = t
+
+    def start(self, t: float, saw_position: np.ndarray, saw_rotation: np.ndarray) -> None:
+        """Begin the approach from the measured saw pose."""
+        self.transitions.clear()
+        self.phase = None
+        self._enter(t, Phase.APPROACH, "start")
+        self._segment = QuinticSegment(
+            np.asarray(saw_position, dtype=float), self.plan.hover_position,
+            self.plan.approach_time, t, saw_rotation, self.plan.rotation,
+        )  # fmt: skip
+
+    def fault(self, t: float, reason: str, saw_position: np.ndarray) -> None:
+        """Enter safe-stop (once), holding ``saw_position``."""
+        if self.phase not in (Phase.SAFE_STOP, Phase.DONE):
+            self._enter(t, Phase.SAFE_STOP, reason)
+            self._hold = np.asarray(saw_position, dtype=float).copy()
+
+    def _still(self, position: np.ndarray, force_z: float) -> SawReference:
+        zero = np.zeros(3)
+        return SawReference(self.phase, position, self.plan.rotation, zero, zero, force_z)
+
+    def step(self, t: float, saw_position: np.ndarray, normal_force: float) -> SawReference:
+        """Advance to time ``t`` [s] given the measured saw centre [m] and normal force [N, ≥ 0]."""
+        plan = self.plan
+        if self.phase is None:
+            raise RuntimeError("call start() before step()")
+        if self.phase is Phase.APPROACH and t >= self._segment.end:
+            self._enter(t, Phase.ENGAGE, "hover pose reached")
+            self._force_since = None
+        if self.phase is Phase.ENGAGE:
+            target = plan.engage_force_fraction * abs(plan.desired_force_z)
+            if normal_force >= target:
+                self._force_since = t if self._force_since is None else self._force_since
+                if t - self._force_since >= plan.engage_settle:
+                    self._start_strokes(t, saw_position)
+            else:
+                self._force_since = None
+            if self.phase is Phase.ENGAGE and t - self._phase_start > plan.engage_timeout:
+                self.fault(t, f"engage timeout: normal force {normal_force:.2f} N < {target:.2f} N",
+                           saw_position)  # fmt: skip
+        if self.phase is Phase.SAW and t >= self._segment.end:
+            self._enter(t, Phase.RETRACT, f"{plan.strokes} strokes done")
+            p = self._segment.segments[-1].p1
+            self._segment = QuinticSegment(p, p + np.array([0.0, 0.0, plan.retract_height]),
+                                           plan.retract_time, t, plan.rotation, plan.rotation)  # fmt: skip
+        if self.phase is Phase.RETRACT and t >= self._segment.end:
+            self._enter(t, Phase.DONE, "retracted")
+            self._hold = self._segment.p1.copy()
+
+        if self.phase in (Phase.DONE, Phase.SAFE_STOP):
+            return self._still(self._hold, 0.0)
+        if self.phase is Phase.ENGAGE:
+            descent = plan.engage_speed * (t - self._phase_start)
+            p = plan.hover_position - np.array([0.0, 0.0, descent])
+            zero = np.zeros(3)
+            v = np.array([0.0, 0.0, -plan.engage_speed])
+            return SawReference(self.phase, p, plan.rotation, v, zero, plan.desired_force_z)
+        sample = self._segment.sample(t)
+        force = plan.desired_force_z if self.phase is Phase.SAW else 0.0
+        stroke, direction = -1, 0
+        if self.phase is Phase.SAW:
+            stroke = self._segment.index_at(t)
+            direction = -1 if stroke % 2 == 0 else 1
+        return SawReference(self.phase, sample.position, sample.rotation, sample.velocity,
+                            sample.angular_velocity, force, stroke, direction)  # fmt: skip
+
+    def _start_strokes(self, t: float, saw_position: np.ndarray) -> None:
+        plan = self.plan
+        self._enter(t, Phase.SAW, "normal force reached")
+        start = np.array(saw_position, dtype=float)
+        start[0] = plan.hover_position[0]  # the kerf fixes x; keep the planned line
+        self._segment = stroke_sequence(start, np.array(plan.stroke_axis), plan.stroke_length,
+                                        plan.stroke_period, plan.strokes, t, plan.rotation)  # fmt: skip

@@ -1,0 +1,154 @@
+r"""The torque QP: the torque closest to the impedance torque that respects every limit.
+
+.. math::
+
+    \min_\tau\ \tfrac12 (\tau - \tau^*)^T M^{-1} (\tau - \tau^*)
+    \quad\text{s.t.}\quad
+    \underline\tau \le \tau \le \overline\tau,\qquad
+    \ddot q_{min} \le M^{-1}(\tau - n(q,\dot q)) \le \ddot q_{max}
+
+The M⁻¹ metric makes the objective the kinetic-energy norm of the acceleration change,
+:math:`\Delta\ddot q^T M \Delta\ddot q`: when a limit bites, the torque is corrected where
+it disturbs the motion least. The box :math:`[\underline\tau, \overline\tau]` intersects the
+Panda's torque limits with the torque-rate limit :math:`|\tau - \tau_{prev}| \le \dot\tau_{max}
+\Delta t`; the general rows are the joint position/velocity limits as acceleration bounds
+(:mod:`controllers.joint_limits`). :func:`build_torque_qp` builds the problem, :class:`TorqueQPSolver`
+solves it (ProxQP, dense, warm-started); the matrices stay inspectable in between.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import proxsuite
+
+from controllers.arm_dynamics import ArmDynamics
+from controllers.joint_limits import AccelerationBounds
+
+#: ProxQP's default eps_abs = 1e-3 would allow 1 mN·m errors; torques here are N·m-scale and
+#: must sit inside hard limits, so we ask for 1e-9 and clip the result into the box.
+EPS_ABS = 1e-9
+
+
+class TorqueQP(NamedTuple):
+    """½ τᵀHτ + gᵀτ subject to l ≤ Cτ ≤ u and lb ≤ τ ≤ ub."""
+
+    H: np.ndarray  # (7, 7)
+    g: np.ndarray  # (7,)
+    C: np.ndarray  # (7, 7) rows: joint accelerations
+    l: np.ndarray  # (7,)  # noqa: E741 — the QP literature's name
+    u: np.ndarray  # (7,)
+    lb: np.ndarray  # (7,) torque box lower [N·m]
+    ub: np.ndarray  # (7,) torque box upper [N·m]
+    tau_target: np.ndarray  # τ* (7,)
+
+    def slack(self, tau: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-constraint slack at ``tau``: min(value − lower, upper − value); < 0 is a violation."""
+        rows = self.C @ tau
+        return {
+            "torque_box": np.minimum(tau - self.lb, self.ub - tau),
+            "joint_acceleration": np.minimum(rows - self.l, self.u - rows),
+        }
+
+    def is_feasible(self, tau: np.ndarray, tol: float = 0.0) -> bool:
+        return all(bool(np.all(s >= -tol)) for s in self.slack(tau).values())
+
+
+def torque_box(
+    tau_max: np.ndarray, tau_previous: np.ndarray, rate_limit: float, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Intersection of ±τ_max with τ_prev ± τ̇_max Δt [N·m]; never empty (τ_prev is clipped first)."""
+    prev = np.clip(tau_previous, -tau_max, tau_max)
+    step = rate_limit * dt
+    return np.maximum(-tau_max, prev - step), np.minimum(tau_max, prev + step)
+
+
+def build_torque_qp(
+    dyn: ArmDynamics,
+    tau_target: np.ndarray,
+    box: tuple[np.ndarray, np.ndarray],
+    accel: AccelerationBounds,
+) -> TorqueQP:
+    """Assemble the QP of this module for one tick."""
+    H = dyn.M_inv
+    drift = dyn.M_inv @ dyn.nle  # q̈ = M⁻¹τ − M⁻¹n
+    return TorqueQP(
+        H=H,
+        g=-H @ tau_target,
+        C=dyn.M_inv,
+        l=accel.lower + drift,
+        u=accel.upper + drift,
+        lb=box[0],
+        ub=box[1],
+        tau_target=tau_target,
+    )
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """What the solver returned and what was done with it.
+
+    Attributes:
+        tau: The torque to apply [N·m] (7,), always inside the torque box.
+        status: "unconstrained" (τ* was feasible, no solve needed), "solved", or the ProxQP
+            status name when it failed.
+        infeasible: True when the fallback torque was used.
+        slack: Per-constraint slack of ``tau`` (see :meth:`TorqueQP.slack`).
+        iterations: ProxQP iterations (0 when no solve was needed).
+    """
+
+    tau: np.ndarray
+    status: str
+    infeasible: bool
+    slack: dict[str, np.ndarray]
+    iterations: int
+
+
+class TorqueQPSolver:
+    """Dense ProxQP for :class:`TorqueQP`, warm-started from the previous tick.
+
+    Fallback when ProxQP does not report success (primal infeasible: the torque box cannot
+    produce the accelerations the joint limits demand): *saturate and damp* —
+    τ = clip(n(q, q̇) − d q̇, lb, ub), i.e. compensate gravity/Coriolis, brake the joints with
+    damping ``fallback_damping`` [N·m·s/rad], and stay inside the torque box.
+    """
+
+    def __init__(self, fallback_damping: float = 5.0, eps_abs: float = EPS_ABS):
+        self.fallback_damping = fallback_damping
+        self._qp = proxsuite.proxqp.dense.QP(7, 0, 7, True)
+        self._qp.settings.eps_abs = eps_abs
+        self._qp.settings.eps_rel = 0.0
+        self._qp.settings.max_iter = 200
+        self._qp.settings.verbose = False
+        self._initialised = False
+
+    def reset(self) -> None:
+        self._initialised = False
+
+    def solve(self, problem: TorqueQP, dyn: ArmDynamics) -> QPSolution:
+        if problem.is_feasible(problem.tau_target):
+            tau = problem.tau_target.copy()
+            return QPSolution(tau, "unconstrained", False, problem.slack(tau), 0)
+        qp = self._qp
+        args = (problem.H, problem.g, None, None, problem.C, problem.l, problem.u,
+                problem.lb, problem.ub)  # fmt: skip
+        if self._initialised:
+            qp.settings.initial_guess = (
+                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            )
+            qp.update(*args)
+        else:
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+            qp.init(*args)
+            self._initialised = True
+        qp.solve()
+        status = qp.results.info.status
+        iterations = int(qp.results.info.iter)
+        if status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            tau = np.clip(qp.results.x, problem.lb, problem.ub)
+            return QPSolution(tau, "solved", False, problem.slack(tau), iterations)
+        self._initialised = False  # do not warm-start from a failed solve
+        tau = np.clip(dyn.nle - self.fallback_damping * dyn.dq, problem.lb, problem.ub)
+        return QPSolution(tau, str(status).split(".")[-1], True, problem.slack(tau), iterations)

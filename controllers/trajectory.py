@@ -1,0 +1,135 @@
+r"""Fifth-order (quintic) point-to-point segments and sequences of them.
+
+With :math:`\tau = (t - t_0)/T \in [0, 1]` the time scaling
+
+.. math:: s(\tau) = 10\tau^3 - 15\tau^4 + 6\tau^5
+
+has zero velocity and acceleration at both ends; position is
+:math:`p(t) = p_0 + s(\tau)(p_1 - p_0)` [m], velocity :math:`\dot s/T`, acceleration
+:math:`\ddot s/T^2`. Orientation follows the same scaling by slerp,
+:math:`R(t) = R_0 \exp(s(\tau) \log(R_0^T R_1))`, with angular velocity in W.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+
+def quintic_scaling(tau: float) -> tuple[float, float, float]:
+    """(s, ds/dτ, d²s/dτ²) of the quintic at τ, clamped to [0, 1]."""
+    tau = min(max(tau, 0.0), 1.0)
+    t2 = tau * tau
+    t3 = t2 * tau
+    s = t3 * (10.0 - 15.0 * tau + 6.0 * t2)
+    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
+    return s, ds, dds
+
+
+class PoseSample(NamedTuple):
+    """Desired pose and its derivatives at one instant, all in W."""
+
+    position: np.ndarray  # [m] (3,)
+    velocity: np.ndarray  # [m/s] (3,)
+    acceleration: np.ndarray  # [m/s²] (3,)
+    rotation: np.ndarray  # (3, 3)
+    angular_velocity: np.ndarray  # [rad/s] (3,)
+
+
+@dataclass(frozen=True)
+class QuinticSegment:
+    """Quintic motion from pose 0 to pose 1 over ``duration`` seconds starting at ``start``."""
+
+    p0: np.ndarray
+    p1: np.ndarray
+    duration: float
+    start: float = 0.0
+    R0: np.ndarray | None = None
+    R1: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if not self.duration > 0.0:
+            raise ValueError(f"segment duration must be positive, got {self.duration}")
+
+    @property
+    def end(self) -> float:
+        return self.start + self.duration
+
+    def sample(self, t: float) -> PoseSample:
+        s, ds, dds = quintic_scaling((t - self.start) / self.duration)
+        if not self.start <= t <= self.end:
+            ds = dds = 0.0
+        delta = np.asarray(self.p1) - np.asarray(self.p0)
+        R0 = np.eye(3) if self.R0 is None else self.R0
+        if self.R1 is None:
+            R, w = R0, np.zeros(3)
+        else:
+            axis_angle = pin.log3(R0.T @ self.R1)  # in the R0 frame
+            R = R0 @ pin.exp3(s * axis_angle)
+            w = R0 @ axis_angle * (ds / self.duration)
+        return PoseSample(
+            position=self.p0 + s * delta,
+            velocity=delta * (ds / self.duration),
+            acceleration=delta * (dds / self.duration**2),
+            rotation=R,
+            angular_velocity=w,
+        )
+
+
+class SegmentSequence:
+    """Consecutive segments; before the first and after the last, the end poses hold still."""
+
+    def __init__(self, segments: list[QuinticSegment]):
+        if not segments:
+            raise ValueError("a sequence needs at least one segment")
+        for a, b in itertools.pairwise(segments):
+            if abs(a.end - b.start) > 1e-12 or not np.allclose(a.p1, b.p0):
+                raise ValueError("segments must be contiguous in time and position")
+        self.segments = segments
+        self._starts = np.array([s.start for s in segments])
+
+    @property
+    def start(self) -> float:
+        return self.segments[0].start
+
+    @property
+    def end(self) -> float:
+        return self.segments[-1].end
+
+    def index_at(self, t: float) -> int:
+        """Index of the segment active at ``t`` (clamped to the first/last)."""
+        return int(np.clip(np.searchsorted(self._starts, t, side="right") - 1, 0,
+                           len(self.segments) - 1))  # fmt: skip
+
+    def sample(self, t: float) -> PoseSample:
+        return self.segments[self.index_at(t)].sample(t)
+
+
+def stroke_sequence(
+    start: np.ndarray,
+    axis: np.ndarray,
+    length: float,
+    period: float,
+    strokes: int,
+    t0: float,
+    rotation: np.ndarray | None = None,
+) -> SegmentSequence:
+    """``strokes`` back-and-forth quintic strokes of ``length`` [m] along ``axis``, each ``period`` [s].
+
+    Stroke 0 moves from ``start`` by −length·axis, stroke 1 back, and so on.
+    """
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    points = [np.asarray(start, dtype=float)]
+    for i in range(strokes):
+        points.append(points[-1] + (-1.0 if i % 2 == 0 else 1.0) * length * axis)
+    return SegmentSequence(
+        [
+            QuinticSegment(points[i], points[i + 1], period, t0 + i * period, rotation, rotation)
+            for i in range(strokes)
+        ]
+    )

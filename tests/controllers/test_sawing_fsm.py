@@ -1,0 +1,82 @@
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.sawing_fsm import Phase, SawingFSM, SawingPlan
+
+HOVER = np.array([0.0, 0.1, 0.45])
+
+
+def plan(**kw):
+    base = dict(hover_position=HOVER, rotation=np.eye(3), stroke_length=0.2, stroke_period=1.0,
+                strokes=3, desired_force_z=-8.0, approach_time=1.0, engage_speed=0.02,
+                engage_timeout=2.0, engage_settle=0.05, retract_height=0.05, retract_time=0.5)  # fmt: skip
+    base.update(kw)
+    return SawingPlan(**base)
+
+
+def run(fsm, force_of_t, t_end, dt=1e-3, position=None):
+    refs = []
+    t = 0.0
+    fsm.start(0.0, np.array([0.0, 0.0, 0.6]), np.eye(3))
+    while t <= t_end:
+        p = position(t) if position else HOVER
+        refs.append(fsm.step(t, p, force_of_t(t)))
+        t += dt
+    return refs
+
+
+def test_transition_sequence_for_scripted_contact():
+    fsm = SawingFSM(plan())
+    contact = 1.5  # the wood is touched 0.5 s into the engage phase
+    refs = run(fsm, lambda t: 8.0 if t >= contact else 0.0, 7.0)
+    phases = [(tr.source, tr.target) for tr in fsm.transitions]
+    assert phases == [
+        (Phase.APPROACH, Phase.ENGAGE),
+        (Phase.ENGAGE, Phase.SAW),
+        (Phase.SAW, Phase.RETRACT),
+        (Phase.RETRACT, Phase.DONE),
+    ]
+    t_saw = fsm.transitions[1].t
+    assert abs(t_saw - (contact + 0.05)) < 2e-3  # after the settle time
+    assert abs(fsm.transitions[2].t - (t_saw + 3.0)) < 2e-3
+    saw = [r for r in refs if r.phase is Phase.SAW]
+    assert {r.stroke for r in saw} == {0, 1, 2}
+    assert all(r.force_z == -8.0 for r in saw)
+    assert next(r.direction for r in saw if r.stroke == 0) == -1  # A pulls first
+    assert refs[-1].phase is Phase.DONE and refs[-1].force_z == 0.0
+    engage = [r for r in refs if r.phase is Phase.ENGAGE]
+    assert engage[-1].position[2] < HOVER[2]  # descending
+
+
+def test_engage_timeout_is_a_safe_stop():
+    fsm = SawingFSM(plan())
+    refs = run(fsm, lambda t: 1.0, 4.0)
+    assert fsm.transitions[-1].target is Phase.SAFE_STOP
+    assert "engage timeout" in fsm.transitions[-1].reason
+    assert refs[-1].force_z == 0.0
+    np.testing.assert_array_equal(refs[-1].velocity, 0.0)
+
+
+def test_fault_holds_the_measured_pose():
+    fsm = SawingFSM(plan())
+    fsm.start(0.0, HOVER, np.eye(3))
+    fsm.step(0.1, HOVER, 0.0)
+    fsm.fault(0.2, "tilt 12 deg > 10 deg", np.array([0.0, 0.05, 0.4]))
+    ref = fsm.step(0.3, np.array([0.0, 0.0, 0.0]), 0.0)
+    assert ref.phase is Phase.SAFE_STOP
+    np.testing.assert_array_equal(ref.position, [0.0, 0.05, 0.4])
+    fsm.fault(0.4, "again", np.zeros(3))  # no second transition
+    assert len(fsm.transitions) == 1
+
+
+def test_hand_reference_follows_the_rigid_saw():
+    fsm = SawingFSM(plan())
+    refs = run(fsm, lambda t: 8.0 if t >= 1.2 else 0.0, 2.0)
+    ref = refs[-1]
+    handle = pin.SE3(np.eye(3), np.array([0.0, -0.5, 0.1]))
+    hand = ref.hand(handle)
+    np.testing.assert_allclose(hand.position, ref.position + ref.rotation @ handle.translation)
+    np.testing.assert_allclose(hand.linear_velocity, ref.velocity)  # no rotation
+    assert hand.wrench[2] == -8.0
