@@ -2,7 +2,9 @@
 
 Pinocchio's ``computeAllTerms`` fills M, the nonlinear effects and the joint Jacobians in one
 pass; the end-effector Jacobian is read in ``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
-velocity, both expressed in W), so every Cartesian quantity here is in W.
+velocity, both expressed in W), so every Cartesian quantity here is in W. The task-space
+inertia Λ = (J M⁻¹ Jᵀ)⁻¹ is kept factorised (Cholesky of the mobility J M⁻¹ Jᵀ) and only
+inverted on request: the tick itself needs solves, not inverses.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from controllers.robot_model import PandaModel
-from controllers.spd_linalg import spd_inverse, symmetrize_upper
+from controllers.spd_linalg import cholesky_solve, cholesky_upper, spd_inverse, symmetrize_upper
 
 
 @dataclass(frozen=True)
@@ -30,11 +32,8 @@ class ArmDynamics:
         position: End-effector position x [m] (3,) in W.
         rotation: End-effector orientation R (3, 3) in W.
         twist: [ẋ; ω] = J q̇ (6,) in W.
-        Lambda: Task-space inertia :math:`Λ = (J M^{-1} J^T)^{-1}` (6, 6) [kg, kg·m²].
-        Lambda_translational: Apparent mass of the translation alone,
-            :math:`(J_v M^{-1} J_v^T)^{-1}` (3, 3) [kg].
-        Lambda_rotational: Apparent inertia of the rotation alone,
-            :math:`(J_ω M^{-1} J_ω^T)^{-1}` (3, 3) [kg·m²].
+        mobility: :math:`Λ^{-1} = J M^{-1} J^T` (6, 6).
+        mobility_chol: Upper Cholesky factor of ``mobility``.
     """
 
     q: np.ndarray
@@ -47,35 +46,49 @@ class ArmDynamics:
     position: np.ndarray
     rotation: np.ndarray
     twist: np.ndarray
-    Lambda: np.ndarray
-    Lambda_translational: np.ndarray
-    Lambda_rotational: np.ndarray
+    mobility: np.ndarray
+    mobility_chol: np.ndarray
+
+    @property
+    def Lambda(self) -> np.ndarray:
+        """Task-space inertia Λ = (J M⁻¹ Jᵀ)⁻¹ (6, 6) [kg, kg·m²]."""
+        return spd_inverse(self.mobility)
+
+    @property
+    def Lambda_translational(self) -> np.ndarray:
+        """Apparent mass of the translation alone, (J_v M⁻¹ J_vᵀ)⁻¹ (3, 3) [kg]."""
+        return spd_inverse(self.mobility[:3, :3])
+
+    @property
+    def Lambda_rotational(self) -> np.ndarray:
+        """Apparent inertia of the rotation alone, (J_ω M⁻¹ J_ωᵀ)⁻¹ (3, 3) [kg·m²]."""
+        return spd_inverse(self.mobility[3:, 3:])
+
+    def solve_Lambda_inverse(self, b: np.ndarray) -> np.ndarray:
+        """Λ b, i.e. the solution x of (J M⁻¹ Jᵀ) x = b."""
+        return cholesky_solve(self.mobility_chol, b)
 
 
 def compute_arm_dynamics(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> ArmDynamics:
     """Compute :class:`ArmDynamics` with one Pinocchio pass (``computeAllTerms``)."""
     model, data = robot.model, robot.data
-    q = np.asarray(q, dtype=float)
-    dq = np.asarray(dq, dtype=float)
     pin.computeAllTerms(model, data, q, dq)
     pin.updateFramePlacements(model, data)
-    M = symmetrize_upper(data.M)  # Pinocchio fills the upper triangle
     M_inv = symmetrize_upper(pin.computeMinverse(model, data, q))
     J = pin.getFrameJacobian(model, data, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
     oMf = data.oMf[robot.ee_frame_id]
-    mobility = J @ M_inv @ J.T  # Λ⁻¹ (6, 6)
+    mobility = J @ M_inv @ J.T
     return ArmDynamics(
         q=q,
         dq=dq,
-        M=M,
+        M=symmetrize_upper(data.M),  # Pinocchio fills the upper triangle
         M_inv=M_inv,
         nle=data.nle.copy(),
         gravity=data.g.copy(),
         J=J,
-        position=oMf.translation.copy(),
-        rotation=oMf.rotation.copy(),
+        position=oMf.translation,
+        rotation=oMf.rotation,
         twist=J @ dq,
-        Lambda=spd_inverse(mobility),
-        Lambda_translational=spd_inverse(mobility[:3, :3]),
-        Lambda_rotational=spd_inverse(mobility[3:, 3:]),
+        mobility=mobility,
+        mobility_chol=cholesky_upper(mobility),
     )

@@ -164,7 +164,8 @@ class CartesianImpedanceController(_ImpedanceBase):
         dyn, law, applied = self._law(state, reference, stiffness)
         lb, ub = torque_box(self.robot.tau_max, self.tau_previous, self.params.torque_rate_limit,
                             self.dt)  # fmt: skip
-        return self._finish(np.clip(law.tau, lb, ub), law, stiffness, applied, dyn=dyn)
+        tau = np.minimum(np.maximum(law.tau, lb), ub)
+        return self._finish(tau, law, stiffness, applied, dyn=dyn)
 
 
 @CONTROLLERS.register("qp-impedance")
@@ -191,6 +192,5 @@ class QPImpedanceController(_ImpedanceBase):
             p.limit_horizon, p.braking_acceleration, p.limit_margin,
         )  # fmt: skip
         problem = build_torque_qp(dyn, law.tau, box, accel)
-        self.last_problem = problem
         solution = self.solver.solve(problem, dyn)
         return self._finish(solution.tau, law, stiffness, applied, qp=solution, dyn=dyn)

@@ -16,9 +16,9 @@ factorisation design (Albu-Schäffer 2003), which for diagonal K and Λ reduces 
 
 .. math:: D = 2\zeta\, \Lambda^{1/2} \left(\Lambda^{-1/2} K \Lambda^{-1/2}\right)^{1/2} \Lambda^{1/2}
 
-computed through the Cholesky factor Λ = L Lᵀ as :math:`D = 2ζ L (L^{-1} K L^{-T})^{1/2} L^T`
+computed through a Cholesky factor Λ = L Lᵀ as :math:`D = 2ζ L (L^{-1} K L^{-T})^{1/2} L^T`
 (the same matrix: both are the unique SPD solution of :math:`D Λ^{-1} D = 4ζ^2 K`), which
-costs one 3×3 eigendecomposition instead of two.
+costs one 3×3 eigendecomposition instead of two, and no inverse of Λ.
 """
 
 from __future__ import annotations
@@ -30,7 +30,13 @@ import pinocchio as pin
 
 from controllers.arm_dynamics import ArmDynamics
 from controllers.base import CartesianReference
-from controllers.spd_linalg import cholesky_upper, spd_sqrt, triangular_inverse
+from controllers.spd_linalg import (
+    cholesky_upper,
+    spd_inverse,
+    spd_power,
+    spd_sqrt,
+    triangular_inverse,
+)
 
 
 def damping_matrix(stiffness: np.ndarray, inertia: np.ndarray, zeta: float) -> np.ndarray:
@@ -41,9 +47,18 @@ def damping_matrix(stiffness: np.ndarray, inertia: np.ndarray, zeta: float) -> n
         inertia: Λ (n, n), symmetric positive definite [kg].
         zeta: Damping ratio ζ [-] (1 = critical on every mode of K and Λ).
     """
-    upper = cholesky_upper(inertia)  # Λ = Uᵀ U, so L = Uᵀ
-    upper_inv = triangular_inverse(upper)  # U⁻¹
-    return 2.0 * zeta * upper.T @ spd_sqrt(upper_inv.T @ stiffness @ upper_inv) @ upper
+    return damping_from_mobility(stiffness, spd_inverse(inertia), zeta)
+
+
+def damping_from_mobility(stiffness: np.ndarray, mobility: np.ndarray, zeta: float) -> np.ndarray:
+    r"""The same design from the mobility :math:`Λ^{-1} = U^T U` without inverting it.
+
+    With :math:`Λ = L L^T`, :math:`L = U^{-1}`:
+    :math:`D = 2ζ L (L^{-1} K L^{-T})^{½} L^T = 2ζ U^{-1} (U K U^T)^{½} U^{-T}`.
+    """
+    upper = cholesky_upper(mobility)
+    upper_inv = triangular_inverse(upper)
+    return 2.0 * zeta * upper_inv @ spd_sqrt(upper @ stiffness @ upper.T) @ upper_inv.T
 
 
 def orientation_error(rotation_desired: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -105,9 +120,10 @@ def impedance_torque(
         gains: Damping ratio, rotational and null-space gains.
         posture: q_ns, the null-space posture target [rad] (7,).
     """
-    d_t = damping_matrix(stiffness, dyn.Lambda_translational, gains.damping_ratio)
+    d_t = damping_from_mobility(stiffness, dyn.mobility[:3, :3], gains.damping_ratio)
     k_r = gains.rotational_stiffness
-    d_r = 2.0 * gains.damping_ratio * np.sqrt(k_r) * spd_sqrt(dyn.Lambda_rotational)
+    # K_r = k_r I: D_r = 2ζ √k_r Λ_r^½ = 2ζ √k_r (J_ω M⁻¹ J_ωᵀ)^-½
+    d_r = 2.0 * gains.damping_ratio * np.sqrt(k_r) * spd_power(dyn.mobility[3:, 3:], -0.5)
 
     e_p = reference.position - dyn.position
     e_v = reference.linear_velocity - dyn.twist[:3]
@@ -122,6 +138,6 @@ def impedance_torque(
     k_ns = gains.nullspace_stiffness
     tau_ns = k_ns * (posture - dyn.q) - 2.0 * gains.nullspace_damping_ratio * np.sqrt(k_ns) * dyn.dq
     # N^T τ_ns = τ_ns − Jᵀ Λ J M⁻¹ τ_ns, without forming the 7×7 projector
-    tau_ns = tau_ns - dyn.J.T @ (dyn.Lambda @ (dyn.J @ (dyn.M_inv @ tau_ns)))
+    tau_ns = tau_ns - dyn.J.T @ dyn.solve_Lambda_inverse(dyn.J @ (dyn.M_inv @ tau_ns))
     tau = dyn.J.T @ wrench + tau_ns + dyn.nle
     return ImpedanceOutput(tau, wrench, e_p, e_v, e_r, d_t)

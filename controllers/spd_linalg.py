@@ -8,37 +8,44 @@ their upper triangle is read.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.linalg import lapack
 
-_LOWER = {n: np.tril_indices(n, -1) for n in (3, 6, 7)}
+
+@functools.cache
+def _upper_mask(n: int) -> np.ndarray:
+    return np.triu(np.ones((n, n), dtype=bool))
 
 
 def symmetrize_upper(a: np.ndarray) -> np.ndarray:
-    """Copy of ``a`` with its strict lower triangle replaced by the upper one's mirror."""
-    out = np.array(a, dtype=float, copy=True)
-    lower = _LOWER.get(out.shape[0]) or np.tril_indices(out.shape[0], -1)
-    out[lower] = out.T[lower]
-    return out
-
-
-def spd_inverse(a: np.ndarray) -> np.ndarray:
-    """Inverse of a symmetric positive definite matrix via Cholesky (LAPACK potrf/potri)."""
-    c, info = lapack.dpotrf(a, lower=0, clean=0)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"matrix is not positive definite (potrf info {info})")
-    inv, info = lapack.dpotri(c, lower=0)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"potri failed (info {info})")
-    return symmetrize_upper(inv)
+    """New symmetric matrix from the upper triangle of ``a`` (the lower one is ignored)."""
+    return np.where(_upper_mask(a.shape[0]), a, a.T)
 
 
 def cholesky_upper(a: np.ndarray) -> np.ndarray:
-    """Upper Cholesky factor U with a = Uᵀ U."""
+    """Upper Cholesky factor U with a = Uᵀ U (strict lower triangle zero)."""
     c, info = lapack.dpotrf(a, lower=0, clean=1)
     if info != 0:
         raise np.linalg.LinAlgError(f"matrix is not positive definite (potrf info {info})")
     return c
+
+
+def cholesky_solve(upper: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with (Uᵀ U) x = b, from the factor of :func:`cholesky_upper`."""
+    x, info = lapack.dpotrs(upper, b, lower=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"potrs failed (info {info})")
+    return x
+
+
+def spd_inverse(a: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive definite matrix via Cholesky (LAPACK potrf/potri)."""
+    inv, info = lapack.dpotri(cholesky_upper(a), lower=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"potri failed (info {info})")
+    return symmetrize_upper(inv)
 
 
 def triangular_inverse(upper: np.ndarray) -> np.ndarray:
@@ -47,6 +54,14 @@ def triangular_inverse(upper: np.ndarray) -> np.ndarray:
     if info != 0:
         raise np.linalg.LinAlgError(f"singular triangular matrix (trtri info {info})")
     return inv
+
+
+def spd_power(a: np.ndarray, exponent: float) -> np.ndarray:
+    """a^exponent of a symmetric positive semidefinite matrix (eigenvalues clipped at 0)."""
+    w, v, info = lapack.dsyevd(a, compute_v=1, lower=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"syevd failed (info {info})")
+    return (v * np.maximum(w, 0.0) ** exponent) @ v.T
 
 
 def spd_sqrt(a: np.ndarray) -> np.ndarray:

@@ -53,14 +53,18 @@ class TorqueQP(NamedTuple):
         }
 
     def is_feasible(self, tau: np.ndarray, tol: float = 0.0) -> bool:
-        return all(bool(np.all(s >= -tol)) for s in self.slack(tau).values())
+        """True when ``tau`` satisfies every constraint to within ``tol``."""
+        if np.any(tau < self.lb - tol) or np.any(tau > self.ub + tol):
+            return False
+        rows = self.C @ tau
+        return not (np.any(rows < self.l - tol) or np.any(rows > self.u + tol))
 
 
 def torque_box(
     tau_max: np.ndarray, tau_previous: np.ndarray, rate_limit: float, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Intersection of ±τ_max with τ_prev ± τ̇_max Δt [N·m]; never empty (τ_prev is clipped first)."""
-    prev = np.clip(tau_previous, -tau_max, tau_max)
+    prev = np.minimum(np.maximum(tau_previous, -tau_max), tau_max)
     step = rate_limit * dt
     return np.maximum(-tau_max, prev - step), np.minimum(tau_max, prev + step)
 
@@ -95,15 +99,20 @@ class QPSolution:
         status: "unconstrained" (τ* was feasible, no solve needed), "solved", or the ProxQP
             status name when it failed.
         infeasible: True when the fallback torque was used.
-        slack: Per-constraint slack of ``tau`` (see :meth:`TorqueQP.slack`).
         iterations: ProxQP iterations (0 when no solve was needed).
+        problem: The QP that was solved, to inspect its matrices.
     """
 
     tau: np.ndarray
     status: str
     infeasible: bool
-    slack: dict[str, np.ndarray]
     iterations: int
+    problem: TorqueQP
+
+    @property
+    def slack(self) -> dict[str, np.ndarray]:
+        """Per-constraint slack of ``tau`` (see :meth:`TorqueQP.slack`); < 0 marks a violated row."""
+        return self.problem.slack(self.tau)
 
 
 class TorqueQPSolver:
@@ -130,7 +139,7 @@ class TorqueQPSolver:
     def solve(self, problem: TorqueQP, dyn: ArmDynamics) -> QPSolution:
         if problem.is_feasible(problem.tau_target):
             tau = problem.tau_target.copy()
-            return QPSolution(tau, "unconstrained", False, problem.slack(tau), 0)
+            return QPSolution(tau, "unconstrained", False, 0, problem)
         qp = self._qp
         args = (problem.H, problem.g, None, None, problem.C, problem.l, problem.u,
                 problem.lb, problem.ub)  # fmt: skip
@@ -148,7 +157,7 @@ class TorqueQPSolver:
         iterations = int(qp.results.info.iter)
         if status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
             tau = np.clip(qp.results.x, problem.lb, problem.ub)
-            return QPSolution(tau, "solved", False, problem.slack(tau), iterations)
+            return QPSolution(tau, "solved", False, iterations, problem)
         self._initialised = False  # do not warm-start from a failed solve
         tau = np.clip(dyn.nle - self.fallback_damping * dyn.dq, problem.lb, problem.ub)
-        return QPSolution(tau, str(status).split(".")[-1], True, problem.slack(tau), iterations)
+        return QPSolution(tau, str(status).split(".")[-1], True, iterations, problem)

@@ -73,7 +73,7 @@ def test_joint_limits_hold_when_the_qp_is_feasible(seed):
     tau = ctrl.compute(state, ref, random_spd(rng, 5000.0))
     sol = ctrl.last.qp
     if not sol.infeasible:
-        problem = ctrl.last_problem
+        problem = sol.problem
         for name, slack in problem.slack(tau).items():
             assert np.all(slack >= -1e-6), name
     else:

@@ -1,0 +1,75 @@
+"""Controller tick (Pinocchio dynamics + impedance law [+ QP]) for one 7-DoF Panda.
+
+Measures, in one run, the per-tick wall time of the plain ``impedance`` controller and of
+``qp-impedance`` in closed loop with a simulated arm (Pinocchio ABA) tracking a 0.5 Hz,
+±10 cm sinusoid along y, started from rest (so the torque-rate limit binds at the start and
+the QP really solves on those ticks). Prints the figures, then one JSON line.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.base import CartesianReference, RobotState
+from controllers.robot_model import NEUTRAL_Q, PandaModel
+from framework.registry import CONTROLLERS
+
+TICKS = 5000
+DT = 1e-3
+
+
+def measure(name: str) -> tuple[np.ndarray, int]:
+    robot = PandaModel.load()
+    cls = CONTROLLERS.get(name)
+    ctrl = cls(cls.Params(), robot, DT)
+    q, dq = NEUTRAL_Q.copy(), np.zeros(7)
+    ctrl.reset(RobotState(q, dq))
+    x0 = robot.end_effector_placement(q)
+    k = np.diag([0.0, 800.0, 800.0])
+    times = np.empty(TICKS)
+    solved = 0
+    sim_data = robot.model.createData()
+    for i in range(TICKS):
+        t = i * DT
+        ref = CartesianReference(
+            x0.translation + np.array([0.0, 0.1 * np.sin(2 * np.pi * 0.5 * t), 0.0]),
+            x0.rotation,
+            np.array([0.0, 0.1 * np.pi * np.cos(2 * np.pi * 0.5 * t), 0.0]),
+        )
+        state = RobotState(q.copy(), dq.copy(), t)
+        start = time.perf_counter()
+        tau = ctrl.compute(state, ref, k)
+        times[i] = time.perf_counter() - start
+        # the arm itself: forward dynamics (ABA), semi-implicit Euler at 1 kHz
+        dq = dq + DT * pin.aba(robot.model, sim_data, q, dq, tau)
+        q = q + DT * dq
+        if ctrl.last.qp is not None and ctrl.last.qp.status == "solved":
+            solved += 1
+    return times[500:] * 1e6, solved
+
+
+def main() -> None:
+    law, _ = measure("impedance")
+    qp, solved = measure("qp-impedance")
+    figures = {
+        "median_us": float(np.median(qp)),
+        "p99_us": float(np.percentile(qp, 99)),
+        "law_median_us": float(np.median(law)),
+        "law_p99_us": float(np.percentile(law, 99)),
+        "ratio_qp_to_law": float(np.median(qp) / np.median(law)),
+        "qp_solved_ticks": solved,
+        "ticks": TICKS,
+    }
+    print(f"impedance law   : median {figures['law_median_us']:.1f} µs, p99 {figures['law_p99_us']:.1f} µs")
+    print(f"qp-impedance    : median {figures['median_us']:.1f} µs, p99 {figures['p99_us']:.1f} µs "
+          f"({solved} of {TICKS} ticks needed a ProxQP solve)")  # fmt: skip
+    print(f"ratio QP / law  : {figures['ratio_qp_to_law']:.2f}")
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
