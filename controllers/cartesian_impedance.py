@@ -20,7 +20,13 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat
 from controllers.arm_dynamics import ArmDynamics, compute_arm_dynamics
 from controllers.base import CartesianReference, Controller, RobotState
 from controllers.energy_tank import EnergyTank
-from controllers.impedance_law import ImpedanceGains, ImpedanceOutput, impedance_torque
+from controllers.impedance_law import (
+    Damping,
+    ImpedanceGains,
+    ImpedanceOutput,
+    damping_design,
+    impedance_torque,
+)
 from controllers.joint_limits import joint_acceleration_bounds
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
 from controllers.torque_qp import QPSolution, TorqueQPSolver, build_torque_qp, torque_box
@@ -50,6 +56,11 @@ class ImpedanceParams(pydantic.BaseModel):
         "initial"  # null-space target: the episode's initial q, or 7 joint angles [rad]
     )
     torque_rate_limit: PositiveFloat = PANDA_TORQUE_RATE_LIMIT  # [N·m/s], Panda: 1000
+    # The damping design (two 3×3 eigendecompositions) is redone whenever an entry of K moves by
+    # more than damping_refresh_tolerance × max|K| and at least every damping_refresh_period;
+    # Λ(q) changes on the time scale of the motion, far slower than this.
+    damping_refresh_period: NonNegativeFloat = 0.01  # [s]; 0 = every tick
+    damping_refresh_tolerance: NonNegativeFloat = 0.01  # [-]
     energy_tank: EnergyTankParams = EnergyTankParams()
 
     def gains(self) -> ImpedanceGains:
@@ -107,6 +118,9 @@ class _ImpedanceBase(Controller):
         self.stiffness_previous: np.ndarray | None = None
         self.tank: EnergyTank | None = None
         self.last: ControllerDiagnostics | None = None
+        self._damping: Damping | None = None
+        self._damping_k = np.zeros((3, 3))
+        self._damping_age = np.inf
 
     def reset(self, state: RobotState) -> None:
         p = self.params
@@ -116,6 +130,7 @@ class _ImpedanceBase(Controller):
         dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
         self.tau_previous = np.clip(dyn.gravity, -self.robot.tau_max, self.robot.tau_max)
         self.stiffness_previous = None
+        self._damping, self._damping_age = None, np.inf
         tank = p.energy_tank
         self.tank = (
             EnergyTank(tank.initial, tank.floor, tank.ceiling, tank.dissipation_fraction)
@@ -124,19 +139,30 @@ class _ImpedanceBase(Controller):
         )
         self.last = None
 
+    def _damping_for(self, dyn: ArmDynamics, stiffness: np.ndarray) -> Damping:
+        p = self.params
+        self._damping_age += self.dt
+        moved = np.abs(stiffness - self._damping_k).max() > p.damping_refresh_tolerance * max(
+            np.abs(self._damping_k).max(), 1e-9
+        )
+        if self._damping is None or moved or self._damping_age >= p.damping_refresh_period:
+            self._damping = damping_design(dyn, stiffness, self._gains)
+            self._damping_k = stiffness.copy()
+            self._damping_age = 0.0
+        return self._damping
+
     def _law(
         self, state: RobotState, reference: CartesianReference, stiffness: np.ndarray
     ) -> tuple[ArmDynamics, ImpedanceOutput, np.ndarray]:
         dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
         applied = np.asarray(stiffness, dtype=float)
         if self.tank is not None and self.stiffness_previous is not None:
-            probe = impedance_torque(dyn, reference, self.stiffness_previous, self._gains,
-                                     self.posture)  # fmt: skip
-            applied, _ = self.tank.admit(
-                self.stiffness_previous, applied, probe.position_error, probe.velocity_error,
-                probe.damping, self.dt,
-            )  # fmt: skip
-        law = impedance_torque(dyn, reference, applied, self._gains, self.posture)
+            e = reference.position - dyn.position
+            ev = reference.linear_velocity - dyn.twist[:3]
+            applied, _ = self.tank.admit(self.stiffness_previous, applied, e, ev,
+                                         self._damping.translational, self.dt)  # fmt: skip
+        law = impedance_torque(dyn, reference, applied, self._gains, self.posture,
+                               self._damping_for(dyn, applied))  # fmt: skip
         self.stiffness_previous = applied
         return dyn, law, applied
 
@@ -146,7 +172,7 @@ class _ImpedanceBase(Controller):
             stiffness_commanded=np.asarray(stiffness, dtype=float),
             stiffness_applied=applied,
             tank_level=self.tank.level if self.tank is not None else float("nan"),
-            saturated=not np.array_equal(tau, law.tau),
+            saturated=bool((tau != law.tau).any()),
             qp=qp,
             dynamics=dyn,
         )

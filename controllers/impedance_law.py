@@ -24,6 +24,7 @@ costs one 3×3 eigendecomposition instead of two, and no inverse of Λ.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -104,12 +105,27 @@ class ImpedanceOutput:
     damping: np.ndarray
 
 
+class Damping(NamedTuple):
+    translational: np.ndarray  # D_t [N·s/m] (3, 3)
+    rotational: np.ndarray  # D_r [N·m·s/rad] (3, 3)
+
+
+def damping_design(dyn: ArmDynamics, stiffness: np.ndarray, gains: ImpedanceGains) -> Damping:
+    """D_t for K_t and Λ_t by the factorisation design; D_r = 2ζ √k_r Λ_r^½ for K_r = k_r I."""
+    d_t = damping_from_mobility(stiffness, dyn.mobility[:3, :3], gains.damping_ratio)
+    k_r = gains.rotational_stiffness
+    # Λ_r^½ = (J_ω M⁻¹ J_ωᵀ)^-½
+    d_r = 2.0 * gains.damping_ratio * np.sqrt(k_r) * spd_power(dyn.mobility[3:, 3:], -0.5)
+    return Damping(d_t, d_r)
+
+
 def impedance_torque(
     dyn: ArmDynamics,
     reference: CartesianReference,
     stiffness: np.ndarray,
     gains: ImpedanceGains,
     posture: np.ndarray,
+    damping: Damping | None = None,
 ) -> ImpedanceOutput:
     """Evaluate the law of this module at one tick.
 
@@ -119,11 +135,11 @@ def impedance_torque(
         stiffness: Translational stiffness K_t (3, 3) [N/m], symmetric PSD.
         gains: Damping ratio, rotational and null-space gains.
         posture: q_ns, the null-space posture target [rad] (7,).
+        damping: Precomputed :func:`damping_design` (a controller may refresh it less often
+            than every tick); designed here from ``stiffness`` and ``dyn`` when omitted.
     """
-    d_t = damping_from_mobility(stiffness, dyn.mobility[:3, :3], gains.damping_ratio)
+    d_t, d_r = damping if damping is not None else damping_design(dyn, stiffness, gains)
     k_r = gains.rotational_stiffness
-    # K_r = k_r I: D_r = 2ζ √k_r Λ_r^½ = 2ζ √k_r (J_ω M⁻¹ J_ωᵀ)^-½
-    d_r = 2.0 * gains.damping_ratio * np.sqrt(k_r) * spd_power(dyn.mobility[3:, 3:], -0.5)
 
     e_p = reference.position - dyn.position
     e_v = reference.linear_velocity - dyn.twist[:3]

@@ -30,7 +30,7 @@ class AccelerationBounds(NamedTuple):
 
 def braking_speed(distance: np.ndarray, braking_acceleration: float) -> np.ndarray:
     """Signed √(2 a_b |d|): positive inside the limit, negative past it [rad/s]."""
-    return np.sign(distance) * np.sqrt(2.0 * braking_acceleration * np.abs(distance))
+    return np.copysign(np.sqrt(2.0 * braking_acceleration * np.abs(distance)), distance)
 
 
 def joint_acceleration_bounds(
@@ -45,6 +45,8 @@ def joint_acceleration_bounds(
 ) -> AccelerationBounds:
     """Bounds on q̈ that keep every joint able to stop inside its limits (see module docstring)."""
     q_ahead = q + dq * horizon
-    v_hi = np.clip(braking_speed(q_max - margin - q_ahead, braking_acceleration), -dq_max, dq_max)
-    v_lo = np.clip(-braking_speed(q_ahead - q_min - margin, braking_acceleration), -dq_max, dq_max)
+    v_hi = braking_speed(q_max - margin - q_ahead, braking_acceleration)
+    v_lo = -braking_speed(q_ahead - q_min - margin, braking_acceleration)
+    np.minimum(np.maximum(v_hi, -dq_max, out=v_hi), dq_max, out=v_hi)
+    np.minimum(np.maximum(v_lo, -dq_max, out=v_lo), dq_max, out=v_lo)
     return AccelerationBounds((v_lo - dq) / horizon, (v_hi - dq) / horizon)

@@ -30,6 +30,11 @@ from controllers.base import CartesianReference
 from controllers.trajectory import QuinticSegment, SegmentSequence, stroke_sequence
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (``np.cross`` costs ~40 µs of axis handling per call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 class Phase(enum.Enum):
     APPROACH = "approach"
     ENGAGE = "engage"
@@ -91,11 +96,12 @@ class SawReference:
 
     def hand(self, handle_in_saw: pin.SE3) -> CartesianReference:
         """Reference of a hand rigidly holding the handle at ``handle_in_saw`` (placement in saw frame)."""
-        r = self.rotation @ handle_in_saw.translation
+        translation, rotation = handle_in_saw.translation, handle_in_saw.rotation
+        r = self.rotation @ translation
         return CartesianReference(
             position=self.position + r,
-            rotation=self.rotation @ handle_in_saw.rotation,
-            linear_velocity=self.velocity + np.cross(self.angular_velocity, r),
+            rotation=self.rotation @ rotation,
+            linear_velocity=self.velocity + cross3(self.angular_velocity, r),
             angular_velocity=self.angular_velocity,
             wrench=np.array([0.0, 0.0, self.force_z, 0.0, 0.0, 0.0]),
         )

@@ -54,10 +54,10 @@ class TorqueQP(NamedTuple):
 
     def is_feasible(self, tau: np.ndarray, tol: float = 0.0) -> bool:
         """True when ``tau`` satisfies every constraint to within ``tol``."""
-        if np.any(tau < self.lb - tol) or np.any(tau > self.ub + tol):
+        if (tau < self.lb - tol).any() or (tau > self.ub + tol).any():
             return False
         rows = self.C @ tau
-        return not (np.any(rows < self.l - tol) or np.any(rows > self.u + tol))
+        return not ((rows < self.l - tol).any() or (rows > self.u + tol).any())
 
 
 def torque_box(

@@ -55,6 +55,12 @@ class QuinticSegment:
     def __post_init__(self) -> None:
         if not self.duration > 0.0:
             raise ValueError(f"segment duration must be positive, got {self.duration}")
+        R0 = np.eye(3) if self.R0 is None else np.asarray(self.R0, dtype=float)
+        axis_angle = np.zeros(3) if self.R1 is None else pin.log3(R0.T @ self.R1)  # R0 frame
+        object.__setattr__(self, "_R0", R0)
+        object.__setattr__(self, "_axis_angle", axis_angle)
+        object.__setattr__(self, "_rotates", bool(np.any(axis_angle != 0.0)))
+        object.__setattr__(self, "_delta", np.asarray(self.p1, float) - np.asarray(self.p0, float))
 
     @property
     def end(self) -> float:
@@ -64,14 +70,12 @@ class QuinticSegment:
         s, ds, dds = quintic_scaling((t - self.start) / self.duration)
         if not self.start <= t <= self.end:
             ds = dds = 0.0
-        delta = np.asarray(self.p1) - np.asarray(self.p0)
-        R0 = np.eye(3) if self.R0 is None else self.R0
-        if self.R1 is None:
-            R, w = R0, np.zeros(3)
+        delta = self._delta
+        if self._rotates:
+            R = self._R0 @ pin.exp3(s * self._axis_angle)
+            w = self._R0 @ self._axis_angle * (ds / self.duration)
         else:
-            axis_angle = pin.log3(R0.T @ self.R1)  # in the R0 frame
-            R = R0 @ pin.exp3(s * axis_angle)
-            w = R0 @ axis_angle * (ds / self.duration)
+            R, w = self._R0, np.zeros(3)
         return PoseSample(
             position=self.p0 + s * delta,
             velocity=delta * (ds / self.duration),
@@ -103,8 +107,8 @@ class SegmentSequence:
 
     def index_at(self, t: float) -> int:
         """Index of the segment active at ``t`` (clamped to the first/last)."""
-        return int(np.clip(np.searchsorted(self._starts, t, side="right") - 1, 0,
-                           len(self.segments) - 1))  # fmt: skip
+        i = int(np.searchsorted(self._starts, t, side="right")) - 1
+        return min(max(i, 0), len(self.segments) - 1)
 
     def sample(self, t: float) -> PoseSample:
         return self.segments[self.index_at(t)].sample(t)

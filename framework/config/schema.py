@@ -41,10 +41,41 @@ class WoodConfig(Strict):
     """The wood block below the saw, with a kerf slot along y that constrains the blade in x."""
 
     size: PositiveVec3 = (0.10, 0.30, 0.10)  # [m] x, y, z
-    position: Vec3 = (0.0, 0.0, 0.35)  # [m] centre of the top face in W
+    position: Vec3 = (0.0, 0.0, 0.30)  # [m] centre of the top face in W
     kerf_width: PositiveFloat = 0.004  # [m] slot width, must exceed the blade thickness
+    initial_kerf_depth: PositiveFloat = 0.01  # [m] pre-cut groove the blade starts in
     friction: NonNegativeFloat = 0.5  # Coulomb coefficient blade–wood [-]
-    cut_coefficient: NonNegativeFloat = 1e-6  # Archard wear coefficient [m/(N·m)]
+    # Archard-like: depth rate = c·F_n·|v| [m/(N·m)]; 2e-4 cuts ≈ 1 mm per 0.2 m stroke at
+    # 25 N, the order of a hand saw in softwood
+    cut_coefficient: NonNegativeFloat = 2e-4
+    contact_stiffness: PositiveFloat = 5e4  # [N/m] blade–wood contact
+    contact_damping: PositiveFloat = 1e3  # [N·s/m] blade–wood contact
+
+
+class SafetyConfig(Strict):
+    """Fault thresholds: crossing one sends the FSM to safe-stop and marks the run unstable."""
+
+    max_tilt_deg: PositiveFloat = 10.0  # [deg] saw tilt from level
+    max_tracking_error: PositiveFloat = 0.10  # [m] |x_d − x| of either hand
+    grasp_max_force: PositiveFloat = 400.0  # [N] fixed hand–saw constraints give way above it
+
+
+class ImpulseConfig(Strict):
+    """A force pulse on the saw centre."""
+
+    time: NonNegativeFloat  # [s]
+    duration: PositiveFloat = 0.05  # [s]
+    force: Vec3  # [N] in W
+
+
+class DisturbanceConfig(Strict):
+    """Faults injected into the simulation (all off by default)."""
+
+    impulses: list[ImpulseConfig] = Field(default_factory=list)
+    joint_position_noise: NonNegativeFloat = 0.0  # [rad] std of the measured q
+    joint_velocity_noise: NonNegativeFloat = 0.0  # [rad/s] std of the measured q̇
+    dropped_tick_probability: float = Field(0.0, ge=0.0, lt=1.0)  # previous τ held on a drop
+    payload_mass_error: float = 0.0  # [kg] added to the simulated saw, unknown to the model
 
 
 class WorldConfig(Strict):
@@ -62,7 +93,8 @@ class RobotConfig(Strict):
 
     base_position: Vec3  # [m] in W
     base_yaw_deg: float = 0.0  # [deg] rotation of the base about W's z axis
-    initial_q: JointVector = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785)  # [rad]
+    # [rad] seed of the inverse kinematics that puts the hand on its saw handle
+    initial_q: JointVector = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785)
 
 
 class RobotsConfig(Strict):
@@ -94,7 +126,12 @@ class TaskConfig(Strict):
     strokes: PositiveInt = 6
     desired_force_z: float = -8.0  # [N] feed-forward normal force on the wood (negative = down)
     approach_time: PositiveFloat = 2.0  # [s]
+    approach_height: NonNegativeFloat = 0.04  # [m] start of the saw above its hover pose
+    hover_clearance: NonNegativeFloat = 0.01  # [m] blade edge above the kerf bottom at hover
+    engage_speed: PositiveFloat = 0.02  # [m/s]
     engage_timeout: PositiveFloat = 3.0  # [s]
+    retract_height: NonNegativeFloat = 0.05  # [m]
+    retract_time: PositiveFloat = 1.0  # [s]
 
 
 class LoggingConfig(Strict):
@@ -119,6 +156,8 @@ class ExperimentConfig(Strict):
     controller: PluginSpec
     stiffness: StiffnessConfig
     task: TaskConfig = TaskConfig()
+    safety: SafetyConfig = SafetyConfig()
+    disturbances: DisturbanceConfig = DisturbanceConfig()
     logging: LoggingConfig = LoggingConfig()
     outputs: OutputsConfig = OutputsConfig()
     # Each item is one sweep axis: its key paths take their values together (zipped); the

@@ -1,0 +1,97 @@
+"""The per-episode log: preallocated arrays sampled at ``logging.rate_hz``, saved as ``log.npz``.
+
+Keys (T = number of samples; robot keys come as ``A_…`` and ``B_…``):
+
+==========================  =========  ==================================================
+key                         shape      meaning
+==========================  =========  ==================================================
+t                           (T,)       time [s]
+phase                       (T,)       FSM phase index into ``phase_names``
+stroke, direction           (T,)       stroke index (−1 outside), −1 A pulls / +1 B pulls
+saw_position                (T, 3)     saw centre [m]
+tilt_deg                    (T,)       angle between the saw's z axis and W's z [deg]
+normal_force                (T,)       kerf floor on blade [N]
+friction_force              (T, 3)     friction on the blade [N]
+cut_depth                   (T,)       [m]
+S_position, S_desired       (T, 3)     TCP and its reference [m]
+S_error                     (T, 3)     E = x_d − x [m]
+S_reactive_force            (T, 3)     F = K e + D ė [N] (impedance part, no feed-forward)
+S_grasp_force               (T, 3)     measured hand–saw constraint force [N]
+S_stiffness_commanded       (T, 3, 3)  K from the stiffness source [N/m]
+S_stiffness_applied         (T, 3, 3)  K after the energy tank [N/m]
+S_tau                       (T, 7)     applied torque [N·m]
+S_tank_level                (T,)       energy tank [J] (NaN without tank)
+S_qp_solved                 (T,)       the QP needed a solve this tick
+==========================  =========  ==================================================
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from controllers.sawing_fsm import Phase
+
+PHASE_NAMES = [ph.value for ph in Phase]
+PHASE_INDEX = {ph: i for i, ph in enumerate(Phase)}
+
+_COMMON = {
+    "t": (),
+    "phase": (),
+    "stroke": (),
+    "direction": (),
+    "saw_position": (3,),
+    "tilt_deg": (),
+    "normal_force": (),
+    "friction_force": (3,),
+    "cut_depth": (),
+}
+_PER_ROBOT = {
+    "position": (3,),
+    "desired": (3,),
+    "error": (3,),
+    "reactive_force": (3,),
+    "grasp_force": (3,),
+    "stiffness_commanded": (3, 3),
+    "stiffness_applied": (3, 3),
+    "tau": (7,),
+    "tank_level": (),
+    "qp_solved": (),
+}
+
+
+class EpisodeLog:
+    """Fixed-size arrays filled row by row; :meth:`arrays` trims them to the rows written."""
+
+    def __init__(self, capacity: int, robots: tuple[str, ...]):
+        self._data: dict[str, np.ndarray] = {}
+        for key, shape in _COMMON.items():
+            self._data[key] = np.full((capacity, *shape), np.nan)
+        for robot in robots:
+            for key, shape in _PER_ROBOT.items():
+                self._data[f"{robot}_{key}"] = np.full((capacity, *shape), np.nan)
+        self.rows = 0
+
+    def row(self) -> _Row:
+        """The next row, filled by item assignment (``row["t"] = t``)."""
+        self.rows += 1
+        return _Row(self._data, self.rows - 1)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {k: v[: self.rows] for k, v in self._data.items()}
+        out["phase_names"] = np.array(PHASE_NAMES)
+        return out
+
+    def save(self, path: Path) -> None:
+        np.savez_compressed(path, **self.arrays())
+
+
+class _Row:
+    __slots__ = ("_data", "_index")
+
+    def __init__(self, data: dict[str, np.ndarray], index: int):
+        self._data, self._index = data, index
+
+    def __setitem__(self, key: str, value) -> None:
+        self._data[key][self._index] = value

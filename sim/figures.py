@@ -1,0 +1,109 @@
+"""Figures of one episode, and of a sweep, in the style of the paper's plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from controllers.sawing_fsm import Phase  # noqa: E402
+from sim.episode_log import PHASE_INDEX  # noqa: E402
+
+STYLE = {"A": {"color": "tab:red", "linestyle": "-"}, "B": {"color": "k", "linestyle": "--"}}
+
+
+def _shade_saw_phase(ax, log) -> None:
+    saw = log["phase"] == PHASE_INDEX[Phase.SAW]
+    if saw.any():
+        t = log["t"][saw]
+        ax.axvspan(t[0], t[-1], color="0.93", zorder=0)
+
+
+def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -> list[Path]:
+    """Tracking errors, reactive forces, stiffness and saw state; returns the PNG paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    t = log["t"]
+    paths = []
+
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    for i, axis in enumerate("xyz"):
+        for r in ("A", "B"):
+            axes[i, 0].plot(t, log[f"{r}_error"][:, i], label=f"Robot {r}", **STYLE[r])
+            axes[i, 1].plot(t, log[f"{r}_reactive_force"][:, i], label=f"Robot {r}", **STYLE[r])
+        axes[i, 0].set_ylabel(f"E_{axis} [m]")
+        axes[i, 1].set_ylabel(f"F_{axis} [N]")
+        for ax in axes[i]:
+            _shade_saw_phase(ax, log)
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right")
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    fig.suptitle(f"{title}: tracking error E = x_d − x and reactive force F = K e + D ė")
+    fig.tight_layout()
+    paths.append(_save(fig, folder / "tracking_and_forces.png"))
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for i, axis in enumerate("xyz"):
+        for r in ("A", "B"):
+            axes[i].plot(t, log[f"{r}_stiffness_applied"][:, i, i], label=f"Robot {r} applied", **STYLE[r])
+            axes[i].plot(t, log[f"{r}_stiffness_commanded"][:, i, i], alpha=0.4, lw=3,
+                         color=STYLE[r]["color"], label=f"Robot {r} commanded")  # fmt: skip
+        axes[i].set_ylabel(f"K_{axis}{axis} [N/m]")
+        _shade_saw_phase(axes[i], log)
+        axes[i].grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"{title}: translational stiffness")
+    fig.tight_layout()
+    paths.append(_save(fig, folder / "stiffness.png"))
+
+    fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
+    axes[0].plot(t, log["tilt_deg"], color="tab:purple")
+    axes[0].set_ylabel("saw tilt [deg]")
+    axes[1].plot(t, log["normal_force"], color="tab:green")
+    axes[1].set_ylabel("normal force [N]")
+    axes[2].plot(t, 1e3 * log["cut_depth"], color="tab:brown")
+    axes[2].set_ylabel("cut depth [mm]")
+    axes[3].plot(t, log["phase"], drawstyle="steps-post")
+    axes[3].set_yticks(range(len(log["phase_names"])), [str(n) for n in log["phase_names"]])
+    axes[3].set_xlabel("t [s]")
+    for ax in axes:
+        _shade_saw_phase(ax, log)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{title}: saw and task state")
+    fig.tight_layout()
+    paths.append(_save(fig, folder / "saw_state.png"))
+    return paths
+
+
+def draw_sweep_figure(runs: list[tuple[str, dict[str, np.ndarray]]], path: Path, axis: int = 2,
+                      title: str = "") -> Path:  # fmt: skip
+    """E and F along one axis (default z) of robot A for every run of a sweep, overlaid."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    name = "xyz"[axis]
+    for label, log in runs:
+        saw = log["phase"] == PHASE_INDEX[Phase.SAW]
+        if not saw.any():
+            continue
+        t = log["t"][saw] - log["t"][saw][0]
+        (line,) = axes[0].plot(t, log["A_error"][saw, axis], label=label)
+        axes[1].plot(t, log["A_reactive_force"][saw, axis] + 0.0, color=line.get_color())
+    axes[0].set_ylabel(f"E_{name} robot A [m]")
+    axes[1].set_ylabel(f"F_{name} robot A [N]")
+    axes[1].set_xlabel("time in the saw phase [s]")
+    axes[0].legend(fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,112 @@
+"""DESIGN.md metrics from an episode log."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from controllers.sawing_fsm import Phase
+from sim.episode_log import PHASE_INDEX
+
+AXES = ("x", "y", "z")
+#: A robot leads a stroke when its mean |F_y| exceeds the other's by this fraction; closer
+#: than that, the stroke has no leader ("-"): the robots share the effort.
+DOMINANCE_MARGIN = 0.10
+
+
+def _per_axis(values: np.ndarray) -> dict[str, float]:
+    return {a: float(v) for a, v in zip(AXES, values, strict=True)}
+
+
+def stroke_leaders(log: dict[str, np.ndarray]) -> list[str]:
+    """Per stroke, "A" or "B" when that robot's mean |F_y| (reactive force) dominates by
+    :data:`DOMINANCE_MARGIN`, else "-"."""
+    leaders = []
+    saw = log["phase"] == PHASE_INDEX[Phase.SAW]
+    for stroke in np.unique(log["stroke"][saw]).astype(int):
+        sel = saw & (log["stroke"] == stroke)
+        fa = np.mean(np.abs(log["A_reactive_force"][sel, 1]))
+        fb = np.mean(np.abs(log["B_reactive_force"][sel, 1]))
+        if fa > (1.0 + DOMINANCE_MARGIN) * fb:
+            leaders.append("A")
+        elif fb > (1.0 + DOMINANCE_MARGIN) * fa:
+            leaders.append("B")
+        else:
+            leaders.append("-")
+    return leaders
+
+
+def role_switches(leaders: list[str]) -> int:
+    """Number of consecutive stroke pairs led by different robots (strokes without a leader
+    neither count nor break the chain)."""
+    led = [ld for ld in leaders if ld != "-"]
+    return sum(a != b for a, b in zip(led, led[1:], strict=False))
+
+
+def alternation_fraction(leaders: list[str]) -> float:
+    """Fraction of strokes led by the robot that pulls (A on even strokes, B on odd ones)."""
+    if not leaders:
+        return 0.0
+    expected = ["A" if i % 2 == 0 else "B" for i in range(len(leaders))]
+    return float(np.mean([a == b for a, b in zip(leaders, expected, strict=True)]))
+
+
+def compute_metrics(
+    log: dict[str, np.ndarray],
+    *,
+    stable: bool,
+    strokes_done: int,
+    real_time_factor: float,
+    torque_limit_violations: int,
+    torque_rate_violations: int,
+    qp_infeasible_ticks: int,
+    extra: dict[str, Any],
+) -> dict[str, Any]:
+    """Metrics over the saw phase (tracking and forces), the whole episode (tilt, cut)."""
+    saw = log["phase"] == PHASE_INDEX[Phase.SAW]
+    robots = {}
+    for r in ("A", "B"):
+        err = log[f"{r}_error"][saw]
+        force = log[f"{r}_reactive_force"][saw]
+        if len(err) == 0:
+            err = force = np.full((1, 3), np.nan)
+        robots[r] = {
+            "max_abs_error_m": _per_axis(np.max(np.abs(err), axis=0)),
+            "rms_error_m": _per_axis(np.sqrt(np.mean(err**2, axis=0))),
+            "max_abs_force_n": _per_axis(np.max(np.abs(force), axis=0)),
+            "mean_abs_force_n": _per_axis(np.mean(np.abs(force), axis=0)),
+            "max_abs_grasp_force_n": _per_axis(
+                np.max(np.abs(log[f"{r}_grasp_force"][saw]), axis=0) if saw.any() else [np.nan] * 3
+            ),
+        }
+    leaders = stroke_leaders(log)
+    switches = role_switches(leaders)
+    metrics = {
+        "stable": bool(stable),
+        "max_tilt_deg": float(np.nanmax(log["tilt_deg"])) if len(log["tilt_deg"]) else 0.0,
+        "strokes": int(strokes_done),
+        "role_switches": int(switches),
+        "leader_fraction_A": float(np.mean([ld == "A" for ld in leaders])) if leaders else 0.0,
+        "cut_depth_m": float(log["cut_depth"][-1]) if len(log["cut_depth"]) else 0.0,
+        "real_time_factor": float(real_time_factor),
+        "torque_limit_violations": int(torque_limit_violations),
+        "torque_rate_violations": int(torque_rate_violations),
+        "qp_infeasible_ticks": int(qp_infeasible_ticks),
+        "leaders": leaders,
+        "puller_led_fraction": alternation_fraction(leaders),
+        "robots": robots,
+    }
+    metrics.update(extra)
+    return _finite(metrics)
+
+
+def _finite(value: Any) -> Any:
+    """NaN/inf → None so that metrics.json stays valid JSON."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value

@@ -1,0 +1,69 @@
+"""From an experiment config to the initial scene: saw pose, arm configurations, task plan."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.inverse_kinematics import solve_pose
+from controllers.robot_model import PandaModel, base_placement
+from controllers.sawing_fsm import SawingPlan
+from framework.config.schema import ExperimentConfig
+from sim.world import ROBOT_NAMES, SawGeometry
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything fixed at t = 0.
+
+    Attributes:
+        models: Pinocchio model of each robot, base placed in W.
+        handles: TCP placement in the saw frame of each robot.
+        saw_start: Saw centre at t = 0 [m].
+        initial_q: Joint angles that put each hand on its handle [rad].
+        plan: The sawing task for the FSM.
+    """
+
+    models: dict[str, PandaModel]
+    handles: dict[str, pin.SE3]
+    saw_start: np.ndarray
+    initial_q: dict[str, np.ndarray]
+    plan: SawingPlan
+    geometry: SawGeometry
+
+
+def build_scene(config: ExperimentConfig) -> Scene:
+    world, task = config.world, config.task
+    saw, wood = world.saw, world.wood
+    geometry = SawGeometry(saw.length, saw.blade_height, saw.blade_thickness, saw.handle_offset)
+    kerf_bottom = wood.position[2] - wood.initial_kerf_depth
+    hover = np.array([
+        wood.position[0],
+        wood.position[1] + 0.5 * task.stroke_length,  # stroke 0 (A pulls) runs toward −y
+        kerf_bottom + 0.5 * saw.blade_height + task.hover_clearance,
+    ])  # fmt: skip
+    saw_start = hover + np.array([0.0, 0.0, task.approach_height])
+    models, handles, initial_q = {}, {}, {}
+    for name in ROBOT_NAMES:
+        rc = getattr(config.robots, name)
+        model = PandaModel.load(base_placement(rc.base_position, rc.base_yaw_deg))
+        handle = geometry.handle_in_saw(name, rc.base_yaw_deg)
+        hand = pin.SE3(np.eye(3), saw_start) * handle
+        initial_q[name] = solve_pose(model, hand.translation, hand.rotation, np.array(rc.initial_q))
+        models[name], handles[name] = model, handle
+    plan = SawingPlan(
+        hover_position=hover,
+        rotation=np.eye(3),
+        stroke_length=task.stroke_length,
+        stroke_period=task.stroke_period,
+        strokes=task.strokes,
+        desired_force_z=task.desired_force_z,
+        approach_time=task.approach_time,
+        engage_speed=task.engage_speed,
+        engage_timeout=task.engage_timeout,
+        retract_height=task.retract_height,
+        retract_time=task.retract_time,
+    )
+    return Scene(models, handles, saw_start, initial_q, plan, geometry)

@@ -1,0 +1,225 @@
+"""The PyBullet world: two Pandas, a rigid two-person saw held by both hands, wood with a kerf.
+
+Frames: W is the task frame (y = sawing direction, z up, x across the blade). The saw frame
+has its origin at the blade's centre and is aligned with W when the saw is level. Robot A
+stands at the −y end and holds the handle at y = −L/2, robot B at the +y end.
+
+Physics choices (each one a fact of this model, not a tuning knob):
+
+* Both arms load :func:`controllers.robot_model.locked_panda_urdf` — the very file the
+  controllers' Pinocchio model is built from — with ``URDF_USE_INERTIA_FROM_FILE`` (PyBullet
+  otherwise recomputes inertias from the collision meshes) and PyBullet's default link
+  damping removed, so both simulators have the same rigid-body dynamics.
+* The velocity motors PyBullet puts on every joint are disabled (force 0); the arms are
+  driven in torque control only.
+* Each hand holds its handle through a fixed constraint with a finite maximum force
+  (``safety.grasp_max_force``): an overload shows as a slipping grasp, not an explosion.
+  The hand and finger collision meshes would touch the saw; those pairs are filtered.
+* The wood is two static walls with a kerf slot between them and a floor at the kerf bottom,
+  with a compliant contact (``contact_stiffness``, ``contact_damping``): Bullet's default
+  rigid contact makes the thin blade chatter, with normal-force spikes of 10× the load.
+  The blade sits in the slot: the walls constrain it in x, the floor carries the normal force,
+  and Coulomb friction acts between blade and wood (Bullet multiplies the two bodies'
+  coefficients; the blade's is 1, the wood's the configured μ). The cut deepens by the
+  Archard-like law :math:`\\dot d = c\\, F_n |v_y|`; the floor moves down with it.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import pybullet as p
+
+from controllers.robot_model import locked_panda_urdf
+from framework.config.schema import ExperimentConfig
+
+ARM_JOINTS = list(range(7))
+TCP_LINK = 9  # panda_hand_tcp in the locked URDF (joint order of the file)
+HAND_LINKS = (7, 8, 9, 10, 11)  # link8, hand, tcp, fingers: filtered against the saw
+ROBOT_NAMES = ("A", "B")
+
+
+def hand_rotation(base_yaw_deg: float) -> np.ndarray:
+    """Orientation in W of a hand gripping a handle from above: R_z(yaw) R_x(π)."""
+    return pin.rpy.rpyToMatrix(0.0, 0.0, np.deg2rad(base_yaw_deg)) @ pin.rpy.rpyToMatrix(
+        np.pi, 0.0, 0.0
+    )
+
+
+@dataclass(frozen=True)
+class SawGeometry:
+    """Where things are on the saw (saw frame, metres)."""
+
+    length: float
+    blade_height: float
+    blade_thickness: float
+    handle_offset: float
+
+    def handle_position(self, robot: str) -> np.ndarray:
+        """Handle centre (the hand's TCP) in the saw frame: A at −L/2, B at +L/2, above the blade."""
+        y = -0.5 * self.length if robot == "A" else 0.5 * self.length
+        return np.array([0.0, y, 0.5 * self.blade_height + self.handle_offset])
+
+    def handle_in_saw(self, robot: str, base_yaw_deg: float) -> pin.SE3:
+        """Placement of the robot's TCP in the saw frame when the saw is level."""
+        return pin.SE3(hand_rotation(base_yaw_deg), self.handle_position(robot))
+
+
+def _quat(rotation: np.ndarray) -> list[float]:
+    q = pin.Quaternion(rotation)
+    return [q.x, q.y, q.z, q.w]
+
+
+class SawingWorld:
+    """Builds and steps the PyBullet scene of one experiment."""
+
+    def __init__(self, config: ExperimentConfig, saw_position: np.ndarray,
+                 initial_q: dict[str, np.ndarray]):  # fmt: skip
+        world = config.world
+        self.config = config
+        self.dt = world.time_step
+        self.client = p.connect(p.GUI if world.gui else p.DIRECT)
+        pb = self._pb = _Client(self.client)
+        pb.setTimeStep(self.dt)
+        pb.setGravity(*world.gravity)
+        saw = world.saw
+        self.geometry = SawGeometry(saw.length, saw.blade_height, saw.blade_thickness,
+                                    saw.handle_offset)  # fmt: skip
+        self.robots: dict[str, int] = {}
+        urdf = str(locked_panda_urdf())
+        for name in ROBOT_NAMES:
+            rc = getattr(config.robots, name)
+            rid = pb.loadURDF(
+                urdf, rc.base_position, _quat(pin.rpy.rpyToMatrix(0, 0, np.deg2rad(rc.base_yaw_deg))),
+                useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
+            )  # fmt: skip
+            for link in range(-1, pb.getNumJoints(rid)):
+                pb.changeDynamics(rid, link, linearDamping=0.0, angularDamping=0.0,
+                                  jointDamping=0.0)  # fmt: skip
+            for j, qj in zip(ARM_JOINTS, initial_q[name], strict=True):
+                pb.resetJointState(rid, j, float(qj), 0.0)
+            pb.setJointMotorControlArray(rid, ARM_JOINTS, p.VELOCITY_CONTROL, forces=[0.0] * 7)
+            self.robots[name] = rid
+        self._build_saw(saw_position, config.disturbances.payload_mass_error)
+        self._build_wood()
+        self.cut_depth = 0.0
+        self._floor_top = world.wood.position[2] - world.wood.initial_kerf_depth
+
+    # -- construction ---------------------------------------------------------------------
+    def _build_saw(self, position: np.ndarray, extra_mass: float) -> None:
+        pb, g, cfg = self._pb, self.geometry, self.config
+        half = [0.5 * g.blade_thickness, 0.5 * g.length, 0.5 * g.blade_height]
+        shape = pb.createCollisionShape(p.GEOM_BOX, halfExtents=half)
+        mass = cfg.world.saw.mass + extra_mass
+        self.saw = pb.createMultiBody(mass, shape, -1, list(position), [0, 0, 0, 1])
+        pb.changeDynamics(self.saw, -1, lateralFriction=1.0, linearDamping=0.0,
+                          angularDamping=0.0)  # fmt: skip
+        self.grasps: dict[str, int] = {}
+        for name, rid in self.robots.items():
+            for link in HAND_LINKS:
+                pb.setCollisionFilterPair(rid, self.saw, link, -1, 0)
+            handle = g.handle_in_saw(name, getattr(cfg.robots, name).base_yaw_deg)
+            cid = pb.createConstraint(
+                rid, TCP_LINK, self.saw, -1, p.JOINT_FIXED, [0, 0, 0],
+                parentFramePosition=[0, 0, 0], childFramePosition=list(handle.translation),
+                parentFrameOrientation=[0, 0, 0, 1], childFrameOrientation=_quat(handle.rotation),
+            )  # fmt: skip
+            pb.changeConstraint(cid, maxForce=cfg.safety.grasp_max_force)
+            self.grasps[name] = cid
+
+    def _build_wood(self) -> None:
+        pb, wood = self._pb, self.config.world.wood
+        sx, sy, sz = wood.size
+        px, py, pz = wood.position
+        wall_w = 0.5 * (sx - wood.kerf_width)
+        wall = pb.createCollisionShape(p.GEOM_BOX, halfExtents=[0.5 * wall_w, 0.5 * sy, 0.5 * sz])
+        self.walls = []
+        for side in (-1.0, 1.0):
+            x = px + side * (0.5 * wood.kerf_width + 0.5 * wall_w)
+            self.walls.append(pb.createMultiBody(0.0, wall, -1, [x, py, pz - 0.5 * sz]))
+        floor = pb.createCollisionShape(
+            p.GEOM_BOX, halfExtents=[0.5 * wood.kerf_width, 0.5 * sy, 0.5 * sz]
+        )
+        top = pz - wood.initial_kerf_depth
+        self.floor = pb.createMultiBody(0.0, floor, -1, [px, py, top - 0.5 * sz])
+        for body in (*self.walls, self.floor):
+            pb.changeDynamics(body, -1, lateralFriction=wood.friction,
+                              contactStiffness=wood.contact_stiffness,
+                              contactDamping=wood.contact_damping)  # fmt: skip
+
+    # -- sensing --------------------------------------------------------------------------
+    def joint_state(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(q [rad], q̇ [rad/s]) of the arm's 7 joints."""
+        states = self._pb.getJointStates(self.robots[name], ARM_JOINTS)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def saw_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position [m], rotation) of the saw frame in W."""
+        pos, quat = self._pb.getBasePositionAndOrientation(self.saw)
+        return np.array(pos), np.array(self._pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+    def saw_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        lin, ang = self._pb.getBaseVelocity(self.saw)
+        return np.array(lin), np.array(ang)
+
+    def floor_contact(self) -> tuple[float, np.ndarray]:
+        """(normal force [N] of the kerf floor on the blade, friction force on the blade [N] (3,))."""
+        normal, friction = 0.0, np.zeros(3)
+        for c in self._pb.getContactPoints(self.saw, self.floor):
+            normal += c[9]
+            friction += c[10] * np.array(c[11]) + c[12] * np.array(c[13])
+        return normal, friction
+
+    def grasp_force(self, name: str) -> np.ndarray:
+        """Reaction of the hand–saw constraint [N, N·m] (6,) as PyBullet reports it (W axes)."""
+        return np.array(self._pb.getConstraintState(self.grasps[name]))
+
+    def tcp_position(self, name: str) -> np.ndarray:
+        """Simulated TCP position [m] in W (for cross-checks against Pinocchio)."""
+        state = self._pb.getLinkState(self.robots[name], TCP_LINK, computeForwardKinematics=1)
+        return np.array(state[4])
+
+    # -- acting ---------------------------------------------------------------------------
+    def apply_torques(self, name: str, tau: np.ndarray) -> None:
+        self._pb.setJointMotorControlArray(
+            self.robots[name], ARM_JOINTS, p.TORQUE_CONTROL, forces=[float(t) for t in tau]
+        )
+
+    def push_saw(self, force: np.ndarray) -> None:
+        """External force [N] on the saw centre for the next step."""
+        pos, _ = self._pb.getBasePositionAndOrientation(self.saw)
+        self._pb.applyExternalForce(self.saw, -1, list(force), pos, p.WORLD_FRAME)
+
+    def advance_cut(self, normal_force: float, sliding_speed: float) -> None:
+        """d += c·F_n·|v|·Δt; move the kerf floor down to the new depth."""
+        rate = self.config.world.wood.cut_coefficient * max(normal_force, 0.0) * abs(sliding_speed)
+        if rate <= 0.0:
+            return
+        self.cut_depth += rate * self.dt
+        wood = self.config.world.wood
+        top = self._floor_top - self.cut_depth
+        self._pb.resetBasePositionAndOrientation(
+            self.floor, [wood.position[0], wood.position[1], top - 0.5 * wood.size[2]], [0, 0, 0, 1]
+        )
+
+    def step(self) -> None:
+        self._pb.stepSimulation()
+
+    def close(self) -> None:
+        if p.isConnected(self.client):
+            p.disconnect(self.client)
+
+
+class _Client:
+    """PyBullet's module functions bound to one physics client."""
+
+    def __init__(self, client: int):
+        self._client = client
+
+    def __getattr__(self, name: str):
+        fn = functools.partial(getattr(p, name), physicsClientId=self._client)
+        setattr(self, name, fn)  # cached: later calls skip __getattr__
+        return fn
