@@ -64,7 +64,9 @@ def main() -> None:
         "qp_solved_ticks": solved,
         "ticks": TICKS,
     }
-    print(f"impedance law   : median {figures['law_median_us']:.1f} µs, p99 {figures['law_p99_us']:.1f} µs")
+    print(
+        f"impedance law   : median {figures['law_median_us']:.1f} µs, p99 {figures['law_p99_us']:.1f} µs"
+    )
     print(f"qp-impedance    : median {figures['median_us']:.1f} µs, p99 {figures['p99_us']:.1f} µs "
           f"({solved} of {TICKS} ticks needed a ProxQP solve)")  # fmt: skip
     print(f"ratio QP / law  : {figures['ratio_qp_to_law']:.2f}")

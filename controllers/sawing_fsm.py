@@ -32,7 +32,9 @@ from controllers.trajectory import QuinticSegment, SegmentSequence, stroke_seque
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b for 3-vectors (``np.cross`` costs ~40 µs of axis handling per call)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 class Phase(enum.Enum):

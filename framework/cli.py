@@ -76,6 +76,15 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_stability(args: argparse.Namespace) -> int:
+    from framework.config import load_config
+    from framework.stability_check import format_rows, stability_along_stroke
+
+    rows, info = stability_along_stroke(load_config(args.file, args.set), samples=args.samples)
+    print(format_rows(rows, info))
+    return 0 if all(r.report.stable for r in rows) else 1
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from framework.demo import run_demo
 
@@ -116,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
         p.set_defaults(func=func)
+
+    p = experiment_parser("stability", "closed-loop poles of the sawing axis along one stroke")
+    p.add_argument("--samples", type=int, default=11, help="positions along the stroke")
+    p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser("report", help="print a metrics table of runs or sweeps")
     p.add_argument("runs", nargs="+", help="run or sweep folders")

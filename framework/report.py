@@ -32,6 +32,26 @@ def _read_json(path: Path) -> Any:
         raise StiffcastError(f"cannot read {path}: {exc}") from None
 
 
+def sweep_label(parameters: dict[str, Any]) -> str:
+    """Short label of a sweep point: ``K_A=[0, 800, 0] F_z=-4`` style, zipped duplicates dropped."""
+    parts, seen = [], set()
+    for key, value in parameters.items():
+        leaf = key.split(".")
+        name = leaf[-1]
+        if key.startswith("stiffness.") and len(leaf) > 1:
+            name = f"K_{leaf[1]}"
+        if key == "task.desired_force_z":
+            name = "F_z"
+        text = (
+            value if not isinstance(value, list) else "[" + ", ".join(f"{v:g}" for v in value) + "]"
+        )
+        if key.startswith("stiffness.B") and ("K", str(text)) in seen:
+            continue
+        seen.add(("K", str(text)) if key.startswith("stiffness.") else (name, str(text)))
+        parts.append(f"{name}={text}")
+    return " ".join(parts)
+
+
 def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:
     """``(label, metrics)`` for each run folder, and for each run of each sweep folder."""
     rows = []
@@ -40,8 +60,7 @@ def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:
             rows.append((path.name, _read_json(path / "metrics.json")))
         elif (path / "summary.json").is_file():
             for entry in _read_json(path / "summary.json")["runs"]:
-                label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in entry["parameters"].items())
-                rows.append((f"{path.name}/{label}", entry["metrics"]))
+                rows.append((f"{path.name}/{sweep_label(entry['parameters'])}", entry["metrics"]))
         else:
             raise StiffcastError(f"{path} holds neither metrics.json nor summary.json")
     return rows

@@ -36,6 +36,17 @@ def simulation_backend(loaded: LoadedConfig, run_dir: Path, progress: bool) -> d
     return run_episode(loaded, run_dir, progress=progress)
 
 
+def simulation_sweep_figures(sweep_dir: Path, summary: dict[str, Any]) -> None:
+    """The sweep-level comparison figures of ``sim`` (e.g. E1's E_z, F_z for K_z × F_z)."""
+    from sim.figures import draw_sweep_figures
+
+    draw_sweep_figures(sweep_dir, summary)
+
+
+#: ``sweep_figures(sweep_dir, summary)``: draws into ``sweep_dir/figures``.
+SweepFigures = Callable[[Path, dict[str, Any]], None]
+
+
 @dataclass(frozen=True)
 class RunResult:
     path: Path
@@ -76,6 +87,7 @@ def run_sweep(
     backend: Backend = simulation_backend,
     progress: bool = True,
     root: Path | None = None,
+    sweep_figures: SweepFigures | None = simulation_sweep_figures,
 ) -> RunResult:
     """Run every point of the ``sweep:`` block; write ``summary.json`` beside the child runs.
 
@@ -101,4 +113,7 @@ def run_sweep(
             )
         summary = {"name": name, "config": str(loaded.path), "runs": entries}
         write_json(sweep_dir / "summary.json", summary)
+        if sweep_figures is not None and loaded.config.outputs.figures:
+            (sweep_dir / "figures").mkdir()
+            sweep_figures(sweep_dir, summary)
     return RunResult(store.last_run, summary)

@@ -67,8 +67,8 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
     saw_p, saw_r = world.saw_pose()
     fsm.start(0.0, saw_p, saw_r)
 
-    n_ticks = int(round(cfg.duration / dt))
-    log_every = max(1, int(round(1.0 / (cfg.logging.rate_hz * dt))))
+    n_ticks = round(cfg.duration / dt)
+    log_every = max(1, round(1.0 / (cfg.logging.rate_hz * dt)))
     log = EpisodeLog(n_ticks // log_every + 1, ROBOT_NAMES)
     tau_prev = {n: controllers[n].tau_previous.copy() for n in ROBOT_NAMES}
     tau_max = scene.models["A"].tau_max
@@ -122,7 +122,9 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
                 row[f"{name}_desired"] = hand_ref.position
                 row[f"{name}_error"] = err
                 row[f"{name}_reactive_force"] = diag.law.wrench[:3] - hand_ref.wrench[:3]
-                row[f"{name}_grasp_force"] = world.grasp_force(name)[:3]
+                row[f"{name}_grasp_force"] = world.grasp_force(name)
+                handle = saw_r @ scene.handles[name].translation + saw_p
+                row[f"{name}_grasp_slip"] = np.linalg.norm(world.tcp_position(name) - handle)
                 row[f"{name}_stiffness_commanded"] = diag.stiffness_commanded
                 row[f"{name}_stiffness_applied"] = diag.stiffness_applied
                 row[f"{name}_tau"] = tau
@@ -156,7 +158,11 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
     wall = time.perf_counter() - start_wall
 
     arrays = log.arrays()
-    completed = strokes_done + 1 if any(tr.target is Phase.RETRACT for tr in fsm.transitions) else strokes_done
+    completed = (
+        strokes_done + 1
+        if any(tr.target is Phase.RETRACT for tr in fsm.transitions)
+        else strokes_done
+    )
     metrics = compute_metrics(
         arrays,
         stable=fault is None,
@@ -169,7 +175,12 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
             "fault": fault,
             "final_phase": fsm.phase.value,
             "transitions": [
-                {"t": round(tr.t, 4), "from": tr.source.value, "to": tr.target.value, "reason": tr.reason}
+                {
+                    "t": round(tr.t, 4),
+                    "from": tr.source.value,
+                    "to": tr.target.value,
+                    "reason": tr.reason,
+                }
                 for tr in fsm.transitions
             ],
             "wall_time_s": wall,

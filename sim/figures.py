@@ -7,11 +7,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from controllers.sawing_fsm import Phase  # noqa: E402
-from sim.episode_log import PHASE_INDEX  # noqa: E402
+from controllers.sawing_fsm import Phase
+from framework.report import sweep_label
+from sim.episode_log import PHASE_INDEX
 
 STYLE = {"A": {"color": "tab:red", "linestyle": "-"}, "B": {"color": "k", "linestyle": "--"}}
 
@@ -49,7 +50,9 @@ def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for i, axis in enumerate("xyz"):
         for r in ("A", "B"):
-            axes[i].plot(t, log[f"{r}_stiffness_applied"][:, i, i], label=f"Robot {r} applied", **STYLE[r])
+            axes[i].plot(
+                t, log[f"{r}_stiffness_applied"][:, i, i], label=f"Robot {r} applied", **STYLE[r]
+            )
             axes[i].plot(t, log[f"{r}_stiffness_commanded"][:, i, i], alpha=0.4, lw=3,
                          color=STYLE[r]["color"], label=f"Robot {r} commanded")  # fmt: skip
         axes[i].set_ylabel(f"K_{axis}{axis} [N/m]")
@@ -80,27 +83,38 @@ def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -
     return paths
 
 
-def draw_sweep_figure(runs: list[tuple[str, dict[str, np.ndarray]]], path: Path, axis: int = 2,
-                      title: str = "") -> Path:  # fmt: skip
-    """E and F along one axis (default z) of robot A for every run of a sweep, overlaid."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-    name = "xyz"[axis]
-    for label, log in runs:
-        saw = log["phase"] == PHASE_INDEX[Phase.SAW]
-        if not saw.any():
-            continue
-        t = log["t"][saw] - log["t"][saw][0]
-        (line,) = axes[0].plot(t, log["A_error"][saw, axis], label=label)
-        axes[1].plot(t, log["A_reactive_force"][saw, axis] + 0.0, color=line.get_color())
-    axes[0].set_ylabel(f"E_{name} robot A [m]")
-    axes[1].set_ylabel(f"F_{name} robot A [N]")
-    axes[1].set_xlabel("time in the saw phase [s]")
-    axes[0].legend(fontsize=8)
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    return _save(fig, path)
+def draw_sweep_figures(sweep_dir: Path, summary: dict) -> list[Path]:
+    """E and measured hand force of robot A along y and z in every run, overlaid (paper Fig. 9 for z).
+
+    Solid lines are stable runs, dotted lines runs that ended in a fault.
+    """
+    runs = []
+    for entry in summary["runs"]:
+        with np.load(sweep_dir / entry["folder"] / "log.npz") as data:
+            runs.append((sweep_label(entry["parameters"]), entry["metrics"]["stable"], dict(data)))
+    paths = []
+    for axis, name in enumerate("yz"):
+        axis_index = axis + 1
+        fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+        for label, stable, log in runs:
+            saw = log["phase"] == PHASE_INDEX[Phase.SAW]
+            if not saw.any():
+                continue
+            t = log["t"][saw] - log["t"][saw][0]
+            style = "-" if stable else ":"
+            (line,) = axes[0].plot(t, log["A_error"][saw, axis_index], style,
+                                   label=label + ("" if stable else " (unstable)"))  # fmt: skip
+            axes[1].plot(t, log["A_grasp_force"][saw, axis_index], style, color=line.get_color())
+        axes[0].set_ylabel(f"E_{name} robot A [m]")
+        axes[1].set_ylabel(f"measured F_{name}, hand A on saw [N]")
+        axes[1].set_xlabel("time in the saw phase [s]")
+        axes[0].legend(fontsize=8)
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        fig.suptitle(f"{summary['name']}: tracking error and reactive force along {name}")
+        fig.tight_layout()
+        paths.append(_save(fig, sweep_dir / "figures" / f"sweep_E{name}_F{name}.png"))
+    return paths
 
 
 def _save(fig, path: Path) -> Path:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
@@ -41,7 +42,7 @@ def role_switches(leaders: list[str]) -> int:
     """Number of consecutive stroke pairs led by different robots (strokes without a leader
     neither count nor break the chain)."""
     led = [ld for ld in leaders if ld != "-"]
-    return sum(a != b for a, b in zip(led, led[1:], strict=False))
+    return sum(a != b for a, b in itertools.pairwise(led))
 
 
 def alternation_fraction(leaders: list[str]) -> float:
@@ -76,6 +77,7 @@ def compute_metrics(
             "rms_error_m": _per_axis(np.sqrt(np.mean(err**2, axis=0))),
             "max_abs_force_n": _per_axis(np.max(np.abs(force), axis=0)),
             "mean_abs_force_n": _per_axis(np.mean(np.abs(force), axis=0)),
+            "max_grasp_slip_m": float(np.nanmax(log[f"{r}_grasp_slip"])),
             "max_abs_grasp_force_n": _per_axis(
                 np.max(np.abs(log[f"{r}_grasp_force"][saw]), axis=0) if saw.any() else [np.nan] * 3
             ),

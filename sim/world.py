@@ -174,8 +174,12 @@ class SawingWorld:
         return normal, friction
 
     def grasp_force(self, name: str) -> np.ndarray:
-        """Reaction of the hand–saw constraint [N, N·m] (6,) as PyBullet reports it (W axes)."""
-        return np.array(self._pb.getConstraintState(self.grasps[name]))
+        """Force [N] (3,) in W that the hand applies to the saw through the grasp constraint.
+
+        PyBullet reports the constraint's force on the parent (the hand); the hand's force on
+        the saw is its opposite. Checked in the tests against the saw's weight at rest.
+        """
+        return -np.array(self._pb.getConstraintState(self.grasps[name])[:3])
 
     def tcp_position(self, name: str) -> np.ndarray:
         """Simulated TCP position [m] in W (for cross-checks against Pinocchio)."""

@@ -93,7 +93,7 @@ def test_sweep_summary_and_atomicity(config_file, tmp_path):
         config_file.read_text() + "sweep:\n  - {task.desired_force_z: [-4, -8]}\n"
     )
     loaded = load_config(config_file)
-    result = run_sweep(loaded, backend, progress=False, root=tmp_path / "ok")
+    result = run_sweep(loaded, backend, progress=False, root=tmp_path / "ok", sweep_figures=None)
     summary = json.loads((result.path / "summary.json").read_text())
     assert [e["parameters"] for e in summary["runs"]] == [
         {"task.desired_force_z": -4},
@@ -115,7 +115,7 @@ def test_sweep_summary_and_atomicity(config_file, tmp_path):
         return backend(loaded, run_dir, progress)
 
     with pytest.raises(RuntimeError):
-        run_sweep(loaded, second_fails, progress=False, root=tmp_path / "bad")
+        run_sweep(loaded, second_fails, progress=False, root=tmp_path / "bad", sweep_figures=None)
     assert list((tmp_path / "bad").iterdir()) == []
 
 

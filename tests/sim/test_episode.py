@@ -1,0 +1,130 @@
+"""Whole sawing episodes: attachment, limits, the E1/E2 orderings, fault handling.
+
+Short versions of the experiments (3 strokes). Every episode asserts stability (or its
+detection), tracking error and zero torque-limit / torque-rate violations.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from framework.config import load_config
+from sim.episode import simulate
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+SHORT = ["task.strokes=3", "duration=10.0"]
+
+pytestmark = pytest.mark.slow
+
+
+def episode(name: str, *overrides: str):
+    return simulate(load_config(CONFIGS / name, [*SHORT, *overrides]))
+
+
+def assert_limits_respected(metrics):
+    assert metrics["torque_limit_violations"] == 0
+    assert metrics["torque_rate_violations"] == 0
+    assert metrics["qp_infeasible_ticks"] == 0
+
+
+@pytest.fixture(scope="module")
+def constant_episode():
+    return episode("e2_constant_y.yaml")
+
+
+def test_full_episode_is_stable_attached_and_cuts(constant_episode):
+    log, m = constant_episode
+    assert_limits_respected(m)
+    assert m["stable"] and m["fault"] is None
+    assert m["final_phase"] == "done" and m["strokes"] == 3
+    assert [t["to"] for t in m["transitions"]] == ["engage", "saw", "retract", "done"]
+    assert m["max_tilt_deg"] < 1.0
+    for r in ("A", "B"):
+        assert m["robots"][r]["max_grasp_slip_m"] < 1e-3  # the saw stays in both hands
+        assert m["robots"][r]["max_abs_error_m"]["y"] < 0.03
+        assert m["robots"][r]["max_abs_error_m"]["z"] < 0.02
+    assert m["cut_depth_m"] > 1e-3  # the kerf deepens while sawing
+    assert np.all(np.diff(log["cut_depth"]) >= 0.0)
+
+
+def test_measured_grasp_forces_carry_the_saw(constant_episode):
+    """Before contact the two hands hold the saw's weight: ΣF_z = m g (and nothing along x, y)."""
+    log, _ = constant_episode
+    approach = (log["phase"] == 0) & (log["t"] > 1.0)  # settled, moving slowly
+    total = log["A_grasp_force"][approach] + log["B_grasp_force"][approach]
+    np.testing.assert_allclose(np.median(total[:, 2]), 0.8 * 9.81, rtol=0.03)
+    assert np.max(np.abs(np.median(total[:, :2], axis=0))) < 0.2
+
+
+@pytest.fixture(scope="module")
+def e1_runs():
+    runs = {}
+    for kz in (0.0, 800.0):
+        for fz in (-4.0, -10.0):
+            k = f"[0.0, 800.0, {kz}]"
+            runs[kz, fz] = episode(
+                "e1_stiffness_z.yaml", "sweep=null", f"stiffness.A.params.diagonal={k}",
+                f"stiffness.B.params.diagonal={k}", f"task.desired_force_z={fz}",
+            )[1]  # fmt: skip
+    return runs
+
+
+def max_ez(m):
+    return max(m["robots"][r]["max_abs_error_m"]["z"] for r in ("A", "B"))
+
+
+def test_e1_stiff_z_is_stable_within_2cm_at_every_force(e1_runs):
+    for fz in (-4.0, -10.0):
+        m = e1_runs[800.0, fz]
+        assert_limits_respected(m)
+        assert m["stable"]
+        assert max_ez(m) <= 0.02
+
+
+def test_e1_zero_z_stiffness_tracks_z_worse_and_tilts_more(e1_runs):
+    for fz in (-4.0, -10.0):
+        soft, stiff = e1_runs[0.0, fz], e1_runs[800.0, fz]
+        assert_limits_respected(soft)
+        assert max_ez(soft) > 1.5 * max_ez(stiff)
+        assert soft["max_tilt_deg"] > 2.0 * stiff["max_tilt_deg"]
+
+
+def test_e2_equal_constant_stiffness_gives_no_clean_alternation(constant_episode):
+    _, m = constant_episode
+    assert m["puller_led_fraction"] < 0.8
+    a, b = m["robots"]["A"], m["robots"]["B"]
+    # equal stiffness, rigid saw: the two robots see the same error along y
+    assert a["max_abs_error_m"]["y"] == pytest.approx(b["max_abs_error_m"]["y"], rel=0.05)
+
+
+def test_instability_is_detected_and_the_run_completes():
+    """No z stiffness and a nearly free wrist: the friction moment tips the saw past 10°."""
+    log, m = episode("e1_stiffness_z.yaml", "sweep=null", "stiffness.A.params.diagonal=[0, 800, 0]",
+                     "stiffness.B.params.diagonal=[0, 800, 0]", "task.desired_force_z=-10",
+                     "controller.params.rotational_stiffness=0.5")  # fmt: skip
+    assert not m["stable"]
+    assert "tilt" in m["fault"]
+    assert m["final_phase"] == "safe_stop"
+    assert m["max_tilt_deg"] > 10.0
+    assert_limits_respected(m)
+    assert np.isfinite(log["A_tau"]).all()
+
+
+def test_disturbances_are_injected_and_survived(constant_episode):
+    clean, _ = constant_episode
+    log, m = episode(
+        "e2_constant_y.yaml",
+        "disturbances.impulses=[{time: 5.0, duration: 0.05, force: [0.0, 30.0, 0.0]}]",
+        "disturbances.joint_position_noise=1e-5", "disturbances.dropped_tick_probability=0.01",
+        "disturbances.payload_mass_error=0.2",
+    )  # fmt: skip
+    assert m["stable"]
+    assert_limits_respected(m)
+    t = log["t"]
+    deviation = np.abs(log["A_error"][:, 1] - clean["A_error"][: len(t), 1])
+    before, during = deviation[(t > 4.0) & (t < 5.0)], deviation[(t > 5.0) & (t < 5.5)]
+    assert during.max() > 3.0 * before.max()  # the 30 N push shows, above noise and drops
+    assert during.max() > 1e-3
