@@ -1,6 +1,8 @@
 # Shared set-up of every sawing experiment: two Pandas centre-symmetric about the saw
 # (robot A at the −y end facing +y, robot B at the +y end facing −y), a 1 m saw, and wood
-# with a pre-cut kerf. Experiments extend this file and change what they study.
+# with a pre-cut kerf. Experiments extend this file and add what they study — at least the
+# stiffness of each robot (not set here: plugin params merge key by key, so a base that set
+# `constant` params would leak them into an experiment that uses another plugin).
 schema_version: 1
 name: base
 duration: 18.0
@@ -23,9 +25,6 @@ robots:
 controller:
   plugin: qp-impedance
   params: {damping_ratio: 1.0, rotational_stiffness: 30.0, nullspace_stiffness: 5.0}
-stiffness:
-  A: {plugin: constant, params: {diagonal: [0.0, 800.0, 800.0]}}
-  B: {plugin: constant, params: {diagonal: [0.0, 800.0, 800.0]}}
 task:
   stroke_length: 0.20
   stroke_period: 2.0

@@ -5,6 +5,9 @@
 extends: _base.yaml
 name: e1_stiffness_z
 description: "E1 — stiffness in z: K_z x F_z"
+stiffness:
+  A: {plugin: constant, params: {diagonal: [0.0, 800.0, 800.0]}}
+  B: {plugin: constant, params: {diagonal: [0.0, 800.0, 800.0]}}
 sweep:
   - stiffness.A.params.diagonal: [[0.0, 800.0, 0.0], [0.0, 800.0, 800.0]]
     stiffness.B.params.diagonal: [[0.0, 800.0, 0.0], [0.0, 800.0, 800.0]]

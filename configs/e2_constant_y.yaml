@@ -3,3 +3,6 @@
 extends: _base.yaml
 name: e2_constant_y
 description: "E2a — equal constant stiffness in y on both robots"
+stiffness:
+  A: {plugin: constant, params: {diagonal: [0.0, 800.0, 800.0]}}
+  B: {plugin: constant, params: {diagonal: [0.0, 800.0, 800.0]}}

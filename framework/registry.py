@@ -175,7 +175,7 @@ STIFFNESS_SOURCES: Registry = Registry(
     kind="stiffness source",
     group="stiffcast.stiffness_sources",
     base="framework.stiffness.base:StiffnessSource",
-    builtin_modules=("framework.stiffness.constant",),
+    builtin_modules=("framework.stiffness.constant", "learning.stiffness_source"),
 )
 
 CONTROLLERS: Registry = Registry(

@@ -1,0 +1,157 @@
+"""From keypoint tracks to a GMM training set: CDS series, strokes, resampling, smoothing.
+
+* **CDS series**: :func:`learning.cds.cds_stiffness` on every frame of one subject.
+* **Strokes**: the wrist velocity along y (central differences of the smoothed wrist y) changes
+  sign at each end of a stroke; a stroke is the span between two sign changes, kept when it
+  lasts at least ``min_stroke_duration`` and travels at least ``min_stroke_travel``. Its
+  direction is the sign of its travel (−1: toward −y, +1: toward +y).
+* **Resampling**: every stroke is resampled to ``samples_per_stroke`` points equally spaced in
+  its own normalised time (removes the speed differences between strokes, as the paper does);
+  K is interpolated entry-wise, which keeps it SPD (a convex combination of SPD matrices).
+* **Smoothing**: a Savitzky–Golay filter (window ``smoothing_window`` frames, cubic) on the
+  keypoints before the CDS, against the jitter of video keypoints.
+
+The training set has input = wrist (y, z) in W [m] and output = the stiffness vector of the
+chosen representation (:mod:`learning.spd`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from framework.keypoint_tracks import KeypointTracks
+from learning.cds import CDSParameters, CDSResult, cds_stiffness
+from learning.errors import LearningError
+from learning.spd import Representation, encode
+
+MIN_FRAMES = 20
+MIN_VALID_FRACTION = 0.5
+
+
+@dataclass(frozen=True)
+class Stroke:
+    start: int  # first frame index
+    end: int  # last frame index (inclusive)
+    direction: int  # −1 toward −y, +1 toward +y
+
+
+@dataclass(frozen=True)
+class SubjectCDS:
+    """CDS of one subject over the (smoothed) frames that were valid."""
+
+    t: np.ndarray  # (T,) [s]
+    wrist: np.ndarray  # (T, 3) [m]
+    cds: CDSResult
+
+
+@dataclass(frozen=True)
+class TrainingSet:
+    """GMM data of one subject: inputs (N, 2) wrist (y, z); outputs (N, 6); K (N, 3, 3)."""
+
+    inputs: np.ndarray
+    outputs: np.ndarray
+    stiffness: np.ndarray
+    strokes: list[Stroke]
+    stroke_index: np.ndarray  # (N,) which stroke each sample comes from
+    phase: np.ndarray  # (N,) normalised time within its stroke, in [0, 1]
+    representation: str
+
+    @property
+    def data(self) -> np.ndarray:
+        return np.hstack([self.inputs, self.outputs])
+
+
+def subject_cds(tracks: KeypointTracks, subject: str, params: CDSParameters,
+                smoothing_window: int = 7) -> SubjectCDS:  # fmt: skip
+    """Smoothed keypoints → CDS of every valid frame of ``subject``.
+
+    Raises:
+        LearningError: fewer than 20 frames, or fewer than half of them valid.
+    """
+    track = tracks.subject(subject)
+    n = len(track.t)
+    if n < MIN_FRAMES:
+        raise LearningError(f"subject {subject}: only {n} frames, at least {MIN_FRAMES} needed")
+    fraction = float(np.mean(track.valid))
+    if fraction < MIN_VALID_FRACTION:
+        raise LearningError(
+            f"subject {subject}: only {100 * fraction:.0f} % of frames valid, at least "
+            f"{100 * MIN_VALID_FRACTION:.0f} % needed"
+        )
+    keep = track.valid
+    points = [getattr(track, k)[keep] for k in ("shoulder", "elbow", "wrist")]
+    window = min(smoothing_window, len(points[0]) - (1 - len(points[0]) % 2))
+    if window >= 5:
+        points = [savgol_filter(p, window, 3, axis=0) for p in points]
+    result = cds_stiffness(*points, params)
+    return SubjectCDS(track.t[keep], points[2], result)
+
+
+def segment_strokes(t: np.ndarray, y: np.ndarray, min_stroke_duration: float = 0.3,
+                    min_stroke_travel: float = 0.03) -> list[Stroke]:  # fmt: skip
+    """Strokes between sign changes of ẏ (see the module docstring)."""
+    vy = np.gradient(y, t)
+    sign = np.sign(vy)
+    for i in range(1, len(sign)):  # zero velocity continues the previous motion
+        if sign[i] == 0:
+            sign[i] = sign[i - 1]
+    changes = np.flatnonzero(np.diff(sign) != 0) + 1
+    bounds = [0, *changes.tolist(), len(y) - 1]
+    strokes = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        travel = y[b] - y[a]
+        if t[b] - t[a] >= min_stroke_duration and abs(travel) >= min_stroke_travel:
+            strokes.append(Stroke(a, b, int(np.sign(travel))))
+    return strokes
+
+
+def training_set(
+    tracks: KeypointTracks,
+    subject: str,
+    params: CDSParameters,
+    representation: Representation = "cholesky",
+    samples_per_stroke: int = 50,
+    smoothing_window: int = 7,
+) -> tuple[TrainingSet, SubjectCDS]:
+    """The resampled (wrist (y, z) → stiffness vector) data of one subject.
+
+    Raises:
+        LearningError: too few frames or valid frames, or fewer than two strokes found.
+    """
+    series = subject_cds(tracks, subject, params, smoothing_window)
+    valid = series.cds.valid
+    t, wrist, K = series.t[valid], series.wrist[valid], series.cds.K[valid]
+    strokes = segment_strokes(t, wrist[:, 1])
+    if len(strokes) < 2:
+        raise LearningError(
+            f"subject {subject}: found {len(strokes)} stroke(s) in the wrist motion along y; "
+            "at least 2 needed (is y the sawing direction of the task frame?)"
+        )
+    inputs, mats, index, phases = [], [], [], []
+    s = np.linspace(0.0, 1.0, samples_per_stroke)
+    for k, st in enumerate(strokes):
+        tt = t[st.start : st.end + 1]
+        u = (tt - tt[0]) / (tt[-1] - tt[0])
+        yz = np.stack([np.interp(s, u, wrist[st.start : st.end + 1, j]) for j in (1, 2)], axis=-1)
+        Kk = K[st.start : st.end + 1].reshape(len(u), 9)
+        Ks = np.stack([np.interp(s, u, Kk[:, j]) for j in range(9)], axis=-1).reshape(-1, 3, 3)
+        inputs.append(yz)
+        mats.append(0.5 * (Ks + np.swapaxes(Ks, 1, 2)))
+        index.append(np.full(samples_per_stroke, k))
+        phases.append(s)
+    stiffness = np.concatenate(mats)
+    return (
+        TrainingSet(
+            inputs=np.concatenate(inputs),
+            outputs=encode(stiffness, representation),
+            stiffness=stiffness,
+            strokes=strokes,
+            stroke_index=np.concatenate(index),
+            phase=np.concatenate(phases),
+            representation=representation,
+        ),
+        series,
+    )

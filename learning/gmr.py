@@ -1,0 +1,202 @@
+r"""Gaussian Mixture Regression: the conditional of a GMM, for any input/output split.
+
+For a GMM :math:`p(\xi) = \sum_k \pi_k \mathcal N(\xi | \mu_k, \Sigma_k)` split into input I
+and output O dimensions, the conditional :math:`p(\xi^O | \xi^I = x)` is a mixture with
+
+.. math::
+
+    h_k(x) = \frac{\pi_k \mathcal N(x|\mu_k^I, \Sigma_k^{II})}{\sum_j \pi_j \mathcal N(x|\mu_j^I, \Sigma_j^{II})},\quad
+    \mu_k(x) = \mu_k^O + \Sigma_k^{OI} (\Sigma_k^{II})^{-1} (x - \mu_k^I),\quad
+    \Sigma_k^{O|I} = \Sigma_k^{OO} - \Sigma_k^{OI} (\Sigma_k^{II})^{-1} \Sigma_k^{IO};
+
+GMR returns its mean :math:`\hat\mu = \sum_k h_k \mu_k(x)` and covariance
+:math:`\hat\Sigma = \sum_k h_k(\Sigma_k^{O|I} + \mu_k \mu_k^T) - \hat\mu\hat\mu^T` (the paper
+uses the mean only; users ask for the variance too).
+
+Numerics: :math:`h_k` is computed from log-densities with log-sum-exp, so it never underflows:
+far from every component it tends to a one-hot on the component nearest in
+:math:`\log \pi_k - \tfrac12 \text{Mahalanobis}^2 - \tfrac12\log\det`, and the plain mean keeps
+extrapolating that component's linear regression (``far_field="extrapolate"``, the paper's
+GMR). ``far_field="prior"`` instead blends toward the prior output mean
+:math:`\bar\mu^O = \sum_k \pi_k \mu_k^O` with weight :math:`\beta = \sigma(\log p(x) - \log
+p_{far})`, where :math:`p_{far}` is the input density at Mahalanobis distance ``far_distance``
+from the best component: β ≈ 1 on the data, ½ at that distance, → 0 beyond, so predictions stay
+bounded however far the query.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy.special import expit, logsumexp
+
+from learning.errors import LearningError
+
+FarField = Literal["extrapolate", "prior"]
+
+
+@dataclass(frozen=True)
+class GaussianMixtureModel:
+    """GMM parameters: priors (K,), means (K, D), covariances (K, D, D)."""
+
+    priors: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+
+    def __post_init__(self) -> None:
+        p, m, c = self.priors, self.means, self.covariances
+        if p.ndim != 1 or m.ndim != 2 or c.ndim != 3 or not (len(p) == len(m) == len(c)):
+            raise LearningError(f"GMM shapes do not match: priors {p.shape}, means {m.shape}, covariances {c.shape}")
+        if c.shape[1:] != (m.shape[1], m.shape[1]):
+            raise LearningError(f"covariances must be (K, D, D) with D = {m.shape[1]}, got {c.shape}")
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(m)) and np.all(np.isfinite(c))):
+            raise LearningError("GMM parameters contain non-finite values")
+        if np.any(p <= 0) or abs(p.sum() - 1.0) > 1e-6:
+            raise LearningError(f"priors must be positive and sum to 1, got sum {p.sum():.6g}")
+        if np.any(np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, 1, 2))) <= 0):
+            raise LearningError("every covariance must be symmetric positive definite")
+
+    @property
+    def n_components(self) -> int:
+        return len(self.priors)
+
+    @property
+    def dim(self) -> int:
+        return self.means.shape[1]
+
+
+class GMR:
+    """Conditional of a :class:`GaussianMixtureModel` given ``input_dims``."""
+
+    def __init__(self, gmm: GaussianMixtureModel, input_dims, output_dims, far_distance: float = 4.0):
+        self.gmm = gmm
+        self.input_dims = np.asarray(input_dims, dtype=int).ravel()
+        self.output_dims = np.asarray(output_dims, dtype=int).ravel()
+        dims = np.concatenate([self.input_dims, self.output_dims])
+        if len(set(dims.tolist())) != len(dims) or dims.min() < 0 or dims.max() >= gmm.dim:
+            raise LearningError(
+                f"input_dims {self.input_dims.tolist()} and output_dims {self.output_dims.tolist()} "
+                f"must be disjoint indices below D = {gmm.dim}"
+            )
+        i, o = self.input_dims, self.output_dims
+        c = gmm.covariances
+        s_ii = c[:, i][:, :, i]
+        s_oi = c[:, o][:, :, i]
+        s_oo = c[:, o][:, :, o]
+        self._mu_i = gmm.means[:, i]
+        self._mu_o = gmm.means[:, o]
+        self._chol_ii = np.linalg.cholesky(s_ii)
+        self._gain = s_oi @ np.linalg.inv(s_ii)  # Σ_OI Σ_II⁻¹ (K, O, I)
+        self._cov_cond = s_oo - self._gain @ np.swapaxes(s_oi, 1, 2)
+        log_det = 2.0 * np.sum(np.log(np.diagonal(self._chol_ii, axis1=1, axis2=2)), axis=1)
+        self._log_norm = np.log(gmm.priors) - 0.5 * (len(i) * np.log(2 * np.pi) + log_det)
+        self._log_p_far = float(np.max(self._log_norm) - 0.5 * far_distance**2)
+        self._prior_out = gmm.priors @ self._mu_o
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.input_dims)
+
+    def _log_weighted(self, x: np.ndarray) -> np.ndarray:
+        """log π_k N(x | μ_k^I, Σ_k^II), (N, K)."""
+        diff = x[:, None, :] - self._mu_i[None]  # (N, K, I)
+        z = np.linalg.solve(self._chol_ii[None], diff[..., None])[..., 0]  # L⁻¹(x − μ)
+        return self._log_norm[None] - 0.5 * np.sum(z**2, axis=-1)
+
+    def _as_queries(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        x = x.reshape(1, -1) if x.ndim == 1 else x
+        if x.ndim != 2 or x.shape[1] != self.n_inputs:
+            raise LearningError(f"queries must be (N, {self.n_inputs}), got {np.shape(x)}")
+        if not np.all(np.isfinite(x)):
+            raise LearningError("queries contain NaN or inf")
+        return x
+
+    def responsibilities(self, x) -> np.ndarray:
+        """h_k(x) (N, K), by log-sum-exp (rows sum to 1, never NaN for finite x)."""
+        log_w = self._log_weighted(self._as_queries(x))
+        return np.exp(log_w - logsumexp(log_w, axis=1, keepdims=True))
+
+    def input_log_density(self, x) -> np.ndarray:
+        """log p(x) of the input marginal (N,)."""
+        return logsumexp(self._log_weighted(self._as_queries(x)), axis=1)
+
+    def predict(self, x, return_cov: bool = False, far_field: FarField = "extrapolate"):
+        """Conditional mean (N, O) [and covariance (N, O, O)] at queries x (N, I)."""
+        x = self._as_queries(x)
+        log_w = self._log_weighted(x)
+        log_p = logsumexp(log_w, axis=1, keepdims=True)
+        h = np.exp(log_w - log_p)  # (N, K)
+        diff = x[:, None, :] - self._mu_i[None]
+        mu_k = self._mu_o[None] + np.einsum("koi,nki->nko", self._gain, diff)  # (N, K, O)
+        mean = np.einsum("nk,nko->no", h, mu_k)
+        if far_field == "prior":
+            beta = expit(log_p[:, 0] - self._log_p_far)[:, None]
+            mean_far = beta * mean + (1 - beta) * self._prior_out
+        elif far_field != "extrapolate":
+            raise LearningError(f"far_field must be 'extrapolate' or 'prior', got {far_field!r}")
+        if not return_cov:
+            return mean_far if far_field == "prior" else mean
+        second = np.einsum("nk,koq->noq", h, self._cov_cond) + np.einsum("nk,nko,nkq->noq", h, mu_k, mu_k)
+        cov = second - np.einsum("no,nq->noq", mean, mean)
+        if far_field == "prior":
+            # mixture of the GMR conditional (weight β) and the prior output distribution
+            prior_second = np.einsum("k,koq->oq", self.gmm.priors, self._cov_cond) + np.einsum(
+                "k,ko,kq->oq", self.gmm.priors, self._mu_o, self._mu_o)  # fmt: skip
+            total = beta[..., None] * (cov + np.einsum("no,nq->noq", mean, mean)) + (
+                1 - beta[..., None]
+            ) * prior_second[None]
+            cov = total - np.einsum("no,nq->noq", mean_far, mean_far)
+            mean = mean_far
+        return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """What EM did: the component count chosen, and BIC for each count tried."""
+
+    n_components: int
+    bic: dict[int, float]
+    log_likelihood: float  # mean per sample [nats]
+    converged: bool
+
+
+def fit_gmm(
+    data: np.ndarray,
+    n_components: int | range = range(2, 11),
+    seed: int = 0,
+    reg_covar: float = 1e-6,
+    max_iter: int = 500,
+    progress=None,
+) -> tuple[GaussianMixtureModel, FitReport]:
+    """EM (scikit-learn, full covariances, k-means init, seeded); K by BIC over a range unless fixed.
+
+    Args:
+        data: (N, D) samples.
+        n_components: A count, or the counts to try (the lowest BIC wins).
+        progress: Optional callable(str) told about each count tried.
+    """
+    from sklearn.mixture import GaussianMixture
+
+    data = np.asarray(data, dtype=float)
+    if data.ndim != 2 or not np.all(np.isfinite(data)):
+        raise LearningError(f"training data must be a finite (N, D) array, got shape {data.shape}")
+    counts = [n_components] if isinstance(n_components, int) else list(n_components)
+    counts = [k for k in counts if 0 < k <= len(data)]
+    if not counts:
+        raise LearningError(f"too few samples ({len(data)}) for the requested component counts")
+    best, bic = None, {}
+    for k in counts:
+        gm = GaussianMixture(k, covariance_type="full", reg_covar=reg_covar, init_params="kmeans",
+                             random_state=seed, max_iter=max_iter)  # fmt: skip
+        gm.fit(data)
+        bic[k] = float(gm.bic(data))
+        if progress is not None:
+            progress(f"K={k}: BIC {bic[k]:.1f}")
+        if best is None or bic[k] < bic[best[0]]:
+            best = (k, gm)
+    k, gm = best
+    model = GaussianMixtureModel(gm.weights_.copy(), gm.means_.copy(), gm.covariances_.copy())
+    return model, FitReport(k, bic, float(gm.score(data)), bool(gm.converged_))

@@ -1,0 +1,181 @@
+r"""The ``gmr-cds`` stiffness source: a learned CDS profile, scaled into the robot's range.
+
+Each update (every ``update_period`` seconds):
+
+1. **Input map.** The robot's TCP position p in W gives the model input u = scale ⊙ (p_y, p_z) +
+   offset, the subject's wrist (y, z) in the demonstration's task frame; per axis, from a
+   robot range mapped onto the demonstrated range (``input_min``/``input_max`` of the model
+   file), a centre, or an explicit scale and offset (:class:`AxisMapParams`).
+2. **GMR.** K_h = decode(GMR(u)) — the reproduction of the human CDS [N/m, at the demonstration's
+   A_cc].
+3. **CMS scaling.** K = c K_h with c chosen so that the demonstrated mean of K_h along
+   ``cms.reference_axis`` becomes ``cms.target_mean`` (800 N/m by default: the paper's constant
+   value); then clipped to [``cms.k_min``, ``cms.k_max``] (eigenvalues for a full matrix).
+4. **Axis selection.** Axes in ``transfer`` take the learned diagonal entries; the others the
+   ``fixed`` values (the paper: transfer y, x = 0, z = 800 N/m). With all three axes
+   transferred the full learned matrix is used.
+
+Every tick the output follows the target through a first-order filter (time constant
+``filter_time_constant``) whose *increases* are rate limited to ``max_increase_rate`` [N/m/s]
+(on the eigenvalues of the step): stiffness increases are what can destabilise a
+variable-impedance loop; decreases pass unlimited.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pydantic
+from pydantic import Field, NonNegativeFloat, PositiveFloat
+
+from framework.registry import STIFFNESS_SOURCES
+from framework.stiffness.base import SourceContext, StiffnessSource
+from learning.model_file import load_model
+from learning.spd import decode
+
+AXIS = {"x": 0, "y": 1, "z": 2}
+Axis = Literal["x", "y", "z"]
+
+
+class CMSParams(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    reference_axis: Axis = "y"
+    target_mean: PositiveFloat = 800.0  # [N/m]
+    k_min: NonNegativeFloat = 50.0  # [N/m]
+    k_max: PositiveFloat = 3000.0  # [N/m]
+
+
+class AxisMapParams(pydantic.BaseModel):
+    """One axis of the map robot TCP → demonstration wrist; give at most one of the forms.
+
+    * ``robot_range: [lo, hi]`` — affine map of that robot range onto the model's
+      ``input_min..input_max`` on this axis (the stroke of the robot onto the human's);
+    * ``robot_centre: c`` — shift only: c maps onto the centre of the model's range;
+    * ``scale``, ``offset`` — u = scale·p + offset explicitly (default: identity).
+    """
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    robot_range: tuple[float, float] | None = None  # [m]
+    robot_centre: float | None = None  # [m]
+    scale: float = 1.0
+    offset: float = 0.0  # [m]
+
+    @pydantic.model_validator(mode="after")
+    def _one_form(self) -> AxisMapParams:
+        if self.robot_range is not None and self.robot_centre is not None:
+            raise ValueError("give robot_range or robot_centre, not both")
+        if self.robot_range is not None and not self.robot_range[1] > self.robot_range[0]:
+            raise ValueError("robot_range must be [lo, hi] with hi > lo")
+        return self
+
+    def affine(self, model_lo: float, model_hi: float) -> tuple[float, float]:
+        """(scale, offset) of u = scale·p + offset."""
+        if self.robot_range is not None:
+            lo, hi = self.robot_range
+            scale = (model_hi - model_lo) / (hi - lo)
+            return scale, model_lo - scale * lo
+        if self.robot_centre is not None:
+            return 1.0, 0.5 * (model_lo + model_hi) - self.robot_centre
+        return self.scale, self.offset
+
+
+class InputMapParams(pydantic.BaseModel):
+    """Robot TCP (y, z) in W → demonstration wrist (y, z), axis by axis."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    y: AxisMapParams = AxisMapParams()
+    z: AxisMapParams = AxisMapParams()
+
+
+class GmrCdsParams(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    model: str  # path of the model file, relative to the experiment file
+    transfer: list[Axis] = ["y"]
+    fixed: dict[Axis, NonNegativeFloat] = {"x": 0.0, "z": 800.0}  # [N/m]
+    cms: CMSParams = CMSParams()
+    input_map: InputMapParams = InputMapParams()
+    far_field: Literal["prior", "extrapolate"] = "prior"
+    update_period: NonNegativeFloat = 0.01  # [s] between GMR evaluations; 0 = every tick
+    filter_time_constant: NonNegativeFloat = 0.05  # [s]; 0 = no filter
+    max_increase_rate: PositiveFloat = 5000.0  # [N/m/s]
+
+    @pydantic.model_validator(mode="after")
+    def _axes_complete(self) -> GmrCdsParams:
+        missing = [a for a in "xyz" if a not in self.transfer and a not in self.fixed]
+        if missing:
+            raise ValueError(f"axes {missing} are neither in 'transfer' nor in 'fixed'")
+        if self.cms.k_min >= self.cms.k_max:
+            raise ValueError("cms.k_min must be below cms.k_max")
+        return self
+
+
+@STIFFNESS_SOURCES.register("gmr-cds")
+class GmrCdsStiffness(StiffnessSource):
+    """Learned CDS stiffness (module docstring); ``model`` is loaded at construction."""
+
+    Params = GmrCdsParams
+    params: GmrCdsParams
+
+    def __init__(self, params: GmrCdsParams, context: SourceContext):
+        super().__init__(params, context)
+        path = Path(params.model)
+        self.model = load_model(path if path.is_absolute() else context.config_dir / path)
+        self.gmr = self.model.gmr()
+        ref = AXIS[params.cms.reference_axis]
+        self.cms_gain = params.cms.target_mean / float(self.model.mean_stiffness[ref, ref])
+        maps = [params.input_map.y.affine(self.model.input_min[0], self.model.input_max[0]),
+                params.input_map.z.affine(self.model.input_min[1], self.model.input_max[1])]  # fmt: skip
+        self.input_scale = np.array([m[0] for m in maps])
+        self.input_offset = np.array([m[1] for m in maps])
+        self.reset()
+
+    def reset(self) -> None:
+        self._target: np.ndarray | None = None
+        self._output: np.ndarray | None = None
+        self._last_update = -np.inf
+        self._last_t: float | None = None
+
+    def model_input(self, position: np.ndarray) -> np.ndarray:
+        """u = scale ⊙ (p_y, p_z) + offset (2,) [m]."""
+        return self.input_scale * np.asarray(position, dtype=float)[1:3] + self.input_offset
+
+    def target(self, position: np.ndarray) -> np.ndarray:
+        """Steps 1–4 of the module docstring, without the filter: K (3, 3) [N/m]."""
+        p = self.params
+        vec = self.gmr.predict(self.model_input(position)[None], far_field=p.far_field)[0]
+        K = self.cms_gain * decode(vec, self.model.representation)
+        K = 0.5 * (K + K.T)
+        if set(p.transfer) == {"x", "y", "z"}:
+            w, V = np.linalg.eigh(K)
+            return (V * np.clip(w, p.cms.k_min, p.cms.k_max)) @ V.T
+        out = np.zeros((3, 3))
+        for axis, i in AXIS.items():
+            if axis in p.transfer:
+                out[i, i] = np.clip(K[i, i], p.cms.k_min, p.cms.k_max)
+            else:
+                out[i, i] = p.fixed[axis]
+        return out
+
+    def stiffness(self, position: np.ndarray, t: float) -> np.ndarray:
+        p = self.params
+        if self._target is None or t - self._last_update >= p.update_period:
+            self._target = self.target(position)
+            self._last_update = t
+        if self._output is None:
+            self._output = self._target.copy()
+            self._last_t = t
+            return self._output
+        dt = max(t - self._last_t, 0.0)
+        self._last_t = t
+        alpha = 1.0 if p.filter_time_constant == 0 else min(1.0, dt / p.filter_time_constant)
+        step = alpha * (self._target - self._output)
+        w, V = np.linalg.eigh(0.5 * (step + step.T))
+        w = np.minimum(w, p.max_increase_rate * dt)  # increases rate limited, decreases free
+        self._output = self._output + (V * w) @ V.T
+        return self._output
