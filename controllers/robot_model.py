@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import os
 import re
 import tempfile
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from framework.errors import RobotModelError
+from framework.npz_io import write_atomic
 
 #: Joint torque limits of the Panda [N·m] (Franka datasheet).
 PANDA_TORQUE_LIMITS = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
@@ -80,11 +80,7 @@ def locked_panda_urdf() -> Path:
     folder = Path(tempfile.gettempdir()) / f"stiffcast-panda-{digest}"
     target = folder / "panda_locked_fingers.urdf"
     if not target.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".urdf.tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, target)
+        write_atomic(target, lambda f: f.write(text.encode("utf-8")))
     return target
 
 

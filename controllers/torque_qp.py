@@ -38,7 +38,7 @@ class TorqueQP(NamedTuple):
     H: np.ndarray  # (7, 7)
     g: np.ndarray  # (7,)
     C: np.ndarray  # (7, 7) rows: joint accelerations
-    l: np.ndarray  # (7,)  # noqa: E741 — the QP literature's name
+    l: np.ndarray  # (7,)
     u: np.ndarray  # (7,)
     lb: np.ndarray  # (7,) torque box lower [N·m]
     ub: np.ndarray  # (7,) torque box upper [N·m]

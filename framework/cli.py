@@ -89,6 +89,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 def _cmd_cds(args: argparse.Namespace) -> int:
     from framework.keypoint_tracks import load_tracks
+    from framework.npz_io import write_npz
     from learning.cds import subject_parameters
     from learning.demonstrations import subject_cds
 
@@ -102,19 +103,9 @@ def _cmd_cds(args: argparse.Namespace) -> int:
         arrays[f"{name}_valid"] = series.cds.valid
         print(f"subject {name}: {len(series.t)} frames, {int(series.cds.valid.sum())} valid, "
               f"mean K diag {np.round(np.diagonal(series.cds.K[series.cds.valid].mean(0)), 1).tolist()} N/m")  # fmt: skip
-    _write_npz(Path(args.output), arrays)
+    write_npz(args.output, arrays)
     print(f"CDS written to {args.output}")
     return 0
-
-
-def _write_npz(path: Path, arrays: dict) -> None:
-    import os
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", suffix=".npz.tmp")
-    with os.fdopen(fd, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, path)
 
 
 def _cmd_learn(args: argparse.Namespace) -> int:
@@ -125,7 +116,9 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 
     components = args.components if args.components else range(2, 11)
     counts = [components] if isinstance(components, int) else list(components)
-    with tqdm(total=len(counts), desc=f"EM subject {args.subject}", unit="K", disable=args.quiet) as bar:
+    with tqdm(
+        total=len(counts), desc=f"EM subject {args.subject}", unit="K", disable=args.quiet
+    ) as bar:
         model, report, _ = learn_subject(
             args.tracks, args.subject, args.output, subject_parameters(args.parameters),
             args.representation, components, seed=args.seed, progress=lambda _msg: bar.update(1),
@@ -134,7 +127,9 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     print(f"subject {args.subject}: {report.strokes} strokes, {report.samples} samples, "
           f"representation {model.representation}")  # fmt: skip
     print(f"components K = {report.fit.n_components} (BIC {bic})")
-    print(f"log-likelihood {report.fit.log_likelihood:.3f} per sample, converged {report.fit.converged}")
+    print(
+        f"log-likelihood {report.fit.log_likelihood:.3f} per sample, converged {report.fit.converged}"
+    )
     print(f"reproduction RMSE on the demonstrations: {report.reproduction_rmse:.2f} N/m "
           f"(K_yy: {report.reproduction_rmse_yy:.2f} N/m)")  # fmt: skip
     print(f"model written to {args.output}")
@@ -142,25 +137,15 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
-    from learning.errors import LearningError
+    from framework.npz_io import read_npy, write_npy
     from learning.model_file import load_model
     from learning.spd import decode
 
     model = load_model(args.model)
-    try:
-        queries = np.load(args.queries, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise LearningError(f"{args.queries}: cannot read queries ({exc})") from None
+    queries = read_npy(args.queries)
     K = decode(model.gmr().predict(queries, far_field=args.far_field), model.representation)
-    out = Path(args.output)
-    import os
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(dir=out.parent if str(out.parent) else ".", suffix=".npy.tmp")
-    with os.fdopen(fd, "wb") as f:
-        np.save(f, K)
-    os.replace(tmp, out)
-    print(f"{len(K)} stiffness matrices (N×3×3, N/m) written to {out}")
+    write_npy(args.output, K)
+    print(f"{len(K)} stiffness matrices (N×3×3, N/m) written to {args.output}")
     return 0
 
 
@@ -248,7 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("cds", help="CDS stiffness of every subject of a keypoint-tracks file")
     p.add_argument("tracks", help="keypoint tracks (.npz)")
-    p.add_argument("-o", "--output", required=True, help="output .npz (S_t, S_K, S_valid, parameters)")
+    p.add_argument(
+        "-o", "--output", required=True, help="output .npz (S_t, S_K, S_valid, parameters)"
+    )
     p.add_argument("--parameters", default="paper-default", help="named CDS parameter set")
     p.set_defaults(func=_cmd_cds)
 

@@ -8,15 +8,13 @@ for each subject S: ``S_t (T,)`` [s], ``S_shoulder``, ``S_elbow``, ``S_wrist`` (
 
 from __future__ import annotations
 
-import os
-import tempfile
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from framework.errors import StiffcastError
+from framework.npz_io import DataFileError, read_npz, write_npz
 
 KEYPOINTS = ("shoulder", "elbow", "wrist")
 
@@ -69,7 +67,6 @@ class KeypointTracks:
 
 def save_tracks(tracks: KeypointTracks, path: str | Path) -> Path:
     """Write atomically (temp file + rename)."""
-    path = Path(path)
     arrays: dict[str, np.ndarray] = {
         "subjects": np.array(list(tracks.subjects)),
         "source": np.array(tracks.source),
@@ -81,50 +78,35 @@ def save_tracks(tracks: KeypointTracks, path: str | Path) -> Path:
             arrays[f"{name}_{kp}"] = getattr(s, kp)
         arrays[f"{name}_valid"] = s.valid.astype(bool)
         arrays[f"{name}_side"] = np.array(s.side)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_npz(path, arrays)
 
 
 def load_tracks(path: str | Path) -> KeypointTracks:
     """Read and validate a tracks file; errors name the file and the key."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            files = set(data.files)
-            if "subjects" not in files:
-                raise TracksFileError(f"{path}: not a keypoint-tracks file (no 'subjects')")
-            names = [str(s) for s in data["subjects"]]
-            subjects = {}
-            for name in names:
-                keys = [f"{name}_{k}" for k in ("t", *KEYPOINTS, "valid", "side")]
-                missing = [k for k in keys if k not in files]
-                if missing:
-                    raise TracksFileError(f"{path}: missing {', '.join(missing)}")
-                try:
-                    subjects[name] = SubjectTrack(
-                        t=data[f"{name}_t"].astype(float),
-                        shoulder=data[f"{name}_shoulder"].astype(float),
-                        elbow=data[f"{name}_elbow"].astype(float),
-                        wrist=data[f"{name}_wrist"].astype(float),
-                        valid=data[f"{name}_valid"].astype(bool),
-                        side=str(data[f"{name}_side"]),
-                    )
-                except TracksFileError as exc:
-                    raise TracksFileError(f"{path}: subject {name}: {exc}") from None
-            source = str(data["source"]) if "source" in files else ""
-            intr = tuple(float(v) for v in data["intrinsics"]) if "intrinsics" in files else (0.0,) * 4
-    except FileNotFoundError:
-        raise TracksFileError(f"{path}: file not found") from None
-    except ValueError as exc:
-        raise TracksFileError(f"{path}: refused, it holds pickled (object) data: {exc}") from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise TracksFileError(f"{path}: not a readable .npz file ({exc})") from None
+        data = read_npz(path)
+    except DataFileError as exc:
+        raise TracksFileError(str(exc)) from None
+    if "subjects" not in data:
+        raise TracksFileError(f"{path}: not a keypoint-tracks file (no 'subjects')")
+    subjects = {}
+    for name in (str(s) for s in data["subjects"]):
+        keys = [f"{name}_{k}" for k in ("t", *KEYPOINTS, "valid", "side")]
+        missing = [k for k in keys if k not in data]
+        if missing:
+            raise TracksFileError(f"{path}: missing {', '.join(missing)}")
+        try:
+            subjects[name] = SubjectTrack(
+                t=data[f"{name}_t"].astype(float),
+                shoulder=data[f"{name}_shoulder"].astype(float),
+                elbow=data[f"{name}_elbow"].astype(float),
+                wrist=data[f"{name}_wrist"].astype(float),
+                valid=data[f"{name}_valid"].astype(bool),
+                side=str(data[f"{name}_side"]),
+            )
+        except TracksFileError as exc:
+            raise TracksFileError(f"{path}: subject {name}: {exc}") from None
+    source = str(data["source"]) if "source" in data else ""
+    intr = tuple(float(v) for v in data["intrinsics"]) if "intrinsics" in data else (0.0,) * 4
     return KeypointTracks(subjects, source, intr)

@@ -111,7 +111,7 @@ def cds_stiffness(
     shoulder: np.ndarray,
     elbow: np.ndarray,
     wrist: np.ndarray,
-    params: CDSParameters = CDSParameters(),  # noqa: B008 — frozen value type
+    params: CDSParameters = CDSParameters(),
 ) -> CDSResult:
     """The CDS model of this module for (T, 3) keypoint arrays (or single (3,) points)."""
     s, e, w = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (shoulder, elbow, wrist))

@@ -17,6 +17,7 @@ chosen representation (:mod:`learning.spd`).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,7 +102,7 @@ def segment_strokes(t: np.ndarray, y: np.ndarray, min_stroke_duration: float = 0
     changes = np.flatnonzero(np.diff(sign) != 0) + 1
     bounds = [0, *changes.tolist(), len(y) - 1]
     strokes = []
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+    for a, b in itertools.pairwise(bounds):
         travel = y[b] - y[a]
         if t[b] - t[a] >= min_stroke_duration and abs(travel) >= min_stroke_travel:
             strokes.append(Stroke(a, b, int(np.sign(travel))))

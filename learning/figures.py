@@ -65,7 +65,9 @@ def draw_axis_profiles(models: dict[str, StiffnessModel], data: dict[str, Traini
         K = decode(model.gmr().predict(ts.inputs[sel]), model.representation)
         for i, axis in enumerate("xyz"):
             axes[i].plot(x, K[:, i, i], label=f"subject {name}")
-            axes[i].plot(x, ts.stiffness[sel, i, i], ":", color=axes[i].lines[-1].get_color(), alpha=0.6)
+            axes[i].plot(
+                x, ts.stiffness[sel, i, i], ":", color=axes[i].lines[-1].get_color(), alpha=0.6
+            )
             axes[i].set_title(f"K_{axis}{axis}")
             axes[i].set_xlabel("stroke (0: A pulls, 1: B pulls)")
     axes[0].set_ylabel("stiffness [N/m] (dotted: demonstration)")

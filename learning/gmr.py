@@ -17,11 +17,11 @@ Numerics: :math:`h_k` is computed from log-densities with log-sum-exp, so it nev
 far from every component it tends to a one-hot on the component nearest in
 :math:`\log \pi_k - \tfrac12 \text{Mahalanobis}^2 - \tfrac12\log\det`, and the plain mean keeps
 extrapolating that component's linear regression (``far_field="extrapolate"``, the paper's
-GMR). ``far_field="prior"`` instead blends toward the prior output mean
-:math:`\bar\mu^O = \sum_k \pi_k \mu_k^O` with weight :math:`\beta = \sigma(\log p(x) - \log
-p_{far})`, where :math:`p_{far}` is the input density at Mahalanobis distance ``far_distance``
-from the best component: β ≈ 1 on the data, ½ at that distance, → 0 beyond, so predictions stay
-bounded however far the query.
+GMR). ``far_field="prior"`` instead blends toward the prior output distribution (mean
+:math:`\bar\mu^O = \sum_k \pi_k \mu_k^O`) with weight β, a smoothstep of the Mahalanobis
+distance d(x) to the nearest component's input marginal: β = 1 for d ≤ ``near`` (3: the data
+itself is reproduced exactly as plain GMR), β = 0 for d ≥ ``far`` (6), C¹ in between — so
+predictions stay bounded however far the query.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.special import expit, logsumexp
+from scipy.special import logsumexp
 
 from learning.errors import LearningError
 
@@ -48,9 +48,13 @@ class GaussianMixtureModel:
     def __post_init__(self) -> None:
         p, m, c = self.priors, self.means, self.covariances
         if p.ndim != 1 or m.ndim != 2 or c.ndim != 3 or not (len(p) == len(m) == len(c)):
-            raise LearningError(f"GMM shapes do not match: priors {p.shape}, means {m.shape}, covariances {c.shape}")
+            raise LearningError(
+                f"GMM shapes do not match: priors {p.shape}, means {m.shape}, covariances {c.shape}"
+            )
         if c.shape[1:] != (m.shape[1], m.shape[1]):
-            raise LearningError(f"covariances must be (K, D, D) with D = {m.shape[1]}, got {c.shape}")
+            raise LearningError(
+                f"covariances must be (K, D, D) with D = {m.shape[1]}, got {c.shape}"
+            )
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(m)) and np.all(np.isfinite(c))):
             raise LearningError("GMM parameters contain non-finite values")
         if np.any(p <= 0) or abs(p.sum() - 1.0) > 1e-6:
@@ -70,7 +74,9 @@ class GaussianMixtureModel:
 class GMR:
     """Conditional of a :class:`GaussianMixtureModel` given ``input_dims``."""
 
-    def __init__(self, gmm: GaussianMixtureModel, input_dims, output_dims, far_distance: float = 4.0):
+    def __init__(
+        self, gmm: GaussianMixtureModel, input_dims, output_dims, near: float = 3.0, far: float = 6.0
+    ):
         self.gmm = gmm
         self.input_dims = np.asarray(input_dims, dtype=int).ravel()
         self.output_dims = np.asarray(output_dims, dtype=int).ravel()
@@ -92,18 +98,32 @@ class GMR:
         self._cov_cond = s_oo - self._gain @ np.swapaxes(s_oi, 1, 2)
         log_det = 2.0 * np.sum(np.log(np.diagonal(self._chol_ii, axis1=1, axis2=2)), axis=1)
         self._log_norm = np.log(gmm.priors) - 0.5 * (len(i) * np.log(2 * np.pi) + log_det)
-        self._log_p_far = float(np.max(self._log_norm) - 0.5 * far_distance**2)
+        if not 0 < near < far:
+            raise LearningError(f"need 0 < near < far, got {near}, {far}")
+        self.near, self.far = near, far
         self._prior_out = gmm.priors @ self._mu_o
 
     @property
     def n_inputs(self) -> int:
         return len(self.input_dims)
 
-    def _log_weighted(self, x: np.ndarray) -> np.ndarray:
-        """log π_k N(x | μ_k^I, Σ_k^II), (N, K)."""
+    def _mahalanobis2(self, x: np.ndarray) -> np.ndarray:
+        """Squared Mahalanobis distance of x to every component's input marginal, (N, K)."""
         diff = x[:, None, :] - self._mu_i[None]  # (N, K, I)
         z = np.linalg.solve(self._chol_ii[None], diff[..., None])[..., 0]  # L⁻¹(x − μ)
-        return self._log_norm[None] - 0.5 * np.sum(z**2, axis=-1)
+        return np.sum(z**2, axis=-1)
+
+    def _log_weighted(self, x: np.ndarray, m2: np.ndarray | None = None) -> np.ndarray:
+        """log π_k N(x | μ_k^I, Σ_k^II), (N, K)."""
+        return self._log_norm[None] - 0.5 * (self._mahalanobis2(x) if m2 is None else m2)
+
+    def _smoothstep_weight(self, m2: np.ndarray) -> np.ndarray:
+        s = np.clip((self.far - np.sqrt(np.min(m2, axis=1))) / (self.far - self.near), 0.0, 1.0)
+        return s * s * (3.0 - 2.0 * s)
+
+    def far_field_weight(self, x) -> np.ndarray:
+        """β(x) ∈ [0, 1] (N,): 1 near the data, 0 far from every component (module docstring)."""
+        return self._smoothstep_weight(self._mahalanobis2(self._as_queries(x)))
 
     def _as_queries(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -126,28 +146,32 @@ class GMR:
     def predict(self, x, return_cov: bool = False, far_field: FarField = "extrapolate"):
         """Conditional mean (N, O) [and covariance (N, O, O)] at queries x (N, I)."""
         x = self._as_queries(x)
-        log_w = self._log_weighted(x)
+        m2 = self._mahalanobis2(x)
+        log_w = self._log_weighted(x, m2)
         log_p = logsumexp(log_w, axis=1, keepdims=True)
         h = np.exp(log_w - log_p)  # (N, K)
         diff = x[:, None, :] - self._mu_i[None]
         mu_k = self._mu_o[None] + np.einsum("koi,nki->nko", self._gain, diff)  # (N, K, O)
         mean = np.einsum("nk,nko->no", h, mu_k)
         if far_field == "prior":
-            beta = expit(log_p[:, 0] - self._log_p_far)[:, None]
+            beta = self._smoothstep_weight(m2)[:, None]
             mean_far = beta * mean + (1 - beta) * self._prior_out
         elif far_field != "extrapolate":
             raise LearningError(f"far_field must be 'extrapolate' or 'prior', got {far_field!r}")
         if not return_cov:
             return mean_far if far_field == "prior" else mean
-        second = np.einsum("nk,koq->noq", h, self._cov_cond) + np.einsum("nk,nko,nkq->noq", h, mu_k, mu_k)
+        second = np.einsum("nk,koq->noq", h, self._cov_cond) + np.einsum(
+            "nk,nko,nkq->noq", h, mu_k, mu_k
+        )
         cov = second - np.einsum("no,nq->noq", mean, mean)
         if far_field == "prior":
             # mixture of the GMR conditional (weight β) and the prior output distribution
             prior_second = np.einsum("k,koq->oq", self.gmm.priors, self._cov_cond) + np.einsum(
                 "k,ko,kq->oq", self.gmm.priors, self._mu_o, self._mu_o)  # fmt: skip
-            total = beta[..., None] * (cov + np.einsum("no,nq->noq", mean, mean)) + (
-                1 - beta[..., None]
-            ) * prior_second[None]
+            total = (
+                beta[..., None] * (cov + np.einsum("no,nq->noq", mean, mean))
+                + (1 - beta[..., None]) * prior_second[None]
+            )
             cov = total - np.einsum("no,nq->noq", mean_far, mean_far)
             mean = mean_far
         return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))

@@ -11,14 +11,12 @@ demonstrated K over the training set, (3, 3) [N/m]) used by the CMS scaling.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from framework.npz_io import DataFileError, read_npz, write_npz
 from learning.errors import LearningError, ModelFileError
 from learning.gmr import GMR, GaussianMixtureModel
 from learning.spd import REPRESENTATIONS
@@ -57,7 +55,6 @@ def file_hash(path: str | Path) -> str:
 
 def save_model(model: StiffnessModel, path: str | Path) -> Path:
     """Write atomically (temp file + rename): a failed save leaves no half-written file."""
-    path = Path(path)
     arrays = {
         "priors": model.gmm.priors,
         "means": model.gmm.means,
@@ -74,16 +71,7 @@ def save_model(model: StiffnessModel, path: str | Path) -> Path:
         "input_max": np.asarray(model.input_max, dtype=float),
         "mean_stiffness": np.asarray(model.mean_stiffness, dtype=float),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_npz(path, arrays, compressed=False)
 
 
 _REQUIRED = ("priors", "means", "covariances", "input_dims", "output_dims", "representation",
@@ -100,28 +88,34 @@ def load_model(path: str | Path) -> StiffnessModel:
     """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            missing = [k for k in _REQUIRED if k not in data.files]
-            if missing:
-                raise ModelFileError(f"{path}: not a stiffcast model file, missing {', '.join(missing)}")
-            arrays = {k: data[k] for k in _REQUIRED}
-    except FileNotFoundError:
-        raise ModelFileError(f"{path}: file not found") from None
-    except ValueError as exc:  # "Object arrays cannot be loaded when allow_pickle=False"
-        raise ModelFileError(f"{path}: refused, it holds pickled (object) data: {exc}") from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise ModelFileError(f"{path}: not a readable .npz file ({exc})") from None
+        arrays = read_npz(path)
+    except DataFileError as exc:
+        raise ModelFileError(str(exc)) from None
+    missing = [k for k in _REQUIRED if k not in arrays]
+    if missing:
+        raise ModelFileError(f"{path}: not a stiffcast model file, missing {', '.join(missing)}")
     try:
         gmm = GaussianMixtureModel(
-            arrays["priors"].astype(float), arrays["means"].astype(float), arrays["covariances"].astype(float)
+            arrays["priors"].astype(float),
+            arrays["means"].astype(float),
+            arrays["covariances"].astype(float),
         )
         representation = str(arrays["representation"])
         if representation not in REPRESENTATIONS:
-            raise LearningError(f"representation {representation!r} is not one of {REPRESENTATIONS}")
-        input_dims, output_dims = arrays["input_dims"].astype(int), arrays["output_dims"].astype(int)
+            raise LearningError(
+                f"representation {representation!r} is not one of {REPRESENTATIONS}"
+            )
+        input_dims, output_dims = (
+            arrays["input_dims"].astype(int),
+            arrays["output_dims"].astype(int),
+        )
         if len(output_dims) != STIFFNESS_VECTOR_DIM:
-            raise LearningError(f"output_dims must have {STIFFNESS_VECTOR_DIM} entries, got {len(output_dims)}")
-        if arrays["input_min"].shape != (len(input_dims),) or arrays["input_max"].shape != (len(input_dims),):
+            raise LearningError(
+                f"output_dims must have {STIFFNESS_VECTOR_DIM} entries, got {len(output_dims)}"
+            )
+        if arrays["input_min"].shape != (len(input_dims),) or arrays["input_max"].shape != (
+            len(input_dims),
+        ):
             raise LearningError("input_min/input_max must have one entry per input dimension")
         if arrays["mean_stiffness"].shape != (3, 3):
             raise LearningError("mean_stiffness must be 3x3")

@@ -28,7 +28,7 @@ from typing import Literal
 
 import numpy as np
 import pydantic
-from pydantic import Field, NonNegativeFloat, PositiveFloat
+from pydantic import NonNegativeFloat, PositiveFloat
 
 from framework.registry import STIFFNESS_SOURCES
 from framework.stiffness.base import SourceContext, StiffnessSource

@@ -53,7 +53,9 @@ class SawingMotionSpec:
     handle_dip: float = 0.015  # [m] the hands press down mid-stroke
     seed: int = 0
     subject_a: SubjectSpec = SubjectSpec(height=1.75, shoulder=(0.18, -0.78, 1.36))
-    subject_b: SubjectSpec = SubjectSpec(height=1.72, shoulder=(-0.18, 0.77, 1.34), swivel_deg=-25.0)
+    subject_b: SubjectSpec = SubjectSpec(
+        height=1.72, shoulder=(-0.18, 0.77, 1.34), swivel_deg=-25.0
+    )
 
 
 def saw_stroke_profile(
@@ -64,7 +66,9 @@ def saw_stroke_profile(
     boundaries, extremes = [0.0], []
     side = 1.0
     while boundaries[-1] < t[-1] + spec.stroke_period:
-        boundaries.append(boundaries[-1] + spec.stroke_period * max(0.4, 1 + spec.period_jitter * rng.normal()))
+        boundaries.append(
+            boundaries[-1] + spec.stroke_period * max(0.4, 1 + spec.period_jitter * rng.normal())
+        )
         amplitude = spec.stroke_amplitude * max(0.3, 1 + spec.amplitude_jitter * rng.normal())
         extremes.append(side * 0.5 * amplitude)
         side = -side
@@ -95,7 +99,7 @@ def elbow_position(shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: 
     return shoulder + along * u + radius * (np.cos(swivel) * e1 + np.sin(swivel) * e2)
 
 
-def synthesize_sawing(spec: SawingMotionSpec = SawingMotionSpec()) -> KeypointTracks:  # noqa: B008
+def synthesize_sawing(spec: SawingMotionSpec = SawingMotionSpec()) -> KeypointTracks:
     """Ground-truth keypoint tracks of both subjects (all frames valid)."""
     rng = np.random.default_rng(spec.seed)
     t = np.arange(0.0, spec.duration, 1.0 / spec.rate)
@@ -109,7 +113,9 @@ def synthesize_sawing(spec: SawingMotionSpec = SawingMotionSpec()) -> KeypointTr
         shoulder = np.array(sub.shoulder) + np.stack(
             [np.zeros_like(t), sway, -0.3 * np.abs(sway)], axis=-1
         )
-        elbow = elbow_position(shoulder, wrist, sub.upper_arm, sub.forearm, np.deg2rad(sub.swivel_deg))
+        elbow = elbow_position(
+            shoulder, wrist, sub.upper_arm, sub.forearm, np.deg2rad(sub.swivel_deg)
+        )
         subjects[name] = SubjectTrack(t=t.copy(), shoulder=shoulder, elbow=elbow, wrist=wrist,
                                       valid=np.ones(len(t), dtype=bool), side="right")  # fmt: skip
     return KeypointTracks(subjects, source=f"synthetic ground truth (seed {spec.seed})")

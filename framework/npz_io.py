@@ -1,0 +1,83 @@
+"""Safe ``.npz``/``.npy`` files: read without pickles, write atomically.
+
+Every data file stiffcast reads (keypoint tracks, model files, queries) goes through
+:func:`read_npz` / :func:`read_npy`: ``allow_pickle=False`` always, and each failure becomes one
+:class:`DataFileError` naming the file. Every file it writes goes through :func:`write_atomic`:
+a temporary file in the target folder, renamed when complete, so a crash never leaves a
+half-written file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+import zipfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+
+from framework.errors import StiffcastError
+
+_ZIP_MAGICS = (b"PK\x03\x04", b"PK\x05\x06")  # a zip with entries, an empty zip
+
+
+class DataFileError(StiffcastError):
+    """A data file is missing, corrupt, pickled or of the wrong kind."""
+
+
+@contextlib.contextmanager
+def _opened(path: Path, kind: str) -> Iterator[None]:
+    try:
+        yield
+    except FileNotFoundError:
+        raise DataFileError(f"{path}: file not found") from None
+    except ValueError as exc:  # numpy refuses object arrays / pickles with allow_pickle=False
+        raise DataFileError(f"{path}: refused, it holds pickled (object) data ({exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise DataFileError(f"{path}: not a readable {kind} file ({exc})") from None
+
+
+def read_npz(path: str | Path) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` file, loaded with ``allow_pickle=False``."""
+    path = Path(path)
+    with _opened(path, ".npz"):
+        with open(path, "rb") as f:
+            if f.read(4) not in _ZIP_MAGICS:
+                raise DataFileError(f"{path}: not a readable .npz file (no zip header)")
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+
+
+def read_npy(path: str | Path) -> np.ndarray:
+    """One ``.npy`` array, loaded with ``allow_pickle=False``."""
+    path = Path(path)
+    with _opened(path, ".npy"):
+        return np.load(path, allow_pickle=False)
+
+
+def write_atomic(path: str | Path, write: Callable[[BinaryIO], None], mode: int = 0o644) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray], compressed: bool = True) -> Path:
+    save = np.savez_compressed if compressed else np.savez
+    return write_atomic(path, lambda f: save(f, **arrays))
+
+
+def write_npy(path: str | Path, array: np.ndarray) -> Path:
+    return write_atomic(path, lambda f: np.save(f, array))

@@ -1,0 +1,121 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from learning.errors import LearningError
+from learning.gmr import GMR, GaussianMixtureModel, fit_gmm
+from learning.spd import cholesky_vector, decode, encode, exp_matrix, log_vector
+
+
+def random_spd(rng, n=3):
+    a = rng.normal(size=(n, n))
+    return a @ a.T + 0.1 * np.eye(n)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["cholesky", "spd"]))
+def test_round_trips(seed, rep):
+    K = random_spd(np.random.default_rng(seed)) * 500.0
+    np.testing.assert_allclose(decode(encode(K, rep), rep), K, rtol=1e-9, atol=1e-9)
+
+
+def test_cholesky_vector_layout_and_mandel_isometry():
+    L = np.array([[2.0, 0, 0], [0.5, 3.0, 0], [-1.0, 0.25, 4.0]])
+    np.testing.assert_allclose(cholesky_vector(L @ L.T), [2.0, 0.5, 3.0, -1.0, 0.25, 4.0])
+    rng = np.random.default_rng(0)
+    A, B = random_spd(rng), random_spd(rng)
+    la, lb = log_vector(A), log_vector(B)
+    from scipy.linalg import logm
+
+    assert np.linalg.norm(la - lb) == pytest.approx(
+        np.linalg.norm(np.real(logm(A) - logm(B))), rel=1e-9
+    )
+    assert np.all(np.linalg.eigvalsh(exp_matrix(rng.normal(size=6) * 5)) > 0)
+    with pytest.raises(LearningError, match="positive definite"):
+        encode(-np.eye(3), "spd")
+
+
+def single_gaussian(rng, d=4):
+    mean = rng.normal(size=d)
+    cov = random_spd(rng, d)
+    return GaussianMixtureModel(np.array([1.0]), mean[None], cov[None]), mean, cov
+
+
+def test_single_gaussian_gives_the_analytic_conditional():
+    rng = np.random.default_rng(1)
+    gmm, mu, S = single_gaussian(rng)
+    i, o = [0, 2], [1, 3]
+    g = GMR(gmm, i, o)
+    x = rng.normal(size=(5, 2))
+    mean, cov = g.predict(x, return_cov=True)
+    gain = S[np.ix_(o, i)] @ np.linalg.inv(S[np.ix_(i, i)])
+    np.testing.assert_allclose(mean, mu[o] + (x - mu[i]) @ gain.T, atol=1e-12)
+    expected = S[np.ix_(o, o)] - gain @ S[np.ix_(i, o)]
+    np.testing.assert_allclose(cov, np.broadcast_to(expected, (5, 2, 2)), atol=1e-12)
+
+
+def test_linear_gaussian_model_is_recovered_by_em():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(-1, 1, size=(3000, 1))
+    y = 2.0 * x[:, 0] - 0.5 + 0.05 * rng.normal(size=3000)
+    gmm, report = fit_gmm(np.column_stack([x, y]), 1, seed=0)
+    mean, cov = GMR(gmm, [0], [1]).predict(np.array([[0.3], [-0.7]]), return_cov=True)
+    np.testing.assert_allclose(mean[:, 0], [0.1, -1.9], atol=0.01)
+    np.testing.assert_allclose(np.sqrt(cov[:, 0, 0]), 0.05, rtol=0.1)
+    assert report.n_components == 1 and report.converged
+
+
+def test_sine_is_recovered_with_small_error_and_bic_picks_several_components():
+    rng = np.random.default_rng(3)
+    t = rng.uniform(0, 2 * np.pi, 2000)
+    y = np.sin(t) + 0.02 * rng.normal(size=t.size)
+    gmm, report = fit_gmm(np.column_stack([t, y]), range(1, 12), seed=0)
+    q = np.linspace(0.2, 2 * np.pi - 0.2, 200)[:, None]
+    pred = GMR(gmm, [0], [1]).predict(q)[:, 0]
+    assert np.sqrt(np.mean((pred - np.sin(q[:, 0])) ** 2)) < 0.03
+    assert report.n_components >= 5
+    assert min(report.bic, key=report.bic.get) == report.n_components
+
+
+def test_far_queries_never_nan():
+    rng = np.random.default_rng(4)
+    gmm, _ = fit_gmm(rng.normal(size=(500, 3)), 3, seed=0)
+    g = GMR(gmm, [0], [1, 2])
+    far = np.array([[1e6], [-1e8], [1e3]])
+    h = g.responsibilities(far)
+    assert np.all(np.isfinite(h)) and np.allclose(h.sum(axis=1), 1.0)
+    assert np.all(np.isfinite(g.predict(far))) and np.all(
+        np.isfinite(g.predict(far, far_field="prior"))
+    )
+    with pytest.raises(LearningError, match="NaN"):
+        g.predict(np.array([[np.nan]]))
+    with pytest.raises(LearningError, match=r"\(N, 1\)"):
+        g.predict(np.zeros((2, 2)))
+
+
+def test_invalid_gmm_rejected():
+    with pytest.raises(LearningError, match="sum to 1"):
+        GaussianMixtureModel(np.array([0.5, 0.2]), np.zeros((2, 2)), np.stack([np.eye(2)] * 2))
+    with pytest.raises(LearningError, match="positive definite"):
+        GaussianMixtureModel(np.array([1.0]), np.zeros((1, 2)), -np.eye(2)[None])
+    gmm = GaussianMixtureModel(np.array([1.0]), np.zeros((1, 3)), np.eye(3)[None])
+    with pytest.raises(LearningError, match="disjoint"):
+        GMR(gmm, [0, 1], [1, 2])
+
+
+def test_far_field_weight_is_one_on_the_data_and_zero_far_away():
+    rng = np.random.default_rng(6)
+    data = rng.normal(size=(800, 2))
+    gmm, _ = fit_gmm(data, 3, seed=0)
+    g = GMR(gmm, [0], [1])
+    inside = data[np.abs(data[:, 0]) < 2.0, :1]
+    np.testing.assert_array_equal(g.far_field_weight(inside), 1.0)
+    np.testing.assert_allclose(g.predict(inside, far_field="prior"), g.predict(inside))
+    np.testing.assert_array_equal(g.far_field_weight(np.array([[50.0], [-80.0]])), 0.0)
+    far = g.predict(np.array([[1e4]]), far_field="prior")
+    np.testing.assert_allclose(far[0], gmm.priors @ gmm.means[:, 1:])
+    w = g.far_field_weight(np.linspace(0, 30, 3000)[:, None])
+    assert np.all(np.diff(w) <= 1e-12) and np.abs(np.diff(w)).max() < 0.01  # monotone, continuous
