@@ -11,8 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from framework.errors import StiffcastError
+from framework.npz_io import write_atomic
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+REPO = Path(__file__).resolve().parent.parent
+CONFIG_DIR = REPO / "configs"
+DEMO_TRACKS = REPO / "data" / "demo_tracks.npz"
 #: The demo runs short versions of the experiments: 3 strokes instead of 6.
 SHORT = ("task.strokes=3", "duration=10.0")
 
@@ -44,6 +47,39 @@ def run_demo(output: Path, progress: bool = True) -> int:
     from framework.runner import run_experiment, run_sweep
 
     results: list[Path] = []
+    models: dict[str, Path] = {}
+
+    def learn() -> str:
+        from framework.keypoint_tracks import load_tracks
+        from learning.figures import draw_axis_profiles, draw_ellipses
+        from learning.learn import learn_subject
+
+        folder = output / "learned"
+        out, trained, lines = {}, {}, []
+        for subject in ("A", "B"):
+            path = folder / f"model_{subject}.npz"
+            model, report, data = learn_subject(DEMO_TRACKS, subject, path)
+            models[subject], out[subject], trained[subject] = path, model, data
+            lines.append(
+                f"{subject}: K={report.fit.n_components}, RMSE K_yy {report.reproduction_rmse_yy:.2f} N/m"
+            )
+        (folder / "figures").mkdir(exist_ok=True)
+        draw_ellipses(out, trained, folder / "figures" / "cds_ellipses_yz.png")
+        draw_axis_profiles(out, trained, folder / "figures" / "cds_axis_profiles.png")
+        source = load_tracks(DEMO_TRACKS).source
+        return f"from {DEMO_TRACKS.name} ({source}): {'; '.join(lines)} → {folder}"
+
+    def e2_learned() -> str:
+        if not models:
+            raise StiffcastError("no learned models (the learning stage failed)")
+        overrides = [*SHORT] + [
+            f"stiffness.{s}.params.model={p.resolve()}" for s, p in models.items()
+        ]
+        result = run_experiment(load_config(CONFIG_DIR / "e2_learned_y.yaml", overrides),
+                                progress=progress, root=output)  # fmt: skip
+        results.append(result.path)
+        m = result.metrics
+        return f"leaders per stroke {m['leaders']} → {result.path}"
 
     def e1() -> str:
         result = run_sweep(load_config(CONFIG_DIR / "e1_stiffness_z.yaml", SHORT), progress=progress,
@@ -60,13 +96,14 @@ def run_demo(output: Path, progress: bool = True) -> int:
     stages = [
         ("robot model", _stage_robot_model),
         ("experiment configs", _stage_configs),
+        ("CDS + GMM/GMR learning of subjects A and B", learn),
         ("E1 stiffness in z (short sweep)", e1),
         ("E2a constant K_y (short)", e2_constant),
+        ("E2b learned K_y (short)", e2_learned),
     ]
     pending = [
-        "synthetic two-person sawing recording + keypoint extraction (issue #6)",
-        "CDS stiffness + GMM/GMR learning (issue #3)",
-        "E2b learned K_y on both robots (needs #3)",
+        "rendered RGB-D recording + 2D pose + 3D keypoint extraction (issue #6); the bundled "
+        "tracks are the synthetic generator's ground truth",
     ]
     failed = False
     for title, stage in stages:
@@ -80,11 +117,10 @@ def run_demo(output: Path, progress: bool = True) -> int:
     if results:
         text = table(collect_rows(results), markdown=True)
         summary = output / "demo_summary.md"
-        summary.write_text(text + "\n", encoding="utf-8")
+        write_atomic(summary, lambda f: f.write((text + "\n").encode("utf-8")))
         print()
         print(table(collect_rows(results)))
-        print(
-            f"\nfigures: {', '.join(str(p / 'figures') for p in results)} (and figures/ of each run)"
-        )
+        figures = [output / "learned" / "figures", *(p / "figures" for p in results)]
+        print(f"\nfigures: {', '.join(str(f) for f in figures)} (and figures/ of each sweep run)")
         print(f"summary table: {summary}")
     return 1 if failed else 0

@@ -42,9 +42,12 @@ def sweep_label(parameters: dict[str, Any]) -> str:
             name = f"K_{leaf[1]}"
         if key == "task.desired_force_z":
             name = "F_z"
-        text = (
-            value if not isinstance(value, list) else "[" + ", ".join(f"{v:g}" for v in value) + "]"
-        )
+        if isinstance(value, dict) and "plugin" in value:
+            text = value["plugin"]
+        elif isinstance(value, list):
+            text = "[" + ", ".join(f"{v:g}" for v in value) + "]"
+        else:
+            text = value
         if key.startswith("stiffness.B") and ("K", str(text)) in seen:
             continue
         seen.add(("K", str(text)) if key.startswith("stiffness.") else (name, str(text)))

@@ -75,7 +75,12 @@ class GMR:
     """Conditional of a :class:`GaussianMixtureModel` given ``input_dims``."""
 
     def __init__(
-        self, gmm: GaussianMixtureModel, input_dims, output_dims, near: float = 3.0, far: float = 6.0
+        self,
+        gmm: GaussianMixtureModel,
+        input_dims,
+        output_dims,
+        near: float = 3.0,
+        far: float = 6.0,
     ):
         self.gmm = gmm
         self.input_dims = np.asarray(input_dims, dtype=int).ravel()

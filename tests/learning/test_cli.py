@@ -25,13 +25,20 @@ def test_cds_learn_predict_plot(tracks_file, tmp_path):
     K = np.load(tmp_path / "K.npy")
     assert K.shape == (2, 3, 3) and np.all(np.linalg.eigvalsh(K) > 0)
 
-    out = stiffcast("plot-stiffness", str(model), "--tracks", str(tracks_file), "-o", str(tmp_path / "fig"))
+    out = stiffcast(
+        "plot-stiffness", str(model), "--tracks", str(tracks_file), "-o", str(tmp_path / "fig")
+    )
     assert out.returncode == 0, out.stderr
-    assert {p.name for p in (tmp_path / "fig").iterdir()} == {"cds_ellipses_yz.png", "cds_axis_profiles.png"}
+    assert {p.name for p in (tmp_path / "fig").iterdir()} == {
+        "cds_ellipses_yz.png",
+        "cds_axis_profiles.png",
+    }
 
 
 def test_bad_inputs_exit_nonzero_with_the_file_named(tracks_file, tmp_path):
-    out = stiffcast("learn", str(tracks_file), "--subject", "C", "-o", str(tmp_path / "m.npz"), "-q")
+    out = stiffcast(
+        "learn", str(tracks_file), "--subject", "C", "-o", str(tmp_path / "m.npz"), "-q"
+    )
     assert out.returncode == 1 and "no subject 'C'" in out.stderr
     assert not (tmp_path / "m.npz").exists()
     bad = tmp_path / "bad.npz"

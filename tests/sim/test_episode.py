@@ -128,3 +128,18 @@ def test_disturbances_are_injected_and_survived(constant_episode):
     before, during = deviation[(t > 4.0) & (t < 5.0)], deviation[(t > 5.0) & (t < 5.5)]
     assert during.max() > 3.0 * before.max()  # the 30 N push shows, above noise and drops
     assert during.max() > 1e-3
+
+
+def test_e2_learned_stiffness_alternates_the_leader_and_keeps_ez_within_1cm():
+    log, m = episode("e2_learned_y.yaml")
+    assert_limits_respected(m)
+    assert m["stable"] and m["strokes"] == 3
+    assert m["puller_led_fraction"] >= 0.8  # the robot that pulls leads, stroke after stroke
+    assert m["role_switches"] >= 2
+    assert max_ez(m) <= 0.01
+    # the learned profiles really vary, in opposite phase: A stiff when B is soft
+    saw = log["phase"] == 2
+    ka, kb = log["A_stiffness_applied"][saw, 1, 1], log["B_stiffness_applied"][saw, 1, 1]
+    assert np.ptp(ka) > 200.0 and np.ptp(kb) > 200.0
+    assert np.corrcoef(ka, kb)[0, 1] < -0.5
+    np.testing.assert_array_equal(log["A_stiffness_applied"][saw, 2, 2], 800.0)  # z fixed
