@@ -99,6 +99,7 @@ class GMR:
         self._mu_i = gmm.means[:, i]
         self._mu_o = gmm.means[:, o]
         self._chol_ii = np.linalg.cholesky(s_ii)
+        self._chol_ii_inv = np.linalg.inv(self._chol_ii)
         self._gain = s_oi @ np.linalg.inv(s_ii)  # Σ_OI Σ_II⁻¹ (K, O, I)
         self._cov_cond = s_oo - self._gain @ np.swapaxes(s_oi, 1, 2)
         log_det = 2.0 * np.sum(np.log(np.diagonal(self._chol_ii, axis1=1, axis2=2)), axis=1)
@@ -115,7 +116,7 @@ class GMR:
     def _mahalanobis2(self, x: np.ndarray) -> np.ndarray:
         """Squared Mahalanobis distance of x to every component's input marginal, (N, K)."""
         diff = x[:, None, :] - self._mu_i[None]  # (N, K, I)
-        z = np.linalg.solve(self._chol_ii[None], diff[..., None])[..., 0]  # L⁻¹(x − μ)
+        z = np.einsum("kij,nkj->nki", self._chol_ii_inv, diff)  # L⁻¹(x − μ)
         return np.sum(z**2, axis=-1)
 
     def _log_weighted(self, x: np.ndarray, m2: np.ndarray | None = None) -> np.ndarray:
