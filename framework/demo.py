@@ -48,6 +48,7 @@ def run_demo(output: Path, progress: bool = True) -> int:
 
     results: list[Path] = []
     models: dict[str, Path] = {}
+    e2a_path: list[Path] = []
 
     def learn() -> str:
         from framework.keypoint_tracks import load_tracks
@@ -79,6 +80,15 @@ def run_demo(output: Path, progress: bool = True) -> int:
                                 progress=progress, root=output)  # fmt: skip
         results.append(result.path)
         m = result.metrics
+        if e2a_path:
+            from framework.npz_io import read_npz
+            from sim.figures import draw_role_comparison
+
+            draw_role_comparison(
+                {"E2a: equal constant K_y": read_npz(e2a_path[0] / "log.npz"),
+                 "E2b: learned CDS K_y": read_npz(result.path / "log.npz")},
+                output / "e2_roles_constant_vs_learned.png",
+            )  # fmt: skip
         return f"leaders per stroke {m['leaders']} → {result.path}"
 
     def e1() -> str:
@@ -91,6 +101,7 @@ def run_demo(output: Path, progress: bool = True) -> int:
         result = run_experiment(load_config(CONFIG_DIR / "e2_constant_y.yaml", SHORT),
                                 progress=progress, root=output)  # fmt: skip
         results.append(result.path)
+        e2a_path.append(result.path)
         return f"{result.path}"
 
     stages = [
@@ -121,6 +132,8 @@ def run_demo(output: Path, progress: bool = True) -> int:
         print()
         print(table(collect_rows(results)))
         figures = [output / "learned" / "figures", *(p / "figures" for p in results)]
+        if (output / "e2_roles_constant_vs_learned.png").is_file():
+            figures.append(output / "e2_roles_constant_vs_learned.png")
         print(f"\nfigures: {', '.join(str(f) for f in figures)} (and figures/ of each sweep run)")
         print(f"summary table: {summary}")
     return 1 if failed else 0

@@ -78,6 +78,8 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
     safety = cfg.safety
     impulses = [(i.time, i.time + i.duration, np.array(i.force)) for i in dist.impulses]
     strokes_done = 0
+    infeasible_run = dict.fromkeys(ROBOT_NAMES, 0)
+    controller_fault: str | None = None
 
     start_wall = time.perf_counter()
     for k in tqdm(range(n_ticks), desc=cfg.name, unit="tick", unit_scale=True, mininterval=0.5,
@@ -113,6 +115,16 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
             diag = ctrl.last
             if diag.infeasible:
                 infeasible_ticks += 1
+                infeasible_run[name] += 1
+                if infeasible_run[name] >= safety.max_qp_infeasible_ticks:
+                    controller_fault = (
+                        f"robot {name}: QP infeasible for {infeasible_run[name]} ticks"
+                    )
+            else:
+                infeasible_run[name] = 0
+            tank = ctrl.tank if hasattr(ctrl, "tank") else None
+            if safety.stop_on_empty_tank and tank is not None and tank.level <= tank.floor:
+                controller_fault = f"robot {name}: energy tank empty ({tank.level:.3g} J)"
             world.apply_torques(name, tau)
             tau_prev[name] = tau
             err = diag.law.position_error
@@ -153,6 +165,8 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
                 fault = f"saw tilt {tilt:.1f} deg > {safety.max_tilt_deg} deg"
             elif worst_error > safety.max_tracking_error:
                 fault = f"tracking error {worst_error:.3f} m > {safety.max_tracking_error} m"
+            elif controller_fault is not None:
+                fault = controller_fault
             if fault is not None:
                 fsm.fault(t, fault, saw_p)
     wall = time.perf_counter() - start_wall

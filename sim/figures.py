@@ -121,3 +121,27 @@ def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def draw_role_comparison(runs: dict[str, dict[str, np.ndarray]], path: Path) -> Path:
+    """E_y and F_y of robots A and B, one column per run (e.g. constant vs learned K_y), with
+    their K_y below — the paper's role-allocation figures side by side."""
+    fig, axes = plt.subplots(3, len(runs), figsize=(6 * len(runs), 8), sharex="col", squeeze=False)
+    for col, (label, log) in enumerate(runs.items()):
+        saw = log["phase"] == PHASE_INDEX[Phase.SAW]
+        t = log["t"][saw] - log["t"][saw][0] if saw.any() else log["t"]
+        sel = saw if saw.any() else slice(None)
+        for r in ("A", "B"):
+            axes[0, col].plot(t, log[f"{r}_error"][sel, 1], label=f"Robot {r}", **STYLE[r])
+            axes[1, col].plot(t, log[f"{r}_reactive_force"][sel, 1], **STYLE[r])
+            axes[2, col].plot(t, log[f"{r}_stiffness_applied"][sel, 1, 1], **STYLE[r])
+        axes[0, col].set_title(label)
+        axes[0, col].set_ylabel("E_y [m]")
+        axes[1, col].set_ylabel("F_y [N]")
+        axes[2, col].set_ylabel("K_yy [N/m]")
+        axes[2, col].set_xlabel("time in the saw phase [s]")
+        for ax in axes[:, col]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend()
+    fig.tight_layout()
+    return _save(fig, path)

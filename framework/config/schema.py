@@ -58,6 +58,8 @@ class SafetyConfig(Strict):
     max_tilt_deg: PositiveFloat = 10.0  # [deg] saw tilt from level
     max_tracking_error: PositiveFloat = 0.10  # [m] |x_d − x| of either hand
     grasp_max_force: PositiveFloat = 400.0  # [N] fixed hand–saw constraints give way above it
+    max_qp_infeasible_ticks: PositiveInt = 50  # consecutive fallback ticks of one controller
+    stop_on_empty_tank: bool = True  # an energy tank at its floor is a fault
 
 
 class ImpulseConfig(Strict):

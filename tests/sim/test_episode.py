@@ -143,3 +143,13 @@ def test_e2_learned_stiffness_alternates_the_leader_and_keeps_ez_within_1cm():
     assert np.ptp(ka) > 200.0 and np.ptp(kb) > 200.0
     assert np.corrcoef(ka, kb)[0, 1] < -0.5
     np.testing.assert_array_equal(log["A_stiffness_applied"][saw, 2, 2], 800.0)  # z fixed
+
+
+def test_an_empty_energy_tank_is_a_fault():
+    """A tank with almost nothing to spend, under learned (varying) stiffness, runs dry and stops."""
+    _, m = episode("e2_learned_y.yaml", "controller.params.energy_tank={enabled: true, initial: "
+                   "0.0011, floor: 0.001, ceiling: 0.002, dissipation_fraction: 0.0}")  # fmt: skip
+    assert not m["stable"]
+    assert "energy tank empty" in m["fault"]
+    assert m["final_phase"] == "safe_stop"
+    assert_limits_respected(m)
