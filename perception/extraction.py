@@ -1,0 +1,247 @@
+"""From a recording to 3D arm keypoint tracks in W (``stiffcast extract``).
+
+Per frame: 2D arm keypoints of every person (a pose backend) → identities A/B by continuity
+(:class:`IdentityTracker`) → depth at each keypoint: the median of the valid depth pixels in a
+small window around it (the paper's "closest proximity pixels"; 0/NaN pixels are skipped) →
+outliers (depth further than ``outlier_depth`` from the median of that person's three
+keypoints) dropped → deprojection of the visible surface point, which lies ``surface_offset``
+in front of the joint centre, so the joint is that far further along the viewing ray → camera
+to W (``camera_pose.yaml``; without it the tracks stay in the optical frame and the report says
+so).
+
+Known limitation: the elbow's depth is the least reliable. With the arm slanted away from the
+camera, the ray through the elbow pixel meets the upper arm's surface before the elbow, which
+biases the elbow ≈ 1 cm toward the camera on the synthetic recordings (shoulder and wrist are
+unbiased).
+
+Over time: gaps of at most ``max_gap`` frames between valid frames are filled by linear
+interpolation and counted in the report; longer gaps stay invalid — nothing is invented
+silently. Each run of valid frames is then smoothed by a quadratic Savitzky–Golay filter of
+``smoothing_window`` frames (2 px of keypoint noise is ≈ 8 mm at 2.4 m; the filter removes most
+of it at a 20 Hz frame rate).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from framework.keypoint_tracks import KeypointTracks, SubjectTrack
+from perception.camera import CameraPose, Intrinsics
+from perception.errors import PerceptionError
+from perception.openpose import ARM_KEYPOINTS
+
+#: Default distance joint centre → visible surface [m]: the radius of the thickest segment at
+#: each joint of an adult arm (upper arm at shoulder and elbow, the hand at the wrist).
+SURFACE_OFFSET = {"shoulder": 0.05, "elbow": 0.05, "wrist": 0.045}
+
+
+@dataclass(frozen=True)
+class SubjectSeed:
+    """Which arm a subject saws with, and where the subject is in the first frame [px]."""
+
+    side: str
+    seed_pixel: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ExtractionSettings:
+    window: int = 2  # [px] half-size of the depth neighbourhood (5×5)
+    outlier_depth: float = 0.35  # [m]
+    max_gap: int = 3  # [frames] filled by interpolation
+    max_jump: float = 150.0  # [px] a person further than this from where it was is not it
+    smoothing_window: int = 5  # [frames] Savitzky–Golay (quadratic) over valid runs; 0 = off
+    surface_offset: dict[str, float] = field(default_factory=lambda: dict(SURFACE_OFFSET))
+
+
+@dataclass
+class SubjectQuality:
+    frames: int = 0
+    detected: int = 0
+    valid: int = 0
+    filled: int = 0
+    longest_gap: int = 0
+
+    def line(self, name: str) -> str:
+        f = max(self.frames, 1)
+        return (f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
+                f"detected in {self.detected}, {self.filled} filled by interpolation, "
+                f"longest gap {self.longest_gap} frames")  # fmt: skip
+
+
+@dataclass
+class ExtractionReport:
+    subjects: dict[str, SubjectQuality]
+    dropped_frames: int = 0
+    frame: str = "W"
+
+    def summary(self) -> str:
+        lines = [q.line(n) for n, q in self.subjects.items()]
+        lines.append(f"{self.dropped_frames} colour frames dropped (no depth within tolerance)")
+        if self.frame != "W":
+            lines.append("no camera_pose.yaml: keypoints are in the camera's optical frame, not W")
+        return "\n".join(lines)
+
+
+class IdentityTracker:
+    """Keeps A/B identities by continuity: each subject takes the detection whose arm is
+    closest (in the image) to where that subject was last seen; the seed gives frame 0."""
+
+    def __init__(self, seeds: dict[str, SubjectSeed], max_jump: float):
+        self.seeds = seeds
+        self.last = {n: np.array(s.seed_pixel, float) for n, s in seeds.items()}
+        self.max_jump = max_jump
+
+    def assign(self, people: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray | None]:
+        names = list(self.seeds)
+        centres = [[_centre(p[self.seeds[n].side]) for n in names] for p in people]
+        best, best_cost = {}, np.inf
+        for perm in _assignments(len(names), len(people)):
+            cost, chosen = 0.0, {}
+            for n, j in zip(names, perm, strict=True):
+                if j is None:
+                    cost += self.max_jump
+                    continue
+                c = centres[j][names.index(n)]
+                d = np.inf if c is None else float(np.linalg.norm(c - self.last[n]))
+                if d > self.max_jump:
+                    cost += self.max_jump
+                    continue
+                cost += d
+                chosen[n] = j
+            if cost < best_cost:
+                best, best_cost = chosen, cost
+        out: dict[str, np.ndarray | None] = {}
+        for n in names:
+            j = best.get(n)
+            out[n] = None if j is None else people[j][self.seeds[n].side]
+            if j is not None:
+                self.last[n] = centres[j][names.index(n)]
+        return out
+
+
+def _centre(arm: np.ndarray) -> np.ndarray | None:
+    ok = np.isfinite(arm[:, 0])
+    return arm[ok, :2].mean(axis=0) if ok.any() else None
+
+
+def _assignments(n_subjects: int, n_people: int):
+    """Every injective map subject → person index or None."""
+    import itertools
+
+    slots = [*range(n_people), *([None] * n_subjects)]
+    seen = set()
+    for perm in itertools.permutations(slots, n_subjects):
+        if perm not in seen:
+            seen.add(perm)
+            yield perm
+
+
+def keypoint_depth(depth: np.ndarray, u: float, v: float, window: int) -> float:
+    """Median of the valid depths [m] in the (2w+1)² window at (u, v); NaN if none."""
+    h, w = depth.shape
+    iu, iv = int(round(u)), int(round(v))
+    if not (0 <= iu < w and 0 <= iv < h):
+        return np.nan
+    patch = depth[max(iv - window, 0) : iv + window + 1, max(iu - window, 0) : iu + window + 1]
+    vals = patch[np.isfinite(patch) & (patch > 0)]
+    return float(np.median(vals)) if vals.size else np.nan
+
+
+def lift_arm(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, settings: ExtractionSettings) -> np.ndarray:
+    """(3, 3) u, v, c of shoulder, elbow, wrist → (3, 3) optical-frame points [m] (NaN rows invalid)."""
+    z = np.array([keypoint_depth(depth, u, v, settings.window) if np.isfinite(u) else np.nan
+                  for u, v, _ in arm])  # fmt: skip
+    if np.isfinite(z).sum() >= 2:
+        med = np.nanmedian(z)
+        z[np.abs(z - med) > settings.outlier_depth] = np.nan
+    surface = intr.deproject(arm[:, 0], arm[:, 1], z)
+    offset = np.array([settings.surface_offset[k] for k in ARM_KEYPOINTS])
+    return surface * (1.0 + offset / np.linalg.norm(surface, axis=1))[:, None]
+
+
+def fill_gaps(points: np.ndarray, valid: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Interpolate runs of ≤ max_gap invalid frames between valid ones; returns (points, valid, filled)."""
+    points, valid = points.copy(), valid.copy()
+    idx = np.flatnonzero(valid)
+    filled = 0
+    for a, b in zip(idx[:-1], idx[1:], strict=True):
+        gap = b - a - 1
+        if 0 < gap <= max_gap:
+            w = (np.arange(a + 1, b) - a) / (b - a)
+            points[a + 1 : b] = points[a][None] * (1 - w)[:, None, None] + points[b][None] * w[:, None, None]
+            valid[a + 1 : b] = True
+            filled += gap
+    return points, valid, filled
+
+
+def smooth_runs(points: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
+    """Savitzky–Golay (order 2) along time over each run of valid frames at least ``window`` long."""
+    from scipy.signal import savgol_filter
+
+    out = points.copy()
+    if window < 3:
+        return out
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], valid.astype(int), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        if stop - start >= window:
+            out[start:stop] = savgol_filter(points[start:stop], window, 2, axis=0)
+    return out
+
+
+def longest_run(mask: np.ndarray) -> int:
+    best = run = 0
+    for m in mask:
+        run = run + 1 if m else 0
+        best = max(best, run)
+    return best
+
+
+def extract_tracks(
+    frames: Iterable,
+    n_frames: int,
+    intr: Intrinsics,
+    camera_pose: CameraPose | None,
+    seeds: dict[str, SubjectSeed],
+    detect: Callable[[object], list[dict[str, np.ndarray]]],
+    settings: ExtractionSettings = ExtractionSettings(),  # noqa: B008
+    progress: bool = True,
+    source: str = "",
+) -> tuple[KeypointTracks, ExtractionReport]:
+    """Run the pipeline of this module over ``frames`` (objects with ``t``, ``depth``; ``detect``
+    gives each frame's people as ``{"right": (3, 3), "left": (3, 3)}`` u, v, c)."""
+    tracker = IdentityTracker(seeds, settings.max_jump)
+    times: list[float] = []
+    pts = {n: [] for n in seeds}
+    quality = {n: SubjectQuality() for n in seeds}
+    for frame in tqdm(frames, total=n_frames, desc="extract", unit="frame", disable=not progress):
+        times.append(frame.t)
+        assigned = tracker.assign(detect(frame))
+        for name, arm in assigned.items():
+            quality[name].frames += 1
+            if arm is None:
+                pts[name].append(np.full((3, 3), np.nan))
+                continue
+            quality[name].detected += 1
+            pts[name].append(lift_arm(arm, frame.depth, intr, settings))
+    if not times:
+        raise PerceptionError("the recording has no usable frames")
+    t = np.array(times)
+    subjects = {}
+    for name, seed in seeds.items():
+        p = np.array(pts[name])  # (T, 3, 3) optical frame
+        if camera_pose is not None:
+            p = camera_pose.to_world(p.reshape(-1, 3)).reshape(p.shape)
+        valid = np.isfinite(p).all(axis=(1, 2))
+        p, valid, filled = fill_gaps(p, valid, settings.max_gap)
+        p = smooth_runs(p, valid, settings.smoothing_window | 1 if settings.smoothing_window else 0)
+        p[~valid] = 0.0  # invalid frames carry no NaN into the file (contract: valid mask)
+        q = quality[name]
+        q.valid, q.filled, q.longest_gap = int(valid.sum()), filled, longest_run(~valid)
+        subjects[name] = SubjectTrack(t=t, shoulder=p[:, 0], elbow=p[:, 1], wrist=p[:, 2],
+                                      valid=valid, side=seed.side)  # fmt: skip
+    report = ExtractionReport(quality, frame="W" if camera_pose is not None else "optical")
+    return KeypointTracks(subjects, source=source, intrinsics=(intr.fx, intr.fy, intr.cx, intr.cy)), report

@@ -1,0 +1,38 @@
+"""OpenPose JSON (one file per frame; ``people[].pose_keypoints_2d`` a flat x, y, c list).
+
+BODY_25: RShoulder 2, RElbow 3, RWrist 4, LShoulder 5, LElbow 6, LWrist 7 (COCO-18 uses the
+same indices for these six). A missing keypoint is ``0, 0, 0``; keypoints below the confidence
+threshold count as missing too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.errors import PerceptionError
+
+BODY25_ARM = {
+    "right": {"shoulder": 2, "elbow": 3, "wrist": 4},
+    "left": {"shoulder": 5, "elbow": 6, "wrist": 7},
+}
+ARM_KEYPOINTS = ("shoulder", "elbow", "wrist")
+
+
+def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray:
+    """(3, 3) rows shoulder, elbow, wrist of (u, v, confidence); NaN u, v where missing."""
+    flat = person.get("pose_keypoints_2d")
+    if not isinstance(flat, list) or len(flat) % 3 != 0 or len(flat) < 24:
+        raise PerceptionError("pose_keypoints_2d must be a flat x, y, c list of at least 8 keypoints")
+    kp = np.asarray(flat, dtype=float).reshape(-1, 3)
+    out = np.full((3, 3), np.nan)
+    for row, name in enumerate(ARM_KEYPOINTS):
+        u, v, c = kp[BODY25_ARM[side][name]]
+        out[row, 2] = c
+        if c >= threshold and not (u == 0 and v == 0):
+            out[row, :2] = (u, v)
+    return out
+
+
+def people_arms(frame_json: dict, threshold: float = 0.1) -> list[dict[str, np.ndarray]]:
+    """Both arms of every detected person: ``[{"right": (3, 3), "left": (3, 3)}, …]``."""
+    return [{side: arm_keypoints(p, side, threshold) for side in BODY25_ARM} for p in frame_json["people"]]

@@ -1,0 +1,196 @@
+"""The recording folder (DESIGN.md): what the synthetic generator writes and real data is
+converted to.
+
+::
+
+    intrinsics.yaml            fx, fy, cx, cy, width, height, depth_scale
+    timestamps.csv             frame,color_time,depth_time   (seconds)
+    color/000000.png …         8-bit BGR
+    depth/000000.png …         uint16, depth / depth_scale (millimetres for 0.001), 0 = no depth
+    openpose/000000_keypoints.json …   optional, OpenPose BODY_25 JSON per colour frame
+    camera_pose.yaml           optional, the camera's optical frame in W: rotation (3×3
+                               row-major), translation [m]
+
+Colour and depth are paired by timestamp: each colour frame takes the nearest depth frame within
+``tolerance`` seconds (default: half the median colour period); colour frames with none are
+dropped and counted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from perception.camera import CameraPose, Intrinsics, load_camera_pose, load_intrinsics
+from perception.errors import PerceptionError
+
+
+@dataclass
+class Frame:
+    """One paired colour + depth frame.
+
+    Attributes:
+        index: Colour frame number.
+        t: Colour timestamp [s].
+        color: (H, W, 3) uint8 BGR.
+        depth: (H, W) float [m], NaN where the sensor gave no depth.
+        openpose: Parsed OpenPose JSON of this frame, if the recording has it.
+    """
+
+    index: int
+    t: float
+    color: np.ndarray
+    depth: np.ndarray
+    openpose: dict | None = None
+
+
+def read_png(path: Path, flags: int) -> np.ndarray:
+    if not path.is_file():
+        raise PerceptionError(f"{path}: missing frame")
+    image = cv2.imread(str(path), flags)
+    if image is None:
+        raise PerceptionError(f"{path}: not a readable PNG")
+    return image
+
+
+def read_openpose_json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise PerceptionError(f"{path}: missing OpenPose file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PerceptionError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("people"), list):
+        raise PerceptionError(f"{path}: not OpenPose output (no 'people' list)")
+    return data
+
+
+class RecordingFolder:
+    """Reader of the recording folder format (module docstring)."""
+
+    def __init__(self, path: str | Path, tolerance: float | None = None):
+        self.path = Path(path)
+        if not self.path.is_dir():
+            raise PerceptionError(f"{self.path}: recording folder not found")
+        self.intrinsics: Intrinsics = load_intrinsics(self.path / "intrinsics.yaml")
+        pose = self.path / "camera_pose.yaml"
+        self.camera_pose: CameraPose | None = load_camera_pose(pose) if pose.is_file() else None
+        self.has_openpose = (self.path / "openpose").is_dir()
+        color_t, depth_t = self._timestamps()
+        period = float(np.median(np.diff(color_t))) if len(color_t) > 1 else 1.0
+        tol = 0.5 * period if tolerance is None else tolerance
+        self.pairs: list[tuple[int, float, int]] = []
+        for i, t in enumerate(color_t):
+            j = int(np.argmin(np.abs(depth_t - t)))
+            if abs(depth_t[j] - t) <= tol:
+                self.pairs.append((i, float(t), j))
+        self.dropped = len(color_t) - len(self.pairs)
+
+    def _timestamps(self) -> tuple[np.ndarray, np.ndarray]:
+        path = self.path / "timestamps.csv"
+        try:
+            with open(path, newline="", encoding="utf-8") as f:
+                rows = list(csv.DictReader(f))
+        except FileNotFoundError:
+            raise PerceptionError(f"{path}: file not found") from None
+        if not rows or not {"frame", "color_time", "depth_time"} <= set(rows[0]):
+            raise PerceptionError(f"{path}: needs the columns frame,color_time,depth_time")
+        try:
+            color = np.array([float(r["color_time"]) for r in rows])
+            depth = np.array([float(r["depth_time"]) for r in rows])
+        except (TypeError, ValueError) as exc:
+            raise PerceptionError(f"{path}: bad timestamp ({exc})") from None
+        if np.any(np.diff(color) <= 0):
+            raise PerceptionError(f"{path}: colour timestamps must increase")
+        return color, depth
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def frames(self) -> Iterator[Frame]:
+        """Paired frames in time order; a missing or corrupt file raises, naming it."""
+        scale = self.intrinsics.depth_scale
+        for i, t, j in self.pairs:
+            color = read_png(self.path / "color" / f"{i:06d}.png", cv2.IMREAD_COLOR)
+            raw = read_png(self.path / "depth" / f"{j:06d}.png", cv2.IMREAD_UNCHANGED)
+            if raw.ndim != 2 or raw.dtype != np.uint16:
+                raise PerceptionError(f"{self.path / 'depth' / f'{j:06d}.png'}: depth must be 16-bit single-channel")
+            expected = (self.intrinsics.height, self.intrinsics.width)
+            if raw.shape != expected or color.shape[:2] != expected:
+                raise PerceptionError(f"frame {i}: image size differs from intrinsics {expected}")
+            depth = raw.astype(float) * scale
+            depth[raw == 0] = np.nan
+            op = None
+            if self.has_openpose:
+                op = read_openpose_json(self.path / "openpose" / f"{i:06d}_keypoints.json")
+            yield Frame(i, t, color, depth, op)
+
+
+class RecordingWriter:
+    """Writes a recording folder atomically: into a temporary folder, renamed on success."""
+
+    def __init__(self, path: str | Path, intrinsics: Intrinsics, camera_pose: CameraPose | None):
+        self.path = Path(path)
+        self.intrinsics = intrinsics
+        self.camera_pose = camera_pose
+        self._rows: list[tuple[int, float, float]] = []
+
+    @contextlib.contextmanager
+    def open(self) -> Iterator[RecordingWriter]:
+        if self.path.exists() and any(self.path.iterdir()):
+            raise PerceptionError(f"{self.path}: exists and is not empty")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}-", dir=self.path.parent))
+        try:
+            for sub in ("color", "depth", "openpose"):
+                (self._tmp / sub).mkdir()
+            yield self
+            self._finish()
+        except BaseException:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise
+        if self.path.exists():
+            self.path.rmdir()
+        os.rename(self._tmp, self.path)
+
+    def add(self, color: np.ndarray, depth_m: np.ndarray, color_time: float, depth_time: float,
+            openpose: dict | None = None) -> None:  # fmt: skip
+        i = len(self._rows)
+        cv2.imwrite(str(self._tmp / "color" / f"{i:06d}.png"), color)
+        raw = np.where(np.isfinite(depth_m), np.round(depth_m / self.intrinsics.depth_scale), 0)
+        cv2.imwrite(str(self._tmp / "depth" / f"{i:06d}.png"), np.clip(raw, 0, 65535).astype(np.uint16))
+        if openpose is not None:
+            (self._tmp / "openpose" / f"{i:06d}_keypoints.json").write_text(json.dumps(openpose))
+        self._rows.append((i, color_time, depth_time))
+
+    @property
+    def staging(self) -> Path:
+        """The temporary folder being written (for extra files such as ground truth)."""
+        return self._tmp
+
+    def add_file(self, name: str, text: str) -> None:
+        (self._tmp / name).write_text(text, encoding="utf-8")
+
+    def _finish(self) -> None:
+        (self._tmp / "intrinsics.yaml").write_text(yaml.safe_dump(self.intrinsics.as_dict()))
+        with open(self._tmp / "timestamps.csv", "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(["frame", "color_time", "depth_time"])
+            w.writerows([(i, f"{c:.6f}", f"{d:.6f}") for i, c, d in self._rows])
+        if self.camera_pose is not None:
+            pose = {"rotation": np.asarray(self.camera_pose.rotation).tolist(),
+                    "translation": np.asarray(self.camera_pose.translation).tolist()}  # fmt: skip
+            (self._tmp / "camera_pose.yaml").write_text(yaml.safe_dump(pose))
+        if not any((self._tmp / "openpose").iterdir()):
+            (self._tmp / "openpose").rmdir()

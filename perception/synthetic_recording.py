@@ -1,0 +1,182 @@
+"""Render the synthetic sawing motion into a recording folder with ground truth.
+
+The scene (W frame): two people of :mod:`perception.synthetic_motion` — torso, head, the sawing
+arm as capsules — the saw between their hands, a back wall; seen by a 640×480 RGB-D camera at
+the side of the saw, looking across it (image right = +y: subject A on the left). Subject B
+saws with the left hand so that both sawing arms face the camera. Outputs:
+
+* depth images: ray–capsule intersection per pixel (exact for the spheres, the limb surface for
+  the cylinders), sensor noise σ = ``depth_noise``·Z² [m], ``hole_fraction`` of pixels dropped to
+  0 (no depth) at random, as a real sensor's holes;
+* colour images: flat colours per body part (A blue, B red, skin, saw grey) with shading;
+* OpenPose BODY_25 JSON: the true joints projected, with ``keypoint_noise_px`` pixel noise,
+  ``dropout`` probability per keypoint (written as 0, 0, 0) and the people in random order;
+* ``ground_truth.npz``: the true keypoints (the keypoint-tracks contract), ``subjects.yaml``:
+  each subject's arm side and image position at the first frame (the seed of the tracker).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from framework.keypoint_tracks import KeypointTracks, SubjectTrack, save_tracks
+from perception.camera import TYPICAL_INTRINSICS, CameraPose, Intrinsics
+from perception.openpose import BODY25_ARM
+from perception.recording import RecordingWriter
+from perception.synthetic_motion import SawingMotionSpec, SubjectSpec, synthesize_sawing
+
+#: Radii of the rendered segments [m] (upper arm, forearm, hand); the extractor's default
+#: surface offsets (:data:`perception.extraction.SURFACE_OFFSET`) are the thickest at each joint.
+SEGMENT_RADIUS = {"upper_arm": 0.05, "forearm": 0.04, "hand": 0.045}
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    intrinsics: Intrinsics = TYPICAL_INTRINSICS
+    camera_eye: tuple[float, float, float] = (2.4, 0.0, 1.35)  # [m] in W
+    camera_target: tuple[float, float, float] = (0.0, 0.0, 1.15)
+    depth_noise: float = 0.0015  # σ = depth_noise·Z² [m]
+    hole_fraction: float = 0.20
+    keypoint_noise_px: float = 2.0
+    dropout: float = 0.03
+    seed: int = 0
+    motion: SawingMotionSpec = field(
+        default_factory=lambda: SawingMotionSpec(
+            subject_b=SubjectSpec(height=1.72, shoulder=(0.18, 0.77, 1.34), swivel_deg=-25.0)
+        )
+    )
+
+
+def _capsule_depth(rays: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
+    """Depth Z [m] where each ray (z = 1 in the optical frame) first meets the capsule a–b of
+    radius r (NaN where it misses)."""
+    d = rays.reshape(-1, 3)
+    dd = np.einsum("ij,ij->i", d, d)
+    ab = b - a
+    ab2 = float(ab @ ab)
+    # closest points between the line Z·d and the segment a + s·ab
+    da = d @ a
+    dab = d @ ab
+    if ab2 < 1e-12:
+        s = np.zeros(len(d))
+    else:
+        denom = dd * ab2 - dab**2
+        s = np.where(denom > 1e-12, (dd * (a @ ab) * -1 + dab * da) / np.maximum(denom, 1e-12), 0.0)
+        s = np.clip(s, 0.0, 1.0)
+    c = a[None] + s[:, None] * ab[None]  # closest segment point per ray
+    z = np.einsum("ij,ij->i", d, c) / dd  # ray parameter closest to c
+    dist2 = np.einsum("ij,ij->i", z[:, None] * d - c, z[:, None] * d - c)
+    hit = dist2 < r * r
+    depth = np.full(len(d), np.nan)
+    depth[hit] = z[hit] - np.sqrt((r * r - dist2[hit]) / dd[hit])
+    return depth.reshape(rays.shape[:2])
+
+
+def _pixel_box(intr: Intrinsics, a: np.ndarray, b: np.ndarray, r: float):
+    """Pixel rectangle ((u0, u1), (v0, v1)) that contains the capsule's image, or None."""
+    z = min(a[2], b[2]) - r
+    if z <= 0.05:
+        return None
+    uv = intr.project(np.stack([a, b]))
+    pad = intr.fx * r / z + 2.0
+    u0, v0 = np.floor(uv.min(axis=0) - pad).astype(int)
+    u1, v1 = np.ceil(uv.max(axis=0) + pad).astype(int)
+    u0, u1 = max(u0, 0), min(u1, intr.width)
+    v0, v1 = max(v0, 0), min(v1, intr.height)
+    return None if u0 >= u1 or v0 >= v1 else ((u0, u1), (v0, v1))
+
+
+def _body_capsules(track: SubjectTrack, i: int) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
+    """Torso, head, upper arm, forearm and hand of one person (the sawing shoulder at x = +0.18)."""
+    s, e, w = track.shoulder[i], track.elbow[i], track.wrist[i]
+    centre = s - np.array([0.18, 0.0, 0.0])
+    hip = centre - np.array([0.0, 0.0, 0.55])
+    return [
+        ("torso", centre - np.array([0, 0, 0.1]), hip, 0.16),
+        ("head", centre + np.array([0, 0, 0.25]), centre + np.array([0, 0, 0.25]), 0.10),
+        ("arm", s, e, SEGMENT_RADIUS["upper_arm"]),
+        ("arm", e, w, SEGMENT_RADIUS["forearm"]),
+        ("hand", w, w, SEGMENT_RADIUS["hand"]),
+    ]
+
+
+COLOURS = {"A": {"torso": (190, 90, 40), "arm": (200, 110, 60), "head": (150, 170, 220), "hand": (150, 170, 220)},
+           "B": {"torso": (40, 60, 190), "arm": (60, 80, 210), "head": (140, 160, 210), "hand": (140, 160, 210)}}  # fmt: skip
+
+
+def openpose_people(tracks: KeypointTracks, i: int, intr: Intrinsics, pose: CameraPose,
+                    rng: np.random.Generator, noise_px: float, dropout: float) -> dict:  # fmt: skip
+    people = []
+    for name in tracks.subjects:
+        tr = tracks.subjects[name]
+        flat = np.zeros(75)
+        for kp, idx in BODY25_ARM[tr.side].items():
+            uv = intr.project(pose.to_camera(getattr(tr, kp)[i]))
+            if rng.random() < dropout:
+                continue
+            uv = uv + noise_px * rng.normal(size=2)
+            flat[3 * idx : 3 * idx + 3] = (uv[0], uv[1], rng.uniform(0.6, 0.95))
+        people.append({"person_id": [-1], "pose_keypoints_2d": flat.round(3).tolist()})
+    rng.shuffle(people)  # detection order carries no identity
+    return {"version": 1.3, "people": people}
+
+
+def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(),  # noqa: B008
+                              progress: bool = True) -> KeypointTracks:  # fmt: skip
+    """Render ``spec`` into ``folder`` (a new recording folder); returns the ground truth."""
+    folder = Path(folder)
+    rng = np.random.default_rng(spec.seed)
+    tracks = synthesize_sawing(spec.motion)
+    tracks = KeypointTracks(
+        {"A": tracks.subjects["A"],
+         "B": SubjectTrack(**{**tracks.subjects["B"].__dict__, "side": "left"})},
+        source=f"synthetic recording (seed {spec.seed})", intrinsics=(spec.intrinsics.fx, spec.intrinsics.fy,
+                                                                      spec.intrinsics.cx, spec.intrinsics.cy),
+    )  # fmt: skip
+    intr = spec.intrinsics
+    pose = CameraPose.looking_at(np.array(spec.camera_eye), np.array(spec.camera_target))
+    rays = intr.rays()
+    wall_x = -1.8  # the back wall (x = const plane) behind both people
+    world_dirs = rays @ pose.rotation.T
+    wall = (wall_x - pose.translation[0]) / np.where(np.abs(world_dirs[..., 0]) > 1e-9, world_dirs[..., 0], 1e-9)
+    wall = np.where(wall > 0, wall, 8.0)  # optical-axis depth of the wall, per pixel (z = 1 rays)
+    with RecordingWriter(folder, intr, pose).open() as writer:
+        n = len(tracks.subjects["A"].t)
+        for i in tqdm(range(n), desc="render", unit="frame", disable=not progress):
+            depth = wall.copy()
+            colour = np.zeros((intr.height, intr.width, 3))
+            colour[:] = (170, 170, 165)
+            objects = []
+            for name, tr in tracks.subjects.items():
+                for part, a, b, r in _body_capsules(tr, i):
+                    objects.append((COLOURS[name][part], a, b, r))
+            ha, hb = tracks.subjects["A"].wrist[i], tracks.subjects["B"].wrist[i]
+            objects.append(((120, 120, 120), ha, hb, 0.012))  # the saw's back
+            for colour_bgr, a, b, r in objects:
+                ac, bc = pose.to_camera(a), pose.to_camera(b)
+                box = _pixel_box(intr, ac, bc, r)
+                if box is None:
+                    continue
+                (u0, u1), (v0, v1) = box
+                d = _capsule_depth(rays[v0:v1, u0:u1], ac, bc, r)
+                view_depth, view_colour = depth[v0:v1, u0:u1], colour[v0:v1, u0:u1]
+                closer = np.isfinite(d) & (d < view_depth)
+                view_depth[closer] = d[closer]
+                view_colour[closer] = np.asarray(colour_bgr, float) * (1.25 - 0.1 * d[closer])[:, None]
+            noisy = depth + spec.depth_noise * depth**2 * rng.normal(size=depth.shape)
+            noisy[rng.random(depth.shape) < spec.hole_fraction] = np.nan
+            t = float(tracks.subjects["A"].t[i])
+            people = openpose_people(tracks, i, intr, pose, rng, spec.keypoint_noise_px, spec.dropout)
+            writer.add(np.clip(colour, 0, 255).astype(np.uint8), noisy, t, t, people)
+        seeds = {}
+        for name, tr in tracks.subjects.items():
+            u, v = intr.project(pose.to_camera(tr.shoulder[0]))
+            seeds[name] = {"side": tr.side, "seed_pixel": [round(float(u), 1), round(float(v), 1)]}
+        writer.add_file("subjects.yaml", yaml.safe_dump(seeds))
+        save_tracks(tracks, writer.staging / "ground_truth.npz")
+    return tracks
