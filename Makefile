@@ -14,12 +14,16 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip setuptools wheel
 
+MEDIAPIPE := mediapipe==0.10.21
+
 $(VENV)/.stamp-base: pyproject.toml | $(BIN)/python
-	$(PIP) install --quiet -e .
+	$(PIP) install --quiet -e '.[pose]'
+	$(PIP) install --quiet --no-deps $(MEDIAPIPE)
 	@touch $@
 
 $(VENV)/.stamp-dev: pyproject.toml | $(BIN)/python
-	$(PIP) install --quiet -e '.[test,lint]'
+	$(PIP) install --quiet -e '.[test,lint,pose]'
+	$(PIP) install --quiet --no-deps $(MEDIAPIPE)
 	@touch $@ $(VENV)/.stamp-base
 
 demo: $(VENV)/.stamp-base

@@ -174,15 +174,68 @@ def _cmd_plot_stiffness(args: argparse.Namespace) -> int:
 
 
 def _cmd_synth_demo(args: argparse.Namespace) -> int:
-    from framework.keypoint_tracks import save_tracks
-    from perception.synthetic_motion import SawingMotionSpec, synthesize_sawing
+    import dataclasses
 
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    tracks = synthesize_sawing(SawingMotionSpec(duration=args.duration, seed=args.seed))
-    save_tracks(tracks, out / "ground_truth.npz")
-    print(f"ground-truth keypoint tracks of subjects {', '.join(tracks.subjects)} written to "
-          f"{out / 'ground_truth.npz'} (RGB-D rendering: issue #6, not built yet)")  # fmt: skip
+    from perception.synthetic_recording import RenderSpec, write_synthetic_recording
+
+    base = RenderSpec()
+    spec = dataclasses.replace(
+        base, seed=args.seed, hole_fraction=args.holes, keypoint_noise_px=args.noise_px,
+        motion=dataclasses.replace(base.motion, duration=args.duration, seed=args.seed),
+    )  # fmt: skip
+    tracks = write_synthetic_recording(args.output, spec, progress=not args.quiet)
+    print(f"synthetic recording of subjects {', '.join(tracks.subjects)} "
+          f"({len(tracks.subjects['A'].t)} frames) written to {args.output}, "
+          f"ground truth in {Path(args.output) / 'ground_truth.npz'}")  # fmt: skip
+    return 0
+
+
+def _cmd_extract(args: argparse.Namespace) -> int:
+    from framework.keypoint_tracks import save_tracks
+    from perception.pipeline import extract_recording
+
+    tracks, report = extract_recording(args.recording, args.backend, progress=not args.quiet)
+    save_tracks(tracks, args.output)
+    print(report.summary())
+    print(f"keypoint tracks written to {args.output}")
+    return 0
+
+
+def _cmd_detect(args: argparse.Namespace) -> int:
+    import json
+
+    import cv2
+
+    from perception.errors import PerceptionError
+    from perception.openpose import BODY25_ARM
+    from perception.pose_backends import MediaPipeBackend
+
+    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True))
+    try:
+        for path in args.images:
+            image = cv2.imread(path, cv2.IMREAD_COLOR)
+            if image is None:
+                raise PerceptionError(f"{path}: not a readable image")
+            arms = backend.detect_image(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), name=path)
+            people = []
+            if arms is not None:
+                flat = np.zeros(75)
+                for side, rows in arms.items():
+                    for row, idx in zip(rows, BODY25_ARM[side].values(), strict=True):
+                        flat[3 * idx : 3 * idx + 3] = row
+                people.append({"person_id": [-1], "pose_keypoints_2d": flat.round(2).tolist()})
+            print(json.dumps({"image": path, "version": 1.3, "people": people}))
+    finally:
+        backend.close()
+    return 0
+
+
+def _cmd_plot_tracks(args: argparse.Namespace) -> int:
+    from framework.keypoint_tracks import load_tracks
+    from perception.figures import draw_tracks
+
+    paths = draw_tracks(load_tracks(args.tracks), Path(args.output))
+    print("figures: " + ", ".join(str(p) for p in paths))
     return 0
 
 
@@ -263,11 +316,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="figures", help="output folder")
     p.set_defaults(func=_cmd_plot_stiffness)
 
-    p = sub.add_parser("synth-demo", help="synthetic two-person sawing demonstration")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    p = sub.add_parser(
+        "synth-demo", help="synthetic two-person sawing RGB-D recording with ground truth"
+    )
+    p.add_argument("-o", "--output", required=True, help="new recording folder")
     p.add_argument("--duration", type=float, default=20.0, help="[s]")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--holes", type=float, default=0.2, help="fraction of depth pixels without depth"
+    )
+    p.add_argument("--noise-px", type=float, default=2.0, help="OpenPose keypoint noise [px]")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_synth_demo)
+
+    p = sub.add_parser("extract", help="recording folder → 3D arm keypoint tracks")
+    p.add_argument("recording", help="recording folder")
+    p.add_argument("-o", "--output", required=True, help="keypoint tracks (.npz)")
+    p.add_argument("--backend", default="openpose", help="2D pose backend (openpose, mediapipe, …)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_extract)
+
+    p = sub.add_parser(
+        "detect", help="2D arm keypoints of images (MediaPipe) as OpenPose-style JSON"
+    )
+    p.add_argument("images", nargs="+")
+    p.add_argument("--backend", choices=["mediapipe"], default="mediapipe")
+    p.set_defaults(func=_cmd_detect)
+
+    p = sub.add_parser("plot-tracks", help="raw x/y/z of shoulder, elbow, wrist per subject")
+    p.add_argument("tracks", help="keypoint tracks (.npz)")
+    p.add_argument("-o", "--output", default="figures", help="output folder")
+    p.set_defaults(func=_cmd_plot_tracks)
 
     p = sub.add_parser("report", help="print a metrics table of runs or sweeps")
     p.add_argument("runs", nargs="+", help="run or sweep folders")

@@ -185,7 +185,15 @@ CONTROLLERS: Registry = Registry(
     builtin_modules=("controllers.cartesian_impedance",),
 )
 
+POSE_BACKENDS: Registry = Registry(
+    kind="pose backend",
+    group="stiffcast.pose_backends",
+    base="perception.pose_backends:PoseBackend",
+    builtin_modules=("perception.pose_backends",),
+)
+
 REGISTRIES: dict[str, Registry] = {
     "stiffness_sources": STIFFNESS_SOURCES,
     "controllers": CONTROLLERS,
+    "pose_backends": POSE_BACKENDS,
 }

@@ -28,7 +28,13 @@ class Intrinsics:
     depth_scale: float = 0.001  # [m per depth unit]
 
     def __post_init__(self) -> None:
-        if not (self.fx > 0 and self.fy > 0 and self.width > 0 and self.height > 0 and self.depth_scale > 0):
+        if not (
+            self.fx > 0
+            and self.fy > 0
+            and self.width > 0
+            and self.height > 0
+            and self.depth_scale > 0
+        ):
             raise PerceptionError(f"invalid intrinsics {self}")
 
     def deproject(self, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -45,7 +51,9 @@ class Intrinsics:
     def rays(self) -> np.ndarray:
         """(H, W, 3) optical-frame directions with z = 1 through every pixel centre."""
         u, v = np.meshgrid(np.arange(self.width, dtype=float), np.arange(self.height, dtype=float))
-        return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1)
+        return np.stack(
+            [(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1
+        )
 
     def as_dict(self) -> dict:
         return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy, "width": self.width,
@@ -65,7 +73,11 @@ class CameraPose:
 
     def __post_init__(self) -> None:
         R = np.asarray(self.rotation, float)
-        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        if (
+            R.shape != (3, 3)
+            or not np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+            or np.linalg.det(R) < 0
+        ):
             raise PerceptionError("camera rotation must be a 3x3 rotation matrix")
 
     def to_world(self, points: np.ndarray) -> np.ndarray:
@@ -117,5 +129,7 @@ def load_camera_pose(path: Path) -> CameraPose:
         R = np.array(data["rotation"], dtype=float).reshape(3, 3)
         t = np.array(data["translation"], dtype=float).reshape(3)
     except (KeyError, ValueError, TypeError) as exc:
-        raise PerceptionError(f"{path}: needs 'rotation' (3x3 row-major) and 'translation' (3): {exc}") from None
+        raise PerceptionError(
+            f"{path}: needs 'rotation' (3x3 row-major) and 'translation' (3): {exc}"
+        ) from None
     return CameraPose(R, t)

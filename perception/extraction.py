@@ -23,6 +23,7 @@ of it at a 20 Hz frame rate).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
@@ -87,12 +88,15 @@ class ExtractionReport:
 
 
 class IdentityTracker:
-    """Keeps A/B identities by continuity: each subject takes the detection whose arm is
-    closest (in the image) to where that subject was last seen; the seed gives frame 0."""
+    """Keeps A/B identities by continuity: each subject takes the detection whose arm is closest
+    (in the image) to where that subject is predicted to be — its last position plus its last
+    displacement (constant velocity, which carries identities through a crossing); the seed gives
+    frame 0. The assignment minimises the summed distance over all subjects jointly."""
 
     def __init__(self, seeds: dict[str, SubjectSeed], max_jump: float):
         self.seeds = seeds
         self.last = {n: np.array(s.seed_pixel, float) for n, s in seeds.items()}
+        self.velocity = {n: np.zeros(2) for n in seeds}
         self.max_jump = max_jump
 
     def assign(self, people: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray | None]:
@@ -106,7 +110,8 @@ class IdentityTracker:
                     cost += self.max_jump
                     continue
                 c = centres[j][names.index(n)]
-                d = np.inf if c is None else float(np.linalg.norm(c - self.last[n]))
+                predicted = self.last[n] + self.velocity[n]
+                d = np.inf if c is None else float(np.linalg.norm(c - predicted))
                 if d > self.max_jump:
                     cost += self.max_jump
                     continue
@@ -119,7 +124,11 @@ class IdentityTracker:
             j = best.get(n)
             out[n] = None if j is None else people[j][self.seeds[n].side]
             if j is not None:
-                self.last[n] = centres[j][names.index(n)]
+                centre = centres[j][names.index(n)]
+                self.velocity[n] = centre - self.last[n]
+                self.last[n] = centre
+            else:
+                self.velocity[n] = np.zeros(2)
         return out
 
 
@@ -143,7 +152,7 @@ def _assignments(n_subjects: int, n_people: int):
 def keypoint_depth(depth: np.ndarray, u: float, v: float, window: int) -> float:
     """Median of the valid depths [m] in the (2w+1)² window at (u, v); NaN if none."""
     h, w = depth.shape
-    iu, iv = int(round(u)), int(round(v))
+    iu, iv = int(np.rint(u)), int(np.rint(v))
     if not (0 <= iu < w and 0 <= iv < h):
         return np.nan
     patch = depth[max(iv - window, 0) : iv + window + 1, max(iu - window, 0) : iu + window + 1]
@@ -151,7 +160,9 @@ def keypoint_depth(depth: np.ndarray, u: float, v: float, window: int) -> float:
     return float(np.median(vals)) if vals.size else np.nan
 
 
-def lift_arm(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, settings: ExtractionSettings) -> np.ndarray:
+def lift_arm(
+    arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, settings: ExtractionSettings
+) -> np.ndarray:
     """(3, 3) u, v, c of shoulder, elbow, wrist → (3, 3) optical-frame points [m] (NaN rows invalid)."""
     z = np.array([keypoint_depth(depth, u, v, settings.window) if np.isfinite(u) else np.nan
                   for u, v, _ in arm])  # fmt: skip
@@ -163,16 +174,20 @@ def lift_arm(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, settings: Ext
     return surface * (1.0 + offset / np.linalg.norm(surface, axis=1))[:, None]
 
 
-def fill_gaps(points: np.ndarray, valid: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray, int]:
+def fill_gaps(
+    points: np.ndarray, valid: np.ndarray, max_gap: int
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Interpolate runs of ≤ max_gap invalid frames between valid ones; returns (points, valid, filled)."""
     points, valid = points.copy(), valid.copy()
     idx = np.flatnonzero(valid)
     filled = 0
-    for a, b in zip(idx[:-1], idx[1:], strict=True):
+    for a, b in itertools.pairwise(idx):
         gap = b - a - 1
         if 0 < gap <= max_gap:
             w = (np.arange(a + 1, b) - a) / (b - a)
-            points[a + 1 : b] = points[a][None] * (1 - w)[:, None, None] + points[b][None] * w[:, None, None]
+            points[a + 1 : b] = (
+                points[a][None] * (1 - w)[:, None, None] + points[b][None] * w[:, None, None]
+            )
             valid[a + 1 : b] = True
             filled += gap
     return points, valid, filled
@@ -206,20 +221,21 @@ def extract_tracks(
     intr: Intrinsics,
     camera_pose: CameraPose | None,
     seeds: dict[str, SubjectSeed],
-    detect: Callable[[object], list[dict[str, np.ndarray]]],
-    settings: ExtractionSettings = ExtractionSettings(),  # noqa: B008
+    detect: Callable[[object, dict[str, np.ndarray]], list[dict[str, np.ndarray]]],
+    settings: ExtractionSettings = ExtractionSettings(),
     progress: bool = True,
     source: str = "",
 ) -> tuple[KeypointTracks, ExtractionReport]:
-    """Run the pipeline of this module over ``frames`` (objects with ``t``, ``depth``; ``detect``
-    gives each frame's people as ``{"right": (3, 3), "left": (3, 3)}`` u, v, c)."""
+    """Run the pipeline of this module over ``frames`` (objects with ``t``, ``depth``;
+    ``detect(frame, regions)`` gives each frame's people as ``{"right": (3, 3), "left": (3, 3)}``
+    u, v, c, given where each subject was last seen)."""
     tracker = IdentityTracker(seeds, settings.max_jump)
     times: list[float] = []
     pts = {n: [] for n in seeds}
     quality = {n: SubjectQuality() for n in seeds}
     for frame in tqdm(frames, total=n_frames, desc="extract", unit="frame", disable=not progress):
         times.append(frame.t)
-        assigned = tracker.assign(detect(frame))
+        assigned = tracker.assign(detect(frame, dict(tracker.last)))
         for name, arm in assigned.items():
             quality[name].frames += 1
             if arm is None:
@@ -244,4 +260,6 @@ def extract_tracks(
         subjects[name] = SubjectTrack(t=t, shoulder=p[:, 0], elbow=p[:, 1], wrist=p[:, 2],
                                       valid=valid, side=seed.side)  # fmt: skip
     report = ExtractionReport(quality, frame="W" if camera_pose is not None else "optical")
-    return KeypointTracks(subjects, source=source, intrinsics=(intr.fx, intr.fy, intr.cx, intr.cy)), report
+    return KeypointTracks(
+        subjects, source=source, intrinsics=(intr.fx, intr.fy, intr.cx, intr.cy)
+    ), report

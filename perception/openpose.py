@@ -22,7 +22,9 @@ def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray
     """(3, 3) rows shoulder, elbow, wrist of (u, v, confidence); NaN u, v where missing."""
     flat = person.get("pose_keypoints_2d")
     if not isinstance(flat, list) or len(flat) % 3 != 0 or len(flat) < 24:
-        raise PerceptionError("pose_keypoints_2d must be a flat x, y, c list of at least 8 keypoints")
+        raise PerceptionError(
+            "pose_keypoints_2d must be a flat x, y, c list of at least 8 keypoints"
+        )
     kp = np.asarray(flat, dtype=float).reshape(-1, 3)
     out = np.full((3, 3), np.nan)
     for row, name in enumerate(ARM_KEYPOINTS):
@@ -35,4 +37,7 @@ def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray
 
 def people_arms(frame_json: dict, threshold: float = 0.1) -> list[dict[str, np.ndarray]]:
     """Both arms of every detected person: ``[{"right": (3, 3), "left": (3, 3)}, …]``."""
-    return [{side: arm_keypoints(p, side, threshold) for side in BODY25_ARM} for p in frame_json["people"]]
+    return [
+        {side: arm_keypoints(p, side, threshold) for side in BODY25_ARM}
+        for p in frame_json["people"]
+    ]

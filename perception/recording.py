@@ -125,7 +125,9 @@ class RecordingFolder:
             color = read_png(self.path / "color" / f"{i:06d}.png", cv2.IMREAD_COLOR)
             raw = read_png(self.path / "depth" / f"{j:06d}.png", cv2.IMREAD_UNCHANGED)
             if raw.ndim != 2 or raw.dtype != np.uint16:
-                raise PerceptionError(f"{self.path / 'depth' / f'{j:06d}.png'}: depth must be 16-bit single-channel")
+                raise PerceptionError(
+                    f"{self.path / 'depth' / f'{j:06d}.png'}: depth must be 16-bit single-channel"
+                )
             expected = (self.intrinsics.height, self.intrinsics.width)
             if raw.shape != expected or color.shape[:2] != expected:
                 raise PerceptionError(f"frame {i}: image size differs from intrinsics {expected}")
@@ -169,7 +171,9 @@ class RecordingWriter:
         i = len(self._rows)
         cv2.imwrite(str(self._tmp / "color" / f"{i:06d}.png"), color)
         raw = np.where(np.isfinite(depth_m), np.round(depth_m / self.intrinsics.depth_scale), 0)
-        cv2.imwrite(str(self._tmp / "depth" / f"{i:06d}.png"), np.clip(raw, 0, 65535).astype(np.uint16))
+        cv2.imwrite(
+            str(self._tmp / "depth" / f"{i:06d}.png"), np.clip(raw, 0, 65535).astype(np.uint16)
+        )
         if openpose is not None:
             (self._tmp / "openpose" / f"{i:06d}_keypoints.json").write_text(json.dumps(openpose))
         self._rows.append((i, color_time, depth_time))

@@ -126,7 +126,7 @@ def openpose_people(tracks: KeypointTracks, i: int, intr: Intrinsics, pose: Came
     return {"version": 1.3, "people": people}
 
 
-def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(),  # noqa: B008
+def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(),
                               progress: bool = True) -> KeypointTracks:  # fmt: skip
     """Render ``spec`` into ``folder`` (a new recording folder); returns the ground truth."""
     folder = Path(folder)
@@ -143,7 +143,9 @@ def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(
     rays = intr.rays()
     wall_x = -1.8  # the back wall (x = const plane) behind both people
     world_dirs = rays @ pose.rotation.T
-    wall = (wall_x - pose.translation[0]) / np.where(np.abs(world_dirs[..., 0]) > 1e-9, world_dirs[..., 0], 1e-9)
+    wall = (wall_x - pose.translation[0]) / np.where(
+        np.abs(world_dirs[..., 0]) > 1e-9, world_dirs[..., 0], 1e-9
+    )
     wall = np.where(wall > 0, wall, 8.0)  # optical-axis depth of the wall, per pixel (z = 1 rays)
     with RecordingWriter(folder, intr, pose).open() as writer:
         n = len(tracks.subjects["A"].t)
@@ -167,11 +169,15 @@ def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(
                 view_depth, view_colour = depth[v0:v1, u0:u1], colour[v0:v1, u0:u1]
                 closer = np.isfinite(d) & (d < view_depth)
                 view_depth[closer] = d[closer]
-                view_colour[closer] = np.asarray(colour_bgr, float) * (1.25 - 0.1 * d[closer])[:, None]
+                view_colour[closer] = (
+                    np.asarray(colour_bgr, float) * (1.25 - 0.1 * d[closer])[:, None]
+                )
             noisy = depth + spec.depth_noise * depth**2 * rng.normal(size=depth.shape)
             noisy[rng.random(depth.shape) < spec.hole_fraction] = np.nan
             t = float(tracks.subjects["A"].t[i])
-            people = openpose_people(tracks, i, intr, pose, rng, spec.keypoint_noise_px, spec.dropout)
+            people = openpose_people(
+                tracks, i, intr, pose, rng, spec.keypoint_noise_px, spec.dropout
+            )
             writer.add(np.clip(colour, 0, 255).astype(np.uint8), noisy, t, t, people)
         seeds = {}
         for name, tr in tracks.subjects.items():

@@ -95,7 +95,11 @@ def test_demo_runs_the_whole_pipeline(tmp_path):
     assert out.stdout.count("[ok]") == 6
     assert (tmp_path / "demo_summary.md").is_file()
     assert (tmp_path / "e2_roles_constant_vs_learned.png").is_file()
-    assert {p.name for p in (tmp_path / "learned").iterdir()} >= {"model_A.npz", "model_B.npz", "figures"}
+    assert {p.name for p in (tmp_path / "learned").iterdir()} >= {
+        "model_A.npz",
+        "model_B.npz",
+        "figures",
+    }
     e2b = next(tmp_path.glob("e2_learned_y-*"))
     metrics = json.loads((e2b / "metrics.json").read_text())
     assert metrics["stable"] and metrics["puller_led_fraction"] >= 0.8

@@ -1,0 +1,141 @@
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from framework.keypoint_tracks import load_tracks
+from perception.errors import PerceptionError
+from perception.extraction import IdentityTracker, SubjectSeed, fill_gaps, keypoint_depth
+from perception.pipeline import extract_recording
+from perception.recording import RecordingFolder
+
+
+@pytest.fixture(scope="module")
+def extracted(recording):
+    folder, truth = recording
+    tracks, report = extract_recording(folder, progress=False)
+    return tracks, report, truth
+
+
+def errors(tracks, truth, name, kp):
+    s, g = tracks.subjects[name], truth.subjects[name]
+    return np.linalg.norm(getattr(s, kp)[s.valid] - getattr(g, kp)[s.valid], axis=1)
+
+
+@pytest.mark.parametrize("kp", ["shoulder", "wrist"])
+def test_extracted_3d_within_1cm_median_3cm_p95(extracted, kp):
+    """20 % depth holes and 2 px keypoint noise (the conftest recording)."""
+    tracks, report, truth = extracted
+    for name in ("A", "B"):
+        assert report.subjects[name].valid >= 0.95 * report.subjects[name].frames
+        e = errors(tracks, truth, name, kp)
+        assert np.median(e) < 0.01 and np.percentile(e, 95) < 0.03
+
+
+@pytest.mark.xfail(strict=True, reason="elbow depth biased ≈1 cm toward the camera (issue #6 note)")
+def test_extracted_elbow_within_1cm_median_3cm_p95(extracted):
+    tracks, _, truth = extracted
+    for name in ("A", "B"):
+        e = errors(tracks, truth, name, "elbow")
+        assert np.median(e) < 0.01 and np.percentile(e, 95) < 0.03
+
+
+def test_elbow_error_as_measured_today(extracted):
+    """What the elbow does reach (so that a regression shows): median < 2 cm, p95 < 5 cm."""
+    tracks, _, truth = extracted
+    for name in ("A", "B"):
+        e = errors(tracks, truth, name, "elbow")
+        assert np.median(e) < 0.02 and np.percentile(e, 95) < 0.05
+
+
+def test_identities_follow_continuity_not_detection_order(extracted):
+    tracks, _, truth = extracted
+    # the JSON lists the people in random order; a swap would put A's wrist 1 m away
+    for name in ("A", "B"):
+        assert errors(tracks, truth, name, "wrist").max() < 0.05
+
+
+def test_identity_kept_through_a_crossing():
+    seeds = {"A": SubjectSeed("right", (100.0, 200.0)), "B": SubjectSeed("right", (500.0, 200.0))}
+    tracker = IdentityTracker(seeds, max_jump=150.0)
+    for k in range(41):  # A moves right, B left; they cross at frame 20
+        ua, ub = 100.0 + 20 * k, 500.0 - 20 * k
+        arm = lambda u: {"right": np.array([[u, 200, 1], [u, 250, 1], [u, 300, 1]], float),  # noqa: E731
+                         "left": np.full((3, 3), np.nan)}  # fmt: skip
+        people = [arm(ub), arm(ua)] if k % 2 else [arm(ua), arm(ub)]
+        out = tracker.assign(people)
+        assert out["A"][0, 0] == pytest.approx(ua) and out["B"][0, 0] == pytest.approx(ub)
+
+
+def test_depth_window_skips_holes_and_gaps_are_bounded():
+    depth = np.full((10, 10), np.nan)
+    depth[4, 4], depth[5, 6] = 2.0, 2.2
+    assert keypoint_depth(depth, 5.0, 5.0, 2) == pytest.approx(2.1)
+    assert np.isnan(keypoint_depth(np.full((10, 10), np.nan), 5, 5, 2))
+    assert np.isnan(keypoint_depth(depth, 50, 5, 2))
+    pts = np.arange(10, dtype=float)[:, None, None] * np.ones((10, 3, 3))
+    valid = np.array([1, 0, 0, 1, 0, 0, 0, 0, 1, 1], bool)
+    out, ok, filled = fill_gaps(pts, valid, 3)
+    assert filled == 2 and ok[:4].all() and not ok[4:8].any()
+    np.testing.assert_allclose(out[1:3, 0, 0], [1.0, 2.0])
+
+
+def test_one_person_missing_gives_invalid_frames_without_nan(recording, tmp_path):
+    folder, _ = recording
+    copy = tmp_path / "rec"
+    shutil.copytree(folder, copy)
+    for i in range(10, 20):  # subject B leaves the picture for 10 frames
+        path = copy / "openpose" / f"{i:06d}_keypoints.json"
+        data = json.loads(path.read_text())
+        data["people"] = [
+            p
+            for p in data["people"]
+            if np.asarray(p["pose_keypoints_2d"]).reshape(-1, 3)[5, 0] < 320
+        ]
+        path.write_text(json.dumps(data))
+    tracks, report = extract_recording(copy, progress=False)
+    b = tracks.subjects["B"]
+    assert not b.valid[11:19].any() and b.valid[:10].all()
+    assert report.subjects["B"].longest_gap >= 8
+    for kp in ("shoulder", "elbow", "wrist"):
+        assert np.isfinite(getattr(b, kp)).all()  # invalid frames carry zeros, never NaN
+    assert tracks.subjects["A"].valid.mean() > 0.95
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (
+            lambda d: (d / "openpose" / "000003_keypoints.json").write_text("{not json"),
+            "not valid JSON",
+        ),
+        (
+            lambda d: (d / "depth" / "000004.png").write_bytes(b"\x89PNG broken"),
+            "not a readable PNG",
+        ),
+        (lambda d: (d / "color" / "000005.png").unlink(), "missing frame"),
+        (lambda d: (d / "intrinsics.yaml").write_text("fx: 1\\n"), "missing keys"),
+    ],
+)
+def test_corrupt_inputs_raise_naming_the_file(recording, tmp_path, damage, message):
+    folder, _ = recording
+    copy = tmp_path / "rec"
+    shutil.copytree(folder, copy)
+    damage(copy)
+    with pytest.raises(PerceptionError, match=message):
+        extract_recording(copy, progress=False)
+
+
+def test_recording_reader_pairs_and_converts(recording):
+    folder, _ = recording
+    rec = RecordingFolder(folder)
+    assert rec.dropped == 0 and len(rec) == 80
+    frame = next(rec.frames())
+    assert frame.depth.dtype == float and np.isnan(frame.depth).mean() == pytest.approx(
+        0.2, abs=0.02
+    )
+    assert frame.color.shape == (480, 640, 3) and len(frame.openpose["people"]) == 2
+    assert load_tracks(folder / "ground_truth.npz").subjects["B"].side == "left"

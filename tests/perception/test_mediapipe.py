@@ -1,0 +1,70 @@
+"""The MediaPipe backend on a real photograph that a package ships (scikit-image's astronaut)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+from skimage import data
+
+from perception.pose_backends import MediaPipeBackend
+from tests.framework.test_cli import stiffcast
+
+#: Hand annotation of the astronaut photograph (512×512), joint centres as seen through the
+#: suit, person's right = image left. Her left arm is hidden behind the helmet: not annotated.
+ANNOTATED = {
+    ("right", "shoulder"): (100, 245),
+    ("left", "shoulder"): (310, 255),
+    ("right", "elbow"): (60, 410),
+    ("right", "wrist"): (145, 478),
+}
+#: 40 px = 8 % of the image: our annotation of joint centres under a bulky suit is uncertain by
+#: ±20 px, and pose models place landmarks within ~5 % of the torso size on such photos.
+TOLERANCE_PX = 40.0
+
+
+@pytest.fixture(scope="module")
+def arms():
+    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True))
+    try:
+        return backend.detect_image(data.astronaut())
+    finally:
+        backend.close()
+
+
+def test_finds_shoulders_elbow_and_wrist_of_a_real_person(arms):
+    assert arms is not None
+    index = {"shoulder": 0, "elbow": 1, "wrist": 2}
+    for (side, joint), expected in ANNOTATED.items():
+        u, v, _visibility = arms[side][index[joint]]
+        assert np.hypot(u - expected[0], v - expected[1]) < TOLERANCE_PX, (side, joint, u, v)
+    assert arms["right"][0, 2] > 0.9 and arms["left"][0, 2] > 0.9  # shoulders clearly visible
+
+
+def test_detect_cli_prints_openpose_style_json(tmp_path):
+    path = tmp_path / "astronaut.png"
+    cv2.imwrite(str(path), cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR))
+    out = stiffcast("detect", str(path))
+    assert out.returncode == 0, out.stderr
+    frame = json.loads(out.stdout.strip().splitlines()[-1])
+    kp = np.array(frame["people"][0]["pose_keypoints_2d"]).reshape(-1, 3)
+    assert (
+        np.hypot(*(kp[2, :2] - ANNOTATED["right", "shoulder"])) < TOLERANCE_PX
+    )  # BODY_25 RShoulder
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"nope")
+    out = stiffcast("detect", str(bad))
+    assert out.returncode == 1 and "not a readable image" in out.stderr
+
+
+def test_mediapipe_is_the_wheel_with_bundled_models():
+    import mediapipe
+
+    assert mediapipe.__version__ == "0.10.21"
+    out = subprocess.run([sys.executable, "-m", "pip", "show", "opencv-contrib-python"],
+                         capture_output=True, text=True)  # fmt: skip
+    assert out.returncode != 0  # no second cv2 beside opencv-python-headless
