@@ -194,7 +194,10 @@ def _cmd_extract(args: argparse.Namespace) -> int:
     from framework.keypoint_tracks import save_tracks
     from perception.pipeline import extract_recording
 
-    tracks, report = extract_recording(args.recording, args.backend, progress=not args.quiet)
+    tracks, report = extract_recording(
+        args.recording, args.backend, progress=not args.quiet, subjects=args.subjects,
+        camera_pose=args.camera_pose, topics=tuple(args.topics) if args.topics else None,
+    )  # fmt: skip
     save_tracks(tracks, args.output)
     print(report.summary())
     print(f"keypoint tracks written to {args.output}")
@@ -333,6 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("recording", help="recording folder")
     p.add_argument("-o", "--output", required=True, help="keypoint tracks (.npz)")
     p.add_argument("--backend", default="openpose", help="2D pose backend (openpose, mediapipe, …)")
+    p.add_argument("--subjects", help="subjects.yaml (default: the recording's own)")
+    p.add_argument("--camera-pose", help="camera_pose.yaml (default: the recording's own)")
+    p.add_argument("--topics", nargs=3, metavar=("COLOR", "DEPTH", "INFO"),
+                   help="bag topics: colour Image, aligned depth Image, CameraInfo")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_extract)
 

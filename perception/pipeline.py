@@ -6,7 +6,7 @@ from pathlib import Path
 
 from framework.keypoint_tracks import KeypointTracks
 from framework.registry import POSE_BACKENDS
-from perception.camera import read_yaml_mapping
+from perception.camera import load_camera_pose, read_yaml_mapping
 from perception.errors import PerceptionError
 from perception.extraction import ExtractionReport, ExtractionSettings, SubjectSeed, extract_tracks
 from perception.recording import RecordingFolder
@@ -31,11 +31,34 @@ def load_subjects(path: Path) -> dict[str, SubjectSeed]:
     return seeds
 
 
+def is_bag(path: Path) -> bool:
+    """A ROS1 ``.bag`` file, or a ROS2 bag folder (``metadata.yaml``)."""
+    return path.suffix == ".bag" or (path.is_dir() and (path / "metadata.yaml").is_file())
+
+
 def extract_recording(path: str | Path, backend: str = "openpose", progress: bool = True,
                       settings: ExtractionSettings = ExtractionSettings(),  # noqa: B008
+                      subjects: str | Path | None = None, camera_pose: str | Path | None = None,
+                      topics: tuple[str, str, str] | None = None,
                       ) -> tuple[KeypointTracks, ExtractionReport]:  # fmt: skip
-    recording = RecordingFolder(path)
-    seeds = load_subjects(recording.path / "subjects.yaml")
+    """A recording folder or a bag → tracks. ``subjects``/``camera_pose`` override (bags: give
+    them) the folder's ``subjects.yaml``/``camera_pose.yaml``; ``topics`` = colour, depth, info."""
+    path = Path(path)
+    if is_bag(path):
+        from perception.rosbag_reader import RosbagRecording
+
+        if topics is None or subjects is None:
+            raise PerceptionError(
+                f"{path}: a bag needs --topics COLOR DEPTH INFO and --subjects FILE"
+            )
+        recording = RosbagRecording(path, *topics)
+    else:
+        recording = RecordingFolder(path)
+    if camera_pose is not None:
+        recording.camera_pose = load_camera_pose(Path(camera_pose))
+    seeds = load_subjects(
+        Path(subjects) if subjects is not None else recording.path / "subjects.yaml"
+    )
     cls = POSE_BACKENDS.get(backend)
     detector = cls(cls.Params())
     try:

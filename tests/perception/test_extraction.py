@@ -139,3 +139,18 @@ def test_recording_reader_pairs_and_converts(recording):
     )
     assert frame.color.shape == (480, 640, 3) and len(frame.openpose["people"]) == 2
     assert load_tracks(folder / "ground_truth.npz").subjects["B"].side == "left"
+
+
+def test_extract_cli_writes_tracks_and_reports_quality(recording, tmp_path):
+    from tests.framework.test_cli import stiffcast
+
+    folder, _ = recording
+    out = stiffcast("extract", str(folder), "-o", str(tmp_path / "t.npz"), "-q")
+    assert out.returncode == 0, out.stderr
+    assert "subject A:" in out.stdout and "frames valid" in out.stdout
+    assert load_tracks(tmp_path / "t.npz").subjects["A"].valid.all()
+    out = stiffcast("plot-tracks", str(tmp_path / "t.npz"), "-o", str(tmp_path / "fig"))
+    assert out.returncode == 0 and (tmp_path / "fig" / "tracks_B.png").is_file()
+    out = stiffcast("extract", str(tmp_path / "nope"), "-o", str(tmp_path / "x.npz"))
+    assert out.returncode == 1 and "recording folder not found" in out.stderr
+    assert not (tmp_path / "x.npz").exists()
