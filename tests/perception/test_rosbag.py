@@ -17,7 +17,7 @@ T = TS.types
 def header(t: float):
     sec = int(t)
     return T["std_msgs/msg/Header"](
-        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((t - sec) * 1e9))),
+        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t - sec) * 1e9)),
         frame_id="cam",
     )
 
