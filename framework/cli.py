@@ -197,6 +197,7 @@ def _cmd_extract(args: argparse.Namespace) -> int:
     tracks, report = extract_recording(
         args.recording, args.backend, progress=not args.quiet, subjects=args.subjects,
         camera_pose=args.camera_pose, topics=tuple(args.topics) if args.topics else None,
+        video=args.video,
     )  # fmt: skip
     save_tracks(tracks, args.output)
     print(report.summary())
@@ -338,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", default="openpose", help="2D pose backend (openpose, mediapipe, …)")
     p.add_argument("--subjects", help="subjects.yaml (default: the recording's own)")
     p.add_argument("--camera-pose", help="camera_pose.yaml (default: the recording's own)")
+    p.add_argument(
+        "--video", help="colour frames from this video instead of color/ (depth folder + video)"
+    )
     p.add_argument("--topics", nargs=3, metavar=("COLOR", "DEPTH", "INFO"),
                    help="bag topics: colour Image, aligned depth Image, CameraInfo")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

@@ -1,7 +1,9 @@
 """``stiffcast demo``: the bundled pipeline, end to end, with what exists today.
 
-Each stage runs for real or is reported as not yet available — never faked. Stages are added
-here as the pipeline lands (perception → learning → experiments E1/E2 → figures).
+Each stage runs for real — never faked — and a failing stage is reported as such: perception
+(a synthetic RGB-D recording → 3D keypoints, against its ground truth) → learning (the bundled
+demonstration → CDS → GMM/GMR models of subjects A and B) → the experiments E1, E2a, E2b
+(short versions) → figures and a summary table.
 """
 
 from __future__ import annotations
@@ -49,6 +51,33 @@ def run_demo(output: Path, progress: bool = True) -> int:
     results: list[Path] = []
     models: dict[str, Path] = {}
     e2a_path: list[Path] = []
+
+    def perceive() -> str:
+        import dataclasses
+
+        from perception.figures import draw_tracks
+        from perception.pipeline import extract_recording
+        from perception.synthetic_recording import RenderSpec, write_synthetic_recording
+
+        base = RenderSpec()
+        spec = dataclasses.replace(base, motion=dataclasses.replace(base.motion, duration=4.0))
+        folder = output / "recording"
+        if folder.exists():
+            import shutil
+
+            shutil.rmtree(folder)
+        truth = write_synthetic_recording(folder, spec, progress=False)
+        tracks, report = extract_recording(folder, progress=False)
+        draw_tracks(tracks, output / "recording-figures")
+        errs = []
+        for name, s in tracks.subjects.items():
+            g = truth.subjects[name]
+            for kp in ("shoulder", "elbow", "wrist"):
+                e = np.linalg.norm(getattr(s, kp)[s.valid] - getattr(g, kp)[s.valid], axis=1)
+                errs.append(f"{name} {kp} {100 * np.median(e):.1f}")
+        valid = min(q.valid / max(q.frames, 1) for q in report.subjects.values())
+        return (f"4 s RGB-D recording (20 % depth holes, 2 px keypoint noise) → OpenPose JSON → 3D: "
+                f"{100 * valid:.0f} % frames valid; median error [cm] {', '.join(errs)} → {folder}")  # fmt: skip
 
     def learn() -> str:
         from framework.keypoint_tracks import load_tracks
@@ -107,14 +136,11 @@ def run_demo(output: Path, progress: bool = True) -> int:
     stages = [
         ("robot model", _stage_robot_model),
         ("experiment configs", _stage_configs),
+        ("perception: synthetic recording → 3D keypoints", perceive),
         ("CDS + GMM/GMR learning of subjects A and B", learn),
         ("E1 stiffness in z (short sweep)", e1),
         ("E2a constant K_y (short)", e2_constant),
         ("E2b learned K_y (short)", e2_learned),
-    ]
-    pending = [
-        "rendered RGB-D recording + 2D pose + 3D keypoint extraction (issue #6); the bundled "
-        "tracks are the synthetic generator's ground truth",
     ]
     failed = False
     for title, stage in stages:
@@ -123,15 +149,14 @@ def run_demo(output: Path, progress: bool = True) -> int:
         except StiffcastError as exc:
             failed = True
             print(f"[FAIL] {title}: {exc}", flush=True)
-    for item in pending:
-        print(f"[todo] {item}: not available yet")
     if results:
         text = table(collect_rows(results), markdown=True)
         summary = output / "demo_summary.md"
         write_atomic(summary, lambda f: f.write((text + "\n").encode("utf-8")))
         print()
         print(table(collect_rows(results)))
-        figures = [output / "learned" / "figures", *(p / "figures" for p in results)]
+        figures = [output / "recording-figures", output / "learned" / "figures",
+                   *(p / "figures" for p in results)]  # fmt: skip
         if (output / "e2_roles_constant_vs_learned.png").is_file():
             figures.append(output / "e2_roles_constant_vs_learned.png")
         print(f"\nfigures: {', '.join(str(f) for f in figures)} (and figures/ of each sweep run)")

@@ -6,8 +6,9 @@ small window around it (the paper's "closest proximity pixels"; 0/NaN pixels are
 outliers (depth further than ``outlier_depth`` from the median of that person's three
 keypoints) dropped → deprojection of the visible surface point, which lies ``surface_offset``
 in front of the joint centre, so the joint is that far further along the viewing ray → camera
-to W (``camera_pose.yaml``; without it the tracks stay in the optical frame and the report says
-so).
+to W (``camera_pose.yaml``). Without a camera pose the task frame is estimated from the saw line
+(:func:`task_frame_from_saw_line`: y from subject A's mean wrist to subject B's, z the image's
+up made orthogonal to it, origin between the wrists), and the report says so.
 
 Known limitation: the elbow's depth is the least reliable. With the arm slanted away from the
 camera, the ray through the elbow pixel meets the upper arm's surface before the elbow, which
@@ -82,8 +83,11 @@ class ExtractionReport:
     def summary(self) -> str:
         lines = [q.line(n) for n, q in self.subjects.items()]
         lines.append(f"{self.dropped_frames} colour frames dropped (no depth within tolerance)")
-        if self.frame != "W":
-            lines.append("no camera_pose.yaml: keypoints are in the camera's optical frame, not W")
+        if self.frame == "estimated":
+            lines.append("no camera pose: the task frame was estimated from the saw line "
+                         "(y from A's wrists to B's, z the image's up)")  # fmt: skip
+        elif self.frame != "W":
+            lines.append("no camera pose: keypoints are in the camera's optical frame, not W")
         return "\n".join(lines)
 
 
@@ -147,6 +151,21 @@ def _assignments(n_subjects: int, n_people: int):
         if perm not in seen:
             seen.add(perm)
             yield perm
+
+
+def task_frame_from_saw_line(wrist_a: np.ndarray, wrist_b: np.ndarray) -> CameraPose:
+    """Optical frame → estimated task frame from the mean wrists (optical frame, (3,) each)."""
+    y = wrist_b - wrist_a
+    if np.linalg.norm(y) < 0.2:
+        raise PerceptionError("the two subjects' wrists are too close to define the saw line")
+    y = y / np.linalg.norm(y)
+    up = np.array([0.0, -1.0, 0.0])  # image up, in the optical frame
+    z = up - (up @ y) * y
+    z /= np.linalg.norm(z)
+    x = np.cross(y, z)
+    R = np.column_stack([x, y, z])  # task axes in the optical frame
+    origin = 0.5 * (wrist_a + wrist_b)
+    return CameraPose(R.T, -R.T @ origin)
 
 
 def keypoint_depth(depth: np.ndarray, u: float, v: float, window: int) -> float:
@@ -246,6 +265,13 @@ def extract_tracks(
     if not times:
         raise PerceptionError("the recording has no usable frames")
     t = np.array(times)
+    frame_name = "W"
+    if camera_pose is None and {"A", "B"} <= set(seeds):
+        wrists = [np.nanmean(np.array(pts[n])[:, 2], axis=0) for n in ("A", "B")]
+        camera_pose = task_frame_from_saw_line(*wrists)
+        frame_name = "estimated"
+    elif camera_pose is None:
+        frame_name = "optical"
     subjects = {}
     for name, seed in seeds.items():
         p = np.array(pts[name])  # (T, 3, 3) optical frame
@@ -259,7 +285,7 @@ def extract_tracks(
         q.valid, q.filled, q.longest_gap = int(valid.sum()), filled, longest_run(~valid)
         subjects[name] = SubjectTrack(t=t, shoulder=p[:, 0], elbow=p[:, 1], wrist=p[:, 2],
                                       valid=valid, side=seed.side)  # fmt: skip
-    report = ExtractionReport(quality, frame="W" if camera_pose is not None else "optical")
+    report = ExtractionReport(quality, frame=frame_name)
     return KeypointTracks(
         subjects, source=source, intrinsics=(intr.fx, intr.fy, intr.cx, intr.cy)
     ), report

@@ -39,7 +39,7 @@ def is_bag(path: Path) -> bool:
 def extract_recording(path: str | Path, backend: str = "openpose", progress: bool = True,
                       settings: ExtractionSettings = ExtractionSettings(),  # noqa: B008
                       subjects: str | Path | None = None, camera_pose: str | Path | None = None,
-                      topics: tuple[str, str, str] | None = None,
+                      topics: tuple[str, str, str] | None = None, video: str | Path | None = None,
                       ) -> tuple[KeypointTracks, ExtractionReport]:  # fmt: skip
     """A recording folder or a bag → tracks. ``subjects``/``camera_pose`` override (bags: give
     them) the folder's ``subjects.yaml``/``camera_pose.yaml``; ``topics`` = colour, depth, info."""
@@ -53,7 +53,7 @@ def extract_recording(path: str | Path, backend: str = "openpose", progress: boo
             )
         recording = RosbagRecording(path, *topics)
     else:
-        recording = RecordingFolder(path)
+        recording = RecordingFolder(path, video=video)
     if camera_pose is not None:
         recording.camera_pose = load_camera_pose(Path(camera_pose))
     seeds = load_subjects(
@@ -64,7 +64,7 @@ def extract_recording(path: str | Path, backend: str = "openpose", progress: boo
     try:
         tracks, report = extract_tracks(
             recording.frames(), len(recording), recording.intrinsics, recording.camera_pose, seeds,
-            detector.detect, settings, progress, source=f"{recording.path} ({backend})",
+            detector.detect, settings, progress, source=f"{recording.path.name} ({backend})",
         )  # fmt: skip
     finally:
         detector.close()

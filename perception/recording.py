@@ -14,6 +14,9 @@ converted to.
 Colour and depth are paired by timestamp: each colour frame takes the nearest depth frame within
 ``tolerance`` seconds (default: half the median colour period); colour frames with none are
 dropped and counted.
+
+A video file plus a depth folder is the same layout with the colour frames taken, in order, from
+the video (``video=``) instead of ``color/``; ``timestamps.csv`` then dates the video's frames.
 """
 
 from __future__ import annotations
@@ -79,8 +82,12 @@ def read_openpose_json(path: Path) -> dict:
 class RecordingFolder:
     """Reader of the recording folder format (module docstring)."""
 
-    def __init__(self, path: str | Path, tolerance: float | None = None):
+    def __init__(self, path: str | Path, tolerance: float | None = None,
+                 video: str | Path | None = None):  # fmt: skip
         self.path = Path(path)
+        self.video = Path(video) if video is not None else None
+        if self.video is not None and not self.video.is_file():
+            raise PerceptionError(f"{self.video}: video file not found")
         if not self.path.is_dir():
             raise PerceptionError(f"{self.path}: recording folder not found")
         self.intrinsics: Intrinsics = load_intrinsics(self.path / "intrinsics.yaml")
@@ -121,8 +128,12 @@ class RecordingFolder:
     def frames(self) -> Iterator[Frame]:
         """Paired frames in time order; a missing or corrupt file raises, naming it."""
         scale = self.intrinsics.depth_scale
+        video = _VideoFrames(self.video) if self.video is not None else None
         for i, t, j in self.pairs:
-            color = read_png(self.path / "color" / f"{i:06d}.png", cv2.IMREAD_COLOR)
+            if video is not None:
+                color = video.frame(i)
+            else:
+                color = read_png(self.path / "color" / f"{i:06d}.png", cv2.IMREAD_COLOR)
             raw = read_png(self.path / "depth" / f"{j:06d}.png", cv2.IMREAD_UNCHANGED)
             if raw.ndim != 2 or raw.dtype != np.uint16:
                 raise PerceptionError(
@@ -137,6 +148,25 @@ class RecordingFolder:
             if self.has_openpose:
                 op = read_openpose_json(self.path / "openpose" / f"{i:06d}_keypoints.json")
             yield Frame(i, t, color, depth, op)
+
+
+class _VideoFrames:
+    """Sequential access to a video's frames by index (frames are skipped, never re-read)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self._cap = cv2.VideoCapture(str(path))
+        if not self._cap.isOpened():
+            raise PerceptionError(f"{path}: not a readable video")
+        self._next = 0
+
+    def frame(self, index: int) -> np.ndarray:
+        while self._next <= index:
+            ok, image = self._cap.read()
+            if not ok:
+                raise PerceptionError(f"{self.path}: video ends before frame {index}")
+            self._next += 1
+        return image
 
 
 class RecordingWriter:

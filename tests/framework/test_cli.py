@@ -92,7 +92,7 @@ def test_demo_runs_the_whole_pipeline(tmp_path):
     out = stiffcast("demo", "-o", str(tmp_path), "-q")
     assert out.returncode == 0, out.stdout + out.stderr
     assert "[FAIL]" not in out.stdout
-    assert out.stdout.count("[ok]") == 6
+    assert out.stdout.count("[ok]") == 7
     assert (tmp_path / "demo_summary.md").is_file()
     assert (tmp_path / "e2_roles_constant_vs_learned.png").is_file()
     assert {p.name for p in (tmp_path / "learned").iterdir()} >= {

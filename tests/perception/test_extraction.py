@@ -154,3 +154,45 @@ def test_extract_cli_writes_tracks_and_reports_quality(recording, tmp_path):
     out = stiffcast("extract", str(tmp_path / "nope"), "-o", str(tmp_path / "x.npz"))
     assert out.returncode == 1 and "recording folder not found" in out.stderr
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_video_plus_depth_folder(recording, tmp_path):
+    import cv2
+
+    folder, _ = recording
+    copy = tmp_path / "rec"
+    shutil.copytree(folder, copy)
+    video = tmp_path / "color.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 20.0, (640, 480))
+    assert writer.isOpened()
+    for i in range(80):
+        writer.write(cv2.imread(str(copy / "color" / f"{i:06d}.png")))
+    writer.release()
+    shutil.rmtree(copy / "color")
+    rec = RecordingFolder(copy, video=video)
+    frames = list(rec.frames())
+    assert len(frames) == 80 and frames[-1].color.shape == (480, 640, 3)
+    tracks, _ = extract_recording(copy, progress=False, video=video)
+    assert tracks.subjects["A"].valid.mean() > 0.95
+    with pytest.raises(PerceptionError, match="video file not found"):
+        RecordingFolder(copy, video=tmp_path / "none.avi")
+
+
+def test_task_frame_estimated_from_the_saw_line_without_camera_pose(recording, tmp_path, extracted):
+    folder, truth = recording
+    copy = tmp_path / "rec"
+    shutil.copytree(folder, copy)
+    (copy / "camera_pose.yaml").unlink()
+    tracks, report = extract_recording(copy, progress=False)
+    assert report.frame == "estimated" and "saw line" in report.summary()
+    reference, _, _ = extracted
+    # same geometry up to the frame: segment lengths agree, y runs from A to B
+    for name in ("A", "B"):
+        a, b = tracks.subjects[name], reference.subjects[name]
+        la = np.linalg.norm(a.wrist - a.shoulder, axis=1)
+        lb = np.linalg.norm(b.wrist - b.shoulder, axis=1)
+        np.testing.assert_allclose(la, lb, atol=1e-9)
+    assert tracks.subjects["B"].wrist[:, 1].mean() > tracks.subjects["A"].wrist[:, 1].mean() + 0.5
+    # the saw line is along W's y in the truth, so y motion is reproduced, centred at 0
+    np.testing.assert_allclose(tracks.subjects["A"].wrist[:, 1].mean(),
+                               truth.subjects["A"].wrist[:, 1].mean(), atol=0.05)  # fmt: skip
