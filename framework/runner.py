@@ -30,9 +30,7 @@ def simulation_backend(loaded: LoadedConfig, run_dir: Path, progress: bool) -> d
     try:
         from sim.episode import run_episode
     except ImportError as exc:
-        raise RunError(
-            f"the simulation backend is not available ({exc}); it is built in issue #5"
-        ) from exc
+        raise RunError(f"the simulation backend (sim) cannot be imported: {exc}") from exc
     return run_episode(loaded, run_dir, progress=progress)
 
 

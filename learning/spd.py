@@ -68,19 +68,23 @@ def exp_matrix(v: np.ndarray) -> np.ndarray:
     return _sym_fn(A, np.exp)
 
 
+_CODECS = {"cholesky": (cholesky_vector, cholesky_matrix), "spd": (log_vector, exp_matrix)}
+
+
+def _codec(representation: str):
+    try:
+        return _CODECS[representation]
+    except KeyError:
+        raise LearningError(
+            f"unknown representation {representation!r}; use one of {REPRESENTATIONS}"
+        ) from None
+
+
 def encode(K: np.ndarray, representation: Representation) -> np.ndarray:
     """SPD matrices → vectors in ``representation``."""
-    if representation == "cholesky":
-        return cholesky_vector(K)
-    if representation == "spd":
-        return log_vector(K)
-    raise LearningError(f"unknown representation {representation!r}; use one of {REPRESENTATIONS}")
+    return _codec(representation)[0](K)
 
 
 def decode(v: np.ndarray, representation: Representation) -> np.ndarray:
     """Vectors in ``representation`` → symmetric PSD (cholesky) or SPD (spd) matrices."""
-    if representation == "cholesky":
-        return cholesky_matrix(v)
-    if representation == "spd":
-        return exp_matrix(v)
-    raise LearningError(f"unknown representation {representation!r}; use one of {REPRESENTATIONS}")
+    return _codec(representation)[1](v)
