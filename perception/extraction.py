@@ -10,10 +10,11 @@ to W (``camera_pose.yaml``). Without a camera pose the task frame is estimated f
 (:func:`task_frame_from_saw_line`: y from subject A's mean wrist to subject B's, z the image's
 up made orthogonal to it, origin between the wrists), and the report says so.
 
-Known limitation: the elbow's depth is the least reliable. With the arm slanted away from the
-camera, the ray through the elbow pixel meets the upper arm's surface before the elbow, which
-biases the elbow ≈ 1 cm toward the camera on the synthetic recordings (shoulder and wrist are
-unbiased).
+A limb that runs from a joint toward the camera hides the joint behind its own side: the ray
+meets the cylinder r/sin θ before the joint rather than r (:func:`slanted_surface_offsets`,
+from a first estimate of the arm). Known limitation: the elbow's depth stays the least reliable
+(its window mixes the upper arm, the forearm and what lies behind): on the synthetic recordings
+it is ≈ 0.6 cm too close with ≈ 1.2 cm of scatter, where shoulder and wrist are unbiased.
 
 Over time: gaps of at most ``max_gap`` frames between valid frames are filled by linear
 interpolation and counted in the report; longer gaps stay invalid — nothing is invented
@@ -39,6 +40,8 @@ from perception.openpose import ARM_KEYPOINTS
 #: Default distance joint centre → visible surface [m]: the radius of the thickest segment at
 #: each joint of an adult arm (upper arm at shoulder and elbow, the hand at the wrist).
 SURFACE_OFFSET = {"shoulder": 0.05, "elbow": 0.05, "wrist": 0.045}
+#: Radii of the arm segments [m] (adult upper arm and forearm).
+SEGMENT_RADIUS = {"upper_arm": 0.05, "forearm": 0.04}
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,8 @@ class ExtractionSettings:
     max_jump: float = 150.0  # [px] a person further than this from where it was is not it
     smoothing_window: int = 5  # [frames] Savitzky–Golay (quadratic) over valid runs; 0 = off
     surface_offset: dict[str, float] = field(default_factory=lambda: dict(SURFACE_OFFSET))
+    segment_radius: dict[str, float] = field(default_factory=lambda: dict(SEGMENT_RADIUS))
+    slant_correction: bool = True
 
 
 @dataclass
@@ -189,8 +194,37 @@ def lift_arm(
         med = np.nanmedian(z)
         z[np.abs(z - med) > settings.outlier_depth] = np.nan
     surface = intr.deproject(arm[:, 0], arm[:, 1], z)
+    rays = surface / np.linalg.norm(surface, axis=1)[:, None]
     offset = np.array([settings.surface_offset[k] for k in ARM_KEYPOINTS])
-    return surface * (1.0 + offset / np.linalg.norm(surface, axis=1))[:, None]
+    first = surface + offset[:, None] * rays
+    if settings.slant_correction and np.isfinite(first).all():
+        offset = slanted_surface_offsets(first, rays, offset, settings)
+    return surface + offset[:, None] * rays
+
+
+def slanted_surface_offsets(points: np.ndarray, rays: np.ndarray, base: np.ndarray,
+                            settings: ExtractionSettings) -> np.ndarray:  # fmt: skip
+    r"""Distance along each viewing ray from the visible surface to the joint centre [m].
+
+    A limb segment of radius r that runs from the joint *toward* the camera, at an angle θ to
+    the viewing ray, hides the joint behind its own side: the ray meets the cylinder
+    :math:`r / \sin θ` before the joint, not r. Each joint's offset is the largest of its end
+    offset (``base``) and that of every adjacent segment pointing toward the camera (capped at
+    3 r, for segments nearly along the ray).
+    """
+    radii = {
+        (0, 1): settings.segment_radius["upper_arm"],
+        (1, 2): settings.segment_radius["forearm"],
+    }
+    offset = base.copy()
+    for (i, j), r in radii.items():
+        for k, n in ((i, j), (j, i)):
+            d = points[n] - points[k]
+            d /= np.linalg.norm(d)
+            if d @ rays[k] < 0:  # the segment leaves the joint toward the camera
+                sin = np.sqrt(max(1.0 - float(d @ rays[k]) ** 2, 1e-12))
+                offset[k] = max(offset[k], min(r / sin, 3 * r))
+    return offset
 
 
 def fill_gaps(
