@@ -77,6 +77,7 @@ class QPImpedanceParams(ImpedanceParams):
     braking_acceleration: PositiveFloat = 10.0  # [rad/s²] assumed available to stop a joint
     limit_margin: NonNegativeFloat = 0.02  # [rad] kept clear of each position limit
     fallback_damping: NonNegativeFloat = 5.0  # [N·m·s/rad] used when the QP is infeasible
+    task_priority: NonNegativeFloat = 0.0  # [-] soft priority of the Cartesian task (0 = off)
 
 
 @dataclass
@@ -217,6 +218,6 @@ class QPImpedanceController(_ImpedanceBase):
             dyn.q, dyn.dq, self.robot.q_min, self.robot.q_max, self.robot.dq_max,
             p.limit_horizon, p.braking_acceleration, p.limit_margin,
         )  # fmt: skip
-        problem = build_torque_qp(dyn, law.tau, box, accel)
+        problem = build_torque_qp(dyn, law.tau, box, accel, p.task_priority)
         solution = self.solver.solve(problem, dyn)
         return self._finish(solution.tau, law, stiffness, applied, qp=solution, dyn=dyn)

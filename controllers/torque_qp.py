@@ -74,9 +74,21 @@ def build_torque_qp(
     tau_target: np.ndarray,
     box: tuple[np.ndarray, np.ndarray],
     accel: AccelerationBounds,
+    task_priority: float = 0.0,
 ) -> TorqueQP:
-    """Assemble the QP of this module for one tick."""
+    r"""Assemble the QP of this module for one tick.
+
+    ``task_priority`` > 0 adds a soft priority of the Cartesian task over the null space: the
+    metric becomes :math:`M^{-1} + p\,s\,(J M^{-1})^T (J M^{-1})` (s = tr M⁻¹ / tr((JM⁻¹)ᵀJM⁻¹)
+    makes p dimensionless), so when a limit bites the correction goes first into the joint
+    motions that leave the end-effector acceleration unchanged. τ* stays the unconstrained
+    optimum, so with no active limit the result is the law's torque either way.
+    """
     H = dyn.M_inv
+    if task_priority > 0.0:
+        A = dyn.J @ dyn.M_inv  # τ ↦ task acceleration
+        AtA = A.T @ A
+        H = H + task_priority * (np.trace(dyn.M_inv) / np.trace(AtA)) * AtA
     drift = dyn.M_inv @ dyn.nle  # q̈ = M⁻¹τ − M⁻¹n
     return TorqueQP(
         H=H,

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from controllers.arm_dynamics import compute_arm_dynamics
 from controllers.base import CartesianReference, RobotState
-from controllers.joint_limits import joint_acceleration_bounds
+from controllers.joint_limits import AccelerationBounds, joint_acceleration_bounds
 from controllers.robot_model import PANDA_TORQUE_LIMITS, PandaModel
 from controllers.torque_qp import TorqueQPSolver, build_torque_qp, torque_box
 from framework.registry import CONTROLLERS
@@ -143,3 +143,31 @@ def test_torque_rate_ramps_from_previous_torque():
     np.testing.assert_allclose(ub[:4], 87.0)
     np.testing.assert_allclose(ub[4:], 12.0)  # previous torque clipped into the limits first
     np.testing.assert_allclose(lb[4:], 11.0)
+
+
+def test_task_priority_keeps_the_end_effector_acceleration_when_limits_bite():
+    rng = np.random.default_rng(11)
+    q = rng.uniform(PANDA.q_min + 0.3, PANDA.q_max - 0.3)
+    dyn = compute_arm_dynamics(PANDA, q, np.zeros(7))
+    # the law asks the wrist for more than its 12 N·m: only those joints saturate
+    target = dyn.nle + np.array([1.0, -0.5, 0.8, 0.5, 12.5, -3.0, 2.0])
+    box = (-PANDA_TORQUE_LIMITS, PANDA_TORQUE_LIMITS)
+    accel = joint_acceleration_bounds(q, np.zeros(7), PANDA.q_min, PANDA.q_max, PANDA.dq_max,
+                                      0.02, 10.0, 0.02)  # fmt: skip
+    task_error, total_error = {}, {}
+    for priority in (0.0, 100.0):
+        problem = build_torque_qp(dyn, target, box, accel, task_priority=priority)
+        sol = TorqueQPSolver().solve(problem, dyn)
+        assert sol.status == "solved"
+        assert np.all(sol.tau >= box[0]) and np.all(sol.tau <= box[1])
+        task_error[priority] = np.linalg.norm(dyn.J @ dyn.M_inv @ (sol.tau - target))
+        total_error[priority] = (sol.tau - target) @ dyn.M_inv @ (sol.tau - target)
+    # the priority trades joint-space closeness for end-effector acceleration
+    assert task_error[100.0] < 0.5 * task_error[0.0]
+    assert total_error[100.0] > total_error[0.0]
+    # with nothing binding, the priority changes nothing: τ* is returned as is
+    loose = (np.full(7, -1e3), np.full(7, 1e3))
+    free = AccelerationBounds(np.full(7, -1e6), np.full(7, 1e6))
+    for priority in (0.0, 100.0):
+        sol = TorqueQPSolver().solve(build_torque_qp(dyn, target, loose, free, priority), dyn)
+        np.testing.assert_array_equal(sol.tau, target)

@@ -35,7 +35,9 @@ def test_extracted_3d_within_1cm_median_3cm_p95(extracted, kp):
         assert np.median(e) < 0.01 and np.percentile(e, 95) < 0.03
 
 
-@pytest.mark.xfail(strict=True, reason="elbow depth: median 1.05–1.3 cm, p95 3.1–3.2 cm (issue #6 note)")
+@pytest.mark.xfail(
+    strict=True, reason="elbow depth: median 1.05–1.3 cm, p95 3.1–3.2 cm (issue #6 note)"
+)
 def test_extracted_elbow_within_1cm_median_3cm_p95(extracted):
     tracks, _, truth = extracted
     for name in ("A", "B"):
