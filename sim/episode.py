@@ -134,7 +134,9 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
                 row[f"{name}_desired"] = hand_ref.position
                 row[f"{name}_error"] = err
                 row[f"{name}_reactive_force"] = diag.law.wrench[:3] - hand_ref.wrench[:3]
-                row[f"{name}_grasp_force"] = world.grasp_force(name)
+                wrench = world.grasp_wrench(name)
+                row[f"{name}_grasp_force"] = wrench[:3]
+                row[f"{name}_grasp_moment"] = wrench[3:]
                 handle = saw_r @ scene.handles[name].translation + saw_p
                 row[f"{name}_grasp_slip"] = np.linalg.norm(world.tcp_position(name) - handle)
                 row[f"{name}_stiffness_commanded"] = diag.stiffness_commanded

@@ -17,6 +17,7 @@ S_position, S_desired       (T, 3)     TCP and its reference [m]
 S_error                     (T, 3)     E = x_d − x [m]
 S_reactive_force            (T, 3)     F = K e + D ė [N] (impedance part, no feed-forward)
 S_grasp_force               (T, 3)     measured force of the hand on the saw [N]
+S_grasp_moment              (T, 3)     measured moment of the hand on the saw [N·m]
 S_grasp_slip                (T,)       distance TCP – handle point [m] (0 = rigid grasp)
 S_stiffness_commanded       (T, 3, 3)  K from the stiffness source [N/m]
 S_stiffness_applied         (T, 3, 3)  K after the energy tank [N/m]
@@ -54,6 +55,7 @@ _PER_ROBOT = {
     "error": (3,),
     "reactive_force": (3,),
     "grasp_force": (3,),
+    "grasp_moment": (3,),
     "grasp_slip": (),
     "stiffness_commanded": (3, 3),
     "stiffness_applied": (3, 3),

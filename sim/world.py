@@ -173,13 +173,14 @@ class SawingWorld:
             friction += c[10] * np.array(c[11]) + c[12] * np.array(c[13])
         return normal, friction
 
-    def grasp_force(self, name: str) -> np.ndarray:
-        """Force [N] (3,) in W that the hand applies to the saw through the grasp constraint.
+    def grasp_wrench(self, name: str) -> np.ndarray:
+        """Wrench [N, N·m] (6,) that the hand applies to the saw through the grasp constraint.
 
-        PyBullet reports the constraint's force on the parent (the hand); the hand's force on
-        the saw is its opposite. Checked in the tests against the saw's weight at rest.
+        PyBullet reports the constraint's reaction on the parent (the hand) in W axes; the
+        hand's wrench on the saw is its opposite. The force is checked in the tests against the
+        saw's weight at rest.
         """
-        return -np.array(self._pb.getConstraintState(self.grasps[name])[:3])
+        return -np.array(self._pb.getConstraintState(self.grasps[name]))
 
     def tcp_position(self, name: str) -> np.ndarray:
         """Simulated TCP position [m] in W (for cross-checks against Pinocchio)."""
