@@ -30,9 +30,17 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.special import logsumexp
 
 from learning.errors import LearningError
+
+
+def logsumexp(a: np.ndarray, axis: int, keepdims: bool = False) -> np.ndarray:
+    """log Σ exp(a) along ``axis``, shifted by the maximum (never overflows nor underflows to -inf
+    for finite a); numpy-only, several times cheaper than scipy's for the small arrays here."""
+    m = np.max(a, axis=axis, keepdims=True)
+    out = m + np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True))
+    return out if keepdims else np.squeeze(out, axis=axis)
+
 
 FarField = Literal["extrapolate", "prior"]
 

@@ -175,7 +175,12 @@ class GmrCdsStiffness(StiffnessSource):
         self._last_t = t
         alpha = 1.0 if p.filter_time_constant == 0 else min(1.0, dt / p.filter_time_constant)
         step = alpha * (self._target - self._output)
-        w, V = np.linalg.eigh(0.5 * (step + step.T))
-        w = np.minimum(w, p.max_increase_rate * dt)  # increases rate limited, decreases free
-        self._output = self._output + (V * w) @ V.T
+        limit = p.max_increase_rate * dt  # increases rate limited, decreases free
+        if not np.any(
+            step - np.diag(np.diagonal(step))
+        ):  # diagonal: the eigenvalues are the diagonal
+            self._output = self._output + np.diag(np.minimum(np.diagonal(step), limit))
+        else:
+            w, V = np.linalg.eigh(0.5 * (step + step.T))
+            self._output = self._output + (V * np.minimum(w, limit)) @ V.T
         return self._output

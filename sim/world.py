@@ -167,11 +167,14 @@ class SawingWorld:
 
     def floor_contact(self) -> tuple[float, np.ndarray]:
         """(normal force [N] of the kerf floor on the blade, friction force on the blade [N] (3,))."""
-        normal, friction = 0.0, np.zeros(3)
+        normal = fx = fy = fz = 0.0
         for c in self._pb.getContactPoints(self.saw, self.floor):
+            f1, d1, f2, d2 = c[10], c[11], c[12], c[13]
             normal += c[9]
-            friction += c[10] * np.array(c[11]) + c[12] * np.array(c[13])
-        return normal, friction
+            fx += f1 * d1[0] + f2 * d2[0]
+            fy += f1 * d1[1] + f2 * d2[1]
+            fz += f1 * d1[2] + f2 * d2[2]
+        return normal, np.array([fx, fy, fz])
 
     def grasp_wrench(self, name: str) -> np.ndarray:
         """Wrench [N, N·m] (6,) that the hand applies to the saw through the grasp constraint.
