@@ -1,0 +1,2 @@
+"""The ``stiffcast`` sub-commands, one module per stage; each module's ``register`` adds its
+parsers."""

@@ -1,0 +1,127 @@
+"""Experiment commands: validate, run, sweep, stability, report, list, demo."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from framework.config import expand_sweep, load_config
+
+    loaded = load_config(args.file, args.set)
+    n = len(expand_sweep(loaded)) if loaded.config.sweep else 0
+    sweep = f", sweep of {n} runs" if n else ""
+    print(
+        f"{args.file}: valid (schema v{loaded.config.schema_version}, "
+        f"experiment {loaded.config.name!r}{sweep})"
+    )
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from framework.config import load_config
+    from framework.report import table
+    from framework.runner import run_experiment
+
+    loaded = load_config(args.file, args.set)
+    result = run_experiment(loaded, progress=not args.quiet, root=args.root)
+    print(table([(result.path.name, result.metrics)]))
+    print(f"run written to {result.path}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from framework.config import load_config
+    from framework.report import collect_rows, table
+    from framework.runner import run_sweep
+
+    loaded = load_config(args.file, args.set)
+    result = run_sweep(loaded, progress=not args.quiet, root=args.root)
+    print(table(collect_rows([result.path])))
+    print(f"sweep written to {result.path} (summary.json)")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from framework.report import collect_rows, table
+
+    rows = collect_rows([Path(p) for p in args.runs])
+    print(table(rows))
+    if args.markdown:
+        Path(args.markdown).write_text(table(rows, markdown=True) + "\n", encoding="utf-8")
+        print(f"markdown table written to {args.markdown}")
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from framework.registry import REGISTRIES
+
+    for group, registry in REGISTRIES.items():
+        print(f"{group} (entry-point group {registry.group}):")
+        for info in registry.infos():
+            print(f"  {info.name:<16} {info.origin}")
+    return 0
+
+
+def _cmd_stability(args: argparse.Namespace) -> int:
+    from framework.config import load_config
+    from framework.stability_check import format_rows, stability_along_stroke
+
+    rows, info = stability_along_stroke(load_config(args.file, args.set), samples=args.samples)
+    print(format_rows(rows, info))
+    return 0 if all(r.report.stable for r in rows) else 1
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from framework.demo import run_demo
+
+    return run_demo(Path(args.output), progress=not args.quiet)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    def experiment_parser(name: str, help_: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_, description=help_)
+        p.add_argument("file", help="experiment YAML file")
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY.PATH=VALUE",
+            help="override one config value (YAML syntax); repeatable",
+        )
+        return p
+
+    p = experiment_parser("validate", "check an experiment file without running it")
+    p.set_defaults(func=_cmd_validate)
+    for name, func, help_ in (
+        ("run", _cmd_run, "run one experiment"),
+        ("sweep", _cmd_sweep, "run every point of a config's sweep block"),
+    ):
+        p = experiment_parser(name, help_)
+        p.add_argument(
+            "--root",
+            type=Path,
+            default=None,
+            help="run store folder (default: the config's outputs.root)",
+        )
+        p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+        p.set_defaults(func=func)
+
+    p = experiment_parser("stability", "closed-loop poles of the sawing axis along one stroke")
+    p.add_argument("--samples", type=int, default=11, help="positions along the stroke")
+    p.set_defaults(func=_cmd_stability)
+
+    p = sub.add_parser("report", help="print a metrics table of runs or sweeps")
+    p.add_argument("runs", nargs="+", help="run or sweep folders")
+    p.add_argument("--markdown", metavar="FILE", help="also write the table as markdown")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("list", help="list registered things")
+    p.add_argument("what", choices=["plugins"])
+    p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("demo", help="the end-to-end demonstration that `make demo` runs")
+    p.add_argument("-o", "--output", default="runs/demo", help="output folder (default runs/demo)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_demo)

@@ -1,0 +1,128 @@
+"""Learning commands: cds, learn, predict, plot-stiffness."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def _cmd_cds(args: argparse.Namespace) -> int:
+    from framework.keypoint_tracks import load_tracks
+    from framework.npz_io import write_npz
+    from learning.cds import subject_parameters
+    from learning.demonstrations import subject_cds
+
+    tracks = load_tracks(args.tracks)
+    params = subject_parameters(args.parameters)
+    arrays = {"subjects": np.array(list(tracks.subjects)), "alpha1": np.array(params.alpha1),
+              "alpha2": np.array(params.alpha2), "acc": np.array(params.acc)}  # fmt: skip
+    for name in tracks.subjects:
+        series = subject_cds(tracks, name, params, smoothing_window=1)
+        arrays[f"{name}_t"], arrays[f"{name}_K"] = series.t, series.cds.K
+        arrays[f"{name}_valid"] = series.cds.valid
+        print(f"subject {name}: {len(series.t)} frames, {int(series.cds.valid.sum())} valid, "
+              f"mean K diag {np.round(np.diagonal(series.cds.K[series.cds.valid].mean(0)), 1).tolist()} N/m")  # fmt: skip
+    write_npz(args.output, arrays)
+    print(f"CDS written to {args.output}")
+    return 0
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from learning.cds import subject_parameters
+    from learning.learn import learn_subject
+
+    components = args.components if args.components else range(2, 11)
+    counts = [components] if isinstance(components, int) else list(components)
+    with tqdm(
+        total=len(counts), desc=f"EM subject {args.subject}", unit="K", disable=args.quiet
+    ) as bar:
+        model, report, _ = learn_subject(
+            args.tracks, args.subject, args.output, subject_parameters(args.parameters),
+            args.representation, components, seed=args.seed, progress=lambda _msg: bar.update(1),
+        )  # fmt: skip
+    bic = ", ".join(f"K={k}: {v:.0f}" for k, v in report.fit.bic.items())
+    print(f"subject {args.subject}: {report.strokes} strokes, {report.samples} samples, "
+          f"representation {model.representation}")  # fmt: skip
+    print(f"components K = {report.fit.n_components} (BIC {bic})")
+    print(
+        f"log-likelihood {report.fit.log_likelihood:.3f} per sample, converged {report.fit.converged}"
+    )
+    print(f"reproduction RMSE on the demonstrations: {report.reproduction_rmse:.2f} N/m "
+          f"(K_yy: {report.reproduction_rmse_yy:.2f} N/m)")  # fmt: skip
+    print(f"model written to {args.output}")
+    return 0
+
+
+def _cmd_predict(args: argparse.Namespace) -> int:
+    from framework.npz_io import read_npy, write_npy
+    from learning.model_file import load_model
+    from learning.spd import decode
+
+    model = load_model(args.model)
+    queries = read_npy(args.queries)
+    K = decode(model.gmr().predict(queries, far_field=args.far_field), model.representation)
+    write_npy(args.output, K)
+    print(f"{len(K)} stiffness matrices (N×3×3, N/m) written to {args.output}")
+    return 0
+
+
+def _cmd_plot_stiffness(args: argparse.Namespace) -> int:
+    from framework.keypoint_tracks import load_tracks
+    from learning.cds import CDSParameters
+    from learning.demonstrations import training_set
+    from learning.figures import draw_axis_profiles, draw_ellipses
+    from learning.model_file import load_model
+
+    models = {}
+    for path in args.models:
+        m = load_model(path)
+        models[m.subject] = m
+    tracks = load_tracks(args.tracks)
+    data = {}
+    for name, m in models.items():
+        params = CDSParameters(alpha1=m.alpha1, alpha2=m.alpha2, acc=m.acc)
+        data[name], _ = training_set(tracks, name, params, m.representation)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [draw_ellipses(models, data, out / "cds_ellipses_yz.png"),
+             draw_axis_profiles(models, data, out / "cds_axis_profiles.png")]  # fmt: skip
+    print("figures: " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("cds", help="CDS stiffness of every subject of a keypoint-tracks file")
+    p.add_argument("tracks", help="keypoint tracks (.npz)")
+    p.add_argument(
+        "-o", "--output", required=True, help="output .npz (S_t, S_K, S_valid, parameters)"
+    )
+    p.add_argument("--parameters", default="paper-default", help="named CDS parameter set")
+    p.set_defaults(func=_cmd_cds)
+
+    p = sub.add_parser("learn", help="fit the GMM/GMR stiffness model of one subject")
+    p.add_argument("tracks", help="keypoint tracks (.npz)")
+    p.add_argument("--subject", required=True)
+    p.add_argument("-o", "--output", required=True, help="model file (.npz)")
+    p.add_argument("--representation", choices=["cholesky", "spd"], default="cholesky")
+    p.add_argument("--components", type=int, default=None, help="fix K (default: BIC over 2..10)")
+    p.add_argument("--parameters", default="paper-default", help="named CDS parameter set")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_learn)
+
+    p = sub.add_parser("predict", help="GMR reproduction of the human CDS at wrist (y, z) queries")
+    p.add_argument("model", help="model file (.npz)")
+    p.add_argument("queries", help="N×2 wrist (y, z) [m] (.npy)")
+    p.add_argument("-o", "--output", required=True, help="N×3×3 stiffness [N/m] (.npy)")
+    p.add_argument("--far-field", choices=["extrapolate", "prior"], default="extrapolate")
+    p.set_defaults(func=_cmd_predict)
+
+    p = sub.add_parser("plot-stiffness", help="CDS ellipses and K_xx/K_yy/K_zz profiles")
+    p.add_argument("models", nargs="+", help="model files (one per subject)")
+    p.add_argument("--tracks", required=True, help="the keypoint tracks they were learned from")
+    p.add_argument("-o", "--output", default="figures", help="output folder")
+    p.set_defaults(func=_cmd_plot_stiffness)

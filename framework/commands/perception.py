@@ -1,0 +1,119 @@
+"""Perception commands: synth-demo, extract, detect, plot-tracks."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def _cmd_synth_demo(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from perception.synthetic_recording import RenderSpec, write_synthetic_recording
+
+    base = RenderSpec()
+    spec = dataclasses.replace(
+        base, seed=args.seed, hole_fraction=args.holes, keypoint_noise_px=args.noise_px,
+        motion=dataclasses.replace(base.motion, duration=args.duration, seed=args.seed),
+    )  # fmt: skip
+    tracks = write_synthetic_recording(args.output, spec, progress=not args.quiet)
+    print(f"synthetic recording of subjects {', '.join(tracks.subjects)} "
+          f"({len(tracks.subjects['A'].t)} frames) written to {args.output}, "
+          f"ground truth in {Path(args.output) / 'ground_truth.npz'}")  # fmt: skip
+    return 0
+
+
+def _cmd_extract(args: argparse.Namespace) -> int:
+    from framework.keypoint_tracks import save_tracks
+    from perception.pipeline import extract_recording
+
+    tracks, report = extract_recording(
+        args.recording, args.backend, progress=not args.quiet, subjects=args.subjects,
+        camera_pose=args.camera_pose, topics=tuple(args.topics) if args.topics else None,
+        video=args.video,
+    )  # fmt: skip
+    save_tracks(tracks, args.output)
+    print(report.summary())
+    print(f"keypoint tracks written to {args.output}")
+    return 0
+
+
+def _cmd_detect(args: argparse.Namespace) -> int:
+    import json
+
+    import cv2
+
+    from perception.errors import PerceptionError
+    from perception.openpose import BODY25_ARM
+    from perception.pose_backends import MediaPipeBackend
+
+    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True))
+    try:
+        for path in args.images:
+            image = cv2.imread(path, cv2.IMREAD_COLOR)
+            if image is None:
+                raise PerceptionError(f"{path}: not a readable image")
+            arms = backend.detect_image(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), name=path)
+            people = []
+            if arms is not None:
+                flat = np.zeros(75)
+                for side, rows in arms.items():
+                    for row, idx in zip(rows, BODY25_ARM[side].values(), strict=True):
+                        flat[3 * idx : 3 * idx + 3] = row
+                people.append({"person_id": [-1], "pose_keypoints_2d": flat.round(2).tolist()})
+            print(json.dumps({"image": path, "version": 1.3, "people": people}))
+    finally:
+        backend.close()
+    return 0
+
+
+def _cmd_plot_tracks(args: argparse.Namespace) -> int:
+    from framework.keypoint_tracks import load_tracks
+    from perception.figures import draw_tracks
+
+    paths = draw_tracks(load_tracks(args.tracks), Path(args.output))
+    print("figures: " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "synth-demo", help="synthetic two-person sawing RGB-D recording with ground truth"
+    )
+    p.add_argument("-o", "--output", required=True, help="new recording folder")
+    p.add_argument("--duration", type=float, default=20.0, help="[s]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--holes", type=float, default=0.2, help="fraction of depth pixels without depth"
+    )
+    p.add_argument("--noise-px", type=float, default=2.0, help="OpenPose keypoint noise [px]")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_synth_demo)
+
+    p = sub.add_parser("extract", help="recording folder → 3D arm keypoint tracks")
+    p.add_argument("recording", help="recording folder")
+    p.add_argument("-o", "--output", required=True, help="keypoint tracks (.npz)")
+    p.add_argument("--backend", default="openpose", help="2D pose backend (openpose, mediapipe, …)")
+    p.add_argument("--subjects", help="subjects.yaml (default: the recording's own)")
+    p.add_argument("--camera-pose", help="camera_pose.yaml (default: the recording's own)")
+    p.add_argument(
+        "--video", help="colour frames from this video instead of color/ (depth folder + video)"
+    )
+    p.add_argument("--topics", nargs=3, metavar=("COLOR", "DEPTH", "INFO"),
+                   help="bag topics: colour Image, aligned depth Image, CameraInfo")  # fmt: skip
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_extract)
+
+    p = sub.add_parser(
+        "detect", help="2D arm keypoints of images (MediaPipe) as OpenPose-style JSON"
+    )
+    p.add_argument("images", nargs="+")
+    p.add_argument("--backend", choices=["mediapipe"], default="mediapipe")
+    p.set_defaults(func=_cmd_detect)
+
+    p = sub.add_parser("plot-tracks", help="raw x/y/z of shoulder, elbow, wrist per subject")
+    p.add_argument("tracks", help="keypoint tracks (.npz)")
+    p.add_argument("-o", "--output", default="figures", help="output folder")
+    p.set_defaults(func=_cmd_plot_tracks)
