@@ -69,6 +69,10 @@ class MediaPipeParams(pydantic.BaseModel):
 
 
 def import_mediapipe_pose():
+    import os
+
+    os.environ.setdefault("GLOG_minloglevel", "2")  # MediaPipe's C++ info/warning lines
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     try:
         from mediapipe.python.solutions import pose
     except ImportError as exc:

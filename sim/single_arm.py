@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-import pybullet as p
 
 from controllers.robot_model import locked_panda_urdf
+from sim._pybullet import p
 from sim.world import ARM_JOINTS, TCP_LINK, _Client, _quat
 
 

@@ -31,10 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import pybullet as p
 
 from controllers.robot_model import locked_panda_urdf
 from framework.config.schema import ExperimentConfig
+from sim._pybullet import p
 
 ARM_JOINTS = list(range(7))
 TCP_LINK = 9  # panda_hand_tcp in the locked URDF (joint order of the file)
