@@ -15,6 +15,7 @@ COLUMNS = (
     ("strokes", ("strokes",)),
     ("switches", ("role_switches",)),
     ("lead A", ("leader_fraction_A",)),
+    ("puller leads", ("puller_led_fraction",)),
     ("A max|Ey| m", ("robots", "A", "max_abs_error_m", "y")),
     ("B max|Ey| m", ("robots", "B", "max_abs_error_m", "y")),
     ("A max|Ez| m", ("robots", "A", "max_abs_error_m", "z")),
