@@ -17,6 +17,7 @@ saws with the left hand so that both sawing arms face the camera. Outputs:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -134,7 +135,7 @@ def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(
     tracks = synthesize_sawing(spec.motion)
     tracks = KeypointTracks(
         {"A": tracks.subjects["A"],
-         "B": SubjectTrack(**{**tracks.subjects["B"].__dict__, "side": "left"})},
+         "B": dataclasses.replace(tracks.subjects["B"], side="left")},
         source=f"synthetic recording (seed {spec.seed})", intrinsics=(spec.intrinsics.fx, spec.intrinsics.fy,
                                                                       spec.intrinsics.cx, spec.intrinsics.cy),
     )  # fmt: skip
