@@ -106,6 +106,7 @@ class SawingWorld:
         self._build_saw(saw_position, config.disturbances.payload_mass_error)
         self._build_wood()
         self.cut_depth = 0.0
+        self._floor_depth = 0.0  # the cut depth the floor body is at
         self._floor_top = world.wood.position[2] - world.wood.initial_kerf_depth
 
     # -- construction ---------------------------------------------------------------------
@@ -201,12 +202,19 @@ class SawingWorld:
         pos, _ = self._pb.getBasePositionAndOrientation(self.saw)
         self._pb.applyExternalForce(self.saw, -1, list(force), pos, p.WORLD_FRAME)
 
+    #: The floor follows the cut in steps of this much [m]: moving a body every tick would make
+    #: Bullet rebuild its contacts every tick, and 20 µm is 4 % of the contact's compression.
+    FLOOR_STEP = 2e-5
+
     def advance_cut(self, normal_force: float, sliding_speed: float) -> None:
-        """d += c·F_n·|v|·Δt; move the kerf floor down to the new depth."""
+        """d += c·F_n·|v|·Δt; move the kerf floor down to the new depth (in FLOOR_STEP steps)."""
         rate = self.config.world.wood.cut_coefficient * max(normal_force, 0.0) * abs(sliding_speed)
         if rate <= 0.0:
             return
         self.cut_depth += rate * self.dt
+        if self.cut_depth - self._floor_depth < self.FLOOR_STEP:
+            return
+        self._floor_depth = self.cut_depth
         wood = self.config.world.wood
         top = self._floor_top - self.cut_depth
         self._pb.resetBasePositionAndOrientation(
