@@ -66,7 +66,4 @@ def spd_power(a: np.ndarray, exponent: float) -> np.ndarray:
 
 def spd_sqrt(a: np.ndarray) -> np.ndarray:
     """Principal square root of a symmetric positive semidefinite matrix (eigenvalues clipped at 0)."""
-    w, v, info = lapack.dsyevd(a, compute_v=1, lower=0)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"syevd failed (info {info})")
-    return (v * np.sqrt(np.maximum(w, 0.0))) @ v.T
+    return spd_power(a, 0.5)

@@ -122,7 +122,7 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
                     )
             else:
                 infeasible_run[name] = 0
-            tank = ctrl.tank if hasattr(ctrl, "tank") else None
+            tank = getattr(ctrl, "tank", None)
             if safety.stop_on_empty_tank and tank is not None and tank.level <= tank.floor:
                 controller_fault = f"robot {name}: energy tank empty ({tank.level:.3g} J)"
             world.apply_torques(name, tau)
