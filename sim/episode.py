@@ -104,7 +104,10 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
             hand_ref = ref.hand(scene.handles[name])
             x = scene.models[name].end_effector_placement(q).translation
             stiffness = sources[name].stiffness(x, t)
-            if dist.dropped_tick_probability and rng.random() < dist.dropped_tick_probability:
+            dropped = bool(dist.dropped_tick_probability) and (
+                rng.random() < dist.dropped_tick_probability
+            )
+            if dropped:
                 tau = tau_prev[name]  # the command did not arrive: the arm keeps the last one
             else:
                 tau = ctrl.compute(RobotState(q, dq, t), hand_ref, stiffness)
@@ -112,16 +115,17 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
                 limit_violations += 1
             if (np.abs(tau - tau_prev[name]) > rate_step + LIMIT_TOLERANCE).any():
                 rate_violations += 1
-            diag = ctrl.last
-            if diag.infeasible:
-                infeasible_ticks += 1
-                infeasible_run[name] += 1
-                if infeasible_run[name] >= safety.max_qp_infeasible_ticks:
-                    controller_fault = (
-                        f"robot {name}: QP infeasible for {infeasible_run[name]} ticks"
-                    )
-            else:
-                infeasible_run[name] = 0
+            diag = ctrl.last  # on a dropped tick: the last computed tick's diagnostics
+            if not dropped:  # a dropped tick ran no QP: it neither counts nor ends a run
+                if diag.infeasible:
+                    infeasible_ticks += 1
+                    infeasible_run[name] += 1
+                    if infeasible_run[name] >= safety.max_qp_infeasible_ticks:
+                        controller_fault = (
+                            f"robot {name}: QP infeasible for {infeasible_run[name]} ticks"
+                        )
+                else:
+                    infeasible_run[name] = 0
             tank = getattr(ctrl, "tank", None)
             if safety.stop_on_empty_tank and tank is not None and tank.level <= tank.floor:
                 controller_fault = f"robot {name}: energy tank empty ({tank.level:.3g} J)"
