@@ -4,22 +4,24 @@ Pinocchio's ``computeAllTerms`` fills M, the nonlinear effects and the joint Jac
 pass; the end-effector Jacobian is read in ``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
 velocity, both expressed in W), so every Cartesian quantity here is in W. The task-space
 inertia Λ = (J M⁻¹ Jᵀ)⁻¹ is kept factorised (Cholesky of the mobility J M⁻¹ Jᵀ) and only
-inverted on request: the tick itself needs solves, not inverses.
+inverted on request: the tick itself needs solves, not inverses. The matrix products after
+Pinocchio's pass are one compiled kernel (:func:`task_space_terms`): in NumPy they were a dozen
+3–5 µs calls of mostly Python overhead, at 1 kHz on two arms.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from controllers.robot_model import PandaModel
-from controllers.spd_linalg import cholesky_solve, cholesky_upper, spd_inverse, symmetrize_upper
+from controllers.spd_linalg import cholesky_solve, spd_inverse, symmetric_from_upper
 
 
-@dataclass(frozen=True)
-class ArmDynamics:
+class ArmDynamics(NamedTuple):
     r"""Joint-space and task-space dynamics of one arm at (q, q̇).
 
     Attributes:
@@ -69,26 +71,30 @@ class ArmDynamics:
         return cholesky_solve(self.mobility_chol, b)
 
 
+@njit(cache=True)
+def task_space_terms(M_upper: np.ndarray, M_inv_upper: np.ndarray, J: np.ndarray, dq: np.ndarray):
+    """(M, M⁻¹, mobility J M⁻¹ Jᵀ, its upper Cholesky factor U (mobility = UᵀU), twist J q̇).
+
+    ``M_upper`` and ``M_inv_upper`` are Pinocchio's, which fills the upper triangle only.
+    Raises ``LinAlgError`` when the mobility is not positive definite (J rank-deficient).
+    """
+    M = symmetric_from_upper(M_upper)
+    M_inv = symmetric_from_upper(M_inv_upper)
+    mobility = J @ M_inv @ J.T
+    upper = np.ascontiguousarray(np.linalg.cholesky(mobility).T)
+    return M, M_inv, mobility, upper, J @ dq
+
+
 def compute_arm_dynamics(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> ArmDynamics:
     """Compute :class:`ArmDynamics` with one Pinocchio pass (``computeAllTerms``)."""
     model, data = robot.model, robot.data
+    q = np.asarray(q, dtype=float)
+    dq = np.asarray(dq, dtype=float)
     pin.computeAllTerms(model, data, q, dq)
     pin.updateFramePlacements(model, data)
-    M_inv = symmetrize_upper(pin.computeMinverse(model, data, q))
+    M_inv_upper = pin.computeMinverse(model, data, q)
     J = pin.getFrameJacobian(model, data, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
     oMf = data.oMf[robot.ee_frame_id]
-    mobility = J @ M_inv @ J.T
-    return ArmDynamics(
-        q=q,
-        dq=dq,
-        M=symmetrize_upper(data.M),  # Pinocchio fills the upper triangle
-        M_inv=M_inv,
-        nle=data.nle.copy(),
-        gravity=data.g.copy(),
-        J=J,
-        position=oMf.translation,
-        rotation=oMf.rotation,
-        twist=J @ dq,
-        mobility=mobility,
-        mobility_chol=cholesky_upper(mobility),
-    )
+    M, M_inv, mobility, mobility_chol, twist = task_space_terms(data.M, M_inv_upper, J, dq)
+    return ArmDynamics(q, dq, M, M_inv, data.nle.copy(), data.g.copy(), J, oMf.translation,
+                       oMf.rotation, twist, mobility, mobility_chol)  # fmt: skip

@@ -10,11 +10,12 @@ commanded stiffness through an energy tank (:mod:`controllers.energy_tank`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal
+import math
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pydantic
+from numba import njit
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
 from controllers.arm_dynamics import ArmDynamics, compute_arm_dynamics
@@ -80,8 +81,7 @@ class QPImpedanceParams(ImpedanceParams):
     task_priority: NonNegativeFloat = 0.0  # [-] soft priority of the Cartesian task (0 = off)
 
 
-@dataclass
-class ControllerDiagnostics:
+class ControllerDiagnostics(NamedTuple):
     """What the last :meth:`compute` did, for logs and fault detection.
 
     Attributes:
@@ -89,17 +89,23 @@ class ControllerDiagnostics:
         stiffness_commanded: K requested by the stiffness source [N/m] (3, 3).
         stiffness_applied: K actually used (after the energy tank) [N/m] (3, 3).
         tank_level: Energy tank level [J] (NaN when no tank).
-        saturated: True when the limits changed the law's torque.
+        tau: The torque returned [N·m] (7,).
         qp: The QP solution (``qp-impedance`` only).
+        dynamics: The arm dynamics the tick used.
     """
 
     law: ImpedanceOutput
     stiffness_commanded: np.ndarray
     stiffness_applied: np.ndarray
     tank_level: float
-    saturated: bool
-    qp: QPSolution | None = None
-    dynamics: ArmDynamics | None = field(default=None, repr=False)
+    tau: np.ndarray
+    qp: QPSolution | None
+    dynamics: ArmDynamics
+
+    @property
+    def saturated(self) -> bool:
+        """True when the limits changed the law's torque."""
+        return bool((self.tau != self.law.tau).any())
 
     @property
     def infeasible(self) -> bool:
@@ -143,10 +149,11 @@ class _ImpedanceBase(Controller):
     def _damping_for(self, dyn: ArmDynamics, stiffness: np.ndarray) -> Damping:
         p = self.params
         self._damping_age += self.dt
-        moved = np.abs(stiffness - self._damping_k).max() > p.damping_refresh_tolerance * max(
-            np.abs(self._damping_k).max(), 1e-9
-        )
-        if self._damping is None or moved or self._damping_age >= p.damping_refresh_period:
+        if (
+            self._damping is None
+            or self._damping_age >= p.damping_refresh_period
+            or _moved(stiffness, self._damping_k, p.damping_refresh_tolerance)
+        ):
             self._damping = damping_design(dyn, stiffness, self._gains)
             self._damping_k = stiffness.copy()
             self._damping_age = 0.0
@@ -154,9 +161,9 @@ class _ImpedanceBase(Controller):
 
     def _law(
         self, state: RobotState, reference: CartesianReference, stiffness: np.ndarray
-    ) -> tuple[ArmDynamics, ImpedanceOutput, np.ndarray]:
+    ) -> tuple[ArmDynamics, ImpedanceOutput, np.ndarray, np.ndarray]:
         dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
-        applied = np.asarray(stiffness, dtype=float)
+        stiffness = applied = np.asarray(stiffness, dtype=float)
         if self.tank is not None and self.stiffness_previous is not None:
             e = reference.position - dyn.position
             ev = reference.linear_velocity - dyn.twist[:3]
@@ -165,20 +172,19 @@ class _ImpedanceBase(Controller):
         law = impedance_torque(dyn, reference, applied, self._gains, self.posture,
                                self._damping_for(dyn, applied))  # fmt: skip
         self.stiffness_previous = applied
-        return dyn, law, applied
+        return dyn, law, stiffness, applied
 
-    def _finish(self, tau, law, stiffness, applied, qp=None, dyn=None) -> np.ndarray:
-        self.last = ControllerDiagnostics(
-            law=law,
-            stiffness_commanded=np.asarray(stiffness, dtype=float),
-            stiffness_applied=applied,
-            tank_level=self.tank.level if self.tank is not None else float("nan"),
-            saturated=bool((tau != law.tau).any()),
-            qp=qp,
-            dynamics=dyn,
-        )
+    def _finish(self, tau, law, stiffness, applied, qp, dyn) -> np.ndarray:
+        tank_level = self.tank.level if self.tank is not None else math.nan
+        self.last = ControllerDiagnostics(law, stiffness, applied, tank_level, tau, qp, dyn)
         self.tau_previous = tau
         return tau
+
+
+@njit(cache=True)
+def _moved(stiffness: np.ndarray, reference: np.ndarray, tolerance: float) -> bool:
+    """max|K − K_ref| > tolerance · max(max|K_ref|, 1e-9): K has moved since the damping design."""
+    return np.abs(stiffness - reference).max() > tolerance * max(np.abs(reference).max(), 1e-9)
 
 
 @CONTROLLERS.register("impedance")
@@ -188,11 +194,11 @@ class CartesianImpedanceController(_ImpedanceBase):
     Params = ImpedanceParams
 
     def compute(self, state, reference, stiffness):
-        dyn, law, applied = self._law(state, reference, stiffness)
+        dyn, law, stiffness, applied = self._law(state, reference, stiffness)
         lb, ub = torque_box(self.robot.tau_max, self.tau_previous, self.params.torque_rate_limit,
                             self.dt)  # fmt: skip
         tau = np.minimum(np.maximum(law.tau, lb), ub)
-        return self._finish(tau, law, stiffness, applied, dyn=dyn)
+        return self._finish(tau, law, stiffness, applied, None, dyn)
 
 
 @CONTROLLERS.register("qp-impedance")
@@ -212,7 +218,7 @@ class QPImpedanceController(_ImpedanceBase):
 
     def compute(self, state, reference, stiffness):
         p = self.params
-        dyn, law, applied = self._law(state, reference, stiffness)
+        dyn, law, stiffness, applied = self._law(state, reference, stiffness)
         box = torque_box(self.robot.tau_max, self.tau_previous, p.torque_rate_limit, self.dt)
         accel = joint_acceleration_bounds(
             dyn.q, dyn.dq, self.robot.q_min, self.robot.q_max, self.robot.dq_max,
@@ -220,4 +226,4 @@ class QPImpedanceController(_ImpedanceBase):
         )  # fmt: skip
         problem = build_torque_qp(dyn, law.tau, box, accel, p.task_priority)
         solution = self.solver.solve(problem, dyn)
-        return self._finish(solution.tau, law, stiffness, applied, qp=solution, dyn=dyn)
+        return self._finish(solution.tau, law, stiffness, applied, solution, dyn)

@@ -28,10 +28,12 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from controllers.arm_dynamics import ArmDynamics
 from controllers.base import CartesianReference
 from controllers.spd_linalg import (
+    cholesky_solve,
     cholesky_upper,
     spd_inverse,
     spd_power,
@@ -84,8 +86,7 @@ class ImpedanceGains:
     nullspace_damping_ratio: float = 1.0
 
 
-@dataclass(frozen=True)
-class ImpedanceOutput:
+class ImpedanceOutput(NamedTuple):
     """The law's torque and its parts, for logging and for the QP.
 
     Attributes:
@@ -119,6 +120,28 @@ def damping_design(dyn: ArmDynamics, stiffness: np.ndarray, gains: ImpedanceGain
     return Damping(d_t, d_r)
 
 
+@njit(cache=True)
+def impedance_wrench_and_torque(
+    J, M_inv, mobility_chol, nle, q, dq, position, twist,
+    position_desired, velocity_desired, angular_velocity_desired, wrench_ff,
+    stiffness, d_t, d_r, k_r, e_r, k_ns, d_ns, posture,
+):  # fmt: skip
+    """The law of this module on plain arrays (compiled); returns (τ, F, e_p, e_v).
+
+    The null-space term is :math:`N^T τ_{ns} = τ_{ns} − J^T Λ J M^{-1} τ_{ns}`, evaluated with
+    one Cholesky solve of the mobility instead of forming the 7×7 projector.
+    """
+    e_p = position_desired - position
+    e_v = velocity_desired - twist[:3]
+    e_w = angular_velocity_desired - twist[3:]
+    wrench = np.empty(6)
+    wrench[:3] = stiffness @ e_p + d_t @ e_v + wrench_ff[:3]
+    wrench[3:] = k_r * e_r + d_r @ e_w + wrench_ff[3:]
+    tau_ns = k_ns * (posture - q) - d_ns * dq
+    tau_ns = tau_ns - J.T @ cholesky_solve(mobility_chol, J @ (M_inv @ tau_ns))
+    return J.T @ wrench + tau_ns + nle, wrench, e_p, e_v
+
+
 def impedance_torque(
     dyn: ArmDynamics,
     reference: CartesianReference,
@@ -139,21 +162,18 @@ def impedance_torque(
             than every tick); designed here from ``stiffness`` and ``dyn`` when omitted.
     """
     d_t, d_r = damping if damping is not None else damping_design(dyn, stiffness, gains)
-    k_r = gains.rotational_stiffness
-
-    e_p = reference.position - dyn.position
-    e_v = reference.linear_velocity - dyn.twist[:3]
     e_r = orientation_error(reference.rotation, dyn.rotation)
-    e_w = reference.angular_velocity - dyn.twist[3:]
-    wrench = np.concatenate(
-        [
-            stiffness @ e_p + d_t @ e_v + reference.wrench[:3],
-            k_r * e_r + d_r @ e_w + reference.wrench[3:],
-        ]
-    )
     k_ns = gains.nullspace_stiffness
-    tau_ns = k_ns * (posture - dyn.q) - 2.0 * gains.nullspace_damping_ratio * np.sqrt(k_ns) * dyn.dq
-    # N^T τ_ns = τ_ns − Jᵀ Λ J M⁻¹ τ_ns, without forming the 7×7 projector
-    tau_ns = tau_ns - dyn.J.T @ dyn.solve_Lambda_inverse(dyn.J @ (dyn.M_inv @ tau_ns))
-    tau = dyn.J.T @ wrench + tau_ns + dyn.nle
+    tau, wrench, e_p, e_v = impedance_wrench_and_torque(
+        dyn.J, dyn.M_inv, dyn.mobility_chol, dyn.nle, dyn.q, dyn.dq, dyn.position, dyn.twist,
+        _floats(reference.position), _floats(reference.linear_velocity),
+        _floats(reference.angular_velocity), _floats(reference.wrench),
+        _floats(stiffness), d_t, d_r, float(gains.rotational_stiffness), e_r, float(k_ns),
+        float(2.0 * gains.nullspace_damping_ratio * np.sqrt(k_ns)), _floats(posture),
+    )  # fmt: skip
     return ImpedanceOutput(tau, wrench, e_p, e_v, e_r, d_t)
+
+
+def _floats(a) -> np.ndarray:
+    """``a`` as a float64 array (no copy when it is one): the compiled kernel's argument type."""
+    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)

@@ -21,6 +21,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 
 class AccelerationBounds(NamedTuple):
@@ -28,6 +29,7 @@ class AccelerationBounds(NamedTuple):
     upper: np.ndarray  # q̈_max [rad/s²] (7,)
 
 
+@njit(cache=True)
 def braking_speed(distance: np.ndarray, braking_acceleration: float) -> np.ndarray:
     """Signed √(2 a_b |d|): positive inside the limit, negative past it [rad/s]."""
     return np.copysign(np.sqrt(2.0 * braking_acceleration * np.abs(distance)), distance)
@@ -44,9 +46,18 @@ def joint_acceleration_bounds(
     margin: float,
 ) -> AccelerationBounds:
     """Bounds on q̈ that keep every joint able to stop inside its limits (see module docstring)."""
+    lower, upper = _acceleration_bounds(
+        np.asarray(q, dtype=float), np.asarray(dq, dtype=float), q_min, q_max, dq_max,
+        float(horizon), float(braking_acceleration), float(margin),
+    )  # fmt: skip
+    return AccelerationBounds(lower, upper)
+
+
+@njit(cache=True)
+def _acceleration_bounds(q, dq, q_min, q_max, dq_max, horizon, braking_acceleration, margin):
     q_ahead = q + dq * horizon
-    v_hi = braking_speed(q_max - margin - q_ahead, braking_acceleration)
-    v_lo = -braking_speed(q_ahead - q_min - margin, braking_acceleration)
-    np.minimum(np.maximum(v_hi, -dq_max, out=v_hi), dq_max, out=v_hi)
-    np.minimum(np.maximum(v_lo, -dq_max, out=v_lo), dq_max, out=v_lo)
-    return AccelerationBounds((v_lo - dq) / horizon, (v_hi - dq) / horizon)
+    v_hi = np.minimum(np.maximum(braking_speed(q_max - margin - q_ahead, braking_acceleration),
+                                 -dq_max), dq_max)  # fmt: skip
+    v_lo = np.minimum(np.maximum(-braking_speed(q_ahead - q_min - margin, braking_acceleration),
+                                 -dq_max), dq_max)  # fmt: skip
+    return (v_lo - dq) / horizon, (v_hi - dq) / horizon

@@ -22,19 +22,30 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from controllers.base import CartesianReference
 from controllers.trajectory import QuinticSegment, SegmentSequence, stroke_sequence
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for 3-vectors (``np.cross`` costs ~40 µs of axis handling per call)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+@njit(cache=True)
+def rigid_attachment_motion(
+    position, rotation, velocity, angular_velocity, offset, offset_rotation
+):
+    """Pose and velocity of a point rigidly attached to a moving body (compiled: 1 kHz, per hand).
+
+    With r = R o: p + r [m], R R_o, v + ω × r [m/s] — o and R_o the point's placement in the
+    body frame, (p, R, v, ω) the body's pose and twist in W.
+    """
+    r = rotation @ offset
+    w = angular_velocity
+    cross = np.array([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2],
+                      w[0] * r[1] - w[1] * r[0]])  # fmt: skip
+    return position + r, rotation @ offset_rotation, velocity + cross
 
 
 class Phase(enum.Enum):
@@ -74,8 +85,7 @@ class Transition:
     reason: str
 
 
-@dataclass(frozen=True)
-class SawReference:
+class SawReference(NamedTuple):
     """Desired saw-centre motion in W at one tick.
 
     Attributes:
@@ -98,15 +108,13 @@ class SawReference:
 
     def hand(self, handle_in_saw: pin.SE3) -> CartesianReference:
         """Reference of a hand rigidly holding the handle at ``handle_in_saw`` (placement in saw frame)."""
-        translation, rotation = handle_in_saw.translation, handle_in_saw.rotation
-        r = self.rotation @ translation
-        return CartesianReference(
-            position=self.position + r,
-            rotation=self.rotation @ rotation,
-            linear_velocity=self.velocity + cross3(self.angular_velocity, r),
-            angular_velocity=self.angular_velocity,
-            wrench=np.array([0.0, 0.0, self.force_z, 0.0, 0.0, 0.0]),
-        )
+        position, rotation, velocity = rigid_attachment_motion(
+            self.position, self.rotation, self.velocity, self.angular_velocity,
+            handle_in_saw.translation, handle_in_saw.rotation,
+        )  # fmt: skip
+        wrench = np.zeros(6)
+        wrench[2] = self.force_z
+        return CartesianReference(position, rotation, velocity, self.angular_velocity, wrench)
 
 
 @dataclass
@@ -185,14 +193,15 @@ class SawingFSM:
             zero = np.zeros(3)
             v = np.array([0.0, 0.0, -plan.engage_speed])
             return SawReference(self.phase, p, plan.rotation, v, zero, plan.desired_force_z)
-        sample = self._segment.sample(t)
-        force = plan.desired_force_z if self.phase is Phase.SAW else 0.0
-        stroke, direction = -1, 0
         if self.phase is Phase.SAW:
             stroke = self._segment.index_at(t)
-            direction = -1 if stroke % 2 == 0 else 1
+            sample = self._segment.segments[stroke].sample(t)
+            return SawReference(self.phase, sample.position, sample.rotation, sample.velocity,
+                                sample.angular_velocity, plan.desired_force_z, stroke,
+                                -1 if stroke % 2 == 0 else 1)  # fmt: skip
+        sample = self._segment.sample(t)
         return SawReference(self.phase, sample.position, sample.rotation, sample.velocity,
-                            sample.angular_velocity, force, stroke, direction)  # fmt: skip
+                            sample.angular_velocity, 0.0)  # fmt: skip
 
     def _start_strokes(self, t: float, saw_position: np.ndarray) -> None:
         plan = self.plan

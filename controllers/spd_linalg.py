@@ -2,26 +2,28 @@
 
 ``numpy.linalg`` costs 3–10 µs per call on a 3×3 or 7×7 matrix, mostly in Python-side checks;
 the LAPACK routines behind it cost well under 1 µs. A controller tick makes a dozen such calls,
-so these wrappers keep it inside the Panda's 1 ms period. Inputs must be symmetric; only
+so these wrappers keep it inside the Panda's 1 ms period. The two kernels that the compiled
+tick code calls (:func:`symmetric_from_upper`, :func:`cholesky_solve`) are Numba functions,
+callable from Python and from other Numba kernels alike. Inputs must be symmetric; only
 their upper triangle is read.
 """
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
+from numba import njit
 from scipy.linalg import lapack
 
 
-@functools.cache
-def _upper_mask(n: int) -> np.ndarray:
-    return np.triu(np.ones((n, n), dtype=bool))
-
-
-def symmetrize_upper(a: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def symmetric_from_upper(a: np.ndarray) -> np.ndarray:
     """New symmetric matrix from the upper triangle of ``a`` (the lower one is ignored)."""
-    return np.where(_upper_mask(a.shape[0]), a, a.T)
+    n = a.shape[0]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            out[i, j] = out[j, i] = a[i, j]
+    return out
 
 
 def cholesky_upper(a: np.ndarray) -> np.ndarray:
@@ -32,11 +34,22 @@ def cholesky_upper(a: np.ndarray) -> np.ndarray:
     return c
 
 
+@njit(cache=True)
 def cholesky_solve(upper: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with (Uᵀ U) x = b, from the factor of :func:`cholesky_upper`."""
-    x, info = lapack.dpotrs(upper, b, lower=0)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"potrs failed (info {info})")
+    """x (n,) with (Uᵀ U) x = b (n,), from an upper factor U: Uᵀ y = b forward, U x = y back."""
+    n = b.shape[0]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= upper[k, i] * y[k]
+        y[i] = s / upper[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= upper[i, k] * x[k]
+        x[i] = s / upper[i, i]
     return x
 
 
@@ -45,7 +58,7 @@ def spd_inverse(a: np.ndarray) -> np.ndarray:
     inv, info = lapack.dpotri(cholesky_upper(a), lower=0)
     if info != 0:
         raise np.linalg.LinAlgError(f"potri failed (info {info})")
-    return symmetrize_upper(inv)
+    return symmetric_from_upper(inv)
 
 
 def triangular_inverse(upper: np.ndarray) -> np.ndarray:

@@ -18,11 +18,11 @@ solves it (ProxQP, dense, warm-started); the matrices stay inspectable in betwee
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 import proxsuite
+from numba import njit
 
 from controllers.arm_dynamics import ArmDynamics
 from controllers.joint_limits import AccelerationBounds
@@ -43,6 +43,7 @@ class TorqueQP(NamedTuple):
     lb: np.ndarray  # (7,) torque box lower [N·m]
     ub: np.ndarray  # (7,) torque box upper [N·m]
     tau_target: np.ndarray  # τ* (7,)
+    target_feasible: bool  # τ* itself satisfies every constraint: no solve needed
 
     def slack(self, tau: np.ndarray) -> dict[str, np.ndarray]:
         """Per-constraint slack at ``tau``: min(value − lower, upper − value); < 0 is a violation."""
@@ -54,12 +55,23 @@ class TorqueQP(NamedTuple):
 
     def is_feasible(self, tau: np.ndarray, tol: float = 0.0) -> bool:
         """True when ``tau`` satisfies every constraint to within ``tol``."""
-        if (tau < self.lb - tol).any() or (tau > self.ub + tol).any():
+        return _satisfies(tau, self.lb, self.ub, self.C, self.l, self.u, float(tol))
+
+
+@njit(cache=True)
+def _satisfies(tau, lb, ub, C, l, u, tol) -> bool:
+    """lb − tol ≤ τ ≤ ub + tol and l − tol ≤ Cτ ≤ u + tol."""
+    for i in range(tau.shape[0]):
+        if tau[i] < lb[i] - tol or tau[i] > ub[i] + tol:
             return False
-        rows = self.C @ tau
-        return not ((rows < self.l - tol).any() or (rows > self.u + tol).any())
+    rows = C @ tau
+    for i in range(rows.shape[0]):
+        if rows[i] < l[i] - tol or rows[i] > u[i] + tol:
+            return False
+    return True
 
 
+@njit(cache=True)
 def torque_box(
     tau_max: np.ndarray, tau_previous: np.ndarray, rate_limit: float, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -89,21 +101,23 @@ def build_torque_qp(
         A = dyn.J @ dyn.M_inv  # τ ↦ task acceleration
         AtA = A.T @ A
         H = H + task_priority * (np.trace(dyn.M_inv) / np.trace(AtA)) * AtA
-    drift = dyn.M_inv @ dyn.nle  # q̈ = M⁻¹τ − M⁻¹n
-    return TorqueQP(
-        H=H,
-        g=-H @ tau_target,
-        C=dyn.M_inv,
-        l=accel.lower + drift,
-        u=accel.upper + drift,
-        lb=box[0],
-        ub=box[1],
-        tau_target=tau_target,
-    )
+    lb, ub = box
+    g, lower, upper, feasible = _qp_vectors(H, tau_target, dyn.M_inv, dyn.nle, accel.lower,
+                                            accel.upper, lb, ub)  # fmt: skip
+    return TorqueQP(H, g, dyn.M_inv, lower, upper, lb, ub, tau_target, feasible)
 
 
-@dataclass(frozen=True)
-class QPSolution:
+@njit(cache=True)
+def _qp_vectors(H, tau_target, M_inv, nle, accel_lower, accel_upper, lb, ub):
+    """g = −Hτ*, the acceleration bounds shifted by the drift M⁻¹n (q̈ = M⁻¹τ − M⁻¹n), and
+    whether τ* is feasible."""
+    drift = M_inv @ nle
+    lower, upper = accel_lower + drift, accel_upper + drift
+    feasible = _satisfies(tau_target, lb, ub, M_inv, lower, upper, 0.0)
+    return -(H @ tau_target), lower, upper, feasible
+
+
+class QPSolution(NamedTuple):
     """What the solver returned and what was done with it.
 
     Attributes:
@@ -149,7 +163,7 @@ class TorqueQPSolver:
         self._initialised = False
 
     def solve(self, problem: TorqueQP, dyn: ArmDynamics) -> QPSolution:
-        if problem.is_feasible(problem.tau_target):
+        if problem.target_feasible:
             tau = problem.tau_target.copy()
             return QPSolution(tau, "unconstrained", False, 0, problem)
         qp = self._qp

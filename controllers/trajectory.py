@@ -12,6 +12,7 @@ has zero velocity and acceleration at both ends; position is
 
 from __future__ import annotations
 
+import bisect
 import itertools
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -95,7 +96,7 @@ class SegmentSequence:
             if abs(a.end - b.start) > 1e-12 or not np.allclose(a.p1, b.p0):
                 raise ValueError("segments must be contiguous in time and position")
         self.segments = segments
-        self._starts = np.array([s.start for s in segments])
+        self._starts = [s.start for s in segments]
 
     @property
     def start(self) -> float:
@@ -107,7 +108,7 @@ class SegmentSequence:
 
     def index_at(self, t: float) -> int:
         """Index of the segment active at ``t`` (clamped to the first/last)."""
-        i = int(np.searchsorted(self._starts, t, side="right")) - 1
+        i = bisect.bisect_right(self._starts, t) - 1
         return min(max(i, 0), len(self.segments) - 1)
 
     def sample(self, t: float) -> PoseSample:

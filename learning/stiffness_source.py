@@ -28,6 +28,7 @@ from typing import Literal
 
 import numpy as np
 import pydantic
+from numba import njit
 from pydantic import NonNegativeFloat, PositiveFloat
 
 from framework.registry import STIFFNESS_SOURCES
@@ -174,13 +175,27 @@ class GmrCdsStiffness(StiffnessSource):
         dt = max(t - self._last_t, 0.0)
         self._last_t = t
         alpha = 1.0 if p.filter_time_constant == 0 else min(1.0, dt / p.filter_time_constant)
-        step = alpha * (self._target - self._output)
-        limit = p.max_increase_rate * dt  # increases rate limited, decreases free
-        if not np.any(
-            step - np.diag(np.diagonal(step))
-        ):  # diagonal: the eigenvalues are the diagonal
-            self._output = self._output + np.diag(np.minimum(np.diagonal(step), limit))
-        else:
-            w, V = np.linalg.eigh(0.5 * (step + step.T))
-            self._output = self._output + (V * np.minimum(w, limit)) @ V.T
+        self._output = filter_step(self._output, self._target, alpha, p.max_increase_rate * dt)
         return self._output
+
+
+@njit(cache=True)
+def filter_step(output: np.ndarray, target: np.ndarray, alpha: float, limit: float) -> np.ndarray:
+    """K + min(α (K_target − K), limit) on the eigenvalues of the step (3, 3) [N/m].
+
+    Increases are capped at ``limit`` [N/m], decreases pass. For a diagonal step the
+    eigenvalues are its diagonal (no decomposition; compiled: it runs every tick).
+    """
+    step = alpha * (target - output)
+    diagonal = True
+    for i in range(3):
+        for j in range(3):
+            if i != j and step[i, j] != 0.0:
+                diagonal = False
+    if diagonal:
+        out = output.copy()
+        for i in range(3):
+            out[i, i] += min(step[i, i], limit)
+        return out
+    w, V = np.linalg.eigh(0.5 * (step + step.T))
+    return output + (V * np.minimum(w, limit)) @ V.T

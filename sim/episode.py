@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 from tqdm import tqdm
 
 from controllers.base import RobotState
@@ -28,6 +29,16 @@ from sim.world import ROBOT_NAMES, SawingWorld
 
 #: Torque and rate checks allow for float rounding only.
 LIMIT_TOLERANCE = 1e-9
+
+
+@njit(cache=True)
+def limit_flags(tau, tau_previous, tau_max, rate_step) -> tuple[bool, bool]:
+    """(|τ| > τ_max on some joint, |τ − τ_prev| > τ̇_max Δt on some joint), to LIMIT_TOLERANCE."""
+    over_limit = over_rate = False
+    for i in range(tau.shape[0]):
+        over_limit |= abs(tau[i]) > tau_max[i] + LIMIT_TOLERANCE
+        over_rate |= abs(tau[i] - tau_previous[i]) > rate_step + LIMIT_TOLERANCE
+    return over_limit, over_rate
 
 
 def _tilt_deg(rotation: np.ndarray) -> float:
@@ -111,10 +122,9 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
                 tau = tau_prev[name]  # the command did not arrive: the arm keeps the last one
             else:
                 tau = ctrl.compute(RobotState(q, dq, t), hand_ref, stiffness)
-            if (np.abs(tau) > tau_max + LIMIT_TOLERANCE).any():
-                limit_violations += 1
-            if (np.abs(tau - tau_prev[name]) > rate_step + LIMIT_TOLERANCE).any():
-                rate_violations += 1
+            over_limit, over_rate = limit_flags(tau, tau_prev[name], tau_max, rate_step)
+            limit_violations += over_limit
+            rate_violations += over_rate
             diag = ctrl.last  # on a dropped tick: the last computed tick's diagnostics
             if not dropped:  # a dropped tick ran no QP: it neither counts nor ends a run
                 if diag.infeasible:
@@ -132,7 +142,7 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
             world.apply_torques(name, tau)
             tau_prev[name] = tau
             err = diag.law.position_error
-            worst_error = max(worst_error, float(np.linalg.norm(err)))
+            worst_error = max(worst_error, math.sqrt(err @ err))
             if row is not None:
                 row[f"{name}_position"] = diag.dynamics.position
                 row[f"{name}_desired"] = hand_ref.position

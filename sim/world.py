@@ -194,7 +194,7 @@ class SawingWorld:
     # -- acting ---------------------------------------------------------------------------
     def apply_torques(self, name: str, tau: np.ndarray) -> None:
         self._pb.setJointMotorControlArray(
-            self.robots[name], ARM_JOINTS, p.TORQUE_CONTROL, forces=[float(t) for t in tau]
+            self.robots[name], ARM_JOINTS, p.TORQUE_CONTROL, forces=tau.tolist()
         )
 
     def push_saw(self, force: np.ndarray) -> None:
