@@ -1,8 +1,11 @@
-"""Real-time factor of a full two-arm sawing episode, and of bare PyBullet stepping of the same world.
+"""Real-time factor of full two-arm sawing episodes, and of bare PyBullet stepping of the same world.
 
-The episode runs physics and both controllers at 1 kHz (``configs/e2_constant_y.yaml``, shortened
-to 3 strokes); the bare run steps the identical world with zero torques for the same simulated
-time. Prints both figures, their ratio, then one JSON line.
+Two episodes run physics and both controllers at 1 kHz, shortened to 3 strokes: E2a
+(``configs/e2_constant_y.yaml``, constant stiffness) and E2b (``configs/e2_learned_y.yaml``,
+the learned ``gmr-cds`` stiffness, GMR at 100 Hz and its filter every tick). The bare run
+steps the identical world with zero torques for the same simulated time. Each figure is the
+best of ``REPEATS`` runs (this VM's speed varies up to 2× between runs; the best run is the
+one least disturbed). Prints the figures, then one JSON line; ``rtf`` is E2a's.
 """
 
 from __future__ import annotations
@@ -18,7 +21,9 @@ from sim.episode import simulate
 from sim.setup import build_scene
 from sim.world import ROBOT_NAMES, SawingWorld
 
-CONFIG = Path(__file__).resolve().parent.parent / "configs" / "e2_constant_y.yaml"
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+SHORT = ["task.strokes=3", "duration=10.0"]
+REPEATS = 3
 
 
 def bare_rtf(loaded, seconds: float) -> float:
@@ -38,19 +43,31 @@ def bare_rtf(loaded, seconds: float) -> float:
         world.close()
 
 
+def episode_rtf(config: str) -> float:
+    loaded = load_config(CONFIGS / config, SHORT)
+    simulate(loaded)  # first run: loads (or compiles) the Numba kernels
+    return max(simulate(loaded)[1]["real_time_factor"] for _ in range(REPEATS))
+
+
 def main() -> None:
-    loaded = load_config(CONFIG, ["task.strokes=3", "duration=10.0"])
-    _, metrics = simulate(loaded)
-    bare = bare_rtf(loaded, 5.0)
-    rtf = metrics["real_time_factor"]
-    figures = {"rtf": rtf, "bare_rtf": bare, "ratio_to_bare": rtf / bare,
-               "us_per_tick": 1e6 * loaded.config.world.time_step / rtf,
-               "bare_us_per_tick": 1e6 * loaded.config.world.time_step / bare}  # fmt: skip
-    print(f"full episode (physics + 2 controllers + FSM + log): RTF {rtf:.2f} "
+    rtf = episode_rtf("e2_constant_y.yaml")
+    rtf_learned = episode_rtf("e2_learned_y.yaml")
+    loaded = load_config(CONFIGS / "e2_constant_y.yaml", SHORT)
+    bare = max(bare_rtf(loaded, 5.0) for _ in range(REPEATS))
+    tick = 1e6 * loaded.config.world.time_step
+    figures = {"rtf": rtf, "rtf_learned": rtf_learned, "bare_rtf": bare,
+               "ratio_to_bare": rtf / bare, "ratio_learned_to_bare": rtf_learned / bare,
+               "us_per_tick": tick / rtf, "us_per_tick_learned": tick / rtf_learned,
+               "bare_us_per_tick": tick / bare}  # fmt: skip
+    print(f"E2a episode (constant K; physics + 2 controllers + FSM + log): RTF {rtf:.2f} "
           f"({figures['us_per_tick']:.0f} µs per 1 ms tick)")  # fmt: skip
-    print(f"bare PyBullet stepping of the same world:          RTF {bare:.2f} "
+    print(f"E2b episode (learned K, GMR at 100 Hz):                      RTF {rtf_learned:.2f} "
+          f"({figures['us_per_tick_learned']:.0f} µs per tick)")  # fmt: skip
+    print(f"bare PyBullet stepping of the same world:                    RTF {bare:.2f} "
           f"({figures['bare_us_per_tick']:.0f} µs per tick)")  # fmt: skip
-    print(f"ratio full / bare: {figures['ratio_to_bare']:.2f}")
+    print(
+        f"ratio to bare: E2a {figures['ratio_to_bare']:.2f}, E2b {figures['ratio_learned_to_bare']:.2f}"
+    )
     print(json.dumps(figures))
 
 

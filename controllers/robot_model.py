@@ -131,5 +131,5 @@ class PandaModel:
 
     def end_effector_placement(self, q: np.ndarray) -> pin.SE3:
         """oMf of the end-effector frame at ``q`` (forward kinematics) [m, rotation]."""
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        return self.data.oMf[self.ee_frame_id].copy()
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).copy()

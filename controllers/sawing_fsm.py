@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 from numba import njit
 
 from controllers.base import CartesianReference
@@ -106,12 +105,17 @@ class SawReference(NamedTuple):
     stroke: int = -1
     direction: int = 0
 
-    def hand(self, handle_in_saw: pin.SE3) -> CartesianReference:
-        """Reference of a hand rigidly holding the handle at ``handle_in_saw`` (placement in saw frame)."""
+    def hand(self, translation: np.ndarray, rotation: np.ndarray) -> CartesianReference:
+        """Reference of a hand rigidly holding the handle placed at (translation [m], rotation) in
+        the saw frame."""
         position, rotation, velocity = rigid_attachment_motion(
-            self.position, self.rotation, self.velocity, self.angular_velocity,
-            handle_in_saw.translation, handle_in_saw.rotation,
-        )  # fmt: skip
+            self.position,
+            self.rotation,
+            self.velocity,
+            self.angular_velocity,
+            translation,
+            rotation,
+        )
         wrench = np.zeros(6)
         wrench[2] = self.force_z
         return CartesianReference(position, rotation, velocity, self.angular_velocity, wrench)

@@ -30,16 +30,53 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numba import njit
 
 from learning.errors import LearningError
 
 
-def logsumexp(a: np.ndarray, axis: int, keepdims: bool = False) -> np.ndarray:
-    """log Σ exp(a) along ``axis``, shifted by the maximum (never overflows nor underflows to -inf
-    for finite a); numpy-only, several times cheaper than scipy's for the small arrays here."""
-    m = np.max(a, axis=axis, keepdims=True)
-    out = m + np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True))
-    return out if keepdims else np.squeeze(out, axis=axis)
+@njit(cache=True)
+def conditional_terms(x, mu_i, chol_ii_inv, log_norm, mu_o, gain):
+    """Everything the conditional needs at queries x (N, I), compiled (queried at 100 Hz per robot).
+
+    Returns (m2 (N, K) squared Mahalanobis distances to the input marginals, log p(x) (N,),
+    h (N, K) responsibilities, μ_k(x) (N, K, O) component regressions, GMR mean (N, O)).
+    log p and h use log-sum-exp: h never underflows to all-zero for finite x.
+    """
+    n, n_in = x.shape
+    k_count, n_out = mu_o.shape
+    m2 = np.zeros((n, k_count))
+    log_p = np.empty(n)
+    h = np.empty((n, k_count))
+    mu_k = np.empty((n, k_count, n_out))
+    mean = np.zeros((n, n_out))
+    diff = np.empty(n_in)
+    for q in range(n):
+        top = -np.inf
+        for k in range(k_count):
+            for a in range(n_in):
+                diff[a] = x[q, a] - mu_i[k, a]
+            for a in range(n_in):  # z = L⁻¹(x − μ)
+                z = 0.0
+                for b in range(n_in):
+                    z += chol_ii_inv[k, a, b] * diff[b]
+                m2[q, k] += z * z
+            h[q, k] = log_norm[k] - 0.5 * m2[q, k]  # log π_k N(x | μ_k, Σ_k), for now
+            top = max(top, h[q, k])
+            for o in range(n_out):
+                mu = mu_o[k, o]
+                for a in range(n_in):
+                    mu += gain[k, o, a] * diff[a]
+                mu_k[q, k, o] = mu
+        total = 0.0
+        for k in range(k_count):
+            total += np.exp(h[q, k] - top)
+        log_p[q] = top + np.log(total)
+        for k in range(k_count):
+            h[q, k] = np.exp(h[q, k] - log_p[q])
+            for o in range(n_out):
+                mean[q, o] += h[q, k] * mu_k[q, k, o]
+    return m2, log_p, h, mu_k, mean
 
 
 FarField = Literal["extrapolate", "prior"]
@@ -121,15 +158,10 @@ class GMR:
     def n_inputs(self) -> int:
         return len(self.input_dims)
 
-    def _mahalanobis2(self, x: np.ndarray) -> np.ndarray:
-        """Squared Mahalanobis distance of x to every component's input marginal, (N, K)."""
-        diff = x[:, None, :] - self._mu_i[None]  # (N, K, I)
-        z = np.einsum("kij,nkj->nki", self._chol_ii_inv, diff)  # L⁻¹(x − μ)
-        return np.sum(z**2, axis=-1)
-
-    def _log_weighted(self, x: np.ndarray, m2: np.ndarray | None = None) -> np.ndarray:
-        """log π_k N(x | μ_k^I, Σ_k^II), (N, K)."""
-        return self._log_norm[None] - 0.5 * (self._mahalanobis2(x) if m2 is None else m2)
+    def _terms(self, x) -> tuple[np.ndarray, ...]:
+        """:func:`conditional_terms` at validated queries."""
+        return conditional_terms(self._as_queries(x), self._mu_i, self._chol_ii_inv,
+                                 self._log_norm, self._mu_o, self._gain)  # fmt: skip
 
     def _smoothstep_weight(self, m2: np.ndarray) -> np.ndarray:
         s = np.clip((self.far - np.sqrt(np.min(m2, axis=1))) / (self.far - self.near), 0.0, 1.0)
@@ -137,7 +169,7 @@ class GMR:
 
     def far_field_weight(self, x) -> np.ndarray:
         """β(x) ∈ [0, 1] (N,): 1 near the data, 0 far from every component (module docstring)."""
-        return self._smoothstep_weight(self._mahalanobis2(self._as_queries(x)))
+        return self._smoothstep_weight(self._terms(x)[0])
 
     def _as_queries(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -150,23 +182,15 @@ class GMR:
 
     def responsibilities(self, x) -> np.ndarray:
         """h_k(x) (N, K), by log-sum-exp (rows sum to 1, never NaN for finite x)."""
-        log_w = self._log_weighted(self._as_queries(x))
-        return np.exp(log_w - logsumexp(log_w, axis=1, keepdims=True))
+        return self._terms(x)[2]
 
     def input_log_density(self, x) -> np.ndarray:
         """log p(x) of the input marginal (N,)."""
-        return logsumexp(self._log_weighted(self._as_queries(x)), axis=1)
+        return self._terms(x)[1]
 
     def predict(self, x, return_cov: bool = False, far_field: FarField = "extrapolate"):
         """Conditional mean (N, O) [and covariance (N, O, O)] at queries x (N, I)."""
-        x = self._as_queries(x)
-        m2 = self._mahalanobis2(x)
-        log_w = self._log_weighted(x, m2)
-        log_p = logsumexp(log_w, axis=1, keepdims=True)
-        h = np.exp(log_w - log_p)  # (N, K)
-        diff = x[:, None, :] - self._mu_i[None]
-        mu_k = self._mu_o[None] + np.einsum("koi,nki->nko", self._gain, diff)  # (N, K, O)
-        mean = np.einsum("nk,nko->no", h, mu_k)
+        m2, _, h, mu_k, mean = self._terms(x)
         if far_field == "prior":
             beta = self._smoothstep_weight(m2)[:, None]
             mean_far = beta * mean + (1 - beta) * self._prior_out

@@ -89,6 +89,7 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
     safety = cfg.safety
     impulses = [(i.time, i.time + i.duration, np.array(i.force)) for i in dist.impulses]
     strokes_done = 0
+    handles = {n: (h.translation, h.rotation) for n, h in scene.handles.items()}
     infeasible_run = dict.fromkeys(ROBOT_NAMES, 0)
     controller_fault: str | None = None
 
@@ -112,7 +113,7 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
             if dist.joint_velocity_noise:
                 dq = dq + rng.normal(scale=dist.joint_velocity_noise, size=7)
             ctrl = controllers[name]
-            hand_ref = ref.hand(scene.handles[name])
+            hand_ref = ref.hand(*handles[name])
             x = scene.models[name].end_effector_placement(q).translation
             stiffness = sources[name].stiffness(x, t)
             dropped = bool(dist.dropped_tick_probability) and (

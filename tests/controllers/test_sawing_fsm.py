@@ -2,8 +2,10 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from controllers.sawing_fsm import Phase, SawingFSM, SawingPlan
+from controllers.sawing_fsm import Phase, SawingFSM, SawingPlan, rigid_attachment_motion
 
 HOVER = np.array([0.0, 0.1, 0.45])
 
@@ -76,7 +78,21 @@ def test_hand_reference_follows_the_rigid_saw():
     refs = run(fsm, lambda t: 8.0 if t >= 1.2 else 0.0, 2.0)
     ref = refs[-1]
     handle = pin.SE3(np.eye(3), np.array([0.0, -0.5, 0.1]))
-    hand = ref.hand(handle)
+    hand = ref.hand(handle.translation, handle.rotation)
     np.testing.assert_allclose(hand.position, ref.position + ref.rotation @ handle.translation)
     np.testing.assert_allclose(hand.linear_velocity, ref.velocity)  # no rotation
     assert hand.wrench[2] == -8.0
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_rigid_attachment_velocity_is_the_derivative_of_its_position(seed):
+    rng = np.random.default_rng(seed)
+    p, v, w, offset = (rng.normal(size=3) for _ in range(4))
+    R, R_o = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
+    position, rotation, velocity = rigid_attachment_motion(p, R, v, w, offset, R_o)
+    np.testing.assert_allclose(position, p + R @ offset)
+    np.testing.assert_allclose(rotation, R @ R_o)
+    h = 1e-6  # the body moves with twist (v, ω) in W for h seconds
+    ahead, _, _ = rigid_attachment_motion(p + h * v, pin.exp3(h * w) @ R, v, w, offset, R_o)
+    np.testing.assert_allclose(velocity, (ahead - position) / h, atol=1e-5)
