@@ -53,6 +53,7 @@ def damping_matrix(stiffness: np.ndarray, inertia: np.ndarray, zeta: float) -> n
     return damping_from_mobility(stiffness, spd_inverse(inertia), zeta)
 
 
+@njit(cache=True)
 def damping_from_mobility(stiffness: np.ndarray, mobility: np.ndarray, zeta: float) -> np.ndarray:
     r"""The same design from the mobility :math:`Λ^{-1} = U^T U` without inverting it.
 
@@ -113,11 +114,15 @@ class Damping(NamedTuple):
 
 def damping_design(dyn: ArmDynamics, stiffness: np.ndarray, gains: ImpedanceGains) -> Damping:
     """D_t for K_t and Λ_t by the factorisation design; D_r = 2ζ √k_r Λ_r^½ for K_r = k_r I."""
-    d_t = damping_from_mobility(stiffness, dyn.mobility[:3, :3], gains.damping_ratio)
-    k_r = gains.rotational_stiffness
-    # Λ_r^½ = (J_ω M⁻¹ J_ωᵀ)^-½
-    d_r = 2.0 * gains.damping_ratio * np.sqrt(k_r) * spd_power(dyn.mobility[3:, 3:], -0.5)
-    return Damping(d_t, d_r)
+    return Damping(*_damping_kernel(_floats(stiffness), dyn.mobility, float(gains.damping_ratio),
+                                    float(gains.rotational_stiffness)))  # fmt: skip
+
+
+@njit(cache=True)
+def _damping_kernel(stiffness, mobility, zeta, k_r):
+    d_t = damping_from_mobility(stiffness, mobility[:3, :3], zeta)
+    d_r = 2.0 * zeta * np.sqrt(k_r) * spd_power(mobility[3:, 3:], -0.5)  # Λ_r^½ = (J_ω M⁻¹ J_ωᵀ)^-½
+    return d_t, d_r
 
 
 @njit(cache=True)

@@ -1,18 +1,17 @@
-"""Small symmetric-matrix kernels for the 1 kHz loop, straight on LAPACK.
+"""Small symmetric-matrix kernels for the 1 kHz loop, compiled with Numba.
 
 ``numpy.linalg`` costs 3–10 µs per call on a 3×3 or 7×7 matrix, mostly in Python-side checks;
 the LAPACK routines behind it cost well under 1 µs. A controller tick makes a dozen such calls,
-so these wrappers keep it inside the Panda's 1 ms period. The two kernels that the compiled
-tick code calls (:func:`symmetric_from_upper`, :func:`cholesky_solve`) are Numba functions,
-callable from Python and from other Numba kernels alike. Inputs must be symmetric; only
-their upper triangle is read.
+so these kernels (Numba's ``np.linalg`` goes straight to LAPACK) keep it inside the Panda's
+1 ms period. Each is callable from Python and from other Numba kernels alike. Inputs must be
+symmetric; only their upper triangle is read. A matrix that is not positive definite raises
+``numpy.linalg.LinAlgError``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.linalg import lapack
 
 
 @njit(cache=True)
@@ -26,12 +25,10 @@ def symmetric_from_upper(a: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
 def cholesky_upper(a: np.ndarray) -> np.ndarray:
     """Upper Cholesky factor U with a = Uᵀ U (strict lower triangle zero)."""
-    c, info = lapack.dpotrf(a, lower=0, clean=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"matrix is not positive definite (potrf info {info})")
-    return c
+    return np.ascontiguousarray(np.linalg.cholesky(symmetric_from_upper(a)).T)
 
 
 @njit(cache=True)
@@ -53,30 +50,36 @@ def cholesky_solve(upper: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
-def spd_inverse(a: np.ndarray) -> np.ndarray:
-    """Inverse of a symmetric positive definite matrix via Cholesky (LAPACK potrf/potri)."""
-    inv, info = lapack.dpotri(cholesky_upper(a), lower=0)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"potri failed (info {info})")
-    return symmetric_from_upper(inv)
-
-
+@njit(cache=True)
 def triangular_inverse(upper: np.ndarray) -> np.ndarray:
-    """Inverse of an upper-triangular matrix (LAPACK trtri)."""
-    inv, info = lapack.dtrtri(upper, lower=0)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"singular triangular matrix (trtri info {info})")
+    """Inverse of a non-singular upper-triangular matrix (back substitution, upper triangular)."""
+    n = upper.shape[0]
+    inv = np.zeros((n, n))
+    for j in range(n):
+        inv[j, j] = 1.0 / upper[j, j]
+        for i in range(j - 1, -1, -1):
+            s = 0.0
+            for k in range(i + 1, j + 1):
+                s += upper[i, k] * inv[k, j]
+            inv[i, j] = -s / upper[i, i]
     return inv
 
 
+@njit(cache=True)
+def spd_inverse(a: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive definite matrix via Cholesky: a⁻¹ = U⁻¹ U⁻ᵀ."""
+    upper_inv = triangular_inverse(cholesky_upper(a))
+    return upper_inv @ upper_inv.T
+
+
+@njit(cache=True)
 def spd_power(a: np.ndarray, exponent: float) -> np.ndarray:
     """a^exponent of a symmetric positive semidefinite matrix (eigenvalues clipped at 0)."""
-    w, v, info = lapack.dsyevd(a, compute_v=1, lower=0)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"syevd failed (info {info})")
+    w, v = np.linalg.eigh(symmetric_from_upper(a))
     return (v * np.maximum(w, 0.0) ** exponent) @ v.T
 
 
+@njit(cache=True)
 def spd_sqrt(a: np.ndarray) -> np.ndarray:
     """Principal square root of a symmetric positive semidefinite matrix (eigenvalues clipped at 0)."""
     return spd_power(a, 0.5)

@@ -19,8 +19,10 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 
+@njit(cache=True)
 def quintic_scaling(tau: float) -> tuple[float, float, float]:
     """(s, ds/dτ, d²s/dτ²) of the quintic at τ, clamped to [0, 1]."""
     tau = min(max(tau, 0.0), 1.0)
@@ -30,6 +32,16 @@ def quintic_scaling(tau: float) -> tuple[float, float, float]:
     ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
     dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
     return s, ds, dds
+
+
+@njit(cache=True)
+def quintic_point(p0, delta, duration, start, t):
+    """(p, ṗ, p̈, s, ṡ) at t of p0 + s(τ) δ, τ = (t − start)/duration; held still outside."""
+    s, ds, dds = quintic_scaling((t - start) / duration)
+    if not start <= t <= start + duration:
+        ds = dds = 0.0
+    ds = ds / duration
+    return p0 + s * delta, ds * delta, (dds / duration**2) * delta, s, ds
 
 
 class PoseSample(NamedTuple):
@@ -61,29 +73,23 @@ class QuinticSegment:
         object.__setattr__(self, "_R0", R0)
         object.__setattr__(self, "_axis_angle", axis_angle)
         object.__setattr__(self, "_rotates", bool(np.any(axis_angle != 0.0)))
-        object.__setattr__(self, "_delta", np.asarray(self.p1, float) - np.asarray(self.p0, float))
+        object.__setattr__(self, "_p0", np.asarray(self.p0, float))
+        object.__setattr__(self, "_delta", np.asarray(self.p1, float) - self._p0)
 
     @property
     def end(self) -> float:
         return self.start + self.duration
 
     def sample(self, t: float) -> PoseSample:
-        s, ds, dds = quintic_scaling((t - self.start) / self.duration)
-        if not self.start <= t <= self.end:
-            ds = dds = 0.0
-        delta = self._delta
+        position, velocity, acceleration, s, ds = quintic_point(
+            self._p0, self._delta, float(self.duration), float(self.start), float(t)
+        )
         if self._rotates:
             R = self._R0 @ pin.exp3(s * self._axis_angle)
-            w = self._R0 @ self._axis_angle * (ds / self.duration)
+            w = self._R0 @ self._axis_angle * ds
         else:
             R, w = self._R0, np.zeros(3)
-        return PoseSample(
-            position=self.p0 + s * delta,
-            velocity=delta * (ds / self.duration),
-            acceleration=delta * (dds / self.duration**2),
-            rotation=R,
-            angular_velocity=w,
-        )
+        return PoseSample(position, velocity, acceleration, R, w)
 
 
 class SegmentSequence:

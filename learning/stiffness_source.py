@@ -158,7 +158,7 @@ class GmrCdsStiffness(StiffnessSource):
         out = np.zeros((3, 3))
         for axis, i in AXIS.items():
             if axis in p.transfer:
-                out[i, i] = np.clip(K[i, i], p.cms.k_min, p.cms.k_max)
+                out[i, i] = min(max(float(K[i, i]), p.cms.k_min), p.cms.k_max)
             else:
                 out[i, i] = p.fixed[axis]
         return out
