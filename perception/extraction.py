@@ -12,9 +12,11 @@ up made orthogonal to it, origin between the wrists), and the report says so.
 
 A limb that runs from a joint toward the camera hides the joint behind its own side: the ray
 meets the cylinder r/sin θ before the joint rather than r (:func:`slanted_surface_offsets`,
-from a first estimate of the arm). Known limitation: the elbow's depth stays the least reliable
-(its window mixes the upper arm, the forearm and what lies behind): on the synthetic recordings
-it is ≈ 0.6 cm too close with ≈ 1.2 cm of scatter, where shoulder and wrist are unbiased.
+from a first estimate of the arm). An elbow drawn back behind the torso takes the torso's
+depth (2–3 cm too close on the synthetic recordings, in about a third of the frames): since
+occlusion can only bring the measured depth forward, an elbow whose depth puts it more than
+``occlusion_margin`` in front of the line of its visible upper arm is moved back along its ray
+to that line (:func:`elbow_distance_from_upper_arm`), and the report counts the elbows so moved.
 
 Over time: gaps of at most ``max_gap`` frames between valid frames are filled by linear
 interpolation and counted in the report; longer gaps stay invalid — nothing is invented
@@ -62,6 +64,11 @@ class ExtractionSettings:
     surface_offset: dict[str, float] = field(default_factory=lambda: dict(SURFACE_OFFSET))
     segment_radius: dict[str, float] = field(default_factory=lambda: dict(SEGMENT_RADIUS))
     slant_correction: bool = True
+    # an elbow whose depth puts it in front of the line of its visible upper arm is taken as
+    # occluded and moved back along its ray to that line (:func:`elbow_distance_from_upper_arm`)
+    occlusion_check: bool = True
+    occlusion_margin: float = 0.01  # [m] how far behind its depth estimate it must be, to move
+    upper_arm_samples: tuple[float, ...] = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6)
 
 
 @dataclass
@@ -71,12 +78,14 @@ class SubjectQuality:
     valid: int = 0
     filled: int = 0
     longest_gap: int = 0
+    occluded_elbows: int = 0
 
     def line(self, name: str) -> str:
         f = max(self.frames, 1)
         return (f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
                 f"detected in {self.detected}, {self.filled} filled by interpolation, "
-                f"longest gap {self.longest_gap} frames")  # fmt: skip
+                f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
+                f"(placed on the upper arm's line)")  # fmt: skip
 
 
 @dataclass
@@ -186,8 +195,9 @@ def keypoint_depth(depth: np.ndarray, u: float, v: float, window: int) -> float:
 
 def lift_arm(
     arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, settings: ExtractionSettings
-) -> np.ndarray:
-    """(3, 3) u, v, c of shoulder, elbow, wrist → (3, 3) optical-frame points [m] (NaN rows invalid)."""
+) -> tuple[np.ndarray, bool]:
+    """(3, 3) u, v, c of shoulder, elbow, wrist → ((3, 3) optical-frame points [m] (NaN rows
+    invalid), whether the elbow was found occluded and moved back to its upper arm's line)."""
     z = np.array([keypoint_depth(depth, u, v, settings.window) if np.isfinite(u) else np.nan
                   for u, v, _ in arm])  # fmt: skip
     if np.isfinite(z).sum() >= 2:
@@ -199,7 +209,68 @@ def lift_arm(
     first = surface + offset[:, None] * rays
     if settings.slant_correction and np.isfinite(first).all():
         offset = slanted_surface_offsets(first, rays, offset, settings)
-    return surface + offset[:, None] * rays
+    points = surface + offset[:, None] * rays
+    if not (settings.occlusion_check and np.isfinite(points[:2]).all()):
+        return points, False
+    upper_arm = elbow_distance_from_upper_arm(arm[:2, :2], points[0], rays[1], depth, intr,
+                                              settings)  # fmt: skip
+    if upper_arm > np.linalg.norm(points[1]) + settings.occlusion_margin:
+        points[1] = upper_arm * rays[1]
+        return points, True
+    return points, False
+
+
+def elbow_distance_from_upper_arm(
+    shoulder_elbow_px: np.ndarray,
+    shoulder: np.ndarray,
+    elbow_ray: np.ndarray,
+    depth: np.ndarray,
+    intr: Intrinsics,
+    settings: ExtractionSettings,
+) -> float:
+    r"""Distance [m] along the elbow's viewing ray to the line of the visible upper arm (−inf if
+    none of it is visible).
+
+    An elbow drawn back behind the torso takes the torso's depth: too close to the camera,
+    never too far (occlusion is one-sided). The part of the upper arm next to the shoulder
+    usually stays in view: at each fraction in ``upper_arm_samples`` of the 2D segment
+    shoulder → elbow, the visible surface (3×3 median depth) moved by the slanted radius
+    r/sin θ along its ray is a point A on the arm's axis; the line S–A meets (comes closest to)
+    the elbow ray at a distance λ. The median λ over the samples is returned; the caller moves
+    the elbow there when that is more than ``occlusion_margin`` behind its depth estimate (the
+    margin keeps the sample noise, ≈ 0.6 cm, from moving unoccluded elbows).
+    """
+    radius = settings.segment_radius["upper_arm"]
+    (u0, v0), (u1, v1) = shoulder_elbow_px
+    distances = []
+    for f in settings.upper_arm_samples:
+        u, v = u0 + f * (u1 - u0), v0 + f * (v1 - v0)
+        z = keypoint_depth(depth, u, v, 1)
+        if not np.isfinite(z):
+            continue
+        surface = intr.deproject(np.array([u]), np.array([v]), np.array([z]))[0]
+        ray = surface / np.linalg.norm(surface)
+        axis = surface + radius * ray  # first guess, then the slant of S → axis point
+        d = axis - shoulder
+        d /= np.linalg.norm(d)
+        sin = np.sqrt(max(1.0 - float(d @ ray) ** 2, 1e-12))
+        axis = surface + min(radius / sin, 3 * radius) * ray
+        distance = _ray_distance_to_line(elbow_ray, shoulder, axis - shoulder)
+        if distance is not None:
+            distances.append(distance)
+    return float(np.median(distances)) if distances else -np.inf
+
+
+def _ray_distance_to_line(
+    ray: np.ndarray, point: np.ndarray, direction: np.ndarray
+) -> float | None:
+    """λ of the point λ·ray closest to the line point + μ·direction (None when parallel)."""
+    direction = direction / np.linalg.norm(direction)
+    b = float(ray @ direction)
+    denom = 1.0 - b * b  # |ray| = 1
+    if denom < 1e-9:
+        return None
+    return float((ray @ point - b * (direction @ point)) / denom)
 
 
 def slanted_surface_offsets(points: np.ndarray, rays: np.ndarray, base: np.ndarray,
@@ -295,7 +366,9 @@ def extract_tracks(
                 pts[name].append(np.full((3, 3), np.nan))
                 continue
             quality[name].detected += 1
-            pts[name].append(lift_arm(arm, frame.depth, intr, settings))
+            points, occluded = lift_arm(arm, frame.depth, intr, settings)
+            pts[name].append(points)
+            quality[name].occluded_elbows += occluded
     if not times:
         raise PerceptionError("the recording has no usable frames")
     t = np.array(times)

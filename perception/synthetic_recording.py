@@ -54,27 +54,40 @@ class RenderSpec:
 
 
 def _capsule_depth(rays: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
-    """Depth Z [m] where each ray (z = 1 in the optical frame) first meets the capsule a–b of
-    radius r (NaN where it misses)."""
+    """Depth Z [m] where each ray (z = 1 in the optical frame, from the camera centre) first
+    meets the capsule a–b of radius r (NaN where it misses).
+
+    Exact ray–capsule intersection: the cylinder's side first (the quadratic of
+    |(t d̂ − a) × (b − a)|² = r² |b − a|², accepted where the hit projects inside the
+    segment), else the nearer end sphere. A segment at angle θ to the ray is entered
+    r/sin θ before its axis, not r.
+    """
     d = rays.reshape(-1, 3)
-    dd = np.einsum("ij,ij->i", d, d)
-    ab = b - a
-    ab2 = float(ab @ ab)
-    # closest points between the line Z·d and the segment a + s·ab
-    da = d @ a
-    dab = d @ ab
-    if ab2 < 1e-12:
-        s = np.zeros(len(d))
-    else:
-        denom = dd * ab2 - dab**2
-        s = np.where(denom > 1e-12, (dd * (a @ ab) * -1 + dab * da) / np.maximum(denom, 1e-12), 0.0)
-        s = np.clip(s, 0.0, 1.0)
-    c = a[None] + s[:, None] * ab[None]  # closest segment point per ray
-    z = np.einsum("ij,ij->i", d, c) / dd  # ray parameter closest to c
-    dist2 = np.einsum("ij,ij->i", z[:, None] * d - c, z[:, None] * d - c)
-    hit = dist2 < r * r
-    depth = np.full(len(d), np.nan)
-    depth[hit] = z[hit] - np.sqrt((r * r - dist2[hit]) / dd[hit])
+    norm = np.sqrt(np.einsum("ij,ij->i", d, d))
+    rd = d / norm[:, None]
+    ba = b - a
+    baba = float(ba @ ba)
+    t = np.full(len(d), np.inf)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if baba > 1e-12:
+            bard = rd @ ba
+            baoa = -float(ba @ a)  # ray origin o = 0: oa = o − a = −a
+            rdoa = -(rd @ a)
+            A = baba - bard**2
+            B = baba * rdoa - baoa * bard
+            C = baba * float(a @ a) - baoa**2 - r * r * baba
+            h = B * B - A * C
+            side = (-B - np.sqrt(h)) / A
+            y = baoa + side * bard  # position of the hit along the axis, × |b − a|
+            body = (h >= 0) & (A > 1e-12) & (y > 0) & (y < baba)
+            t[body] = side[body]
+        for centre in (a, b):
+            oc = rd @ centre  # ray parameter closest to the sphere's centre
+            hs = oc * oc - (float(centre @ centre) - r * r)
+            ts = oc - np.sqrt(hs)
+            hit = hs >= 0
+            t[hit] = np.minimum(t[hit], ts[hit])
+    depth = np.where(np.isfinite(t), t / norm, np.nan)  # Z = t · d̂_z, d_z = 1
     return depth.reshape(rays.shape[:2])
 
 

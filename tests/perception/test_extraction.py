@@ -25,9 +25,10 @@ def errors(tracks, truth, name, kp):
     return np.linalg.norm(getattr(s, kp)[s.valid] - getattr(g, kp)[s.valid], axis=1)
 
 
-@pytest.mark.parametrize("kp", ["shoulder", "wrist"])
+@pytest.mark.parametrize("kp", ["shoulder", "elbow", "wrist"])
 def test_extracted_3d_within_1cm_median_3cm_p95(extracted, kp):
-    """20 % depth holes and 2 px keypoint noise (the conftest recording)."""
+    """20 % depth holes and 2 px keypoint noise (the conftest recording); the elbows are
+    behind the torso in about a third of the frames."""
     tracks, report, truth = extracted
     for name in ("A", "B"):
         assert report.subjects[name].valid >= 0.95 * report.subjects[name].frames
@@ -35,22 +36,43 @@ def test_extracted_3d_within_1cm_median_3cm_p95(extracted, kp):
         assert np.median(e) < 0.01 and np.percentile(e, 95) < 0.03
 
 
-@pytest.mark.xfail(
-    strict=True, reason="elbow depth: median 1.05–1.3 cm, p95 3.1–3.2 cm (issue #6 note)"
-)
-def test_extracted_elbow_within_1cm_median_3cm_p95(extracted):
-    tracks, _, truth = extracted
+def test_occluded_elbows_are_found_and_counted(extracted):
+    _, report, _ = extracted
     for name in ("A", "B"):
-        e = errors(tracks, truth, name, "elbow")
-        assert np.median(e) < 0.01 and np.percentile(e, 95) < 0.03
+        q = report.subjects[name]
+        assert 0.1 * q.detected < q.occluded_elbows < 0.6 * q.detected
+    assert "elbows occluded" in report.summary()
 
 
-def test_elbow_error_as_measured_today(extracted):
-    """What the elbow does reach (so that a regression shows): median < 2 cm, p95 < 5 cm."""
-    tracks, _, truth = extracted
-    for name in ("A", "B"):
-        e = errors(tracks, truth, name, "elbow")
-        assert np.median(e) < 0.02 and np.percentile(e, 95) < 0.05
+def _arm_scene(occluded: bool):
+    """A bent arm 2.4 m from the camera, optionally a torso-like capsule in front of its elbow."""
+    from perception.camera import TYPICAL_INTRINSICS as intr
+    from perception.synthetic_recording import _capsule_depth
+
+    S, E, W = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45]), np.array([0.3, -0.05, 2.3])
+    depth = np.full((intr.height, intr.width), 4.0)
+    rays = intr.rays()
+    parts = [(S, E, 0.05), (E, W, 0.04), (W, W, 0.045)]
+    if occluded:  # a vertical cylinder just in front of the elbow
+        parts.append((E + np.array([0.0, -0.3, -0.12]), E + np.array([0.0, 0.3, -0.12]), 0.06))
+    for a, b, r in parts:
+        d = _capsule_depth(rays, a, b, r)
+        depth = np.where(np.isfinite(d) & (d < depth), d, depth)
+    uv = intr.project(np.stack([S, E, W]))
+    return np.column_stack([uv, np.ones(3)]), depth, intr, E
+
+
+@pytest.mark.parametrize("occluded", [False, True])
+def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(occluded):
+    from perception.extraction import ExtractionSettings, lift_arm
+
+    arm, depth, intr, elbow = _arm_scene(occluded)
+    points, moved = lift_arm(arm, depth, intr, ExtractionSettings())
+    assert moved == occluded
+    assert np.linalg.norm(points[1] - elbow) < 0.01
+    if occluded:  # the depth alone would put it on the occluder, ≥ 5 cm in front
+        plain, _ = lift_arm(arm, depth, intr, ExtractionSettings(occlusion_check=False))
+        assert np.linalg.norm(plain[1] - elbow) > 0.05
 
 
 def test_identities_follow_continuity_not_detection_order(extracted):
