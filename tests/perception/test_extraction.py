@@ -44,7 +44,7 @@ def test_occluded_elbows_are_found_and_counted(extracted):
     assert "elbows occluded" in report.summary()
 
 
-def _arm_scene(occluded: bool):
+def _arm_scene(occluded: bool, upper_arm_visible: bool = True):
     """A bent arm 2.4 m from the camera, optionally a torso-like capsule in front of its elbow."""
     from perception.camera import TYPICAL_INTRINSICS as intr
     from perception.synthetic_recording import _capsule_depth
@@ -53,6 +53,8 @@ def _arm_scene(occluded: bool):
     depth = np.full((intr.height, intr.width), 4.0)
     rays = intr.rays()
     parts = [(S, E, 0.05), (E, W, 0.04), (W, W, 0.045)]
+    if not upper_arm_visible:  # only the joints themselves: a shoulder and an elbow blob
+        parts = [(S, S, 0.05), (E, E, 0.05), (E, W, 0.04), (W, W, 0.045)]
     if occluded:  # a vertical cylinder just in front of the elbow
         parts.append((E + np.array([0.0, -0.3, -0.12]), E + np.array([0.0, 0.3, -0.12]), 0.06))
     for a, b, r in parts:
@@ -220,3 +222,15 @@ def test_task_frame_estimated_from_the_saw_line_without_camera_pose(recording, t
     # the saw line is along W's y in the truth, so y motion is reproduced, centred at 0
     np.testing.assert_allclose(tracks.subjects["A"].wrist[:, 1].mean(),
                                truth.subjects["A"].wrist[:, 1].mean(), atol=0.05)  # fmt: skip
+
+
+def test_upper_arm_samples_off_the_person_are_not_used():
+    """With the upper arm out of view (its pixels see a wall 0.5 m behind the person), nothing
+    moves the elbow: samples beyond ``outlier_depth`` are not the arm (without that filter the
+    wall would push the elbow back)."""
+    from perception.extraction import ExtractionSettings, lift_arm
+
+    arm, depth, intr, _ = _arm_scene(occluded=False, upper_arm_visible=False)
+    depth[depth == 4.0] = 2.9
+    assert not lift_arm(arm, depth, intr, ExtractionSettings())[1]
+    assert lift_arm(arm, depth, intr, ExtractionSettings(outlier_depth=10.0))[1]
