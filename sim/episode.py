@@ -126,7 +126,9 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
             over_limit, over_rate = limit_flags(tau, tau_prev[name], tau_max, rate_step)
             limit_violations += over_limit
             rate_violations += over_rate
-            diag = ctrl.last  # on a dropped tick: the last computed tick's diagnostics
+            # on a dropped tick the arm keeps the last command: the last computed tick's wrench,
+            # torque and applied stiffness are what acts, and are what is logged
+            diag = ctrl.last
             if not dropped:  # a dropped tick ran no QP: it neither counts nor ends a run
                 if diag.infeasible:
                     infeasible_ticks += 1
@@ -142,12 +144,13 @@ def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
                 controller_fault = f"robot {name}: energy tank empty ({tank.level:.3g} J)"
             world.apply_torques(name, tau)
             tau_prev[name] = tau
-            err = diag.law.position_error
+            err = hand_ref.position - x  # measured now, also on a dropped tick
             worst_error = max(worst_error, math.sqrt(err @ err))
             if row is not None:
-                row[f"{name}_position"] = diag.dynamics.position
+                row[f"{name}_position"] = x
                 row[f"{name}_desired"] = hand_ref.position
                 row[f"{name}_error"] = err
+                row[f"{name}_dropped"] = dropped
                 row[f"{name}_reactive_force"] = diag.law.wrench[:3] - hand_ref.wrench[:3]
                 wrench = world.grasp_wrench(name)
                 row[f"{name}_grasp_force"] = wrench[:3]

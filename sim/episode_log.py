@@ -24,6 +24,7 @@ S_stiffness_applied         (T, 3, 3)  K after the energy tank [N/m]
 S_tau                       (T, 7)     applied torque [N·m]
 S_tank_level                (T,)       energy tank [J] (NaN without tank)
 S_qp_solved                 (T,)       the QP needed a solve this tick
+S_dropped                   (T,)       the control tick was dropped (the arm kept the last τ)
 ==========================  =========  ==================================================
 """
 
@@ -62,6 +63,7 @@ _PER_ROBOT = {
     "tau": (7,),
     "tank_level": (),
     "qp_solved": (),
+    "dropped": (),
 }
 
 

@@ -128,6 +128,9 @@ def test_disturbances_are_injected_and_survived(constant_episode):
     before, during = deviation[(t > 4.0) & (t < 5.0)], deviation[(t > 5.0) & (t < 5.5)]
     assert during.max() > 3.0 * before.max()  # the 30 N push shows, above noise and drops
     assert during.max() > 1e-3
+    for name in ("A", "B"):  # ≈ 1 % of the logged ticks were dropped, and say so
+        assert 0.002 < log[f"{name}_dropped"].mean() < 0.03
+        assert not clean[f"{name}_dropped"].any()
 
 
 def test_e2_learned_stiffness_alternates_the_leader_and_keeps_ez_within_1cm():
