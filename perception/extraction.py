@@ -234,10 +234,10 @@ def elbow_distance_from_upper_arm(
     An elbow drawn back behind the torso takes the torso's depth: too close to the camera,
     never too far (occlusion is one-sided). The part of the upper arm next to the shoulder
     usually stays in view: at each fraction in ``upper_arm_samples`` of the 2D segment
-    shoulder → elbow, the visible surface (3×3 median depth; samples further than
-    ``outlier_depth`` from the shoulder's depth are not on the arm and are skipped) moved by the slanted radius
+    shoulder → elbow, the visible surface (3×3 median depth) moved by the slanted radius
     r/sin θ along its ray is a point A on the arm's axis; the line S–A meets (comes closest to)
-    the elbow ray at a distance λ. The median λ over the samples is returned; the caller moves
+    the elbow ray at a distance λ. Samples further than ``outlier_depth`` from the shoulder's
+    depth are not on the arm and are skipped. The median λ over the samples is returned; the caller moves
     the elbow there when that is more than ``occlusion_margin`` behind its depth estimate (the
     margin keeps the sample noise, ≈ 0.6 cm, from moving unoccluded elbows).
     """
