@@ -18,7 +18,7 @@ import pinocchio as pin
 from numba import njit
 
 from controllers.robot_model import PandaModel
-from controllers.spd_linalg import cholesky_solve, spd_inverse, symmetric_from_upper
+from controllers.spd_linalg import spd_inverse, symmetric_from_upper
 
 
 class ArmDynamics(NamedTuple):
@@ -65,10 +65,6 @@ class ArmDynamics(NamedTuple):
     def Lambda_rotational(self) -> np.ndarray:
         """Apparent inertia of the rotation alone, (J_ω M⁻¹ J_ωᵀ)⁻¹ (3, 3) [kg·m²]."""
         return spd_inverse(self.mobility[3:, 3:])
-
-    def solve_Lambda_inverse(self, b: np.ndarray) -> np.ndarray:
-        """Λ b, i.e. the solution x of (J M⁻¹ Jᵀ) x = b."""
-        return cholesky_solve(self.mobility_chol, b)
 
 
 @njit(cache=True)
