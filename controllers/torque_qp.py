@@ -53,10 +53,6 @@ class TorqueQP(NamedTuple):
             "joint_acceleration": np.minimum(rows - self.l, self.u - rows),
         }
 
-    def is_feasible(self, tau: np.ndarray, tol: float = 0.0) -> bool:
-        """True when ``tau`` satisfies every constraint to within ``tol``."""
-        return _satisfies(tau, self.lb, self.ub, self.C, self.l, self.u, float(tol))
-
 
 @njit(cache=True)
 def _satisfies(tau, lb, ub, C, l, u, tol) -> bool:
