@@ -2,7 +2,8 @@
 
 BODY_25: RShoulder 2, RElbow 3, RWrist 4, LShoulder 5, LElbow 6, LWrist 7 (COCO-18 uses the
 same indices for these six). A missing keypoint is ``0, 0, 0``; keypoints below the confidence
-threshold count as missing too.
+threshold count as missing too. Files of OpenPose ≤ 1.0 (``"version": 1.0``) name the list
+``pose_keypoints``; both spellings are read.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ ARM_KEYPOINTS = ("shoulder", "elbow", "wrist")
 
 def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray:
     """(3, 3) rows shoulder, elbow, wrist of (u, v, confidence); NaN u, v where missing."""
-    flat = person.get("pose_keypoints_2d")
+    flat = person.get("pose_keypoints_2d", person.get("pose_keypoints"))  # ≥ 1.2, ≤ 1.0
     if not isinstance(flat, list) or len(flat) % 3 != 0 or len(flat) < 24:
         raise PerceptionError(
             "pose_keypoints_2d must be a flat x, y, c list of at least 8 keypoints"
@@ -37,6 +38,8 @@ def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray
 
 def people_arms(frame_json: dict, threshold: float = 0.1) -> list[dict[str, np.ndarray]]:
     """Both arms of every detected person: ``[{"right": (3, 3), "left": (3, 3)}, …]``."""
+    if not isinstance(frame_json, dict) or not isinstance(frame_json.get("people"), list):
+        raise PerceptionError("an OpenPose frame must be an object with a 'people' list")
     return [
         {side: arm_keypoints(p, side, threshold) for side in BODY25_ARM}
         for p in frame_json["people"]
