@@ -21,11 +21,12 @@ class ConfigError(StiffcastError):
 
     exit_code = 2
 
-    def __init__(self, path: Path | str | None, problems: list[tuple[str, str]]):
+    def __init__(self, path: Path | str | None, problems: list[tuple[str, str]],
+                 what: str = "experiment config"):  # fmt: skip
         self.path = Path(path) if path is not None else None
         self.problems = problems
         where = str(self.path) if self.path is not None else "<command line>"
-        lines = [f"invalid experiment config {where}:"]
+        lines = [f"invalid {what} {where}:"]
         lines += [f"  {key or '<root>'}: {msg}" for key, msg in problems]
         super().__init__("\n".join(lines))
 

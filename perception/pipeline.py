@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from framework.keypoint_tracks import KeypointTracks
-from framework.registry import POSE_BACKENDS
 from perception.camera import load_camera_pose, read_yaml_mapping
 from perception.errors import PerceptionError
 from perception.extraction import ExtractionReport, ExtractionSettings, SubjectSeed, extract_tracks
+from perception.pose_backends import make_backend
 from perception.recording import RecordingFolder
 
 
@@ -40,9 +40,11 @@ def extract_recording(path: str | Path, backend: str = "openpose", progress: boo
                       settings: ExtractionSettings = ExtractionSettings(),  # noqa: B008
                       subjects: str | Path | None = None, camera_pose: str | Path | None = None,
                       topics: tuple[str, str, str] | None = None, video: str | Path | None = None,
+                      backend_params: dict | None = None,
                       ) -> tuple[KeypointTracks, ExtractionReport]:  # fmt: skip
     """A recording folder or a bag → tracks. ``subjects``/``camera_pose`` override (bags: give
-    them) the folder's ``subjects.yaml``/``camera_pose.yaml``; ``topics`` = colour, depth, info."""
+    them) the folder's ``subjects.yaml``/``camera_pose.yaml``; ``topics`` = colour, depth, info;
+    ``backend_params`` the pose backend's own parameters (validated by its schema)."""
     path = Path(path)
     if is_bag(path):
         from perception.rosbag_reader import RosbagRecording
@@ -59,8 +61,7 @@ def extract_recording(path: str | Path, backend: str = "openpose", progress: boo
     seeds = load_subjects(
         Path(subjects) if subjects is not None else recording.path / "subjects.yaml"
     )
-    cls = POSE_BACKENDS.get(backend)
-    detector = cls(cls.Params())
+    detector = make_backend(backend, backend_params)
     try:
         tracks, report = extract_tracks(
             recording.frames(), len(recording), recording.intrinsics, recording.camera_pose, seeds,

@@ -43,6 +43,23 @@ class PoseBackend(abc.ABC):
         """Release models or files."""
 
 
+def make_backend(name: str, params: dict | None = None) -> PoseBackend:
+    """The registered backend ``name`` with ``params`` validated by its own schema.
+
+    Raises:
+        ConfigError: (exit code 2) naming each bad key as ``backend.<key>``.
+    """
+    from framework.config.loader import validation_problems
+    from framework.errors import ConfigError
+
+    cls = POSE_BACKENDS.get(name)
+    try:
+        return cls(cls.Params(**(params or {})))
+    except pydantic.ValidationError as exc:
+        raise ConfigError(None, validation_problems(exc, "backend"),
+                          what=f"parameters of pose backend {name!r}") from None  # fmt: skip
+
+
 class OpenPoseParams(pydantic.BaseModel):
     model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
     threshold: float = pydantic.Field(0.1, ge=0.0, le=1.0)
@@ -65,6 +82,9 @@ class MediaPipeParams(pydantic.BaseModel):
     model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
     region_size: tuple[int, int] = (320, 400)  # [px] width, height of each person's window
     min_detection_confidence: float = pydantic.Field(0.5, ge=0.0, le=1.0)
+    # landmarks BlazePose rates less visible than this are missing (NaN), as OpenPose's
+    # threshold; 0 keeps all, 0.5 keeps those BlazePose thinks likely visible (see README)
+    visibility_threshold: float = pydantic.Field(0.0, ge=0.0, le=1.0)
     static_image_mode: bool = False
 
 
@@ -85,17 +105,20 @@ def import_mediapipe_pose():
 
 
 def mediapipe_arms(
-    pose_result, offset: tuple[int, int], size: tuple[int, int]
+    pose_result, offset: tuple[int, int], size: tuple[int, int], visibility_threshold: float
 ) -> dict[str, np.ndarray] | None:
-    """Landmarks of one BlazePose result → both arms in full-image pixels, or None."""
+    """Landmarks of one BlazePose result → both arms (u, v, visibility) in full-image pixels, or
+    None; u, v are NaN where the visibility is below ``visibility_threshold``."""
     if pose_result.pose_landmarks is None:
         return None
     lm = pose_result.pose_landmarks.landmark
     w, h = size
     arms = {}
     for side, idx in MEDIAPIPE_ARM.items():
-        arms[side] = np.array([[lm[i].x * w + offset[0], lm[i].y * h + offset[1], lm[i].visibility]
-                               for i in idx])  # fmt: skip
+        arm = np.array([[lm[i].x * w + offset[0], lm[i].y * h + offset[1], lm[i].visibility]
+                        for i in idx])  # fmt: skip
+        arm[arm[:, 2] < visibility_threshold, :2] = np.nan
+        arms[side] = arm
     return arms
 
 
@@ -119,7 +142,8 @@ class MediaPipeBackend(PoseBackend):
     def detect_image(self, rgb: np.ndarray, name: str = "_image") -> dict[str, np.ndarray] | None:
         """One person in a whole RGB image (``stiffcast detect``)."""
         h, w = rgb.shape[:2]
-        return mediapipe_arms(self._tracker(name).process(rgb), (0, 0), (w, h))
+        return mediapipe_arms(self._tracker(name).process(rgb), (0, 0), (w, h),
+                              self.params.visibility_threshold)  # fmt: skip
 
     def detect(self, frame, regions):
         import cv2
@@ -132,7 +156,8 @@ class MediaPipeBackend(PoseBackend):
             u0 = int(np.clip(centre[0] - rw / 2, 0, max(w - rw, 0)))
             v0 = int(np.clip(centre[1] - rh / 3, 0, max(h - rh, 0)))
             crop = np.ascontiguousarray(rgb[v0 : v0 + rh, u0 : u0 + rw])
-            arms = mediapipe_arms(self._tracker(name).process(crop), (u0, v0), crop.shape[1::-1])
+            arms = mediapipe_arms(self._tracker(name).process(crop), (u0, v0), crop.shape[1::-1],
+                                  self.params.visibility_threshold)  # fmt: skip
             if arms is not None:
                 people.append(arms)
         return people

@@ -25,6 +25,13 @@ def _cmd_synth_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _backend_params(pairs: list[str]) -> dict:
+    """``["threshold=0.3", …]`` → ``{"threshold": 0.3}`` (values parsed as YAML)."""
+    from framework.config.loader import parse_override
+
+    return dict(parse_override(pair) for pair in pairs)
+
+
 def _cmd_extract(args: argparse.Namespace) -> int:
     from framework.keypoint_tracks import save_tracks
     from perception.pipeline import extract_recording
@@ -32,7 +39,7 @@ def _cmd_extract(args: argparse.Namespace) -> int:
     tracks, report = extract_recording(
         args.recording, args.backend, progress=not args.quiet, subjects=args.subjects,
         camera_pose=args.camera_pose, topics=tuple(args.topics) if args.topics else None,
-        video=args.video,
+        video=args.video, backend_params=_backend_params(args.param),
     )  # fmt: skip
     save_tracks(tracks, args.output)
     print(report.summary())
@@ -47,9 +54,9 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 
     from perception.errors import PerceptionError
     from perception.openpose import BODY25_ARM
-    from perception.pose_backends import MediaPipeBackend
+    from perception.pose_backends import make_backend
 
-    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True))
+    backend = make_backend("mediapipe", {"static_image_mode": True, **_backend_params(args.param)})
     try:
         for path in args.images:
             image = cv2.imread(path, cv2.IMREAD_COLOR)
@@ -61,7 +68,8 @@ def _cmd_detect(args: argparse.Namespace) -> int:
                 flat = np.zeros(75)
                 for side, rows in arms.items():
                     for row, idx in zip(rows, BODY25_ARM[side].values(), strict=True):
-                        flat[3 * idx : 3 * idx + 3] = row
+                        if np.isfinite(row[:2]).all():  # a missing one stays 0, 0, 0 (OpenPose)
+                            flat[3 * idx : 3 * idx + 3] = row
                 people.append({"person_id": [-1], "pose_keypoints_2d": flat.round(2).tolist()})
             print(json.dumps({"image": path, "version": 1.3, "people": people}))
     finally:
@@ -103,6 +111,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--topics", nargs=3, metavar=("COLOR", "DEPTH", "INFO"),
                    help="bag topics: colour Image, aligned depth Image, CameraInfo")  # fmt: skip
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="a parameter of the pose backend (YAML value); repeatable")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_extract)
 
@@ -111,6 +121,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("images", nargs="+")
     p.add_argument("--backend", choices=["mediapipe"], default="mediapipe")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="a parameter of the pose backend (YAML value); repeatable")  # fmt: skip
     p.set_defaults(func=_cmd_detect)
 
     p = sub.add_parser("plot-tracks", help="raw x/y/z of shoulder, elbow, wrist per subject")

@@ -165,7 +165,8 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
     return ".".join(str(p) for p in loc)
 
 
-def _problems(exc: pydantic.ValidationError, prefix: str = "") -> list[tuple[str, str]]:
+def validation_problems(exc: pydantic.ValidationError, prefix: str = "") -> list[tuple[str, str]]:
+    """``(key_path, message)`` for every error of ``exc``, key paths under ``prefix``."""
     out = []
     for err in exc.errors():
         loc = _format_loc(err["loc"])
@@ -212,7 +213,7 @@ def validate_plugins(config: ExperimentConfig) -> tuple[dict[str, pydantic.BaseM
         except PluginError as exc:
             problems.append((f"{key}.plugin", str(exc)))
         except pydantic.ValidationError as exc:
-            problems += _problems(exc, f"{key}.params")
+            problems += validation_problems(exc, f"{key}.params")
     return params, problems
 
 
@@ -222,7 +223,7 @@ def validate(raw: Raw, path: Path, origins: dict[str, Path] | None = None) -> Lo
     try:
         config = ExperimentConfig.model_validate(raw)
     except pydantic.ValidationError as exc:
-        raise ConfigError(path, _annotate(_problems(exc), origins, path)) from None
+        raise ConfigError(path, _annotate(validation_problems(exc), origins, path)) from None
     params, problems = validate_plugins(config)
     if problems:
         raise ConfigError(path, _annotate(problems, origins, path))

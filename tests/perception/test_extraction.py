@@ -234,3 +234,17 @@ def test_upper_arm_samples_off_the_person_are_not_used():
     depth[depth == 4.0] = 2.9
     assert not lift_arm(arm, depth, intr, ExtractionSettings())[1]
     assert lift_arm(arm, depth, intr, ExtractionSettings(outlier_depth=10.0))[1]
+
+
+def test_extract_cli_passes_backend_parameters_and_names_a_bad_one(recording, tmp_path):
+    from tests.framework.test_cli import stiffcast
+
+    folder, _ = recording
+    out = tmp_path / "tracks.npz"
+    strict = stiffcast("extract", str(folder), "-o", str(out), "-q", "--param", "threshold=0.99")
+    assert strict.returncode == 0, strict.stderr
+    tracks = load_tracks(out)  # every keypoint's confidence is below 0.95: nobody is detected
+    assert not tracks.subjects["A"].valid.any()
+    bad = stiffcast("extract", str(folder), "-o", str(tmp_path / "no.npz"), "--param", "thresold=1")
+    assert bad.returncode == 2 and "backend.thresold: unknown key" in bad.stderr
+    assert not (tmp_path / "no.npz").exists()

@@ -68,3 +68,16 @@ def test_mediapipe_is_the_wheel_with_bundled_models():
     out = subprocess.run([sys.executable, "-m", "pip", "show", "opencv-contrib-python"],
                          capture_output=True, text=True)  # fmt: skip
     assert out.returncode != 0  # no second cv2 beside opencv-python-headless
+
+
+def test_landmarks_below_the_visibility_threshold_are_missing():
+    """The astronaut's right wrist, at the image's lower edge, is rated 0.3 visible: kept by
+    default, missing (NaN) at 0.5; her clearly visible shoulders are kept at any threshold."""
+    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True,
+                                                       visibility_threshold=0.5))  # fmt: skip
+    try:
+        strict = backend.detect_image(data.astronaut())
+    finally:
+        backend.close()
+    assert np.isfinite(strict["right"][0, :2]).all() and np.isfinite(strict["left"][0, :2]).all()
+    assert np.isnan(strict["right"][2, :2]).all() and strict["right"][2, 2] < 0.5
