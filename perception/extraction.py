@@ -29,9 +29,11 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+import pydantic
+from pydantic import NonNegativeFloat, NonNegativeInt, PositiveFloat
 from tqdm import tqdm
 
 from framework.keypoint_tracks import KeypointTracks, SubjectTrack
@@ -54,21 +56,40 @@ class SubjectSeed:
     seed_pixel: tuple[float, float]
 
 
-@dataclass(frozen=True)
-class ExtractionSettings:
-    window: int = 2  # [px] half-size of the depth neighbourhood (5×5)
-    outlier_depth: float = 0.35  # [m]
-    max_gap: int = 3  # [frames] filled by interpolation
-    max_jump: float = 150.0  # [px] a person further than this from where it was is not it
-    smoothing_window: int = 5  # [frames] Savitzky–Golay (quadratic) over valid runs; 0 = off
-    surface_offset: dict[str, float] = field(default_factory=lambda: dict(SURFACE_OFFSET))
-    segment_radius: dict[str, float] = field(default_factory=lambda: dict(SEGMENT_RADIUS))
+class ExtractionSettings(pydantic.BaseModel):
+    """Parameters of the extraction (``stiffcast extract --setting KEY=VALUE``); SI units."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    window: NonNegativeInt = 2  # [px] half-size of the depth neighbourhood (5×5)
+    outlier_depth: PositiveFloat = 0.35  # [m]
+    max_gap: NonNegativeInt = 3  # [frames] filled by interpolation
+    max_jump: PositiveFloat = 150.0  # [px] a person further than this from where it was is not it
+    smoothing_window: NonNegativeInt = (
+        5  # [frames] Savitzky–Golay (quadratic) over valid runs; 0 = off
+    )
+    surface_offset: dict[str, NonNegativeFloat] = pydantic.Field(
+        default_factory=lambda: dict(SURFACE_OFFSET)
+    )  # [m] per joint
+    segment_radius: dict[str, PositiveFloat] = pydantic.Field(
+        default_factory=lambda: dict(SEGMENT_RADIUS)
+    )  # [m] per segment
     slant_correction: bool = True
     # an elbow whose depth puts it in front of the line of its visible upper arm is taken as
     # occluded and moved back along its ray to that line (:func:`elbow_distance_from_upper_arm`)
     occlusion_check: bool = True
-    occlusion_margin: float = 0.01  # [m] how far behind its depth estimate it must be, to move
-    upper_arm_samples: tuple[float, ...] = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6)
+    occlusion_margin: NonNegativeFloat = 0.01  # [m] how far behind its depth estimate, to move
+    upper_arm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
+        0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6,
+    )  # fmt: skip
+
+    @pydantic.field_validator("surface_offset", "segment_radius")
+    @classmethod
+    def _every_part(cls, value: dict[str, float], info) -> dict[str, float]:
+        expected = set(SURFACE_OFFSET if info.field_name == "surface_offset" else SEGMENT_RADIUS)
+        if set(value) != expected:
+            raise ValueError(f"needs exactly the keys {sorted(expected)}, got {sorted(value)}")
+        return value
 
 
 @dataclass
@@ -347,13 +368,14 @@ def extract_tracks(
     camera_pose: CameraPose | None,
     seeds: dict[str, SubjectSeed],
     detect: Callable[[object, dict[str, np.ndarray]], list[dict[str, np.ndarray]]],
-    settings: ExtractionSettings = ExtractionSettings(),
+    settings: ExtractionSettings | None = None,
     progress: bool = True,
     source: str = "",
 ) -> tuple[KeypointTracks, ExtractionReport]:
     """Run the pipeline of this module over ``frames`` (objects with ``t``, ``depth``;
     ``detect(frame, regions)`` gives each frame's people as ``{"right": (3, 3), "left": (3, 3)}``
     u, v, c, given where each subject was last seen)."""
+    settings = settings if settings is not None else ExtractionSettings()
     tracker = IdentityTracker(seeds, settings.max_jump)
     times: list[float] = []
     pts = {n: [] for n in seeds}

@@ -37,7 +37,7 @@ def is_bag(path: Path) -> bool:
 
 
 def extract_recording(path: str | Path, backend: str = "openpose", progress: bool = True,
-                      settings: ExtractionSettings = ExtractionSettings(),  # noqa: B008
+                      settings: ExtractionSettings | None = None,
                       subjects: str | Path | None = None, camera_pose: str | Path | None = None,
                       topics: tuple[str, str, str] | None = None, video: str | Path | None = None,
                       backend_params: dict | None = None,

@@ -49,15 +49,12 @@ def make_backend(name: str, params: dict | None = None) -> PoseBackend:
     Raises:
         ConfigError: (exit code 2) naming each bad key as ``backend.<key>``.
     """
-    from framework.config.loader import validation_problems
-    from framework.errors import ConfigError
+    from framework.config.loader import validated
 
     cls = POSE_BACKENDS.get(name)
-    try:
-        return cls(cls.Params(**(params or {})))
-    except pydantic.ValidationError as exc:
-        raise ConfigError(None, validation_problems(exc, "backend"),
-                          what=f"parameters of pose backend {name!r}") from None  # fmt: skip
+    return cls(
+        validated(cls.Params, params or {}, "backend", f"parameters of pose backend {name!r}")
+    )
 
 
 class OpenPoseParams(pydantic.BaseModel):

@@ -25,7 +25,7 @@ def _cmd_synth_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _backend_params(pairs: list[str]) -> dict:
+def _key_values(pairs: list[str]) -> dict:
     """``["threshold=0.3", …]`` → ``{"threshold": 0.3}`` (values parsed as YAML)."""
     from framework.config.loader import parse_override
 
@@ -33,13 +33,18 @@ def _backend_params(pairs: list[str]) -> dict:
 
 
 def _cmd_extract(args: argparse.Namespace) -> int:
+    from framework.config.loader import validated
     from framework.keypoint_tracks import save_tracks
+    from perception.extraction import ExtractionSettings
     from perception.pipeline import extract_recording
 
+    settings = validated(ExtractionSettings, _key_values(args.setting), "settings",
+                         "extraction settings")  # fmt: skip
     tracks, report = extract_recording(
-        args.recording, args.backend, progress=not args.quiet, subjects=args.subjects,
-        camera_pose=args.camera_pose, topics=tuple(args.topics) if args.topics else None,
-        video=args.video, backend_params=_backend_params(args.param),
+        args.recording, args.backend, progress=not args.quiet, settings=settings,
+        subjects=args.subjects, camera_pose=args.camera_pose,
+        topics=tuple(args.topics) if args.topics else None, video=args.video,
+        backend_params=_key_values(args.param),
     )  # fmt: skip
     save_tracks(tracks, args.output)
     print(report.summary())
@@ -56,7 +61,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     from perception.openpose import BODY25_ARM
     from perception.pose_backends import make_backend
 
-    backend = make_backend("mediapipe", {"static_image_mode": True, **_backend_params(args.param)})
+    backend = make_backend("mediapipe", {"static_image_mode": True, **_key_values(args.param)})
     try:
         for path in args.images:
             image = cv2.imread(path, cv2.IMREAD_COLOR)
@@ -111,6 +116,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--topics", nargs=3, metavar=("COLOR", "DEPTH", "INFO"),
                    help="bag topics: colour Image, aligned depth Image, CameraInfo")  # fmt: skip
+    p.add_argument("--setting", action="append", default=[], metavar="KEY=VALUE",
+                   help="an extraction setting (perception.extraction.ExtractionSettings, YAML "
+                        "value); repeatable")  # fmt: skip
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="a parameter of the pose backend (YAML value); repeatable")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

@@ -182,6 +182,15 @@ def validation_problems(exc: pydantic.ValidationError, prefix: str = "") -> list
     return out
 
 
+def validated(model: type[pydantic.BaseModel], values: dict, prefix: str, what: str):
+    """``model(**values)``, or a :class:`ConfigError` (exit code 2) naming each bad key as
+    ``prefix.key`` — for parameters given on the command line."""
+    try:
+        return model(**values)
+    except pydantic.ValidationError as exc:
+        raise ConfigError(None, validation_problems(exc, prefix), what=what) from None
+
+
 def _annotate(problems: list[tuple[str, str]], origins: dict[str, Path], top: Path):
     """Say which base file set a key, where it is not the top file."""
     out = []

@@ -248,3 +248,18 @@ def test_extract_cli_passes_backend_parameters_and_names_a_bad_one(recording, tm
     bad = stiffcast("extract", str(folder), "-o", str(tmp_path / "no.npz"), "--param", "thresold=1")
     assert bad.returncode == 2 and "backend.thresold: unknown key" in bad.stderr
     assert not (tmp_path / "no.npz").exists()
+
+
+def test_extract_cli_takes_extraction_settings_and_refuses_bad_ones(recording, tmp_path):
+    from tests.framework.test_cli import stiffcast
+
+    folder, _ = recording
+    out = stiffcast("extract", str(folder), "-o", str(tmp_path / "t.npz"), "-q",
+                    "--setting", "occlusion_check=false")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "0 elbows occluded" in out.stdout
+    bad = stiffcast("extract", str(folder), "-o", str(tmp_path / "no.npz"), "--setting",
+                    "window=-1", "--setting", "surface_offset={elbow: 0.06}")  # fmt: skip
+    assert bad.returncode == 2
+    assert "settings.window" in bad.stderr and "settings.surface_offset" in bad.stderr
+    assert not (tmp_path / "no.npz").exists()
