@@ -44,3 +44,14 @@ def people_arms(frame_json: dict, threshold: float = 0.1) -> list[dict[str, np.n
         {side: arm_keypoints(p, side, threshold) for side in BODY25_ARM}
         for p in frame_json["people"]
     ]
+
+
+def person_json(arms: dict[str, np.ndarray], decimals: int) -> dict:
+    """The inverse of :func:`arm_keypoints`: one BODY_25 ``people[]`` entry from arms
+    ``{side: (3, 3) u, v, c}``; a keypoint with NaN u, v (missing) is written 0, 0, 0."""
+    flat = np.zeros(75)
+    for side, rows in arms.items():
+        for row, idx in zip(rows, BODY25_ARM[side].values(), strict=True):
+            if np.isfinite(row[:2]).all():
+                flat[3 * idx : 3 * idx + 3] = row
+    return {"person_id": [-1], "pose_keypoints_2d": flat.round(decimals).tolist()}

@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from framework.keypoint_tracks import KeypointTracks, SubjectTrack, save_tracks
 from perception.camera import TYPICAL_INTRINSICS, CameraPose, Intrinsics
-from perception.openpose import BODY25_ARM
+from perception.openpose import BODY25_ARM, person_json
 from perception.recording import RecordingWriter
 from perception.synthetic_motion import SawingMotionSpec, SubjectSpec, synthesize_sawing
 
@@ -128,14 +128,14 @@ def openpose_people(tracks: KeypointTracks, i: int, intr: Intrinsics, pose: Came
     people = []
     for name in tracks.subjects:
         tr = tracks.subjects[name]
-        flat = np.zeros(75)
-        for kp, idx in BODY25_ARM[tr.side].items():
+        arm = np.full((3, 3), np.nan)
+        for row, kp in enumerate(BODY25_ARM[tr.side]):
             uv = intr.project(pose.to_camera(getattr(tr, kp)[i]))
             if rng.random() < dropout:
                 continue
             uv = uv + noise_px * rng.normal(size=2)
-            flat[3 * idx : 3 * idx + 3] = (uv[0], uv[1], rng.uniform(0.6, 0.95))
-        people.append({"person_id": [-1], "pose_keypoints_2d": flat.round(3).tolist()})
+            arm[row] = (uv[0], uv[1], rng.uniform(0.6, 0.95))
+        people.append(person_json({tr.side: arm}, decimals=3))
     rng.shuffle(people)  # detection order carries no identity
     return {"version": 1.3, "people": people}
 

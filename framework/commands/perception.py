@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 
 def _cmd_synth_demo(args: argparse.Namespace) -> int:
     import dataclasses
@@ -58,7 +56,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     import cv2
 
     from perception.errors import PerceptionError
-    from perception.openpose import BODY25_ARM
+    from perception.openpose import person_json
     from perception.pose_backends import make_backend
 
     backend = make_backend("mediapipe", {"static_image_mode": True, **_key_values(args.param)})
@@ -68,14 +66,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
             if image is None:
                 raise PerceptionError(f"{path}: not a readable image")
             arms = backend.detect_image(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), name=path)
-            people = []
-            if arms is not None:
-                flat = np.zeros(75)
-                for side, rows in arms.items():
-                    for row, idx in zip(rows, BODY25_ARM[side].values(), strict=True):
-                        if np.isfinite(row[:2]).all():  # a missing one stays 0, 0, 0 (OpenPose)
-                            flat[3 * idx : 3 * idx + 3] = row
-                people.append({"person_id": [-1], "pose_keypoints_2d": flat.round(2).tolist()})
+            people = [] if arms is None else [person_json(arms, decimals=2)]
             print(json.dumps({"image": path, "version": 1.3, "people": people}))
     finally:
         backend.close()
