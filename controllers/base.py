@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 import pydantic
@@ -46,11 +46,45 @@ class CartesianReference:
     wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
 
+class ControllerDiagnostics(NamedTuple):
+    """What a controller's last :meth:`Controller.compute` did, for the episode log.
+
+    Every field is optional (``None``: the controller does not know it; the log holds NaN).
+
+    Attributes:
+        reactive_force: Impedance force F = K e + D ė [N] (3,) in W, without the feed-forward.
+        stiffness_applied: K that acted [N/m] (3, 3), e.g. after an energy tank.
+        tank_level: Energy tank level [J].
+        qp_solved: True when an optimiser had to solve for the torque this tick.
+        qp_infeasible: True when the controller could not meet its own constraints and fell
+            back to a safe torque (counted; a long run of them ends the episode).
+        tank_empty: True when an energy tank is at its floor (a fault when
+            ``safety.stop_on_empty_tank``).
+    """
+
+    reactive_force: np.ndarray | None = None
+    stiffness_applied: np.ndarray | None = None
+    tank_level: float | None = None
+    qp_solved: bool | None = None
+    qp_infeasible: bool | None = None
+    tank_empty: bool | None = None
+
+
 class Controller(abc.ABC):
     """Joint torques for one Panda from its state, a Cartesian reference and a stiffness.
 
-    Subclasses define ``Params`` (pydantic, ``extra="forbid"``) and :meth:`compute`. The torque
-    returned must respect the Panda's torque limits and torque-rate limit.
+    The whole contract (the framework calls nothing else and reads nothing else):
+
+    * ``Params``: a pydantic model (``extra="forbid"``) of the controller's config ``params``.
+    * ``__init__(params, robot, dt)``: ``robot`` a :class:`~controllers.robot_model.PandaModel`
+      (Pinocchio model of this arm, base placed in W; limits), ``dt`` the control period [s].
+    * :meth:`reset` once before the episode, :meth:`compute` every tick (1 kHz), and
+      :meth:`diagnostics` right after each :meth:`compute`.
+
+    The framework's safety layer sits between :meth:`compute` and the robot: non-finite torques
+    stop the episode, and torques are saturated at the Panda's limits and rate limit, so a
+    controller need not enforce them to be safe (the built-ins do, and are never corrected).
+    An exception raised by a controller ends the episode as a fault naming the plugin.
     """
 
     Params: ClassVar[type[pydantic.BaseModel]]
@@ -68,3 +102,7 @@ class Controller(abc.ABC):
         self, state: RobotState, reference: CartesianReference, stiffness: np.ndarray
     ) -> np.ndarray:
         """Joint torque τ [N·m] (7,) for translational stiffness ``stiffness`` (3, 3) [N/m]."""
+
+    def diagnostics(self) -> ControllerDiagnostics | None:
+        """What the last :meth:`compute` did (optional; ``None`` logs NaN)."""
+        return None

@@ -1,7 +1,7 @@
 """The two registered controllers: ``impedance`` (the law, saturated) and ``qp-impedance``.
 
-Both evaluate :func:`controllers.impedance_law.impedance_torque`; they differ in how they keep
-the Panda's limits. ``impedance`` clips the torque to the torque limits and the torque-rate
+Both evaluate the law of :mod:`controllers.impedance_law` (one compiled tick,
+:mod:`controllers.impedance_tick`); they differ in how they keep the Panda's limits. ``impedance`` clips the torque to the torque limits and the torque-rate
 limit (simple, per joint, may distort the Cartesian behaviour when it bites).
 ``qp-impedance`` solves :mod:`controllers.torque_qp` for the torque closest to the law's in the
 M⁻¹ metric that also respects the joint position and velocity limits. Both may route the
@@ -14,23 +14,17 @@ import math
 from typing import Literal, NamedTuple
 
 import numpy as np
+import pinocchio as pin
 import pydantic
-from numba import njit
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
-from controllers.arm_dynamics import ArmDynamics, compute_arm_dynamics
-from controllers.base import CartesianReference, Controller, RobotState
+from controllers.arm_dynamics import compute_arm_dynamics
+from controllers.base import CartesianReference, Controller, ControllerDiagnostics, RobotState
 from controllers.energy_tank import EnergyTank
-from controllers.impedance_law import (
-    Damping,
-    ImpedanceGains,
-    ImpedanceOutput,
-    damping_design,
-    impedance_torque,
-)
-from controllers.joint_limits import joint_acceleration_bounds
+from controllers.impedance_law import ImpedanceGains, ImpedanceOutput
+from controllers.impedance_tick import TickBuffers, impedance_tick, pack_settings
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
-from controllers.torque_qp import QPSolution, TorqueQPSolver, build_torque_qp, torque_box
+from controllers.torque_qp import QPSolution, TorqueQP, TorqueQPSolver
 from framework.registry import CONTROLLERS
 
 
@@ -81,8 +75,9 @@ class QPImpedanceParams(ImpedanceParams):
     task_priority: NonNegativeFloat = 0.0  # [-] soft priority of the Cartesian task (0 = off)
 
 
-class ControllerDiagnostics(NamedTuple):
-    """What the last :meth:`compute` did, for logs and fault detection.
+class ImpedanceTickRecord(NamedTuple):
+    """What the last :meth:`compute` of a built-in controller did (tests and debugging; the
+    framework reads :meth:`~controllers.base.Controller.diagnostics`).
 
     Attributes:
         law: The impedance law's output (errors, wrench, damping, unconstrained torque).
@@ -91,7 +86,6 @@ class ControllerDiagnostics(NamedTuple):
         tank_level: Energy tank level [J] (NaN when no tank).
         tau: The torque returned [N·m] (7,).
         qp: The QP solution (``qp-impedance`` only).
-        dynamics: The arm dynamics the tick used.
     """
 
     law: ImpedanceOutput
@@ -100,7 +94,6 @@ class ControllerDiagnostics(NamedTuple):
     tank_level: float
     tau: np.ndarray
     qp: QPSolution | None
-    dynamics: ArmDynamics
 
     @property
     def saturated(self) -> bool:
@@ -113,31 +106,54 @@ class ControllerDiagnostics(NamedTuple):
 
 
 class _ImpedanceBase(Controller):
-    """Shared state handling: posture target, previous torque, energy tank."""
+    """Shared state: posture target, previous torque, damping design, energy tank.
+
+    Each tick is one Pinocchio pass and one compiled :func:`~controllers.impedance_tick.impedance_tick`.
+    """
 
     params: ImpedanceParams
+    _task_priority = 0.0
+    _limit_settings = (0.02, 10.0, 0.02)  # look-ahead, braking, margin (unused by ``impedance``)
 
     def __init__(self, params: ImpedanceParams, robot: PandaModel, dt: float):
         super().__init__(params, robot, dt)
-        self._gains = params.gains()
-        self.posture = np.zeros(7)
+        p = params
+        self._settings = pack_settings(
+            p.damping_ratio, p.rotational_stiffness, p.nullspace_stiffness,
+            p.nullspace_damping_ratio, p.damping_refresh_period, p.damping_refresh_tolerance,
+            dt, p.torque_rate_limit, *self._limit_settings, self._task_priority,
+        )  # fmt: skip
+        self._joints = np.zeros((5, 7))
+        self._joints[1:] = robot.tau_max, robot.q_min, robot.q_max, robot.dq_max
+        self._buffers = buffers = TickBuffers()
+        self._law = ImpedanceOutput(
+            *(
+                buffers.view(name)
+                for name in (
+                    "tau",
+                    "wrench",
+                    "position_error",
+                    "velocity_error",
+                    "orientation_error",
+                    "damping",
+                )
+            )
+        )
+        self._qp_views = tuple(
+            buffers.view(n) for n in ("H", "g", "C", "l", "u", "lb", "ub", "tau")
+        )
         self.tau_previous = np.zeros(7)
-        self.stiffness_previous: np.ndarray | None = None
         self.tank: EnergyTank | None = None
-        self.last: ControllerDiagnostics | None = None
-        self._damping: Damping | None = None
-        self._damping_k = np.zeros((3, 3))
-        self._damping_age = np.inf
+        self.last: ImpedanceTickRecord | None = None
+        self._feedforward = np.zeros(6)
 
     def reset(self, state: RobotState) -> None:
         p = self.params
-        self.posture = (
-            np.array(state.q, dtype=float) if p.posture == "initial" else np.array(p.posture)
-        )
+        q = np.array(state.q, dtype=float)
+        self._joints[0] = q if p.posture == "initial" else np.array(p.posture)
         dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
         self.tau_previous = np.clip(dyn.gravity, -self.robot.tau_max, self.robot.tau_max)
-        self.stiffness_previous = None
-        self._damping, self._damping_age = None, np.inf
+        self._buffers.reset()
         tank = p.energy_tank
         self.tank = (
             EnergyTank(tank.initial, tank.floor, tank.ceiling, tank.dissipation_fraction)
@@ -146,45 +162,67 @@ class _ImpedanceBase(Controller):
         )
         self.last = None
 
-    def _damping_for(self, dyn: ArmDynamics, stiffness: np.ndarray) -> Damping:
-        p = self.params
-        self._damping_age += self.dt
-        if (
-            self._damping is None
-            or self._damping_age >= p.damping_refresh_period
-            or _moved(stiffness, self._damping_k, p.damping_refresh_tolerance)
-        ):
-            self._damping = damping_design(dyn, stiffness, self._gains)
-            self._damping_k = stiffness.copy()
-            self._damping_age = 0.0
-        return self._damping
+    @property
+    def posture(self) -> np.ndarray:
+        """Null-space posture target q_ns [rad] (7,)."""
+        return self._joints[0]
 
-    def _law(
-        self, state: RobotState, reference: CartesianReference, stiffness: np.ndarray
-    ) -> tuple[ArmDynamics, ImpedanceOutput, np.ndarray, np.ndarray]:
-        dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
-        stiffness = applied = np.asarray(stiffness, dtype=float)
-        if self.tank is not None and self.stiffness_previous is not None:
-            e = reference.position - dyn.position
-            ev = reference.linear_velocity - dyn.twist[:3]
-            applied, _ = self.tank.admit(self.stiffness_previous, applied, e, ev,
-                                         self._damping.translational, self.dt)  # fmt: skip
-        law = impedance_torque(dyn, reference, applied, self._gains, self.posture,
-                               self._damping_for(dyn, applied))  # fmt: skip
-        self.stiffness_previous = applied
-        return dyn, law, stiffness, applied
+    def _tick(self, state: RobotState, reference: CartesianReference, stiffness: np.ndarray):
+        """Pinocchio's pass, then the compiled tick: (law, K, K applied, QP problem, n, q̇).
 
-    def _finish(self, tau, law, stiffness, applied, qp, dyn) -> np.ndarray:
+        The law's and the problem's arrays are views into this controller's buffers, valid
+        until the next tick.
+        """
+        robot, buffers = self.robot, self._buffers
+        model, data = robot.model, robot.data
+        q = _floats(state.q)
+        dq = _floats(state.dq)
+        pin.computeAllTerms(model, data, q, dq)
+        M_inv_upper = pin.computeMinverse(model, data, q)
+        J = pin.getFrameJacobian(model, data, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        oMf = pin.updateFramePlacement(model, data, robot.ee_frame_id)
+        tank = buffers.tank
+        if self.tank is not None:
+            t = self.tank
+            tank[:] = 1.0, t.level, t.floor, t.ceiling, t.dissipation_fraction
+        stiffness = _floats(stiffness)
+        feasible = impedance_tick(
+            data.M, M_inv_upper, J, data.nle, q, dq, oMf.translation, oMf.rotation,
+            _floats(reference.position), _floats(reference.rotation),
+            _floats(reference.linear_velocity), _floats(reference.angular_velocity),
+            _floats(reference.wrench), stiffness, self.tau_previous, self._settings,
+            self._joints, tank, buffers.damping, buffers.stiffness_previous, buffers.clock,
+            buffers.out,
+        )  # fmt: skip
+        if self.tank is not None:
+            self.tank.level = float(tank[1])
+        self._feedforward = reference.wrench
+        problem = TorqueQP(*self._qp_views, feasible)
+        return self._law, stiffness, buffers.stiffness_previous, problem, data.nle, dq
+
+    def _finish(self, tau, law, stiffness, applied, qp) -> np.ndarray:
         tank_level = self.tank.level if self.tank is not None else math.nan
-        self.last = ControllerDiagnostics(law, stiffness, applied, tank_level, tau, qp, dyn)
+        self.last = ImpedanceTickRecord(law, stiffness, applied, tank_level, tau, qp)
         self.tau_previous = tau
         return tau
 
+    def diagnostics(self) -> ControllerDiagnostics | None:
+        last = self.last
+        if last is None:
+            return None
+        return ControllerDiagnostics(
+            reactive_force=last.law.wrench[:3] - self._feedforward[:3],
+            stiffness_applied=last.stiffness_applied,
+            tank_level=None if self.tank is None else last.tank_level,
+            qp_solved=last.qp is not None and last.qp.status == "solved",
+            qp_infeasible=last.infeasible,
+            tank_empty=None if self.tank is None else self.tank.level <= self.tank.floor,
+        )
 
-@njit(cache=True)
-def _moved(stiffness: np.ndarray, reference: np.ndarray, tolerance: float) -> bool:
-    """max|K − K_ref| > tolerance · max(max|K_ref|, 1e-9): K has moved since the damping design."""
-    return np.abs(stiffness - reference).max() > tolerance * max(np.abs(reference).max(), 1e-9)
+
+def _floats(a) -> np.ndarray:
+    """``a`` as a float64 array (no copy when it is one): the compiled kernel's argument type."""
+    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
 
 
 @CONTROLLERS.register("impedance")
@@ -194,11 +232,9 @@ class CartesianImpedanceController(_ImpedanceBase):
     Params = ImpedanceParams
 
     def compute(self, state, reference, stiffness):
-        dyn, law, stiffness, applied = self._law(state, reference, stiffness)
-        lb, ub = torque_box(self.robot.tau_max, self.tau_previous, self.params.torque_rate_limit,
-                            self.dt)  # fmt: skip
-        tau = np.minimum(np.maximum(law.tau, lb), ub)
-        return self._finish(tau, law, stiffness, applied, None, dyn)
+        law, stiffness, applied, problem, _, _ = self._tick(state, reference, stiffness)
+        tau = np.minimum(np.maximum(law.tau, problem.lb), problem.ub)
+        return self._finish(tau, law, stiffness, applied, None)
 
 
 @CONTROLLERS.register("qp-impedance")
@@ -209,6 +245,9 @@ class QPImpedanceController(_ImpedanceBase):
     params: QPImpedanceParams
 
     def __init__(self, params: QPImpedanceParams, robot: PandaModel, dt: float):
+        self._limit_settings = (params.limit_horizon, params.braking_acceleration,
+                                params.limit_margin)  # fmt: skip
+        self._task_priority = params.task_priority
         super().__init__(params, robot, dt)
         self.solver = TorqueQPSolver(fallback_damping=params.fallback_damping)
 
@@ -217,13 +256,6 @@ class QPImpedanceController(_ImpedanceBase):
         self.solver.reset()
 
     def compute(self, state, reference, stiffness):
-        p = self.params
-        dyn, law, stiffness, applied = self._law(state, reference, stiffness)
-        box = torque_box(self.robot.tau_max, self.tau_previous, p.torque_rate_limit, self.dt)
-        accel = joint_acceleration_bounds(
-            dyn.q, dyn.dq, self.robot.q_min, self.robot.q_max, self.robot.dq_max,
-            p.limit_horizon, p.braking_acceleration, p.limit_margin,
-        )  # fmt: skip
-        problem = build_torque_qp(dyn, law.tau, box, accel, p.task_priority)
-        solution = self.solver.solve(problem, dyn)
-        return self._finish(solution.tau, law, stiffness, applied, solution, dyn)
+        law, stiffness, applied, problem, nle, dq = self._tick(state, reference, stiffness)
+        solution = self.solver.solve(problem, nle, dq)
+        return self._finish(solution.tau, law, stiffness, applied, solution)

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass
@@ -59,18 +60,28 @@ class EnergyTank:
         Returns:
             (K applied (3, 3) [N/m], β ∈ [0, 1] the admitted fraction of the change).
         """
-        dissipated = float(velocity_error @ damping @ velocity_error) * dt
-        self.level = min(
-            self.ceiling, self.level + self.dissipation_fraction * max(dissipated, 0.0)
-        )
-        delta_k = k_requested - k_previous
-        delta_e = 0.5 * float(position_error @ delta_k @ position_error)
-        if delta_e <= 0.0:
-            self.level = min(self.ceiling, self.level - delta_e)
-            return k_requested, 1.0
-        available = self.level - self.floor
-        beta = 1.0 if delta_e <= available else max(0.0, available / delta_e)
-        self.level = max(self.floor, self.level - beta * delta_e)
-        if beta == 1.0:
-            return k_requested, 1.0
-        return k_previous + beta * delta_k, beta
+        applied, self.level, beta = tank_admit(
+            self.level, self.floor, self.ceiling, self.dissipation_fraction,
+            np.asarray(k_previous, dtype=float), np.asarray(k_requested, dtype=float),
+            np.asarray(position_error, dtype=float), np.asarray(velocity_error, dtype=float),
+            np.asarray(damping, dtype=float), float(dt),
+        )  # fmt: skip
+        return applied, beta
+
+
+@njit(cache=True)
+def tank_admit(level, floor, ceiling, sigma, k_previous, k_requested, e, e_dot, damping, dt):
+    """One tick of :meth:`EnergyTank.admit` on plain values (compiled: the controllers call it
+    inside their tick): returns (K applied (3, 3) [N/m], new level [J], β [-])."""
+    dissipated = (e_dot @ damping @ e_dot) * dt
+    level = min(ceiling, level + sigma * max(dissipated, 0.0))
+    delta_k = k_requested - k_previous
+    delta_e = 0.5 * (e @ delta_k @ e)
+    if delta_e <= 0.0:
+        return k_requested.copy(), min(ceiling, level - delta_e), 1.0
+    available = level - floor
+    beta = 1.0 if delta_e <= available else max(0.0, available / delta_e)
+    level = max(floor, level - beta * delta_e)
+    if beta == 1.0:
+        return k_requested.copy(), level, 1.0
+    return k_previous + beta * delta_k, level, beta

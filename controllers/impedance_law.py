@@ -27,11 +27,11 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 from numba import njit
 
 from controllers.arm_dynamics import ArmDynamics
 from controllers.base import CartesianReference
+from controllers.so3 import orientation_error
 from controllers.spd_linalg import (
     cholesky_solve,
     cholesky_upper,
@@ -63,11 +63,6 @@ def damping_from_mobility(stiffness: np.ndarray, mobility: np.ndarray, zeta: flo
     upper = cholesky_upper(mobility)
     upper_inv = triangular_inverse(upper)
     return 2.0 * zeta * upper_inv @ spd_sqrt(upper @ stiffness @ upper.T) @ upper_inv.T
-
-
-def orientation_error(rotation_desired: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """e_R = log₃(R_d Rᵀ) [rad] (3,) in W: the rotation vector taking R to R_d."""
-    return pin.log3(rotation_desired @ rotation.T)
 
 
 @dataclass(frozen=True)
@@ -114,15 +109,21 @@ class Damping(NamedTuple):
 
 def damping_design(dyn: ArmDynamics, stiffness: np.ndarray, gains: ImpedanceGains) -> Damping:
     """D_t for K_t and Λ_t by the factorisation design; D_r = 2ζ √k_r Λ_r^½ for K_r = k_r I."""
-    return Damping(*_damping_kernel(_floats(stiffness), dyn.mobility, float(gains.damping_ratio),
+    return Damping(*damping_kernel(_floats(stiffness), dyn.mobility, float(gains.damping_ratio),
                                     float(gains.rotational_stiffness)))  # fmt: skip
 
 
 @njit(cache=True)
-def _damping_kernel(stiffness, mobility, zeta, k_r):
+def damping_kernel(stiffness, mobility, zeta, k_r):
     d_t = damping_from_mobility(stiffness, mobility[:3, :3], zeta)
     d_r = 2.0 * zeta * np.sqrt(k_r) * spd_power(mobility[3:, 3:], -0.5)  # Λ_r^½ = (J_ω M⁻¹ J_ωᵀ)^-½
     return d_t, d_r
+
+
+@njit(cache=True)
+def stiffness_moved(stiffness: np.ndarray, reference: np.ndarray, tolerance: float) -> bool:
+    """max|K − K_ref| > tolerance · max(max|K_ref|, 1e-9): K has moved since the damping design."""
+    return np.abs(stiffness - reference).max() > tolerance * max(np.abs(reference).max(), 1e-9)
 
 
 @njit(cache=True)

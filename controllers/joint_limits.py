@@ -46,7 +46,7 @@ def joint_acceleration_bounds(
     margin: float,
 ) -> AccelerationBounds:
     """Bounds on q̈ that keep every joint able to stop inside its limits (see module docstring)."""
-    lower, upper = _acceleration_bounds(
+    lower, upper = acceleration_bounds(
         np.asarray(q, dtype=float), np.asarray(dq, dtype=float), q_min, q_max, dq_max,
         float(horizon), float(braking_acceleration), float(margin),
     )  # fmt: skip
@@ -54,7 +54,7 @@ def joint_acceleration_bounds(
 
 
 @njit(cache=True)
-def _acceleration_bounds(q, dq, q_min, q_max, dq_max, horizon, braking_acceleration, margin):
+def acceleration_bounds(q, dq, q_min, q_max, dq_max, horizon, braking_acceleration, margin):
     q_ahead = q + dq * horizon
     v_hi = np.minimum(np.maximum(braking_speed(q_max - margin - q_ahead, braking_acceleration),
                                  -dq_max), dq_max)  # fmt: skip

@@ -92,19 +92,25 @@ def build_torque_qp(
     motions that leave the end-effector acceleration unchanged. τ* stays the unconstrained
     optimum, so with no active limit the result is the law's torque either way.
     """
-    H = dyn.M_inv
-    if task_priority > 0.0:
-        A = dyn.J @ dyn.M_inv  # τ ↦ task acceleration
-        AtA = A.T @ A
-        H = H + task_priority * (np.trace(dyn.M_inv) / np.trace(AtA)) * AtA
+    H = qp_metric(dyn.M_inv, dyn.J, float(task_priority))
     lb, ub = box
-    g, lower, upper, feasible = _qp_vectors(H, tau_target, dyn.M_inv, dyn.nle, accel.lower,
+    g, lower, upper, feasible = qp_vectors(H, tau_target, dyn.M_inv, dyn.nle, accel.lower,
                                             accel.upper, lb, ub)  # fmt: skip
     return TorqueQP(H, g, dyn.M_inv, lower, upper, lb, ub, tau_target, feasible)
 
 
 @njit(cache=True)
-def _qp_vectors(H, tau_target, M_inv, nle, accel_lower, accel_upper, lb, ub):
+def qp_metric(M_inv: np.ndarray, J: np.ndarray, task_priority: float) -> np.ndarray:
+    """H = M⁻¹ + p s (J M⁻¹)ᵀ(J M⁻¹), s = tr M⁻¹ / tr((JM⁻¹)ᵀJM⁻¹) (:func:`build_torque_qp`)."""
+    if task_priority <= 0.0:
+        return M_inv
+    A = J @ M_inv  # τ ↦ task acceleration
+    AtA = A.T @ A
+    return M_inv + task_priority * (np.trace(M_inv) / np.trace(AtA)) * AtA
+
+
+@njit(cache=True)
+def qp_vectors(H, tau_target, M_inv, nle, accel_lower, accel_upper, lb, ub):
     """g = −Hτ*, the acceleration bounds shifted by the drift M⁻¹n (q̈ = M⁻¹τ − M⁻¹n), and
     whether τ* is feasible."""
     drift = M_inv @ nle
@@ -158,7 +164,8 @@ class TorqueQPSolver:
     def reset(self) -> None:
         self._initialised = False
 
-    def solve(self, problem: TorqueQP, dyn: ArmDynamics) -> QPSolution:
+    def solve(self, problem: TorqueQP, nle: np.ndarray, dq: np.ndarray) -> QPSolution:
+        """Solve ``problem``; ``nle`` = n(q, q̇) [N·m] and ``dq`` [rad/s] give the fallback."""
         if problem.target_feasible:
             tau = problem.tau_target.copy()
             return QPSolution(tau, "unconstrained", False, 0, problem)
@@ -181,5 +188,5 @@ class TorqueQPSolver:
             tau = np.clip(qp.results.x, problem.lb, problem.ub)
             return QPSolution(tau, "solved", False, iterations, problem)
         self._initialised = False  # do not warm-start from a failed solve
-        tau = np.clip(dyn.nle - self.fallback_damping * dyn.dq, problem.lb, problem.ub)
+        tau = np.clip(nle - self.fallback_damping * dq, problem.lb, problem.ub)
         return QPSolution(tau, str(status).split(".")[-1], True, iterations, problem)

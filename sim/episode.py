@@ -1,8 +1,20 @@
 """The experiment driver behind ``stiffcast run``: one sawing episode in PyBullet.
 
-Each tick (1 kHz): read both arms' joint states → FSM (shared saw reference) → each robot's
-stiffness source at its TCP position → each robot's controller → apply τ → step physics →
-advance the cut → check faults. Logged at ``logging.rate_hz``; limits are counted every tick.
+Each tick (1 kHz) reads like the method (:meth:`Episode.tick`):
+sense → reference (FSM) → stiffness (source, then the safety layer's projection) → control
+(controller plugin) → safety (:mod:`sim.safety`) → apply → step physics → cut → log → checks.
+
+Outcome of an episode (``metrics.json``):
+
+* ``stable`` — the saw neither tipped past ``safety.max_tilt_deg`` nor diverged (non-finite
+  saw pose, or a hand more than ``safety.max_tracking_error`` from its reference).
+* ``completed`` — every planned stroke was sawn and the saw retracted, with no fault.
+* ``fault`` — why the episode stopped early (``None`` for a clean run): the instability, an
+  engage timeout, a controller's QP infeasible too long, an empty energy tank, or a plugin
+  that raised or returned a non-finite value (named, with its message). After a fault the
+  FSM holds the saw where it is; a plugin fault also takes the plugin out of the loop (both
+  arms get the safety layer's safe-stop torque) and ends the episode ``PLUGIN_FAULT_STOP``
+  seconds later.
 """
 
 from __future__ import annotations
@@ -16,19 +28,23 @@ import numpy as np
 from numba import njit
 from tqdm import tqdm
 
-from controllers.base import RobotState
+from controllers.base import CartesianReference, ControllerDiagnostics, RobotState
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT
-from controllers.sawing_fsm import Phase, SawingFSM
+from controllers.sawing_fsm import Phase, SawingFSM, SawReference
 from framework.config.loader import LoadedConfig
 from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
 from framework.stiffness.base import SourceContext
 from sim.episode_log import PHASE_INDEX, EpisodeLog
 from sim.metrics import compute_metrics
+from sim.safety import SafetyLayer
 from sim.setup import build_scene
 from sim.world import ROBOT_NAMES, SawingWorld
 
 #: Torque and rate checks allow for float rounding only.
 LIMIT_TOLERANCE = 1e-9
+#: Simulated time [s] an episode goes on (arms in safe stop) after a plugin fault.
+PLUGIN_FAULT_STOP = 0.5
+_NO_DIAGNOSTICS = ControllerDiagnostics()
 
 
 @njit(cache=True)
@@ -41,186 +57,300 @@ def limit_flags(tau, tau_previous, tau_max, rate_step) -> tuple[bool, bool]:
     return over_limit, over_rate
 
 
-def _tilt_deg(rotation: np.ndarray) -> float:
-    return math.degrees(math.acos(min(max(float(rotation[2, 2]), -1.0), 1.0)))
+class PluginFault(Exception):
+    """A plugin raised or returned something unusable; the message names it."""
+
+
+class _Arm:
+    """One robot in the loop: its controller, stiffness source and safety layer."""
+
+    def __init__(self, name: str, loaded: LoadedConfig, model, dt: float):
+        cfg = loaded.config
+        self.name = name
+        self.model = model
+        self.controller_name = cfg.controller.plugin
+        self.controller = CONTROLLERS.get(self.controller_name)(
+            loaded.plugin_params["controller"], model, dt
+        )
+        spec = getattr(cfg.stiffness, name)
+        self.source_name = spec.plugin
+        self.source = STIFFNESS_SOURCES.get(spec.plugin)(
+            loaded.plugin_params[f"stiffness.{name}"], SourceContext(name, loaded.config_dir, dt)
+        )
+        self.safety = SafetyLayer(model, dt, cfg.safety.guard_margin, cfg.safety.max_stiffness)
+        self.handle = (None, None)
+        self.tau = np.zeros(7)
+        self.diagnostics = _NO_DIAGNOSTICS
+        self.stiffness_commanded: np.ndarray | None = None
+        self.infeasible_run = 0
+
+    def plugin_call(self, kind: str, fn, *args):
+        """Call a plugin; any exception becomes a :class:`PluginFault` naming it."""
+        try:
+            return fn(*args)
+        except Exception as exc:
+            plugin = self.controller_name if kind == "controller" else self.source_name
+            raise PluginFault(
+                f"robot {self.name}: {kind} plugin {plugin!r} raised {type(exc).__name__}: {exc}"
+            ) from exc
+
+
+class Episode:
+    """One episode of an experiment config: build with the config, then :meth:`run`."""
+
+    def __init__(self, loaded: LoadedConfig):
+        cfg = self.config = loaded.config
+        self.dt = cfg.world.time_step
+        self.scene = build_scene(cfg)
+        self.world = SawingWorld(cfg, self.scene.saw_start, self.scene.initial_q)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.arms = [_Arm(n, loaded, self.scene.models[n], self.dt) for n in ROBOT_NAMES]
+        self.fsm = SawingFSM(self.scene.plan)
+        self.n_ticks = round(cfg.duration / self.dt)
+        self.log_every = max(1, round(1.0 / (cfg.logging.rate_hz * self.dt)))
+        self.log = EpisodeLog(self.n_ticks // self.log_every + 1, ROBOT_NAMES)
+        self.impulses = [(i.time, i.time + i.duration, np.array(i.force))
+                         for i in cfg.disturbances.impulses]  # fmt: skip
+        self.rate_step = PANDA_TORQUE_RATE_LIMIT * self.dt
+        self.limit_violations = self.rate_violations = self.infeasible_ticks = 0
+        self.strokes_done = 0
+        self.fault: str | None = None
+        self.unstable = False
+        self.plugin_fault_at: float | None = None
+        self.ticks_run = 0
+
+    def close(self) -> None:
+        self.world.close()
+
+    # -- the loop -----------------------------------------------------------------------------
+    def run(self, progress: bool = False) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Run every tick (or until ``PLUGIN_FAULT_STOP`` after a plugin fault); (log, metrics)."""
+        self._reset()
+        start = time.perf_counter()
+        for k in tqdm(range(self.n_ticks), desc=self.config.name, unit="tick", unit_scale=True,
+                      mininterval=0.5, disable=not progress, leave=False):  # fmt: skip
+            self.tick(k)
+            self.ticks_run = k + 1
+            if self.plugin_fault_at is not None and k * self.dt >= (
+                self.plugin_fault_at + PLUGIN_FAULT_STOP
+            ):
+                break
+        return self._results(time.perf_counter() - start)
+
+    def _reset(self) -> None:
+        for arm in self.arms:
+            arm.handle = (self.scene.handles[arm.name].translation,
+                          self.scene.handles[arm.name].rotation)  # fmt: skip
+            q, dq = self.world.joint_state(arm.name)
+            arm.safety.reset(q)
+            arm.tau = arm.safety.tau_previous.copy()
+            try:
+                arm.plugin_call("stiffness source", arm.source.reset)
+                arm.plugin_call("controller", arm.controller.reset, RobotState(q, dq, 0.0))
+            except PluginFault as fault:
+                self._plugin_fault(0.0, str(fault), self.world.saw_pose()[0])
+        saw_position, saw_rotation = self.world.saw_pose()
+        self.fsm.start(0.0, saw_position, saw_rotation)
+
+    def tick(self, k: int) -> None:
+        """One control period: the method, step by step."""
+        t = k * self.dt
+        saw_position, tilt = self.world.saw_position_and_tilt()
+        normal, friction = self.world.floor_contact()
+        reference = self.fsm.step(t, saw_position, normal)
+        if reference.phase is Phase.SAW:
+            self.strokes_done = max(self.strokes_done, reference.stroke)
+        row = self.log.row() if k % self.log_every == 0 else None
+        worst_error = 0.0
+        for arm in self.arms:
+            q, dq = self._sense(arm)
+            hand = reference.hand(*arm.handle)
+            x = arm.model.end_effector_placement(q).translation
+            tau, dropped = self._control(arm, t, q, dq, x, hand, saw_position)
+            self._count_limits(arm, tau)
+            self.world.apply_torques(arm.name, tau)
+            arm.tau = tau
+            error = hand.position - x  # measured now, also on a dropped tick
+            worst_error = max(worst_error, math.sqrt(error @ error))
+            if row is not None:
+                self._log_arm(row, arm, x, hand, error, dropped, saw_position)
+        self._push_saw(t)
+        self.world.step()
+        self.world.advance_cut(normal, self.world.saw_velocity()[0][1])
+        if row is not None:
+            self._log_world(row, t, reference, saw_position, tilt, normal, friction)
+        self._check(t, saw_position, tilt, worst_error)
+
+    # -- the steps ----------------------------------------------------------------------------
+    def _sense(self, arm: _Arm) -> tuple[np.ndarray, np.ndarray]:
+        q, dq = self.world.joint_state(arm.name)
+        dist = self.config.disturbances
+        if dist.joint_position_noise:
+            q = q + self.rng.normal(scale=dist.joint_position_noise, size=7)
+        if dist.joint_velocity_noise:
+            dq = dq + self.rng.normal(scale=dist.joint_velocity_noise, size=7)
+        return q, dq
+
+    def _control(self, arm: _Arm, t, q, dq, x, hand: CartesianReference, saw_position):
+        """Stiffness → controller → safety layer: (τ to apply, True when the tick was dropped)."""
+        p_drop = self.config.disturbances.dropped_tick_probability
+        if p_drop and self.rng.random() < p_drop:
+            return arm.tau, True  # the command did not arrive: the arm keeps the last one
+        if arm.safety.safe_stop:
+            tau, _ = arm.safety.filter(None, q, dq)
+            return tau, False
+        try:
+            raw = arm.plugin_call("stiffness source", arm.source.stiffness, x, t)
+            arm.stiffness_commanded = raw
+            stiffness, nonfinite = arm.safety.stiffness(raw)
+            if nonfinite:
+                raise PluginFault(f"robot {arm.name}: stiffness source plugin "
+                                  f"{arm.source_name!r} returned a non-finite or non-3×3 stiffness")  # fmt: skip
+            command = arm.plugin_call("controller", arm.controller.compute,
+                                      RobotState(q, dq, t), hand, stiffness)  # fmt: skip
+            if np.shape(command) != (7,):
+                raise PluginFault(f"robot {arm.name}: controller plugin {arm.controller_name!r} "
+                                  f"returned a torque of shape {np.shape(command)}, not (7,)")  # fmt: skip
+            tau, nonfinite = arm.safety.filter(command, q, dq)
+            if nonfinite:
+                raise PluginFault(f"robot {arm.name}: controller plugin "
+                                  f"{arm.controller_name!r} returned a non-finite torque")  # fmt: skip
+            arm.diagnostics = (
+                arm.plugin_call("controller", arm.controller.diagnostics) or _NO_DIAGNOSTICS
+            )
+        except PluginFault as fault:
+            self._plugin_fault(t, str(fault), saw_position)
+            arm.safety.safe_stop = True
+            tau, _ = arm.safety.filter(None, q, dq)
+            return tau, False
+        self._controller_checks(arm)
+        return tau, False
+
+    def _controller_checks(self, arm: _Arm) -> None:
+        diag, safety = arm.diagnostics, self.config.safety
+        if diag.qp_infeasible:
+            self.infeasible_ticks += 1
+            arm.infeasible_run += 1
+            if arm.infeasible_run >= safety.max_qp_infeasible_ticks:
+                self._set_fault(f"robot {arm.name}: QP infeasible for {arm.infeasible_run} ticks")
+        else:
+            arm.infeasible_run = 0
+        if safety.stop_on_empty_tank and diag.tank_empty:
+            self._set_fault(f"robot {arm.name}: energy tank empty ({diag.tank_level:.3g} J)")
+
+    def _count_limits(self, arm: _Arm, tau: np.ndarray) -> None:
+        """Independent check of what reaches the joints (the safety layer makes both zero)."""
+        over_limit, over_rate = limit_flags(tau, arm.tau, arm.model.tau_max, self.rate_step)
+        self.limit_violations += over_limit
+        self.rate_violations += over_rate
+
+    def _push_saw(self, t: float) -> None:
+        for t0, t1, force in self.impulses:
+            if t0 <= t < t1:
+                self.world.push_saw(force)
+
+    def _check(self, t: float, saw_position: np.ndarray, tilt: float, worst_error: float) -> None:
+        safety = self.config.safety
+        if not np.isfinite(saw_position).all():
+            self._set_fault("simulation diverged (non-finite saw pose)", unstable=True)
+        elif tilt > safety.max_tilt_deg:
+            self._set_fault(f"saw tilt {tilt:.1f} deg > {safety.max_tilt_deg} deg", unstable=True)
+        elif worst_error > safety.max_tracking_error:
+            self._set_fault(f"tracking error {worst_error:.3f} m > {safety.max_tracking_error} m",
+                            unstable=True)  # fmt: skip
+        if self.fault is None and self.fsm.phase is Phase.SAFE_STOP:
+            self.fault = self.fsm.transitions[-1].reason  # the FSM's own (engage timeout)
+        if self.fault is not None:
+            self.fsm.fault(t, self.fault, saw_position)
+
+    def _set_fault(self, reason: str, unstable: bool = False) -> None:
+        if self.fault is None:
+            self.fault = reason
+            self.unstable = unstable
+
+    def _plugin_fault(self, t: float, reason: str, saw_position: np.ndarray) -> None:
+        self._set_fault(reason)
+        if self.plugin_fault_at is None:
+            self.plugin_fault_at = t
+        if self.fsm.phase is not None:
+            self.fsm.fault(t, reason, saw_position)
+        for arm in self.arms:
+            arm.safety.safe_stop = True
+
+    # -- logging and results ------------------------------------------------------------------
+    def _log_arm(self, row, arm: _Arm, x, hand: CartesianReference, error, dropped, saw_position):
+        name, diag = arm.name, arm.diagnostics
+        row[f"{name}_position"] = x
+        row[f"{name}_desired"] = hand.position
+        row[f"{name}_error"] = error
+        row[f"{name}_dropped"] = dropped
+        row[f"{name}_tau"] = arm.tau
+        wrench = self.world.grasp_wrench(name)
+        row[f"{name}_grasp_force"] = wrench[:3]
+        row[f"{name}_grasp_moment"] = wrench[3:]
+        handle = self.world.saw_rotation() @ arm.handle[0] + saw_position
+        row[f"{name}_grasp_slip"] = np.linalg.norm(self.world.tcp_position(name) - handle)
+        if np.shape(arm.stiffness_commanded) == (3, 3):
+            row[f"{name}_stiffness_commanded"] = arm.stiffness_commanded
+        for key in ("reactive_force", "stiffness_applied", "tank_level", "qp_solved"):
+            value = getattr(diag, key)
+            if value is not None:
+                row[f"{name}_{key}"] = value
+        row[f"{name}_safety_stop"] = arm.safety.safe_stop
+
+    def _log_world(self, row, t, reference: SawReference, saw_position, tilt, normal, friction):
+        row["t"] = t
+        row["phase"] = PHASE_INDEX[reference.phase]
+        row["stroke"] = reference.stroke
+        row["direction"] = reference.direction
+        row["saw_position"] = saw_position
+        row["tilt_deg"] = tilt
+        row["normal_force"] = normal
+        row["friction_force"] = friction
+        row["cut_depth"] = self.world.cut_depth
+
+    def _results(self, wall: float) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        arrays = self.log.arrays()
+        retracted = any(tr.target is Phase.RETRACT for tr in self.fsm.transitions)
+        strokes = self.strokes_done + 1 if retracted else self.strokes_done
+        completed = self.fault is None and self.fsm.phase is Phase.DONE
+        if self.fault is None and not completed:
+            self.fault = (f"episode ended in phase {self.fsm.phase.value} after {strokes} of "
+                          f"{self.config.task.strokes} strokes (duration too short)")  # fmt: skip
+        simulated = self.ticks_run * self.dt
+        safety = {"robots": {a.name: a.safety.counts.as_dict() for a in self.arms}}
+        for key in self.arms[0].safety.counts.as_dict():
+            safety[key] = sum(a.safety.counts.as_dict()[key] for a in self.arms)
+        transitions = [{"t": round(tr.t, 4), "from": tr.source.value, "to": tr.target.value,
+                        "reason": tr.reason} for tr in self.fsm.transitions]  # fmt: skip
+        metrics = compute_metrics(
+            arrays,
+            stable=not self.unstable,
+            strokes_done=strokes,
+            real_time_factor=simulated / wall if wall > 0 else math.inf,
+            torque_limit_violations=self.limit_violations,
+            torque_rate_violations=self.rate_violations,
+            qp_infeasible_ticks=self.infeasible_ticks,
+            extra={
+                "completed": completed,
+                "fault": self.fault,
+                "safety": safety,
+                "final_phase": self.fsm.phase.value,
+                "transitions": transitions,
+                "simulated_time_s": simulated,
+                "wall_time_s": wall,
+            },
+        )
+        return arrays, metrics
 
 
 def simulate(loaded: LoadedConfig, progress: bool = False) -> tuple[dict[str, np.ndarray], dict]:
     """Run one episode; return (log arrays, metrics)."""
-    cfg = loaded.config
-    scene = build_scene(cfg)
-    world = SawingWorld(cfg, scene.saw_start, scene.initial_q)
+    episode = Episode(loaded)
     try:
-        return _run(loaded, scene, world, progress)
+        return episode.run(progress)
     finally:
-        world.close()
-
-
-def _run(loaded: LoadedConfig, scene, world: SawingWorld, progress: bool):
-    cfg = loaded.config
-    dt = cfg.world.time_step
-    rng = np.random.default_rng(cfg.seed)
-    dist = cfg.disturbances
-    controllers, sources = {}, {}
-    for name in ROBOT_NAMES:
-        ctrl_cls = CONTROLLERS.get(cfg.controller.plugin)
-        controllers[name] = ctrl_cls(loaded.plugin_params["controller"], scene.models[name], dt)
-        spec = getattr(cfg.stiffness, name)
-        src_cls = STIFFNESS_SOURCES.get(spec.plugin)
-        sources[name] = src_cls(
-            loaded.plugin_params[f"stiffness.{name}"], SourceContext(name, loaded.config_dir, dt)
-        )
-        sources[name].reset()
-        q, dq = world.joint_state(name)
-        controllers[name].reset(RobotState(q, dq, 0.0))
-
-    fsm = SawingFSM(scene.plan)
-    saw_p, saw_r = world.saw_pose()
-    fsm.start(0.0, saw_p, saw_r)
-
-    n_ticks = round(cfg.duration / dt)
-    log_every = max(1, round(1.0 / (cfg.logging.rate_hz * dt)))
-    log = EpisodeLog(n_ticks // log_every + 1, ROBOT_NAMES)
-    tau_prev = {n: controllers[n].tau_previous.copy() for n in ROBOT_NAMES}
-    tau_max = scene.models["A"].tau_max
-    rate_step = PANDA_TORQUE_RATE_LIMIT * dt
-    limit_violations = rate_violations = infeasible_ticks = 0
-    fault: str | None = None
-    safety = cfg.safety
-    impulses = [(i.time, i.time + i.duration, np.array(i.force)) for i in dist.impulses]
-    strokes_done = 0
-    handles = {n: (h.translation, h.rotation) for n, h in scene.handles.items()}
-    infeasible_run = dict.fromkeys(ROBOT_NAMES, 0)
-    controller_fault: str | None = None
-
-    start_wall = time.perf_counter()
-    for k in tqdm(range(n_ticks), desc=cfg.name, unit="tick", unit_scale=True, mininterval=0.5,
-                  disable=not progress, leave=False):  # fmt: skip
-        t = k * dt
-        saw_p, saw_r = world.saw_pose()
-        normal, friction = world.floor_contact()
-        tilt = _tilt_deg(saw_r)
-        ref = fsm.step(t, saw_p, normal)
-        if ref.phase is Phase.SAW:
-            strokes_done = max(strokes_done, ref.stroke)
-        logging_now = k % log_every == 0
-        row = log.row() if logging_now else None
-        worst_error = 0.0
-        for name in ROBOT_NAMES:
-            q, dq = world.joint_state(name)
-            if dist.joint_position_noise:
-                q = q + rng.normal(scale=dist.joint_position_noise, size=7)
-            if dist.joint_velocity_noise:
-                dq = dq + rng.normal(scale=dist.joint_velocity_noise, size=7)
-            ctrl = controllers[name]
-            hand_ref = ref.hand(*handles[name])
-            x = scene.models[name].end_effector_placement(q).translation
-            stiffness = sources[name].stiffness(x, t)
-            dropped = bool(dist.dropped_tick_probability) and (
-                rng.random() < dist.dropped_tick_probability
-            )
-            if dropped:
-                tau = tau_prev[name]  # the command did not arrive: the arm keeps the last one
-            else:
-                tau = ctrl.compute(RobotState(q, dq, t), hand_ref, stiffness)
-            over_limit, over_rate = limit_flags(tau, tau_prev[name], tau_max, rate_step)
-            limit_violations += over_limit
-            rate_violations += over_rate
-            # on a dropped tick the arm keeps the last command: the last computed tick's wrench,
-            # torque and applied stiffness are what acts, and are what is logged
-            diag = ctrl.last
-            if not dropped:  # a dropped tick ran no QP: it neither counts nor ends a run
-                if diag.infeasible:
-                    infeasible_ticks += 1
-                    infeasible_run[name] += 1
-                    if infeasible_run[name] >= safety.max_qp_infeasible_ticks:
-                        controller_fault = (
-                            f"robot {name}: QP infeasible for {infeasible_run[name]} ticks"
-                        )
-                else:
-                    infeasible_run[name] = 0
-            tank = getattr(ctrl, "tank", None)
-            if safety.stop_on_empty_tank and tank is not None and tank.level <= tank.floor:
-                controller_fault = f"robot {name}: energy tank empty ({tank.level:.3g} J)"
-            world.apply_torques(name, tau)
-            tau_prev[name] = tau
-            err = hand_ref.position - x  # measured now, also on a dropped tick
-            worst_error = max(worst_error, math.sqrt(err @ err))
-            if row is not None:
-                row[f"{name}_position"] = x
-                row[f"{name}_desired"] = hand_ref.position
-                row[f"{name}_error"] = err
-                row[f"{name}_dropped"] = dropped
-                row[f"{name}_reactive_force"] = diag.law.wrench[:3] - hand_ref.wrench[:3]
-                wrench = world.grasp_wrench(name)
-                row[f"{name}_grasp_force"] = wrench[:3]
-                row[f"{name}_grasp_moment"] = wrench[3:]
-                handle = saw_r @ scene.handles[name].translation + saw_p
-                row[f"{name}_grasp_slip"] = np.linalg.norm(world.tcp_position(name) - handle)
-                row[f"{name}_stiffness_commanded"] = diag.stiffness_commanded
-                row[f"{name}_stiffness_applied"] = diag.stiffness_applied
-                row[f"{name}_tau"] = tau
-                row[f"{name}_tank_level"] = diag.tank_level
-                row[f"{name}_qp_solved"] = diag.qp is not None and diag.qp.status == "solved"
-        for t0, t1, force in impulses:
-            if t0 <= t < t1:
-                world.push_saw(force)
-        world.step()
-        saw_v, _ = world.saw_velocity()
-        world.advance_cut(normal, saw_v[1])
-        if row is not None:
-            row["t"] = t
-            row["phase"] = PHASE_INDEX[ref.phase]
-            row["stroke"] = ref.stroke
-            row["direction"] = ref.direction
-            row["saw_position"] = saw_p
-            row["tilt_deg"] = tilt
-            row["normal_force"] = normal
-            row["friction_force"] = friction
-            row["cut_depth"] = world.cut_depth
-        if fault is None:
-            if not np.isfinite(saw_p).all():
-                fault = "simulation diverged (non-finite saw pose)"
-            elif tilt > safety.max_tilt_deg:
-                fault = f"saw tilt {tilt:.1f} deg > {safety.max_tilt_deg} deg"
-            elif worst_error > safety.max_tracking_error:
-                fault = f"tracking error {worst_error:.3f} m > {safety.max_tracking_error} m"
-            elif controller_fault is not None:
-                fault = controller_fault
-            if fault is not None:
-                fsm.fault(t, fault, saw_p)
-    wall = time.perf_counter() - start_wall
-
-    arrays = log.arrays()
-    completed = (
-        strokes_done + 1
-        if any(tr.target is Phase.RETRACT for tr in fsm.transitions)
-        else strokes_done
-    )
-    metrics = compute_metrics(
-        arrays,
-        stable=fault is None,
-        strokes_done=completed,
-        real_time_factor=cfg.duration / wall,
-        torque_limit_violations=limit_violations,
-        torque_rate_violations=rate_violations,
-        qp_infeasible_ticks=infeasible_ticks,
-        extra={
-            "fault": fault,
-            "final_phase": fsm.phase.value,
-            "transitions": [
-                {
-                    "t": round(tr.t, 4),
-                    "from": tr.source.value,
-                    "to": tr.target.value,
-                    "reason": tr.reason,
-                }
-                for tr in fsm.transitions
-            ],
-            "wall_time_s": wall,
-        },
-    )
-    return arrays, metrics
+        episode.close()
 
 
 def run_episode(loaded: LoadedConfig, run_dir: Path, progress: bool = True) -> dict[str, Any]:

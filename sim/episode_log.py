@@ -15,7 +15,8 @@ friction_force              (T, 3)     friction on the blade [N]
 cut_depth                   (T,)       [m]
 S_position, S_desired       (T, 3)     TCP and its reference [m]
 S_error                     (T, 3)     E = x_d − x [m]
-S_reactive_force            (T, 3)     F = K e + D ė [N] (impedance part, no feed-forward)
+S_reactive_force            (T, 3)     F = K e + D ė [N] (impedance part, no feed-forward;
+                                       NaN when the controller does not report it)
 S_grasp_force               (T, 3)     measured force of the hand on the saw [N]
 S_grasp_moment              (T, 3)     measured moment of the hand on the saw [N·m]
 S_grasp_slip                (T,)       distance TCP – handle point [m] (0 = rigid grasp)
@@ -25,12 +26,11 @@ S_tau                       (T, 7)     applied torque [N·m]
 S_tank_level                (T,)       energy tank [J] (NaN without tank)
 S_qp_solved                 (T,)       the QP needed a solve this tick
 S_dropped                   (T,)       the control tick was dropped (the arm kept the last τ)
+S_safety_stop               (T,)       the safety layer drives the arm (safe-stop torque)
 ==========================  =========  ==================================================
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 
@@ -64,6 +64,7 @@ _PER_ROBOT = {
     "tank_level": (),
     "qp_solved": (),
     "dropped": (),
+    "safety_stop": (),
 }
 
 
@@ -88,9 +89,6 @@ class EpisodeLog:
         out = {k: v[: self.rows] for k, v in self._data.items()}
         out["phase_names"] = np.array(PHASE_NAMES)
         return out
-
-    def save(self, path: Path) -> None:
-        np.savez_compressed(path, **self.arrays())
 
 
 class _Row:

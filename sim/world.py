@@ -27,6 +27,7 @@ Physics choices (each one a fact of this model, not a tuning knob):
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,6 +162,19 @@ class SawingWorld:
         """(position [m], rotation) of the saw frame in W."""
         pos, quat = self._pb.getBasePositionAndOrientation(self.saw)
         return np.array(pos), np.array(self._pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+    def saw_position_and_tilt(self) -> tuple[np.ndarray, float]:
+        """(saw centre [m] in W, angle between the saw's z axis and W's z [deg]).
+
+        With the unit quaternion (x, y, z, w): R₂₂ = 1 − 2(x² + y²) (no rotation matrix needed).
+        """
+        pos, (qx, qy, _, _) = self._pb.getBasePositionAndOrientation(self.saw)
+        cos = min(max(1.0 - 2.0 * (qx * qx + qy * qy), -1.0), 1.0)
+        return np.array(pos), math.degrees(math.acos(cos))
+
+    def saw_rotation(self) -> np.ndarray:
+        """Orientation (3, 3) of the saw frame in W."""
+        return self.saw_pose()[1]
 
     def saw_velocity(self) -> tuple[np.ndarray, np.ndarray]:
         lin, ang = self._pb.getBaseVelocity(self.saw)

@@ -60,6 +60,10 @@ class SafetyConfig(Strict):
     grasp_max_force: PositiveFloat = 400.0  # [N] fixed hand–saw constraints give way above it
     max_qp_infeasible_ticks: PositiveInt = 50  # consecutive fallback ticks of one controller
     stop_on_empty_tank: bool = True  # an energy tank at its floor is a fault
+    # safety layer (sim/safety.py): joints closer than this to a limit and moving toward it
+    # are braked [rad]; stiffness eigenvalues are clipped to [0, max_stiffness] [N/m]
+    guard_margin: float = Field(0.01, ge=0.0, le=0.5)
+    max_stiffness: PositiveFloat = 5000.0
 
 
 class ImpulseConfig(Strict):

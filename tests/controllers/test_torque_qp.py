@@ -108,7 +108,7 @@ def test_solution_is_the_m_inverse_projection():
     accel = joint_acceleration_bounds(q, np.zeros(7), PANDA.q_min, PANDA.q_max, PANDA.dq_max,
                                       0.02, 10.0, 0.02)  # fmt: skip
     problem = build_torque_qp(dyn, target, box, accel)
-    sol = TorqueQPSolver().solve(problem, dyn)
+    sol = TorqueQPSolver().solve(problem, dyn.nle, dyn.dq)
     assert sol.status == "solved"
     f = lambda t: 0.5 * (t - target) @ dyn.M_inv @ (t - target)  # noqa: E731
     ref = scipy.optimize.minimize(
@@ -130,7 +130,7 @@ def test_infeasible_qp_falls_back_and_says_so():
         q, dq, PANDA.q_min, PANDA.q_max, PANDA.dq_max, 0.02, 10.0, 0.02
     )
     problem = build_torque_qp(dyn, dyn.nle, box, accel)
-    sol = TorqueQPSolver().solve(problem, dyn)
+    sol = TorqueQPSolver().solve(problem, dyn.nle, dyn.dq)
     assert sol.infeasible
     assert sol.status != "solved"
     assert np.all(sol.tau >= box[0]) and np.all(sol.tau <= box[1])
@@ -157,7 +157,7 @@ def test_task_priority_keeps_the_end_effector_acceleration_when_limits_bite():
     task_error, total_error = {}, {}
     for priority in (0.0, 100.0):
         problem = build_torque_qp(dyn, target, box, accel, task_priority=priority)
-        sol = TorqueQPSolver().solve(problem, dyn)
+        sol = TorqueQPSolver().solve(problem, dyn.nle, dyn.dq)
         assert sol.status == "solved"
         assert np.all(sol.tau >= box[0]) and np.all(sol.tau <= box[1])
         task_error[priority] = np.linalg.norm(dyn.J @ dyn.M_inv @ (sol.tau - target))
@@ -169,5 +169,7 @@ def test_task_priority_keeps_the_end_effector_acceleration_when_limits_bite():
     loose = (np.full(7, -1e3), np.full(7, 1e3))
     free = AccelerationBounds(np.full(7, -1e6), np.full(7, 1e6))
     for priority in (0.0, 100.0):
-        sol = TorqueQPSolver().solve(build_torque_qp(dyn, target, loose, free, priority), dyn)
+        sol = TorqueQPSolver().solve(
+            build_torque_qp(dyn, target, loose, free, priority), dyn.nle, dyn.dq
+        )
         np.testing.assert_array_equal(sol.tau, target)

@@ -38,8 +38,10 @@ def constant_episode():
 def test_full_episode_is_stable_attached_and_cuts(constant_episode):
     log, m = constant_episode
     assert_limits_respected(m)
-    assert m["stable"] and m["fault"] is None
+    assert m["stable"] and m["fault"] is None and m["completed"]
     assert m["final_phase"] == "done" and m["strokes"] == 3
+    assert all(m["safety"][k] == 0 for k in ("saturated_ticks", "rate_limited_ticks", "nonfinite_ticks",
+                                             "guard_ticks", "stiffness_projected_ticks"))  # fmt: skip
     assert [t["to"] for t in m["transitions"]] == ["engage", "saw", "retract", "done"]
     assert m["max_tilt_deg"] < 1.0
     for r in ("A", "B"):
@@ -105,7 +107,7 @@ def test_instability_is_detected_and_the_run_completes():
     log, m = episode("e1_stiffness_z.yaml", "sweep=null", "stiffness.A.params.diagonal=[0, 800, 0]",
                      "stiffness.B.params.diagonal=[0, 800, 0]", "task.desired_force_z=-10",
                      "controller.params.rotational_stiffness=0.5")  # fmt: skip
-    assert not m["stable"]
+    assert not m["stable"] and not m["completed"]
     assert "tilt" in m["fault"]
     assert m["final_phase"] == "safe_stop"
     assert m["max_tilt_deg"] > 10.0
@@ -152,7 +154,8 @@ def test_an_empty_energy_tank_is_a_fault():
     """A tank with almost nothing to spend, under learned (varying) stiffness, runs dry and stops."""
     _, m = episode("e2_learned_y.yaml", "controller.params.energy_tank={enabled: true, initial: "
                    "0.0011, floor: 0.001, ceiling: 0.002, dissipation_fraction: 0.0}")  # fmt: skip
-    assert not m["stable"]
+    assert m["stable"]  # the saw did not tip: the controller stopped, safely
+    assert not m["completed"]
     assert "energy tank empty" in m["fault"]
     assert m["final_phase"] == "safe_stop"
     assert_limits_respected(m)

@@ -1,0 +1,172 @@
+r"""One control tick of the Cartesian impedance controllers as a single compiled call.
+
+After Pinocchio's pass (``computeAllTerms``, ``computeMinverse``, the end-effector Jacobian),
+:func:`impedance_tick` composes the kernels that the Python API exposes one by one —
+task-space terms (:func:`controllers.arm_dynamics.task_space_terms`), orientation error
+(:func:`controllers.so3.orientation_error`), energy tank (:func:`controllers.energy_tank.tank_admit`),
+damping design (:func:`controllers.impedance_law.damping_kernel`), the law
+(:func:`controllers.impedance_law.impedance_wrench_and_torque`), torque box
+(:func:`controllers.torque_qp.torque_box`), joint-limit acceleration bounds
+(:func:`controllers.joint_limits.acceleration_bounds`) and the QP vectors
+(:func:`controllers.torque_qp.qp_vectors`). It computes nothing of its own: one call instead
+of a dozen keeps the Python and dispatch overhead of a 1 kHz, two-arm loop to one call per arm.
+
+Packed arguments (built once per controller, :func:`pack_settings`):
+
+* ``settings`` (11,): ζ, k_r [N·m/rad], K_ns [N·m/rad], D_ns [N·m·s/rad], damping refresh
+  period [s], refresh tolerance [-], Δt [s], τ̇_max [N·m/s], look-ahead h [s], braking
+  acceleration [rad/s²], limit margin [rad]; then the QP's task priority p [-].
+* ``joints`` (5, 7): q_ns (posture target) [rad], τ_max [N·m], q_min, q_max [rad], q̇_max [rad/s].
+* ``tank`` (5,): enabled (0/1), level, floor, ceiling [J], dissipation fraction σ [-].
+* ``damping`` (3, 3, 3): D_t, D_r and the K they were designed for; ``damping_age`` [s] its age.
+  Both are updated in place when the design is refreshed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from controllers.arm_dynamics import task_space_terms
+from controllers.energy_tank import tank_admit
+from controllers.impedance_law import damping_kernel, impedance_wrench_and_torque, stiffness_moved
+from controllers.joint_limits import acceleration_bounds
+from controllers.so3 import orientation_error
+from controllers.torque_qp import qp_metric, qp_vectors, torque_box
+
+#: Layout of the output buffer ``out`` (float64): name → shape, in order. The kernel writes
+#: every entry each tick; :class:`TickBuffers` holds named views into it.
+_FIELDS = (
+    ("tau", (7,)),  # τ*, the law's torque [N·m]
+    ("wrench", (6,)),  # F [N, N·m]
+    ("position_error", (3,)),  # e_p = x_d − x [m]
+    ("velocity_error", (3,)),  # e_v = ẋ_d − ẋ [m/s]
+    ("orientation_error", (3,)),  # e_R [rad]
+    ("stiffness_applied", (3, 3)),  # K after the tank [N/m]
+    ("damping", (3, 3)),  # D_t [N·s/m]
+    ("H", (7, 7)),  # QP metric
+    ("g", (7,)),
+    ("C", (7, 7)),  # M⁻¹: τ ↦ q̈
+    ("l", (7,)),  # joint-acceleration rows, shifted by the drift
+    ("u", (7,)),
+    ("lb", (7,)),  # torque box [N·m]
+    ("ub", (7,)),
+)
+_OFFSETS = np.cumsum([0] + [int(np.prod(shape)) for _, shape in _FIELDS])
+OUTPUT_LAYOUT = {name: (int(o), shape) for (name, shape), o in zip(_FIELDS, _OFFSETS, strict=False)}
+OUTPUT_SIZE = int(_OFFSETS[-1])
+# offsets as plain module constants: Numba freezes them into the kernel
+_TAU, _WRENCH, _E_P, _E_V, _E_R, _K, _D_T, _H, _G, _C, _L, _U, _LB, _UB = (
+    OUTPUT_LAYOUT[name][0] for name, _ in _FIELDS
+)
+
+
+class TickBuffers:
+    """The state and output arrays of one controller's :func:`impedance_tick`, preallocated.
+
+    The kernel updates ``damping``, ``stiffness_previous``, ``clock`` and ``tank`` in place
+    and overwrites ``out`` every tick; the named views (e.g. ``buffers.view("tau")``) are
+    valid until the next tick.
+    """
+
+    def __init__(self) -> None:
+        self.out = np.zeros(OUTPUT_SIZE)
+        self.damping = np.zeros((3, 3, 3))  # D_t, D_r, the K they were designed for
+        self.stiffness_previous = np.zeros((3, 3))  # K applied on the previous tick [N/m]
+        self.clock = np.zeros(2)  # damping design age [s], 1 once a previous K exists
+        self.tank = np.zeros(5)  # enabled, level, floor, ceiling [J], σ
+        self.reset()
+
+    def reset(self) -> None:
+        self.clock[:] = np.inf, 0.0
+
+    def view(self, name: str) -> np.ndarray:
+        offset, shape = OUTPUT_LAYOUT[name]
+        return self.out[offset : offset + int(np.prod(shape))].reshape(shape)
+
+
+SETTINGS_SIZE = 12
+
+
+def pack_settings(
+    damping_ratio: float,
+    rotational_stiffness: float,
+    nullspace_stiffness: float,
+    nullspace_damping_ratio: float,
+    refresh_period: float,
+    refresh_tolerance: float,
+    dt: float,
+    torque_rate_limit: float,
+    limit_horizon: float,
+    braking_acceleration: float,
+    limit_margin: float,
+    task_priority: float,
+) -> np.ndarray:
+    """The ``settings`` vector of :func:`impedance_tick` (module docstring), SI units."""
+    d_ns = 2.0 * nullspace_damping_ratio * np.sqrt(nullspace_stiffness)
+    return np.array([damping_ratio, rotational_stiffness, nullspace_stiffness, d_ns,
+                     refresh_period, refresh_tolerance, dt, torque_rate_limit, limit_horizon,
+                     braking_acceleration, limit_margin, task_priority], dtype=float)  # fmt: skip
+
+
+@njit(cache=True)
+def impedance_tick(
+    M_upper, M_inv_upper, J, nle, q, dq, position, rotation,
+    position_desired, rotation_desired, velocity_desired, angular_velocity_desired, wrench_ff,
+    stiffness, tau_previous, settings, joints, tank, damping, stiffness_previous, clock, out,
+) -> bool:  # fmt: skip
+    """One tick (module docstring): writes ``out`` (:data:`OUTPUT_LAYOUT`), updates the state
+    arrays in place, and returns whether τ* already satisfies every QP constraint."""
+    zeta, k_r, k_ns, d_ns = settings[0], settings[1], settings[2], settings[3]
+    period, tolerance, dt, rate = settings[4], settings[5], settings[6], settings[7]
+    _, M_inv, mobility, chol, twist = task_space_terms(M_upper, M_inv_upper, J, dq)
+    applied = stiffness
+    if tank[0] > 0.0 and clock[1] > 0.0:
+        e = position_desired - position
+        e_dot = velocity_desired - twist[:3]
+        applied, tank[1], _ = tank_admit(tank[1], tank[2], tank[3], tank[4], stiffness_previous,
+                                         stiffness, e, e_dot, damping[0], dt)  # fmt: skip
+    clock[0] += dt
+    if clock[0] >= period or stiffness_moved(applied, damping[2], tolerance):
+        d_t, d_r = damping_kernel(applied, mobility, zeta, k_r)
+        damping[0] = d_t
+        damping[1] = d_r
+        damping[2] = applied
+        clock[0] = 0.0
+    stiffness_previous[:] = applied
+    clock[1] = 1.0
+    e_r = orientation_error(rotation_desired, rotation)
+    tau, wrench, e_p, e_v = impedance_wrench_and_torque(
+        J, M_inv, chol, nle, q, dq, position, twist, position_desired, velocity_desired,
+        angular_velocity_desired, wrench_ff, applied, damping[0], damping[1], k_r, e_r, k_ns,
+        d_ns, joints[0],
+    )  # fmt: skip
+    lb, ub = torque_box(joints[1], tau_previous, rate, dt)
+    accel_lower, accel_upper = acceleration_bounds(q, dq, joints[2], joints[3], joints[4],
+                                                   settings[8], settings[9], settings[10])  # fmt: skip
+    H = qp_metric(M_inv, J, settings[11])
+    g, lower, upper, feasible = qp_vectors(H, tau, M_inv, nle, accel_lower, accel_upper, lb, ub)
+    out[_TAU : _TAU + 7] = tau
+    out[_WRENCH : _WRENCH + 6] = wrench
+    out[_E_P : _E_P + 3] = e_p
+    out[_E_V : _E_V + 3] = e_v
+    out[_E_R : _E_R + 3] = e_r
+    out[_G : _G + 7] = g
+    out[_L : _L + 7] = lower
+    out[_U : _U + 7] = upper
+    out[_LB : _LB + 7] = lb
+    out[_UB : _UB + 7] = ub
+    _put_matrix(out, _K, applied)
+    _put_matrix(out, _D_T, damping[0])
+    _put_matrix(out, _H, H)
+    _put_matrix(out, _C, M_inv)
+    return feasible
+
+
+@njit(cache=True)
+def _put_matrix(out: np.ndarray, offset: int, a: np.ndarray) -> None:
+    """Write ``a`` row-major into ``out[offset:]``."""
+    n, m = a.shape
+    for i in range(n):
+        for j in range(m):
+            out[offset + i * m + j] = a[i, j]

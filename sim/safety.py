@@ -1,0 +1,212 @@
+r"""The safety layer between every controller (and stiffness source) and the robot.
+
+Modelled on libfranka, which limits or rejects a command before it reaches the joints. Every
+tick, for each arm, in this order:
+
+1. **Non-finite torque** (NaN/inf from a controller): a fault. From then on the arm gets the
+   *safe-stop torque* :math:`\tau = \mathrm{clip}(g(q) - d\,\dot q)` — gravity compensation
+   with joint damping ``SAFE_STOP_DAMPING`` — and the controller is no longer called.
+2. **Joint guard**: a joint within ``guard_margin`` of a position limit and moving toward it,
+   or faster than its velocity limit, gets the braking torque :math:`g_i(q) - d\,\dot q_i`
+   instead of the command (a controller that keeps its joints clear never meets it).
+3. **Saturation** at the Panda's torque limits (87, 87, 87, 87, 12, 12, 12 N·m).
+4. **Rate limiting** at τ̇_max = 1000 N·m/s: :math:`|\tau - \tau_{prev}| \le \dot\tau_{max}\Delta t`.
+   The box of 3 ∩ 4 is never empty (τ_prev is inside the limits), so after the layer no torque
+   or rate limit is ever exceeded, whatever a plugin returns.
+
+Each intervention is counted (:class:`SafetyCounts`, ``metrics.json["safety"]``).
+
+Stiffness sources are checked too (:func:`project_stiffness`): a non-finite matrix is a fault;
+a non-symmetric or indefinite one, or one with an eigenvalue above ``max_stiffness``, is
+replaced by the nearest symmetric matrix with eigenvalues in [0, max_stiffness] (Frobenius
+norm: the symmetric part with its eigenvalues clipped) and counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pinocchio as pin
+from numba import njit
+
+from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
+
+#: Joint damping of the safe-stop and braking torques [N·m·s/rad].
+SAFE_STOP_DAMPING = 5.0
+#: Relative asymmetry |K − Kᵀ| / max(1, max|K|) accepted as rounding.
+SYMMETRY_TOLERANCE = 1e-9
+
+# Bits of the code returned by :func:`filter_torque`.
+NONFINITE, GUARDED, SATURATED, RATE_LIMITED = 1, 2, 4, 8
+
+
+@dataclass
+class SafetyCounts:
+    """Ticks on which the layer intervened, per kind."""
+
+    saturated_ticks: int = 0
+    rate_limited_ticks: int = 0
+    nonfinite_ticks: int = 0
+    guard_ticks: int = 0
+    stiffness_projected_ticks: int = 0
+    safe_stop_ticks: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return asdict(self)
+
+
+@njit(cache=True)
+def filter_torque(tau, tau_previous, q, dq, tau_max, rate_step, q_min, q_max, dq_max, margin):
+    """Steps 1–4 of the module docstring without gravity: (τ out, code, guard mask).
+
+    Guarded joints get τ = −d q̇ here; the caller adds g(q) to them (only when any is guarded).
+    On a non-finite τ, ``code & NONFINITE`` is set and τ out is τ_prev clipped (the caller
+    switches to the safe-stop torque).
+    """
+    n = tau.shape[0]
+    out = np.empty(n)
+    guard = np.zeros(n, dtype=np.bool_)
+    code = 0
+    for i in range(n):
+        if not np.isfinite(tau[i]):
+            code |= NONFINITE
+    for i in range(n):
+        value = tau_previous[i] if code & NONFINITE else tau[i]
+        toward_high = q[i] > q_max[i] - margin and dq[i] > 0.0
+        toward_low = q[i] < q_min[i] + margin and dq[i] < 0.0
+        if toward_high or toward_low or abs(dq[i]) > dq_max[i]:
+            guard[i] = True
+            code |= GUARDED
+            value = -SAFE_STOP_DAMPING * dq[i]
+        out[i] = value
+    return out, code, guard
+
+
+@njit(cache=True)
+def limit_torque(tau, tau_previous, tau_max, rate_step):
+    """Steps 3–4: (τ clipped to ±τ_max ∩ τ_prev ± rate_step, code of SATURATED | RATE_LIMITED)."""
+    n = tau.shape[0]
+    out = np.empty(n)
+    code = 0
+    for i in range(n):
+        value = tau[i]
+        if value > tau_max[i]:
+            value = tau_max[i]
+            code |= SATURATED
+        elif value < -tau_max[i]:
+            value = -tau_max[i]
+            code |= SATURATED
+        prev = min(max(tau_previous[i], -tau_max[i]), tau_max[i])
+        if value > prev + rate_step:
+            value = prev + rate_step
+            code |= RATE_LIMITED
+        elif value < prev - rate_step:
+            value = prev - rate_step
+            code |= RATE_LIMITED
+        out[i] = value
+    return out, code
+
+
+@njit(cache=True)
+def project_stiffness_kernel(K, k_max):
+    """(K projected, code): code 0 K unchanged, 1 projected, 2 non-finite (K returned as zeros)."""
+    for i in range(3):
+        for j in range(3):
+            if not np.isfinite(K[i, j]):
+                return np.zeros((3, 3)), 2
+    scale = 1.0
+    for i in range(3):
+        for j in range(3):
+            scale = max(scale, abs(K[i, j]))
+    diagonal = True
+    symmetric = True
+    for i in range(3):
+        for j in range(3):
+            if i != j and K[i, j] != 0.0:
+                diagonal = False
+            if abs(K[i, j] - K[j, i]) > SYMMETRY_TOLERANCE * scale:
+                symmetric = False
+    if diagonal:
+        inside = True
+        for i in range(3):
+            if K[i, i] < 0.0 or K[i, i] > k_max:
+                inside = False
+        if inside:
+            return K, 0
+    S = 0.5 * (K + K.T)
+    w, V = np.linalg.eigh(S)
+    clipped = np.minimum(np.maximum(w, 0.0), k_max)
+    changed = not symmetric
+    for i in range(3):
+        if abs(clipped[i] - w[i]) > SYMMETRY_TOLERANCE * scale:
+            changed = True
+    if not changed:
+        return K, 0
+    return (V * clipped) @ V.T, 1
+
+
+class SafetyLayer:
+    """The layer of the module docstring for one arm; ``counts`` holds its interventions."""
+
+    def __init__(self, robot: PandaModel, dt: float, guard_margin: float, max_stiffness: float):
+        self.robot = robot
+        self.rate_step = PANDA_TORQUE_RATE_LIMIT * dt
+        self.guard_margin = guard_margin
+        self.max_stiffness = max_stiffness
+        self.counts = SafetyCounts()
+        self.safe_stop = False
+        self.tau_previous = np.zeros(7)
+        self._data = robot.model.createData()
+
+    def reset(self, q: np.ndarray) -> None:
+        """Start from the gravity torque at ``q`` (what the arm holds before the first tick)."""
+        self.tau_previous = np.clip(self.gravity(q), -self.robot.tau_max, self.robot.tau_max)
+        self.safe_stop = False
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """g(q) [N·m] (7,) from the arm's own Pinocchio model."""
+        return pin.computeGeneralizedGravity(self.robot.model, self._data, q).copy()
+
+    def safe_stop_torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """g(q) − d q̇ [N·m], before saturation and rate limiting."""
+        return self.gravity(q) - SAFE_STOP_DAMPING * dq
+
+    def filter(
+        self, tau: np.ndarray | None, q: np.ndarray, dq: np.ndarray
+    ) -> tuple[np.ndarray, bool]:
+        """The torque to apply for command ``tau`` (``None``: no command, hold safely);
+        returns (τ [N·m] (7,), True when ``tau`` was non-finite — a fault)."""
+        robot, counts = self.robot, self.counts
+        nonfinite = False
+        if tau is None or self.safe_stop:
+            counts.safe_stop_ticks += 1
+            command = self.safe_stop_torque(q, dq)
+        else:
+            command, code, guard = filter_torque(
+                np.asarray(tau, dtype=float).reshape(7), self.tau_previous, q, dq, robot.tau_max,
+                self.rate_step, robot.q_min, robot.q_max, robot.dq_max, self.guard_margin,
+            )  # fmt: skip
+            if code & NONFINITE:
+                counts.nonfinite_ticks += 1
+                nonfinite = True
+                self.safe_stop = True
+                command = self.safe_stop_torque(q, dq)
+            elif code & GUARDED:
+                counts.guard_ticks += 1
+                command = np.where(guard, command + self.gravity(q), command)
+        applied, code = limit_torque(command, self.tau_previous, robot.tau_max, self.rate_step)
+        counts.saturated_ticks += bool(code & SATURATED)
+        counts.rate_limited_ticks += bool(code & RATE_LIMITED)
+        self.tau_previous = applied
+        return applied, nonfinite
+
+    def stiffness(self, K: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(K projected into the admissible set, True when K was non-finite — a fault)."""
+        K = np.asarray(K, dtype=float)
+        if K.shape != (3, 3):
+            return np.zeros((3, 3)), True
+        projected, code = project_stiffness_kernel(K, self.max_stiffness)
+        if code == 1:
+            self.counts.stiffness_projected_ticks += 1
+        return projected, code == 2
