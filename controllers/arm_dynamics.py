@@ -1,7 +1,8 @@
 """Everything a Cartesian controller needs about one arm at one tick, computed once.
 
-Pinocchio's ``computeAllTerms`` fills M, the nonlinear effects and the joint Jacobians in one
-pass; the end-effector Jacobian is read in ``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
+Three Pinocchio passes (:func:`pinocchio_pass`: CRBA for M, RNEA for the nonlinear effects,
+the end-effector frame Jacobian) give what the tick needs; the Jacobian is read in
+``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
 velocity, both expressed in W), so every Cartesian quantity here is in W. The task-space
 inertia Λ = (J M⁻¹ Jᵀ)⁻¹ is kept factorised (Cholesky of the mobility J M⁻¹ Jᵀ) and only
 inverted on request: the tick itself needs solves, not inverses. The matrix products after
@@ -68,29 +69,38 @@ class ArmDynamics(NamedTuple):
 
 
 @njit(cache=True)
-def task_space_terms(M_upper: np.ndarray, M_inv_upper: np.ndarray, J: np.ndarray, dq: np.ndarray):
+def task_space_terms(M_upper: np.ndarray, J: np.ndarray, dq: np.ndarray):
     """(M, M⁻¹, mobility J M⁻¹ Jᵀ, its upper Cholesky factor U (mobility = UᵀU), twist J q̇).
 
-    ``M_upper`` and ``M_inv_upper`` are Pinocchio's, which fills the upper triangle only.
-    Raises ``LinAlgError`` when the mobility is not positive definite (J rank-deficient).
+    ``M_upper``: Pinocchio's CRBA result, of which only the upper triangle is read. M⁻¹ by
+    Cholesky (7×7). Raises ``LinAlgError`` when M or the mobility is not positive definite
+    (J rank-deficient).
     """
     M = symmetric_from_upper(M_upper)
-    M_inv = symmetric_from_upper(M_inv_upper)
+    M_inv = spd_inverse(M)
     mobility = J @ M_inv @ J.T
     upper = np.ascontiguousarray(np.linalg.cholesky(mobility).T)
     return M, M_inv, mobility, upper, J @ dq
 
 
-def compute_arm_dynamics(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> ArmDynamics:
-    """Compute :class:`ArmDynamics` with one Pinocchio pass (``computeAllTerms``)."""
+def pinocchio_pass(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
+    """What the controllers need from Pinocchio at (q, q̇), in three passes: M (CRBA, in
+    ``robot.data.M``), n(q, q̇) (RNEA, ``robot.data.nle``), and the end-effector Jacobian in
+    ``LOCAL_WORLD_ALIGNED`` with the frame's placement; returns (J (6, 7), oMf)."""
     model, data = robot.model, robot.data
+    pin.crba(model, data, q)
+    pin.nonLinearEffects(model, data, q, dq)
+    J = pin.computeFrameJacobian(model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+    return J, data.oMf[robot.ee_frame_id]
+
+
+def compute_arm_dynamics(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> ArmDynamics:
+    """Compute :class:`ArmDynamics` from :func:`pinocchio_pass` and :func:`task_space_terms`."""
+    data = robot.data
     q = np.asarray(q, dtype=float)
     dq = np.asarray(dq, dtype=float)
-    pin.computeAllTerms(model, data, q, dq)
-    pin.updateFramePlacements(model, data)
-    M_inv_upper = pin.computeMinverse(model, data, q)
-    J = pin.getFrameJacobian(model, data, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-    oMf = data.oMf[robot.ee_frame_id]
-    M, M_inv, mobility, mobility_chol, twist = task_space_terms(data.M, M_inv_upper, J, dq)
-    return ArmDynamics(q, dq, M, M_inv, data.nle.copy(), data.g.copy(), J, oMf.translation,
-                       oMf.rotation, twist, mobility, mobility_chol)  # fmt: skip
+    J, oMf = pinocchio_pass(robot, q, dq)
+    M, M_inv, mobility, mobility_chol, twist = task_space_terms(data.M, J, dq)
+    gravity = pin.computeGeneralizedGravity(robot.model, data, q).copy()
+    return ArmDynamics(q, dq, M, M_inv, data.nle.copy(), gravity, J, oMf.translation.copy(),
+                       oMf.rotation.copy(), twist, mobility, mobility_chol)  # fmt: skip

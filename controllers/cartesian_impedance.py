@@ -14,11 +14,10 @@ import math
 from typing import Literal, NamedTuple
 
 import numpy as np
-import pinocchio as pin
 import pydantic
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
-from controllers.arm_dynamics import compute_arm_dynamics
+from controllers.arm_dynamics import compute_arm_dynamics, pinocchio_pass
 from controllers.base import CartesianReference, Controller, ControllerDiagnostics, RobotState
 from controllers.energy_tank import EnergyTank
 from controllers.impedance_law import ImpedanceGains, ImpedanceOutput
@@ -145,7 +144,7 @@ class _ImpedanceBase(Controller):
         self.tau_previous = np.zeros(7)
         self.tank: EnergyTank | None = None
         self.last: ImpedanceTickRecord | None = None
-        self._feedforward = np.zeros(6)
+        self._reactive_force = buffers.view("reactive_force")
 
     def reset(self, state: RobotState) -> None:
         p = self.params
@@ -173,21 +172,17 @@ class _ImpedanceBase(Controller):
         The law's and the problem's arrays are views into this controller's buffers, valid
         until the next tick.
         """
-        robot, buffers = self.robot, self._buffers
-        model, data = robot.model, robot.data
+        buffers, data = self._buffers, self.robot.data
         q = _floats(state.q)
         dq = _floats(state.dq)
-        pin.computeAllTerms(model, data, q, dq)
-        M_inv_upper = pin.computeMinverse(model, data, q)
-        J = pin.getFrameJacobian(model, data, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        oMf = pin.updateFramePlacement(model, data, robot.ee_frame_id)
+        J, oMf = pinocchio_pass(self.robot, q, dq)
         tank = buffers.tank
         if self.tank is not None:
             t = self.tank
             tank[:] = 1.0, t.level, t.floor, t.ceiling, t.dissipation_fraction
         stiffness = _floats(stiffness)
         feasible = impedance_tick(
-            data.M, M_inv_upper, J, data.nle, q, dq, oMf.translation, oMf.rotation,
+            data.M, J, data.nle, q, dq, oMf.homogeneous,
             _floats(reference.position), _floats(reference.rotation),
             _floats(reference.linear_velocity), _floats(reference.angular_velocity),
             _floats(reference.wrench), stiffness, self.tau_previous, self._settings,
@@ -196,7 +191,6 @@ class _ImpedanceBase(Controller):
         )  # fmt: skip
         if self.tank is not None:
             self.tank.level = float(tank[1])
-        self._feedforward = reference.wrench
         problem = TorqueQP(*self._qp_views, feasible)
         return self._law, stiffness, buffers.stiffness_previous, problem, data.nle, dq
 
@@ -211,7 +205,7 @@ class _ImpedanceBase(Controller):
         if last is None:
             return None
         return ControllerDiagnostics(
-            reactive_force=last.law.wrench[:3] - self._feedforward[:3],
+            reactive_force=self._reactive_force,
             stiffness_applied=last.stiffness_applied,
             tank_level=None if self.tank is None else last.tank_level,
             qp_solved=last.qp is not None and last.qp.status == "solved",

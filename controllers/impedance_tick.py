@@ -1,6 +1,7 @@
 r"""One control tick of the Cartesian impedance controllers as a single compiled call.
 
-After Pinocchio's pass (``computeAllTerms``, ``computeMinverse``, the end-effector Jacobian),
+After Pinocchio's pass (:func:`controllers.arm_dynamics.pinocchio_pass`: M, n(q, q̇), the
+end-effector Jacobian and placement oMf as a 4×4 homogeneous matrix),
 :func:`impedance_tick` composes the kernels that the Python API exposes one by one —
 task-space terms (:func:`controllers.arm_dynamics.task_space_terms`), orientation error
 (:func:`controllers.so3.orientation_error`), energy tank (:func:`controllers.energy_tank.tank_admit`),
@@ -39,6 +40,7 @@ from controllers.torque_qp import qp_metric, qp_vectors, torque_box
 _FIELDS = (
     ("tau", (7,)),  # τ*, the law's torque [N·m]
     ("wrench", (6,)),  # F [N, N·m]
+    ("reactive_force", (3,)),  # K e_p + D_t e_v [N]: F without the feed-forward
     ("position_error", (3,)),  # e_p = x_d − x [m]
     ("velocity_error", (3,)),  # e_v = ẋ_d − ẋ [m/s]
     ("orientation_error", (3,)),  # e_R [rad]
@@ -56,7 +58,7 @@ _OFFSETS = np.cumsum([0] + [int(np.prod(shape)) for _, shape in _FIELDS])
 OUTPUT_LAYOUT = {name: (int(o), shape) for (name, shape), o in zip(_FIELDS, _OFFSETS, strict=False)}
 OUTPUT_SIZE = int(_OFFSETS[-1])
 # offsets as plain module constants: Numba freezes them into the kernel
-_TAU, _WRENCH, _E_P, _E_V, _E_R, _K, _D_T, _H, _G, _C, _L, _U, _LB, _UB = (
+_TAU, _WRENCH, _REACTIVE, _E_P, _E_V, _E_R, _K, _D_T, _H, _G, _C, _L, _U, _LB, _UB = (
     OUTPUT_LAYOUT[name][0] for name, _ in _FIELDS
 )
 
@@ -111,7 +113,7 @@ def pack_settings(
 
 @njit(cache=True)
 def impedance_tick(
-    M_upper, M_inv_upper, J, nle, q, dq, position, rotation,
+    M_upper, J, nle, q, dq, oMf,
     position_desired, rotation_desired, velocity_desired, angular_velocity_desired, wrench_ff,
     stiffness, tau_previous, settings, joints, tank, damping, stiffness_previous, clock, out,
 ) -> bool:  # fmt: skip
@@ -119,7 +121,8 @@ def impedance_tick(
     arrays in place, and returns whether τ* already satisfies every QP constraint."""
     zeta, k_r, k_ns, d_ns = settings[0], settings[1], settings[2], settings[3]
     period, tolerance, dt, rate = settings[4], settings[5], settings[6], settings[7]
-    _, M_inv, mobility, chol, twist = task_space_terms(M_upper, M_inv_upper, J, dq)
+    position, rotation = oMf[:3, 3].copy(), oMf[:3, :3].copy()
+    _, M_inv, mobility, chol, twist = task_space_terms(M_upper, J, dq)
     applied = stiffness
     if tank[0] > 0.0 and clock[1] > 0.0:
         e = position_desired - position
@@ -148,6 +151,7 @@ def impedance_tick(
     g, lower, upper, feasible = qp_vectors(H, tau, M_inv, nle, accel_lower, accel_upper, lb, ub)
     out[_TAU : _TAU + 7] = tau
     out[_WRENCH : _WRENCH + 6] = wrench
+    out[_REACTIVE : _REACTIVE + 3] = wrench[:3] - wrench_ff[:3]
     out[_E_P : _E_P + 3] = e_p
     out[_E_V : _E_V + 3] = e_v
     out[_E_R : _E_R + 3] = e_r

@@ -32,6 +32,7 @@ from controllers.base import CartesianReference, ControllerDiagnostics, RobotSta
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT
 from controllers.sawing_fsm import Phase, SawingFSM, SawReference
 from framework.config.loader import LoadedConfig
+from framework.errors import StiffcastError
 from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
 from framework.stiffness.base import SourceContext
 from sim.episode_log import PHASE_INDEX, EpisodeLog
@@ -69,14 +70,22 @@ class _Arm:
         self.name = name
         self.model = model
         self.controller_name = cfg.controller.plugin
-        self.controller = CONTROLLERS.get(self.controller_name)(
-            loaded.plugin_params["controller"], model, dt
-        )
-        spec = getattr(cfg.stiffness, name)
-        self.source_name = spec.plugin
-        self.source = STIFFNESS_SOURCES.get(spec.plugin)(
-            loaded.plugin_params[f"stiffness.{name}"], SourceContext(name, loaded.config_dir, dt)
-        )
+        self.source_name = getattr(cfg.stiffness, name).plugin
+        controller_cls = CONTROLLERS.get(self.controller_name)
+        source_cls = STIFFNESS_SOURCES.get(self.source_name)
+        #: A plugin that failed to construct (not for a stiffcast error: a missing model file
+        #: is the config's fault and stops the run): the arm starts in safe stop.
+        self.setup_fault: PluginFault | None = None
+        stage = "stiffness source"
+        try:
+            self.source = source_cls(loaded.plugin_params[f"stiffness.{name}"],
+                                     SourceContext(name, loaded.config_dir, dt))  # fmt: skip
+            stage = "controller"
+            self.controller = controller_cls(loaded.plugin_params["controller"], model, dt)
+        except StiffcastError:
+            raise
+        except Exception as exc:  # a plugin's failure is a fault
+            self.setup_fault = self.fault(stage, exc)
         self.safety = SafetyLayer(model, dt, cfg.safety.guard_margin, cfg.safety.max_stiffness)
         self.handle = (None, None)
         self.tau = np.zeros(7)
@@ -84,15 +93,26 @@ class _Arm:
         self.stiffness_commanded: np.ndarray | None = None
         self.infeasible_run = 0
 
-    def plugin_call(self, kind: str, fn, *args):
-        """Call a plugin; any exception becomes a :class:`PluginFault` naming it."""
-        try:
-            return fn(*args)
-        except Exception as exc:
-            plugin = self.controller_name if kind == "controller" else self.source_name
-            raise PluginFault(
-                f"robot {self.name}: {kind} plugin {plugin!r} raised {type(exc).__name__}: {exc}"
-            ) from exc
+    def fault(self, stage: str, exc: BaseException) -> PluginFault:
+        """The fault of a plugin that raised ``exc`` during ``stage`` ("controller" or
+        "stiffness source"), naming it and the exception."""
+        plugin = self.controller_name if stage == "controller" else self.source_name
+        return PluginFault(f"robot {self.name}: {stage} plugin {plugin!r} raised "
+                           f"{type(exc).__name__}: {exc}")  # fmt: skip
+
+
+def _as_torque(command, arm: _Arm) -> np.ndarray:
+    """A controller's return value as a float (7,) array, or a :class:`PluginFault`."""
+    if type(command) is np.ndarray and command.dtype == np.float64 and command.shape == (7,):
+        return command
+    try:
+        tau = np.asarray(command, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise arm.fault("controller", exc) from exc
+    if tau.shape != (7,):
+        raise PluginFault(f"robot {arm.name}: controller plugin {arm.controller_name!r} "
+                          f"returned a torque of shape {tau.shape}, not (7,)")  # fmt: skip
+    return tau
 
 
 class Episode:
@@ -144,19 +164,26 @@ class Episode:
             q, dq = self.world.joint_state(arm.name)
             arm.safety.reset(q)
             arm.tau = arm.safety.tau_previous.copy()
-            try:
-                arm.plugin_call("stiffness source", arm.source.reset)
-                arm.plugin_call("controller", arm.controller.reset, RobotState(q, dq, 0.0))
-            except PluginFault as fault:
-                self._plugin_fault(0.0, str(fault), self.world.saw_pose()[0])
         saw_position, saw_rotation = self.world.saw_pose()
         self.fsm.start(0.0, saw_position, saw_rotation)
+        for arm in self.arms:
+            if arm.setup_fault is not None:
+                self._plugin_fault(0.0, str(arm.setup_fault), saw_position)
+                continue
+            q, dq = self.world.joint_state(arm.name)
+            stage = "stiffness source"
+            try:
+                arm.source.reset()
+                stage = "controller"
+                arm.controller.reset(RobotState(q, dq, 0.0))
+            except Exception as exc:  # a plugin's failure is a fault
+                self._plugin_fault(0.0, str(arm.fault(stage, exc)), saw_position)
 
     def tick(self, k: int) -> None:
         """One control period: the method, step by step."""
         t = k * self.dt
         saw_position, tilt = self.world.saw_position_and_tilt()
-        normal, friction = self.world.floor_contact()
+        normal = self.world.floor_normal_force()
         reference = self.fsm.step(t, saw_position, normal)
         if reference.phase is Phase.SAW:
             self.strokes_done = max(self.strokes_done, reference.stroke)
@@ -178,7 +205,7 @@ class Episode:
         self.world.step()
         self.world.advance_cut(normal, self.world.saw_velocity()[0][1])
         if row is not None:
-            self._log_world(row, t, reference, saw_position, tilt, normal, friction)
+            self._log_world(row, t, reference, saw_position, tilt)
         self._check(t, saw_position, tilt, worst_error)
 
     # -- the steps ----------------------------------------------------------------------------
@@ -197,32 +224,25 @@ class Episode:
         if p_drop and self.rng.random() < p_drop:
             return arm.tau, True  # the command did not arrive: the arm keeps the last one
         if arm.safety.safe_stop:
-            tau, _ = arm.safety.filter(None, q, dq)
-            return tau, False
+            return arm.safety.filter(None, q, dq)[0], False
+        stage = "stiffness source"
         try:
-            raw = arm.plugin_call("stiffness source", arm.source.stiffness, x, t)
-            arm.stiffness_commanded = raw
+            raw = arm.stiffness_commanded = arm.source.stiffness(x, t)
             stiffness, nonfinite = arm.safety.stiffness(raw)
             if nonfinite:
-                raise PluginFault(f"robot {arm.name}: stiffness source plugin "
-                                  f"{arm.source_name!r} returned a non-finite or non-3×3 stiffness")  # fmt: skip
-            command = arm.plugin_call("controller", arm.controller.compute,
-                                      RobotState(q, dq, t), hand, stiffness)  # fmt: skip
-            if np.shape(command) != (7,):
-                raise PluginFault(f"robot {arm.name}: controller plugin {arm.controller_name!r} "
-                                  f"returned a torque of shape {np.shape(command)}, not (7,)")  # fmt: skip
-            tau, nonfinite = arm.safety.filter(command, q, dq)
+                raise PluginFault(f"robot {arm.name}: stiffness source plugin {arm.source_name!r} "
+                                  f"returned a non-finite or non-3×3 stiffness")  # fmt: skip
+            stage = "controller"
+            command = arm.controller.compute(RobotState(q, dq, t), hand, stiffness)
+            tau, nonfinite = arm.safety.filter(_as_torque(command, arm), q, dq)
             if nonfinite:
                 raise PluginFault(f"robot {arm.name}: controller plugin "
                                   f"{arm.controller_name!r} returned a non-finite torque")  # fmt: skip
-            arm.diagnostics = (
-                arm.plugin_call("controller", arm.controller.diagnostics) or _NO_DIAGNOSTICS
-            )
-        except PluginFault as fault:
+            arm.diagnostics = arm.controller.diagnostics() or _NO_DIAGNOSTICS
+        except Exception as exc:  # a plugin's failure is a fault, not a crash
+            fault = exc if isinstance(exc, PluginFault) else arm.fault(stage, exc)
             self._plugin_fault(t, str(fault), saw_position)
-            arm.safety.safe_stop = True
-            tau, _ = arm.safety.filter(None, q, dq)
-            return tau, False
+            return arm.safety.filter(None, q, dq)[0], False
         self._controller_checks(arm)
         return tau, False
 
@@ -298,7 +318,8 @@ class Episode:
                 row[f"{name}_{key}"] = value
         row[f"{name}_safety_stop"] = arm.safety.safe_stop
 
-    def _log_world(self, row, t, reference: SawReference, saw_position, tilt, normal, friction):
+    def _log_world(self, row, t, reference: SawReference, saw_position, tilt):
+        normal, friction = self.world.floor_contact()  # before this tick's step, as the FSM saw
         row["t"] = t
         row["phase"] = PHASE_INDEX[reference.phase]
         row["stroke"] = reference.stroke

@@ -57,33 +57,6 @@ class SafetyCounts:
 
 
 @njit(cache=True)
-def filter_torque(tau, tau_previous, q, dq, tau_max, rate_step, q_min, q_max, dq_max, margin):
-    """Steps 1–4 of the module docstring without gravity: (τ out, code, guard mask).
-
-    Guarded joints get τ = −d q̇ here; the caller adds g(q) to them (only when any is guarded).
-    On a non-finite τ, ``code & NONFINITE`` is set and τ out is τ_prev clipped (the caller
-    switches to the safe-stop torque).
-    """
-    n = tau.shape[0]
-    out = np.empty(n)
-    guard = np.zeros(n, dtype=np.bool_)
-    code = 0
-    for i in range(n):
-        if not np.isfinite(tau[i]):
-            code |= NONFINITE
-    for i in range(n):
-        value = tau_previous[i] if code & NONFINITE else tau[i]
-        toward_high = q[i] > q_max[i] - margin and dq[i] > 0.0
-        toward_low = q[i] < q_min[i] + margin and dq[i] < 0.0
-        if toward_high or toward_low or abs(dq[i]) > dq_max[i]:
-            guard[i] = True
-            code |= GUARDED
-            value = -SAFE_STOP_DAMPING * dq[i]
-        out[i] = value
-    return out, code, guard
-
-
-@njit(cache=True)
 def limit_torque(tau, tau_previous, tau_max, rate_step):
     """Steps 3–4: (τ clipped to ±τ_max ∩ τ_prev ± rate_step, code of SATURATED | RATE_LIMITED)."""
     n = tau.shape[0]
@@ -106,6 +79,30 @@ def limit_torque(tau, tau_previous, tau_max, rate_step):
             code |= RATE_LIMITED
         out[i] = value
     return out, code
+
+
+@njit(cache=True)
+def filter_torque(tau, tau_previous, q, dq, tau_max, rate_step, q_min, q_max, dq_max, margin):
+    """Steps 1–4 of the module docstring, gravity aside: (τ out, code, guard mask).
+
+    Guarded joints are flagged in the mask (the caller replaces their command by the braking
+    torque and limits again; only then is g(q) computed). A non-finite τ sets
+    ``code & NONFINITE`` (the caller switches to the safe-stop torque).
+    """
+    n = tau.shape[0]
+    guard = np.zeros(n, dtype=np.bool_)
+    code = 0
+    for i in range(n):
+        if not np.isfinite(tau[i]):
+            return tau_previous.copy(), NONFINITE, guard
+    for i in range(n):
+        toward_high = q[i] > q_max[i] - margin and dq[i] > 0.0
+        toward_low = q[i] < q_min[i] + margin and dq[i] < 0.0
+        if toward_high or toward_low or abs(dq[i]) > dq_max[i]:
+            guard[i] = True
+            code |= GUARDED
+    out, limited = limit_torque(tau, tau_previous, tau_max, rate_step)
+    return out, code | limited, guard
 
 
 @njit(cache=True)
@@ -175,31 +172,34 @@ class SafetyLayer:
     def filter(
         self, tau: np.ndarray | None, q: np.ndarray, dq: np.ndarray
     ) -> tuple[np.ndarray, bool]:
-        """The torque to apply for command ``tau`` (``None``: no command, hold safely);
+        """The torque to apply for command ``tau`` (7,) (``None``: no command, hold safely);
         returns (τ [N·m] (7,), True when ``tau`` was non-finite — a fault)."""
         robot, counts = self.robot, self.counts
         nonfinite = False
         if tau is None or self.safe_stop:
             counts.safe_stop_ticks += 1
-            command = self.safe_stop_torque(q, dq)
+            applied, code = self._limit(self.safe_stop_torque(q, dq))
         else:
-            command, code, guard = filter_torque(
-                np.asarray(tau, dtype=float).reshape(7), self.tau_previous, q, dq, robot.tau_max,
-                self.rate_step, robot.q_min, robot.q_max, robot.dq_max, self.guard_margin,
+            applied, code, guard = filter_torque(
+                tau, self.tau_previous, q, dq, robot.tau_max, self.rate_step, robot.q_min,
+                robot.q_max, robot.dq_max, self.guard_margin,
             )  # fmt: skip
             if code & NONFINITE:
                 counts.nonfinite_ticks += 1
-                nonfinite = True
-                self.safe_stop = True
-                command = self.safe_stop_torque(q, dq)
+                nonfinite = self.safe_stop = True
+                applied, code = self._limit(self.safe_stop_torque(q, dq))
             elif code & GUARDED:
                 counts.guard_ticks += 1
-                command = np.where(guard, command + self.gravity(q), command)
-        applied, code = limit_torque(command, self.tau_previous, robot.tau_max, self.rate_step)
-        counts.saturated_ticks += bool(code & SATURATED)
-        counts.rate_limited_ticks += bool(code & RATE_LIMITED)
+                applied, code = self._limit(np.where(guard, self.safe_stop_torque(q, dq), tau))
+        if code & SATURATED:
+            counts.saturated_ticks += 1
+        if code & RATE_LIMITED:
+            counts.rate_limited_ticks += 1
         self.tau_previous = applied
         return applied, nonfinite
+
+    def _limit(self, command: np.ndarray) -> tuple[np.ndarray, int]:
+        return limit_torque(command, self.tau_previous, self.robot.tau_max, self.rate_step)
 
     def stiffness(self, K: np.ndarray) -> tuple[np.ndarray, bool]:
         """(K projected into the admissible set, True when K was non-finite — a fault)."""

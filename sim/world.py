@@ -180,6 +180,10 @@ class SawingWorld:
         lin, ang = self._pb.getBaseVelocity(self.saw)
         return np.array(lin), np.array(ang)
 
+    def floor_normal_force(self) -> float:
+        """Normal force [N] of the kerf floor on the blade (the sum over contact points)."""
+        return sum(c[9] for c in self._pb.getContactPoints(self.saw, self.floor))
+
     def floor_contact(self) -> tuple[float, np.ndarray]:
         """(normal force [N] of the kerf floor on the blade, friction force on the blade [N] (3,))."""
         normal = fx = fy = fz = 0.0
