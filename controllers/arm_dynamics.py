@@ -62,11 +62,6 @@ class ArmDynamics(NamedTuple):
         """Apparent mass of the translation alone, (J_v M⁻¹ J_vᵀ)⁻¹ (3, 3) [kg]."""
         return spd_inverse(self.mobility[:3, :3])
 
-    @property
-    def Lambda_rotational(self) -> np.ndarray:
-        """Apparent inertia of the rotation alone, (J_ω M⁻¹ J_ωᵀ)⁻¹ (3, 3) [kg·m²]."""
-        return spd_inverse(self.mobility[3:, 3:])
-
 
 @njit(cache=True)
 def task_space_terms(M_upper: np.ndarray, J: np.ndarray, dq: np.ndarray):

@@ -1,5 +1,5 @@
 import sys
 
-from framework.cli import main
+from framework.app.cli import main
 
 sys.exit(main())

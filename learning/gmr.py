@@ -184,10 +184,6 @@ class GMR:
         """h_k(x) (N, K), by log-sum-exp (rows sum to 1, never NaN for finite x)."""
         return self._terms(x)[2]
 
-    def input_log_density(self, x) -> np.ndarray:
-        """log p(x) of the input marginal (N,)."""
-        return self._terms(x)[1]
-
     def predict(self, x, return_cov: bool = False, far_field: FarField = "extrapolate"):
         """Conditional mean (N, O) [and covariance (N, O, O)] at queries x (N, I)."""
         m2, _, h, mu_k, mean = self._terms(x)

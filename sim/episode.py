@@ -11,7 +11,8 @@ Outcome of an episode (``metrics.json``):
 * ``completed`` — every planned stroke was sawn and the saw retracted, with no fault.
 * ``fault`` — why the episode stopped early (``None`` for a clean run): the instability, an
   engage timeout, a controller's QP infeasible too long, an empty energy tank, or a plugin
-  that raised or returned a non-finite value (named, with its message). After a fault the
+  that raised or returned a non-finite value (named, with its message); ``fault_kind`` its
+  class (:data:`FAULT_KINDS`). After a fault the
   FSM holds the saw where it is; a plugin fault also takes the plugin out of the loop (both
   arms get the safety layer's safe-stop torque) and ends the episode ``PLUGIN_FAULT_STOP``
   seconds later.
@@ -46,6 +47,13 @@ LIMIT_TOLERANCE = 1e-9
 #: Simulated time [s] an episode goes on (arms in safe stop) after a plugin fault.
 PLUGIN_FAULT_STOP = 0.5
 _NO_DIAGNOSTICS = ControllerDiagnostics()
+#: ``metrics["fault_kind"]``: what ended the episode early (``None``: nothing did).
+FAULT_KINDS = {
+    "instability": "the saw tipped or the simulation diverged (stable is false)",
+    "plugin": "a controller or stiffness source raised or returned a non-finite value",
+    "controller": "a controller reported a QP infeasible too long or an empty energy tank",
+    "task": "the task could not be done (engage timeout, duration too short)",
+}
 
 
 @njit(cache=True)
@@ -125,17 +133,20 @@ class Episode:
         self.world = SawingWorld(cfg, self.scene.saw_start, self.scene.initial_q)
         self.rng = np.random.default_rng(cfg.seed)
         self.arms = [_Arm(n, loaded, self.scene.models[n], self.dt) for n in ROBOT_NAMES]
+        self._saw_rotation = np.eye(3)
         self.fsm = SawingFSM(self.scene.plan)
         self.n_ticks = round(cfg.duration / self.dt)
         self.log_every = max(1, round(1.0 / (cfg.logging.rate_hz * self.dt)))
         self.log = EpisodeLog(self.n_ticks // self.log_every + 1, ROBOT_NAMES)
+        for arm in self.arms:
+            arm.columns = self.log.robot(arm.name)
         self.impulses = [(i.time, i.time + i.duration, np.array(i.force))
                          for i in cfg.disturbances.impulses]  # fmt: skip
         self.rate_step = PANDA_TORQUE_RATE_LIMIT * self.dt
         self.limit_violations = self.rate_violations = self.infeasible_ticks = 0
         self.strokes_done = 0
         self.fault: str | None = None
-        self.unstable = False
+        self.fault_kind: str | None = None
         self.plugin_fault_at: float | None = None
         self.ticks_run = 0
 
@@ -187,7 +198,7 @@ class Episode:
         reference = self.fsm.step(t, saw_position, normal)
         if reference.phase is Phase.SAW:
             self.strokes_done = max(self.strokes_done, reference.stroke)
-        row = self.log.row() if k % self.log_every == 0 else None
+        row = self.log.next_row() if k % self.log_every == 0 else None
         worst_error = 0.0
         for arm in self.arms:
             q, dq = self._sense(arm)
@@ -225,7 +236,7 @@ class Episode:
             return arm.tau, True  # the command did not arrive: the arm keeps the last one
         if arm.safety.safe_stop:
             return arm.safety.filter(None, q, dq)[0], False
-        stage = "stiffness source"
+        stage, command = "stiffness source", None
         try:
             raw = arm.stiffness_commanded = arm.source.stiffness(x, t)
             stiffness, nonfinite = arm.safety.stiffness(raw)
@@ -233,17 +244,19 @@ class Episode:
                 raise PluginFault(f"robot {arm.name}: stiffness source plugin {arm.source_name!r} "
                                   f"returned a non-finite or non-3×3 stiffness")  # fmt: skip
             stage = "controller"
-            command = arm.controller.compute(RobotState(q, dq, t), hand, stiffness)
-            tau, nonfinite = arm.safety.filter(_as_torque(command, arm), q, dq)
-            if nonfinite:
-                raise PluginFault(f"robot {arm.name}: controller plugin "
-                                  f"{arm.controller_name!r} returned a non-finite torque")  # fmt: skip
+            command = _as_torque(arm.controller.compute(RobotState(q, dq, t), hand, stiffness), arm)
             arm.diagnostics = arm.controller.diagnostics() or _NO_DIAGNOSTICS
         except Exception as exc:  # a plugin's failure is a fault, not a crash
             fault = exc if isinstance(exc, PluginFault) else arm.fault(stage, exc)
             self._plugin_fault(t, str(fault), saw_position)
-            return arm.safety.filter(None, q, dq)[0], False
-        self._controller_checks(arm)
+            command = None  # the safety layer holds the arm
+        tau, nonfinite = arm.safety.filter(command, q, dq)  # once per tick: it rate-limits
+        if nonfinite:
+            self._plugin_fault(t, f"robot {arm.name}: controller plugin "
+                                  f"{arm.controller_name!r} returned a non-finite torque",
+                               saw_position)  # fmt: skip
+        elif command is not None:
+            self._controller_checks(arm)
         return tau, False
 
     def _controller_checks(self, arm: _Arm) -> None:
@@ -252,11 +265,13 @@ class Episode:
             self.infeasible_ticks += 1
             arm.infeasible_run += 1
             if arm.infeasible_run >= safety.max_qp_infeasible_ticks:
-                self._set_fault(f"robot {arm.name}: QP infeasible for {arm.infeasible_run} ticks")
+                self._set_fault(f"robot {arm.name}: QP infeasible for {arm.infeasible_run} ticks",
+                                "controller")  # fmt: skip
         else:
             arm.infeasible_run = 0
         if safety.stop_on_empty_tank and diag.tank_empty:
-            self._set_fault(f"robot {arm.name}: energy tank empty ({diag.tank_level:.3g} J)")
+            self._set_fault(f"robot {arm.name}: energy tank empty ({diag.tank_level:.3g} J)",
+                            "controller")  # fmt: skip
 
     def _count_limits(self, arm: _Arm, tau: np.ndarray) -> None:
         """Independent check of what reaches the joints (the safety layer makes both zero)."""
@@ -272,24 +287,24 @@ class Episode:
     def _check(self, t: float, saw_position: np.ndarray, tilt: float, worst_error: float) -> None:
         safety = self.config.safety
         if not np.isfinite(saw_position).all():
-            self._set_fault("simulation diverged (non-finite saw pose)", unstable=True)
+            self._set_fault("simulation diverged (non-finite saw pose)", "instability")
         elif tilt > safety.max_tilt_deg:
-            self._set_fault(f"saw tilt {tilt:.1f} deg > {safety.max_tilt_deg} deg", unstable=True)
+            self._set_fault(f"saw tilt {tilt:.1f} deg > {safety.max_tilt_deg} deg", "instability")
         elif worst_error > safety.max_tracking_error:
             self._set_fault(f"tracking error {worst_error:.3f} m > {safety.max_tracking_error} m",
-                            unstable=True)  # fmt: skip
+                            "instability")  # fmt: skip
         if self.fault is None and self.fsm.phase is Phase.SAFE_STOP:
-            self.fault = self.fsm.transitions[-1].reason  # the FSM's own (engage timeout)
+            self._set_fault(self.fsm.transitions[-1].reason, "task")  # the FSM's (engage timeout)
         if self.fault is not None:
             self.fsm.fault(t, self.fault, saw_position)
 
-    def _set_fault(self, reason: str, unstable: bool = False) -> None:
+    def _set_fault(self, reason: str, kind: str) -> None:
+        """Record the episode's first fault; ``kind`` is one of :data:`FAULT_KINDS`."""
         if self.fault is None:
-            self.fault = reason
-            self.unstable = unstable
+            self.fault, self.fault_kind = reason, kind
 
     def _plugin_fault(self, t: float, reason: str, saw_position: np.ndarray) -> None:
-        self._set_fault(reason)
+        self._set_fault(reason, "plugin")
         if self.plugin_fault_at is None:
             self.plugin_fault_at = t
         if self.fsm.phase is not None:
@@ -298,37 +313,46 @@ class Episode:
             arm.safety.safe_stop = True
 
     # -- logging and results ------------------------------------------------------------------
-    def _log_arm(self, row, arm: _Arm, x, hand: CartesianReference, error, dropped, saw_position):
-        name, diag = arm.name, arm.diagnostics
-        row[f"{name}_position"] = x
-        row[f"{name}_desired"] = hand.position
-        row[f"{name}_error"] = error
-        row[f"{name}_dropped"] = dropped
-        row[f"{name}_tau"] = arm.tau
-        wrench = self.world.grasp_wrench(name)
-        row[f"{name}_grasp_force"] = wrench[:3]
-        row[f"{name}_grasp_moment"] = wrench[3:]
-        handle = self.world.saw_rotation() @ arm.handle[0] + saw_position
-        row[f"{name}_grasp_slip"] = np.linalg.norm(self.world.tcp_position(name) - handle)
+    def _log_arm(self, row: int, arm: _Arm, x, hand: CartesianReference, error, dropped,
+                 saw_position) -> None:  # fmt: skip
+        columns, diag = arm.columns, arm.diagnostics
+        columns["position"][row] = x
+        columns["desired"][row] = hand.position
+        columns["error"][row] = error
+        columns["dropped"][row] = dropped
+        columns["tau"][row] = arm.tau
+        wrench = self.world.grasp_wrench(arm.name)
+        columns["grasp_force"][row] = wrench[:3]
+        columns["grasp_moment"][row] = wrench[3:]
+        if arm.name == ROBOT_NAMES[0]:
+            self._saw_rotation = self.world.saw_rotation()
+        handle = self._saw_rotation @ arm.handle[0] + saw_position
+        slip = self.world.tcp_position(arm.name) - handle
+        columns["grasp_slip"][row] = math.sqrt(slip @ slip)
         if np.shape(arm.stiffness_commanded) == (3, 3):
-            row[f"{name}_stiffness_commanded"] = arm.stiffness_commanded
-        for key in ("reactive_force", "stiffness_applied", "tank_level", "qp_solved"):
-            value = getattr(diag, key)
-            if value is not None:
-                row[f"{name}_{key}"] = value
-        row[f"{name}_safety_stop"] = arm.safety.safe_stop
+            columns["stiffness_commanded"][row] = arm.stiffness_commanded
+        if diag.reactive_force is not None:
+            columns["reactive_force"][row] = diag.reactive_force
+        if diag.stiffness_applied is not None:
+            columns["stiffness_applied"][row] = diag.stiffness_applied
+        if diag.tank_level is not None:
+            columns["tank_level"][row] = diag.tank_level
+        if diag.qp_solved is not None:
+            columns["qp_solved"][row] = diag.qp_solved
+        columns["safety_stop"][row] = arm.safety.safe_stop
 
-    def _log_world(self, row, t, reference: SawReference, saw_position, tilt):
+    def _log_world(self, row: int, t, reference: SawReference, saw_position, tilt) -> None:
         normal, friction = self.world.floor_contact()  # before this tick's step, as the FSM saw
-        row["t"] = t
-        row["phase"] = PHASE_INDEX[reference.phase]
-        row["stroke"] = reference.stroke
-        row["direction"] = reference.direction
-        row["saw_position"] = saw_position
-        row["tilt_deg"] = tilt
-        row["normal_force"] = normal
-        row["friction_force"] = friction
-        row["cut_depth"] = self.world.cut_depth
+        columns = self.log.common
+        columns["t"][row] = t
+        columns["phase"][row] = PHASE_INDEX[reference.phase]
+        columns["stroke"][row] = reference.stroke
+        columns["direction"][row] = reference.direction
+        columns["saw_position"][row] = saw_position
+        columns["tilt_deg"][row] = tilt
+        columns["normal_force"][row] = normal
+        columns["friction_force"][row] = friction
+        columns["cut_depth"][row] = self.world.cut_depth
 
     def _results(self, wall: float) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         arrays = self.log.arrays()
@@ -336,8 +360,8 @@ class Episode:
         strokes = self.strokes_done + 1 if retracted else self.strokes_done
         completed = self.fault is None and self.fsm.phase is Phase.DONE
         if self.fault is None and not completed:
-            self.fault = (f"episode ended in phase {self.fsm.phase.value} after {strokes} of "
-                          f"{self.config.task.strokes} strokes (duration too short)")  # fmt: skip
+            self._set_fault(f"episode ended in phase {self.fsm.phase.value} after {strokes} of "
+                            f"{self.config.task.strokes} strokes (duration too short)", "task")  # fmt: skip
         simulated = self.ticks_run * self.dt
         safety = {"robots": {a.name: a.safety.counts.as_dict() for a in self.arms}}
         for key in self.arms[0].safety.counts.as_dict():
@@ -346,7 +370,7 @@ class Episode:
                         "reason": tr.reason} for tr in self.fsm.transitions]  # fmt: skip
         metrics = compute_metrics(
             arrays,
-            stable=not self.unstable,
+            stable=self.fault_kind != "instability",
             strokes_done=strokes,
             real_time_factor=simulated / wall if wall > 0 else math.inf,
             torque_limit_violations=self.limit_violations,
@@ -355,6 +379,7 @@ class Episode:
             extra={
                 "completed": completed,
                 "fault": self.fault,
+                "fault_kind": self.fault_kind,
                 "safety": safety,
                 "final_phase": self.fsm.phase.value,
                 "transitions": transitions,

@@ -69,33 +69,32 @@ _PER_ROBOT = {
 
 
 class EpisodeLog:
-    """Fixed-size arrays filled row by row; :meth:`arrays` trims them to the rows written."""
+    """Fixed-size arrays filled row by row; :meth:`arrays` trims them to the rows written.
+
+    Writers take the columns once (:attr:`common`, :meth:`robot`) and assign
+    ``columns[key][row] = value`` for the row index :meth:`next_row` returned.
+    """
 
     def __init__(self, capacity: int, robots: tuple[str, ...]):
-        self._data: dict[str, np.ndarray] = {}
-        for key, shape in _COMMON.items():
-            self._data[key] = np.full((capacity, *shape), np.nan)
-        for robot in robots:
-            for key, shape in _PER_ROBOT.items():
-                self._data[f"{robot}_{key}"] = np.full((capacity, *shape), np.nan)
+        self.common = {key: np.full((capacity, *shape), np.nan) for key, shape in _COMMON.items()}
+        self._robots = {
+            robot: {key: np.full((capacity, *shape), np.nan) for key, shape in _PER_ROBOT.items()}
+            for robot in robots
+        }
         self.rows = 0
 
-    def row(self) -> _Row:
-        """The next row, filled by item assignment (``row["t"] = t``)."""
+    def robot(self, name: str) -> dict[str, np.ndarray]:
+        """The per-robot columns of robot ``name``, by key without the ``S_`` prefix."""
+        return self._robots[name]
+
+    def next_row(self) -> int:
+        """Index of the next row to write."""
         self.rows += 1
-        return _Row(self._data, self.rows - 1)
+        return self.rows - 1
 
     def arrays(self) -> dict[str, np.ndarray]:
-        out = {k: v[: self.rows] for k, v in self._data.items()}
+        out = {k: v[: self.rows] for k, v in self.common.items()}
+        for robot, columns in self._robots.items():
+            out.update({f"{robot}_{k}": v[: self.rows] for k, v in columns.items()})
         out["phase_names"] = np.array(PHASE_NAMES)
         return out
-
-
-class _Row:
-    __slots__ = ("_data", "_index")
-
-    def __init__(self, data: dict[str, np.ndarray], index: int):
-        self._data, self._index = data, index
-
-    def __setitem__(self, key: str, value) -> None:
-        self._data[key][self._index] = value

@@ -31,13 +31,12 @@ class Scene:
     saw_start: np.ndarray
     initial_q: dict[str, np.ndarray]
     plan: SawingPlan
-    geometry: SawGeometry
 
 
 def build_scene(config: ExperimentConfig) -> Scene:
     world, task = config.world, config.task
     saw, wood = world.saw, world.wood
-    geometry = SawGeometry(saw.length, saw.blade_height, saw.blade_thickness, saw.handle_offset)
+    geometry = SawGeometry.from_config(saw)
     kerf_bottom = wood.position[2] - wood.initial_kerf_depth
     hover = np.array([
         wood.position[0],
@@ -66,4 +65,4 @@ def build_scene(config: ExperimentConfig) -> Scene:
         retract_height=task.retract_height,
         retract_time=task.retract_time,
     )
-    return Scene(models, handles, saw_start, initial_q, plan, geometry)
+    return Scene(models, handles, saw_start, initial_q, plan)

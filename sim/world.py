@@ -59,6 +59,11 @@ class SawGeometry:
     blade_thickness: float
     handle_offset: float
 
+    @classmethod
+    def from_config(cls, saw) -> SawGeometry:
+        """From the config's ``world.saw`` block."""
+        return cls(saw.length, saw.blade_height, saw.blade_thickness, saw.handle_offset)
+
     def handle_position(self, robot: str) -> np.ndarray:
         """Handle centre (the hand's TCP) in the saw frame: A at −L/2, B at +L/2, above the blade."""
         y = -0.5 * self.length if robot == "A" else 0.5 * self.length
@@ -86,9 +91,6 @@ class SawingWorld:
         pb = self._pb = _Client(self.client)
         pb.setTimeStep(self.dt)
         pb.setGravity(*world.gravity)
-        saw = world.saw
-        self.geometry = SawGeometry(saw.length, saw.blade_height, saw.blade_thickness,
-                                    saw.handle_offset)  # fmt: skip
         self.robots: dict[str, int] = {}
         urdf = str(locked_panda_urdf())
         for name in ROBOT_NAMES:
@@ -112,7 +114,7 @@ class SawingWorld:
 
     # -- construction ---------------------------------------------------------------------
     def _build_saw(self, position: np.ndarray, extra_mass: float) -> None:
-        pb, g, cfg = self._pb, self.geometry, self.config
+        pb, g, cfg = self._pb, SawGeometry.from_config(self.config.world.saw), self.config
         half = [0.5 * g.blade_thickness, 0.5 * g.length, 0.5 * g.blade_height]
         shape = pb.createCollisionShape(p.GEOM_BOX, halfExtents=half)
         mass = cfg.world.saw.mass + extra_mass
@@ -206,7 +208,8 @@ class SawingWorld:
 
     def tcp_position(self, name: str) -> np.ndarray:
         """Simulated TCP position [m] in W (for cross-checks against Pinocchio)."""
-        state = self._pb.getLinkState(self.robots[name], TCP_LINK, computeForwardKinematics=1)
+        # the link states PyBullet keeps are those of the last step: the current state
+        state = self._pb.getLinkState(self.robots[name], TCP_LINK)
         return np.array(state[4])
 
     # -- acting ---------------------------------------------------------------------------

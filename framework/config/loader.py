@@ -300,3 +300,26 @@ def expand_sweep(loaded: LoadedConfig) -> list[SweepPoint]:
             ) from None
         points.append(SweepPoint(index, assignments, child))
     return points
+
+
+def sweep_label(parameters: dict[str, Any]) -> str:
+    """Short label of a sweep point: ``K_A=[0, 800, 0] F_z=-4`` style, zipped duplicates dropped."""
+    parts, seen = [], set()
+    for key, value in parameters.items():
+        leaf = key.split(".")
+        name = leaf[-1]
+        if key.startswith("stiffness.") and len(leaf) > 1:
+            name = f"K_{leaf[1]}"
+        if key == "task.desired_force_z":
+            name = "F_z"
+        if isinstance(value, dict) and "plugin" in value:
+            text = value["plugin"]
+        elif isinstance(value, list):
+            text = "[" + ", ".join(f"{v:g}" for v in value) + "]"
+        else:
+            text = value
+        if key.startswith("stiffness.B") and ("K", str(text)) in seen:
+            continue
+        seen.add(("K", str(text)) if key.startswith("stiffness.") else (name, str(text)))
+        parts.append(f"{name}={text}")
+    return " ".join(parts)

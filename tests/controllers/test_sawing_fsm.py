@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from controllers.sawing_fsm import Phase, SawingFSM, SawingPlan, rigid_attachment_motion
@@ -86,6 +86,7 @@ def test_hand_reference_follows_the_rigid_saw():
 
 @settings(max_examples=50, deadline=None)
 @given(st.integers(0, 2**32 - 1))
+@example(148)  # failed with the former absolute 1e-5 tolerance (issue #11)
 def test_rigid_attachment_velocity_is_the_derivative_of_its_position(seed):
     rng = np.random.default_rng(seed)
     p, v, w, offset = (rng.normal(size=3) for _ in range(4))
@@ -93,6 +94,9 @@ def test_rigid_attachment_velocity_is_the_derivative_of_its_position(seed):
     position, rotation, velocity = rigid_attachment_motion(p, R, v, w, offset, R_o)
     np.testing.assert_allclose(position, p + R @ offset)
     np.testing.assert_allclose(rotation, R @ R_o)
-    h = 1e-6  # the body moves with twist (v, ω) in W for h seconds
+    h = 1e-5  # the body moves with twist (v, ω) in W for ±h seconds: a central difference
     ahead, _, _ = rigid_attachment_motion(p + h * v, pin.exp3(h * w) @ R, v, w, offset, R_o)
-    np.testing.assert_allclose(velocity, (ahead - position) / h, atol=1e-5)
+    behind, _, _ = rigid_attachment_motion(p - h * v, pin.exp3(-h * w) @ R, v, w, offset, R_o)
+    # truncation O(h² |ω|³ |o|), rounding O(ε |p| / h): both far below 1e-7 of the magnitude
+    scale = 1.0 + np.linalg.norm(v) + np.linalg.norm(w) ** 3 * np.linalg.norm(offset)
+    np.testing.assert_allclose(velocity, (ahead - behind) / (2 * h), rtol=0, atol=1e-7 * scale)

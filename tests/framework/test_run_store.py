@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
+from framework.app.run_store import RunStore
+from framework.app.runner import run_experiment, run_sweep
 from framework.config import load_config
 from framework.errors import RunError
 from framework.metrics import check_metrics
-from framework.run_store import RunStore
-from framework.runner import run_experiment, run_sweep
 
 
 def fake_metrics(value: float) -> dict:

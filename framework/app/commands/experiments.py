@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -20,31 +21,40 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from framework.app.report import table
+    from framework.app.runner import run_experiment
     from framework.config import load_config
-    from framework.report import table
-    from framework.runner import run_experiment
 
     loaded = load_config(args.file, args.set)
     result = run_experiment(loaded, progress=not args.quiet, root=args.root)
     print(table([(result.path.name, result.metrics)]))
     print(f"run written to {result.path}")
+    if result.metrics.get("fault_kind") == "plugin":
+        print(f"stiffcast: error: the run was stopped by a plugin: {result.metrics['fault']}",
+              file=sys.stderr)  # fmt: skip
+        return 1
     return 0
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from framework.app.report import collect_rows, table
+    from framework.app.runner import run_sweep
     from framework.config import load_config
-    from framework.report import collect_rows, table
-    from framework.runner import run_sweep
 
     loaded = load_config(args.file, args.set)
     result = run_sweep(loaded, progress=not args.quiet, root=args.root)
     print(table(collect_rows([result.path])))
     print(f"sweep written to {result.path} (summary.json)")
+    failed = result.metrics["failed"]
+    if failed:
+        print(f"stiffcast: error: {len(failed)} of {len(result.metrics['runs'])} sweep points "
+              f"failed (points {failed}; see summary.json)", file=sys.stderr)  # fmt: skip
+        return 1
     return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from framework.report import collect_rows, table
+    from framework.app.report import collect_rows, table
 
     rows = collect_rows([Path(p) for p in args.runs])
     print(table(rows))
@@ -65,8 +75,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
+    from framework.app.stability_check import format_rows, stability_along_stroke
     from framework.config import load_config
-    from framework.stability_check import format_rows, stability_along_stroke
 
     rows, info = stability_along_stroke(load_config(args.file, args.set), samples=args.samples)
     print(format_rows(rows, info))
@@ -74,7 +84,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from framework.demo import run_demo
+    from framework.app.demo import run_demo
 
     return run_demo(Path(args.output), progress=not args.quiet)
 

@@ -1,8 +1,8 @@
 """The ``stiffcast`` command line.
 
-Every command returns an exit code: 0 success, 1 a stiffcast error (the message says what),
-2 an invalid config or invalid arguments. Errors are printed without a traceback; set
-``STIFFCAST_DEBUG=1`` to see one. The commands live in :mod:`framework.commands`.
+Every command returns an exit code: 0 success, 1 a stiffcast error (the message says what)
+or an internal error (a bug: "please report"), 2 an invalid config or invalid arguments.
+Errors are printed as one line without a traceback; set ``STIFFCAST_DEBUG=1`` to see one. The commands live in :mod:`framework.app.commands`.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 
-from framework.commands import experiments, learning, perception
+from framework.app.commands import experiments, learning, perception
 from framework.errors import StiffcastError
 
 
@@ -41,6 +41,12 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `stiffcast … | head`: the reader left, nothing more to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as exc:  # a bug: one line, the traceback only on request
+        if os.environ.get("STIFFCAST_DEBUG"):
+            raise
+        print(f"stiffcast: internal error, please report it (STIFFCAST_DEBUG=1 shows the "
+              f"traceback): {type(exc).__name__}: {exc}", file=sys.stderr)  # fmt: skip
+        return 1
 
 
 if __name__ == "__main__":

@@ -16,10 +16,10 @@ from typing import Any
 import yaml
 from tqdm import tqdm
 
+from framework.app.run_store import RunStore
 from framework.config.loader import LoadedConfig, expand_sweep
 from framework.errors import RunError
 from framework.metrics import check_metrics
-from framework.run_store import RunStore
 
 #: ``backend(loaded, run_dir, progress) -> metrics``; writes ``log.npz`` and ``figures/`` in run_dir.
 Backend = Callable[[LoadedConfig, Path, bool], dict[str, Any]]
@@ -89,29 +89,39 @@ def run_sweep(
 ) -> RunResult:
     """Run every point of the ``sweep:`` block; write ``summary.json`` beside the child runs.
 
-    The whole sweep folder is atomic: if one run raises, nothing of the sweep remains.
-    The returned ``metrics`` is the summary (a list of entries under ``"runs"``).
+    Each point is its own atomic run folder. A point that raises leaves no folder and is listed
+    with its ``error``; it and any point ended by a plugin fault are listed in ``failed``
+    (point indices), and the sweep goes on. The sweep folder itself is atomic (an interrupt
+    leaves nothing). The returned ``metrics`` is the summary (entries under ``"runs"``).
     """
     points = expand_sweep(loaded)
     store = RunStore(root if root is not None else loaded.config.outputs.root)
     name = loaded.config.name
     with store.new_run(name) as sweep_dir:
-        entries = []
+        entries, failed = [], []
         children = RunStore(sweep_dir)
         for point in tqdm(points, desc=f"sweep {name}", unit="run", disable=not progress):
             child_name = f"{name}-{point.index:02d}"
-            with children.new_run(child_name) as run_dir:
-                metrics = _run_into(point.loaded, run_dir, backend, progress=False)
-            entries.append(
-                {
-                    "parameters": point.assignments,
-                    "folder": children.last_run.name,
-                    "metrics": metrics,
-                }
-            )
-        summary = {"name": name, "config": str(loaded.path), "runs": entries}
+            entry: dict[str, Any] = {"parameters": point.assignments}
+            try:
+                with children.new_run(child_name) as run_dir:
+                    metrics = _run_into(point.loaded, run_dir, backend, progress=False)
+            except Exception as exc:  # one failed point must not lose the others
+                entry.update(folder=None, error=f"{type(exc).__name__}: {exc}")
+                failed.append(point.index)
+            else:
+                entry.update(folder=children.last_run.name, metrics=metrics)
+                if metrics.get("fault_kind") == "plugin":
+                    failed.append(point.index)
+            entries.append(entry)
+        summary = {"name": name, "config": str(loaded.path), "runs": entries, "failed": failed}
         write_json(sweep_dir / "summary.json", summary)
         if sweep_figures is not None and loaded.config.outputs.figures:
             (sweep_dir / "figures").mkdir()
-            sweep_figures(sweep_dir, summary)
+            sweep_figures(sweep_dir, _finished(summary))
     return RunResult(store.last_run, summary)
+
+
+def _finished(summary: dict[str, Any]) -> dict[str, Any]:
+    """The summary without the points that left no run (for the comparison figures)."""
+    return {**summary, "runs": [e for e in summary["runs"] if "metrics" in e]}

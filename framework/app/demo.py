@@ -44,9 +44,9 @@ def _stage_configs() -> str:
 
 def run_demo(output: Path, progress: bool = True) -> int:
     """Run every available stage; print what each did and where its output is."""
+    from framework.app.report import collect_rows, table
+    from framework.app.runner import run_experiment, run_sweep
     from framework.config import load_config
-    from framework.report import collect_rows, table
-    from framework.runner import run_experiment, run_sweep
 
     results: list[Path] = []
     models: dict[str, Path] = {}

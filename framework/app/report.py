@@ -6,11 +6,13 @@ import json
 from pathlib import Path
 from typing import Any
 
+from framework.config.loader import sweep_label
 from framework.errors import StiffcastError
 
 COLUMNS = (
     ("run", None),
     ("stable", ("stable",)),
+    ("completed", ("completed",)),
     ("tilt°", ("max_tilt_deg",)),
     ("strokes", ("strokes",)),
     ("switches", ("role_switches",)),
@@ -23,37 +25,15 @@ COLUMNS = (
     ("cut m", ("cut_depth_m",)),
     ("RTF", ("real_time_factor",)),
     ("τ viol", ("torque_limit_violations",)),
+    ("fault", ("fault",)),
 )
 
 
 def _read_json(path: Path) -> Any:
     try:
         return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: bad JSON or not UTF-8
         raise StiffcastError(f"cannot read {path}: {exc}") from None
-
-
-def sweep_label(parameters: dict[str, Any]) -> str:
-    """Short label of a sweep point: ``K_A=[0, 800, 0] F_z=-4`` style, zipped duplicates dropped."""
-    parts, seen = [], set()
-    for key, value in parameters.items():
-        leaf = key.split(".")
-        name = leaf[-1]
-        if key.startswith("stiffness.") and len(leaf) > 1:
-            name = f"K_{leaf[1]}"
-        if key == "task.desired_force_z":
-            name = "F_z"
-        if isinstance(value, dict) and "plugin" in value:
-            text = value["plugin"]
-        elif isinstance(value, list):
-            text = "[" + ", ".join(f"{v:g}" for v in value) + "]"
-        else:
-            text = value
-        if key.startswith("stiffness.B") and ("K", str(text)) in seen:
-            continue
-        seen.add(("K", str(text)) if key.startswith("stiffness.") else (name, str(text)))
-        parts.append(f"{name}={text}")
-    return " ".join(parts)
 
 
 def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:
@@ -63,10 +43,23 @@ def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:
         if (path / "metrics.json").is_file():
             rows.append((path.name, _read_json(path / "metrics.json")))
         elif (path / "summary.json").is_file():
-            for entry in _read_json(path / "summary.json")["runs"]:
-                rows.append((f"{path.name}/{sweep_label(entry['parameters'])}", entry["metrics"]))
+            summary = _read_json(path / "summary.json")
+            runs = summary.get("runs") if isinstance(summary, dict) else None
+            if not isinstance(runs, list) or not all(
+                isinstance(e, dict) and isinstance(e.get("parameters"), dict) for e in runs
+            ):
+                raise StiffcastError(f"{path / 'summary.json'}: not a sweep summary (expected "
+                                     f"'runs': a list of entries with 'parameters')")  # fmt: skip
+            for entry in runs:
+                metrics = entry.get("metrics") or {"fault": entry.get("error", "no metrics")}
+                rows.append((f"{path.name}/{sweep_label(entry['parameters'])}", metrics))
         else:
-            raise StiffcastError(f"{path} holds neither metrics.json nor summary.json")
+            what = (
+                "does not exist"
+                if not path.exists()
+                else "holds neither metrics.json nor summary.json"
+            )
+            raise StiffcastError(f"{path} {what}")
     return rows
 
 

@@ -1,0 +1,209 @@
+"""Third-party plugins, installed as distributions through entry points, in real episodes.
+
+The controller below is written from the README's contract alone (``controllers.base``,
+Pinocchio), as a user would: a plain Jᵀ Cartesian impedance with gravity compensation. The
+misbehaving plugins each end in the documented fault or in counted safety interventions —
+never in a traceback — and the torques that reach the joints never break a limit.
+"""
+
+from __future__ import annotations
+
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from framework.config import load_config
+from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
+from sim.episode import simulate
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+SHORT = ["task.strokes=3", "duration=10.0"]
+
+pytestmark = pytest.mark.slow
+
+PLUGIN_MODULE = textwrap.dedent(
+    '''\
+    import numpy as np
+    import pinocchio as pin
+    import pydantic
+
+    from controllers.base import Controller, ControllerDiagnostics
+    from framework.stiffness.base import StiffnessSource
+
+
+    class JtParams(pydantic.BaseModel):
+        model_config = pydantic.ConfigDict(extra="forbid")
+        rotational_stiffness: float = 30.0  # [N·m/rad]
+        mass: float = 3.0  # [kg] assumed apparent mass for the damping 2√(k m)
+        joint_damping: float = 1.0  # [N·m·s/rad]
+        mode: str = "good"  # good | nan | huge | raise | late-raise
+
+
+    class JtImpedance(Controller):
+        """τ = Jᵀ [K e + D ė + f_ff; K_r e_R − D_r ω] + g(q) − d q̇ (no null-space control)."""
+
+        Params = JtParams
+
+        def reset(self, state):
+            self.data = self.robot.model.createData()
+            self.frame = self.robot.model.getFrameId("panda_hand_tcp")
+            self.last_force = None
+
+        def compute(self, state, reference, stiffness):
+            p, model, data = self.params, self.robot.model, self.data
+            if p.mode == "raise" or (p.mode == "late-raise" and state.t > 3.0):
+                raise RuntimeError("deliberate failure")
+            J = pin.computeFrameJacobian(model, data, state.q, self.frame,
+                                         pin.LOCAL_WORLD_ALIGNED)
+            oMf = data.oMf[self.frame]
+            v = J @ state.dq
+            e = reference.position - oMf.translation
+            de = reference.linear_velocity - v[:3]
+            D = 2.0 * np.sqrt(np.maximum(np.diag(stiffness), 0.0) * p.mass)
+            force = stiffness @ e + D * de
+            e_r = pin.log3(reference.rotation @ oMf.rotation.T)
+            moment = p.rotational_stiffness * e_r - 2.0 * np.sqrt(p.rotational_stiffness * 0.1) * v[3:]
+            wrench = np.concatenate([force, moment]) + reference.wrench
+            tau = J.T @ wrench + pin.computeGeneralizedGravity(model, data, state.q)
+            tau -= p.joint_damping * state.dq
+            self.last_force = force
+            if p.mode == "nan" and state.t > 3.0:
+                tau[2] = np.nan
+            if p.mode == "huge":
+                tau = 10.0 * self.robot.tau_max * np.sign(tau)
+            return tau
+
+        def diagnostics(self):
+            return ControllerDiagnostics(reactive_force=self.last_force)
+
+
+    class BadParams(pydantic.BaseModel):
+        model_config = pydantic.ConfigDict(extra="forbid")
+        mode: str = "indefinite"  # indefinite | asymmetric | nan
+
+
+    class BadStiffness(StiffnessSource):
+        Params = BadParams
+
+        def stiffness(self, position, t):
+            if self.params.mode == "indefinite":
+                return np.diag([-50.0, 800.0, 800.0])
+            if self.params.mode == "asymmetric":
+                K = np.diag([0.0, 800.0, 800.0])
+                K[1, 2] = 100.0
+                return K
+            return np.full((3, 3), np.nan) if t > 3.0 else np.diag([0.0, 800.0, 800.0])
+    '''
+)
+
+
+@pytest.fixture(scope="module")
+def plugins(tmp_path_factory):
+    """Install the module above as the distribution ``stiffcast-thirdparty`` (entry points)."""
+    root = tmp_path_factory.mktemp("site")
+    dist = root / "stiffcast_thirdparty-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: stiffcast-thirdparty\nVersion: 1.0\n"
+    )
+    (dist / "entry_points.txt").write_text(
+        "[stiffcast.controllers]\njt-impedance = stiffcast_thirdparty:JtImpedance\n"
+        "[stiffcast.stiffness_sources]\nbad = stiffcast_thirdparty:BadStiffness\n"
+    )
+    (root / "stiffcast_thirdparty.py").write_text(PLUGIN_MODULE)
+    sys.path.insert(0, str(root))
+    CONTROLLERS.refresh()
+    STIFFNESS_SOURCES.refresh()
+    yield
+    sys.path.remove(str(root))
+    sys.modules.pop("stiffcast_thirdparty", None)
+    CONTROLLERS.refresh()
+    STIFFNESS_SOURCES.refresh()
+
+
+def run(*overrides: str):
+    return simulate(load_config(CONFIGS / "e2_constant_y.yaml", [*SHORT, *overrides]))
+
+
+def jt(mode: str = "good") -> str:
+    return f"controller={{plugin: jt-impedance, params: {{mode: {mode}}}}}"
+
+
+def assert_no_violations(m):
+    assert m["torque_limit_violations"] == 0
+    assert m["torque_rate_violations"] == 0
+
+
+def test_third_party_controller_saws_through_the_contract(plugins):
+    log, m = run(jt())
+    assert_no_violations(m)
+    assert m["stable"] and m["completed"] and m["fault"] is None
+    assert m["strokes"] == 3
+    for r in ("A", "B"):
+        assert m["robots"][r]["max_abs_error_m"]["y"] < 0.05
+        assert m["robots"][r]["max_abs_error_m"]["z"] < 0.03
+    # what the contract reports is logged; what it does not is NaN
+    assert np.isfinite(log["A_reactive_force"]).all()
+    assert np.isnan(log["A_tank_level"]).all() and np.isnan(log["A_stiffness_applied"]).all()
+
+
+def test_non_finite_torque_is_a_plugin_fault_and_a_safe_stop(plugins):
+    log, m = run(jt("nan"))
+    assert m["fault_kind"] == "plugin" and not m["completed"]
+    assert "'jt-impedance'" in m["fault"] and "non-finite torque" in m["fault"]
+    assert m["safety"]["nonfinite_ticks"] >= 1 and m["safety"]["safe_stop_ticks"] > 0
+    assert_no_violations(m)
+    assert np.isfinite(log["A_tau"]).all() and np.isfinite(log["B_tau"]).all()
+    assert log["t"][-1] < 3.0 + 0.6  # stopped shortly after the fault
+    assert log["A_safety_stop"][-1] == 1.0
+
+
+def test_ten_times_the_torque_limits_is_saturated_and_counted(plugins):
+    _, m = run(jt("huge"), "duration=2.0")
+    assert m["safety"]["saturated_ticks"] > 1000
+    assert m["safety"]["rate_limited_ticks"] > 1000
+    assert_no_violations(m)
+
+
+@pytest.mark.parametrize("mode", ["raise", "late-raise"])
+def test_a_controller_that_raises_is_a_fault_not_a_crash(plugins, mode):
+    log, m = run(jt(mode))
+    assert m["fault_kind"] == "plugin"
+    assert "'jt-impedance' raised RuntimeError: deliberate failure" in m["fault"]
+    assert_no_violations(m)
+    assert np.isfinite(log["A_tau"]).all()
+
+
+@pytest.mark.parametrize("mode", ["indefinite", "asymmetric"])
+def test_a_non_spd_stiffness_is_projected_and_counted(plugins, mode):
+    log, m = run("stiffness.A={plugin: bad, params: {mode: " + mode + "}}", "duration=3.0")
+    assert m["safety"]["robots"]["A"]["stiffness_projected_ticks"] == 3000
+    assert m["safety"]["robots"]["B"]["stiffness_projected_ticks"] == 0
+    applied = log["A_stiffness_applied"]
+    assert np.all(np.linalg.eigvalsh(applied) >= -1e-9)  # what acted was SPD
+    np.testing.assert_allclose(applied, np.swapaxes(applied, 1, 2), atol=1e-9)
+    assert_no_violations(m)
+
+
+def test_a_nan_stiffness_is_a_plugin_fault(plugins):
+    _, m = run("stiffness.B={plugin: bad, params: {mode: nan}}")
+    assert m["fault_kind"] == "plugin" and "robot B" in m["fault"] and "'bad'" in m["fault"]
+    assert_no_violations(m)
+
+
+def test_a_dropped_first_tick_completes():
+    """The seed of issue #11 whose first control tick was dropped used to crash."""
+    log, m = run("disturbances.dropped_tick_probability=0.05", "seed=34")
+    assert log["A_dropped"][0] == 1.0 or log["B_dropped"][0] == 1.0
+    assert m["completed"] and m["stable"]
+    assert_no_violations(m)
+
+
+def test_an_engage_timeout_is_not_a_completed_run():
+    _, m = run("task.engage_timeout=0.05")
+    assert not m["completed"] and m["stable"]
+    assert m["fault_kind"] == "task" and "engage timeout" in m["fault"]
+    assert m["strokes"] == 0
