@@ -12,12 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from framework.bundled import configs_dir, data_dir
 from framework.errors import StiffcastError
 from framework.npz_io import write_atomic
 
-REPO = Path(__file__).resolve().parent.parent
-CONFIG_DIR = REPO / "configs"
-DEMO_TRACKS = REPO / "data" / "demo_tracks.npz"
 #: The demo runs short versions of the experiments: 3 strokes instead of 6.
 SHORT = ("task.strokes=3", "duration=10.0")
 
@@ -35,7 +33,7 @@ def _stage_configs() -> str:
     from framework.config import load_config
 
     names = []
-    for f in sorted(CONFIG_DIR.glob("*.yaml")):
+    for f in sorted(configs_dir().glob("*.yaml")):
         if not f.name.startswith("_"):  # bases are meant to be extended
             load_config(f)
             names.append(f.name)
@@ -88,7 +86,7 @@ def run_demo(output: Path, progress: bool = True) -> int:
         out, trained, lines = {}, {}, []
         for subject in ("A", "B"):
             path = folder / f"model_{subject}.npz"
-            model, report, data = learn_subject(DEMO_TRACKS, subject, path)
+            model, report, data = learn_subject(data_dir() / "demo_tracks.npz", subject, path)
             models[subject], out[subject], trained[subject] = path, model, data
             lines.append(
                 f"{subject}: K={report.fit.n_components}, RMSE K_yy {report.reproduction_rmse_yy:.2f} N/m"
@@ -96,8 +94,8 @@ def run_demo(output: Path, progress: bool = True) -> int:
         (folder / "figures").mkdir(exist_ok=True)
         draw_ellipses(out, trained, folder / "figures" / "cds_ellipses_yz.png")
         draw_axis_profiles(out, trained, folder / "figures" / "cds_axis_profiles.png")
-        source = load_tracks(DEMO_TRACKS).source
-        return f"from {DEMO_TRACKS.name} ({source}): {'; '.join(lines)} → {folder}"
+        source = load_tracks(data_dir() / "demo_tracks.npz").source
+        return f"from demo_tracks.npz ({source}): {'; '.join(lines)} → {folder}"
 
     def e2_learned() -> str:
         if not models:
@@ -105,7 +103,7 @@ def run_demo(output: Path, progress: bool = True) -> int:
         overrides = [*SHORT] + [
             f"stiffness.{s}.params.model={p.resolve()}" for s, p in models.items()
         ]
-        result = run_experiment(load_config(CONFIG_DIR / "e2_learned_y.yaml", overrides),
+        result = run_experiment(load_config(configs_dir() / "e2_learned_y.yaml", overrides),
                                 progress=progress, root=output)  # fmt: skip
         results.append(result.path)
         m = result.metrics
@@ -121,13 +119,13 @@ def run_demo(output: Path, progress: bool = True) -> int:
         return f"leaders per stroke {m['leaders']} → {result.path}"
 
     def e1() -> str:
-        result = run_sweep(load_config(CONFIG_DIR / "e1_stiffness_z.yaml", SHORT), progress=progress,
+        result = run_sweep(load_config(configs_dir() / "e1_stiffness_z.yaml", SHORT), progress=progress,
                            root=output)  # fmt: skip
         results.append(result.path)
         return f"6 runs (K_z × F_z) in {result.path}"
 
     def e2_constant() -> str:
-        result = run_experiment(load_config(CONFIG_DIR / "e2_constant_y.yaml", SHORT),
+        result = run_experiment(load_config(configs_dir() / "e2_constant_y.yaml", SHORT),
                                 progress=progress, root=output)  # fmt: skip
         results.append(result.path)
         e2a_path.append(result.path)

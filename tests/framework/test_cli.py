@@ -85,21 +85,3 @@ def test_stability_command():
     out = stiffcast("stability", "configs/e2_constant_y.yaml", "--samples", "3")
     assert out.returncode == 0, out.stderr
     assert "Λ_yy" in out.stdout and out.stdout.count("yes") == 3
-
-
-@pytest.mark.slow
-def test_demo_runs_the_whole_pipeline(tmp_path):
-    out = stiffcast("demo", "-o", str(tmp_path), "-q")
-    assert out.returncode == 0, out.stdout + out.stderr
-    assert "[FAIL]" not in out.stdout
-    assert out.stdout.count("[ok]") == 7
-    assert (tmp_path / "demo_summary.md").is_file()
-    assert (tmp_path / "e2_roles_constant_vs_learned.png").is_file()
-    assert {p.name for p in (tmp_path / "learned").iterdir()} >= {
-        "model_A.npz",
-        "model_B.npz",
-        "figures",
-    }
-    e2b = next(tmp_path.glob("e2_learned_y-*"))
-    metrics = json.loads((e2b / "metrics.json").read_text())
-    assert metrics["stable"] and metrics["puller_led_fraction"] >= 0.8

@@ -88,7 +88,7 @@ def test_store_names_are_unique_within_a_second(tmp_path):
     assert made[0] != made[1] and all(p.is_dir() for p in made)
 
 
-def test_sweep_summary_and_atomicity(config_file, tmp_path):
+def test_sweep_summary_and_failed_points(config_file, tmp_path):
     config_file.write_text(
         config_file.read_text() + "sweep:\n  - {task.desired_force_z: [-4, -8]}\n"
     )
@@ -114,9 +114,16 @@ def test_sweep_summary_and_atomicity(config_file, tmp_path):
             raise RuntimeError("boom")
         return backend(loaded, run_dir, progress)
 
-    with pytest.raises(RuntimeError):
-        run_sweep(loaded, second_fails, progress=False, root=tmp_path / "bad", sweep_figures=None)
-    assert list((tmp_path / "bad").iterdir()) == []
+    # a failing point leaves no folder of its own, is listed, and the sweep goes on
+    result = run_sweep(loaded, second_fails, progress=False, root=tmp_path / "bad",
+                       sweep_figures=None)  # fmt: skip
+    summary = json.loads((result.path / "summary.json").read_text())
+    assert summary["failed"] == [1]
+    first, second = summary["runs"]
+    assert (result.path / first["folder"] / "metrics.json").is_file()
+    assert second["folder"] is None and second["error"] == "RuntimeError: boom"
+    assert "metrics" not in second
+    assert len([p for p in result.path.iterdir() if p.is_dir()]) == 1
 
 
 def test_check_metrics_passes_complete():

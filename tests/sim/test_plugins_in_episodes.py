@@ -8,6 +8,8 @@ never in a traceback — and the torques that reach the joints never break a lim
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -117,7 +119,7 @@ def plugins(tmp_path_factory):
     sys.path.insert(0, str(root))
     CONTROLLERS.refresh()
     STIFFNESS_SOURCES.refresh()
-    yield
+    yield root
     sys.path.remove(str(root))
     sys.modules.pop("stiffcast_thirdparty", None)
     CONTROLLERS.refresh()
@@ -207,3 +209,17 @@ def test_an_engage_timeout_is_not_a_completed_run():
     assert not m["completed"] and m["stable"]
     assert m["fault_kind"] == "task" and "engage timeout" in m["fault"]
     assert m["strokes"] == 0
+
+
+def test_the_cli_reports_a_plugin_fault_in_one_line_and_keeps_the_run(plugins, tmp_path):
+    env = {**os.environ, "PYTHONPATH": f"{plugins}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    env.pop("STIFFCAST_DEBUG", None)
+    cmd = [sys.executable, "-m", "framework", "run", str(CONFIGS / "e2_constant_y.yaml"),
+           "--set", jt("raise"), "--set", "outputs.figures=false", "--root", str(tmp_path), "-q"]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 1
+    assert "Traceback" not in out.stderr
+    errors = [line for line in out.stderr.splitlines() if line.startswith("stiffcast: error")]
+    assert len(errors) == 1 and "'jt-impedance' raised RuntimeError" in errors[0]
+    (run,) = tmp_path.iterdir()
+    assert (run / "metrics.json").is_file() and (run / "log.npz").is_file()
