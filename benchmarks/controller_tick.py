@@ -3,7 +3,8 @@
 Measures, in one run, the per-tick wall time of the plain ``impedance`` controller and of
 ``qp-impedance`` in closed loop with a simulated arm (Pinocchio ABA) tracking a 0.5 Hz,
 ±10 cm sinusoid along y, started from rest (so the torque-rate limit binds at the start and
-the QP really solves on those ticks). Prints the figures, then one JSON line.
+the QP really solves on those ticks). Every tick counts; the ticks where ProxQP solves are also
+reported on their own. Prints the figures, then one JSON line.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ TICKS = 5000
 DT = 1e-3
 
 
-def measure(name: str) -> tuple[np.ndarray, int]:
+def measure(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per-tick wall times [µs] of every tick, and which ticks ProxQP really solved."""
     robot = PandaModel.load()
     cls = CONTROLLERS.get(name)
     ctrl = cls(cls.Params(), robot, DT)
@@ -31,7 +33,7 @@ def measure(name: str) -> tuple[np.ndarray, int]:
     x0 = robot.end_effector_placement(q)
     k = np.diag([0.0, 800.0, 800.0])
     times = np.empty(TICKS)
-    solved = 0
+    solved = np.zeros(TICKS, dtype=bool)
     sim_data = robot.model.createData()
     for i in range(TICKS):
         t = i * DT
@@ -47,28 +49,35 @@ def measure(name: str) -> tuple[np.ndarray, int]:
         # the arm itself: forward dynamics (ABA), semi-implicit Euler at 1 kHz
         dq = dq + DT * pin.aba(robot.model, sim_data, q, dq, tau)
         q = q + DT * dq
-        if ctrl.last.qp is not None and ctrl.last.qp.status == "solved":
-            solved += 1
-    return times[500:] * 1e6, solved
+        solved[i] = ctrl.last.qp is not None and ctrl.last.qp.status == "solved"
+    return times * 1e6, solved
 
 
 def main() -> None:
+    measure("qp-impedance")  # warm-up: loads (or compiles) the kernels
     law, _ = measure("impedance")
     qp, solved = measure("qp-impedance")
+    unconstrained = qp[~solved]
     figures = {
         "median_us": float(np.median(qp)),
         "p99_us": float(np.percentile(qp, 99)),
+        "unconstrained_median_us": float(np.median(unconstrained)),
+        "solved_median_us": float(np.median(qp[solved])) if solved.any() else None,
+        "solved_p99_us": float(np.percentile(qp[solved], 99)) if solved.any() else None,
         "law_median_us": float(np.median(law)),
         "law_p99_us": float(np.percentile(law, 99)),
         "ratio_qp_to_law": float(np.median(qp) / np.median(law)),
-        "qp_solved_ticks": solved,
+        "qp_solved_ticks": int(solved.sum()),
         "ticks": TICKS,
     }
-    print(
-        f"impedance law   : median {figures['law_median_us']:.1f} µs, p99 {figures['law_p99_us']:.1f} µs"
-    )
+    print(f"impedance law   : median {figures['law_median_us']:.1f} µs, "
+          f"p99 {figures['law_p99_us']:.1f} µs")  # fmt: skip
     print(f"qp-impedance    : median {figures['median_us']:.1f} µs, p99 {figures['p99_us']:.1f} µs "
-          f"({solved} of {TICKS} ticks needed a ProxQP solve)")  # fmt: skip
+          f"over all {TICKS} ticks")  # fmt: skip
+    if solved.any():
+        print(f"  ProxQP solves : {solved.sum()} ticks, median {figures['solved_median_us']:.1f} µs, "
+              f"p99 {figures['solved_p99_us']:.1f} µs")  # fmt: skip
+    print(f"  no solve      : median {figures['unconstrained_median_us']:.1f} µs")
     print(f"ratio QP / law  : {figures['ratio_qp_to_law']:.2f}")
     print(json.dumps(figures))
 

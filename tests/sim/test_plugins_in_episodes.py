@@ -223,3 +223,41 @@ def test_the_cli_reports_a_plugin_fault_in_one_line_and_keeps_the_run(plugins, t
     assert len(errors) == 1 and "'jt-impedance' raised RuntimeError" in errors[0]
     (run,) = tmp_path.iterdir()
     assert (run / "metrics.json").is_file() and (run / "log.npz").is_file()
+
+
+def readme_block(marker: str) -> str:
+    """The README's python block that starts with the comment line ``marker``."""
+    text = (CONFIGS.parent / "README.md").read_text(encoding="utf-8")
+    start = text.index(f"```python\n{marker}\n") + len("```python\n")
+    return text[start : text.index("```", start)]
+
+
+def test_the_readme_controller_saws_as_written(tmp_path, monkeypatch):
+    """The Jᵀ controller of the README's plugin section, copied verbatim, in a real episode."""
+    dist = tmp_path / "readme_plugin-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: readme-plugin\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text(
+        "[stiffcast.controllers]\nreadme-jt = readme_controllers:JtImpedance\n"
+        "[stiffcast.stiffness_sources]\nramp = readme_sources:RampStiffness\n"
+    )
+    (tmp_path / "readme_controllers.py").write_text(readme_block("# mypkg/controllers.py"))
+    (tmp_path / "readme_sources.py").write_text(readme_block("# mypkg/sources.py"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    CONTROLLERS.refresh()
+    STIFFNESS_SOURCES.refresh()
+    try:
+        log, m = run("controller={plugin: readme-jt, params: {mass: 2.5}}",
+                     "stiffness.B={plugin: ramp, params: {k0: 600, slope: 20}}")  # fmt: skip
+    finally:
+        for module in ("readme_controllers", "readme_sources"):
+            sys.modules.pop(module, None)
+        CONTROLLERS.refresh()
+        STIFFNESS_SOURCES.refresh()
+    assert_no_violations(m)
+    assert m["stable"] and m["completed"] and m["strokes"] == 3
+    for r in ("A", "B"):
+        assert m["robots"][r]["max_abs_error_m"]["z"] < 0.03
+    np.testing.assert_allclose(
+        log["B_stiffness_commanded"][-1], (600 + 20 * log["t"][-1]) * np.eye(3)
+    )
