@@ -1,9 +1,15 @@
-"""Extraction frames/s at 640×480 with each 2D backend, on a synthetic recording (3 s, 60 frames).
+"""Extraction speed at 640×480 on synthetic recordings, and a whole recording → models run.
 
-``openpose`` reads the recording's OpenPose JSON (2D detection itself is not timed: OpenPose
-runs elsewhere); ``mediapipe`` runs BlazePose in one region per person per frame. The figures
-cover the whole extraction: reading PNGs, 2D, identities, depth lifting, filtering. Prints the
-figures, then one JSON line.
+1. frames/s of the whole extraction (reading PNGs, 2D, identities, depth lifting, filtering)
+   on a 10 s, 30 Hz recording (300 frames) with each 2D backend, after a warm-up run (imports,
+   compiled kernels). ``openpose`` reads the recording's OpenPose JSON (2D detection itself
+   runs elsewhere) and so decodes only the depth PNGs; ``mediapipe`` runs BlazePose in one
+   region per person per frame on the colour images.
+2. A 60 s, 30 Hz recording (1800 frames) → keypoint tracks (``openpose``) → the GMR models of
+   both subjects: the time a user waits from a recording to the models (the rendering of the
+   synthetic recording itself is not counted).
+
+Prints the figures, then one JSON line.
 """
 
 from __future__ import annotations
@@ -14,27 +20,51 @@ import tempfile
 import time
 from pathlib import Path
 
+from framework.keypoint_tracks import save_tracks
+from learning.learn import learn_subject
 from perception.pipeline import extract_recording
 from perception.synthetic_recording import RenderSpec, write_synthetic_recording
 
+RATE = 30.0  # [Hz]
+
+
+def render(folder: Path, seconds: float) -> Path:
+    base = RenderSpec()
+    motion = dataclasses.replace(base.motion, duration=seconds, rate=RATE)
+    write_synthetic_recording(folder, dataclasses.replace(base, motion=motion), progress=False)
+    return folder
+
 
 def main() -> None:
-    base = RenderSpec()
-    spec = dataclasses.replace(base, motion=dataclasses.replace(base.motion, duration=3.0))
+    figures = {}
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "recording"
-        write_synthetic_recording(folder, spec, progress=False)
-        figures = {}
+        tmp = Path(tmp)
+        warm = render(tmp / "warm-up", 1.0)
+        short = render(tmp / "ten-seconds", 10.0)
         for backend in ("openpose", "mediapipe"):
+            extract_recording(warm, backend, progress=False)
             start = time.perf_counter()
-            _, report = extract_recording(folder, backend, progress=False)
+            _, report = extract_recording(short, backend, progress=False)
             elapsed = time.perf_counter() - start
             frames = report.subjects["A"].frames
-            figures[f"fps_{backend}"] = frames / elapsed
             detected = sum(q.detected for q in report.subjects.values()) / (2 * frames)
+            figures[f"fps_{backend}"] = frames / elapsed
             figures[f"detection_rate_{backend}"] = detected
-            print(f"{backend:9s}: {frames / elapsed:6.1f} frames/s at 640×480, "
+            print(f"{backend:9s}: {frames / elapsed:6.1f} frames/s at 640×480 ({frames} frames), "
                   f"people found in {100 * detected:.0f} % of (frame, subject)")  # fmt: skip
+
+        long = render(tmp / "sixty-seconds", 60.0)
+        start = time.perf_counter()
+        tracks, report = extract_recording(long, "openpose", progress=False)
+        extracted = time.perf_counter() - start
+        save_tracks(tracks, tmp / "tracks.npz")
+        for subject in ("A", "B"):
+            learn_subject(tmp / "tracks.npz", subject, tmp / f"model_{subject}.npz")
+        total = time.perf_counter() - start
+        figures.update(recording_to_models_s=total, recording_extraction_s=extracted,
+                       recording_frames=report.subjects["A"].frames)  # fmt: skip
+        print(f"60 s recording ({report.subjects['A'].frames} frames) → tracks → models of A, B: "
+              f"{total:.1f} s (extraction {extracted:.1f} s, learning {total - extracted:.1f} s)")  # fmt: skip
     print(json.dumps(figures))
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pydantic
+from numba import njit
 from pydantic import NonNegativeFloat, NonNegativeInt, PositiveFloat
 from tqdm import tqdm
 
@@ -205,13 +206,36 @@ def task_frame_from_saw_line(wrist_a: np.ndarray, wrist_b: np.ndarray) -> Camera
 
 def keypoint_depth(depth: np.ndarray, u: float, v: float, window: int) -> float:
     """Median of the valid depths [m] in the (2w+1)² window at (u, v); NaN if none."""
+    return float(window_depths(depth, np.array([u], dtype=float), np.array([v], dtype=float),
+                               window)[0])  # fmt: skip
+
+
+@njit(cache=True)
+def window_depths(depth: np.ndarray, us: np.ndarray, vs: np.ndarray, window: int) -> np.ndarray:
+    """:func:`keypoint_depth` at each pixel (us[i], vs[i]) [px] at once (compiled): (N,) [m].
+
+    A pixel outside the image or NaN gives NaN; a window is clipped at the image border; only
+    finite, positive depths count.
+    """
     h, w = depth.shape
-    iu, iv = int(np.rint(u)), int(np.rint(v))
-    if not (0 <= iu < w and 0 <= iv < h):
-        return np.nan
-    patch = depth[max(iv - window, 0) : iv + window + 1, max(iu - window, 0) : iu + window + 1]
-    vals = patch[np.isfinite(patch) & (patch > 0)]
-    return float(np.median(vals)) if vals.size else np.nan
+    out = np.full(us.shape[0], np.nan)
+    values = np.empty((2 * window + 1) ** 2)
+    for n in range(us.shape[0]):
+        if not (np.isfinite(us[n]) and np.isfinite(vs[n])):
+            continue
+        iu, iv = int(np.rint(us[n])), int(np.rint(vs[n]))
+        if not (0 <= iu < w and 0 <= iv < h):
+            continue
+        count = 0
+        for r in range(max(iv - window, 0), min(iv + window + 1, h)):
+            for c in range(max(iu - window, 0), min(iu + window + 1, w)):
+                z = depth[r, c]
+                if np.isfinite(z) and z > 0.0:
+                    values[count] = z
+                    count += 1
+        if count:
+            out[n] = np.median(values[:count])
+    return out
 
 
 def lift_arm(
@@ -219,8 +243,7 @@ def lift_arm(
 ) -> tuple[np.ndarray, bool]:
     """(3, 3) u, v, c of shoulder, elbow, wrist → ((3, 3) optical-frame points [m] (NaN rows
     invalid), whether the elbow was found occluded and moved back to its upper arm's line)."""
-    z = np.array([keypoint_depth(depth, u, v, settings.window) if np.isfinite(u) else np.nan
-                  for u, v, _ in arm])  # fmt: skip
+    z = window_depths(depth, arm[:, 0], arm[:, 1], settings.window)
     if np.isfinite(z).sum() >= 2:
         med = np.nanmedian(z)
         z[np.abs(z - med) > settings.outlier_depth] = np.nan
@@ -264,22 +287,20 @@ def elbow_distance_from_upper_arm(
     """
     radius = settings.segment_radius["upper_arm"]
     (u0, v0), (u1, v1) = shoulder_elbow_px
-    distances = []
-    for f in settings.upper_arm_samples:
-        u, v = u0 + f * (u1 - u0), v0 + f * (v1 - v0)
-        z = keypoint_depth(depth, u, v, 1)
-        if not abs(z - shoulder[2]) <= settings.outlier_depth:  # NaN, or not on this person
-            continue
-        surface = intr.deproject(np.array([u]), np.array([v]), np.array([z]))[0]
-        ray = surface / np.linalg.norm(surface)
-        axis = surface + radius * ray  # first guess, then the slant of S → axis point
-        d = axis - shoulder
-        d /= np.linalg.norm(d)
-        sin = np.sqrt(max(1.0 - float(d @ ray) ** 2, 1e-12))
-        axis = surface + min(radius / sin, 3 * radius) * ray
-        distance = _ray_distance_to_line(elbow_ray, shoulder, axis - shoulder)
-        if distance is not None:
-            distances.append(distance)
+    fractions = np.asarray(settings.upper_arm_samples, dtype=float)
+    us, vs = u0 + fractions * (u1 - u0), v0 + fractions * (v1 - v0)
+    z = window_depths(depth, us, vs, 1)
+    on_arm = np.abs(z - shoulder[2]) <= settings.outlier_depth  # not NaN, not another body
+    if not on_arm.any():
+        return -np.inf
+    surface = intr.deproject(us[on_arm], vs[on_arm], z[on_arm])  # (n, 3)
+    rays = surface / np.linalg.norm(surface, axis=1)[:, None]
+    d = surface + radius * rays - shoulder  # first guess of S → axis point, for its slant
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    sin = np.sqrt(np.maximum(1.0 - np.einsum("ij,ij->i", d, rays) ** 2, 1e-12))
+    axis = surface + np.minimum(radius / sin, 3 * radius)[:, None] * rays
+    distances = [_ray_distance_to_line(elbow_ray, shoulder, a - shoulder) for a in axis]
+    distances = [x for x in distances if x is not None]
     return float(np.median(distances)) if distances else -np.inf
 
 

@@ -64,7 +64,7 @@ def extract_recording(path: str | Path, backend: str = "openpose", progress: boo
     detector = make_backend(backend, backend_params)
     try:
         tracks, report = extract_tracks(
-            recording.frames(), len(recording), recording.intrinsics, recording.camera_pose, seeds,
+            recording.frames(color=detector.uses_color), len(recording), recording.intrinsics, recording.camera_pose, seeds,
             detector.detect, settings, progress, source=f"{recording.path.name} ({backend})",
         )  # fmt: skip
     finally:

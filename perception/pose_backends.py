@@ -32,6 +32,8 @@ class PoseBackend(abc.ABC):
     """Detects the people of a frame; ``regions`` maps subject → last image position [px]."""
 
     Params: ClassVar[type[pydantic.BaseModel]]
+    #: False when :meth:`detect` never reads ``frame.color`` (the reader then skips decoding it).
+    uses_color: ClassVar[bool] = True
 
     def __init__(self, params: pydantic.BaseModel):
         self.params = params
@@ -65,6 +67,7 @@ class OpenPoseParams(pydantic.BaseModel):
 @POSE_BACKENDS.register("openpose")
 class OpenPoseJsonBackend(PoseBackend):
     Params = OpenPoseParams
+    uses_color = False
 
     def detect(self, frame, regions):
         if frame.openpose is None:

@@ -21,13 +21,17 @@ the video (``video=``) instead of ``color/``; ``timestamps.csv`` then dates the 
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import csv
+import dataclasses
+import functools
 import json
 import os
 import shutil
 import tempfile
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +42,10 @@ import yaml
 from perception.camera import CameraPose, Intrinsics, load_camera_pose, load_intrinsics
 from perception.errors import PerceptionError
 
+#: Threads that decode a recording's PNGs, and how many frames each keeps decoded ahead.
+DECODE_WORKERS = 2
+READ_AHEAD = 2
+
 
 @dataclass
 class Frame:
@@ -46,14 +54,15 @@ class Frame:
     Attributes:
         index: Colour frame number.
         t: Colour timestamp [s].
-        color: (H, W, 3) uint8 BGR.
+        color: (H, W, 3) uint8 BGR; ``None`` when the reader was told the backend does not
+            use colour (``PoseBackend.uses_color``).
         depth: (H, W) float [m], NaN where the sensor gave no depth.
         openpose: Parsed OpenPose JSON of this frame, if the recording has it.
     """
 
     index: int
     t: float
-    color: np.ndarray
+    color: np.ndarray | None
     depth: np.ndarray
     openpose: dict | None = None
 
@@ -125,29 +134,57 @@ class RecordingFolder:
     def __len__(self) -> int:
         return len(self.pairs)
 
-    def frames(self) -> Iterator[Frame]:
-        """Paired frames in time order; a missing or corrupt file raises, naming it."""
-        scale = self.intrinsics.depth_scale
+    def frames(self, color: bool = True, workers: int = DECODE_WORKERS) -> Iterator[Frame]:
+        """Paired frames in time order; a missing or corrupt file raises, naming it.
+
+        ``color=False`` skips decoding the colour images (``Frame.color`` is ``None``): a
+        backend that reads OpenPose JSON does not need them. PNGs are decoded by ``workers``
+        threads a few frames ahead (OpenCV releases the GIL while it decodes).
+        """
         video = _VideoFrames(self.video) if self.video is not None else None
-        for i, t, j in self.pairs:
-            if video is not None:
-                color = video.frame(i)
-            else:
-                color = read_png(self.path / "color" / f"{i:06d}.png", cv2.IMREAD_COLOR)
-            raw = read_png(self.path / "depth" / f"{j:06d}.png", cv2.IMREAD_UNCHANGED)
-            if raw.ndim != 2 or raw.dtype != np.uint16:
-                raise PerceptionError(
-                    f"{self.path / 'depth' / f'{j:06d}.png'}: depth must be 16-bit single-channel"
-                )
-            expected = (self.intrinsics.height, self.intrinsics.width)
-            if raw.shape != expected or color.shape[:2] != expected:
-                raise PerceptionError(f"frame {i}: image size differs from intrinsics {expected}")
-            depth = raw.astype(float) * scale
-            depth[raw == 0] = np.nan
-            op = None
-            if self.has_openpose:
-                op = read_openpose_json(self.path / "openpose" / f"{i:06d}_keypoints.json")
-            yield Frame(i, t, color, depth, op)
+        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+            load = functools.partial(self._load, color=color and video is None)
+            pending = collections.deque(
+                pool.submit(load, pair) for pair in self.pairs[: READ_AHEAD * workers]
+            )
+            upcoming = iter(self.pairs[READ_AHEAD * workers :])
+            while pending:
+                frame = pending.popleft().result()
+                nxt = next(upcoming, None)
+                if nxt is not None:
+                    pending.append(pool.submit(load, nxt))
+                if color and video is not None:
+                    frame = dataclasses.replace(frame, color=video.frame(frame.index))
+                    self._check_size(frame.index, frame.color)
+                yield frame
+
+    def _check_size(self, index: int, image: np.ndarray) -> None:
+        expected = (self.intrinsics.height, self.intrinsics.width)
+        if image.shape[:2] != expected:
+            raise PerceptionError(f"frame {index}: image size differs from intrinsics {expected}")
+
+    def _load(self, pair: tuple[int, float, int], color: bool) -> Frame:
+        """Frame ``pair`` = (colour index, time, depth index) from its files (a worker thread)."""
+        i, t, j = pair
+        image = None
+        color_path = self.path / "color" / f"{i:06d}.png"
+        if color:
+            image = read_png(color_path, cv2.IMREAD_COLOR)
+        elif self.video is None and not color_path.is_file():  # not decoded, still required
+            raise PerceptionError(f"{color_path}: missing frame")
+        path = self.path / "depth" / f"{j:06d}.png"
+        raw = read_png(path, cv2.IMREAD_UNCHANGED)
+        if raw.ndim != 2 or raw.dtype != np.uint16:
+            raise PerceptionError(f"{path}: depth must be 16-bit single-channel")
+        self._check_size(i, raw)
+        if image is not None:
+            self._check_size(i, image)
+        depth = raw * self.intrinsics.depth_scale  # float64 [m]
+        depth[raw == 0] = np.nan
+        op = None
+        if self.has_openpose:
+            op = read_openpose_json(self.path / "openpose" / f"{i:06d}_keypoints.json")
+        return Frame(i, t, image, depth, op)
 
 
 class _VideoFrames:

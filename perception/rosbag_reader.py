@@ -98,7 +98,8 @@ class RosbagRecording:
     def __len__(self) -> int:
         return len(self._frames)
 
-    def frames(self) -> Iterator[Frame]:
+    def frames(self, color: bool = True) -> Iterator[Frame]:
+        """The bag's paired frames (colour is always decoded: it comes with the messages)."""
         scale = self.intrinsics.depth_scale
         for i, (t, img, raw) in enumerate(self._frames):
             if raw.dtype == np.uint16:
