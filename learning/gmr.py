@@ -17,11 +17,28 @@ Numerics: :math:`h_k` is computed from log-densities with log-sum-exp, so it nev
 far from every component it tends to a one-hot on the component nearest in
 :math:`\log \pi_k - \tfrac12 \text{Mahalanobis}^2 - \tfrac12\log\det`, and the plain mean keeps
 extrapolating that component's linear regression (``far_field="extrapolate"``, the paper's
-GMR). ``far_field="prior"`` instead blends toward the prior output distribution (mean
-:math:`\bar\mu^O = \sum_k \pi_k \mu_k^O`) with weight β, a smoothstep of the Mahalanobis
-distance d(x) to the nearest component's input marginal: β = 1 for d ≤ ``near`` (3: the data
-itself is reproduced exactly as plain GMR), β = 0 for d ≥ ``far`` (6), C¹ in between — so
-predictions stay bounded however far the query.
+GMR).
+
+**Input floor.** Demonstrations whose inputs lie on a thin curve (a clean wrist path in (y, z))
+give components that are thin across it: a query a few millimetres off the curve is then many
+Mahalanobis units from every component, and the responsibilities jump between components (or
+between the pull and push branches of the curve). Each component's input covariance is
+floored, :math:`\Sigma_k^{II} + (f\, s_{max})^2 I`, with :math:`s_{max}` the largest extent of the
+demonstrated input box (the inputs share a unit: metres for wrist positions) and
+f = ``input_floor`` (0.05: every component is at least 5 % of the demonstrated range wide in
+every input direction, 1 cm for a 20 cm stroke). The regression gain
+:math:`\Sigma^{OI}(\Sigma^{II})^{-1}` uses the floored marginal.
+
+**Far field.** ``far_field="prior"`` blends toward the prior output distribution (mean
+:math:`\bar\mu^O = \sum_k \pi_k \mu_k^O`) with weight β, a smoothstep of the distance of the
+query from the demonstrated input box [lo, hi], in units of the box's largest extent
+:math:`s_{max}` (the inputs share a unit): :math:`d = \lVert \max(0, lo - x, x - hi) \rVert / s_{max}`.
+β = 1 for d ≤ ``near`` (0.25: anywhere inside the box and up to a quarter of its extent
+beyond it, 5 cm for a 20 cm stroke — never inside the data), β = 0 for d ≥ ``far`` (1.0), C¹
+in between: predictions stay bounded however far the
+query, also for the Cholesky representation. The box is the model file's ``input_min`` /
+``input_max`` (2nd–98th percentiles of the training inputs), or, for a bare GMM, the hull of
+μ_k ± 2σ_k of the input marginals.
 """
 
 from __future__ import annotations
@@ -117,15 +134,25 @@ class GaussianMixtureModel:
 
 
 class GMR:
-    """Conditional of a :class:`GaussianMixtureModel` given ``input_dims``."""
+    """Conditional of a :class:`GaussianMixtureModel` given ``input_dims`` (module docstring).
+
+    Args:
+        input_box: (lo, hi) of the demonstrated inputs (I,) each, in input units; default the
+            hull of the components' μ ± 2σ.
+        input_floor: f of the input-covariance floor (f s_max)² I [-]; 0 = the plain GMM
+            conditional.
+        near, far: the far-field smoothstep bounds, in box extents [-].
+    """
 
     def __init__(
         self,
         gmm: GaussianMixtureModel,
         input_dims,
         output_dims,
-        near: float = 3.0,
-        far: float = 6.0,
+        input_box: tuple[np.ndarray, np.ndarray] | None = None,
+        input_floor: float = 0.05,
+        near: float = 0.25,
+        far: float = 1.0,
     ):
         self.gmm = gmm
         self.input_dims = np.asarray(input_dims, dtype=int).ravel()
@@ -136,6 +163,10 @@ class GMR:
                 f"input_dims {self.input_dims.tolist()} and output_dims {self.output_dims.tolist()} "
                 f"must be disjoint indices below D = {gmm.dim}"
             )
+        if not 0 <= near < far:
+            raise LearningError(f"need 0 <= near < far, got {near}, {far}")
+        if not 0 <= input_floor < 1:
+            raise LearningError(f"input_floor must be in [0, 1), got {input_floor}")
         i, o = self.input_dims, self.output_dims
         c = gmm.covariances
         s_ii = c[:, i][:, :, i]
@@ -143,14 +174,21 @@ class GMR:
         s_oo = c[:, o][:, :, o]
         self._mu_i = gmm.means[:, i]
         self._mu_o = gmm.means[:, o]
+        if input_box is None:
+            sigma = np.sqrt(np.diagonal(s_ii, axis1=1, axis2=2))
+            input_box = ((self._mu_i - 2 * sigma).min(axis=0), (self._mu_i + 2 * sigma).max(axis=0))
+        lo, hi = (np.asarray(b, dtype=float).reshape(len(i)) for b in input_box)
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi >= lo)):
+            raise LearningError(f"input box must be finite with hi >= lo, got {lo}, {hi}")
+        self.input_lo, self.input_hi = lo, hi
+        self.input_extent = np.maximum(hi - lo, 1e-12)  # per input; s_max is its largest
+        s_ii = s_ii + (input_floor * float(self.input_extent.max())) ** 2 * np.eye(len(i))[None]
         self._chol_ii = np.linalg.cholesky(s_ii)
         self._chol_ii_inv = np.linalg.inv(self._chol_ii)
         self._gain = s_oi @ np.linalg.inv(s_ii)  # Σ_OI Σ_II⁻¹ (K, O, I)
         self._cov_cond = s_oo - self._gain @ np.swapaxes(s_oi, 1, 2)
         log_det = 2.0 * np.sum(np.log(np.diagonal(self._chol_ii, axis1=1, axis2=2)), axis=1)
         self._log_norm = np.log(gmm.priors) - 0.5 * (len(i) * np.log(2 * np.pi) + log_det)
-        if not 0 < near < far:
-            raise LearningError(f"need 0 < near < far, got {near}, {far}")
         self.near, self.far = near, far
         self._prior_out = gmm.priors @ self._mu_o
 
@@ -163,13 +201,17 @@ class GMR:
         return conditional_terms(self._as_queries(x), self._mu_i, self._chol_ii_inv,
                                  self._log_norm, self._mu_o, self._gain)  # fmt: skip
 
-    def _smoothstep_weight(self, m2: np.ndarray) -> np.ndarray:
-        s = np.clip((self.far - np.sqrt(np.min(m2, axis=1))) / (self.far - self.near), 0.0, 1.0)
-        return s * s * (3.0 - 2.0 * s)
+    def box_distance(self, x) -> np.ndarray:
+        """d(x) (N,): distance from the demonstrated input box in units of its largest extent
+        [-] (0 inside)."""
+        x = self._as_queries(x)
+        excess = np.maximum(0.0, np.maximum(self.input_lo - x, x - self.input_hi))
+        return np.sqrt(np.sum(excess**2, axis=1)) / float(self.input_extent.max())
 
     def far_field_weight(self, x) -> np.ndarray:
-        """β(x) ∈ [0, 1] (N,): 1 near the data, 0 far from every component (module docstring)."""
-        return self._smoothstep_weight(self._terms(x)[0])
+        """β(x) ∈ [0, 1] (N,): 1 up to ``near`` box extents from the data, 0 beyond ``far``."""
+        s = np.clip((self.far - self.box_distance(x)) / (self.far - self.near), 0.0, 1.0)
+        return s * s * (3.0 - 2.0 * s)
 
     def _as_queries(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -186,9 +228,9 @@ class GMR:
 
     def predict(self, x, return_cov: bool = False, far_field: FarField = "extrapolate"):
         """Conditional mean (N, O) [and covariance (N, O, O)] at queries x (N, I)."""
-        m2, _, h, mu_k, mean = self._terms(x)
+        _, _, h, mu_k, mean = self._terms(x)
         if far_field == "prior":
-            beta = self._smoothstep_weight(m2)[:, None]
+            beta = self.far_field_weight(x)[:, None]
             mean_far = beta * mean + (1 - beta) * self._prior_out
         elif far_field != "extrapolate":
             raise LearningError(f"far_field must be 'extrapolate' or 'prior', got {far_field!r}")

@@ -42,7 +42,9 @@ class StiffnessModel:
     mean_stiffness: np.ndarray
 
     def gmr(self) -> GMR:
-        return GMR(self.gmm, self.input_dims, self.output_dims)
+        """The regression, with the demonstrated input box (far-field rule, input floor)."""
+        return GMR(self.gmm, self.input_dims, self.output_dims,
+                   input_box=(self.input_min, self.input_max))  # fmt: skip
 
 
 def file_hash(path: str | Path) -> str:

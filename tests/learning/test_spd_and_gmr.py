@@ -48,7 +48,7 @@ def test_single_gaussian_gives_the_analytic_conditional():
     rng = np.random.default_rng(1)
     gmm, mu, S = single_gaussian(rng)
     i, o = [0, 2], [1, 3]
-    g = GMR(gmm, i, o)
+    g = GMR(gmm, i, o, input_floor=0.0)  # the plain conditional
     x = rng.normal(size=(5, 2))
     mean, cov = g.predict(x, return_cov=True)
     gain = S[np.ix_(o, i)] @ np.linalg.inv(S[np.ix_(i, i)])
@@ -62,7 +62,8 @@ def test_linear_gaussian_model_is_recovered_by_em():
     x = rng.uniform(-1, 1, size=(3000, 1))
     y = 2.0 * x[:, 0] - 0.5 + 0.05 * rng.normal(size=3000)
     gmm, report = fit_gmm(np.column_stack([x, y]), 1, seed=0)
-    mean, cov = GMR(gmm, [0], [1]).predict(np.array([[0.3], [-0.7]]), return_cov=True)
+    mean, cov = GMR(gmm, [0], [1], input_floor=0.0).predict(np.array([[0.3], [-0.7]]),
+                                                      return_cov=True)  # fmt: skip
     np.testing.assert_allclose(mean[:, 0], [0.1, -1.9], atol=0.01)
     np.testing.assert_allclose(np.sqrt(cov[:, 0, 0]), 0.05, rtol=0.1)
     assert report.n_components == 1 and report.converged
@@ -74,7 +75,7 @@ def test_sine_is_recovered_with_small_error_and_bic_picks_several_components():
     y = np.sin(t) + 0.02 * rng.normal(size=t.size)
     gmm, report = fit_gmm(np.column_stack([t, y]), range(1, 12), seed=0)
     q = np.linspace(0.2, 2 * np.pi - 0.2, 200)[:, None]
-    pred = GMR(gmm, [0], [1]).predict(q)[:, 0]
+    pred = GMR(gmm, [0], [1], input_floor=0.0).predict(q)[:, 0]
     assert np.sqrt(np.mean((pred - np.sin(q[:, 0])) ** 2)) < 0.03
     assert report.n_components >= 5
     assert min(report.bic, key=report.bic.get) == report.n_components
@@ -110,12 +111,34 @@ def test_far_field_weight_is_one_on_the_data_and_zero_far_away():
     rng = np.random.default_rng(6)
     data = rng.normal(size=(800, 2))
     gmm, _ = fit_gmm(data, 3, seed=0)
-    g = GMR(gmm, [0], [1])
-    inside = data[np.abs(data[:, 0]) < 2.0, :1]
+    box = (np.percentile(data[:, :1], 2, axis=0), np.percentile(data[:, :1], 98, axis=0))
+    g = GMR(gmm, [0], [1], input_box=box)
+    extent = box[1][0] - box[0][0]
+    # everywhere in the box and up to near = 0.25 extents beyond it: the plain GMR
+    inside = np.linspace(box[0][0] - 0.25 * extent, box[1][0] + 0.25 * extent, 500)[:, None]
     np.testing.assert_array_equal(g.far_field_weight(inside), 1.0)
     np.testing.assert_allclose(g.predict(inside, far_field="prior"), g.predict(inside))
-    np.testing.assert_array_equal(g.far_field_weight(np.array([[50.0], [-80.0]])), 0.0)
-    far = g.predict(np.array([[1e4]]), far_field="prior")
-    np.testing.assert_allclose(far[0], gmm.priors @ gmm.means[:, 1:])
-    w = g.far_field_weight(np.linspace(0, 30, 3000)[:, None])
+    # beyond far = 1 extent: the prior
+    beyond = np.array([[box[1][0] + 1.0 * extent], [box[0][0] - 1.5 * extent], [1e4]])
+    np.testing.assert_array_equal(g.far_field_weight(beyond), 0.0)
+    np.testing.assert_allclose(g.predict(beyond, far_field="prior")[2], gmm.priors @ gmm.means[:, 1:])
+    w = g.far_field_weight(np.linspace(box[1][0], box[1][0] + 2 * extent, 3000)[:, None])
     assert np.all(np.diff(w) <= 1e-12) and np.abs(np.diff(w)).max() < 0.01  # monotone, continuous
+
+
+def test_the_far_field_rule_never_fires_on_a_thin_clean_curve():
+    """Noise-free inputs on a thin curve (a clean wrist path): queries a few millimetres off it
+    are inside the data, and the regression stays smooth across the curve."""
+    y = np.tile(np.linspace(-0.1, 0.1, 200), 5)
+    z = 0.01 * np.sin(np.pi * y / 0.1)  # a 1 cm bow over a 20 cm stroke, no noise
+    out = 500.0 + 1500.0 * (y + 0.1)  # the quantity to regress, monotone in y
+    data = np.column_stack([y, z, out])
+    gmm, _ = fit_gmm(data, 6, seed=0)
+    box = (np.percentile(data[:, :2], 2, axis=0), np.percentile(data[:, :2], 98, axis=0))
+    g = GMR(gmm, [0, 1], [2], input_box=box)
+    for dz in (-0.005, -0.002, 0.002, 0.005):  # 2–5 mm off the curve
+        q = np.column_stack([y[:200], z[:200] + dz])
+        assert np.all(g.far_field_weight(q) == 1.0)
+        pred = g.predict(q, far_field="prior")[:, 0]
+        assert np.all(np.diff(pred[20:-20]) > 0)  # still monotone along the stroke
+        np.testing.assert_allclose(pred[20:-20], out[20:180], rtol=0.05)
