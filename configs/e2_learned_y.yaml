@@ -15,7 +15,6 @@ stiffness:
       fixed: {x: 0.0, z: 800.0}
       cms: {reference_axis: y, target_mean: 800.0, k_min: 100.0, k_max: 2000.0}
       # robot A's hand travels y ∈ [−0.6, −0.4] m (saw ±0.1 m, handle at −0.5 m), z ≈ 0.42 m
-      input_map: {y: {robot_range: [-0.6, -0.4]}, z: {robot_centre: 0.42}}
   B:
     plugin: gmr-cds
     params:
@@ -23,4 +22,3 @@ stiffness:
       transfer: [y]
       fixed: {x: 0.0, z: 800.0}
       cms: {reference_axis: y, target_mean: 800.0, k_min: 100.0, k_max: 2000.0}
-      input_map: {y: {robot_range: [0.4, 0.6]}, z: {robot_centre: 0.42}}

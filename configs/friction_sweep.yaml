@@ -11,11 +11,9 @@ sweep:
         params:
           model: ../data/model_A.npz
           cms: {target_mean: 800.0, k_min: 100.0, k_max: 2000.0}
-          input_map: {y: {robot_range: [-0.6, -0.4]}, z: {robot_centre: 0.42}}
     stiffness.B:
       - {plugin: constant, params: {diagonal: [0.0, 800.0, 800.0]}}
       - plugin: gmr-cds
         params:
           model: ../data/model_B.npz
           cms: {target_mean: 800.0, k_min: 100.0, k_max: 2000.0}
-          input_map: {y: {robot_range: [0.4, 0.6]}, z: {robot_centre: 0.42}}

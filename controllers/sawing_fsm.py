@@ -208,9 +208,27 @@ class SawingFSM:
                             sample.angular_velocity, 0.0)  # fmt: skip
 
     def _start_strokes(self, t: float, saw_position: np.ndarray) -> None:
-        plan = self.plan
         self._enter(t, Phase.SAW, "normal force reached")
-        start = np.array(saw_position, dtype=float)
-        start[0] = plan.hover_position[0]  # the kerf fixes x; keep the planned line
-        self._segment = stroke_sequence(start, np.array(plan.stroke_axis), plan.stroke_length,
-                                        plan.stroke_period, plan.strokes, t, plan.rotation)  # fmt: skip
+        self._segment = planned_strokes(self.plan, saw_position, t)
+
+
+def planned_strokes(plan: SawingPlan, saw_position: np.ndarray, t0: float) -> SegmentSequence:
+    """The saw-centre reference of the saw phase started at ``t0`` [s] from ``saw_position`` [m]
+    (the kerf fixes x: the planned line's x is kept)."""
+    start = np.array(saw_position, dtype=float)
+    start[0] = plan.hover_position[0]
+    return stroke_sequence(start, np.array(plan.stroke_axis), plan.stroke_length,
+                           plan.stroke_period, plan.strokes, t0, plan.rotation)  # fmt: skip
+
+
+def sample_strokes(
+    strokes: SegmentSequence, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stroke reference at the control rate: (t (N,) [s], saw centre (N, 3) [m], stroke
+    index (N,))."""
+    t = np.arange(strokes.start, strokes.end, dt)
+    index = np.array([strokes.index_at(ti) for ti in t])
+    positions = np.array(
+        [strokes.segments[i].sample(ti).position for i, ti in zip(index, t, strict=True)]
+    )
+    return t, positions, index

@@ -11,8 +11,9 @@
 * **Smoothing**: a Savitzky–Golay filter (window ``smoothing_window`` frames, cubic) on the
   keypoints before the CDS, against the jitter of video keypoints.
 
-The training set has input = wrist (y, z) in W [m] and output = the stiffness vector of the
-chosen representation (:mod:`learning.spd`).
+The training set has input = the wrist coordinates named by ``inputs`` in W [m] — (y, z) as in
+the paper, or y alone (:data:`INPUT_SETS`) — and output = the stiffness vector of the chosen
+representation (:mod:`learning.spd`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,9 @@ from learning.errors import LearningError
 from learning.spd import Representation, encode
 
 MIN_FRAMES = 20
+#: The input sets a model can be learned on: wrist coordinates in W, by name.
+INPUT_SETS = {"y,z": ("y", "z"), "y": ("y",)}
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 MIN_VALID_FRACTION = 0.5
 
 
@@ -50,7 +54,8 @@ class SubjectCDS:
 
 @dataclass(frozen=True)
 class TrainingSet:
-    """GMM data of one subject: inputs (N, 2) wrist (y, z); outputs (N, 6); K (N, 3, 3)."""
+    """GMM data of one subject: inputs (N, I) wrist coordinates ``input_names``; outputs
+    (N, 6); K (N, 3, 3)."""
 
     inputs: np.ndarray
     outputs: np.ndarray
@@ -59,6 +64,7 @@ class TrainingSet:
     stroke_index: np.ndarray  # (N,) which stroke each sample comes from
     phase: np.ndarray  # (N,) normalised time within its stroke, in [0, 1]
     representation: str
+    input_names: tuple[str, ...] = ("y", "z")
 
     @property
     def data(self) -> np.ndarray:
@@ -116,12 +122,15 @@ def training_set(
     representation: Representation = "cholesky",
     samples_per_stroke: int = 50,
     smoothing_window: int = 7,
+    inputs: tuple[str, ...] = ("y", "z"),
 ) -> tuple[TrainingSet, SubjectCDS]:
-    """The resampled (wrist (y, z) → stiffness vector) data of one subject.
+    """The resampled (wrist ``inputs`` → stiffness vector) data of one subject.
 
     Raises:
         LearningError: too few frames or valid frames, or fewer than two strokes found.
     """
+    if tuple(inputs) not in INPUT_SETS.values():
+        raise LearningError(f"inputs {inputs} is not one of {list(INPUT_SETS)}")
     series = subject_cds(tracks, subject, params, smoothing_window)
     valid = series.cds.valid
     t, wrist, K = series.t[valid], series.wrist[valid], series.cds.K[valid]
@@ -131,28 +140,30 @@ def training_set(
             f"subject {subject}: found {len(strokes)} stroke(s) in the wrist motion along y; "
             "at least 2 needed (is y the sawing direction of the task frame?)"
         )
-    inputs, mats, index, phases = [], [], [], []
+    wrist_samples, mats, index, phases = [], [], [], []
     s = np.linspace(0.0, 1.0, samples_per_stroke)
     for k, st in enumerate(strokes):
         tt = t[st.start : st.end + 1]
         u = (tt - tt[0]) / (tt[-1] - tt[0])
-        yz = np.stack([np.interp(s, u, wrist[st.start : st.end + 1, j]) for j in (1, 2)], axis=-1)
+        yz = np.stack([np.interp(s, u, wrist[st.start : st.end + 1, AXIS_INDEX[name]])
+                       for name in inputs], axis=-1)  # fmt: skip
         Kk = K[st.start : st.end + 1].reshape(len(u), 9)
         Ks = np.stack([np.interp(s, u, Kk[:, j]) for j in range(9)], axis=-1).reshape(-1, 3, 3)
-        inputs.append(yz)
+        wrist_samples.append(yz)
         mats.append(0.5 * (Ks + np.swapaxes(Ks, 1, 2)))
         index.append(np.full(samples_per_stroke, k))
         phases.append(s)
     stiffness = np.concatenate(mats)
     return (
         TrainingSet(
-            inputs=np.concatenate(inputs),
+            inputs=np.concatenate(wrist_samples),
             outputs=encode(stiffness, representation),
             stiffness=stiffness,
             strokes=strokes,
             stroke_index=np.concatenate(index),
             phase=np.concatenate(phases),
             representation=representation,
+            input_names=tuple(inputs),
         ),
         series,
     )

@@ -14,6 +14,23 @@ from learning.gmr import FitReport, fit_gmm
 from learning.model_file import StiffnessModel, file_hash, save_model
 from learning.spd import Representation, decode
 
+#: An input whose demonstrated range is below this fraction of the largest input's range is
+#: reported as degenerate (a clean sawing wrist varies 2–3 cm in z against ≈ 20 cm in y).
+DEGENERATE_INPUT_FRACTION = 0.25
+
+
+@dataclass(frozen=True)
+class InputSpread:
+    """Demonstrated range of one input: 2nd–98th percentile span [m]."""
+
+    name: str
+    low: float
+    high: float
+
+    @property
+    def span(self) -> float:
+        return self.high - self.low
+
 
 @dataclass(frozen=True)
 class LearnReport:
@@ -22,6 +39,12 @@ class LearnReport:
     reproduction_rmse_yy: float  # the same for K_yy alone [N/m]
     samples: int
     strokes: int
+    spreads: tuple[InputSpread, ...] = ()
+
+    def degenerate_inputs(self) -> list[InputSpread]:
+        """Inputs spanning less than :data:`DEGENERATE_INPUT_FRACTION` of the widest one."""
+        widest = max((s.span for s in self.spreads), default=0.0)
+        return [s for s in self.spreads if s.span < DEGENERATE_INPUT_FRACTION * widest]
 
 
 def learn_subject(
@@ -33,15 +56,17 @@ def learn_subject(
     components: int | range = range(2, 11),
     seed: int = 0,
     progress=None,
+    inputs: tuple[str, ...] = ("y", "z"),
 ) -> tuple[StiffnessModel, LearnReport, TrainingSet]:
-    """Learn and save the model of ``subject``; returns it with a report and its training set."""
+    """Learn and save the model of ``subject`` on the wrist coordinates ``inputs``; returns it
+    with a report (fit, reproduction error, the spread of every input) and its training set."""
     tracks = load_tracks(tracks_path)
-    data, _ = training_set(tracks, subject, params, representation)
+    data, _ = training_set(tracks, subject, params, representation, inputs=inputs)
     gmm, fit = fit_gmm(data.data, components, seed=seed, progress=progress)
     model = StiffnessModel(
         gmm=gmm,
-        input_dims=np.array([0, 1]),
-        output_dims=np.arange(2, 8),
+        input_dims=np.arange(len(inputs)),
+        output_dims=np.arange(len(inputs), len(inputs) + 6),
         representation=representation,
         alpha1=params.alpha1,
         alpha2=params.alpha2,
@@ -51,15 +76,21 @@ def learn_subject(
         input_min=np.percentile(data.inputs, 2, axis=0),
         input_max=np.percentile(data.inputs, 98, axis=0),
         mean_stiffness=data.stiffness.mean(axis=0),
+        inputs=tuple(inputs),
     )
     K = decode(model.gmr().predict(data.inputs), representation)
     err = K - data.stiffness
+    spreads = tuple(
+        InputSpread(name, float(lo), float(hi))
+        for name, lo, hi in zip(inputs, model.input_min, model.input_max, strict=True)
+    )
     report = LearnReport(
         fit=fit,
         reproduction_rmse=float(np.sqrt(np.mean(err**2))),
         reproduction_rmse_yy=float(np.sqrt(np.mean(err[:, 1, 1] ** 2))),
         samples=len(data.inputs),
         strokes=len(data.strokes),
+        spreads=spreads,
     )
     save_model(model, output)
     return model, report, data

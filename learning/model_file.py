@@ -4,8 +4,9 @@ Arrays: ``priors (K,)``, ``means (K, D)``, ``covariances (K, D, D)``, ``input_di
 ``output_dims``, ``representation`` ("cholesky" | "spd"), and metadata: ``alpha1``, ``alpha2``,
 ``acc`` (the CDS parameters the demonstrations were computed with), ``subject``,
 ``source_hash`` (SHA-256 of the keypoint-tracks file), ``input_min``/``input_max`` (the 2nd and
-98th percentiles of the training inputs, wrist (y, z) [m]) and ``mean_stiffness`` (mean of the
-demonstrated K over the training set, (3, 3) [N/m]) used by the CMS scaling.
+98th percentiles of the training inputs [m]), ``inputs`` (which wrist coordinates the inputs
+are, e.g. ``["y", "z"]``; files without it are ``["y", "z"]``) and ``mean_stiffness`` (mean of
+the demonstrated K over the training set, (3, 3) [N/m]) used by the CMS scaling.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from framework.npz_io import DataFileError, read_npz, write_npz
+from learning.demonstrations import INPUT_SETS
 from learning.errors import LearningError, ModelFileError
 from learning.gmr import GMR, GaussianMixtureModel
 from learning.spd import REPRESENTATIONS
@@ -40,6 +42,7 @@ class StiffnessModel:
     input_min: np.ndarray
     input_max: np.ndarray
     mean_stiffness: np.ndarray
+    inputs: tuple[str, ...] = ("y", "z")
 
     def gmr(self) -> GMR:
         """The regression, with the demonstrated input box (far-field rule, input floor)."""
@@ -72,6 +75,7 @@ def save_model(model: StiffnessModel, path: str | Path) -> Path:
         "input_min": np.asarray(model.input_min, dtype=float),
         "input_max": np.asarray(model.input_max, dtype=float),
         "mean_stiffness": np.asarray(model.mean_stiffness, dtype=float),
+        "inputs": np.array(list(model.inputs)),
     }
     return write_npz(path, arrays, compressed=False)
 
@@ -121,12 +125,20 @@ def load_model(path: str | Path) -> StiffnessModel:
             raise LearningError("input_min/input_max must have one entry per input dimension")
         if arrays["mean_stiffness"].shape != (3, 3):
             raise LearningError("mean_stiffness must be 3x3")
+        inputs = (
+            tuple(str(n) for n in np.atleast_1d(arrays["inputs"]))
+            if "inputs" in arrays
+            else ("y", "z")
+        )
+        if inputs not in INPUT_SETS.values() or len(inputs) != len(input_dims):
+            raise LearningError(f"inputs {list(inputs)} must be one of {list(INPUT_SETS)} with one "
+                                f"name per input dimension ({len(input_dims)})")  # fmt: skip
         model = StiffnessModel(
             gmm=gmm, input_dims=input_dims, output_dims=output_dims, representation=representation,
             alpha1=float(arrays["alpha1"]), alpha2=float(arrays["alpha2"]), acc=float(arrays["acc"]),
             subject=str(arrays["subject"]), source_hash=str(arrays["source_hash"]),
             input_min=arrays["input_min"].astype(float), input_max=arrays["input_max"].astype(float),
-            mean_stiffness=arrays["mean_stiffness"].astype(float),
+            mean_stiffness=arrays["mean_stiffness"].astype(float), inputs=inputs,
         )  # fmt: skip
         model.gmr()  # dims consistent with D
     except LearningError as exc:

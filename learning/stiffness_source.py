@@ -2,10 +2,15 @@ r"""The ``gmr-cds`` stiffness source: a learned CDS profile, scaled into the rob
 
 Each update (every ``update_period`` seconds):
 
-1. **Input map.** The robot's TCP position p in W gives the model input u = scale ⊙ (p_y, p_z) +
-   offset, the subject's wrist (y, z) in the demonstration's task frame; per axis, from a
-   robot range mapped onto the demonstrated range (``input_min``/``input_max`` of the model
-   file), a centre, or an explicit scale and offset (:class:`AxisMapParams`).
+1. **Input map.** The robot's TCP position p in W gives the model input u = scale ⊙ p_inputs +
+   offset, the subject's wrist coordinates (the model's ``inputs``: (y, z) or y) in the
+   demonstration's task frame. ``input_map: auto`` (the default) derives it from the robot's
+   planned path (``SourceContext.planned_path``) and the model's input box
+   (``input_min``/``input_max``): an axis along which the planned path moves more than
+   ``AUTO_RANGE_MIN`` (the stroke, y) maps the path's range onto the demonstrated range; an
+   axis it hardly moves along (z) maps the path's mean onto the centre of the demonstrated
+   range. Without a planned path the map is the identity. An explicit map gives, per axis, a
+   robot range, a centre, or a scale and offset (:class:`AxisMapParams`).
 2. **GMR.** K_h = decode(GMR(u)) — the reproduction of the human CDS [N/m, at the demonstration's
    A_cc].
 3. **CMS scaling.** K = c K_h with c chosen so that the demonstrated mean of K_h along
@@ -93,6 +98,10 @@ class InputMapParams(pydantic.BaseModel):
     z: AxisMapParams = AxisMapParams()
 
 
+#: An axis along which the planned path moves less than this [m] is mapped by its centre.
+AUTO_RANGE_MIN = 0.01
+
+
 class GmrCdsParams(pydantic.BaseModel):
     model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
 
@@ -100,7 +109,7 @@ class GmrCdsParams(pydantic.BaseModel):
     transfer: list[Axis] = ["y"]
     fixed: dict[Axis, NonNegativeFloat] = {"x": 0.0, "z": 800.0}  # [N/m]
     cms: CMSParams = CMSParams()
-    input_map: InputMapParams = InputMapParams()
+    input_map: Literal["auto"] | InputMapParams = "auto"
     far_field: Literal["prior", "extrapolate"] = "prior"
     update_period: NonNegativeFloat = 0.01  # [s] between GMR evaluations; 0 = every tick
     filter_time_constant: NonNegativeFloat = 0.05  # [s]; 0 = no filter
@@ -130,11 +139,42 @@ class GmrCdsStiffness(StiffnessSource):
         self.gmr = self.model.gmr()
         ref = AXIS[params.cms.reference_axis]
         self.cms_gain = params.cms.target_mean / float(self.model.mean_stiffness[ref, ref])
-        maps = [params.input_map.y.affine(self.model.input_min[0], self.model.input_max[0]),
-                params.input_map.z.affine(self.model.input_min[1], self.model.input_max[1])]  # fmt: skip
+        self.input_axes = np.array([AXIS[name] for name in self.model.inputs])
+        self.input_map = self._input_map(params.input_map, context.planned_path)
+        maps = [self.input_map[name].affine(lo, hi) for name, lo, hi in
+                zip(self.model.inputs, self.model.input_min, self.model.input_max, strict=True)]  # fmt: skip
         self.input_scale = np.array([m[0] for m in maps])
         self.input_offset = np.array([m[1] for m in maps])
         self.reset()
+
+    def _input_map(self, given, planned: np.ndarray | None) -> dict[str, AxisMapParams]:
+        """The per-axis map of step 1 (module docstring)."""
+        if given != "auto":
+            return {name: getattr(given, name) for name in self.model.inputs}
+        if planned is None:
+            return {name: AxisMapParams() for name in self.model.inputs}
+        out = {}
+        for name in self.model.inputs:
+            values = np.asarray(planned, dtype=float)[:, AXIS[name]]
+            lo, hi = float(values.min()), float(values.max())
+            out[name] = (AxisMapParams(robot_range=(lo, hi)) if hi - lo > AUTO_RANGE_MIN
+                         else AxisMapParams(robot_centre=float(values.mean())))  # fmt: skip
+        return out
+
+    def describe_input_map(self) -> str:
+        """One line per input: robot TCP coordinate → demonstrated wrist coordinate."""
+        lines = []
+        for name, scale, offset, lo, hi in zip(self.model.inputs, self.input_scale,
+                                               self.input_offset, self.model.input_min,
+                                               self.model.input_max, strict=True):  # fmt: skip
+            spec = self.input_map[name]
+            how = ("robot range [{:.3f}, {:.3f}] m".format(*spec.robot_range)
+                   if spec.robot_range is not None else
+                   f"robot centre {spec.robot_centre:.3f} m" if spec.robot_centre is not None
+                   else "explicit scale/offset")  # fmt: skip
+            lines.append(f"{name}: wrist = {scale:.4g}·tcp {offset:+.4f} m ({how} → demonstrated "
+                         f"[{lo:.3f}, {hi:.3f}] m)")  # fmt: skip
+        return "; ".join(lines)
 
     def reset(self) -> None:
         self._target: np.ndarray | None = None
@@ -143,8 +183,15 @@ class GmrCdsStiffness(StiffnessSource):
         self._last_t: float | None = None
 
     def model_input(self, position: np.ndarray) -> np.ndarray:
-        """u = scale ⊙ (p_y, p_z) + offset (2,) [m]."""
-        return self.input_scale * np.asarray(position, dtype=float)[1:3] + self.input_offset
+        """u = scale ⊙ p_inputs + offset (I,) [m]."""
+        return (
+            self.input_scale * np.asarray(position, dtype=float)[self.input_axes]
+            + self.input_offset
+        )
+
+    def inside_data(self, position: np.ndarray) -> bool:
+        """Whether the TCP ``position`` maps inside the demonstrated input box."""
+        return bool(self.gmr.box_distance(self.model_input(position)[None])[0] == 0.0)
 
     def target(self, position: np.ndarray) -> np.ndarray:
         """Steps 1–4 of the module docstring, without the filter: K (3, 3) [N/m]."""

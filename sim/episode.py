@@ -73,7 +73,8 @@ class PluginFault(Exception):
 class _Arm:
     """One robot in the loop: its controller, stiffness source and safety layer."""
 
-    def __init__(self, name: str, loaded: LoadedConfig, model, dt: float):
+    def __init__(self, name: str, loaded: LoadedConfig, model, dt: float,
+                 planned_path: np.ndarray):  # fmt: skip
         cfg = loaded.config
         self.name = name
         self.model = model
@@ -86,8 +87,8 @@ class _Arm:
         self.setup_fault: PluginFault | None = None
         stage = "stiffness source"
         try:
-            self.source = source_cls(loaded.plugin_params[f"stiffness.{name}"],
-                                     SourceContext(name, loaded.config_dir, dt))  # fmt: skip
+            context = SourceContext(name, loaded.config_dir, dt, planned_path)
+            self.source = source_cls(loaded.plugin_params[f"stiffness.{name}"], context)
             stage = "controller"
             self.controller = controller_cls(loaded.plugin_params["controller"], model, dt)
         except StiffcastError:
@@ -132,7 +133,8 @@ class Episode:
         self.scene = build_scene(cfg)
         self.world = SawingWorld(cfg, self.scene.saw_start, self.scene.initial_q)
         self.rng = np.random.default_rng(cfg.seed)
-        self.arms = [_Arm(n, loaded, self.scene.models[n], self.dt) for n in ROBOT_NAMES]
+        self.arms = [_Arm(n, loaded, self.scene.models[n], self.dt, self.scene.planned_paths[n])
+                     for n in ROBOT_NAMES]  # fmt: skip
         self._saw_rotation = np.eye(3)
         self.fsm = SawingFSM(self.scene.plan)
         self.n_ticks = round(cfg.duration / self.dt)

@@ -9,7 +9,7 @@ import pinocchio as pin
 
 from controllers.inverse_kinematics import solve_pose
 from controllers.robot_model import PandaModel, base_placement
-from controllers.sawing_fsm import SawingPlan
+from controllers.sawing_fsm import SawingPlan, planned_strokes, sample_strokes
 from framework.config.schema import ExperimentConfig
 from sim.world import ROBOT_NAMES, SawGeometry
 
@@ -24,6 +24,11 @@ class Scene:
         saw_start: Saw centre at t = 0 [m].
         initial_q: Joint angles that put each hand on its handle [rad].
         plan: The sawing task for the FSM.
+        planned_time: Times [s] of the planned saw phase at the control rate, from its start.
+        planned_stroke: Stroke index (N,) at those times.
+        planned_paths: Each robot's planned TCP positions (N, 3) [m] in W over the saw phase:
+            the strokes started at the contact height, the saw level (what the stiffness
+            sources are told, :attr:`framework.stiffness.base.SourceContext.planned_path`).
     """
 
     models: dict[str, PandaModel]
@@ -31,6 +36,9 @@ class Scene:
     saw_start: np.ndarray
     initial_q: dict[str, np.ndarray]
     plan: SawingPlan
+    planned_time: np.ndarray
+    planned_stroke: np.ndarray
+    planned_paths: dict[str, np.ndarray]
 
 
 def build_scene(config: ExperimentConfig) -> Scene:
@@ -65,4 +73,7 @@ def build_scene(config: ExperimentConfig) -> Scene:
         retract_height=task.retract_height,
         retract_time=task.retract_time,
     )
-    return Scene(models, handles, saw_start, initial_q, plan)
+    contact = hover - np.array([0.0, 0.0, task.hover_clearance])  # the blade on the kerf floor
+    t, saw_path, stroke = sample_strokes(planned_strokes(plan, contact, 0.0), world.time_step)
+    paths = {name: saw_path + handles[name].translation for name in ROBOT_NAMES}
+    return Scene(models, handles, saw_start, initial_q, plan, t, stroke, paths)

@@ -1,8 +1,10 @@
 """``stiffcast stability CONFIG``: closed-loop poles of the sawing axis along the stroke.
 
 For each robot the apparent mass Λ_yy comes from the arm's Pinocchio model at the
-configuration that puts its hand on the saw; the stiffness pair comes from the configured
-stiffness sources at the hand positions along one stroke; the damping follows the controller's
+configuration that puts its hand on the saw; the stiffness pair is the configured stiffness
+sources' profile along the planned first stroke, with the planned timing
+(:func:`framework.app.transfer_check.stiffness_along_plan`, so filtered sources move as they
+will on the robot); the damping follows the controller's
 design (2ζ√(K_yy Λ_yy) on this axis); Coulomb friction μN is linearised as a viscous drag
 μN / v̄ with v̄ the mean stroke speed.
 """
@@ -15,9 +17,8 @@ import numpy as np
 
 from controllers.arm_dynamics import compute_arm_dynamics
 from controllers.stability import SawAxisModel, StabilityReport, analyse, critical_damping
+from framework.app.transfer_check import stiffness_along_plan
 from framework.config.loader import LoadedConfig
-from framework.registry import STIFFNESS_SOURCES
-from framework.stiffness.base import SourceContext
 
 G = 9.81
 
@@ -42,31 +43,22 @@ def stability_along_stroke(
     for name, model in scene.models.items():
         dyn = compute_arm_dynamics(model, scene.initial_q[name], np.zeros(7))
         masses[name] = float(dyn.Lambda_translational[1, 1])
-    sources = {}
-    for name in ("A", "B"):
-        spec = getattr(cfg.stiffness, name)
-        cls = STIFFNESS_SOURCES.get(spec.plugin)
-        sources[name] = cls(loaded.plugin_params[f"stiffness.{name}"],
-                            SourceContext(name, loaded.config_dir, cfg.world.time_step))  # fmt: skip
-        sources[name].reset()
+    profiles = stiffness_along_plan(loaded)
     normal = 2.0 * abs(cfg.task.desired_force_z) + cfg.world.saw.mass * G
     mean_speed = cfg.task.stroke_length / cfg.task.stroke_period
     friction = cfg.world.wood.friction * normal / mean_speed
     rows = []
-    hover = scene.plan.hover_position
-    for s in np.linspace(0.0, 1.0, samples):
-        saw = hover - np.array([0.0, s * cfg.task.stroke_length, 0.0])
-        k = []
-        for name in ("A", "B"):
-            hand = saw + scene.handles[name].translation
-            k.append(float(sources[name].stiffness(hand, 0.0)[1, 1]))
+    first = np.flatnonzero(profiles.stroke == 0)
+    for i in first[np.linspace(0, len(first) - 1, samples).round().astype(int)]:
+        k = [float(profiles.stiffness[name][i, 1, 1]) for name in ("A", "B")]
         model = SawAxisModel(
             mass_a=masses["A"], mass_b=masses["B"], stiffness_a=k[0], stiffness_b=k[1],
             damping_a=critical_damping(k[0], masses["A"], zeta),
             damping_b=critical_damping(k[1], masses["B"], zeta),
             saw_mass=cfg.world.saw.mass, friction_viscous=friction,
         )  # fmt: skip
-        rows.append(StabilityRow(float(saw[1]), (k[0], k[1]), analyse(model, cfg.world.time_step)))
+        rows.append(StabilityRow(float(profiles.saw_y[i]), (k[0], k[1]),
+                                 analyse(model, cfg.world.time_step)))  # fmt: skip
     return rows, {"Lambda_yy": masses, "friction_viscous": friction, "zeta": zeta}
 
 

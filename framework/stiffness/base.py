@@ -22,11 +22,15 @@ class SourceContext:
         robot: Robot name in the experiment ("A" or "B").
         config_dir: Folder of the experiment file; relative paths in params resolve here.
         dt: Control period [s].
+        planned_path: The robot's TCP positions (N, 3) [m] in W along the planned strokes (the
+            sawing FSM's reference at the control rate), when the framework knows them; a
+            learned source maps this path onto its model's inputs.
     """
 
     robot: str
     config_dir: Path
     dt: float
+    planned_path: np.ndarray | None = None
 
 
 class StiffnessSource(abc.ABC):

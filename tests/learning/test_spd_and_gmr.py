@@ -121,7 +121,9 @@ def test_far_field_weight_is_one_on_the_data_and_zero_far_away():
     # beyond far = 1 extent: the prior
     beyond = np.array([[box[1][0] + 1.0 * extent], [box[0][0] - 1.5 * extent], [1e4]])
     np.testing.assert_array_equal(g.far_field_weight(beyond), 0.0)
-    np.testing.assert_allclose(g.predict(beyond, far_field="prior")[2], gmm.priors @ gmm.means[:, 1:])
+    np.testing.assert_allclose(
+        g.predict(beyond, far_field="prior")[2], gmm.priors @ gmm.means[:, 1:]
+    )
     w = g.far_field_weight(np.linspace(box[1][0], box[1][0] + 2 * extent, 3000)[:, None])
     assert np.all(np.diff(w) <= 1e-12) and np.abs(np.diff(w)).max() < 0.01  # monotone, continuous
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from framework.app.transfer_check import stiffness_along_plan, warnings
     from framework.config import expand_sweep, load_config
 
     loaded = load_config(args.file, args.set)
@@ -17,6 +18,23 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         f"{args.file}: valid (schema v{loaded.config.schema_version}, "
         f"experiment {loaded.config.name!r}{sweep})"
     )
+    for line in warnings(stiffness_along_plan(loaded)):
+        print(f"warning: {line}", file=sys.stderr)
+    return 0
+
+
+def _cmd_transfer_check(args: argparse.Namespace) -> int:
+    from framework.app.transfer_check import draw, stiffness_along_plan, summary_lines, warnings
+    from framework.config import load_config
+
+    loaded = load_config(args.file, args.set)
+    profiles = stiffness_along_plan(loaded)
+    for line in summary_lines(profiles):
+        print(line)
+    for line in warnings(profiles):
+        print(f"warning: {line}", file=sys.stderr)
+    figure = draw(profiles, Path(args.output) / "transfer_check.png", loaded.config.name)
+    print(f"figure: {figure}")
     return 0
 
 
@@ -121,6 +139,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = experiment_parser("stability", "closed-loop poles of the sawing axis along one stroke")
     p.add_argument("--samples", type=int, default=11, help="positions along the stroke")
     p.set_defaults(func=_cmd_stability)
+
+    p = experiment_parser(
+        "transfer-check", "each robot's stiffness along its planned path, before any simulation"
+    )
+    p.add_argument("-o", "--output", default=".", help="folder of transfer_check.png (default .)")
+    p.set_defaults(func=_cmd_transfer_check)
 
     p = sub.add_parser("report", help="print a metrics table of runs or sweeps")
     p.add_argument("runs", nargs="+", help="run or sweep folders")

@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def _cmd_cds(args: argparse.Namespace) -> int:
@@ -33,9 +41,10 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from learning.cds import subject_parameters
-    from learning.learn import learn_subject
+    from learning.demonstrations import INPUT_SETS
+    from learning.learn import DEGENERATE_INPUT_FRACTION, learn_subject
 
-    components = args.components if args.components else range(2, 11)
+    components = args.components if args.components is not None else range(2, 11)
     counts = [components] if isinstance(components, int) else list(components)
     with tqdm(
         total=len(counts), desc=f"EM subject {args.subject}", unit="K", disable=args.quiet
@@ -43,6 +52,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         model, report, _ = learn_subject(
             args.tracks, args.subject, args.output, subject_parameters(args.parameters),
             args.representation, components, seed=args.seed, progress=lambda _msg: bar.update(1),
+            inputs=INPUT_SETS[args.inputs],
         )  # fmt: skip
     bic = ", ".join(f"K={k}: {v:.0f}" for k, v in report.fit.bic.items())
     print(f"subject {args.subject}: {report.strokes} strokes, {report.samples} samples, "
@@ -53,6 +63,14 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     )
     print(f"reproduction RMSE on the demonstrations: {report.reproduction_rmse:.2f} N/m "
           f"(K_yy: {report.reproduction_rmse_yy:.2f} N/m)")  # fmt: skip
+    spreads = ", ".join(f"{s.name} {100 * s.span:.1f} cm [{s.low:.3f}, {s.high:.3f}] m"
+                        for s in report.spreads)  # fmt: skip
+    print(f"inputs (2nd–98th percentile): {spreads}")
+    widest = max(report.spreads, key=lambda s: s.span)
+    for s in report.degenerate_inputs():
+        print(f"warning: input {s.name} spans only {100 * s.span:.1f} cm, less than "
+              f"{100 * DEGENERATE_INPUT_FRACTION:.0f} % of {widest.name} ({100 * widest.span:.1f} cm): "
+              f"the model barely depends on it; consider --inputs y", file=sys.stderr)  # fmt: skip
     print(f"model written to {args.output}")
     return 0
 
@@ -108,7 +126,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", required=True)
     p.add_argument("-o", "--output", required=True, help="model file (.npz)")
     p.add_argument("--representation", choices=["cholesky", "spd"], default="cholesky")
-    p.add_argument("--components", type=int, default=None, help="fix K (default: BIC over 2..10)")
+    p.add_argument("--components", type=_positive_int, default=None,
+                   help="fix K ≥ 1 (default: the lowest BIC over 2..10)")  # fmt: skip
+    p.add_argument("--inputs", choices=["y,z", "y"], default="y,z",
+                   help="wrist coordinates the model takes as input (default y,z as the paper)")  # fmt: skip
     p.add_argument("--parameters", default="paper-default", help="named CDS parameter set")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
