@@ -46,3 +46,40 @@ def test_bad_inputs_exit_nonzero_with_the_file_named(tracks_file, tmp_path):
     out = stiffcast("cds", str(bad), "-o", str(tmp_path / "c.npz"))
     assert out.returncode == 1 and str(bad) in out.stderr and "Traceback" not in out.stderr
     assert not (tmp_path / "c.npz").exists()
+
+
+def test_learn_reports_input_spreads_and_learns_on_y_alone(tracks_file, tmp_path):
+    out = stiffcast("learn", str(tracks_file), "--subject", "B", "-o", str(tmp_path / "yz.npz"),
+                    "--components", "4", "-q")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "inputs (2nd–98th percentile): y " in out.stdout and ", z " in out.stdout
+    # a sawing wrist hardly moves in z: the learner says so
+    assert "warning: input z spans only" in out.stderr and "--inputs y" in out.stderr
+    model = tmp_path / "y.npz"
+    out = stiffcast("learn", str(tracks_file), "--subject", "B", "-o", str(model),
+                    "--components", "4", "--inputs", "y", "-q")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "warning" not in out.stderr
+    assert [str(n) for n in np.atleast_1d(read_npz(model)["inputs"])] == ["y"]
+    queries = tmp_path / "q.npy"
+    np.save(queries, np.array([[0.45], [0.55]]))
+    out = stiffcast("predict", str(model), str(queries), "-o", str(tmp_path / "K.npy"))
+    assert out.returncode == 0, out.stderr
+    assert np.load(tmp_path / "K.npy").shape == (2, 3, 3)
+
+
+def test_transfer_check_and_stability_follow_the_learned_profile(tmp_path):
+    out = stiffcast("transfer-check", "configs/e2_learned_y.yaml", "-o", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    assert "input map: y: wrist =" in out.stdout
+    assert "path inside the demonstrated data 100 %" in out.stdout
+    assert "opposite phase" in out.stdout and "the pulling robot leads 6/6 strokes" in out.stdout
+    assert (tmp_path / "transfer_check.png").is_file()
+    out = stiffcast("stability", "configs/e2_learned_y.yaml", "--samples", "5")
+    assert out.returncode == 0, out.stderr
+    rows = [line.split() for line in out.stdout.splitlines() if line.strip().endswith("yes")]
+    k_a = np.array([float(r[1]) for r in rows])
+    k_b = np.array([float(r[2]) for r in rows])
+    assert len(rows) == 5
+    # along the first stroke A (pulling) softens from its extended-arm peak while B stiffens
+    assert k_a[0] - k_a[-1] > 200.0 and k_b[-1] - k_b[0] > 200.0
