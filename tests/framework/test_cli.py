@@ -78,6 +78,9 @@ def test_run_then_report(tmp_path):
     assert out.returncode == 0 and run.name in out.stdout
     assert md.read_text().startswith("| run |")
     out = stiffcast("report", str(tmp_path / "nothing"))
+    assert out.returncode == 1 and "nothing does not exist" in out.stderr
+    (tmp_path / "empty").mkdir()
+    out = stiffcast("report", str(tmp_path / "empty"))
     assert out.returncode == 1 and "neither metrics.json" in out.stderr
 
 
