@@ -9,6 +9,7 @@ above or below its plan) and in E2b episodes (the leader alternates).
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +79,7 @@ def test_e2b_alternates_the_leader_with_every_model(learned, rep):
         assert m["torque_limit_violations"] == 0 and m["torque_rate_violations"] == 0
         assert max(m["robots"][r]["max_abs_error_m"]["z"] for r in "AB") <= 0.01
         leaders = m["leaders"]
-        pairs = list(zip(leaders, leaders[1:], strict=False))
+        pairs = list(itertools.pairwise(leaders))
         alternating = sum(a != b and "-" not in (a, b) for a, b in pairs)
         assert alternating >= 0.8 * len(pairs), (noise, rep, leaders)
         assert m["puller_led_fraction"] >= 0.75, (noise, rep, leaders)
