@@ -96,6 +96,30 @@ def conditional_terms(x, mu_i, chol_ii_inv, log_norm, mu_o, gain):
     return m2, log_p, h, mu_k, mean
 
 
+@njit(cache=True)
+def box_distances(x, lo, hi, extent_max):
+    """d (N,): distance of each query x (N, I) from the box [lo, hi], over ``extent_max`` [-]."""
+    n, n_in = x.shape
+    d = np.empty(n)
+    for q in range(n):
+        total = 0.0
+        for a in range(n_in):
+            excess = max(0.0, lo[a] - x[q, a], x[q, a] - hi[a])
+            total += excess * excess
+        d[q] = np.sqrt(total) / extent_max
+    return d
+
+
+@njit(cache=True)
+def smoothstep_weights(d, near, far):
+    """β (N,): 1 for d ≤ near, 0 for d ≥ far, s²(3 − 2s) with s = (far − d)/(far − near) between."""
+    out = np.empty(d.shape[0])
+    for q in range(d.shape[0]):
+        s = min(max((far - d[q]) / (far - near), 0.0), 1.0)
+        out[q] = s * s * (3.0 - 2.0 * s)
+    return out
+
+
 FarField = Literal["extrapolate", "prior"]
 
 
@@ -196,22 +220,20 @@ class GMR:
     def n_inputs(self) -> int:
         return len(self.input_dims)
 
-    def _terms(self, x) -> tuple[np.ndarray, ...]:
-        """:func:`conditional_terms` at validated queries."""
-        return conditional_terms(self._as_queries(x), self._mu_i, self._chol_ii_inv,
-                                 self._log_norm, self._mu_o, self._gain)  # fmt: skip
+    def _terms(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:func:`conditional_terms` at queries already validated by :meth:`_as_queries`."""
+        return conditional_terms(x, self._mu_i, self._chol_ii_inv, self._log_norm, self._mu_o,
+                                 self._gain)  # fmt: skip
 
     def box_distance(self, x) -> np.ndarray:
         """d(x) (N,): distance from the demonstrated input box in units of its largest extent
         [-] (0 inside)."""
-        x = self._as_queries(x)
-        excess = np.maximum(0.0, np.maximum(self.input_lo - x, x - self.input_hi))
-        return np.sqrt(np.sum(excess**2, axis=1)) / float(self.input_extent.max())
+        return box_distances(self._as_queries(x), self.input_lo, self.input_hi,
+                             float(self.input_extent.max()))  # fmt: skip
 
     def far_field_weight(self, x) -> np.ndarray:
         """β(x) ∈ [0, 1] (N,): 1 up to ``near`` box extents from the data, 0 beyond ``far``."""
-        s = np.clip((self.far - self.box_distance(x)) / (self.far - self.near), 0.0, 1.0)
-        return s * s * (3.0 - 2.0 * s)
+        return smoothstep_weights(self.box_distance(x), self.near, self.far)
 
     def _as_queries(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -224,13 +246,15 @@ class GMR:
 
     def responsibilities(self, x) -> np.ndarray:
         """h_k(x) (N, K), by log-sum-exp (rows sum to 1, never NaN for finite x)."""
-        return self._terms(x)[2]
+        return self._terms(self._as_queries(x))[2]
 
     def predict(self, x, return_cov: bool = False, far_field: FarField = "extrapolate"):
         """Conditional mean (N, O) [and covariance (N, O, O)] at queries x (N, I)."""
+        x = self._as_queries(x)
         _, _, h, mu_k, mean = self._terms(x)
         if far_field == "prior":
-            beta = self.far_field_weight(x)[:, None]
+            distance = box_distances(x, self.input_lo, self.input_hi, float(self.input_extent.max()))
+            beta = smoothstep_weights(distance, self.near, self.far)[:, None]
             mean_far = beta * mean + (1 - beta) * self._prior_out
         elif far_field != "extrapolate":
             raise LearningError(f"far_field must be 'extrapolate' or 'prior', got {far_field!r}")

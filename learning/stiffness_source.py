@@ -145,6 +145,10 @@ class GmrCdsStiffness(StiffnessSource):
                 zip(self.model.inputs, self.model.input_min, self.model.input_max, strict=True)]  # fmt: skip
         self.input_scale = np.array([m[0] for m in maps])
         self.input_offset = np.array([m[1] for m in maps])
+        # read every tick: plain attributes, not the (slower) pydantic model's
+        self._update_period = params.update_period
+        self._filter_time_constant = params.filter_time_constant
+        self._max_increase_rate = params.max_increase_rate
         self.reset()
 
     def _input_map(self, given, planned: np.ndarray | None) -> dict[str, AxisMapParams]:
@@ -211,8 +215,7 @@ class GmrCdsStiffness(StiffnessSource):
         return out
 
     def stiffness(self, position: np.ndarray, t: float) -> np.ndarray:
-        p = self.params
-        if self._target is None or t - self._last_update >= p.update_period:
+        if self._target is None or t - self._last_update >= self._update_period:
             self._target = self.target(position)
             self._last_update = t
         if self._output is None:
@@ -221,8 +224,9 @@ class GmrCdsStiffness(StiffnessSource):
             return self._output
         dt = max(t - self._last_t, 0.0)
         self._last_t = t
-        alpha = 1.0 if p.filter_time_constant == 0 else min(1.0, dt / p.filter_time_constant)
-        self._output = filter_step(self._output, self._target, alpha, p.max_increase_rate * dt)
+        tau = self._filter_time_constant
+        alpha = 1.0 if tau == 0 else min(1.0, dt / tau)
+        self._output = filter_step(self._output, self._target, alpha, self._max_increase_rate * dt)
         return self._output
 
 
