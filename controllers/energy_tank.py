@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from controllers.errors import ControllerError
+
 
 @dataclass
 class EnergyTank:
@@ -40,11 +42,11 @@ class EnergyTank:
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.floor <= self.level <= self.ceiling:
-            raise ValueError(
+            raise ControllerError(
                 f"need 0 <= floor <= level <= ceiling, got {self.floor}, {self.level}, {self.ceiling}"
             )
         if not 0.0 <= self.dissipation_fraction <= 1.0:
-            raise ValueError("dissipation_fraction must be in [0, 1]")
+            raise ControllerError("dissipation_fraction must be in [0, 1]")
 
     def admit(
         self,

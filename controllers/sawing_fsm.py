@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from controllers.base import CartesianReference
+from controllers.errors import ControllerError
 from controllers.trajectory import QuinticSegment, SegmentSequence, stroke_sequence
 
 
@@ -165,7 +166,7 @@ class SawingFSM:
         """Advance to time ``t`` [s] given the measured saw centre [m] and normal force [N, ≥ 0]."""
         plan = self.plan
         if self.phase is None:
-            raise RuntimeError("call start() before step()")
+            raise ControllerError("call start() before step()")
         if self.phase is Phase.APPROACH and t >= self._segment.end:
             self._enter(t, Phase.ENGAGE, "hover pose reached")
             self._force_since = None

@@ -21,6 +21,8 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from controllers.errors import ControllerError
+
 
 @njit(cache=True)
 def quintic_scaling(tau: float) -> tuple[float, float, float]:
@@ -67,7 +69,7 @@ class QuinticSegment:
 
     def __post_init__(self) -> None:
         if not self.duration > 0.0:
-            raise ValueError(f"segment duration must be positive, got {self.duration}")
+            raise ControllerError(f"segment duration must be positive, got {self.duration}")
         R0 = np.eye(3) if self.R0 is None else np.asarray(self.R0, dtype=float)
         axis_angle = np.zeros(3) if self.R1 is None else pin.log3(R0.T @ self.R1)  # R0 frame
         object.__setattr__(self, "_R0", R0)
@@ -97,10 +99,10 @@ class SegmentSequence:
 
     def __init__(self, segments: list[QuinticSegment]):
         if not segments:
-            raise ValueError("a sequence needs at least one segment")
+            raise ControllerError("a sequence needs at least one segment")
         for a, b in itertools.pairwise(segments):
             if abs(a.end - b.start) > 1e-12 or not np.allclose(a.p1, b.p0):
-                raise ValueError("segments must be contiguous in time and position")
+                raise ControllerError("segments must be contiguous in time and position")
         self.segments = segments
         self._starts = [s.start for s in segments]
 

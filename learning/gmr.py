@@ -253,7 +253,9 @@ class GMR:
         x = self._as_queries(x)
         _, _, h, mu_k, mean = self._terms(x)
         if far_field == "prior":
-            distance = box_distances(x, self.input_lo, self.input_hi, float(self.input_extent.max()))
+            distance = box_distances(
+                x, self.input_lo, self.input_hi, float(self.input_extent.max())
+            )
             beta = smoothstep_weights(distance, self.near, self.far)[:, None]
             mean_far = beta * mean + (1 - beta) * self._prior_out
         elif far_field != "extrapolate":

@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers.energy_tank import EnergyTank
+from controllers.errors import ControllerError
 
 
 def test_stiffness_step_is_blocked_when_the_tank_is_empty():
@@ -63,5 +64,5 @@ def test_never_negative_and_injection_bounded(seed):
 
 
 def test_invalid_tank_rejected():
-    with pytest.raises(ValueError):
+    with pytest.raises(ControllerError):
         EnergyTank(level=2.0, floor=0.0, ceiling=1.0)

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from controllers.errors import ControllerError
 from controllers.trajectory import QuinticSegment, SegmentSequence, quintic_scaling, stroke_sequence
 
 
@@ -62,7 +63,7 @@ def test_stroke_sequence_alternates_and_is_contiguous():
 def test_sequence_rejects_gaps_and_bad_durations():
     a = QuinticSegment(np.zeros(3), np.ones(3), 1.0, 0.0)
     b = QuinticSegment(np.ones(3), np.zeros(3), 1.0, 1.5)
-    with pytest.raises(ValueError, match="contiguous"):
+    with pytest.raises(ControllerError, match="contiguous"):
         SegmentSequence([a, b])
-    with pytest.raises(ValueError, match="positive"):
+    with pytest.raises(ControllerError, match="positive"):
         QuinticSegment(np.zeros(3), np.ones(3), 0.0)

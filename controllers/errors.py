@@ -1,0 +1,9 @@
+"""Errors of the controllers package (all :class:`framework.errors.StiffcastError`)."""
+
+from __future__ import annotations
+
+from framework.errors import StiffcastError
+
+
+class ControllerError(StiffcastError):
+    """A controller, planner or energy tank was given values it cannot work with."""
