@@ -44,6 +44,9 @@ from sim.world import ROBOT_NAMES, SawingWorld
 
 #: Torque and rate checks allow for float rounding only.
 LIMIT_TOLERANCE = 1e-9
+#: A joint counts as past its position limit beyond this [rad] (PyBullet's joint solver lets
+#: a joint at its stop sink in by a few µrad).
+JOINT_TOLERANCE = 1e-4
 #: Simulated time [s] an episode goes on (arms in safe stop) after a plugin fault.
 PLUGIN_FAULT_STOP = 0.5
 _NO_DIAGNOSTICS = ControllerDiagnostics()
@@ -146,6 +149,7 @@ class Episode:
                          for i in cfg.disturbances.impulses]  # fmt: skip
         self.rate_step = PANDA_TORQUE_RATE_LIMIT * self.dt
         self.limit_violations = self.rate_violations = self.infeasible_ticks = 0
+        self.joint_limit_violations = 0
         self.strokes_done = 0
         self.fault: str | None = None
         self.fault_kind: str | None = None
@@ -223,7 +227,9 @@ class Episode:
 
     # -- the steps ----------------------------------------------------------------------------
     def _sense(self, arm: _Arm) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q̇) as the controller measures them (with the configured sensor noise)."""
         q, dq = self.world.joint_state(arm.name)
+        self._count_joint_limits(arm, q)  # the true q
         dist = self.config.disturbances
         if dist.joint_position_noise:
             q = q + self.rng.normal(scale=dist.joint_position_noise, size=7)
@@ -274,6 +280,12 @@ class Episode:
         if safety.stop_on_empty_tank and diag.tank_empty:
             self._set_fault(f"robot {arm.name}: energy tank empty ({diag.tank_level:.3g} J)",
                             "controller")  # fmt: skip
+
+    def _count_joint_limits(self, arm: _Arm, q: np.ndarray) -> None:
+        """Ticks on which a joint is past its position limit (by more than JOINT_TOLERANCE)."""
+        model = arm.model
+        if np.any(q < model.q_min - JOINT_TOLERANCE) or np.any(q > model.q_max + JOINT_TOLERANCE):
+            self.joint_limit_violations += 1
 
     def _count_limits(self, arm: _Arm, tau: np.ndarray) -> None:
         """Independent check of what reaches the joints (the safety layer makes both zero)."""
@@ -380,6 +392,7 @@ class Episode:
             qp_infeasible_ticks=self.infeasible_ticks,
             extra={
                 "completed": completed,
+                "joint_limit_violations": self.joint_limit_violations,
                 "fault": self.fault,
                 "fault_kind": self.fault_kind,
                 "safety": safety,

@@ -113,11 +113,12 @@ class SawingWorld:
         self._floor_top = world.wood.position[2] - world.wood.initial_kerf_depth
 
     # -- construction ---------------------------------------------------------------------
-    def _build_saw(self, position: np.ndarray, extra_mass: float) -> None:
+    def _build_saw(self, position: np.ndarray, mass_error: float) -> None:
+        """The saw body: (1 + mass_error) × the configured mass (the error is the model's)."""
         pb, g, cfg = self._pb, SawGeometry.from_config(self.config.world.saw), self.config
         half = [0.5 * g.blade_thickness, 0.5 * g.length, 0.5 * g.blade_height]
         shape = pb.createCollisionShape(p.GEOM_BOX, halfExtents=half)
-        mass = cfg.world.saw.mass + extra_mass
+        mass = cfg.world.saw.mass * (1.0 + mass_error)
         self.saw = pb.createMultiBody(mass, shape, -1, list(position), [0, 0, 0, 1])
         pb.changeDynamics(self.saw, -1, lateralFriction=1.0, linearDamping=0.0,
                           angularDamping=0.0)  # fmt: skip

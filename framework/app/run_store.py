@@ -50,3 +50,15 @@ class RunStore:
         self.last_run = final
 
     last_run: Path | None = None
+
+    def new_folder(self, name: str) -> Path:
+        """Create and return a visible, empty ``<name>-<timestamp>`` folder (a sweep's or a
+        campaign's: its runs inside are atomic, the folder itself is filled as they finish)."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        while True:
+            folder = self._final_path(name, dt.datetime.now())
+            try:
+                folder.mkdir()
+            except FileExistsError:  # taken between the check and the mkdir
+                continue
+            return folder

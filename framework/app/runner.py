@@ -8,6 +8,8 @@ metrics against DESIGN.md's keys and writes ``metrics.json`` — all inside an a
 from __future__ import annotations
 
 import json
+import os
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +18,7 @@ from typing import Any
 import yaml
 from tqdm import tqdm
 
+from framework.app.executor import Executor, SerialExecutor
 from framework.app.run_store import RunStore
 from framework.config.loader import LoadedConfig, expand_sweep
 from framework.errors import RunError
@@ -80,46 +83,116 @@ def run_experiment(
     return RunResult(store.last_run, metrics)
 
 
+@dataclass(frozen=True)
+class PointJob:
+    """One run of a sweep or campaign, as an executor ships it to a worker."""
+
+    index: int
+    name: str  # the run folder's name prefix, e.g. ``e1_stiffness_z-03``
+    loaded: LoadedConfig
+    folder: Path  # where its run folder goes
+    backend: Backend
+
+
+def run_point(job: PointJob) -> dict[str, Any]:
+    """Run ``job`` into its own atomic folder: ``{"folder", "metrics"}``, or ``{"folder": None,
+    "error"}`` when it raised (the error, not the exception: it crosses process boundaries)."""
+    store = RunStore(job.folder)
+    try:
+        with store.new_run(job.name) as run_dir:
+            metrics = _run_into(job.loaded, run_dir, job.backend, progress=False)
+    except Exception as exc:  # one failed point must not lose the others
+        return {"folder": None, "error": f"{type(exc).__name__}: {exc}"}
+    return {"folder": store.last_run.name, "metrics": metrics}
+
+
+def run_jobs(jobs: list[PointJob], executor: Executor | None, progress: bool,
+             description: str) -> dict[int, dict[str, Any]]:  # fmt: skip
+    """Every job on ``executor`` (default: serial), with one progress bar over all of them."""
+    executor = executor or SerialExecutor()
+    results = {}
+    with tqdm(total=len(jobs), desc=description, unit="run", disable=not progress) as bar:
+        for job, result in executor.run(run_point, jobs):
+            results[job.index] = result
+            bar.update(1)
+    return results
+
+
+SWEEP_CONFIG = "sweep.yaml"
+
+
 def run_sweep(
     loaded: LoadedConfig,
     backend: Backend = simulation_backend,
     progress: bool = True,
     root: Path | None = None,
     sweep_figures: SweepFigures | None = simulation_sweep_figures,
+    executor: Executor | None = None,
+    resume: Path | None = None,
 ) -> RunResult:
     """Run every point of the ``sweep:`` block; write ``summary.json`` beside the child runs.
 
-    Each point is its own atomic run folder. A point that raises leaves no folder and is listed
-    with its ``error``; it and any point ended by a plugin fault are listed in ``failed``
-    (point indices), and the sweep goes on. The sweep folder itself is atomic (an interrupt
-    leaves nothing). The returned ``metrics`` is the summary (entries under ``"runs"``).
+    The sweep folder holds ``sweep.yaml`` (the config it runs), one atomic run folder per point
+    and, once every point has run, ``summary.json``. A point that raises leaves no folder and is
+    listed with its ``error``; it and any point ended by a plugin fault are listed in ``failed``
+    (point indices), and the sweep goes on. ``resume`` continues an interrupted sweep folder:
+    only the points without a finished run folder run again. The returned ``metrics`` is the
+    summary (entries under ``"runs"``, in point order).
     """
     points = expand_sweep(loaded)
-    store = RunStore(root if root is not None else loaded.config.outputs.root)
     name = loaded.config.name
-    with store.new_run(name) as sweep_dir:
-        entries, failed = [], []
-        children = RunStore(sweep_dir)
-        for point in tqdm(points, desc=f"sweep {name}", unit="run", disable=not progress):
-            child_name = f"{name}-{point.index:02d}"
-            entry: dict[str, Any] = {"parameters": point.assignments}
-            try:
-                with children.new_run(child_name) as run_dir:
-                    metrics = _run_into(point.loaded, run_dir, backend, progress=False)
-            except Exception as exc:  # one failed point must not lose the others
-                entry.update(folder=None, error=f"{type(exc).__name__}: {exc}")
-                failed.append(point.index)
-            else:
-                entry.update(folder=children.last_run.name, metrics=metrics)
-                if metrics.get("fault_kind") == "plugin":
-                    failed.append(point.index)
-            entries.append(entry)
-        summary = {"name": name, "config": str(loaded.path), "runs": entries, "failed": failed}
-        write_json(sweep_dir / "summary.json", summary)
-        if sweep_figures is not None and loaded.config.outputs.figures:
-            (sweep_dir / "figures").mkdir()
-            sweep_figures(sweep_dir, _finished(summary))
-    return RunResult(store.last_run, summary)
+    sweep_dir = _sweep_folder(loaded, root, resume)
+    done = _finished_points(sweep_dir, name) if resume is not None else {}
+    jobs = [PointJob(p.index, f"{name}-{p.index:02d}", p.loaded, sweep_dir, backend)
+            for p in points if p.index not in done]  # fmt: skip
+    results = {**done, **run_jobs(jobs, executor, progress, f"sweep {name}")}
+    entries, failed = [], []
+    for point in points:
+        result = results[point.index]
+        entries.append({"parameters": point.assignments, **result})
+        if "error" in result or result["metrics"].get("fault_kind") == "plugin":
+            failed.append(point.index)
+    summary = {"name": name, "config": str(loaded.path), "runs": entries, "failed": failed}
+    write_json_atomic(sweep_dir / "summary.json", summary)
+    if sweep_figures is not None and loaded.config.outputs.figures:
+        (sweep_dir / "figures").mkdir(exist_ok=True)
+        sweep_figures(sweep_dir, _finished(summary))
+    return RunResult(sweep_dir, summary)
+
+
+def _sweep_folder(loaded: LoadedConfig, root: Path | None, resume: Path | None) -> Path:
+    """A new visible sweep folder with ``sweep.yaml``, or the checked ``resume`` folder."""
+    text = yaml.safe_dump(loaded.raw, sort_keys=False)
+    if resume is not None:
+        recorded = resume / SWEEP_CONFIG
+        if not recorded.is_file():
+            raise RunError(f"{resume}: not a sweep folder (no {SWEEP_CONFIG})")
+        if yaml.safe_load(recorded.read_text(encoding="utf-8")) != yaml.safe_load(text):
+            raise RunError(f"{resume} was made from another config than {loaded.path}")
+        for stale in resume.glob(".tmp-*"):  # runs killed mid-way
+            shutil.rmtree(stale, ignore_errors=True)
+        return resume
+    store = RunStore(root if root is not None else loaded.config.outputs.root)
+    folder = store.new_folder(loaded.config.name)
+    (folder / SWEEP_CONFIG).write_text(text, encoding="utf-8")
+    return folder
+
+
+def _finished_points(sweep_dir: Path, name: str) -> dict[int, dict[str, Any]]:
+    """Points of ``sweep_dir`` that have a finished run folder (``<name>-NN-…/metrics.json``)."""
+    done = {}
+    for metrics in sorted(sweep_dir.glob(f"{name}-[0-9]*/metrics.json")):
+        index = int(metrics.parent.name[len(name) + 1 :].split("-")[0])
+        done[index] = {"folder": metrics.parent.name,
+                       "metrics": json.loads(metrics.read_text(encoding="utf-8"))}  # fmt: skip
+    return done
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to a temporary file beside ``path``, then rename it over ``path``."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    write_json(tmp, data)
+    os.replace(tmp, path)
 
 
 def _finished(summary: dict[str, Any]) -> dict[str, Any]:

@@ -9,10 +9,12 @@ Bump :data:`SCHEMA_VERSION` and record it in CHANGELOG.md on any incompatible ch
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
+import numpy as np
 import pydantic
-from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
+from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 
 SCHEMA_VERSION = 1
 
@@ -81,7 +83,9 @@ class DisturbanceConfig(Strict):
     joint_position_noise: NonNegativeFloat = 0.0  # [rad] std of the measured q
     joint_velocity_noise: NonNegativeFloat = 0.0  # [rad/s] std of the measured q̇
     dropped_tick_probability: float = Field(0.0, ge=0.0, lt=1.0)  # previous τ held on a drop
-    payload_mass_error: float = 0.0  # [kg] added to the simulated saw, unknown to the model
+    # relative error of the simulated saw's mass, unknown to the controllers: the simulated
+    # saw weighs (1 + payload_mass_error) × world.saw.mass
+    payload_mass_error: float = Field(0.0, ge=-0.5, le=1.0)
 
 
 class WorldConfig(Strict):
@@ -149,6 +153,92 @@ class OutputsConfig(Strict):
     figures: bool = True
 
 
+class NormalConfig(Strict):
+    mean: float
+    std: NonNegativeFloat
+    low: float = -math.inf
+    high: float = math.inf
+
+    @pydantic.model_validator(mode="after")
+    def _bounds(self) -> NormalConfig:
+        if not (self.low < self.high and self.low <= self.mean <= self.high):
+            raise ValueError("normal needs low < high and the mean inside them")
+        return self
+
+
+class DistributionConfig(Strict):
+    """How one campaign parameter is drawn; exactly one field.
+
+    ``uniform: [low, high]`` (numbers, or equal-length lists drawn element-wise);
+    ``loguniform: [low, high]`` (0 < low < high); ``normal: {mean, std, low, high}`` (redrawn
+    until inside the bounds); ``choice: [v1, v2, …]`` (any YAML values, equally likely).
+    """
+
+    uniform: tuple[Any, Any] | None = None
+    loguniform: tuple[PositiveFloat, PositiveFloat] | None = None
+    normal: NormalConfig | None = None
+    choice: list[Any] | None = Field(None, min_length=1)
+
+    @pydantic.model_validator(mode="after")
+    def _exactly_one(self) -> DistributionConfig:
+        given = [
+            k for k in ("uniform", "loguniform", "normal", "choice") if getattr(self, k) is not None
+        ]
+        if len(given) != 1:
+            raise ValueError(
+                f"give exactly one of uniform, loguniform, normal, choice (got {given})"
+            )
+        if self.loguniform is not None and not self.loguniform[0] < self.loguniform[1]:
+            raise ValueError("loguniform needs 0 < low < high")
+        if self.uniform is not None:
+            low, high = (np.atleast_1d(np.asarray(v, dtype=float)) for v in self.uniform)
+            if (
+                low.shape != high.shape
+                or not np.all(np.isfinite(low) & np.isfinite(high))
+                or np.any(high < low)
+            ):
+                raise ValueError("uniform needs finite [low, high] of one shape with low <= high")
+        return self
+
+
+class ImpulseDistributionConfig(Strict):
+    """A random number of saw impulses, each with a random time, duration, direction (uniform on
+    the sphere) and magnitude."""
+
+    count: tuple[NonNegativeInt, NonNegativeInt] = (0, 3)  # inclusive
+    time: tuple[NonNegativeFloat, NonNegativeFloat]  # [s]
+    duration: tuple[PositiveFloat, PositiveFloat] = (0.005, 0.05)  # [s]
+    magnitude: tuple[NonNegativeFloat, NonNegativeFloat] = (0.0, 50.0)  # [N]
+
+    @pydantic.model_validator(mode="after")
+    def _ordered(self) -> ImpulseDistributionConfig:
+        for key in ("count", "time", "duration", "magnitude"):
+            low, high = getattr(self, key)
+            if low > high:
+                raise ValueError(f"{key} needs [low, high] with low <= high")
+        return self
+
+
+class CampaignVariantConfig(Strict):
+    """One arm of a campaign: values it sets and parameters it draws on top of the common ones."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")]
+    set: dict[str, Any] = Field(default_factory=dict)  # key.path: value
+    parameters: dict[str, DistributionConfig] = Field(default_factory=dict)
+
+
+class CampaignConfig(Strict):
+    """``stiffcast campaign``: ``episodes`` runs, each drawing its own values from ``seed``."""
+
+    episodes: PositiveInt
+    seed: NonNegativeInt = 0
+    variants: list[CampaignVariantConfig] = Field(
+        default_factory=list
+    )  # one per episode, uniformly
+    parameters: dict[str, DistributionConfig] = Field(default_factory=dict)  # key.path: draw
+    impulses: ImpulseDistributionConfig | None = None
+
+
 class ExperimentConfig(Strict):
     """One experiment: everything a run needs, nothing it does not recognise."""
 
@@ -169,6 +259,7 @@ class ExperimentConfig(Strict):
     # Each item is one sweep axis: its key paths take their values together (zipped); the
     # axes combine as a Cartesian product.
     sweep: list[dict[str, list[Any]]] | None = None
+    campaign: CampaignConfig | None = None
 
     @pydantic.model_validator(mode="after")
     def _kerf_fits_blade(self) -> ExperimentConfig:

@@ -7,6 +7,30 @@ import sys
 from pathlib import Path
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from framework.app.campaign import run_campaign
+    from framework.app.executor import make_executor
+    from framework.config import load_config
+
+    loaded = load_config(args.file, args.set)
+    executor = make_executor(args.executor, args.workers, args.address)
+    result = run_campaign(loaded, progress=not args.quiet, root=args.root, executor=executor)
+    print(result.report)
+    print(f"campaign written to {result.path} (summary.json, campaign.md)")
+    if result.crashes:
+        print(f"stiffcast: error: {result.crashes} of {result.episodes} episodes crashed "
+              f"(see campaign.md)", file=sys.stderr)  # fmt: skip
+        return 1
+    return 0
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from framework.app.transfer_check import stiffness_along_plan, warnings
     from framework.config import expand_sweep, load_config
@@ -55,12 +79,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from framework.app.executor import make_executor
     from framework.app.report import collect_rows, table
     from framework.app.runner import run_sweep
     from framework.config import load_config
 
     loaded = load_config(args.file, args.set)
-    result = run_sweep(loaded, progress=not args.quiet, root=args.root)
+    executor = make_executor(args.executor, args.workers, args.address)
+    resume = Path(args.resume) if args.resume is not None else None
+    result = run_sweep(loaded, progress=not args.quiet, root=args.root, executor=executor,
+                       resume=resume)  # fmt: skip
     print(table(collect_rows([result.path])))
     print(f"sweep written to {result.path} (summary.json)")
     failed = result.metrics["failed"]
@@ -125,6 +153,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     for name, func, help_ in (
         ("run", _cmd_run, "run one experiment"),
         ("sweep", _cmd_sweep, "run every point of a config's sweep block"),
+        ("campaign", _cmd_campaign, "run a randomised campaign of episodes (campaign: block)"),
     ):
         p = experiment_parser(name, help_)
         p.add_argument(
@@ -134,6 +163,16 @@ def register(sub: argparse._SubParsersAction) -> None:
             help="run store folder (default: the config's outputs.root)",
         )
         p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+        if name != "run":
+            p.add_argument("--workers", type=_positive_int, default=None,
+                           help="parallel runs (default: the number of cores; 1 = serial)")  # fmt: skip
+            p.add_argument("--executor", choices=["pool", "ray"], default="pool",
+                           help="a local process pool (default) or Ray tasks")  # fmt: skip
+            p.add_argument("--address", default=None,
+                           help="an existing Ray cluster (with --executor ray)")  # fmt: skip
+        if name == "sweep":
+            p.add_argument("--resume", default=None, metavar="DIR",
+                           help="complete an interrupted sweep folder: only missing points run")  # fmt: skip
         p.set_defaults(func=func)
 
     p = experiment_parser("stability", "closed-loop poles of the sawing axis along one stroke")

@@ -1,0 +1,205 @@
+"""``stiffcast campaign FILE``: a randomised fault campaign of episodes, on any executor.
+
+The config's ``campaign:`` block (:class:`framework.config.schema.CampaignConfig`) says how many
+episodes, a seed, and what to draw. Episode i draws from its own generator
+``numpy.random.default_rng([seed, i])`` — so an episode's values do not depend on how many
+episodes run or in which order — in this order: a variant (uniformly, if any; it sets its
+``set`` values), the common ``parameters`` then the variant's (each a key path of the config
+and a distribution), then the impulses; the episode's own ``seed`` (disturbance noise, dropped
+ticks) is drawn too unless a parameter sets it. Every drawn config is validated like a file.
+
+The campaign folder holds ``campaign.yaml`` (the config), one atomic run folder per episode,
+``summary.json`` (every episode's drawn values, metrics, fault and crash) and ``campaign.md``:
+crashes (an exception in the run, or a plugin fault), faults by kind, safety interventions,
+limit violations and non-finite values in the logs.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from framework.app.executor import Executor
+from framework.app.run_store import RunStore
+from framework.app.runner import (
+    Backend,
+    PointJob,
+    run_jobs,
+    simulation_backend,
+    write_json_atomic,
+)
+from framework.config.loader import LoadedConfig, set_path, validate
+from framework.config.schema import CampaignConfig, DistributionConfig, ImpulseDistributionConfig
+from framework.errors import ConfigError
+
+#: Log keys that must be finite in every row of a healthy episode.
+FINITE_LOG_KEYS = ("t", "saw_position", "tilt_deg", "A_position", "B_position", "A_error",
+                   "B_error", "A_tau", "B_tau")  # fmt: skip
+#: ``metrics.json`` counters of what reached the joints (all zero in a healthy campaign).
+VIOLATIONS = ("torque_limit_violations", "torque_rate_violations", "joint_limit_violations")
+
+
+def draw(distribution: DistributionConfig, rng: np.random.Generator) -> Any:
+    """One value of ``distribution`` (schema docstring), as plain YAML-able Python."""
+    if distribution.choice is not None:
+        return copy.deepcopy(distribution.choice[int(rng.integers(len(distribution.choice)))])
+    if distribution.uniform is not None:
+        low, high = (np.asarray(v, dtype=float) for v in distribution.uniform)
+        return np.asarray(rng.uniform(low, high)).tolist()  # a float, or a list
+    if distribution.loguniform is not None:
+        low, high = distribution.loguniform
+        return float(math.exp(rng.uniform(math.log(low), math.log(high))))
+    normal = distribution.normal
+    for _ in range(1000):
+        value = float(rng.normal(normal.mean, normal.std))
+        if normal.low <= value <= normal.high:
+            return value
+    return float(min(max(normal.mean, normal.low), normal.high))
+
+
+def draw_impulses(spec: ImpulseDistributionConfig, rng: np.random.Generator) -> list[dict]:
+    """``spec.count`` impulses, each at a uniform time, duration and magnitude, in a uniformly
+    random direction."""
+    impulses = []
+    for _ in range(int(rng.integers(spec.count[0], spec.count[1] + 1))):
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        magnitude = rng.uniform(*spec.magnitude)
+        impulses.append({"time": float(rng.uniform(*spec.time)),
+                         "duration": float(rng.uniform(*spec.duration)),
+                         "force": (magnitude * direction).tolist()})  # fmt: skip
+    return impulses
+
+
+@dataclass(frozen=True)
+class Episode:
+    index: int
+    variant: str | None
+    drawn: dict[str, Any]  # key.path → value
+    loaded: LoadedConfig
+
+
+def draw_episode(loaded: LoadedConfig, campaign: CampaignConfig, index: int) -> Episode:
+    """Episode ``index`` of the campaign (module docstring)."""
+    rng = np.random.default_rng([campaign.seed, index])
+    raw = {k: v for k, v in copy.deepcopy(loaded.raw).items() if k != "campaign"}
+    drawn: dict[str, Any] = {}
+    variant = None
+    parameters = dict(campaign.parameters)
+    if campaign.variants:
+        variant = campaign.variants[int(rng.integers(len(campaign.variants)))]
+        for key, value in variant.set.items():
+            set_path(raw, key, copy.deepcopy(value))
+        parameters.update(variant.parameters)
+    for key, distribution in parameters.items():
+        drawn[key] = draw(distribution, rng)
+    if campaign.impulses is not None:
+        drawn["disturbances.impulses"] = draw_impulses(campaign.impulses, rng)
+    if "seed" not in drawn:
+        drawn["seed"] = int(rng.integers(2**31))
+    for key, value in drawn.items():
+        set_path(raw, key, copy.deepcopy(value))
+    try:
+        child = validate(raw, loaded.path)
+    except ConfigError as exc:
+        raise ConfigError(loaded.path, [(f"campaign episode {index} -> {k}", m)
+                                        for k, m in exc.problems]) from None  # fmt: skip
+    return Episode(index, variant.name if variant else None, drawn, child)
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    path: Path
+    summary: dict[str, Any]
+    report: str
+
+    @property
+    def crashes(self) -> int:
+        return sum(e["crash"] is not None for e in self.summary["episodes"])
+
+    @property
+    def episodes(self) -> int:
+        return len(self.summary["episodes"])
+
+
+def run_campaign(loaded: LoadedConfig, backend: Backend = simulation_backend,
+                 progress: bool = True, root: Path | None = None,
+                 executor: Executor | None = None) -> CampaignResult:  # fmt: skip
+    """Draw and run every episode; write ``summary.json`` and ``campaign.md``."""
+    campaign = loaded.config.campaign
+    if campaign is None:
+        raise ConfigError(loaded.path, [("campaign", "this experiment has no campaign block")])
+    name = loaded.config.name
+    episodes = [draw_episode(loaded, campaign, i) for i in range(campaign.episodes)]
+    store = RunStore(root if root is not None else loaded.config.outputs.root)
+    folder = store.new_folder(name)
+    (folder / "campaign.yaml").write_text(yaml.safe_dump(loaded.raw, sort_keys=False),
+                                          encoding="utf-8")  # fmt: skip
+    jobs = [PointJob(e.index, f"{name}-{e.index:03d}", e.loaded, folder, backend) for e in episodes]
+    results = run_jobs(jobs, executor, progress, f"campaign {name}")
+    entries = [_entry(e, results[e.index], folder) for e in episodes]
+    summary = {"name": name, "config": str(loaded.path), "seed": campaign.seed, "episodes": entries}
+    write_json_atomic(folder / "summary.json", summary)
+    report = campaign_report(summary)
+    (folder / "campaign.md").write_text(report, encoding="utf-8")
+    return CampaignResult(folder, summary, report)
+
+
+def _entry(episode: Episode, result: dict[str, Any], folder: Path) -> dict[str, Any]:
+    metrics = result.get("metrics")
+    crash = result.get("error")
+    if crash is None and metrics.get("fault_kind") == "plugin":
+        crash = metrics["fault"]
+    nonfinite = None
+    if result["folder"] is not None:
+        with np.load(folder / result["folder"] / "log.npz") as log:
+            nonfinite = sum(int(np.count_nonzero(~np.isfinite(log[k]))) for k in FINITE_LOG_KEYS
+                            if k in log)  # fmt: skip
+    return {"index": episode.index, "variant": episode.variant, "drawn": episode.drawn,
+            "folder": result["folder"], "metrics": metrics, "crash": crash,
+            "nonfinite_log_values": nonfinite}  # fmt: skip
+
+
+def campaign_report(summary: dict[str, Any]) -> str:
+    """The markdown tables of ``campaign.md``."""
+    entries = summary["episodes"]
+    ran = [e for e in entries if e["metrics"] is not None]
+    crashes = [e for e in entries if e["crash"] is not None]
+    faults = Counter(e["metrics"].get("fault_kind") or "none" for e in ran)
+    completed = sum(bool(e["metrics"].get("completed")) for e in ran)
+    lines = [f"# Campaign {summary['name']} (seed {summary['seed']}, {len(entries)} episodes)", "",
+             "| outcome | episodes |", "|---|---|",
+             f"| completed (every stroke, no fault) | {completed} |",
+             f"| crashed (exception or plugin fault) | {len(crashes)} |"]  # fmt: skip
+    lines += [f"| fault: {kind} | {count} |" for kind, count in sorted(faults.items())]
+    lines += ["", "| what reached the joints / the logs | total |", "|---|---|"]
+    for key in VIOLATIONS:
+        lines.append(f"| {key} | {sum(e['metrics'].get(key, 0) for e in ran)} |")
+    lines.append(f"| non-finite log values | {sum(e['nonfinite_log_values'] or 0 for e in ran)} |")
+    safety = Counter()
+    for e in ran:
+        safety.update({k: v for k, v in e["metrics"].get("safety", {}).items() if k != "robots"})
+    lines += ["", "| safety layer | ticks (episodes) |", "|---|---|"]
+    for key in sorted(safety):
+        touched = sum(e["metrics"].get("safety", {}).get(key, 0) > 0 for e in ran)
+        lines.append(f"| {key} | {safety[key]} ({touched}) |")
+    reasons = Counter(_reason(e["metrics"]["fault"]) for e in ran if e["metrics"].get("fault"))
+    if reasons:
+        lines += ["", "| fault | episodes |", "|---|---|"]
+        lines += [f"| {reason} | {n} |" for reason, n in reasons.most_common()]
+    if crashes:
+        lines += ["", "| crashed episode | variant | message |", "|---|---|---|"]
+        lines += [f"| {e['index']} | {e['variant']} | {e['crash']} |" for e in crashes]
+    return "\n".join(lines) + "\n"
+
+
+def _reason(fault: str) -> str:
+    """A fault message without its numbers, to group episodes by cause."""
+    return " ".join(w for w in fault.replace(":", " :").split() if not any(c.isdigit() for c in w))
