@@ -28,7 +28,7 @@ from framework.registry import CONTROLLERS
 
 
 class EnergyTankParams(pydantic.BaseModel):
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     enabled: bool = False
     initial: NonNegativeFloat = 0.5  # [J]
@@ -40,7 +40,7 @@ class EnergyTankParams(pydantic.BaseModel):
 class ImpedanceParams(pydantic.BaseModel):
     """Gains of the Cartesian impedance law (SI units)."""
 
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     damping_ratio: PositiveFloat = 1.0  # ζ [-]
     rotational_stiffness: NonNegativeFloat = 30.0  # [N·m/rad]

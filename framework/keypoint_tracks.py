@@ -14,7 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from framework.errors import StiffcastError
-from framework.npz_io import DataFileError, read_npz, write_npz
+from framework.npz_io import (
+    DataFileError,
+    read_npz,
+    real_array,
+    string_list,
+    string_value,
+    write_npz,
+)
 
 KEYPOINTS = ("shoulder", "elbow", "wrist")
 
@@ -90,23 +97,32 @@ def load_tracks(path: str | Path) -> KeypointTracks:
         raise TracksFileError(str(exc)) from None
     if "subjects" not in data:
         raise TracksFileError(f"{path}: not a keypoint-tracks file (no 'subjects')")
+    error = TracksFileError
     subjects = {}
-    for name in (str(s) for s in data["subjects"]):
-        keys = [f"{name}_{k}" for k in ("t", *KEYPOINTS, "valid", "side")]
-        missing = [k for k in keys if k not in data]
-        if missing:
-            raise TracksFileError(f"{path}: missing {', '.join(missing)}")
+    for name in string_list(data, "subjects", path, error):
+        n = None
         try:
-            subjects[name] = SubjectTrack(
-                t=data[f"{name}_t"].astype(float),
-                shoulder=data[f"{name}_shoulder"].astype(float),
-                elbow=data[f"{name}_elbow"].astype(float),
-                wrist=data[f"{name}_wrist"].astype(float),
-                valid=data[f"{name}_valid"].astype(bool),
-                side=str(data[f"{name}_side"]),
-            )
+            t = real_array(data, f"{name}_t", path, error, ndim=1)
+            n = len(t)
+            if n == 0:
+                raise TracksFileError(f"{path}: subject {name} has no frames")
+            points = {k: real_array(data, f"{name}_{k}", path, error, shape=(n, 3))
+                      for k in KEYPOINTS}  # fmt: skip
+            valid_key = f"{name}_valid"
+            if (
+                valid_key not in data
+                or data[valid_key].dtype.kind not in "biu"
+                or data[valid_key].shape != (n,)
+            ):
+                raise TracksFileError(f"{path}: '{valid_key}' must be {n} booleans")
+            subjects[name] = SubjectTrack(t=t, valid=data[valid_key].astype(bool),
+                                          side=string_value(data, f"{name}_side", path, error),
+                                          **points)  # fmt: skip
         except TracksFileError as exc:
-            raise TracksFileError(f"{path}: subject {name}: {exc}") from None
-    source = str(data["source"]) if "source" in data else ""
-    intr = tuple(float(v) for v in data["intrinsics"]) if "intrinsics" in data else (0.0,) * 4
+            message = str(exc)
+            raise TracksFileError(message if message.startswith(str(path)) else
+                                  f"{path}: subject {name}: {message}") from None  # fmt: skip
+    source = string_value(data, "source", path, error) if "source" in data else ""
+    intr = (tuple(float(v) for v in real_array(data, "intrinsics", path, error, shape=(4,)))
+            if "intrinsics" in data else (0.0,) * 4)  # fmt: skip
     return KeypointTracks(subjects, source, intr)

@@ -81,3 +81,50 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray], compressed: bool 
 
 def write_npy(path: str | Path, array: np.ndarray) -> Path:
     return write_atomic(path, lambda f: np.save(f, array))
+
+
+def real_array(data: dict[str, np.ndarray], key: str, path: Path, error: type[StiffcastError],
+               ndim: int | None = None, shape: tuple | None = None,
+               integer: bool = False) -> np.ndarray:  # fmt: skip
+    """``data[key]`` checked: real numbers (no strings, booleans or complex), finite, with
+    ``ndim``/``shape`` (None entries of ``shape`` match any length); float64 (int64 when
+    ``integer``). Raises ``error`` naming the file and the key."""
+    if key not in data:
+        raise error(f"{path}: missing '{key}'")
+    value = data[key]
+    kinds = "iu" if integer else "iuf"
+    if value.dtype.kind not in kinds:
+        want = "integers" if integer else "real numbers"
+        raise error(f"{path}: '{key}' must hold {want}, got dtype {value.dtype}")
+    if ndim is not None and value.ndim != ndim:
+        raise error(f"{path}: '{key}' must be {ndim}-dimensional, got shape {value.shape}")
+    if shape is not None and (value.ndim != len(shape) or any(
+            s is not None and s != v for s, v in zip(shape, value.shape, strict=True))):  # fmt: skip
+        want = "×".join("N" if s is None else str(s) for s in shape)
+        raise error(f"{path}: '{key}' must be {want}, got shape {value.shape}")
+    if not integer and not np.all(np.isfinite(value)):
+        raise error(f"{path}: '{key}' holds NaN or infinite values")
+    return value.astype(np.int64 if integer else np.float64)
+
+
+def string_value(data: dict[str, np.ndarray], key: str, path: Path,
+                 error: type[StiffcastError]) -> str:  # fmt: skip
+    """``data[key]`` as one string (a 0-d unicode array)."""
+    if key not in data:
+        raise error(f"{path}: missing '{key}'")
+    value = data[key]
+    if value.dtype.kind != "U" or value.ndim != 0:
+        raise error(f"{path}: '{key}' must be one string, got {value.dtype} of shape {value.shape}")
+    return str(value)
+
+
+def string_list(data: dict[str, np.ndarray], key: str, path: Path,
+                error: type[StiffcastError]) -> list[str]:  # fmt: skip
+    """``data[key]`` as a non-empty list of strings (a 1-d unicode array)."""
+    if key not in data:
+        raise error(f"{path}: missing '{key}'")
+    value = data[key]
+    if value.dtype.kind != "U" or value.ndim != 1 or len(value) == 0:
+        raise error(f"{path}: '{key}' must be a non-empty list of strings, got {value.dtype} "
+                    f"of shape {value.shape}")  # fmt: skip
+    return [str(v) for v in value]

@@ -17,7 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.npz_io import DataFileError, read_npz, write_npz
+from framework.npz_io import (
+    DataFileError,
+    read_npz,
+    real_array,
+    string_list,
+    string_value,
+    write_npz,
+)
 from learning.demonstrations import INPUT_SETS
 from learning.errors import LearningError, ModelFileError
 from learning.gmr import GMR, GaussianMixtureModel
@@ -100,45 +107,49 @@ def load_model(path: str | Path) -> StiffnessModel:
     missing = [k for k in _REQUIRED if k not in arrays]
     if missing:
         raise ModelFileError(f"{path}: not a stiffcast model file, missing {', '.join(missing)}")
+    error = ModelFileError
+    input_dims = real_array(arrays, "input_dims", path, error, ndim=1, integer=True)
+    output_dims = real_array(arrays, "output_dims", path, error, shape=(STIFFNESS_VECTOR_DIM,),
+                             integer=True)  # fmt: skip
+    scalars = {
+        k: float(real_array(arrays, k, path, error, ndim=0)) for k in ("alpha1", "alpha2", "acc")
+    }
+    for key, value in scalars.items():
+        if value <= 0:
+            raise ModelFileError(f"{path}: '{key}' must be positive, got {value}")
+    n_in = len(input_dims)
+    input_min = real_array(arrays, "input_min", path, error, shape=(n_in,))
+    input_max = real_array(arrays, "input_max", path, error, shape=(n_in,))
+    if np.any(input_max < input_min):
+        raise ModelFileError(f"{path}: 'input_max' must not be below 'input_min'")
+    mean_stiffness = real_array(arrays, "mean_stiffness", path, error, shape=(3, 3))
+    if np.abs(mean_stiffness - mean_stiffness.T).max() > 1e-6 * max(1.0, np.abs(mean_stiffness).max()) or (
+            np.linalg.eigvalsh(0.5 * (mean_stiffness + mean_stiffness.T))[0] <= 0):  # fmt: skip
+        raise ModelFileError(f"{path}: 'mean_stiffness' must be symmetric positive definite "
+                             f"(the CMS scaling divides by it)")  # fmt: skip
+    representation = string_value(arrays, "representation", path, error)
+    if representation not in REPRESENTATIONS:
+        raise ModelFileError(
+            f"{path}: representation {representation!r} is not one of {REPRESENTATIONS}"
+        )
+    inputs = (tuple(string_list(arrays, "inputs", path, error)) if "inputs" in arrays
+              else ("y", "z"))  # fmt: skip
+    if inputs not in INPUT_SETS.values() or len(inputs) != n_in:
+        raise ModelFileError(f"{path}: inputs {list(inputs)} must be one of {list(INPUT_SETS)} "
+                             f"with one name per input dimension ({n_in})")  # fmt: skip
     try:
         gmm = GaussianMixtureModel(
-            arrays["priors"].astype(float),
-            arrays["means"].astype(float),
-            arrays["covariances"].astype(float),
+            real_array(arrays, "priors", path, error, ndim=1),
+            real_array(arrays, "means", path, error, ndim=2),
+            real_array(arrays, "covariances", path, error, ndim=3),
         )
-        representation = str(arrays["representation"])
-        if representation not in REPRESENTATIONS:
-            raise LearningError(
-                f"representation {representation!r} is not one of {REPRESENTATIONS}"
-            )
-        input_dims, output_dims = (
-            arrays["input_dims"].astype(int),
-            arrays["output_dims"].astype(int),
-        )
-        if len(output_dims) != STIFFNESS_VECTOR_DIM:
-            raise LearningError(
-                f"output_dims must have {STIFFNESS_VECTOR_DIM} entries, got {len(output_dims)}"
-            )
-        if arrays["input_min"].shape != (len(input_dims),) or arrays["input_max"].shape != (
-            len(input_dims),
-        ):
-            raise LearningError("input_min/input_max must have one entry per input dimension")
-        if arrays["mean_stiffness"].shape != (3, 3):
-            raise LearningError("mean_stiffness must be 3x3")
-        inputs = (
-            tuple(str(n) for n in np.atleast_1d(arrays["inputs"]))
-            if "inputs" in arrays
-            else ("y", "z")
-        )
-        if inputs not in INPUT_SETS.values() or len(inputs) != len(input_dims):
-            raise LearningError(f"inputs {list(inputs)} must be one of {list(INPUT_SETS)} with one "
-                                f"name per input dimension ({len(input_dims)})")  # fmt: skip
         model = StiffnessModel(
             gmm=gmm, input_dims=input_dims, output_dims=output_dims, representation=representation,
-            alpha1=float(arrays["alpha1"]), alpha2=float(arrays["alpha2"]), acc=float(arrays["acc"]),
-            subject=str(arrays["subject"]), source_hash=str(arrays["source_hash"]),
-            input_min=arrays["input_min"].astype(float), input_max=arrays["input_max"].astype(float),
-            mean_stiffness=arrays["mean_stiffness"].astype(float), inputs=inputs,
+            alpha1=scalars["alpha1"], alpha2=scalars["alpha2"], acc=scalars["acc"],
+            subject=string_value(arrays, "subject", path, error),
+            source_hash=string_value(arrays, "source_hash", path, error),
+            input_min=input_min, input_max=input_max, mean_stiffness=mean_stiffness,
+            inputs=inputs,
         )  # fmt: skip
         model.gmr()  # dims consistent with D
     except LearningError as exc:

@@ -36,6 +36,7 @@ import pydantic
 from numba import njit
 from pydantic import NonNegativeFloat, PositiveFloat
 
+from framework.config.loader import ConfigPath
 from framework.registry import STIFFNESS_SOURCES
 from framework.stiffness.base import SourceContext, StiffnessSource
 from learning.model_file import load_model
@@ -46,7 +47,7 @@ Axis = Literal["x", "y", "z"]
 
 
 class CMSParams(pydantic.BaseModel):
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     reference_axis: Axis = "y"
     target_mean: PositiveFloat = 800.0  # [N/m]
@@ -63,7 +64,7 @@ class AxisMapParams(pydantic.BaseModel):
     * ``scale``, ``offset`` — u = scale·p + offset explicitly (default: identity).
     """
 
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     robot_range: tuple[float, float] | None = None  # [m]
     robot_centre: float | None = None  # [m]
@@ -92,7 +93,7 @@ class AxisMapParams(pydantic.BaseModel):
 class InputMapParams(pydantic.BaseModel):
     """Robot TCP (y, z) in W → demonstration wrist (y, z), axis by axis."""
 
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     y: AxisMapParams = AxisMapParams()
     z: AxisMapParams = AxisMapParams()
@@ -103,9 +104,9 @@ AUTO_RANGE_MIN = 0.01
 
 
 class GmrCdsParams(pydantic.BaseModel):
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    model: str  # path of the model file, relative to the experiment file
+    model: ConfigPath  # the model file; relative to the config file that names it
     transfer: list[Axis] = ["y"]
     fixed: dict[Axis, NonNegativeFloat] = {"x": 0.0, "z": 800.0}  # [N/m]
     cms: CMSParams = CMSParams()

@@ -60,7 +60,7 @@ class SubjectSeed:
 class ExtractionSettings(pydantic.BaseModel):
     """Parameters of the extraction (``stiffcast extract --setting KEY=VALUE``); SI units."""
 
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     window: NonNegativeInt = 2  # [px] half-size of the depth neighbourhood (5×5)
     outlier_depth: PositiveFloat = 0.35  # [m]

@@ -60,7 +60,7 @@ def make_backend(name: str, params: dict | None = None) -> PoseBackend:
 
 
 class OpenPoseParams(pydantic.BaseModel):
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     threshold: float = pydantic.Field(0.1, ge=0.0, le=1.0)
 
 
@@ -79,7 +79,7 @@ class OpenPoseJsonBackend(PoseBackend):
 
 
 class MediaPipeParams(pydantic.BaseModel):
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     region_size: tuple[int, int] = (320, 400)  # [px] width, height of each person's window
     min_detection_confidence: float = pydantic.Field(0.5, ge=0.0, le=1.0)
     # landmarks BlazePose rates less visible than this are missing (NaN), as OpenPose's

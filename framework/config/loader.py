@@ -12,7 +12,7 @@ import copy
 import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import pydantic
 import yaml
@@ -206,8 +206,37 @@ def _annotate(problems: list[tuple[str, str]], origins: dict[str, Path], top: Pa
     return out
 
 
-def validate_plugins(config: ExperimentConfig) -> tuple[dict[str, pydantic.BaseModel], list]:
-    """Validate every plugin's params with its own schema; returns (params, problems)."""
+class RelativeToConfig:
+    """Marks a plugin parameter as a file path: a relative value is resolved against the
+    folder of the config file that set it (across ``extends:``; ``--set`` values against the
+    current folder). Use as ``ConfigPath`` (``Annotated[str, RelativeToConfig()]``)."""
+
+
+ConfigPath = Annotated[str, RelativeToConfig()]
+
+
+def _resolve_paths(params: pydantic.BaseModel, key: str, origins: dict[str, Path],
+                   top: Path) -> pydantic.BaseModel:  # fmt: skip
+    """``params`` with its :data:`ConfigPath` fields made absolute (see :class:`RelativeToConfig`)."""
+    updates = {}
+    for name, info in type(params).model_fields.items():
+        value = getattr(params, name)
+        if not any(isinstance(m, RelativeToConfig) for m in info.metadata) or value is None:
+            continue
+        if Path(value).is_absolute():
+            continue
+        origin = origins.get(f"{key}.params.{name}", top)
+        folder = Path.cwd() if origin == Path("<--set>") else Path(origin).parent
+        updates[name] = str((folder / value).resolve())
+    return params.model_copy(update=updates) if updates else params
+
+
+def validate_plugins(config: ExperimentConfig, origins: dict[str, Path] | None = None,
+                     top: Path | None = None) -> tuple[dict[str, pydantic.BaseModel], list]:  # fmt: skip
+    """Validate every plugin's params with its own schema; returns (params, problems).
+
+    File-path parameters (:data:`ConfigPath`) come back absolute, resolved against the file
+    that set them (``origins``: key path → file; ``top``: the experiment file)."""
     from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
 
     specs = [("controller", CONTROLLERS, config.controller)]
@@ -217,6 +246,8 @@ def validate_plugins(config: ExperimentConfig) -> tuple[dict[str, pydantic.BaseM
     for key, registry, spec in specs:
         try:
             params[key] = registry.validate_params(spec.plugin, spec.params)
+            if top is not None:
+                params[key] = _resolve_paths(params[key], key, origins or {}, top)
         except UnknownPluginError as exc:
             problems.append((f"{key}.plugin", str(exc)))
         except PluginError as exc:
@@ -233,7 +264,7 @@ def validate(raw: Raw, path: Path, origins: dict[str, Path] | None = None) -> Lo
         config = ExperimentConfig.model_validate(raw)
     except pydantic.ValidationError as exc:
         raise ConfigError(path, _annotate(validation_problems(exc), origins, path)) from None
-    params, problems = validate_plugins(config)
+    params, problems = validate_plugins(config, origins, path)
     if problems:
         raise ConfigError(path, _annotate(problems, origins, path))
     return LoadedConfig(config=config, raw=raw, path=path, plugin_params=params)

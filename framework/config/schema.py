@@ -1,7 +1,7 @@
 """Pydantic models of an experiment file (DESIGN.md "Experiment config").
 
-Every model forbids unknown keys; ranges are physical (no negative stiffness, friction or
-mass, positive durations). SI units throughout: m, s, kg, N, N/m, rad unless a key says
+Every model forbids unknown keys and non-finite numbers (NaN, ±inf); ranges are physical (no
+negative stiffness, friction or mass, positive durations, at most an hour simulated). SI units throughout: m, s, kg, N, N/m, rad unless a key says
 ``_deg``. Plugin parameters (``controller.params``, ``stiffness.<robot>.params``) are validated
 by the plugin's own ``Params`` model, see :func:`framework.config.loader.validate_plugins`.
 Bump :data:`SCHEMA_VERSION` and record it in CHANGELOG.md on any incompatible change.
@@ -17,6 +17,8 @@ import pydantic
 from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 
 SCHEMA_VERSION = 1
+#: Longest episode a config may ask for [s] (an hour of sawing; the log is preallocated).
+MAX_DURATION = 3600.0
 
 Vec3 = tuple[float, float, float]
 PositiveVec3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
@@ -26,7 +28,7 @@ JointVector = tuple[float, float, float, float, float, float, float]
 class Strict(pydantic.BaseModel):
     """Base of every config model: unknown keys are errors, values are immutable."""
 
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class SawConfig(Strict):
@@ -245,8 +247,8 @@ class ExperimentConfig(Strict):
     schema_version: Literal[1] = SCHEMA_VERSION
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=80)]
     description: str = ""
-    seed: int = 0
-    duration: PositiveFloat  # [s] simulated time
+    seed: NonNegativeInt = 0
+    duration: Annotated[float, Field(gt=0.0, le=MAX_DURATION)]  # [s] simulated time
     world: WorldConfig = WorldConfig()
     robots: RobotsConfig
     controller: PluginSpec

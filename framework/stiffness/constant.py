@@ -14,7 +14,7 @@ Row = tuple[float, float, float]
 class ConstantStiffnessParams(pydantic.BaseModel):
     """Exactly one of ``diagonal`` ([K_x, K_y, K_z] in N/m) or ``matrix`` (3×3, N/m)."""
 
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     diagonal: (
         tuple[pydantic.NonNegativeFloat, pydantic.NonNegativeFloat, pydantic.NonNegativeFloat]

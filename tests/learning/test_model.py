@@ -62,7 +62,19 @@ def test_tampered_pickled_and_corrupt_files_are_refused(models, tmp_path):
         "shape": ({"means": np.zeros((3, 8))}, "shapes do not match"),
         "priors": ({"priors": np.full(6, 0.5)}, "sum to 1"),
         "rep": ({"representation": np.array("euler")}, "representation"),
-        "dims": ({"output_dims": np.arange(2, 7)}, "6 entries"),
+        "dims": ({"output_dims": np.arange(2, 7)}, "'output_dims' must be 6"),
+        "0-d input_dims": ({"input_dims": np.array(0)}, "'input_dims' must be 1-dimensional"),
+        "float input_dims": (
+            {"input_dims": np.array([0.0, 1.7])},
+            "'input_dims' must hold integers",
+        ),
+        "vector alpha1": ({"alpha1": np.array([1.0, 2.0])}, "'alpha1' must be 0-dimensional"),
+        "string alpha1": ({"alpha1": np.array("two")}, "'alpha1' must hold real numbers"),
+        "zero mean K": (
+            {"mean_stiffness": np.zeros((3, 3))},
+            "'mean_stiffness' must be symmetric positive definite",
+        ),
+        "NaN mean K": ({"mean_stiffness": np.full((3, 3), np.nan)}, "'mean_stiffness' holds NaN"),
     }
     for name, (change, message) in cases.items():
         bad = _rewrite(path, tmp_path / f"{name}.npz", **change)
