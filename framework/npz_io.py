@@ -35,7 +35,13 @@ def _opened(path: Path, kind: str) -> Iterator[None]:
     except FileNotFoundError:
         raise DataFileError(f"{path}: file not found") from None
     except ValueError as exc:  # numpy refuses object arrays / pickles with allow_pickle=False
-        raise DataFileError(f"{path}: refused, it holds pickled (object) data ({exc})") from None
+        if "pickle" in str(exc).lower():
+            raise DataFileError(
+                f"{path}: refused, it holds pickled (object) data ({exc})"
+            ) from None
+        raise DataFileError(
+            f"{path}: not a readable {kind} file, truncated or corrupt ({exc})"
+        ) from None
     except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise DataFileError(f"{path}: not a readable {kind} file ({exc})") from None
 

@@ -28,14 +28,17 @@ class Intrinsics:
     depth_scale: float = 0.001  # [m per depth unit]
 
     def __post_init__(self) -> None:
+        numbers = (self.fx, self.fy, self.cx, self.cy, self.depth_scale)
         if not (
-            self.fx > 0
+            all(np.isfinite(numbers))
+            and self.fx > 0
             and self.fy > 0
             and self.width > 0
             and self.height > 0
             and self.depth_scale > 0
         ):
-            raise PerceptionError(f"invalid intrinsics {self}")
+            raise PerceptionError(f"invalid intrinsics {self}: fx, fy, depth_scale must be "
+                                  f"finite and positive, cx, cy finite, the size positive")  # fmt: skip
 
     def deproject(self, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
         """(…,) pixels and depths [m] → (…, 3) points in the optical frame [m]."""
@@ -73,8 +76,12 @@ class CameraPose:
 
     def __post_init__(self) -> None:
         R = np.asarray(self.rotation, float)
+        t = np.asarray(self.translation, float)
+        if t.shape != (3,) or not np.all(np.isfinite(t)):
+            raise PerceptionError("camera translation must be 3 finite numbers [m]")
         if (
             R.shape != (3, 3)
+            or not np.all(np.isfinite(R))
             or not np.allclose(R @ R.T, np.eye(3), atol=1e-6)
             or np.linalg.det(R) < 0
         ):

@@ -21,12 +21,18 @@ ARM_KEYPOINTS = ("shoulder", "elbow", "wrist")
 
 def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray:
     """(3, 3) rows shoulder, elbow, wrist of (u, v, confidence); NaN u, v where missing."""
+    if not isinstance(person, dict):
+        raise PerceptionError(f"a people[] entry must be an object, got {type(person).__name__}")
     flat = person.get("pose_keypoints_2d", person.get("pose_keypoints"))  # ≥ 1.2, ≤ 1.0
     if not isinstance(flat, list) or len(flat) % 3 != 0 or len(flat) < 24:
         raise PerceptionError(
             "pose_keypoints_2d must be a flat x, y, c list of at least 8 keypoints"
         )
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in flat):
+        raise PerceptionError("pose_keypoints_2d must hold numbers only")
     kp = np.asarray(flat, dtype=float).reshape(-1, 3)
+    if not np.all(np.isfinite(kp)):
+        raise PerceptionError("pose_keypoints_2d holds NaN or infinite values")
     out = np.full((3, 3), np.nan)
     for row, name in enumerate(ARM_KEYPOINTS):
         u, v, c = kp[BODY25_ARM[side][name]]

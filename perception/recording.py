@@ -41,6 +41,7 @@ import yaml
 
 from perception.camera import CameraPose, Intrinsics, load_camera_pose, load_intrinsics
 from perception.errors import PerceptionError
+from perception.openpose import people_arms
 
 #: Threads that decode a recording's PNGs, and how many frames each keeps decoded ahead.
 DECODE_WORKERS = 2
@@ -85,6 +86,10 @@ def read_openpose_json(path: Path) -> dict:
         raise PerceptionError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(data, dict) or not isinstance(data.get("people"), list):
         raise PerceptionError(f"{path}: not OpenPose output (no 'people' list)")
+    try:
+        people_arms(data)  # every entry well-formed, checked where the file is known
+    except PerceptionError as exc:
+        raise PerceptionError(f"{path}: {exc}") from None
     return data
 
 

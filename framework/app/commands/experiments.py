@@ -6,12 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
+from framework.app.arguments import output_dir_argument, output_file_argument, positive_int
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
@@ -158,13 +153,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         p = experiment_parser(name, help_)
         p.add_argument(
             "--root",
-            type=Path,
+            type=output_dir_argument,
             default=None,
             help="run store folder (default: the config's outputs.root)",
         )
         p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
         if name != "run":
-            p.add_argument("--workers", type=_positive_int, default=None,
+            p.add_argument("--workers", type=positive_int, default=None,
                            help="parallel runs (default: the number of cores; 1 = serial)")  # fmt: skip
             p.add_argument("--executor", choices=["pool", "ray"], default="pool",
                            help="a local process pool (default) or Ray tasks")  # fmt: skip
@@ -176,18 +171,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         p.set_defaults(func=func)
 
     p = experiment_parser("stability", "closed-loop poles of the sawing axis along one stroke")
-    p.add_argument("--samples", type=int, default=11, help="positions along the stroke")
+    p.add_argument("--samples", type=positive_int, default=11, help="positions along the stroke")
     p.set_defaults(func=_cmd_stability)
 
     p = experiment_parser(
         "transfer-check", "each robot's stiffness along its planned path, before any simulation"
     )
-    p.add_argument("-o", "--output", default=".", help="folder of transfer_check.png (default .)")
+    p.add_argument("-o", "--output", type=output_dir_argument, default=".",
+                   help="folder of transfer_check.png (default .)")  # fmt: skip
     p.set_defaults(func=_cmd_transfer_check)
 
     p = sub.add_parser("report", help="print a metrics table of runs or sweeps")
     p.add_argument("runs", nargs="+", help="run or sweep folders")
-    p.add_argument("--markdown", metavar="FILE", help="also write the table as markdown")
+    p.add_argument("--markdown", metavar="FILE", type=output_file_argument,
+                   help="also write the table as markdown")  # fmt: skip
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("list", help="list registered things")
@@ -195,6 +192,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser("demo", help="the end-to-end demonstration that `make demo` runs")
-    p.add_argument("-o", "--output", default="runs/demo", help="output folder (default runs/demo)")
+    p.add_argument("-o", "--output", type=output_dir_argument, default="runs/demo",
+                   help="output folder (default runs/demo)")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_demo)

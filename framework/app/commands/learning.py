@@ -8,12 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
+from framework.app.arguments import (
+    non_negative_int,
+    output_dir_argument,
+    output_file_argument,
+    positive_int,
+)
+from framework.errors import StiffcastError
 
 
 def _cmd_cds(args: argparse.Namespace) -> int:
@@ -28,6 +29,9 @@ def _cmd_cds(args: argparse.Namespace) -> int:
               "alpha2": np.array(params.alpha2), "acc": np.array(params.acc)}  # fmt: skip
     for name in tracks.subjects:
         series = subject_cds(tracks, name, params, smoothing_window=1)
+        if not series.cds.valid.any():
+            raise StiffcastError(f"{args.tracks}: subject {name} has no frame with a valid CDS "
+                                 f"(degenerate arms: segments shorter than 5 cm?)")  # fmt: skip
         arrays[f"{name}_t"], arrays[f"{name}_K"] = series.t, series.cds.K
         arrays[f"{name}_valid"] = series.cds.valid
         print(f"subject {name}: {len(series.t)} frames, {int(series.cds.valid.sum())} valid, "
@@ -81,11 +85,35 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from learning.spd import decode
 
     model = load_model(args.model)
-    queries = read_npy(args.queries)
+    queries = _queries(read_npy(args.queries), args.queries, len(model.inputs))
     K = decode(model.gmr().predict(queries, far_field=args.far_field), model.representation)
+    if not np.all(np.isfinite(K)):
+        raise StiffcastError(f"{args.queries}: the model gives non-finite stiffness at "
+                             f"{int(np.sum(~np.isfinite(K).all(axis=(1, 2))))} queries (too far "
+                             f"from the data for --far-field extrapolate?)")  # fmt: skip
     write_npy(args.output, K)
     print(f"{len(K)} stiffness matrices (N×3×3, N/m) written to {args.output}")
     return 0
+
+
+#: Queries beyond this [m] from the origin are not wrist positions of a person.
+MAX_QUERY = 1e3
+
+
+def _queries(array: np.ndarray, path, n_inputs: int) -> np.ndarray:
+    """The (N, I) real, finite query array of ``predict``, or an error naming the file."""
+    if not isinstance(array, np.ndarray):
+        raise StiffcastError(f"{path}: expected one .npy array of queries, got an .npz archive")
+    if array.dtype.kind not in "iuf":
+        raise StiffcastError(f"{path}: queries must be real numbers, got dtype {array.dtype}")
+    if array.ndim != 2 or array.shape[1] != n_inputs or len(array) == 0:
+        raise StiffcastError(f"{path}: queries must be N×{n_inputs} (the model's inputs), "
+                             f"got shape {array.shape}")  # fmt: skip
+    if not np.all(np.isfinite(array)):
+        raise StiffcastError(f"{path}: queries hold NaN or infinite values")
+    if np.abs(array).max() > MAX_QUERY:
+        raise StiffcastError(f"{path}: queries beyond ±{MAX_QUERY:g} m are not wrist positions")
+    return array.astype(float)
 
 
 def _cmd_plot_stiffness(args: argparse.Namespace) -> int:
@@ -116,7 +144,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("cds", help="CDS stiffness of every subject of a keypoint-tracks file")
     p.add_argument("tracks", help="keypoint tracks (.npz)")
     p.add_argument(
-        "-o", "--output", required=True, help="output .npz (S_t, S_K, S_valid, parameters)"
+        "-o",
+        "--output",
+        type=output_file_argument,
+        required=True,
+        help="output .npz (S_t, S_K, S_valid, parameters)",
     )
     p.add_argument("--parameters", default="paper-default", help="named CDS parameter set")
     p.set_defaults(func=_cmd_cds)
@@ -124,26 +156,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("learn", help="fit the GMM/GMR stiffness model of one subject")
     p.add_argument("tracks", help="keypoint tracks (.npz)")
     p.add_argument("--subject", required=True)
-    p.add_argument("-o", "--output", required=True, help="model file (.npz)")
+    p.add_argument("-o", "--output", type=output_file_argument, required=True,
+                   help="model file (.npz)")  # fmt: skip
     p.add_argument("--representation", choices=["cholesky", "spd"], default="cholesky")
-    p.add_argument("--components", type=_positive_int, default=None,
+    p.add_argument("--components", type=positive_int, default=None,
                    help="fix K ≥ 1 (default: the lowest BIC over 2..10)")  # fmt: skip
     p.add_argument("--inputs", choices=["y,z", "y"], default="y,z",
                    help="wrist coordinates the model takes as input (default y,z as the paper)")  # fmt: skip
     p.add_argument("--parameters", default="paper-default", help="named CDS parameter set")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_learn)
 
     p = sub.add_parser("predict", help="GMR reproduction of the human CDS at wrist (y, z) queries")
     p.add_argument("model", help="model file (.npz)")
     p.add_argument("queries", help="N×2 wrist (y, z) [m] (.npy)")
-    p.add_argument("-o", "--output", required=True, help="N×3×3 stiffness [N/m] (.npy)")
+    p.add_argument("-o", "--output", type=output_file_argument, required=True,
+                   help="N×3×3 stiffness [N/m] (.npy)")  # fmt: skip
     p.add_argument("--far-field", choices=["extrapolate", "prior"], default="extrapolate")
     p.set_defaults(func=_cmd_predict)
 
     p = sub.add_parser("plot-stiffness", help="CDS ellipses and K_xx/K_yy/K_zz profiles")
     p.add_argument("models", nargs="+", help="model files (one per subject)")
     p.add_argument("--tracks", required=True, help="the keypoint tracks they were learned from")
-    p.add_argument("-o", "--output", default="figures", help="output folder")
+    p.add_argument("-o", "--output", type=output_dir_argument, default="figures",
+                   help="output folder")  # fmt: skip
     p.set_defaults(func=_cmd_plot_stiffness)

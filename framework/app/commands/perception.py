@@ -5,6 +5,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from framework.app.arguments import (
+    fraction,
+    non_negative_float,
+    non_negative_int,
+    output_dir_argument,
+    output_file_argument,
+    positive_float,
+)
+
 
 def _cmd_synth_demo(args: argparse.Namespace) -> int:
     import dataclasses
@@ -86,19 +95,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "synth-demo", help="synthetic two-person sawing RGB-D recording with ground truth"
     )
-    p.add_argument("-o", "--output", required=True, help="new recording folder")
-    p.add_argument("--duration", type=float, default=20.0, help="[s]")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", type=output_dir_argument, required=True,
+                   help="new recording folder")  # fmt: skip
+    p.add_argument("--duration", type=positive_float, default=20.0, help="[s] (> 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument(
-        "--holes", type=float, default=0.2, help="fraction of depth pixels without depth"
+        "--holes", type=fraction, default=0.2, help="fraction of depth pixels without depth [0, 1]"
     )
-    p.add_argument("--noise-px", type=float, default=2.0, help="OpenPose keypoint noise [px]")
+    p.add_argument("--noise-px", type=non_negative_float, default=2.0,
+                   help="OpenPose keypoint noise [px] (≥ 0)")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_synth_demo)
 
     p = sub.add_parser("extract", help="recording folder → 3D arm keypoint tracks")
     p.add_argument("recording", help="recording folder")
-    p.add_argument("-o", "--output", required=True, help="keypoint tracks (.npz)")
+    p.add_argument("-o", "--output", type=output_file_argument, required=True,
+                   help="keypoint tracks (.npz)")  # fmt: skip
     p.add_argument("--backend", default="openpose", help="2D pose backend (openpose, mediapipe, …)")
     p.add_argument("--subjects", help="subjects.yaml (default: the recording's own)")
     p.add_argument("--camera-pose", help="camera_pose.yaml (default: the recording's own)")
@@ -126,5 +138,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("plot-tracks", help="raw x/y/z of shoulder, elbow, wrist per subject")
     p.add_argument("tracks", help="keypoint tracks (.npz)")
-    p.add_argument("-o", "--output", default="figures", help="output folder")
+    p.add_argument("-o", "--output", type=output_dir_argument, default="figures",
+                   help="output folder")  # fmt: skip
     p.set_defaults(func=_cmd_plot_tracks)
