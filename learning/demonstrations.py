@@ -133,6 +133,11 @@ def training_set(
         raise LearningError(f"inputs {inputs} is not one of {list(INPUT_SETS)}")
     series = subject_cds(tracks, subject, params, smoothing_window)
     valid = series.cds.valid
+    if valid.sum() < MIN_FRAMES:
+        raise LearningError(
+            f"subject {subject}: only {int(valid.sum())} frames with a valid CDS, at least "
+            f"{MIN_FRAMES} needed (degenerate arms: segments shorter than 5 cm?)"
+        )
     t, wrist, K = series.t[valid], series.wrist[valid], series.cds.K[valid]
     strokes = segment_strokes(t, wrist[:, 1])
     if len(strokes) < 2:
