@@ -84,7 +84,8 @@ class MediaPipeParams(pydantic.BaseModel):
     min_detection_confidence: float = pydantic.Field(0.5, ge=0.0, le=1.0)
     # landmarks BlazePose rates less visible than this are missing (NaN), as OpenPose's
     # threshold; 0 keeps all, 0.5 keeps those BlazePose thinks likely visible (see README)
-    visibility_threshold: float = pydantic.Field(0.0, ge=0.0, le=1.0)
+    # landmarks MediaPipe rates below this visibility are missing (0.5: "likely visible")
+    visibility_threshold: float = pydantic.Field(0.5, ge=0.0, le=1.0)
     static_image_mode: bool = False
 
 

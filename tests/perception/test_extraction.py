@@ -242,9 +242,9 @@ def test_extract_cli_passes_backend_parameters_and_names_a_bad_one(recording, tm
     folder, _ = recording
     out = tmp_path / "tracks.npz"
     strict = stiffcast("extract", str(folder), "-o", str(out), "-q", "--param", "threshold=0.99")
-    assert strict.returncode == 0, strict.stderr
-    tracks = load_tracks(out)  # every keypoint's confidence is below 0.95: nobody is detected
-    assert not tracks.subjects["A"].valid.any()
+    # every keypoint's confidence is below 0.95: nobody is detected, so nothing is written
+    assert strict.returncode == 1 and "too few valid frames" in strict.stderr, strict.stderr
+    assert not out.exists()
     bad = stiffcast("extract", str(folder), "-o", str(tmp_path / "no.npz"), "--param", "thresold=1")
     assert bad.returncode == 2 and "backend.thresold: unknown key" in bad.stderr
     assert not (tmp_path / "no.npz").exists()
@@ -263,3 +263,32 @@ def test_extract_cli_takes_extraction_settings_and_refuses_bad_ones(recording, t
     assert bad.returncode == 2
     assert "settings.window" in bad.stderr and "settings.surface_offset" in bad.stderr
     assert not (tmp_path / "no.npz").exists()
+
+
+@pytest.mark.parametrize(
+    ("kept", "min_valid", "code"), [(0, "0.5", 1), (0, "0.0", 1), (None, "0.5", 0)]
+)
+def test_extract_refuses_a_subject_valid_in_too_few_frames(
+    recording, tmp_path, kept, min_valid, code
+):
+    """Subject B found in no frame (``kept`` 0): exit 1, one line, no file, even at
+    --min-valid 0; the intact recording passes."""
+    from tests.framework.test_cli import stiffcast
+
+    folder, _ = recording
+    copy = tmp_path / "rec"
+    shutil.copytree(folder, copy)
+    if kept == 0:
+        for path in (copy / "openpose").glob("*_keypoints.json"):
+            data = json.loads(path.read_text())
+            data["people"] = [p for p in data["people"]
+                              if np.asarray(p["pose_keypoints_2d"]).reshape(-1, 3)[5, 0] < 320]  # fmt: skip
+            path.write_text(json.dumps(data))
+    out = tmp_path / "tracks.npz"
+    result = stiffcast("extract", str(copy), "-o", str(out), "--min-valid", min_valid, "-q")
+    assert result.returncode == code, result.stderr
+    if code:
+        assert "subject(s) B (0/" in result.stderr and "nothing written" in result.stderr
+        assert "Traceback" not in result.stderr and not out.exists()
+    else:
+        assert out.is_file()

@@ -29,7 +29,10 @@ TOLERANCE_PX = 40.0
 
 @pytest.fixture(scope="module")
 def arms():
-    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True))
+    """Every landmark, whatever its visibility (the right wrist at the image edge is rated 0.3:
+    missing at the default threshold 0.5, see below)."""
+    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True,
+                                                       visibility_threshold=0.0))  # fmt: skip
     try:
         return backend.detect_image(data.astronaut())
     finally:
@@ -71,10 +74,9 @@ def test_mediapipe_is_the_wheel_with_bundled_models():
 
 
 def test_landmarks_below_the_visibility_threshold_are_missing():
-    """The astronaut's right wrist, at the image's lower edge, is rated 0.3 visible: kept by
-    default, missing (NaN) at 0.5; her clearly visible shoulders are kept at any threshold."""
-    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True,
-                                                       visibility_threshold=0.5))  # fmt: skip
+    """The astronaut's right wrist, at the image's lower edge, is rated 0.3 visible: missing
+    (NaN) at the default threshold 0.5; her clearly visible shoulders are kept."""
+    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True))
     try:
         strict = backend.detect_image(data.astronaut())
     finally:

@@ -53,8 +53,16 @@ def _cmd_extract(args: argparse.Namespace) -> int:
         topics=tuple(args.topics) if args.topics else None, video=args.video,
         backend_params=_key_values(args.param),
     )  # fmt: skip
-    save_tracks(tracks, args.output)
     print(report.summary())
+    short = {n: q for n, q in report.subjects.items()
+             if q.valid == 0 or q.valid < args.min_valid * q.frames}  # fmt: skip
+    if short:
+        from perception.errors import PerceptionError
+
+        names = ", ".join(f"{n} ({q.valid}/{q.frames})" for n, q in short.items())
+        raise PerceptionError(f"{args.recording}: too few valid frames for subject(s) {names}, "
+                              f"below --min-valid {args.min_valid:g}; nothing written")  # fmt: skip
+    save_tracks(tracks, args.output)
     print(f"keypoint tracks written to {args.output}")
     return 0
 
@@ -124,6 +132,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "value); repeatable")  # fmt: skip
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="a parameter of the pose backend (YAML value); repeatable")  # fmt: skip
+    p.add_argument("--min-valid", type=fraction, default=0.5,
+                   help="fewest valid frames per subject, as a fraction (default 0.5): below it "
+                        "nothing is written and the exit code is 1")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_extract)
 
