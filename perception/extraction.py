@@ -80,6 +80,7 @@ class ExtractionSettings(pydantic.BaseModel):
     # occluded and moved back along its ray to that line (:func:`elbow_distance_from_upper_arm`)
     occlusion_check: bool = True
     occlusion_margin: NonNegativeFloat = 0.01  # [m] how far behind its depth estimate, to move
+    max_occlusion_shift: PositiveFloat = 0.2  # [m] the most an occluded elbow is moved back
     upper_arm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
         0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6,
     )  # fmt: skip
@@ -258,7 +259,8 @@ def lift_arm(
         return points, False
     upper_arm = elbow_distance_from_upper_arm(arm[:2, :2], points[0], rays[1], depth, intr,
                                               settings)  # fmt: skip
-    if upper_arm > np.linalg.norm(points[1]) + settings.occlusion_margin:
+    shift = upper_arm - np.linalg.norm(points[1])
+    if settings.occlusion_margin < shift <= settings.max_occlusion_shift:
         points[1] = upper_arm * rays[1]
         return points, True
     return points, False
@@ -279,11 +281,16 @@ def elbow_distance_from_upper_arm(
     never too far (occlusion is one-sided). The part of the upper arm next to the shoulder
     usually stays in view: at each fraction in ``upper_arm_samples`` of the 2D segment
     shoulder → elbow, the visible surface (3×3 median depth) moved by the slanted radius
-    r/sin θ along its ray is a point A on the arm's axis; the line S–A meets (comes closest to)
-    the elbow ray at a distance λ. Samples further than ``outlier_depth`` from the shoulder's
-    depth are not on the arm and are skipped. The median λ over the samples is returned; the caller moves
-    the elbow there when that is more than ``occlusion_margin`` behind its depth estimate (the
-    margin keeps the sample noise, ≈ 0.6 cm, from moving unoccluded elbows).
+    r/sin θ along its ray is a point on the arm's axis. The least-squares line through those
+    axis points alone — not through the shoulder estimate, whose own depth error would tilt it
+    — meets (comes closest to) the elbow ray at the returned distance λ: the median over the
+    lines through every pair of samples at least 15 % of the segment apart, so that samples on
+    an occluder do not tilt it. Samples further than
+    ``outlier_depth`` from the shoulder's depth are not on the arm and are skipped; fewer than
+    three samples, or samples spanning less than 30 % of the segment, give no line. The caller
+    moves the elbow to λ when that is more than ``occlusion_margin`` behind its depth estimate
+    and less than ``max_occlusion_shift`` (the margin keeps the sample noise from moving
+    unoccluded elbows; the bound keeps a bad line from moving them far).
     """
     radius = settings.segment_radius["upper_arm"]
     (u0, v0), (u1, v1) = shoulder_elbow_px
@@ -291,17 +298,29 @@ def elbow_distance_from_upper_arm(
     us, vs = u0 + fractions * (u1 - u0), v0 + fractions * (v1 - v0)
     z = window_depths(depth, us, vs, 1)
     on_arm = np.abs(z - shoulder[2]) <= settings.outlier_depth  # not NaN, not another body
-    if not on_arm.any():
-        return -np.inf
+    if on_arm.sum() < 3 or np.ptp(fractions[on_arm]) < 0.3:
+        return -np.inf  # too little of the upper arm in view to draw its line
     surface = intr.deproject(us[on_arm], vs[on_arm], z[on_arm])  # (n, 3)
     rays = surface / np.linalg.norm(surface, axis=1)[:, None]
-    d = surface + radius * rays - shoulder  # first guess of S → axis point, for its slant
-    d /= np.linalg.norm(d, axis=1)[:, None]
-    sin = np.sqrt(np.maximum(1.0 - np.einsum("ij,ij->i", d, rays) ** 2, 1e-12))
-    axis = surface + np.minimum(radius / sin, 3 * radius)[:, None] * rays
-    distances = [_ray_distance_to_line(elbow_ray, shoulder, a - shoulder) for a in axis]
+    axis = surface + radius * rays
+    for _ in range(2):  # the line's own slant to the rays: r / sin θ (capped at 3 r)
+        _, direction = _fit_line(axis)
+        sin = np.sqrt(np.maximum(1.0 - (rays @ direction) ** 2, 1e-12))
+        axis = surface + np.minimum(radius / sin, 3 * radius)[:, None] * rays
+    # the median over the lines through every pair of samples ≥ 15 % of the segment apart
+    # (Theil–Sen-like): a few samples on an occluder do not tilt it
+    f = fractions[on_arm]
+    distances = [_ray_distance_to_line(elbow_ray, axis[i], axis[j] - axis[i])
+                 for i in range(len(f)) for j in range(i + 1, len(f)) if f[j] - f[i] >= 0.15]  # fmt: skip
     distances = [x for x in distances if x is not None]
     return float(np.median(distances)) if distances else -np.inf
+
+
+def _fit_line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centroid, unit direction) of the least-squares line through ``points`` (n, 3)."""
+    centre = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - centre)
+    return centre, vt[0]
 
 
 def _ray_distance_to_line(

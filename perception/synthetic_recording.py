@@ -31,9 +31,23 @@ from perception.openpose import BODY25_ARM, person_json
 from perception.recording import RecordingWriter
 from perception.synthetic_motion import SawingMotionSpec, SubjectSpec, synthesize_sawing
 
-#: Radii of the rendered segments [m] (upper arm, forearm, hand); the extractor's default
-#: surface offsets (:data:`perception.extraction.SURFACE_OFFSET`) are the thickest at each joint.
+#: Radii of the rendered segments [m] (upper arm, forearm, hand) of the default body; the
+#: extractor does not assume them (it measures each subject's limbs in the depth images).
 SEGMENT_RADIUS = {"upper_arm": 0.05, "forearm": 0.04, "hand": 0.045}
+
+
+@dataclass(frozen=True)
+class BodyShape:
+    """What a rendered body looks like around its joint centres [m]: limb radii, the shoulder's
+    depth behind its visible surface (a sphere of that radius, the deltoid; 0 = the upper arm's
+    own end), the torso radius and how far the torso's axis is from the sawing shoulder."""
+
+    upper_arm: float = SEGMENT_RADIUS["upper_arm"]
+    forearm: float = SEGMENT_RADIUS["forearm"]
+    hand: float = SEGMENT_RADIUS["hand"]
+    shoulder: float = 0.0
+    torso: float = 0.16
+    torso_axis: float = 0.18  # [m] across (x), behind the shoulder
 
 
 @dataclass(frozen=True)
@@ -45,6 +59,10 @@ class RenderSpec:
     hole_fraction: float = 0.20
     keypoint_noise_px: float = 2.0
     dropout: float = 0.03
+    hole_blob_px: float = 0.0  # [px] size of the holes' blobs; 0 = independent pixels
+    bodies: dict[str, BodyShape] = field(
+        default_factory=lambda: {"A": BodyShape(), "B": BodyShape()}
+    )
     seed: int = 0
     motion: SawingMotionSpec = field(
         default_factory=lambda: SawingMotionSpec(
@@ -105,18 +123,64 @@ def _pixel_box(intr: Intrinsics, a: np.ndarray, b: np.ndarray, r: float):
     return None if u0 >= u1 or v0 >= v1 else ((u0, u1), (v0, v1))
 
 
-def _body_capsules(track: SubjectTrack, i: int) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
-    """Torso, head, upper arm, forearm and hand of one person (the sawing shoulder at x = +0.18)."""
+def _body_capsules(track: SubjectTrack, i: int,
+                   body: BodyShape) -> list[tuple[str, np.ndarray, np.ndarray, float]]:  # fmt: skip
+    """Torso, head, upper arm, forearm and hand of one person (``body``'s sizes)."""
     s, e, w = track.shoulder[i], track.elbow[i], track.wrist[i]
-    centre = s - np.array([0.18, 0.0, 0.0])
+    centre = s - np.array([body.torso_axis, 0.0, 0.0])
     hip = centre - np.array([0.0, 0.0, 0.55])
-    return [
-        ("torso", centre - np.array([0, 0, 0.1]), hip, 0.16),
+    parts = [
+        ("torso", centre - np.array([0, 0, 0.1]), hip, body.torso),
         ("head", centre + np.array([0, 0, 0.25]), centre + np.array([0, 0, 0.25]), 0.10),
-        ("arm", s, e, SEGMENT_RADIUS["upper_arm"]),
-        ("arm", e, w, SEGMENT_RADIUS["forearm"]),
-        ("hand", w, w, SEGMENT_RADIUS["hand"]),
+        ("arm", s, e, body.upper_arm),
+        ("arm", e, w, body.forearm),
+        ("hand", w, w, body.hand),
     ]
+    if body.shoulder > 0:
+        parts.append(("arm", s, s, body.shoulder))  # the deltoid
+    return parts
+
+
+def draw_render_spec(seed: int, duration: float = 4.0, hole_fraction: float = 0.2) -> RenderSpec:
+    """A recording none of whose sizes the extractor knows: per subject, limb radii (upper arm
+    3–6 cm, forearm 70–90 % of it, hand about the forearm), the shoulder joint 4–8 cm behind the
+    visible shoulder (the girdle), torso radius 13–19 cm with its axis 0–4 cm further across than
+    its radius; the camera 1.5–3 m from the saw at 0.8–1.6 m height, turned ±30° about the
+    vertical; holes in blobs of 4–12 px."""
+    rng = np.random.default_rng(seed)
+    bodies = {}
+    for name in ("A", "B"):
+        upper = rng.uniform(0.03, 0.06)
+        forearm = upper * rng.uniform(0.7, 0.9)
+        torso = rng.uniform(0.13, 0.19)
+        bodies[name] = BodyShape(upper, forearm, forearm * rng.uniform(0.95, 1.2),
+                                 max(upper, rng.uniform(0.04, 0.08)), torso,
+                                 torso + rng.uniform(0.0, 0.04))  # fmt: skip
+    distance, height = rng.uniform(1.5, 3.0), rng.uniform(0.8, 1.6)
+    yaw = np.deg2rad(rng.uniform(-30.0, 30.0))
+    target = np.array([0.0, 0.0, 1.1])
+    eye = target + np.array([distance * np.cos(yaw), distance * np.sin(yaw), height - 1.1])
+    base = RenderSpec()
+    return dataclasses.replace(
+        base, camera_eye=tuple(eye), camera_target=tuple(target), hole_fraction=hole_fraction,
+        hole_blob_px=rng.uniform(4.0, 12.0), bodies=bodies, seed=seed,
+        motion=dataclasses.replace(base.motion, duration=duration, seed=seed),
+    )  # fmt: skip
+
+
+def hole_mask(shape: tuple[int, int], fraction: float, blob_px: float,
+              rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+    """Pixels without depth: ``fraction`` of the image, independent pixels (``blob_px`` 0) or
+    blobs (a Gaussian-smoothed random field of scale ``blob_px`` [px], thresholded)."""
+    if fraction <= 0:
+        return np.zeros(shape, dtype=bool)
+    field_ = rng.random(shape)
+    if blob_px <= 0:
+        return field_ < fraction
+    import cv2
+
+    field_ = cv2.GaussianBlur(field_, (0, 0), blob_px)
+    return field_ < np.quantile(field_, fraction)
 
 
 COLOURS = {"A": {"torso": (190, 90, 40), "arm": (200, 110, 60), "head": (150, 170, 220), "hand": (150, 170, 220)},
@@ -169,7 +233,7 @@ def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(
             colour[:] = (170, 170, 165)
             objects = []
             for name, tr in tracks.subjects.items():
-                for part, a, b, r in _body_capsules(tr, i):
+                for part, a, b, r in _body_capsules(tr, i, spec.bodies[name]):
                     objects.append((COLOURS[name][part], a, b, r))
             ha, hb = tracks.subjects["A"].wrist[i], tracks.subjects["B"].wrist[i]
             objects.append(((120, 120, 120), ha, hb, 0.012))  # the saw's back
@@ -187,7 +251,7 @@ def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(
                     np.asarray(colour_bgr, float) * (1.25 - 0.1 * d[closer])[:, None]
                 )
             noisy = depth + spec.depth_noise * depth**2 * rng.normal(size=depth.shape)
-            noisy[rng.random(depth.shape) < spec.hole_fraction] = np.nan
+            noisy[hole_mask(depth.shape, spec.hole_fraction, spec.hole_blob_px, rng)] = np.nan
             t = float(tracks.subjects["A"].t[i])
             people = openpose_people(
                 tracks, i, intr, pose, rng, spec.keypoint_noise_px, spec.dropout

@@ -226,14 +226,17 @@ def test_task_frame_estimated_from_the_saw_line_without_camera_pose(recording, t
 
 def test_upper_arm_samples_off_the_person_are_not_used():
     """With the upper arm out of view (its pixels see a wall 0.5 m behind the person), nothing
-    moves the elbow: samples beyond ``outlier_depth`` are not the arm (without that filter the
-    wall would push the elbow back)."""
+    moves the elbow: samples beyond ``outlier_depth`` are not the arm, and a shift beyond
+    ``max_occlusion_shift`` is refused (without both, the wall would push the elbow back)."""
     from perception.extraction import ExtractionSettings, lift_arm
 
     arm, depth, intr, _ = _arm_scene(occluded=False, upper_arm_visible=False)
     depth[depth == 4.0] = 2.9
     assert not lift_arm(arm, depth, intr, ExtractionSettings())[1]
-    assert lift_arm(arm, depth, intr, ExtractionSettings(outlier_depth=10.0))[1]
+    assert not lift_arm(arm, depth, intr, ExtractionSettings(outlier_depth=10.0))[1]
+    assert lift_arm(
+        arm, depth, intr, ExtractionSettings(outlier_depth=10.0, max_occlusion_shift=2.0)
+    )[1]
 
 
 def test_extract_cli_passes_backend_parameters_and_names_a_bad_one(recording, tmp_path):
