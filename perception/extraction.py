@@ -30,6 +30,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import pydantic
@@ -75,6 +76,10 @@ class ExtractionSettings(pydantic.BaseModel):
     segment_radius: dict[str, PositiveFloat] = pydantic.Field(
         default_factory=lambda: dict(SEGMENT_RADIUS)
     )  # [m] per segment
+    # "measured": each subject's limb radii (elbow and wrist offsets, segment radii) from the
+    # widths of its limbs in the depth images, median over the recording; "fixed": the values
+    # above
+    body_model: Literal["measured", "fixed"] = "measured"
     slant_correction: bool = True
     # an elbow whose depth puts it in front of the line of its visible upper arm is taken as
     # occluded and moved back along its ray to that line (:func:`elbow_distance_from_upper_arm`)
@@ -102,13 +107,16 @@ class SubjectQuality:
     filled: int = 0
     longest_gap: int = 0
     occluded_elbows: int = 0
+    limb_radii: dict[str, float] | None = None  # measured [m], None: the settings' were used
 
     def line(self, name: str) -> str:
         f = max(self.frames, 1)
+        body = ("configured body" if self.limb_radii is None else "measured limb radii " +
+                ", ".join(f"{k} {100 * v:.1f} cm" for k, v in self.limb_radii.items()))  # fmt: skip
         return (f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
                 f"detected in {self.detected}, {self.filled} filled by interpolation, "
                 f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
-                f"(placed on the upper arm's line)")  # fmt: skip
+                f"(placed on the upper arm's line); {body}")  # fmt: skip
 
 
 @dataclass
@@ -244,7 +252,24 @@ def lift_arm(
 ) -> tuple[np.ndarray, bool]:
     """(3, 3) u, v, c of shoulder, elbow, wrist → ((3, 3) optical-frame points [m] (NaN rows
     invalid), whether the elbow was found occluded and moved back to its upper arm's line)."""
+    return lift_from_depths(arm, *arm_depths(arm, depth, settings), intr, settings)
+
+
+def arm_depths(arm: np.ndarray, depth: np.ndarray,
+               settings: ExtractionSettings) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """What lifting an arm reads from the depth image: the window depth at each keypoint (3,)
+    and the 3×3 depth at each upper-arm sample (``upper_arm_samples``,) [m]."""
     z = window_depths(depth, arm[:, 0], arm[:, 1], settings.window)
+    fractions = np.asarray(settings.upper_arm_samples, dtype=float)
+    (u0, v0), (u1, v1) = arm[0, :2], arm[1, :2]
+    samples = window_depths(depth, u0 + fractions * (u1 - u0), v0 + fractions * (v1 - v0), 1)
+    return z, samples
+
+
+def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: Intrinsics,
+                     settings: ExtractionSettings) -> tuple[np.ndarray, bool]:  # fmt: skip
+    """:func:`lift_arm` from the depths :func:`arm_depths` read."""
+    z = z.copy()
     if np.isfinite(z).sum() >= 2:
         med = np.nanmedian(z)
         z[np.abs(z - med) > settings.outlier_depth] = np.nan
@@ -257,7 +282,7 @@ def lift_arm(
     points = surface + offset[:, None] * rays
     if not (settings.occlusion_check and np.isfinite(points[:2]).all()):
         return points, False
-    upper_arm = elbow_distance_from_upper_arm(arm[:2, :2], points[0], rays[1], depth, intr,
+    upper_arm = elbow_distance_from_upper_arm(arm[:2, :2], points[0], rays[1], samples, intr,
                                               settings)  # fmt: skip
     shift = upper_arm - np.linalg.norm(points[1])
     if settings.occlusion_margin < shift <= settings.max_occlusion_shift:
@@ -270,7 +295,7 @@ def elbow_distance_from_upper_arm(
     shoulder_elbow_px: np.ndarray,
     shoulder: np.ndarray,
     elbow_ray: np.ndarray,
-    depth: np.ndarray,
+    sample_depths: np.ndarray,
     intr: Intrinsics,
     settings: ExtractionSettings,
 ) -> float:
@@ -280,7 +305,7 @@ def elbow_distance_from_upper_arm(
     An elbow drawn back behind the torso takes the torso's depth: too close to the camera,
     never too far (occlusion is one-sided). The part of the upper arm next to the shoulder
     usually stays in view: at each fraction in ``upper_arm_samples`` of the 2D segment
-    shoulder → elbow, the visible surface (3×3 median depth) moved by the slanted radius
+    shoulder → elbow, the visible surface (``sample_depths``, 3×3 medians) moved by the slanted radius
     r/sin θ along its ray is a point on the arm's axis. The least-squares line through those
     axis points alone — not through the shoulder estimate, whose own depth error would tilt it
     — meets (comes closest to) the elbow ray at the returned distance λ: the median over the
@@ -296,7 +321,7 @@ def elbow_distance_from_upper_arm(
     (u0, v0), (u1, v1) = shoulder_elbow_px
     fractions = np.asarray(settings.upper_arm_samples, dtype=float)
     us, vs = u0 + fractions * (u1 - u0), v0 + fractions * (v1 - v0)
-    z = window_depths(depth, us, vs, 1)
+    z = sample_depths
     on_arm = np.abs(z - shoulder[2]) <= settings.outlier_depth  # not NaN, not another body
     if on_arm.sum() < 3 or np.ptp(fractions[on_arm]) < 0.3:
         return -np.inf  # too little of the upper arm in view to draw its line
@@ -401,6 +426,93 @@ def longest_run(mask: np.ndarray) -> int:
     return best
 
 
+@njit(cache=True)
+def limb_width_px(depth: np.ndarray, u: float, v: float, nu: float, nv: float,
+                  jump: float, max_px: int) -> float:  # fmt: skip
+    """Width [px] of the depth silhouette through (u, v) along the unit direction (nu, nv):
+    pixels are walked both ways until the depth jumps by more than ``jump`` [m] from the last
+    pixel (an edge); a hole (NaN) or the image border before an edge gives NaN."""
+    h, w = depth.shape
+    iu, iv = int(np.rint(u)), int(np.rint(v))
+    if not (0 <= iu < w and 0 <= iv < h) or not np.isfinite(depth[iv, iu]):
+        return np.nan
+    total = 1.0
+    for sign in (-1.0, 1.0):
+        last = depth[iv, iu]
+        found = False
+        for k in range(1, max_px):
+            x, y = int(np.rint(u + sign * k * nu)), int(np.rint(v + sign * k * nv))
+            if not (0 <= x < w and 0 <= y < h):
+                return np.nan
+            d = depth[y, x]
+            if not np.isfinite(d):
+                return np.nan
+            if abs(d - last) > jump:
+                total += k - 1
+                found = True
+                break
+            last = d
+        if not found:
+            return np.nan
+    return total
+
+
+#: Where each limb's width is measured: (from keypoint, to keypoint, fraction along it).
+_WIDTH_SITES = {"upper_arm": (0, 1, 0.5), "forearm": (1, 2, 0.5), "hand": (1, 2, 1.0)}
+#: A depth step above this between neighbouring pixels is a silhouette edge [m].
+EDGE_JUMP = 0.025
+#: Fewest width measurements for a subject's measured body; with fewer the settings are used.
+MIN_WIDTHS = 10
+#: Forearm radius over upper-arm radius of an adult (mid-segment girths ≈ 26 and 30 cm).
+FOREARM_TO_UPPER_ARM = 0.85
+
+
+def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str, float]:
+    """Each limb's radius [m] from its silhouette in this frame (NaN where not measurable):
+    a cylinder of radius r at distance Z spans 2 r f / Z pixels across its axis."""
+    out = {}
+    for name, (i, j, f) in _WIDTH_SITES.items():
+        (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
+        du, dv = u1 - u0, v1 - v0
+        norm = np.hypot(du, dv)
+        if not (np.isfinite(norm) and norm > 4.0):
+            out[name] = np.nan
+            continue
+        u, v = u0 + f * du, v0 + f * dv
+        z = float(window_depths(depth, np.array([u]), np.array([v]), 1)[0])
+        width = limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
+        out[name] = 0.5 * width * z / intr.fx if np.isfinite(width) and np.isfinite(z) else np.nan
+    return out
+
+
+def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float]]
+                      ) -> tuple[ExtractionSettings, dict[str, float] | None]:  # fmt: skip
+    """``settings`` with one subject's surface offsets and segment radii from the medians of its
+    per-frame limb radii (elbow: the thicker of upper arm and forearm, wrist: of forearm and
+    hand; the shoulder keeps its setting: its surface is the deltoid, not measurable here).
+
+    The upper arm hangs beside the torso, whose depth is often within an edge step of it, so
+    its silhouette can merge with the torso's: a measured upper-arm radius outside
+    [1, 1.6] × the forearm's is replaced by the forearm's / :data:`FOREARM_TO_UPPER_ARM`
+    (adult forearm girth is ≈ 0.85 of the upper arm's)."""
+    radii = {}
+    for name in _WIDTH_SITES:
+        values = np.array([w[name] for w in widths])
+        values = values[np.isfinite(values)]
+        if len(values) < MIN_WIDTHS:
+            return settings, None
+        radii[name] = float(np.median(values))
+    if not 1.0 <= radii["upper_arm"] / radii["forearm"] <= 1.6:
+        radii["upper_arm"] = radii["forearm"] / FOREARM_TO_UPPER_ARM
+    offsets = dict(settings.surface_offset)
+    offsets["elbow"] = max(radii["upper_arm"], radii["forearm"])
+    offsets["wrist"] = max(radii["forearm"], radii["hand"])
+    return settings.model_copy(update={
+        "surface_offset": offsets,
+        "segment_radius": {"upper_arm": radii["upper_arm"], "forearm": radii["forearm"]},
+    }), radii  # fmt: skip
+
+
 def extract_tracks(
     frames: Iterable,
     n_frames: int,
@@ -420,18 +532,32 @@ def extract_tracks(
     times: list[float] = []
     pts = {n: [] for n in seeds}
     quality = {n: SubjectQuality() for n in seeds}
+    readings: dict[str, list] = {n: [] for n in seeds}  # per frame: (arm, depths) or None
+    widths: dict[str, list] = {n: [] for n in seeds}
     for frame in tqdm(frames, total=n_frames, desc="extract", unit="frame", disable=not progress):
         times.append(frame.t)
         assigned = tracker.assign(detect(frame, dict(tracker.last)))
         for name, arm in assigned.items():
             quality[name].frames += 1
             if arm is None:
-                pts[name].append(np.full((3, 3), np.nan))
+                readings[name].append(None)
                 continue
             quality[name].detected += 1
-            points, occluded = lift_arm(arm, frame.depth, intr, settings)
+            readings[name].append((arm, *arm_depths(arm, frame.depth, settings)))
+            if settings.body_model == "measured":
+                widths[name].append(limb_radii(arm, frame.depth, intr))
+    body = {}
+    for name in seeds:  # lift every frame with this subject's measured (or configured) body
+        used, body[name] = (measured_settings(settings, widths[name])
+                            if settings.body_model == "measured" else (settings, None))  # fmt: skip
+        for reading in readings[name]:
+            if reading is None:
+                pts[name].append(np.full((3, 3), np.nan))
+                continue
+            points, occluded = lift_from_depths(*reading, intr, used)
             pts[name].append(points)
             quality[name].occluded_elbows += occluded
+        quality[name].limb_radii = body[name]
     if not times:
         raise PerceptionError("the recording has no usable frames")
     t = np.array(times)
