@@ -16,7 +16,7 @@ from a first estimate of the arm). An elbow drawn back behind the torso takes th
 depth (2–3 cm too close on the synthetic recordings, in about a third of the frames): since
 occlusion can only bring the measured depth forward, an elbow whose depth puts it more than
 ``occlusion_margin`` in front of the line of its visible upper arm is moved back along its ray
-to that line (:func:`elbow_distance_from_upper_arm`), and the report counts the elbows so moved.
+to that line (:func:`distance_to_upper_arm`), and the report counts the elbows so moved.
 
 Over time: gaps of at most ``max_gap`` frames between valid frames are filled by linear
 interpolation and counted in the report; longer gaps stay invalid — nothing is invented
@@ -81,8 +81,11 @@ class ExtractionSettings(pydantic.BaseModel):
     # above
     body_model: Literal["measured", "fixed"] = "measured"
     slant_correction: bool = True
+    # the shoulder joint where the visible upper arm's axis meets the shoulder's ray
+    # (:func:`distance_to_upper_arm`) rather than ``surface_offset["shoulder"]`` behind its surface
+    shoulder_on_axis: bool = True
     # an elbow whose depth puts it in front of the line of its visible upper arm is taken as
-    # occluded and moved back along its ray to that line (:func:`elbow_distance_from_upper_arm`)
+    # occluded and moved back along its ray to that line (:func:`distance_to_upper_arm`)
     occlusion_check: bool = True
     occlusion_margin: NonNegativeFloat = 0.01  # [m] how far behind its depth estimate, to move
     max_occlusion_shift: PositiveFloat = 0.2  # [m] the most an occluded elbow is moved back
@@ -280,10 +283,17 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
     if settings.slant_correction and np.isfinite(first).all():
         offset = slanted_surface_offsets(first, rays, offset, settings)
     points = surface + offset[:, None] * rays
+    if settings.shoulder_on_axis and np.isfinite(points[:2]).all():
+        # the shoulder joint where the upper arm's axis meets its ray, within the bounds of a
+        # girdle behind its visible surface; else the configured offset stays
+        along = distance_to_upper_arm(arm[:2, :2], points[0], rays[0], samples, intr, settings)
+        behind = along - np.linalg.norm(surface[0])
+        if 0.0 <= behind <= MAX_SHOULDER_DEPTH:
+            points[0] = along * rays[0]
     if not (settings.occlusion_check and np.isfinite(points[:2]).all()):
         return points, False
-    upper_arm = elbow_distance_from_upper_arm(arm[:2, :2], points[0], rays[1], samples, intr,
-                                              settings)  # fmt: skip
+    upper_arm = distance_to_upper_arm(arm[:2, :2], points[0], rays[1], samples, intr,
+                                      settings)  # fmt: skip
     shift = upper_arm - np.linalg.norm(points[1])
     if settings.occlusion_margin < shift <= settings.max_occlusion_shift:
         points[1] = upper_arm * rays[1]
@@ -291,16 +301,20 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
     return points, False
 
 
-def elbow_distance_from_upper_arm(
+def distance_to_upper_arm(
     shoulder_elbow_px: np.ndarray,
     shoulder: np.ndarray,
-    elbow_ray: np.ndarray,
+    ray: np.ndarray,
     sample_depths: np.ndarray,
     intr: Intrinsics,
     settings: ExtractionSettings,
 ) -> float:
-    r"""Distance [m] along the elbow's viewing ray to the line of the visible upper arm (−inf if
-    none of it is visible).
+    r"""Distance [m] along a joint's viewing ray ``ray`` (the elbow's or the shoulder's) to the
+    line of the visible upper arm (−inf if too little of it is visible); ``shoulder`` is the
+    first estimate of the shoulder, whose depth tells samples on the arm from others.
+
+    Both ends of the upper arm lie on its axis: the shoulder joint centre is where the axis
+    line meets the shoulder's ray (its visible surface is the deltoid, of unknown thickness).
 
     An elbow drawn back behind the torso takes the torso's depth: too close to the camera,
     never too far (occlusion is one-sided). The part of the upper arm next to the shoulder
@@ -335,7 +349,7 @@ def elbow_distance_from_upper_arm(
     # the median over the lines through every pair of samples ≥ 15 % of the segment apart
     # (Theil–Sen-like): a few samples on an occluder do not tilt it
     f = fractions[on_arm]
-    distances = [_ray_distance_to_line(elbow_ray, axis[i], axis[j] - axis[i])
+    distances = [_ray_distance_to_line(ray, axis[i], axis[j] - axis[i])
                  for i in range(len(f)) for j in range(i + 1, len(f)) if f[j] - f[i] >= 0.15]  # fmt: skip
     distances = [x for x in distances if x is not None]
     return float(np.median(distances)) if distances else -np.inf
@@ -463,6 +477,8 @@ _WIDTH_SITES = {"upper_arm": (0, 1, 0.5), "forearm": (1, 2, 0.5), "hand": (1, 2,
 EDGE_JUMP = 0.025
 #: Fewest width measurements for a subject's measured body; with fewer the settings are used.
 MIN_WIDTHS = 10
+#: Deepest a shoulder joint is taken behind its visible surface [m] (a broad deltoid and girdle).
+MAX_SHOULDER_DEPTH = 0.12
 #: Forearm radius over upper-arm radius of an adult (mid-segment girths ≈ 26 and 30 cm).
 FOREARM_TO_UPPER_ARM = 0.85
 
