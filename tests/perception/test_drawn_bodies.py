@@ -1,0 +1,57 @@
+"""Extraction on recordings whose bodies, cameras and holes the extractor was not built from.
+
+``draw_render_spec(seed)`` draws each subject's limb radii, shoulder girdle and torso, the
+camera's distance, height and yaw, and blob-shaped depth holes; the extractor is never told
+them. Measured on these seeds (median / p95 over valid frames, both subjects): shoulders
+0.5–1.0 / 0.9–1.9 cm, elbows 0.8–2.1 / 1.7–5.8 cm, wrists 0.5–0.9 / 1.3–3.0 cm — the bounds below
+guard that level; the issue's 1 cm / 3 cm target is not reached for every elbow (README).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from framework.keypoint_tracks import load_tracks
+from perception.pipeline import extract_recording
+from perception.synthetic_recording import draw_render_spec, write_synthetic_recording
+
+pytestmark = pytest.mark.slow
+
+SEEDS = (1, 2, 3)
+
+
+@pytest.fixture(scope="module", params=SEEDS)
+def drawn(request, tmp_path_factory):
+    spec = draw_render_spec(request.param)
+    folder = tmp_path_factory.mktemp(f"drawn{request.param}") / "recording"
+    write_synthetic_recording(folder, spec, progress=False)
+    tracks, report = extract_recording(folder, progress=False)
+    return spec, tracks, report, load_tracks(folder / "ground_truth.npz")
+
+
+def errors(tracks, truth, name, keypoint):
+    valid = tracks.subjects[name].valid
+    return np.linalg.norm(getattr(tracks.subjects[name], keypoint)[valid]
+                          - getattr(truth.subjects[name], keypoint)[valid], axis=1)  # fmt: skip
+
+
+def test_keypoints_on_drawn_bodies_and_cameras(drawn):
+    _, tracks, _, truth = drawn
+    for name in ("A", "B"):
+        assert tracks.subjects[name].valid.mean() >= 0.85
+        for keypoint in ("shoulder", "elbow", "wrist"):
+            e = errors(tracks, truth, name, keypoint)
+            assert np.median(e) <= 0.025, (name, keypoint, np.median(e))
+            assert np.percentile(e, 95) <= 0.065, (name, keypoint, np.percentile(e, 95))
+        assert errors(tracks, truth, name, "wrist").max() < 0.15  # no identity swap (≈ 0.9 m)
+
+
+def test_the_limb_radii_are_measured_not_assumed(drawn):
+    """The forearm and hand radii the extractor reports match the drawn ones it was not told."""
+    spec, _, report, _ = drawn
+    for name in ("A", "B"):
+        measured, body = report.subjects[name].limb_radii, spec.bodies[name]
+        assert measured is not None
+        assert measured["forearm"] == pytest.approx(body.forearm, rel=0.15)
+        assert measured["hand"] == pytest.approx(body.hand, rel=0.15)
