@@ -445,42 +445,58 @@ def limb_width_px(depth: np.ndarray, u: float, v: float, nu: float, nv: float,
                   jump: float, max_px: int) -> float:  # fmt: skip
     """Width [px] of the depth silhouette through (u, v) along the unit direction (nu, nv):
     pixels are walked both ways until the depth jumps by more than ``jump`` [m] from the last
-    pixel (an edge); a hole (NaN) or the image border before an edge gives NaN."""
+    valid pixel (an edge); single holes are stepped over. NaN when a hole wider than
+    :data:`MAX_MISSING_PX` pixels or the image border comes before an edge, or when the two
+    sides differ by more than :data:`MAX_SIDE_RATIO` (the silhouette merges with a surface
+    beside the limb on one side: a torso, a saw)."""
     h, w = depth.shape
     iu, iv = int(np.rint(u)), int(np.rint(v))
     if not (0 <= iu < w and 0 <= iv < h) or not np.isfinite(depth[iv, iu]):
         return np.nan
-    total = 1.0
-    for sign in (-1.0, 1.0):
+    sides = np.zeros(2)
+    for side in range(2):
+        sign = -1.0 if side == 0 else 1.0
         last = depth[iv, iu]
         found = False
+        missing = 0
         for k in range(1, max_px):
             x, y = int(np.rint(u + sign * k * nu)), int(np.rint(v + sign * k * nv))
             if not (0 <= x < w and 0 <= y < h):
                 return np.nan
             d = depth[y, x]
             if not np.isfinite(d):
-                return np.nan
+                missing += 1
+                if missing > MAX_MISSING_PX:
+                    return np.nan
+                continue
+            missing = 0
             if abs(d - last) > jump:
-                total += k - 1
+                sides[side] = k - 0.5
                 found = True
                 break
             last = d
         if not found:
             return np.nan
-    return total
+    if max(sides[0], sides[1]) > MAX_SIDE_RATIO * min(sides[0], sides[1]):
+        return np.nan
+    return sides[0] + sides[1]
 
 
 #: Where each limb's width is measured: (from keypoint, to keypoint, fraction along it).
-_WIDTH_SITES = {"upper_arm": (0, 1, 0.5), "forearm": (1, 2, 0.5), "hand": (1, 2, 1.0)}
+_WIDTH_SITES = {"forearm": (1, 2, 0.5), "hand": (1, 2, 1.0)}
+#: Holes (no depth) up to this many pixels wide are stepped over when measuring a width.
+MAX_MISSING_PX = 3
+#: A width whose two halves (either side of the 2D axis) differ more than this is not used.
+MAX_SIDE_RATIO = 1.5
 #: A depth step above this between neighbouring pixels is a silhouette edge [m].
 EDGE_JUMP = 0.025
 #: Fewest width measurements for a subject's measured body; with fewer the settings are used.
-MIN_WIDTHS = 10
+MIN_WIDTHS = 5
 #: Deepest a shoulder joint is taken behind its visible surface [m] (a broad deltoid and girdle).
 MAX_SHOULDER_DEPTH = 0.12
-#: Forearm radius over upper-arm radius of an adult (mid-segment girths ≈ 26 and 30 cm).
-FOREARM_TO_UPPER_ARM = 0.85
+#: Mid-forearm radius over mid-upper-arm radius of an adult: mid-forearm girth ≈ 25–26 cm
+#: against a relaxed upper-arm girth of ≈ 31–33 cm (ANSUR II anthropometric survey means).
+FOREARM_TO_UPPER_ARM = 0.8
 
 
 def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str, float]:
@@ -508,18 +524,16 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
     hand; the shoulder keeps its setting: its surface is the deltoid, not measurable here).
 
     The upper arm hangs beside the torso, whose depth is often within an edge step of it, so
-    its silhouette can merge with the torso's: a measured upper-arm radius outside
-    [1, 1.6] × the forearm's is replaced by the forearm's / :data:`FOREARM_TO_UPPER_ARM`
-    (adult forearm girth is ≈ 0.85 of the upper arm's)."""
-    radii = {}
+    its silhouette merges with the torso's or is cut short by it: its radius is the forearm's
+    / :data:`FOREARM_TO_UPPER_ARM` (adult mid-forearm girth is ≈ 0.8 of the mid-upper arm's)."""
+    radii: dict[str, float] = {}
     for name in _WIDTH_SITES:
         values = np.array([w[name] for w in widths])
         values = values[np.isfinite(values)]
         if len(values) < MIN_WIDTHS:
             return settings, None
         radii[name] = float(np.median(values))
-    if not 1.0 <= radii["upper_arm"] / radii["forearm"] <= 1.6:
-        radii["upper_arm"] = radii["forearm"] / FOREARM_TO_UPPER_ARM
+    radii["upper_arm"] = radii["forearm"] / FOREARM_TO_UPPER_ARM
     offsets = dict(settings.surface_offset)
     offsets["elbow"] = max(radii["upper_arm"], radii["forearm"])
     offsets["wrist"] = max(radii["forearm"], radii["hand"])

@@ -2,9 +2,9 @@
 
 ``draw_render_spec(seed)`` draws each subject's limb radii, shoulder girdle and torso, the
 camera's distance, height and yaw, and blob-shaped depth holes; the extractor is never told
-them. Measured on these seeds (median / p95 over valid frames, both subjects): shoulders
-0.5–1.0 / 0.9–1.9 cm, elbows 0.8–2.1 / 1.7–5.8 cm, wrists 0.5–0.9 / 1.3–3.0 cm — the bounds below
-guard that level; the issue's 1 cm / 3 cm target is not reached for every elbow (README).
+them. Measured on these seeds (median / p95 over valid frames, each subject): shoulders
+0.6–0.9 / 1.0–1.9 cm, elbows 0.7–1.9 / 1.7–5.7 cm, wrists 0.5–0.9 / 1.3–3.0 cm — the bounds
+below guard that level; the issue's 1 cm / 3 cm target is not reached for every elbow (README).
 """
 
 from __future__ import annotations
