@@ -68,7 +68,8 @@ def fraction(text: str) -> float:
 
 
 def _writable_ancestor(path: Path, what: str) -> None:
-    ancestor = path.parent if not path.exists() else path
+    """The folder that will hold ``path`` (its nearest existing ancestor) is a writable folder."""
+    ancestor = path.parent
     while not ancestor.exists():
         ancestor = ancestor.parent
     if not ancestor.is_dir():
@@ -91,7 +92,7 @@ def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ArgumentError(f"{what} {path} is a file, not a folder")
-    _writable_ancestor(path / "x" if path.is_dir() else path, what)
+    _writable_ancestor(path / "x", what)
     return path
 
 

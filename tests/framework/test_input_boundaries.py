@@ -194,6 +194,21 @@ CASES = [
 ]  # fmt: skip
 
 
+def test_existing_outputs_are_overwritten_and_new_folders_created(tmp_path, capsys):
+    """The checks refuse only what cannot work: an existing file is replaced, a missing
+    folder chain is created."""
+    target = tmp_path / "K.npy"
+    target.write_bytes(b"old")
+    q = queries(tmp_path, np.zeros((2, 2)))
+    code, err = run_cli(["predict", str(DATA / "model_A.npz"), str(q), "-o", str(target)], capsys)
+    assert code == 0, err
+    assert np.load(target).shape == (2, 3, 3)
+    code, err = run_cli(["plot-tracks", str(DATA / "demo_tracks.npz"), "-o",
+                         str(tmp_path / "new" / "deeper")], capsys)  # fmt: skip
+    assert code == 0, err
+    assert any((tmp_path / "new" / "deeper").iterdir())
+
+
 def run_cli(argv: list[str], capsys) -> tuple[int, str]:
     try:
         code = main(argv)
