@@ -216,15 +216,10 @@ def task_frame_from_saw_line(wrist_a: np.ndarray, wrist_b: np.ndarray) -> Camera
     return CameraPose(R.T, -R.T @ origin)
 
 
-def keypoint_depth(depth: np.ndarray, u: float, v: float, window: int) -> float:
-    """Median of the valid depths [m] in the (2w+1)² window at (u, v); NaN if none."""
-    return float(window_depths(depth, np.array([u], dtype=float), np.array([v], dtype=float),
-                               window)[0])  # fmt: skip
-
-
 @njit(cache=True)
 def window_depths(depth: np.ndarray, us: np.ndarray, vs: np.ndarray, window: int) -> np.ndarray:
-    """:func:`keypoint_depth` at each pixel (us[i], vs[i]) [px] at once (compiled): (N,) [m].
+    """Median of the valid depths [m] in the (2w+1)² window at each pixel (us[i], vs[i]) [px]
+    (compiled): (N,), NaN where the window has none.
 
     A pixel outside the image or NaN gives NaN; a window is clipped at the image border; only
     finite, positive depths count.

@@ -8,7 +8,7 @@ import pytest
 
 from framework.keypoint_tracks import load_tracks
 from perception.errors import PerceptionError
-from perception.extraction import IdentityTracker, SubjectSeed, fill_gaps, keypoint_depth
+from perception.extraction import IdentityTracker, SubjectSeed, fill_gaps, window_depths
 from perception.pipeline import extract_recording
 from perception.recording import RecordingFolder
 
@@ -99,6 +99,10 @@ def test_identity_kept_through_a_crossing():
 def test_depth_window_skips_holes_and_gaps_are_bounded():
     depth = np.full((10, 10), np.nan)
     depth[4, 4], depth[5, 6] = 2.0, 2.2
+
+    def keypoint_depth(d, u, v, window):
+        return window_depths(d, np.array([u], float), np.array([v], float), window)[0]
+
     assert keypoint_depth(depth, 5.0, 5.0, 2) == pytest.approx(2.1)
     assert np.isnan(keypoint_depth(np.full((10, 10), np.nan), 5, 5, 2))
     assert np.isnan(keypoint_depth(depth, 50, 5, 2))
