@@ -140,53 +140,82 @@ class ExtractionReport:
 
 
 class IdentityTracker:
-    """Keeps A/B identities by continuity: each subject takes the detection whose arm is closest
-    (in the image) to where that subject is predicted to be — its last position plus its last
-    displacement (constant velocity, which carries identities through a crossing); the seed gives
-    frame 0. The assignment minimises the summed distance over all subjects jointly."""
+    """Keeps A/B identities by continuity, joint by joint.
+
+    Each subject has a state per keypoint (shoulder, elbow, wrist): its last image position and
+    velocity (constant velocity, which carries identities through a crossing; a keypoint not
+    seen coasts on its velocity, halved every frame). A detection's distance to a subject is the
+    mean, over the keypoints present in both, of the distance between the detected keypoint and
+    that keypoint's prediction — so one missing elbow or wrist does not move the comparison to
+    another point of the body (with no keypoint in common, the centres are compared);
+    detections further than ``max_jump`` [px] are not that subject.
+    The seed (``seed_pixel``, the shoulder in the first frame) is compared with the shoulder.
+    The assignment minimises the summed distance over all subjects jointly."""
 
     def __init__(self, seeds: dict[str, SubjectSeed], max_jump: float):
         self.seeds = seeds
-        self.last = {n: np.array(s.seed_pixel, float) for n, s in seeds.items()}
-        self.velocity = {n: np.zeros(2) for n in seeds}
+        self.position = {n: np.full((3, 2), np.nan) for n in seeds}
+        for n, seed in seeds.items():
+            self.position[n][0] = seed.seed_pixel
+        self.velocity = {n: np.zeros((3, 2)) for n in seeds}
         self.max_jump = max_jump
+
+    @property
+    def last(self) -> dict[str, np.ndarray]:
+        """Where each subject is expected [px] (2,): the mean of its keypoints' predictions."""
+        out = {}
+        for n in self.seeds:
+            predicted = self.position[n] + self.velocity[n]
+            ok = np.isfinite(predicted[:, 0])
+            out[n] = predicted[ok].mean(axis=0) if ok.any() else np.array(self.seeds[n].seed_pixel)
+        return out
+
+    def _distance(self, name: str, arm: np.ndarray) -> float:
+        predicted = self.position[name] + self.velocity[name]
+        detected, known = np.isfinite(arm[:, 0]), np.isfinite(predicted[:, 0])
+        both = detected & known
+        if both.any():
+            return float(np.mean(np.linalg.norm(arm[both, :2] - predicted[both], axis=1)))
+        if detected.any() and known.any():  # no keypoint in common: the centres
+            return float(
+                np.linalg.norm(arm[detected, :2].mean(axis=0) - predicted[known].mean(axis=0))
+            )
+        return np.inf
 
     def assign(self, people: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray | None]:
         names = list(self.seeds)
-        centres = [[_centre(p[self.seeds[n].side]) for n in names] for p in people]
+        distance = [[self._distance(n, p[self.seeds[n].side]) for n in names] for p in people]
         best, best_cost = {}, np.inf
         for perm in _assignments(len(names), len(people)):
             cost, chosen = 0.0, {}
-            for n, j in zip(names, perm, strict=True):
-                if j is None:
-                    cost += self.max_jump
-                    continue
-                c = centres[j][names.index(n)]
-                predicted = self.last[n] + self.velocity[n]
-                d = np.inf if c is None else float(np.linalg.norm(c - predicted))
+            for k, (n, j) in enumerate(zip(names, perm, strict=True)):
+                d = self.max_jump if j is None else distance[j][k]
                 if d > self.max_jump:
                     cost += self.max_jump
                     continue
                 cost += d
-                chosen[n] = j
+                if j is not None:
+                    chosen[n] = j
             if cost < best_cost:
                 best, best_cost = chosen, cost
         out: dict[str, np.ndarray | None] = {}
         for n in names:
             j = best.get(n)
             out[n] = None if j is None else people[j][self.seeds[n].side]
-            if j is not None:
-                centre = centres[j][names.index(n)]
-                self.velocity[n] = centre - self.last[n]
-                self.last[n] = centre
-            else:
-                self.velocity[n] = np.zeros(2)
+            self._update(n, None if j is None else out[n])
         return out
 
-
-def _centre(arm: np.ndarray) -> np.ndarray | None:
-    ok = np.isfinite(arm[:, 0])
-    return arm[ok, :2].mean(axis=0) if ok.any() else None
+    def _update(self, name: str, arm: np.ndarray | None) -> None:
+        position, velocity = self.position[name], self.velocity[name]
+        seen = np.zeros(3, bool) if arm is None else np.isfinite(arm[:, 0])
+        for k in range(3):
+            if seen[k]:
+                new = arm[k, :2]
+                velocity[k] = new - position[k] if np.isfinite(position[k, 0]) else 0.0
+                position[k] = new
+            elif np.isfinite(position[k, 0]):  # coast, slowing down
+                position[k] = position[k] + velocity[k]
+                velocity[k] *= 0.5
 
 
 def _assignments(n_subjects: int, n_people: int):

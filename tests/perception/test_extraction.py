@@ -96,6 +96,30 @@ def test_identity_kept_through_a_crossing():
         assert out["A"][0, 0] == pytest.approx(ua) and out["B"][0, 0] == pytest.approx(ub)
 
 
+@pytest.mark.parametrize("missing", [(1, 2), (2,), (1,)])
+def test_identity_kept_when_one_person_loses_keypoints_next_to_the_other(missing):
+    """A and B 80 px apart (arms hanging, A to the left); A's elbow and/or wrist drop out in
+    frame 10 and frames 20–21 while both drift right. Comparing detection centres, A's centre
+    jumps to its shoulder (90 px up) and the next prediction runs off with that jump, so A is
+    lost the frame after (the former tracker did); compared joint by joint it stays A."""
+    seeds = {"A": SubjectSeed("right", (200.0, 100.0)), "B": SubjectSeed("right", (280.0, 100.0))}
+    tracker = IdentityTracker(seeds, max_jump=150.0)
+
+    def arm(u, drop=()):
+        a = np.array([[u, 100, 1], [u + 10, 190, 1], [u + 20, 280, 1]], float)
+        for k in drop:
+            a[k, :2] = np.nan
+        return {"right": a, "left": np.full((3, 3), np.nan)}
+
+    for k in range(30):
+        ua, ub = 200.0 + 2 * k, 280.0 + 2 * k
+        drop = missing if k in (10, 20, 21) else ()
+        people = [arm(ub), arm(ua, drop)] if k % 2 else [arm(ua, drop), arm(ub)]
+        out = tracker.assign(people)
+        assert out["A"] is not None and out["B"] is not None, k
+        assert out["A"][0, 0] == pytest.approx(ua) and out["B"][0, 0] == pytest.approx(ub), k
+
+
 def test_depth_window_skips_holes_and_gaps_are_bounded():
     depth = np.full((10, 10), np.nan)
     depth[4, 4], depth[5, 6] = 2.0, 2.2
