@@ -20,7 +20,7 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat
 from controllers.arm_dynamics import compute_arm_dynamics, pinocchio_pass
 from controllers.base import CartesianReference, Controller, ControllerDiagnostics, RobotState
 from controllers.energy_tank import EnergyTank
-from controllers.impedance_law import ImpedanceGains, ImpedanceOutput
+from controllers.impedance_law import ImpedanceOutput
 from controllers.impedance_tick import TickBuffers, impedance_tick, pack_settings
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
 from controllers.torque_qp import QPSolution, TorqueQP, TorqueQPSolver
@@ -56,14 +56,6 @@ class ImpedanceParams(pydantic.BaseModel):
     damping_refresh_period: NonNegativeFloat = 0.01  # [s]; 0 = every tick
     damping_refresh_tolerance: NonNegativeFloat = 0.01  # [-]
     energy_tank: EnergyTankParams = EnergyTankParams()
-
-    def gains(self) -> ImpedanceGains:
-        return ImpedanceGains(
-            damping_ratio=self.damping_ratio,
-            rotational_stiffness=self.rotational_stiffness,
-            nullspace_stiffness=self.nullspace_stiffness,
-            nullspace_damping_ratio=self.nullspace_damping_ratio,
-        )
 
 
 class QPImpedanceParams(ImpedanceParams):
