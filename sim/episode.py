@@ -200,11 +200,14 @@ class Episode:
         """One control period: the method, step by step."""
         t = k * self.dt
         saw_position, tilt = self.world.saw_position_and_tilt()
-        normal = self.world.floor_normal_force()
+        row = self.log.next_row() if k % self.log_every == 0 else None
+        if row is None:
+            normal, friction = self.world.floor_normal_force(), None
+        else:  # the friction vector only for the log: one contact query either way
+            normal, friction = self.world.floor_contact()
         reference = self.fsm.step(t, saw_position, normal)
         if reference.phase is Phase.SAW:
             self.strokes_done = max(self.strokes_done, reference.stroke)
-        row = self.log.next_row() if k % self.log_every == 0 else None
         worst_error = 0.0
         for arm in self.arms:
             q, dq = self._sense(arm)
@@ -222,7 +225,7 @@ class Episode:
         self.world.step()
         self.world.advance_cut(normal, self.world.saw_velocity()[0][1])
         if row is not None:
-            self._log_world(row, t, reference, saw_position, tilt)
+            self._log_world(row, t, reference, saw_position, tilt, normal, friction)
         self._check(t, saw_position, tilt, worst_error)
 
     # -- the steps ----------------------------------------------------------------------------
@@ -355,8 +358,8 @@ class Episode:
             columns["qp_solved"][row] = diag.qp_solved
         columns["safety_stop"][row] = arm.safety.safe_stop
 
-    def _log_world(self, row: int, t, reference: SawReference, saw_position, tilt) -> None:
-        normal, friction = self.world.floor_contact()  # before this tick's step, as the FSM saw
+    def _log_world(self, row: int, t, reference: SawReference, saw_position, tilt, normal,
+                   friction) -> None:  # fmt: skip
         columns = self.log.common
         columns["t"][row] = t
         columns["phase"][row] = PHASE_INDEX[reference.phase]
