@@ -43,7 +43,7 @@ def stability_along_stroke(
     for name, model in scene.models.items():
         dyn = compute_arm_dynamics(model, scene.initial_q[name], np.zeros(7))
         masses[name] = float(dyn.Lambda_translational[1, 1])
-    profiles = stiffness_along_plan(loaded)
+    profiles = stiffness_along_plan(loaded, scene=scene)
     normal = 2.0 * abs(cfg.task.desired_force_z) + cfg.world.saw.mass * G
     mean_speed = cfg.task.stroke_length / cfg.task.stroke_period
     friction = cfg.world.wood.friction * normal / mean_speed

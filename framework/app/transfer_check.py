@@ -84,13 +84,15 @@ class StiffnessProfiles:
         return float(np.corrcoef(ka, kb)[0, 1])
 
 
-def stiffness_along_plan(loaded: LoadedConfig, offset=(0.0, 0.0, 0.0)) -> StiffnessProfiles:
+def stiffness_along_plan(loaded: LoadedConfig, offset=(0.0, 0.0, 0.0),
+                         scene=None) -> StiffnessProfiles:  # fmt: skip
     """Query both robots' sources along their planned paths (shifted by ``offset`` [m], e.g. to
-    see what a hand riding 1 cm higher than planned would get)."""
+    see what a hand riding 1 cm higher than planned would get); ``scene`` is the config's
+    :func:`sim.setup.build_scene`, built here when not given."""
     from sim.setup import build_scene
 
     cfg = loaded.config
-    scene = build_scene(cfg)
+    scene = scene if scene is not None else build_scene(cfg)
     dt = cfg.world.time_step
     stiffness, inside, maps, positions, plugins = {}, {}, {}, {}, {}
     for name in ROBOTS:
