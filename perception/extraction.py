@@ -100,6 +100,9 @@ class ExtractionSettings(pydantic.BaseModel):
     # occluded and moved back along its ray to that line (:func:`distance_to_upper_arm`)
     occlusion_check: bool = True
     occlusion_margin: NonNegativeFloat = 0.01  # [m] how far behind its depth estimate, to move
+    # a wrist with no depth, or in front of the plane its subject's wrist moves in (the saw's
+    # kerf), is placed on that plane (:func:`saw_planes`)
+    saw_plane: bool = True
     max_occlusion_shift: PositiveFloat = 0.2  # [m] the most an occluded elbow is moved back
     # upper-arm samples in front of a depth step larger than this are on an occluder and not
     # used for the arm's line (:func:`in_front_of_a_depth_step`)
@@ -132,6 +135,7 @@ class SubjectQuality:
     model_filled: int = 0
     longest_gap: int = 0
     occluded_elbows: int = 0
+    wrists_on_plane: int = 0  # placed on the saw's plane (depth missing or in front of it)
     limb_radii: dict[str, float] | None = None  # measured [m], None: the settings' were used
     limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
@@ -169,7 +173,8 @@ class SubjectQuality:
                 f"detected in {self.detected}, {self.filled} filled by interpolation, "
                 f"{self.model_filled} by the arm model, "
                 f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
-                f"(placed on the upper arm's line); {body}")  # fmt: skip
+                f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
+                f"the saw's plane; {body}")  # fmt: skip
 
 
 @dataclass
@@ -365,7 +370,8 @@ def lift_arm(
 ) -> tuple[np.ndarray, bool]:
     """(3, 3) u, v, c of shoulder, elbow, wrist → ((3, 3) optical-frame points [m] (NaN rows
     invalid), whether the elbow was found occluded and moved back to its upper arm's line)."""
-    return lift_from_depths(arm, *arm_depths(arm, depth, settings), intr, settings)
+    points, occluded, _ = lift_from_depths(arm, *arm_depths(arm, depth, settings), intr, settings)
+    return points, occluded
 
 
 def arm_depths(arm: np.ndarray, depth: np.ndarray,
@@ -386,8 +392,11 @@ def arm_depths(arm: np.ndarray, depth: np.ndarray,
 
 
 def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: Intrinsics,
-                     settings: ExtractionSettings) -> tuple[np.ndarray, bool]:  # fmt: skip
-    """:func:`lift_arm` from the depths :func:`arm_depths` read."""
+                     settings: ExtractionSettings, saw_plane: SawPlane | None = None,
+                     ) -> tuple[np.ndarray, bool, bool]:  # fmt: skip
+    """:func:`lift_arm` from the depths :func:`arm_depths` read; with ``saw_plane`` (the
+    subject's wrist plane, :func:`saw_planes`) a wrist whose depth is missing, or puts it more
+    than ``occlusion_margin`` in front of that plane, is placed on the plane (its third value)."""
     n_upper = len(settings.upper_arm_samples)
     upper, fore = samples[:n_upper], samples[n_upper:]
     z = z.copy()
@@ -395,12 +404,18 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
         med = np.nanmedian(z)
         z[np.abs(z - med) > settings.outlier_depth] = np.nan
     surface = intr.deproject(arm[:, 0], arm[:, 1], z)
-    rays = surface / np.linalg.norm(surface, axis=1)[:, None]
+    rays = intr.deproject(arm[:, 0], arm[:, 1], np.ones(3))
+    rays /= np.linalg.norm(rays, axis=1)[:, None]
     offset = np.array([settings.surface_offset[k] for k in ARM_KEYPOINTS])
     first = surface + offset[:, None] * rays
+    on_plane = saw_plane is not None and saw_plane.holds(first[2], rays[2], settings)
+    if on_plane:
+        first[2] = saw_plane.depth_along(rays[2]) * rays[2]
     if settings.slant_correction and np.isfinite(first).all():
         offset = slanted_surface_offsets(first, rays, offset, settings)
     points = surface + offset[:, None] * rays
+    if on_plane:
+        points[2] = first[2]
     if settings.shoulder_on_axis and np.isfinite(points[:2]).all():
         # the shoulder joint where the upper arm's axis meets its ray, within the bounds of a
         # girdle behind its visible surface; else the configured offset stays
@@ -409,7 +424,7 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
         if 0.0 <= behind <= MAX_SHOULDER_DEPTH:
             points[0] = along * rays[0]
     if not (settings.occlusion_check and np.isfinite(points[:2]).all()):
-        return points, False
+        return points, False, on_plane
     # each visible segment's line, where it meets the elbow's ray; occlusion only brings depth
     # forward, so a line drawn on an occluder is in front: the deepest credible one is the elbow
     candidates = [distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings)]
@@ -421,8 +436,79 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
     credible = [c for c in candidates if c - reading <= settings.max_occlusion_shift]
     if credible and max(credible) - reading > settings.occlusion_margin:
         points[1] = max(credible) * rays[1]
-        return points, True
-    return points, False
+        return points, True, on_plane
+    return points, False, on_plane
+
+
+#: Rays more oblique than this to the saw plane's normal do not meet it well enough to place a
+#: wrist (cos 60°: a 1 cm error of the plane is 2 cm along the ray).
+MIN_PLANE_COSINE = 0.5
+#: Fewest frames with a measured wrist for a subject's saw plane.
+MIN_PLANE_FRAMES = 10
+
+
+@dataclass(frozen=True)
+class SawPlane:
+    """The plane n·p = c (optical frame, n unit, pointing away from the camera) a subject's
+    wrist moves in: the saw runs in its kerf, a vertical plane through the saw line, and the
+    hand holds its handle, so each wrist stays at a constant distance from that plane."""
+
+    normal: np.ndarray
+    offset: float  # [m]
+
+    def depth_along(self, ray: np.ndarray) -> float:
+        """λ [m] where the unit ray λ·r meets the plane: c / (n·r) (NaN when too oblique)."""
+        cosine = float(self.normal @ ray)
+        return self.offset / cosine if cosine >= MIN_PLANE_COSINE else np.nan
+
+    def holds(self, wrist: np.ndarray, ray: np.ndarray, settings: ExtractionSettings) -> bool:
+        """Whether the wrist belongs on the plane rather than at its depth reading: the reading
+        is missing, or more than ``occlusion_margin`` in front of the plane (occlusion only
+        brings depth forward) and less than ``max_occlusion_shift``."""
+        on_plane = self.depth_along(ray)
+        if not np.isfinite(on_plane):
+            return False
+        if not np.isfinite(wrist).all():
+            return True
+        shift = on_plane - float(np.linalg.norm(wrist))
+        return settings.occlusion_margin < shift <= settings.max_occlusion_shift
+
+
+def deepest_mode(values: np.ndarray, bandwidth: float) -> float:
+    """The largest of the modes of ``values``' Gaussian kernel density (``bandwidth``) whose
+    density is at least half the highest one, refined as the median of the values within one
+    bandwidth of it: the deepest well-supported cluster — values brought forward by occluders
+    scatter in front of it, noise spreads evenly about it."""
+    grid = np.arange(values.min() - bandwidth, values.max() + bandwidth, bandwidth / 4)
+    density = np.exp(-0.5 * ((grid[:, None] - values[None]) / bandwidth) ** 2).sum(axis=1)
+    peak = (density >= np.roll(density, 1)) & (density >= np.roll(density, -1))
+    peak &= density >= 0.5 * density.max()
+    mode = grid[np.flatnonzero(peak)[-1]]
+    return float(np.median(values[np.abs(values - mode) <= bandwidth]))
+
+
+def saw_planes(wrists: dict[str, np.ndarray], up: np.ndarray,
+               bandwidth: float = 0.01) -> dict[str, SawPlane]:  # fmt: skip
+    """Each subject's wrist plane (:class:`SawPlane`) from its wrists over the recording
+    (``wrists``: (T, 3) optical-frame points, NaN where not measured, of subjects A and B):
+    the normal is horizontal (``up``: the vertical in the optical frame) and across the saw
+    line (the median wrist A → wrist B), the offset the deepest mode of n·w over the frames
+    (:func:`deepest_mode`, ``bandwidth`` [m]). Empty without both subjects or a saw line."""
+    if not {"A", "B"} <= set(wrists):
+        return {}
+    line = np.nanmedian(wrists["B"] - wrists["A"], axis=0)
+    normal = np.cross(line, up)
+    if not np.isfinite(normal).all() or np.linalg.norm(normal) < 0.2:
+        return {}
+    normal /= np.linalg.norm(normal)
+    if normal @ np.nanmedian(np.concatenate(list(wrists.values())), axis=0) < 0:
+        normal = -normal
+    planes = {}
+    for name, w in wrists.items():
+        offsets = w[np.isfinite(w).all(axis=1)] @ normal
+        if len(offsets) >= MIN_PLANE_FRAMES:
+            planes[name] = SawPlane(normal, deepest_mode(offsets, bandwidth))
+    return planes
 
 
 def in_front_of_a_depth_step(z: np.ndarray, usable: np.ndarray, step: float) -> np.ndarray:
@@ -799,18 +885,28 @@ def extract_tracks(
             readings[name].append((arm, *arm_depths(arm, frame.depth, settings)))
             if settings.body_model == "measured":
                 widths[name].append(limb_radii(arm, frame.depth, intr))
-    body = {}
-    for name in seeds:  # lift every frame with this subject's measured (or configured) body
-        used, body[name] = (measured_settings(settings, widths[name], seeds[name].body)
-                            if settings.body_model == "measured" or seeds[name].body
-                            else (settings, None))  # fmt: skip
+    body, used = {}, {}
+    for name in seeds:  # this subject's measured (or configured) body
+        used[name], body[name] = (measured_settings(settings, widths[name], seeds[name].body)
+                                  if settings.body_model == "measured" or seeds[name].body
+                                  else (settings, None))  # fmt: skip
+    planes = {}
+    if settings.saw_plane:  # each wrist's plane from a first lift of every frame
+        up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
+        first = {n: np.array([np.full(3, np.nan) if r is None
+                              else lift_from_depths(*r, intr, used[n])[0][2] for r in readings[n]])
+                 for n in seeds}  # fmt: skip
+        planes = saw_planes(first, up)
+    for name in seeds:  # lift every frame
         for reading in readings[name]:
             if reading is None:
                 pts[name].append(np.full((3, 3), np.nan))
                 continue
-            points, occluded = lift_from_depths(*reading, intr, used)
+            points, occluded, on_plane = lift_from_depths(*reading, intr, used[name],
+                                                          planes.get(name))  # fmt: skip
             pts[name].append(points)
             quality[name].occluded_elbows += occluded
+            quality[name].wrists_on_plane += on_plane
         quality[name].limb_radii = body[name]
         quality[name].given_radii = seeds[name].body
         if body[name] is not None:

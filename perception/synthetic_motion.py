@@ -21,20 +21,23 @@ from framework.keypoint_tracks import KeypointTracks, SubjectTrack
 
 @dataclass(frozen=True)
 class SubjectSpec:
-    """One person: height [m] (sets the arm lengths), shoulder placement, swivel angle."""
+    """One person: height [m] and arm proportions (upper arm and forearm as fractions of the
+    height), shoulder placement, swivel angle."""
 
     height: float
     shoulder: tuple[float, float, float]  # mean right-shoulder position in W [m]
     swivel_deg: float = 25.0  # elbow rotation about the shoulder–wrist axis, from straight down
     sway: float = 0.02  # [m] shoulder sway amplitude along y, in phase with the saw
+    upper_arm_ratio: float = 0.186  # upper arm / height (Winter's segment table)
+    forearm_ratio: float = 0.146  # forearm / height
 
     @property
     def upper_arm(self) -> float:
-        return 0.186 * self.height
+        return self.upper_arm_ratio * self.height
 
     @property
     def forearm(self) -> float:
-        return 0.146 * self.height
+        return self.forearm_ratio * self.height
 
 
 @dataclass(frozen=True)

@@ -177,13 +177,60 @@ def _body_capsules(track: SubjectTrack, i: int, body: BodyShape, whole: bool = F
     return parts
 
 
+def draw_subject(rng: np.random.Generator, end: float, motion: SawingMotionSpec) -> SubjectSpec:
+    """One person of a drawn recording, standing at the ``end`` (−1: A at −y, +1: B) of the saw:
+    height 1.55–1.95 m, upper arm and forearm within ±6 % of Winter's 0.186 H and 0.146 H, the
+    shoulder joint at 0.777 H ± 2 % and 14–22 cm across from the saw's plane, stance along y so
+    that the farthest handle (where the subject's pull starts) is at 88–96 % of the reach, the
+    elbow swung 15–35° out of the vertical."""
+    height = rng.uniform(1.55, 1.95)
+    spec = SubjectSpec(height=height, shoulder=(0.0, 0.0, 0.0),
+                       upper_arm_ratio=0.186 * rng.uniform(0.94, 1.06),
+                       forearm_ratio=0.146 * rng.uniform(0.94, 1.06))  # fmt: skip
+    across, up = rng.uniform(0.14, 0.22), 0.777 * height * rng.uniform(0.98, 1.02)
+    farthest = end * 0.5 * (motion.saw_length - motion.stroke_amplitude)
+    reach = rng.uniform(0.88, 0.96) * (spec.upper_arm + spec.forearm)
+    along = np.sqrt(max(reach**2 - across**2 - (up - motion.handle_height) ** 2, 0.01))
+    return dataclasses.replace(spec, shoulder=(across, farthest + end * along, up),
+                               swivel_deg=-end * rng.uniform(15.0, 35.0))  # fmt: skip
+
+
+#: Margin [px] a drawn camera keeps between every arm keypoint and the image border.
+FRAMING_MARGIN_PX = 15.0
+
+
+def _draw_framing_camera(rng: np.random.Generator, target: np.ndarray, truth: KeypointTracks,
+                         intr: Intrinsics, tries: int = 200) -> np.ndarray:  # fmt: skip
+    """A camera eye [m] in W looking at ``target``: 1.5–3 m away, 0.8–1.6 m high, turned ±30°
+    about the vertical — redrawn until every keypoint of both subjects stays
+    :data:`FRAMING_MARGIN_PX` inside the image in every frame, as a recordist frames the two
+    people (a close camera sees both only when turned so that the saw is foreshortened)."""
+    joints = np.concatenate([np.concatenate([tr.shoulder, tr.elbow, tr.wrist])
+                             for tr in truth.subjects.values()])  # fmt: skip
+    for _ in range(tries):
+        distance, height = rng.uniform(1.5, 3.0), rng.uniform(0.8, 1.6)
+        yaw = np.deg2rad(rng.uniform(-30.0, 30.0))
+        eye = target + np.array([distance * np.cos(yaw), distance * np.sin(yaw), height - 1.1])
+        uv = intr.project(CameraPose.looking_at(eye, target).to_camera(joints))
+        inside = (uv >= FRAMING_MARGIN_PX) & (
+            uv <= np.array([intr.width, intr.height]) - FRAMING_MARGIN_PX
+        )
+        if inside.all():
+            return eye
+    raise ValueError(f"no camera in {tries} draws sees both subjects' arms")
+
+
 def draw_render_spec(seed: int, duration: float = 4.0, hole_fraction: float = 0.2) -> RenderSpec:
-    """A recording none of whose sizes the extractor knows: per subject, limb radii (upper arm
-    3–6 cm, forearm 70–90 % of it, hand about the forearm), the shoulder joint 4–8 cm behind the
-    visible shoulder (the girdle), torso radius 13–19 cm with its axis 0–4 cm further across than
-    its radius; the camera 1.5–3 m from the saw at 0.8–1.6 m height, turned ±30° about the
-    vertical; holes in blobs of 4–12 px."""
+    """A recording none of whose sizes the extractor knows: per subject, the body and stance of
+    :func:`draw_subject`, limb radii (upper arm 3–6 cm, forearm 70–90 % of it, hand about the
+    forearm), the shoulder joint 4–8 cm behind the visible shoulder (the girdle), torso radius
+    13–19 cm with its axis 0–4 cm further across than its radius; the camera 1.5–3 m from the
+    saw at 0.8–1.6 m height, turned ±30° about the vertical; holes in blobs of 4–12 px."""
     rng = np.random.default_rng(seed)
+    base = RenderSpec()
+    motion = dataclasses.replace(base.motion, duration=duration, seed=seed)
+    motion = dataclasses.replace(motion, subject_a=draw_subject(rng, -1.0, motion),
+                                 subject_b=draw_subject(rng, 1.0, motion))  # fmt: skip
     bodies = {}
     for name in ("A", "B"):
         upper = rng.uniform(0.03, 0.06)
@@ -192,15 +239,11 @@ def draw_render_spec(seed: int, duration: float = 4.0, hole_fraction: float = 0.
         bodies[name] = BodyShape(upper, forearm, forearm * rng.uniform(0.95, 1.2),
                                  max(upper, rng.uniform(0.04, 0.08)), torso,
                                  torso + rng.uniform(0.0, 0.04))  # fmt: skip
-    distance, height = rng.uniform(1.5, 3.0), rng.uniform(0.8, 1.6)
-    yaw = np.deg2rad(rng.uniform(-30.0, 30.0))
     target = np.array([0.0, 0.0, 1.1])
-    eye = target + np.array([distance * np.cos(yaw), distance * np.sin(yaw), height - 1.1])
-    base = RenderSpec()
+    eye = _draw_framing_camera(rng, target, synthesize_sawing(motion), base.intrinsics)
     return dataclasses.replace(
         base, camera_eye=tuple(eye), camera_target=tuple(target), hole_fraction=hole_fraction,
-        hole_blob_px=rng.uniform(4.0, 12.0), bodies=bodies, seed=seed,
-        motion=dataclasses.replace(base.motion, duration=duration, seed=seed),
+        hole_blob_px=rng.uniform(4.0, 12.0), bodies=bodies, seed=seed, motion=motion,
     )  # fmt: skip
 
 
