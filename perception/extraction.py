@@ -103,6 +103,15 @@ class ExtractionSettings(pydantic.BaseModel):
     # a wrist with no depth, or in front of the plane its subject's wrist moves in (the saw's
     # kerf), is placed on that plane (:func:`saw_planes`)
     saw_plane: bool = True
+    # an elbow the subject's bone lengths (medians over the recording) put more than
+    # ``bone_margin`` behind its estimate is moved there (:func:`elbows_from_bone_lengths`)
+    bone_check: bool = True
+    # [m] at Σ cos² = 1; the bones' own uncertainty (shoulder and wrist ≈ 1 cm each, the
+    # lengths ≈ 0.5 cm) grows as 1/√(Σ cos²) along the ray, and so does this margin
+    bone_margin: NonNegativeFloat = 0.025
+    # least Σ cos² of the two segments to the elbow's ray for the bone lengths to decide (a
+    # segment across the ray hardly constrains the depth along it)
+    min_bone_conditioning: pydantic.confloat(gt=0.0, le=2.0) = 0.15
     max_occlusion_shift: PositiveFloat = 0.2  # [m] the most an occluded elbow is moved back
     # upper-arm samples in front of a depth step larger than this are on an occluder and not
     # used for the arm's line (:func:`in_front_of_a_depth_step`)
@@ -136,6 +145,7 @@ class SubjectQuality:
     longest_gap: int = 0
     occluded_elbows: int = 0
     wrists_on_plane: int = 0  # placed on the saw's plane (depth missing or in front of it)
+    elbows_from_bones: int = 0  # moved back to where the bone lengths put them
     limb_radii: dict[str, float] | None = None  # measured [m], None: the settings' were used
     limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
@@ -174,7 +184,8 @@ class SubjectQuality:
                 f"{self.model_filled} by the arm model, "
                 f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
                 f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
-                f"the saw's plane; {body}")  # fmt: skip
+                f"the saw's plane, {self.elbows_from_bones} elbows moved back by the bone lengths; "
+                f"{body}")  # fmt: skip
 
 
 @dataclass
@@ -370,8 +381,8 @@ def lift_arm(
 ) -> tuple[np.ndarray, bool]:
     """(3, 3) u, v, c of shoulder, elbow, wrist → ((3, 3) optical-frame points [m] (NaN rows
     invalid), whether the elbow was found occluded and moved back to its upper arm's line)."""
-    points, occluded, _ = lift_from_depths(arm, *arm_depths(arm, depth, settings), intr, settings)
-    return points, occluded
+    points, reading, _ = lift_from_depths(arm, *arm_depths(arm, depth, settings), intr, settings)
+    return points, bool(np.linalg.norm(points[1]) > reading)
 
 
 def arm_depths(arm: np.ndarray, depth: np.ndarray,
@@ -393,10 +404,12 @@ def arm_depths(arm: np.ndarray, depth: np.ndarray,
 
 def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: Intrinsics,
                      settings: ExtractionSettings, saw_plane: SawPlane | None = None,
-                     ) -> tuple[np.ndarray, bool, bool]:  # fmt: skip
-    """:func:`lift_arm` from the depths :func:`arm_depths` read; with ``saw_plane`` (the
-    subject's wrist plane, :func:`saw_planes`) a wrist whose depth is missing, or puts it more
-    than ``occlusion_margin`` in front of that plane, is placed on the plane (its third value)."""
+                     ) -> tuple[np.ndarray, float, bool]:  # fmt: skip
+    """:func:`lift_arm` from the depths :func:`arm_depths` read: (points, the elbow's distance
+    along its ray as read — before an occlusion move — [m], whether the wrist was placed on
+    ``saw_plane``). With ``saw_plane`` (the subject's wrist plane, :func:`saw_planes`) a wrist
+    whose depth is missing, or puts it more than ``occlusion_margin`` in front of that plane,
+    is placed on the plane."""
     n_upper = len(settings.upper_arm_samples)
     upper, fore = samples[:n_upper], samples[n_upper:]
     z = z.copy()
@@ -424,20 +437,19 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
         if 0.0 <= behind <= MAX_SHOULDER_DEPTH:
             points[0] = along * rays[0]
     if not (settings.occlusion_check and np.isfinite(points[:2]).all()):
-        return points, False, on_plane
+        return points, float(np.linalg.norm(points[1])), on_plane
     # each visible segment's line, where it meets the elbow's ray; occlusion only brings depth
     # forward, so a line drawn on an occluder is in front: the deepest credible one is the elbow
     candidates = [distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings)]
     if np.isfinite(points[2]).all():
         candidates.append(distance_to_segment_line(
             arm[[2, 1], :2], points[2], rays[1], fore, settings.forearm_samples,
-            settings.segment_radius["forearm"], intr, settings))  # fmt: skip
-    reading = np.linalg.norm(points[1])
+            settings.segment_radius["forearm"], intr, settings, anchored=True))  # fmt: skip
+    reading = float(np.linalg.norm(points[1]))
     credible = [c for c in candidates if c - reading <= settings.max_occlusion_shift]
     if credible and max(credible) - reading > settings.occlusion_margin:
         points[1] = max(credible) * rays[1]
-        return points, True, on_plane
-    return points, False, on_plane
+    return points, reading, on_plane
 
 
 #: Rays more oblique than this to the saw plane's normal do not meet it well enough to place a
@@ -511,6 +523,70 @@ def saw_planes(wrists: dict[str, np.ndarray], up: np.ndarray,
     return planes
 
 
+def nearest_minimum(cost: np.ndarray, distance: np.ndarray) -> np.ndarray:
+    """Per row of ``cost`` (n, k), the index of its interior local minimum with the smallest
+    ``distance`` (n, k) — 0 where it has none. A ray nearly in the plane of the circle the
+    elbow can be on (both bones kept) meets it twice: the minimal correction chooses."""
+    local = np.zeros(cost.shape, bool)
+    local[:, 1:-1] = (cost[:, 1:-1] <= cost[:, :-2]) & (cost[:, 1:-1] < cost[:, 2:])
+    return np.where(local.any(axis=1), np.argmin(np.where(local, distance, np.inf), axis=1), 0)
+
+
+#: Rounds of bone-length estimation and elbow placement (:func:`elbows_from_bone_lengths`).
+BONE_ITERATIONS = 3
+
+
+def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
+                             settings: ExtractionSettings) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    r"""Elbows placed by the bone lengths (camera frame, ``points`` (T, 3, 3), NaN rows not
+    measured; ``readings`` (T,) each elbow's distance along its ray as read, before an occlusion
+    move [m]): with the subject's upper-arm and forearm lengths L_u, L_f (medians over the
+    frames with all three joints, re-estimated :data:`BONE_ITERATIONS` times from the elbows as
+    placed: occluded elbows bias the first medians), each elbow goes along its ray to
+
+    .. math:: λ^* = \arg\min_λ (|λ r − s| − L_u)^2 + (|λ r − w| − L_f)^2
+
+    — of the local minima, the nearest to where it is (:func:`nearest_minimum`) — over λ from
+    1 cm in front of its reading to ``max_occlusion_shift`` behind it (occlusion
+    only brings depth forward: never in front of the reading, but back from a line that put it
+    too deep), when λ* is more than ``bone_margin`` / √(Σ cos²) from where it is and the segments are
+    not both across the ray (Σ cos² of their angles to it at λ* ≥ ``min_bone_conditioning``: the
+    cost is flat along a ray perpendicular to them). Returns (which elbows moved, points)."""
+    points = points.copy()
+    complete = np.isfinite(points).all(axis=(1, 2))
+    moved = np.zeros(len(points), bool)
+    if complete.sum() < MIN_PLANE_FRAMES:
+        return moved, points
+    complete &= np.isfinite(readings)
+    s, e, w = (points[complete, k] for k in range(3))
+    current = np.linalg.norm(e, axis=1)
+    ray = e / current[:, None]
+    reading = readings[complete]
+    grid = reading[:, None] + np.arange(-0.01, settings.max_occlusion_shift + 1e-9, 0.001)
+    candidate = grid[..., None] * ray[:, None]  # (n, k, 3)
+    to_shoulder = np.linalg.norm(candidate - s[:, None], axis=2)
+    to_wrist = np.linalg.norm(candidate - w[:, None], axis=2)
+    placed, decides = e, np.zeros(len(e), bool)
+    for _ in range(BONE_ITERATIONS):  # the lengths of the arm as last placed
+        upper = float(np.median(np.linalg.norm(placed - s, axis=1)))
+        fore = float(np.median(np.linalg.norm(w - placed, axis=1)))
+        best = nearest_minimum((to_shoulder - upper) ** 2 + (to_wrist - fore) ** 2,
+                               np.abs(grid - current[:, None]))  # fmt: skip
+        depth = grid[np.arange(len(grid)), best]
+        elbow = depth[:, None] * ray  # the segments' slant to the ray, where the bones put it
+        cosines = [np.abs(np.einsum("ij,ij->i", ray, d)) / np.linalg.norm(d, axis=1)
+                   for d in (elbow - s, elbow - w)]  # fmt: skip
+        conditioning = cosines[0] ** 2 + cosines[1] ** 2
+        decides = conditioning >= settings.min_bone_conditioning
+        decides &= np.abs(depth - current) > settings.bone_margin / np.sqrt(conditioning)
+        decides &= best > 0
+        placed = np.where(decides[:, None], elbow, e)
+    index = np.flatnonzero(complete)[decides]
+    points[index, 1] = depth[decides, None] * ray[decides]
+    moved[index] = True
+    return moved, points
+
+
 def in_front_of_a_depth_step(z: np.ndarray, usable: np.ndarray, step: float) -> np.ndarray:
     """The samples (along the upper arm, in order) on the near side of the largest depth step
     between neighbouring usable samples, when that step exceeds ``step`` [m]: an occluder (the
@@ -566,28 +642,36 @@ def distance_to_upper_arm(
 
 def distance_to_segment_line(segment_px: np.ndarray, reference: np.ndarray, ray: np.ndarray,
                              sample_depths: np.ndarray, fractions, radius: float,
-                             intr: Intrinsics, settings: ExtractionSettings) -> float:  # fmt: skip
+                             intr: Intrinsics, settings: ExtractionSettings,
+                             anchored: bool = False) -> float:  # fmt: skip
     """:func:`distance_to_upper_arm` for any segment: ``segment_px`` its 2D ends (the samples at
     ``fractions`` from the first), ``reference`` the 3D first end (its depth gates the samples),
-    ``radius`` the segment's (the forearm's line gives the elbow from the wrist's side)."""
+    ``radius`` the segment's (the forearm's line gives the elbow from the wrist's side).
+    ``anchored``: ``reference`` is itself a point of the line (a wrist placed well — on its saw
+    plane — is; a shoulder, whose depth is least certain, is not), so a segment visible only
+    near it (its other half behind the torso) still gives a line."""
     (u0, v0), (u1, v1) = segment_px
     fractions = np.asarray(fractions, dtype=float)
     us, vs = u0 + fractions * (u1 - u0), v0 + fractions * (v1 - v0)
     z = sample_depths
     on_arm = np.abs(z - reference[2]) <= settings.outlier_depth  # not NaN, not another body
     on_arm &= ~in_front_of_a_depth_step(z, on_arm, settings.occluder_step)
-    if on_arm.sum() < 3 or np.ptp(fractions[on_arm]) < settings.min_upper_arm_span:
+    f = fractions[on_arm]
+    if anchored:
+        f = np.concatenate([[0.0], f])
+    if on_arm.sum() < 3 or np.ptp(f) < settings.min_upper_arm_span:
         return -np.inf  # too little of the segment in view to draw its line
     surface = intr.deproject(us[on_arm], vs[on_arm], z[on_arm])  # (n, 3)
     rays = surface / np.linalg.norm(surface, axis=1)[:, None]
     axis = surface + radius * rays
     for _ in range(2):  # the line's own slant to the rays: r / sin θ (capped at 3 r)
-        _, direction = _fit_line(axis)
+        _, direction = _fit_line(np.vstack([reference, axis]) if anchored else axis)
         sin = np.sqrt(np.maximum(1.0 - (rays @ direction) ** 2, 1e-12))
         axis = surface + np.minimum(radius / sin, 3 * radius)[:, None] * rays
+    if anchored:
+        axis = np.vstack([reference, axis])
     # the median over the lines through every pair of samples ≥ 15 % of the segment apart
     # (Theil–Sen-like): a few samples on an occluder do not tilt it
-    f = fractions[on_arm]
     distances = [_ray_distance_to_line(ray, axis[i], axis[j] - axis[i])
                  for i in range(len(f)) for j in range(i + 1, len(f)) if f[j] - f[i] >= 0.15]  # fmt: skip
     distances = [x for x in distances if x is not None]
@@ -898,15 +982,22 @@ def extract_tracks(
                  for n in seeds}  # fmt: skip
         planes = saw_planes(first, up)
     for name in seeds:  # lift every frame
+        elbow_readings = []
         for reading in readings[name]:
             if reading is None:
                 pts[name].append(np.full((3, 3), np.nan))
+                elbow_readings.append(np.nan)
                 continue
-            points, occluded, on_plane = lift_from_depths(*reading, intr, used[name],
-                                                          planes.get(name))  # fmt: skip
+            points, elbow, on_plane = lift_from_depths(*reading, intr, used[name],
+                                                       planes.get(name))  # fmt: skip
             pts[name].append(points)
-            quality[name].occluded_elbows += occluded
+            elbow_readings.append(elbow)
+            quality[name].occluded_elbows += bool(np.linalg.norm(points[1]) > elbow)
             quality[name].wrists_on_plane += on_plane
+        if settings.bone_check:
+            moved, pts[name] = elbows_from_bone_lengths(np.array(pts[name]),
+                                                        np.array(elbow_readings), settings)  # fmt: skip
+            quality[name].elbows_from_bones = int(moved.sum())
         quality[name].limb_radii = body[name]
         quality[name].given_radii = seeds[name].body
         if body[name] is not None:

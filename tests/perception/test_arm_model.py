@@ -1,0 +1,161 @@
+"""The recording-level arm model: wrists on the saw's plane, elbows from the bone lengths, the
+deepest mode of one-sided readings — against ground-truth arms of drawn people and cameras,
+with readings brought forward along their rays as an occluder does."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from perception.camera import CameraPose
+from perception.extraction import (
+    ExtractionSettings,
+    deepest_mode,
+    elbows_from_bone_lengths,
+    saw_planes,
+)
+from perception.synthetic_motion import SawingMotionSpec, synthesize_sawing
+from perception.synthetic_recording import draw_subject
+
+
+def drawn_arms(seed: int) -> tuple[dict[str, np.ndarray], CameraPose]:
+    """Both subjects' true (T, 3, 3) shoulder/elbow/wrist in a drawn camera's optical frame."""
+    rng = np.random.default_rng(seed)
+    motion = SawingMotionSpec(duration=8.0, seed=seed)
+    motion = dataclasses.replace(motion, subject_a=draw_subject(rng, -1.0, motion),
+                                 subject_b=draw_subject(rng, 1.0, motion))  # fmt: skip
+    yaw, distance = np.deg2rad(rng.uniform(-30, 30)), rng.uniform(1.8, 3.0)
+    target = np.array([0.0, 0.0, 1.1])
+    eye = target + np.array(
+        [distance * np.cos(yaw), distance * np.sin(yaw), rng.uniform(-0.3, 0.5)]
+    )
+    pose = CameraPose.looking_at(eye, target)
+    truth = synthesize_sawing(motion)
+    arms = {n: np.stack([pose.to_camera(getattr(tr, k)) for k in ("shoulder", "elbow", "wrist")],
+                        axis=1) for n, tr in truth.subjects.items()}  # fmt: skip
+    return arms, pose
+
+
+def brought_forward(points: np.ndarray, rng: np.random.Generator, share: float,
+                    noise: float = 0.004) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """``points`` (T, 3) with range noise and ``share`` of them 3–12 cm toward the camera along
+    their rays (an occluder's depth); returns (readings, which were occluded)."""
+    occluded = rng.random(len(points)) < share
+    shift = noise * rng.normal(size=len(points)) - occluded * rng.uniform(0.03, 0.12, len(points))
+    rays = points / np.linalg.norm(points, axis=1)[:, None]
+    return points + shift[:, None] * rays, occluded
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-2.0, 4.0), st.floats(0.0, 0.6), st.integers(0, 2**31 - 1))
+def test_the_deepest_mode_is_the_unoccluded_cluster(centre, share, seed):
+    rng = np.random.default_rng(seed)
+    n = 200
+    occluded = rng.random(n) < share
+    values = centre + 0.004 * rng.normal(size=n) - occluded * rng.uniform(0.03, 0.15, n)
+    assert deepest_mode(values, 0.01) == pytest.approx(centre, abs=0.004)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_wrists_brought_forward_go_back_to_their_saw_plane(seed):
+    """Half of A's and a fifth of B's wrist readings are 3–12 cm in front (torso, other arm):
+    the plane is found from the rest, every occluded wrist goes back within 1 cm, and few
+    others move (only noise beyond the margin, and then onto the plane)."""
+    from perception.extraction import SawPlane
+
+    rng = np.random.default_rng(seed)
+    arms, pose = drawn_arms(seed)
+    readings, occluded = {}, {}
+    for name, share in (("A", 0.5), ("B", 0.2)):
+        readings[name], occluded[name] = brought_forward(arms[name][:, 2], rng, share)
+    planes = saw_planes(readings, pose.rotation[2])
+    assert set(planes) == {"A", "B"}
+    normal_w = pose.rotation @ planes["A"].normal  # horizontal, across the saw (W's x)
+    assert abs(normal_w[0]) == pytest.approx(1.0, abs=1e-3)
+    policy = ExtractionSettings()
+    for name, plane in planes.items():
+        assert isinstance(plane, SawPlane)
+        placed = []
+        for truth, reading in zip(arms[name][:, 2], readings[name], strict=True):
+            ray = truth / np.linalg.norm(truth)
+            placed.append(plane.holds(reading, ray, policy))
+            if placed[-1]:  # on the plane: within the hand's tremor about the handle
+                assert np.linalg.norm(plane.depth_along(ray) * ray - truth) < 0.01
+        placed = np.array(placed)
+        assert placed[occluded[name]].all()
+        assert placed[~occluded[name]].mean() < 0.05  # 4 mm noise, a 1 cm margin
+        missing = plane.holds(np.full(3, np.nan), arms[name][0, 2] / np.linalg.norm(arms[name][0, 2]),
+                              policy)  # fmt: skip
+        assert missing  # no depth at all: the plane places it
+
+
+def test_no_saw_plane_without_both_subjects():
+    arms, pose = drawn_arms(0)
+    assert saw_planes({"A": arms["A"][:, 2]}, pose.rotation[2]) == {}
+
+
+def conditioning(arm: np.ndarray) -> np.ndarray:
+    """Σ cos² of the upper arm's and forearm's angles to the elbow's ray, per frame."""
+    ray = arm[:, 1] / np.linalg.norm(arm[:, 1], axis=1)[:, None]
+    return sum((np.einsum("ij,ij->i", ray, d) / np.linalg.norm(d, axis=1)) ** 2
+               for d in (arm[:, 1] - arm[:, 0], arm[:, 1] - arm[:, 2]))  # fmt: skip
+
+
+def decidable(arm: np.ndarray, shift: np.ndarray, policy: ExtractionSettings) -> np.ndarray:
+    """The elbows the bones must move: off by more than the margin at their conditioning (with
+    20 % to spare), the segments not across the ray."""
+    c = conditioning(arm)
+    return (c >= max(policy.min_bone_conditioning, 0.2)) & (
+        np.abs(shift) > 1.2 * policy.bone_margin / np.sqrt(c)
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+def test_elbows_brought_forward_go_back_by_the_bone_lengths(seed):
+    """A third of the elbows 3–12 cm in front: the bone lengths move most of them back, to
+    within 1.5 cm median / 2.5 cm p95, wherever the segments are not across the ray, and never
+    in front of their readings."""
+    rng = np.random.default_rng(seed)
+    arms, _ = drawn_arms(seed)
+    policy = ExtractionSettings()
+    for name, arm in arms.items():
+        points = arm + 0.003 * rng.normal(size=arm.shape)
+        points[:, 1], occluded = brought_forward(arm[:, 1], rng, 1 / 3)
+        readings = np.linalg.norm(points[:, 1], axis=1)
+        moved, placed = elbows_from_bone_lengths(points, readings, policy)
+        assert np.all(np.linalg.norm(placed[:, 1], axis=1) >= readings - 0.01 - 1e-9)
+        error_before = np.linalg.norm(points[:, 1] - arm[:, 1], axis=1)
+        error_after = np.linalg.norm(placed[:, 1] - arm[:, 1], axis=1)
+        if moved.any():
+            assert np.median(error_after[moved]) < 0.015
+            assert np.percentile(error_after[moved], 95) < 0.025
+        must = decidable(arm, np.linalg.norm(arm[:, 1], axis=1) - readings, policy)
+        assert must.sum() < 10 or moved[must].mean() > 0.8, name
+        assert np.median(error_after[~occluded]) <= np.median(error_before[~occluded]) + 1e-3
+
+
+def test_an_elbow_a_line_put_too_deep_comes_back_but_not_in_front_of_its_reading():
+    """Elbows read 2 cm in front and moved 10 cm too deep (a line tilted by a thick shoulder):
+    the bones bring them back to within 1.5 cm. Read where they are (10 cm too deep), they stay:
+    the bones never put an elbow in front of its reading."""
+    arms, _ = drawn_arms(4)
+    arm = arms["B"]  # segments well inclined to the rays here (Σ cos² ≈ 0.7)
+    rays = arm[:, 1] / np.linalg.norm(arm[:, 1], axis=1)[:, None]
+    true = np.linalg.norm(arm[:, 1], axis=1)
+    policy = ExtractionSettings()
+    deep = np.zeros(len(arm), bool)
+    deep[::3] = True
+    points = arm.copy()
+    points[deep, 1] += 0.10 * rays[deep]
+    must = deep & decidable(arm, np.full(len(arm), 0.10), policy)
+    assert must.sum() >= 10
+    moved, placed = elbows_from_bone_lengths(points, true - 0.02, policy)
+    assert moved[must].mean() > 0.8
+    assert np.median(np.linalg.norm(placed[must & moved, 1] - arm[must & moved, 1], axis=1)) < 0.015
+    moved, placed = elbows_from_bone_lengths(points, np.linalg.norm(points[:, 1], axis=1), policy)
+    assert not moved[deep].any()
+    np.testing.assert_array_equal(placed[deep], points[deep])
