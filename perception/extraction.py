@@ -18,6 +18,12 @@ occlusion can only bring the measured depth forward, an elbow whose depth puts i
 ``occlusion_margin`` in front of the line of its visible upper arm is moved back along its ray
 to that line (:func:`distance_to_upper_arm`), and the report counts the elbows so moved.
 
+Over the recording, two one-sided models of the arm (a reading is never moved forward): each
+wrist lies on its subject's plane parallel to the saw's kerf (:func:`saw_planes`), which places
+wrists without depth or hidden in front of it; each elbow is kept at the subject's bone lengths
+from its shoulder and wrist where the segments constrain its depth
+(:func:`elbows_from_bone_lengths`). The report counts both.
+
 Over time: gaps of at most ``max_gap`` frames between valid frames are filled by linear
 interpolation; gaps of up to ``max_model_gap`` frames by the arm model
 (:func:`fill_gaps_with_bones`: interpolation that keeps the subject's measured upper-arm and
@@ -145,7 +151,7 @@ class SubjectQuality:
     longest_gap: int = 0
     occluded_elbows: int = 0
     wrists_on_plane: int = 0  # placed on the saw's plane (depth missing or in front of it)
-    elbows_from_bones: int = 0  # moved back to where the bone lengths put them
+    elbows_from_bones: int = 0  # moved to where the bone lengths put them
     limb_radii: dict[str, float] | None = None  # measured [m], None: the settings' were used
     limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
@@ -184,7 +190,7 @@ class SubjectQuality:
                 f"{self.model_filled} by the arm model, "
                 f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
                 f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
-                f"the saw's plane, {self.elbows_from_bones} elbows moved back by the bone lengths; "
+                f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths; "
                 f"{body}")  # fmt: skip
 
 
