@@ -48,6 +48,7 @@ from pydantic import NonNegativeFloat, NonNegativeInt, PositiveFloat
 from tqdm import tqdm
 
 from framework.keypoint_tracks import KeypointTracks, SubjectTrack
+from perception.anthropometry import disagreement, fuse, implied_height, segment_length_priors
 from perception.camera import CameraPose, Intrinsics
 from perception.errors import PerceptionError
 from perception.openpose import ARM_KEYPOINTS
@@ -61,13 +62,15 @@ SEGMENT_RADIUS = {"upper_arm": 0.05, "forearm": 0.04}
 
 @dataclass(frozen=True)
 class SubjectSeed:
-    """Which arm a subject saws with, where the subject is in the first frame [px], and limb
-    radii [m] given for it (``subjects.yaml`` ``body``: any of :data:`BODY_KEYS`), which replace
-    the measured ones."""
+    """Which arm a subject saws with, where the subject is in the first frame [px], limb radii
+    [m] given for it (``subjects.yaml`` ``body``: any of :data:`BODY_KEYS`), which replace the
+    measured ones, and its body height [m] (``height``: priors on its segment lengths,
+    :mod:`perception.anthropometry`)."""
 
     side: str
     seed_pixel: tuple[float, float]
     body: dict[str, float] | None = None
+    height: float | None = None
 
 
 #: Limb radii a subjects.yaml ``body`` may give [m].
@@ -156,6 +159,18 @@ class SubjectQuality:
     limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
     segment_lengths: dict[str, tuple[float, float]] | None = None  # [m] (median, robust std)
+    height: float | None = None  # [m] given in subjects.yaml
+    length_priors: dict[str, tuple[float, float]] | None = None  # [m] from the height
+
+    def _fused(self) -> dict[str, tuple[float, float]] | None:
+        if self.segment_lengths is None or self.length_priors is None:
+            return None
+        return {k: fuse(self.segment_lengths[k], self.length_priors[k]) for k in self.length_priors}
+
+    def bone_lengths(self) -> dict[str, tuple[float, float]] | None:
+        """The lengths the arm model keeps [m] (value, std): measured, fused with the height's
+        priors when a height is given."""
+        return self._fused() or self.segment_lengths
 
     def body_estimates(self) -> dict:
         """What the extraction estimated of this subject's body (the tracks file's ``S_body``):
@@ -169,7 +184,20 @@ class SubjectQuality:
                                      for k, v in self.limb_radii.items()}  # fmt: skip
         if self.segment_lengths is not None:
             body["segment_length_m"] = {k: list(v) for k, v in self.segment_lengths.items()}
+            body["implied_height_m"] = implied_height(self.segment_lengths)
+        if self.height is not None and self._fused() is not None:
+            body["height_m"] = self.height
+            body["segment_length_prior_m"] = {k: list(v) for k, v in self.length_priors.items()}
+            body["segment_length_used_m"] = {k: list(v) for k, v in self._fused().items()}
         return body
+
+    def prior_conflicts(self) -> list[str]:
+        """Segments whose measured length is more than 3 standard deviations from the height's
+        prior (a wrong height in subjects.yaml, or a failing extraction)."""
+        if self.segment_lengths is None or self.length_priors is None:
+            return []
+        return [k for k, prior in self.length_priors.items()
+                if disagreement(self.segment_lengths[k], prior) > 3.0]  # fmt: skip
 
     def line(self, name: str) -> str:
         f = max(self.frames, 1)
@@ -185,6 +213,17 @@ class SubjectQuality:
         if self.segment_lengths:
             body += "; segments " + ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
                                               for k, (m, sd) in self.segment_lengths.items())  # fmt: skip
+            body += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
+        if self.height is not None and self._fused() is not None:
+            body += (f"; height {self.height:.2f} m from subjects.yaml: priors " +
+                     ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                               for k, (m, sd) in self.length_priors.items()) + ", used " +
+                     ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                               for k, (m, sd) in self._fused().items()))  # fmt: skip
+            conflicts = self.prior_conflicts()
+            if conflicts:
+                body += (f" — WARNING: measured {', '.join(conflicts)} more than 3 σ from "
+                         f"the height's prior (is the height right?)")  # fmt: skip
         return (f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
                 f"detected in {self.detected}, {self.filled} filled by interpolation, "
                 f"{self.model_filled} by the arm model, "
@@ -529,6 +568,20 @@ def saw_planes(wrists: dict[str, np.ndarray], up: np.ndarray,
     return planes
 
 
+def _lengths(
+    upper: np.ndarray, fore: np.ndarray, priors: dict[str, tuple[float, float]] | None
+) -> tuple[float, float]:
+    """The upper-arm and forearm lengths [m] of per-frame lengths: medians, fused with the
+    height's priors (:func:`perception.anthropometry.fuse`, the robust spread as the
+    measurement's) when given."""
+    out = []
+    for name, lengths in (("upper_arm", upper), ("forearm", fore)):
+        median = float(np.median(lengths))
+        measured = (median, float(1.4826 * np.median(np.abs(lengths - median))))
+        out.append(fuse(measured, priors[name])[0] if priors else median)
+    return out[0], out[1]
+
+
 def nearest_minimum(cost: np.ndarray, distance: np.ndarray) -> np.ndarray:
     """Per row of ``cost`` (n, k), the index of its interior local minimum with the smallest
     ``distance`` (n, k) — 0 where it has none. A ray nearly in the plane of the circle the
@@ -543,12 +596,15 @@ BONE_ITERATIONS = 3
 
 
 def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
-                             settings: ExtractionSettings) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+                             settings: ExtractionSettings,
+                             priors: dict[str, tuple[float, float]] | None = None,
+                             ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     r"""Elbows placed by the bone lengths (camera frame, ``points`` (T, 3, 3), NaN rows not
     measured; ``readings`` (T,) each elbow's distance along its ray as read, before an occlusion
     move [m]): with the subject's upper-arm and forearm lengths L_u, L_f (medians over the
-    frames with all three joints, re-estimated :data:`BONE_ITERATIONS` times from the elbows as
-    placed: occluded elbows bias the first medians), each elbow goes along its ray to
+    frames with all three joints, fused with ``priors`` — (mean, std) per segment from the
+    subject's height — when given; re-estimated :data:`BONE_ITERATIONS` times from the elbows
+    as placed: occluded elbows bias the first medians), each elbow goes along its ray to
 
     .. math:: λ^* = \arg\min_λ (|λ r − s| − L_u)^2 + (|λ r − w| − L_f)^2
 
@@ -574,8 +630,8 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
     to_wrist = np.linalg.norm(candidate - w[:, None], axis=2)
     placed, decides = e, np.zeros(len(e), bool)
     for _ in range(BONE_ITERATIONS):  # the lengths of the arm as last placed
-        upper = float(np.median(np.linalg.norm(placed - s, axis=1)))
-        fore = float(np.median(np.linalg.norm(w - placed, axis=1)))
+        upper, fore = _lengths(np.linalg.norm(placed - s, axis=1),
+                               np.linalg.norm(w - placed, axis=1), priors)  # fmt: skip
         best = nearest_minimum((to_shoulder - upper) ** 2 + (to_wrist - fore) ** 2,
                                np.abs(grid - current[:, None]))  # fmt: skip
         depth = grid[np.arange(len(grid)), best]
@@ -976,6 +1032,10 @@ def extract_tracks(
             if settings.body_model == "measured":
                 widths[name].append(limb_radii(arm, frame.depth, intr))
     body, used = {}, {}
+    for name, seed in seeds.items():
+        quality[name].height = seed.height
+        if seed.height is not None:
+            quality[name].length_priors = segment_length_priors(seed.height)
     for name in seeds:  # this subject's measured (or configured) body
         used[name], body[name] = (measured_settings(settings, widths[name], seeds[name].body)
                                   if settings.body_model == "measured" or seeds[name].body
@@ -1002,7 +1062,8 @@ def extract_tracks(
             quality[name].wrists_on_plane += on_plane
         if settings.bone_check:
             moved, pts[name] = elbows_from_bone_lengths(np.array(pts[name]),
-                                                        np.array(elbow_readings), settings)  # fmt: skip
+                                                        np.array(elbow_readings), settings,
+                                                        quality[name].length_priors)  # fmt: skip
             quality[name].elbows_from_bones = int(moved.sum())
         quality[name].limb_radii = body[name]
         quality[name].given_radii = seeds[name].body
@@ -1024,18 +1085,18 @@ def extract_tracks(
         if camera_pose is not None:
             p = camera_pose.to_world(p.reshape(-1, 3)).reshape(p.shape)
         measured = np.isfinite(p).all(axis=(1, 2))
-        lengths = segment_lengths(p, measured)
+        q = quality[name]
+        q.segment_lengths = segment_lengths(p, measured)
+        bones = q.bone_lengths()
         p, valid, filled = fill_gaps(p, measured, settings.max_gap)
         p, valid, model_filled = fill_gaps_with_bones(
             p, valid, settings.max_gap + 1, settings.max_model_gap,
-            (lengths["upper_arm"][0], lengths["forearm"][0]), settings.max_fill_correction,
+            (bones["upper_arm"][0], bones["forearm"][0]), settings.max_fill_correction,
         )  # fmt: skip
         p = smooth_runs(p, valid, settings.smoothing_window | 1 if settings.smoothing_window else 0)
         p[~valid] = 0.0  # invalid frames carry no NaN into the file (contract: valid mask)
-        q = quality[name]
         q.valid, q.filled, q.model_filled = int(valid.sum()), filled, model_filled
         q.longest_gap = longest_run(~valid)
-        q.segment_lengths = lengths
         subjects[name] = SubjectTrack(t=t, shoulder=p[:, 0], elbow=p[:, 1], wrist=p[:, 2],
                                       valid=valid, side=seed.side, filled=valid & ~measured,
                                       body=q.body_estimates())  # fmt: skip

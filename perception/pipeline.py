@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from framework.keypoint_tracks import KeypointTracks
+from perception.anthropometry import HEIGHT_RANGE
 from perception.camera import load_camera_pose, read_yaml_mapping
 from perception.errors import PerceptionError
 from perception.extraction import (
@@ -17,13 +18,21 @@ from perception.extraction import (
 from perception.pose_backends import make_backend
 from perception.recording import RecordingFolder
 
+#: The keys of one subject in subjects.yaml.
+SUBJECT_KEYS = {"side", "seed_pixel", "body", "height"}
+
 
 def load_subjects(path: Path) -> dict[str, SubjectSeed]:
-    """``subjects.yaml``: ``{A: {side: right, seed_pixel: [u, v], body: {forearm: 0.035}}, B: …}``
-    (``body`` optional: limb radii [m] that replace the measured ones)."""
+    """``subjects.yaml``: ``{A: {side: right, seed_pixel: [u, v], body: {forearm: 0.035},
+    height: 1.78}, B: …}`` (``body`` optional: limb radii [m] that replace the measured ones;
+    ``height`` optional: the body height [m], priors on the segment lengths)."""
     data = read_yaml_mapping(path)
     seeds = {}
     for name, entry in data.items():
+        unknown = sorted(set(entry) - SUBJECT_KEYS) if isinstance(entry, dict) else []
+        if unknown:
+            raise PerceptionError(f"{path}: subject {name}: unknown key(s) {', '.join(map(str, unknown))} "
+                                  f"(known: {', '.join(sorted(SUBJECT_KEYS))})")  # fmt: skip
         try:
             side, pixel = entry["side"], entry["seed_pixel"]
             if side not in ("right", "left") or len(pixel) != 2:
@@ -33,10 +42,22 @@ def load_subjects(path: Path) -> dict[str, SubjectSeed]:
             raise PerceptionError(
                 f"{path}: subject {name} needs side (right|left) and seed_pixel [u, v]"
             ) from None
-        seeds[str(name)] = SubjectSeed(side, seed_pixel, _body(path, name, entry.get("body")))
+        seeds[str(name)] = SubjectSeed(side, seed_pixel, _body(path, name, entry.get("body")),
+                                       _height(path, name, entry.get("height")))  # fmt: skip
     if not seeds:
         raise PerceptionError(f"{path}: no subjects")
     return seeds
+
+
+def _height(path: Path, name, height) -> float | None:
+    """A subject's body ``height`` [m], checked: a number within :data:`HEIGHT_RANGE`."""
+    if height is None:
+        return None
+    low, high = HEIGHT_RANGE
+    if isinstance(height, bool) or not isinstance(height, int | float) or not low <= height <= high:
+        raise PerceptionError(f"{path}: subject {name}: height must be a body height in "
+                              f"[{low}, {high}] m, got {height!r}")  # fmt: skip
+    return float(height)
 
 
 def _body(path: Path, name, body) -> dict[str, float] | None:
