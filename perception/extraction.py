@@ -5,7 +5,9 @@ Per frame: 2D arm keypoints of every person (a pose backend) → identities A/B 
 small window around it (the paper's "closest proximity pixels"; 0/NaN pixels are skipped) →
 outliers (depth further than ``outlier_depth`` from the median of that person's three
 keypoints) dropped → deprojection of the visible surface point, which lies ``surface_offset``
-in front of the joint centre, so the joint is that far further along the viewing ray → camera
+in front of the joint centre, so the joint is that far further along the viewing ray (the
+elbow's and wrist's offsets from the subject's measured limb radii, the shoulder's measured over
+the recording from its upper arm's axis) → camera
 to W (``camera_pose.yaml``). Without a camera pose the task frame is estimated from the saw line
 (:func:`task_frame_from_saw_line`: y from subject A's mean wrist to subject B's, z the image's
 up made orthogonal to it, origin between the wrists), and the report says so.
@@ -39,7 +41,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pydantic
@@ -102,8 +104,9 @@ class ExtractionSettings(pydantic.BaseModel):
     # above
     body_model: Literal["measured", "fixed"] = "measured"
     slant_correction: bool = True
-    # the shoulder joint where the visible upper arm's axis meets the shoulder's ray
-    # (:func:`distance_to_upper_arm`) rather than ``surface_offset["shoulder"]`` behind its surface
+    # the shoulder joint's depth behind its visible surface measured as where the upper arm's
+    # axis meets the shoulder's ray (:func:`distance_to_upper_arm`), median over the recording,
+    # rather than ``surface_offset["shoulder"]``
     shoulder_on_axis: bool = True
     # an elbow whose depth puts it in front of the line of its visible upper arm is taken as
     # occluded and moved back along its ray to that line (:func:`distance_to_upper_arm`)
@@ -160,6 +163,7 @@ class SubjectQuality:
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
     segment_lengths: dict[str, tuple[float, float]] | None = None  # [m] (median, robust std)
     height: float | None = None  # [m] given in subjects.yaml
+    shoulder_depth: tuple[float, float] | None = None  # [m] joint behind surface (median, std)
     length_priors: dict[str, tuple[float, float]] | None = None  # [m] from the height
 
     def _fused(self) -> dict[str, tuple[float, float]] | None:
@@ -185,6 +189,8 @@ class SubjectQuality:
         if self.segment_lengths is not None:
             body["segment_length_m"] = {k: list(v) for k, v in self.segment_lengths.items()}
             body["implied_height_m"] = implied_height(self.segment_lengths)
+        if self.shoulder_depth is not None:
+            body["shoulder_depth_m"] = list(self.shoulder_depth)
         if self.height is not None and self._fused() is not None:
             body["height_m"] = self.height
             body["segment_length_prior_m"] = {k: list(v) for k, v in self.length_priors.items()}
@@ -214,6 +220,9 @@ class SubjectQuality:
             body += "; segments " + ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
                                               for k, (m, sd) in self.segment_lengths.items())  # fmt: skip
             body += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
+        if self.shoulder_depth is not None:
+            m, sd = self.shoulder_depth
+            body += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"
         if self.height is not None and self._fused() is not None:
             body += (f"; height {self.height:.2f} m from subjects.yaml: priors " +
                      ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
@@ -426,7 +435,7 @@ def lift_arm(
 ) -> tuple[np.ndarray, bool]:
     """(3, 3) u, v, c of shoulder, elbow, wrist → ((3, 3) optical-frame points [m] (NaN rows
     invalid), whether the elbow was found occluded and moved back to its upper arm's line)."""
-    points, reading, _ = lift_from_depths(arm, *arm_depths(arm, depth, settings), intr, settings)
+    points, reading, _, _ = lift_from_depths(arm, *arm_depths(arm, depth, settings), intr, settings)
     return points, bool(np.linalg.norm(points[1]) > reading)
 
 
@@ -447,12 +456,23 @@ def arm_depths(arm: np.ndarray, depth: np.ndarray,
     return z, np.concatenate(out)
 
 
+class LiftedArm(NamedTuple):
+    """One frame's arm in 3D: ``points`` (3, 3) shoulder, elbow, wrist in the optical frame [m]
+    (NaN rows not found); ``elbow_reading`` the elbow's distance along its ray as read, before an
+    occlusion move [m]; ``wrist_on_plane`` whether the wrist was placed on its saw plane;
+    ``shoulder_depth`` how far behind its visible surface the upper arm's axis put the shoulder
+    joint [m] (NaN: not found, the configured offset was used)."""
+
+    points: np.ndarray
+    elbow_reading: float
+    wrist_on_plane: bool
+    shoulder_depth: float
+
+
 def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: Intrinsics,
                      settings: ExtractionSettings, saw_plane: SawPlane | None = None,
-                     ) -> tuple[np.ndarray, float, bool]:  # fmt: skip
-    """:func:`lift_arm` from the depths :func:`arm_depths` read: (points, the elbow's distance
-    along its ray as read — before an occlusion move — [m], whether the wrist was placed on
-    ``saw_plane``). With ``saw_plane`` (the subject's wrist plane, :func:`saw_planes`) a wrist
+                     ) -> LiftedArm:  # fmt: skip
+    """:func:`lift_arm` from the depths :func:`arm_depths` read (:class:`LiftedArm`). With ``saw_plane`` (the subject's wrist plane, :func:`saw_planes`) a wrist
     whose depth is missing, or puts it more than ``occlusion_margin`` in front of that plane,
     is placed on the plane."""
     n_upper = len(settings.upper_arm_samples)
@@ -474,6 +494,7 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
     points = surface + offset[:, None] * rays
     if on_plane:
         points[2] = first[2]
+    shoulder_depth = np.nan
     if settings.shoulder_on_axis and np.isfinite(points[:2]).all():
         # the shoulder joint where the upper arm's axis meets its ray, within the bounds of a
         # girdle behind its visible surface; else the configured offset stays
@@ -481,8 +502,9 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
         behind = along - np.linalg.norm(surface[0])
         if 0.0 <= behind <= MAX_SHOULDER_DEPTH:
             points[0] = along * rays[0]
+            shoulder_depth = float(behind)
     if not (settings.occlusion_check and np.isfinite(points[:2]).all()):
-        return points, float(np.linalg.norm(points[1])), on_plane
+        return LiftedArm(points, float(np.linalg.norm(points[1])), on_plane, shoulder_depth)
     # each visible segment's line, where it meets the elbow's ray; occlusion only brings depth
     # forward, so a line drawn on an occluder is in front: the deepest credible one is the elbow
     candidates = [distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings)]
@@ -494,7 +516,7 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
     credible = [c for c in candidates if c - reading <= settings.max_occlusion_shift]
     if credible and max(credible) - reading > settings.occlusion_margin:
         points[1] = max(credible) * rays[1]
-    return points, reading, on_plane
+    return LiftedArm(points, reading, on_plane, shoulder_depth)
 
 
 #: Rays more oblique than this to the saw plane's normal do not meet it well enough to place a
@@ -591,6 +613,8 @@ def nearest_minimum(cost: np.ndarray, distance: np.ndarray) -> np.ndarray:
     return np.where(local.any(axis=1), np.argmin(np.where(local, distance, np.inf), axis=1), 0)
 
 
+#: Frames of the running median of the shoulder and wrist the bones are hung from.
+BONE_REFERENCE_FRAMES = 5
 #: Rounds of bone-length estimation and elbow placement (:func:`elbows_from_bone_lengths`).
 BONE_ITERATIONS = 3
 
@@ -602,7 +626,8 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
     r"""Elbows placed by the bone lengths (camera frame, ``points`` (T, 3, 3), NaN rows not
     measured; ``readings`` (T,) each elbow's distance along its ray as read, before an occlusion
     move [m]): with the subject's upper-arm and forearm lengths L_u, L_f (medians over the
-    frames with all three joints, fused with ``priors`` — (mean, std) per segment from the
+    frames with all three joints, from the shoulder and wrist median-filtered over
+    :data:`BONE_REFERENCE_FRAMES` frames, fused with ``priors`` — (mean, std) per segment from the
     subject's height — when given; re-estimated :data:`BONE_ITERATIONS` times from the elbows
     as placed: occluded elbows bias the first medians), each elbow goes along its ray to
 
@@ -620,7 +645,13 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
     if complete.sum() < MIN_PLANE_FRAMES:
         return moved, points
     complete &= np.isfinite(readings)
-    s, e, w = (points[complete, k] for k in range(3))
+    from scipy.ndimage import median_filter
+
+    # the bones hang from the shoulder and wrist as they move — slowly — over a few frames: one
+    # frame's keypoint noise (2 px ≈ 0.8 cm at 2.4 m) would move an elbow by 1/cos of it
+    s, w = (median_filter(points[complete, k], size=(BONE_REFERENCE_FRAMES, 1), mode="nearest")
+            for k in (0, 2))  # fmt: skip
+    e = points[complete, 1]
     current = np.linalg.norm(e, axis=1)
     ray = e / current[:, None]
     reading = readings[complete]
@@ -1040,13 +1071,29 @@ def extract_tracks(
         used[name], body[name] = (measured_settings(settings, widths[name], seeds[name].body)
                                   if settings.body_model == "measured" or seeds[name].body
                                   else (settings, None))  # fmt: skip
+    # a first lift of every frame measures each subject's shoulder depth behind its surface (the
+    # median of where the upper arm's axis put it) and wrist plane; the second places every
+    # shoulder that depth behind its surface — one frame's axis is noisier than the median
+    first = {n: [None if r is None else lift_from_depths(*r, intr, used[n]) for r in readings[n]]
+             for n in seeds}  # fmt: skip
+    for name in seeds:
+        depths = np.array([f.shoulder_depth for f in first[name] if f is not None])
+        depths = depths[np.isfinite(depths)]
+        if len(depths) >= MIN_PLANE_FRAMES:
+            median = float(np.median(depths))
+            quality[name].shoulder_depth = (
+                median,
+                float(1.4826 * np.median(np.abs(depths - median))),
+            )
+            offsets = {**used[name].surface_offset, "shoulder": median}
+            used[name] = used[name].model_copy(
+                update={"surface_offset": offsets, "shoulder_on_axis": False}
+            )
     planes = {}
-    if settings.saw_plane:  # each wrist's plane from a first lift of every frame
+    if settings.saw_plane:
         up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
-        first = {n: np.array([np.full(3, np.nan) if r is None
-                              else lift_from_depths(*r, intr, used[n])[0][2] for r in readings[n]])
-                 for n in seeds}  # fmt: skip
-        planes = saw_planes(first, up)
+        planes = saw_planes({n: np.array([np.full(3, np.nan) if f is None else f.points[2]
+                                          for f in first[n]]) for n in seeds}, up)  # fmt: skip
     for name in seeds:  # lift every frame
         elbow_readings = []
         for reading in readings[name]:
@@ -1054,8 +1101,8 @@ def extract_tracks(
                 pts[name].append(np.full((3, 3), np.nan))
                 elbow_readings.append(np.nan)
                 continue
-            points, elbow, on_plane = lift_from_depths(*reading, intr, used[name],
-                                                       planes.get(name))  # fmt: skip
+            points, elbow, on_plane, _ = lift_from_depths(*reading, intr, used[name],
+                                                          planes.get(name))  # fmt: skip
             pts[name].append(points)
             elbow_readings.append(elbow)
             quality[name].occluded_elbows += bool(np.linalg.norm(points[1]) > elbow)

@@ -49,13 +49,18 @@ def test_keypoints_on_drawn_bodies_and_cameras(drawn):
 
 
 def test_the_limb_radii_are_measured_not_assumed(drawn):
-    """The forearm and hand radii the extractor reports match the drawn ones it was not told."""
-    spec, _, report, _ = drawn
+    """The forearm and hand radii and the shoulder joint's depth behind its surface (the drawn
+    girdle, 4–8 cm; the configured default is 5 cm) that the extractor reports match the drawn
+    ones it was not told."""
+    spec, tracks, report, _ = drawn
     for name in ("A", "B"):
         measured, body = report.subjects[name].limb_radii, spec.bodies[name]
         assert measured is not None
         assert measured["forearm"] == pytest.approx(body.forearm, rel=0.15)
         assert measured["hand"] == pytest.approx(body.hand, rel=0.15)
+        depth, spread = report.subjects[name].shoulder_depth
+        assert depth == pytest.approx(body.shoulder, abs=0.012) and spread < 0.02
+        assert tracks.subjects[name].body["shoulder_depth_m"] == [depth, spread]
 
 
 def _first_half_kyy(k_yy: np.ndarray, valid: np.ndarray, t: np.ndarray, y: np.ndarray):
