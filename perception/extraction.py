@@ -553,11 +553,17 @@ class SawPlane:
         return settings.occlusion_margin < shift <= settings.max_occlusion_shift
 
 
+#: How far from their median the values :func:`deepest_mode` weighs may be [m].
+MODE_REACH = 0.5
+
+
 def deepest_mode(values: np.ndarray, bandwidth: float) -> float:
     """The largest of the modes of ``values``' Gaussian kernel density (``bandwidth``) whose
     density is at least half the highest one, refined as the median of the values within one
     bandwidth of it: the deepest well-supported cluster — values brought forward by occluders
-    scatter in front of it, noise spreads evenly about it."""
+    scatter in front of it, noise spreads evenly about it. Values further than
+    :data:`MODE_REACH` from the median are not considered (a bounded grid)."""
+    values = values[np.abs(values - np.median(values)) <= MODE_REACH]
     grid = np.arange(values.min() - bandwidth, values.max() + bandwidth, bandwidth / 4)
     density = np.exp(-0.5 * ((grid[:, None] - values[None]) / bandwidth) ** 2).sum(axis=1)
     peak = (density >= np.roll(density, 1)) & (density >= np.roll(density, -1))
@@ -575,12 +581,14 @@ def saw_planes(wrists: dict[str, np.ndarray], up: np.ndarray,
     (:func:`deepest_mode`, ``bandwidth`` [m]). Empty without both subjects or a saw line."""
     if not {"A", "B"} <= set(wrists):
         return {}
-    line = np.nanmedian(wrists["B"] - wrists["A"], axis=0)
-    normal = np.cross(line, up)
+    both = np.isfinite(wrists["A"]).all(axis=1) & np.isfinite(wrists["B"]).all(axis=1)
+    if both.sum() < MIN_PLANE_FRAMES:
+        return {}
+    normal = np.cross(np.median(wrists["B"][both] - wrists["A"][both], axis=0), up)
     if not np.isfinite(normal).all() or np.linalg.norm(normal) < 0.2:
         return {}
     normal /= np.linalg.norm(normal)
-    if normal @ np.nanmedian(np.concatenate(list(wrists.values())), axis=0) < 0:
+    if normal @ np.median(wrists["A"][both] + wrists["B"][both], axis=0) < 0:
         normal = -normal
     planes = {}
     for name, w in wrists.items():
