@@ -124,6 +124,10 @@ class ExtractionSettings(pydantic.BaseModel):
     # least Σ cos² of the two segments to the elbow's ray for the bone lengths to decide (a
     # segment across the ray hardly constrains the depth along it)
     min_bone_conditioning: pydantic.confloat(gt=0.0, le=2.0) = 0.15
+    # [m] both bones must be kept this well where they put the elbow: a ray that no elbow with
+    # the subject's lengths is on means its shoulder or wrist is off, not the elbow (a pose
+    # detector's landmarks 5–45 px from the joints: MediaPipe's elbow p95 10.7 → 18.7 cm without)
+    bone_tolerance: PositiveFloat = 0.015
     max_occlusion_shift: PositiveFloat = 0.2  # [m] the most an occluded elbow is moved back
     # upper-arm samples in front of a depth step larger than this are on an occluder and not
     # used for the arm's line (:func:`in_front_of_a_depth_step`)
@@ -646,7 +650,8 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
     only brings depth forward: never in front of the reading, but back from a line that put it
     too deep), when λ* is more than ``bone_margin`` / √(Σ cos²) from where it is and the segments are
     not both across the ray (Σ cos² of their angles to it at λ* ≥ ``min_bone_conditioning``: the
-    cost is flat along a ray perpendicular to them). Returns (which elbows moved, points)."""
+    cost is flat along a ray perpendicular to them), and both lengths hold at λ* within
+    ``bone_tolerance``. Returns (which elbows moved, points)."""
     points = points.copy()
     complete = np.isfinite(points).all(axis=(1, 2))
     moved = np.zeros(len(points), bool)
@@ -681,6 +686,10 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
         decides = conditioning >= settings.min_bone_conditioning
         decides &= np.abs(depth - current) > settings.bone_margin / np.sqrt(conditioning)
         decides &= best > 0
+        rows = np.arange(len(grid))
+        residual = np.maximum(np.abs(to_shoulder[rows, best] - upper),
+                              np.abs(to_wrist[rows, best] - fore))  # fmt: skip
+        decides &= residual <= settings.bone_tolerance
         placed = np.where(decides[:, None], elbow, e)
     index = np.flatnonzero(complete)[decides]
     points[index, 1] = depth[decides, None] * ray[decides]

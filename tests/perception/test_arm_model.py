@@ -159,3 +159,29 @@ def test_an_elbow_a_line_put_too_deep_comes_back_but_not_in_front_of_its_reading
     moved, placed = elbows_from_bone_lengths(points, np.linalg.norm(points[:, 1], axis=1), policy)
     assert not moved[deep].any()
     np.testing.assert_array_equal(placed[deep], points[deep])
+
+
+def test_an_elbow_whose_shoulder_is_off_stays_where_it_is():
+    """Shoulders 6 cm up the upper arm for runs of 20 frames (a pose detector's landmark on the
+    wrong part of the body) while the elbow reads 5 cm in front: no elbow with the subject's
+    bone lengths is on those rays, so the bones leave them as read — without the tolerance
+    they would move them all, to a worse place. (Not a guarantee for every geometry: a ray can
+    meet both bones of a displaced shoulder.)"""
+    arms, _ = drawn_arms(2)
+    arm = arms["B"]
+    points = arm.copy()
+    off = np.zeros(len(arm), bool)
+    for start in (20, 80, 130):
+        off[start : start + 20] = True
+    upper = (arm[:, 0] - arm[:, 1]) / np.linalg.norm(arm[:, 0] - arm[:, 1], axis=1)[:, None]
+    points[off, 0] -= 0.06 * upper[off]
+    points[off, 1] -= 0.05 * points[off, 1] / np.linalg.norm(points[off, 1], axis=1)[:, None]
+    readings = np.linalg.norm(points[:, 1], axis=1)
+    moved, placed = elbows_from_bone_lengths(points, readings, ExtractionSettings())
+    assert not moved[off].any()
+    np.testing.assert_array_equal(placed[off], points[off])
+    loose, moved_anyway = elbows_from_bone_lengths(points, readings,
+                                                   ExtractionSettings(bone_tolerance=1.0))  # fmt: skip
+    assert loose[off].all()
+    worse = np.linalg.norm(moved_anyway[off, 1] - arm[off, 1], axis=1)
+    assert np.median(worse) > 0.06  # 5 cm as read
