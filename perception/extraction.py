@@ -132,6 +132,10 @@ class ExtractionSettings(pydantic.BaseModel):
     # upper-arm samples in front of a depth step larger than this are on an occluder and not
     # used for the arm's line (:func:`in_front_of_a_depth_step`)
     occluder_step: PositiveFloat = 0.025  # [m]
+    # axis samples more than this in front of their segment's line are left out of it (refitted
+    # twice; one-sided: an occluder or thicker tissue only brings depth forward); ≈ 2σ of a 3×3
+    # median depth sample at 2.4 m with 1.5 mm·Z² sensor noise
+    line_trim: PositiveFloat = 0.007  # [m]
     min_upper_arm_span: pydantic.confloat(gt=0.0, le=1.0) = 0.3  # of the 2D segment, for a line
     upper_arm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
         0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6,
@@ -738,7 +742,9 @@ def distance_to_upper_arm(
     axis points alone — not through the shoulder estimate, whose own depth error would tilt it
     — meets (comes closest to) the elbow ray at the returned distance λ: the median over the
     lines through every pair of samples at least 15 % of the segment apart, so that samples on
-    an occluder do not tilt it. Samples further than
+    an occluder do not tilt it, after leaving out the samples more than ``line_trim`` in front of
+    the least-squares line (an occluder, or a deltoid thicker than the arm, only brings them
+    forward). Samples further than
     ``outlier_depth`` from the shoulder's depth are not on the arm and are skipped; fewer than
     three samples, or samples spanning less than 30 % of the segment, give no line. The caller
     moves the elbow to λ when that is more than ``occlusion_margin`` behind its depth estimate
@@ -780,12 +786,34 @@ def distance_to_segment_line(segment_px: np.ndarray, reference: np.ndarray, ray:
         axis = surface + np.minimum(radius / sin, 3 * radius)[:, None] * rays
     if anchored:
         axis = np.vstack([reference, axis])
-    # the median over the lines through every pair of samples ≥ 15 % of the segment apart
-    # (Theil–Sen-like): a few samples on an occluder do not tilt it
+    keep = _not_in_front_of_their_line(axis, settings.line_trim, anchored)
+    axis, f = axis[keep], f[keep]
+    # the median over the lines through every pair of the kept samples ≥ 15 % of the segment
+    # apart (Theil–Sen-like): a few samples on an occluder do not tilt it
     distances = [_ray_distance_to_line(ray, axis[i], axis[j] - axis[i])
                  for i in range(len(f)) for j in range(i + 1, len(f)) if f[j] - f[i] >= 0.15]  # fmt: skip
     distances = [x for x in distances if x is not None]
     return float(np.median(distances)) if distances else -np.inf
+
+
+def _not_in_front_of_their_line(axis: np.ndarray, trim: float, anchored: bool,
+                                rounds: int = 2) -> np.ndarray:  # fmt: skip
+    """Which of a segment's axis points (n, 3) to keep: those not more than ``trim`` [m] in
+    front (along their own rays) of the least-squares line through the kept ones, refitted
+    ``rounds`` times — one-sided, as an occluder or a thicker part of the limb (a deltoid over
+    the upper arm's first samples) only brings a sample forward. The anchor (row 0, when
+    ``anchored``) is always kept; at least three points are."""
+    keep = np.ones(len(axis), bool)
+    rays = axis / np.linalg.norm(axis, axis=1)[:, None]
+    for _ in range(rounds):
+        centre, direction = _fit_line(axis[keep])
+        on_line = np.array([_ray_distance_to_line(r, centre, direction) for r in rays], float)
+        kept = ~(on_line - np.linalg.norm(axis, axis=1) > trim)
+        kept[0] |= anchored
+        if kept.sum() < 3 or (kept == keep).all():
+            break
+        keep = kept
+    return keep
 
 
 def _fit_line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -77,6 +77,32 @@ def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(occluded):
         assert np.linalg.norm(plain[1] - elbow) > 0.05
 
 
+def test_a_thick_shoulder_does_not_tilt_the_upper_arms_line():
+    """A 9 cm deltoid sphere over a 5 cm upper arm covers the arm's first samples, 1–4 cm in
+    front of its cylinder: left out of the line (one-sided trimming), the shoulder joint and
+    the elbow come out within 3 mm; kept in (no trimming), both are ≈ 2 cm off."""
+    from perception.camera import TYPICAL_INTRINSICS as intr
+    from perception.extraction import ExtractionSettings, arm_depths, lift_from_depths
+    from perception.synthetic_recording import _capsule_depth
+
+    S, E, W = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45]), np.array([0.3, -0.05, 2.3])
+    depth = np.full((intr.height, intr.width), 4.0)
+    rays = intr.rays()
+    for a, b, r in ((S, E, 0.05), (E, W, 0.04), (W, W, 0.045), (S, S, 0.09)):
+        d = _capsule_depth(rays, a, b, r)
+        depth = np.where(np.isfinite(d) & (d < depth), d, depth)
+    arm = np.column_stack([intr.project(np.stack([S, E, W])), np.ones(3)])
+    for trim, within in ((0.007, 0.003), (1.0, None)):
+        policy = ExtractionSettings(line_trim=trim)
+        lifted = lift_from_depths(arm, *arm_depths(arm, depth, policy), intr, policy)
+        errors_ = [np.linalg.norm(lifted.points[k] - p) for k, p in ((0, S), (1, E))]
+        if within is not None:
+            assert max(errors_) < within
+            assert lifted.shoulder_depth == pytest.approx(0.09, abs=0.005)
+        else:
+            assert min(errors_) > 0.015
+
+
 def test_identities_follow_continuity_not_detection_order(extracted):
     tracks, _, truth = extracted
     # the JSON lists the people in random order; a swap would put A's wrist 1 m away
