@@ -3,8 +3,8 @@
 ``draw_render_spec(seed)`` draws each subject's height (1.55–1.95 m), arm proportions, stance,
 limb radii, shoulder girdle and torso, the camera's distance, height and yaw (framing both
 people), and blob-shaped depth holes; the extractor is never told them. Measured on seeds 1–8
-(median / p95 over valid frames, each subject): shoulders 0.6–1.2 / 1.1–2.0 cm, elbows
-0.7–1.7 / 1.4–3.9 cm, wrists 0.6–0.9 / 1.2–2.0 cm, CDS 1.9–4.4 % — the bounds below guard that
+(median / p95 over valid frames, each subject): shoulders 0.6–1.3 / 1.1–2.1 cm, elbows
+0.6–1.4 / 1.3–3.5 cm, wrists 0.6–0.9 / 1.2–2.0 cm, CDS 1.8–4.1 % — the bounds below guard that
 level; the issue's 1 cm / 3 cm is not reached for every shoulder and elbow median and elbow
 p95 (README).
 """
@@ -80,8 +80,9 @@ def _first_half_kyy(k_yy: np.ndarray, valid: np.ndarray, t: np.ndarray, y: np.nd
 
 def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     """What the robots get: the CDS of the extracted tracks against the CDS of the truth (median
-    relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.9–4.4 %, README), and which subject's K_yy is larger over each stroke's first half
-    — equal to the truth's in at least 90 % of the strokes."""
+    relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.8–4.1 %, README),
+    and which subject's K_yy is larger over each stroke's first half — equal to the truth's in
+    at least 90 % of the strokes."""
     from learning.cds import cds_stiffness, subject_parameters
 
     _, tracks, _, truth = drawn
