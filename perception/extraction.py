@@ -778,24 +778,81 @@ def distance_to_segment_line(segment_px: np.ndarray, reference: np.ndarray, ray:
     if on_arm.sum() < 3 or np.ptp(f) < settings.min_upper_arm_span:
         return -np.inf  # too little of the segment in view to draw its line
     surface = intr.deproject(us[on_arm], vs[on_arm], z[on_arm])  # (n, 3)
-    rays = surface / np.linalg.norm(surface, axis=1)[:, None]
-    axis = surface + radius * rays
-    for _ in range(2):  # the line's own slant to the rays: r / sin θ (capped at 3 r)
-        _, direction = _fit_line(np.vstack([reference, axis]) if anchored else axis)
-        sin = np.sqrt(np.maximum(1.0 - (rays @ direction) ** 2, 1e-12))
-        axis = surface + np.minimum(radius / sin, 3 * radius)[:, None] * rays
+    return _axis_line_distance(np.ascontiguousarray(surface), f, np.asarray(reference, float),
+                               anchored, np.asarray(ray, float), radius, settings.line_trim)  # fmt: skip
+
+
+@njit(cache=True)
+def _principal_direction(points: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centroid, unit direction) of the least-squares line through ``points[keep]``."""
+    centre = np.zeros(3)
+    count = 0
+    for k in range(points.shape[0]):
+        if keep[k]:
+            centre += points[k]
+            count += 1
+    centre /= count
+    scatter = np.zeros((3, 3))
+    for k in range(points.shape[0]):
+        if keep[k]:
+            d = points[k] - centre
+            scatter += np.outer(d, d)
+    _, vectors = np.linalg.eigh(scatter)
+    return centre, vectors[:, 2].copy()
+
+
+@njit(cache=True)
+def _along_ray_to_line(ray: np.ndarray, point: np.ndarray, direction: np.ndarray) -> float:
+    """λ of the point λ·ray (unit) closest to the line point + μ·direction (unit); NaN parallel."""
+    b = ray @ direction
+    denom = 1.0 - b * b
+    if denom < 1e-9:
+        return np.nan
+    return (ray @ point - b * (direction @ point)) / denom
+
+
+@njit(cache=True)
+def _axis_line_distance(surface: np.ndarray, f: np.ndarray, reference: np.ndarray, anchored: bool,
+                        ray: np.ndarray, radius: float, trim: float) -> float:  # fmt: skip
+    """The core of :func:`distance_to_segment_line` (compiled): the visible surface samples
+    ``surface`` (n, 3) moved by the slanted radius onto the segment's axis (twice: the line's own
+    slant to the rays, r / sin θ capped at 3 r), with ``reference`` as the first axis point when
+    ``anchored`` (``f`` then starts with its 0); the points more than ``trim`` in front of their
+    line left out (:func:`_not_in_front_of_their_line`); the median, over the lines through
+    every pair of kept points ≥ 15 % of the segment apart (Theil–Sen-like), of where they meet
+    ``ray`` [m]; −inf when no pair is left."""
+    n = surface.shape[0]
+    rays = np.empty((n, 3))
+    for k in range(n):
+        rays[k] = surface[k] / np.sqrt(surface[k] @ surface[k])
+    first = 1 if anchored else 0
+    axis = np.empty((n + first, 3))
     if anchored:
-        axis = np.vstack([reference, axis])
-    keep = _not_in_front_of_their_line(axis, settings.line_trim, anchored)
-    axis, f = axis[keep], f[keep]
-    # the median over the lines through every pair of the kept samples ≥ 15 % of the segment
-    # apart (Theil–Sen-like): a few samples on an occluder do not tilt it
-    distances = [_ray_distance_to_line(ray, axis[i], axis[j] - axis[i])
-                 for i in range(len(f)) for j in range(i + 1, len(f)) if f[j] - f[i] >= 0.15]  # fmt: skip
-    distances = [x for x in distances if x is not None]
-    return float(np.median(distances)) if distances else -np.inf
+        axis[0] = reference
+    for k in range(n):
+        axis[first + k] = surface[k] + radius * rays[k]
+    every = np.ones(n + first, np.bool_)
+    for _ in range(2):
+        _, direction = _principal_direction(axis, every)
+        for k in range(n):
+            cosine = rays[k] @ direction
+            sin = np.sqrt(max(1.0 - cosine * cosine, 1e-12))
+            axis[first + k] = surface[k] + min(radius / sin, 3.0 * radius) * rays[k]
+    keep = _not_in_front_of_their_line(axis, trim, anchored)
+    distances = np.empty((n + first) * (n + first))
+    count = 0
+    for i in range(n + first):
+        for j in range(i + 1, n + first):
+            if keep[i] and keep[j] and f[j] - f[i] >= 0.15:
+                d = axis[j] - axis[i]
+                value = _along_ray_to_line(ray, axis[i], d / np.sqrt(d @ d))
+                if np.isfinite(value):
+                    distances[count] = value
+                    count += 1
+    return np.median(distances[:count]) if count else -np.inf
 
 
+@njit(cache=True)
 def _not_in_front_of_their_line(axis: np.ndarray, trim: float, anchored: bool,
                                 rounds: int = 2) -> np.ndarray:  # fmt: skip
     """Which of a segment's axis points (n, 3) to keep: those not more than ``trim`` [m] in
@@ -803,36 +860,21 @@ def _not_in_front_of_their_line(axis: np.ndarray, trim: float, anchored: bool,
     ``rounds`` times — one-sided, as an occluder or a thicker part of the limb (a deltoid over
     the upper arm's first samples) only brings a sample forward. The anchor (row 0, when
     ``anchored``) is always kept; at least three points are."""
-    keep = np.ones(len(axis), bool)
-    rays = axis / np.linalg.norm(axis, axis=1)[:, None]
+    n = axis.shape[0]
+    keep = np.ones(n, np.bool_)
     for _ in range(rounds):
-        centre, direction = _fit_line(axis[keep])
-        on_line = np.array([_ray_distance_to_line(r, centre, direction) for r in rays], float)
-        kept = ~(on_line - np.linalg.norm(axis, axis=1) > trim)
-        kept[0] |= anchored
-        if kept.sum() < 3 or (kept == keep).all():
+        centre, direction = _principal_direction(axis, keep)
+        kept = np.empty(n, np.bool_)
+        for k in range(n):
+            distance = np.sqrt(axis[k] @ axis[k])
+            on_line = _along_ray_to_line(axis[k] / distance, centre, direction)
+            kept[k] = not (on_line - distance > trim)
+        if anchored:
+            kept[0] = True
+        if kept.sum() < 3 or np.all(kept == keep):
             break
         keep = kept
     return keep
-
-
-def _fit_line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(centroid, unit direction) of the least-squares line through ``points`` (n, 3)."""
-    centre = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - centre)
-    return centre, vt[0]
-
-
-def _ray_distance_to_line(
-    ray: np.ndarray, point: np.ndarray, direction: np.ndarray
-) -> float | None:
-    """λ of the point λ·ray closest to the line point + μ·direction (None when parallel)."""
-    direction = direction / np.linalg.norm(direction)
-    b = float(ray @ direction)
-    denom = 1.0 - b * b  # |ray| = 1
-    if denom < 1e-9:
-        return None
-    return float((ray @ point - b * (direction @ point)) / denom)
 
 
 def slanted_surface_offsets(points: np.ndarray, rays: np.ndarray, base: np.ndarray,
@@ -1119,7 +1161,8 @@ def extract_tracks(
     # a first lift of every frame measures each subject's shoulder depth behind its surface (the
     # median of where the upper arm's axis put it) and wrist plane; the second places every
     # shoulder that depth behind its surface — one frame's axis is noisier than the median
-    first = {n: [None if r is None else lift_from_depths(*r, intr, used[n]) for r in readings[n]]
+    quick = {n: used[n].model_copy(update={"occlusion_check": False}) for n in seeds}
+    first = {n: [None if r is None else lift_from_depths(*r, intr, quick[n]) for r in readings[n]]
              for n in seeds}  # fmt: skip
     for name in seeds:
         depths = np.array([f.shoulder_depth for f in first[name] if f is not None])
