@@ -115,8 +115,9 @@ class ExtractionSettings(pydantic.BaseModel):
     # a wrist with no depth, or in front of the plane its subject's wrist moves in (the saw's
     # kerf), is placed on that plane (:func:`saw_planes`)
     saw_plane: bool = True
-    # an elbow the subject's bone lengths (medians over the recording) put more than
-    # ``bone_margin`` behind its estimate is moved there (:func:`elbows_from_bone_lengths`)
+    # an elbow goes where the subject's bone lengths (medians over the recording) put it, when
+    # that is more than bone_margin / √(Σ cos²) from its estimate and not in front of its
+    # reading (:func:`elbows_from_bone_lengths`)
     bone_check: bool = True
     # [m] at Σ cos² = 1; the bones' own uncertainty (shoulder and wrist ≈ 1 cm each, the
     # lengths ≈ 0.5 cm) grows as 1/√(Σ cos²) along the ray, and so does this margin
@@ -469,7 +470,8 @@ class LiftedArm(NamedTuple):
     (NaN rows not found); ``elbow_reading`` the elbow's distance along its ray as read, before an
     occlusion move [m]; ``wrist_on_plane`` whether the wrist was placed on its saw plane;
     ``shoulder_depth`` how far behind its visible surface the upper arm's axis put the shoulder
-    joint [m] (NaN: not found, the configured offset was used)."""
+    joint [m] (NaN: not measured in this frame — the configured or the subject's measured
+    offset was used)."""
 
     points: np.ndarray
     elbow_reading: float
@@ -480,9 +482,10 @@ class LiftedArm(NamedTuple):
 def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: Intrinsics,
                      settings: ExtractionSettings, saw_plane: SawPlane | None = None,
                      ) -> LiftedArm:  # fmt: skip
-    """:func:`lift_arm` from the depths :func:`arm_depths` read (:class:`LiftedArm`). With ``saw_plane`` (the subject's wrist plane, :func:`saw_planes`) a wrist
-    whose depth is missing, or puts it more than ``occlusion_margin`` in front of that plane,
-    is placed on the plane."""
+    """:func:`lift_arm` from the depths :func:`arm_depths` read (:class:`LiftedArm`). With
+    ``saw_plane`` (the subject's wrist plane, :func:`saw_planes`) a wrist whose depth is
+    missing, or puts it more than ``occlusion_margin`` in front of that plane, is placed on
+    the plane."""
     n_upper = len(settings.upper_arm_samples)
     upper, fore = samples[:n_upper], samples[n_upper:]
     z = z.copy()
@@ -530,8 +533,9 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
 #: Rays more oblique than this to the saw plane's normal do not meet it well enough to place a
 #: wrist (cos 60°: a 1 cm error of the plane is 2 cm along the ray).
 MIN_PLANE_COSINE = 0.5
-#: Fewest frames with a measured wrist for a subject's saw plane.
-MIN_PLANE_FRAMES = 10
+#: Fewest frames with a measurement for a recording-level estimate (a subject's saw plane, bone
+#: lengths, shoulder depth).
+MIN_MODEL_FRAMES = 10
 
 
 @dataclass(frozen=True)
@@ -590,7 +594,7 @@ def saw_planes(wrists: dict[str, np.ndarray], up: np.ndarray,
     if not {"A", "B"} <= set(wrists):
         return {}
     both = np.isfinite(wrists["A"]).all(axis=1) & np.isfinite(wrists["B"]).all(axis=1)
-    if both.sum() < MIN_PLANE_FRAMES:
+    if both.sum() < MIN_MODEL_FRAMES:
         return {}
     normal = np.cross(np.median(wrists["B"][both] - wrists["A"][both], axis=0), up)
     if not np.isfinite(normal).all() or np.linalg.norm(normal) < 0.2:
@@ -601,7 +605,7 @@ def saw_planes(wrists: dict[str, np.ndarray], up: np.ndarray,
     planes = {}
     for name, w in wrists.items():
         offsets = w[np.isfinite(w).all(axis=1)] @ normal
-        if len(offsets) >= MIN_PLANE_FRAMES:
+        if len(offsets) >= MIN_MODEL_FRAMES:
             planes[name] = SawPlane(normal, deepest_mode(offsets, bandwidth))
     return planes
 
@@ -659,7 +663,7 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
     points = points.copy()
     complete = np.isfinite(points).all(axis=(1, 2))
     moved = np.zeros(len(points), bool)
-    if complete.sum() < MIN_PLANE_FRAMES:
+    if complete.sum() < MIN_MODEL_FRAMES:
         return moved, points
     complete &= np.isfinite(readings)
     from scipy.ndimage import median_filter
@@ -1167,7 +1171,7 @@ def extract_tracks(
     for name in seeds:
         depths = np.array([f.shoulder_depth for f in first[name] if f is not None])
         depths = depths[np.isfinite(depths)]
-        if len(depths) >= MIN_PLANE_FRAMES:
+        if len(depths) >= MIN_MODEL_FRAMES:
             median = float(np.median(depths))
             quality[name].shoulder_depth = (
                 median,
