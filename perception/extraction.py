@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -170,6 +170,7 @@ class SubjectQuality:
     limb_radii: dict[str, float] | None = None  # measured [m], None: the settings' were used
     limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
+    unmeasured_radii: list[str] = field(default_factory=list)  # not measurable (see line())
     segment_lengths: dict[str, tuple[float, float]] | None = None  # [m] (median, robust std)
     height: float | None = None  # [m] given in subjects.yaml
     shoulder_depth: tuple[float, float] | None = None  # [m] joint behind surface (median, std)
@@ -191,6 +192,8 @@ class SubjectQuality:
         body: dict = {"body_model": "measured" if self.limb_radii is not None else "configured"}
         if self.given_radii:
             body["given_in_subjects_yaml"] = sorted(self.given_radii)
+        if self.unmeasured_radii:
+            body["not_measurable"] = sorted(self.unmeasured_radii)
         if self.limb_radii is not None:
             spread = self.limb_radii_spread or {}
             body["limb_radius_m"] = {k: [v, spread.get(k, float("nan"))]
@@ -221,6 +224,9 @@ class SubjectQuality:
             if self.given_radii
             else ""
         )
+        if self.unmeasured_radii and self.limb_radii is not None:
+            given += (f" ({', '.join(sorted(self.unmeasured_radii))} not measurable: the "
+                      f"other site's)")  # fmt: skip
         spread = self.limb_radii_spread or {}
         body = ("configured body" if self.limb_radii is None else "measured limb radii " +
                 ", ".join(f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
@@ -1049,7 +1055,12 @@ MAX_SIDE_RATIO = 1.5
 #: A depth step above this between neighbouring pixels is a silhouette edge [m].
 EDGE_JUMP = 0.025
 #: Fewest width measurements for a subject's measured body; with fewer the settings are used.
-MIN_WIDTHS = 5
+MIN_WIDTHS = 8
+#: Radii an adult limb can have [m] (forearm and hand: about 2–6 cm).
+PLAUSIBLE_RADIUS = (0.015, 0.08)
+#: Most a site's per-frame radii may spread (robust std over median) to be one limb's width
+#: (measured: 1–7 % where the silhouette is the limb's, 19–44 % where it is not).
+MAX_RADIUS_SPREAD = 0.15
 #: Deepest a shoulder joint is taken behind its visible surface [m] (a broad deltoid and girdle).
 MAX_SHOULDER_DEPTH = 0.12
 #: Mid-forearm radius over mid-upper-arm radius of an adult: mid-forearm girth ≈ 25–26 cm
@@ -1075,28 +1086,49 @@ def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str
     return out
 
 
+def site_radii(widths: list[dict[str, float]], name: str) -> np.ndarray:
+    """One site's per-frame radii [m] that can be a limb's (finite, within
+    :data:`PLAUSIBLE_RADIUS`: wider is a silhouette merged with what is behind, narrower one cut
+    by an occluder)."""
+    values = np.array([w[name] for w in widths], dtype=float)
+    low, high = PLAUSIBLE_RADIUS
+    return values[np.isfinite(values) & (values >= low) & (values <= high)]
+
+
+def measured_radius(values: np.ndarray) -> float | None:
+    """The median of a site's radii [m], or None when it is not measurable: fewer than
+    :data:`MIN_WIDTHS` of them, or spread (robust std) more than :data:`MAX_RADIUS_SPREAD` of
+    their median — not one limb's width (a camera seeing the limb end-on, merged silhouettes)."""
+    if len(values) < MIN_WIDTHS:
+        return None
+    median = float(np.median(values))
+    spread = 1.4826 * float(np.median(np.abs(values - median)))
+    return median if spread <= MAX_RADIUS_SPREAD * median else None
+
+
 def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float]],
                       given: dict[str, float] | None = None,
-                      ) -> tuple[ExtractionSettings, dict[str, float] | None]:  # fmt: skip
+                      ) -> tuple[ExtractionSettings, dict[str, float] | None, list[str]]:  # fmt: skip
     """``settings`` with one subject's surface offsets and segment radii from the medians of its
     per-frame limb radii (elbow: the thicker of upper arm and forearm, wrist: of forearm and
-    hand; the shoulder keeps its setting: its surface is the deltoid, not measurable here).
+    hand; the shoulder keeps its setting: its surface is the deltoid, not measurable here), the
+    radii, and the sites not measurable (:func:`measured_radius`), which take the other site's
+    radius; with neither measurable nor given, ``settings`` itself and None.
 
     The upper arm hangs beside the torso, whose depth is often within an edge step of it, so
     its silhouette merges with the torso's or is cut short by it: its radius is the forearm's
     / :data:`FOREARM_TO_UPPER_ARM` (adult mid-forearm girth is ≈ 0.8 of the mid-upper arm's).
     Radii in ``given`` (the subject's ``subjects.yaml`` ``body``) replace the measured ones."""
     given = given or {}
-    radii: dict[str, float] = {}
-    for name in _WIDTH_SITES:
-        values = np.array([w[name] for w in widths], dtype=float)
-        values = values[np.isfinite(values)]
-        if name in given:
-            radii[name] = given[name]
-        elif len(values) >= MIN_WIDTHS:
-            radii[name] = float(np.median(values))
-        else:
-            return settings, None
+    measured = {name: given.get(name, measured_radius(site_radii(widths, name)))
+                for name in _WIDTH_SITES}  # fmt: skip
+    unmeasured = [name for name, radius in measured.items() if radius is None]
+    if len(unmeasured) == len(_WIDTH_SITES):
+        return settings, None, unmeasured
+    # one site not measurable: the distal arm's other site stands in for it, the nearest
+    # thickness of the same subject (the configured one is an average adult's)
+    known = next(radius for radius in measured.values() if radius is not None)
+    radii = {name: known if radius is None else radius for name, radius in measured.items()}
     radii["upper_arm"] = given.get("upper_arm", radii["forearm"] / FOREARM_TO_UPPER_ARM)
     offsets = dict(settings.surface_offset)
     offsets["elbow"] = max(radii["upper_arm"], radii["forearm"])
@@ -1104,7 +1136,7 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
     return settings.model_copy(update={
         "surface_offset": offsets,
         "segment_radius": {"upper_arm": radii["upper_arm"], "forearm": radii["forearm"]},
-    }), radii  # fmt: skip
+    }), radii, unmeasured  # fmt: skip
 
 
 def limb_radius_spread(widths: list[dict[str, float]]) -> dict[str, float]:
@@ -1112,8 +1144,7 @@ def limb_radius_spread(widths: list[dict[str, float]]) -> dict[str, float]:
     site (the upper arm's scaled from the forearm's as its radius is)."""
     spread = {}
     for name in _WIDTH_SITES:
-        values = np.array([w[name] for w in widths], dtype=float)
-        values = values[np.isfinite(values)]
+        values = site_radii(widths, name)
         spread[name] = (float(1.4826 * np.median(np.abs(values - np.median(values))))
                         if len(values) else float("nan"))  # fmt: skip
     spread["upper_arm"] = spread["forearm"] / FOREARM_TO_UPPER_ARM
@@ -1159,9 +1190,11 @@ def extract_tracks(
         if seed.height is not None:
             quality[name].length_priors = segment_length_priors(seed.height)
     for name in seeds:  # this subject's measured (or configured) body
-        used[name], body[name] = (measured_settings(settings, widths[name], seeds[name].body)
-                                  if settings.body_model == "measured" or seeds[name].body
-                                  else (settings, None))  # fmt: skip
+        used[name], body[name], quality[name].unmeasured_radii = (
+            measured_settings(settings, widths[name], seeds[name].body)
+            if settings.body_model == "measured" or seeds[name].body
+            else (settings, None, [])
+        )
     # a first lift of every frame measures each subject's shoulder depth behind its surface (the
     # median of where the upper arm's axis put it) and wrist plane; the second places every
     # shoulder that depth behind its surface — one frame's axis is noisier than the median

@@ -185,3 +185,35 @@ def test_an_elbow_whose_shoulder_is_off_stays_where_it_is():
     assert loose[off].all()
     worse = np.linalg.norm(moved_anyway[off, 1] - arm[off, 1], axis=1)
     assert np.median(worse) > 0.06  # 5 cm as read
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
+    """Per-frame radii: a forearm of r with 5 % scatter is measured as r; widths outside any
+    adult limb (a silhouette merged with the torso, one cut to a sliver) are left out; a site
+    whose widths scatter like merged silhouettes is not measurable and takes the other site's
+    radius; with neither, the configured body stays."""
+    from perception.extraction import MAX_RADIUS_SPREAD, MIN_WIDTHS, measured_settings
+
+    rng = np.random.default_rng(seed)
+    forearm, hand = rng.uniform(0.025, 0.05), rng.uniform(0.025, 0.05)
+    n = 60
+    widths = [{"forearm": forearm * (1 + 0.05 * rng.normal()), "hand": hand * (1 + 0.05 * rng.normal())}
+              for _ in range(n)]  # fmt: skip
+    for w in widths[::5]:
+        w["forearm"] = rng.choice([0.002, 0.15, np.nan])  # merged, cut or not found
+    policy = ExtractionSettings()
+    used, radii, unmeasured = measured_settings(policy, widths)
+    assert radii["forearm"] == pytest.approx(forearm, rel=0.04) and not unmeasured
+    assert radii["hand"] == pytest.approx(hand, rel=0.04)
+    assert used.surface_offset["wrist"] == pytest.approx(max(radii["forearm"], radii["hand"]))
+    scattered = [{**w, "hand": hand * rng.uniform(0.5, 2.0)} for w in widths]
+    assert (
+        1.4826 * np.median(np.abs(np.log([w["hand"] / hand for w in scattered])))
+        > MAX_RADIUS_SPREAD
+    )
+    _, radii, unmeasured = measured_settings(policy, scattered)
+    assert unmeasured == ["hand"] and radii["hand"] == radii["forearm"]
+    few = widths[: MIN_WIDTHS - 1]
+    kept, none, unmeasured = measured_settings(policy, [{**w, "hand": np.nan} for w in few])
+    assert none is None and kept is policy and set(unmeasured) == {"forearm", "hand"}
