@@ -1035,9 +1035,22 @@ def limb_width_px(depth: np.ndarray, u: float, v: float, nu: float, nv: float,
                 continue
             missing = 0
             if abs(d - last) > jump:
-                sides[side] = k - 0.5
-                found = True
-                break
+                # an edge persists: the next pixel is beyond the jump too, on the same side
+                # (a single pixel's noise, σ ≈ 1.4 cm at 3 m for a 1.5 mm·Z² sensor, is not)
+                x2, y2 = (
+                    int(np.rint(u + sign * (k + 1) * nu)),
+                    int(np.rint(v + sign * (k + 1) * nv)),
+                )
+                beyond = True
+                if 0 <= x2 < w and 0 <= y2 < h and np.isfinite(depth[y2, x2]):
+                    beyond = (depth[y2, x2] - last) * (d - last) > 0 and abs(
+                        depth[y2, x2] - last
+                    ) > jump
+                if beyond:
+                    sides[side] = k - 0.5
+                    found = True
+                    break
+                continue
             last = d
         if not found:
             return np.nan
