@@ -667,11 +667,10 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
     cost is flat along a ray perpendicular to them), and both lengths hold at λ* within
     ``bone_tolerance``. Returns (which elbows moved, points)."""
     points = points.copy()
-    complete = np.isfinite(points).all(axis=(1, 2))
+    complete = np.isfinite(points).all(axis=(1, 2)) & np.isfinite(readings)
     moved = np.zeros(len(points), bool)
     if complete.sum() < MIN_MODEL_FRAMES:
         return moved, points
-    complete &= np.isfinite(readings)
     from scipy.ndimage import median_filter
 
     # the bones hang from the shoulder and wrist as they move — slowly — over a few frames: one

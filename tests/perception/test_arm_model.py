@@ -217,3 +217,13 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
     few = widths[: MIN_WIDTHS - 1]
     kept, none, unmeasured = measured_settings(policy, [{**w, "hand": np.nan} for w in few])
     assert none is None and kept is policy and set(unmeasured) == {"forearm", "hand"}
+
+
+def test_too_few_complete_frames_leave_the_elbows_as_they_are():
+    arms, _ = drawn_arms(0)
+    points = arms["A"].copy()
+    readings = np.full(len(points), np.nan)
+    readings[:5] = np.linalg.norm(points[:5, 1], axis=1)
+    moved, placed = elbows_from_bone_lengths(points, readings, ExtractionSettings())
+    assert not moved.any()
+    np.testing.assert_array_equal(placed, points)
