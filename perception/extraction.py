@@ -624,9 +624,8 @@ def _lengths(
     measurement's) when given."""
     out = []
     for name, lengths in (("upper_arm", upper), ("forearm", fore)):
-        median = float(np.median(lengths))
-        measured = (median, float(1.4826 * np.median(np.abs(lengths - median))))
-        out.append(fuse(measured, priors[name])[0] if priors else median)
+        measured = median_and_spread(lengths)
+        out.append(fuse(measured, priors[name])[0] if priors else measured[0])
     return out[0], out[1]
 
 
@@ -930,18 +929,20 @@ def fill_gaps(
     return points, valid, filled
 
 
+def median_and_spread(values: np.ndarray) -> tuple[float, float]:
+    """(median, robust standard deviation = 1.4826 × the median absolute deviation) of
+    ``values``; (NaN, NaN) when there are none."""
+    if len(values) == 0:
+        return np.nan, np.nan
+    median = float(np.median(values))
+    return median, float(1.4826 * np.median(np.abs(values - median)))
+
+
 def segment_lengths(points: np.ndarray, valid: np.ndarray) -> dict[str, tuple[float, float]]:
-    """Upper-arm and forearm lengths [m] over the valid frames: (median, robust std = 1.4826 ×
-    the median absolute deviation)."""
-    out = {}
-    for name, (i, j) in (("upper_arm", (0, 1)), ("forearm", (1, 2))):
-        lengths = np.linalg.norm(points[valid, j] - points[valid, i], axis=1)
-        if len(lengths) == 0:
-            out[name] = (np.nan, np.nan)
-            continue
-        median = float(np.median(lengths))
-        out[name] = (median, float(1.4826 * np.median(np.abs(lengths - median))))
-    return out
+    """Upper-arm and forearm lengths [m] over the valid frames: (median, robust std)
+    (:func:`median_and_spread`)."""
+    return {name: median_and_spread(np.linalg.norm(points[valid, j] - points[valid, i], axis=1))
+            for name, (i, j) in (("upper_arm", (0, 1)), ("forearm", (1, 2)))}  # fmt: skip
 
 
 def fill_gaps_with_bones(points: np.ndarray, valid: np.ndarray, min_gap: int, max_gap: int,
@@ -1113,8 +1114,7 @@ def measured_radius(values: np.ndarray) -> float | None:
     their median — not one limb's width (a camera seeing the limb end-on, merged silhouettes)."""
     if len(values) < MIN_WIDTHS:
         return None
-    median = float(np.median(values))
-    spread = 1.4826 * float(np.median(np.abs(values - median)))
+    median, spread = median_and_spread(values)
     return median if spread <= MAX_RADIUS_SPREAD * median else None
 
 
@@ -1152,13 +1152,9 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
 
 
 def limb_radius_spread(widths: list[dict[str, float]]) -> dict[str, float]:
-    """Robust standard deviation (1.4826 × MAD) [m] of one subject's per-frame limb radii, per
-    site (the upper arm's scaled from the forearm's as its radius is)."""
-    spread = {}
-    for name in _WIDTH_SITES:
-        values = site_radii(widths, name)
-        spread[name] = (float(1.4826 * np.median(np.abs(values - np.median(values))))
-                        if len(values) else float("nan"))  # fmt: skip
+    """Robust standard deviation (:func:`median_and_spread`) [m] of one subject's per-frame limb
+    radii, per site (the upper arm's scaled from the forearm's as its radius is)."""
+    spread = {name: median_and_spread(site_radii(widths, name))[1] for name in _WIDTH_SITES}
     spread["upper_arm"] = spread["forearm"] / FOREARM_TO_UPPER_ARM
     return spread
 
@@ -1217,12 +1213,8 @@ def extract_tracks(
         depths = np.array([f.shoulder_depth for f in first[name] if f is not None])
         depths = depths[np.isfinite(depths)]
         if len(depths) >= MIN_MODEL_FRAMES:
-            median = float(np.median(depths))
-            quality[name].shoulder_depth = (
-                median,
-                float(1.4826 * np.median(np.abs(depths - median))),
-            )
-            offsets = {**used[name].surface_offset, "shoulder": median}
+            quality[name].shoulder_depth = median_and_spread(depths)
+            offsets = {**used[name].surface_offset, "shoulder": quality[name].shoulder_depth[0]}
             used[name] = used[name].model_copy(
                 update={"surface_offset": offsets, "shoulder_on_axis": False}
             )
