@@ -685,12 +685,13 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
     to_shoulder = np.linalg.norm(candidate - s[:, None], axis=2)
     to_wrist = np.linalg.norm(candidate - w[:, None], axis=2)
     placed, decides = e, np.zeros(len(e), bool)
+    rows = np.arange(len(grid))
     for _ in range(BONE_ITERATIONS):  # the lengths of the arm as last placed
         upper, fore = _lengths(np.linalg.norm(placed - s, axis=1),
                                np.linalg.norm(w - placed, axis=1), priors)  # fmt: skip
         best = nearest_minimum((to_shoulder - upper) ** 2 + (to_wrist - fore) ** 2,
                                np.abs(grid - current[:, None]))  # fmt: skip
-        depth = grid[np.arange(len(grid)), best]
+        depth = grid[rows, best]
         elbow = depth[:, None] * ray  # the segments' slant to the ray, where the bones put it
         cosines = [np.abs(np.einsum("ij,ij->i", ray, d)) / np.linalg.norm(d, axis=1)
                    for d in (elbow - s, elbow - w)]  # fmt: skip
@@ -698,13 +699,12 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
         decides = conditioning >= settings.min_bone_conditioning
         decides &= np.abs(depth - current) > settings.bone_margin / np.sqrt(conditioning)
         decides &= best > 0
-        rows = np.arange(len(grid))
         residual = np.maximum(np.abs(to_shoulder[rows, best] - upper),
                               np.abs(to_wrist[rows, best] - fore))  # fmt: skip
         decides &= residual <= settings.bone_tolerance
         placed = np.where(decides[:, None], elbow, e)
     index = np.flatnonzero(complete)[decides]
-    points[index, 1] = depth[decides, None] * ray[decides]
+    points[index, 1] = elbow[decides]
     moved[index] = True
     return moved, points
 
