@@ -31,9 +31,10 @@ interpolation; gaps of up to ``max_model_gap`` frames by the arm model
 (:func:`fill_gaps_with_bones`: interpolation that keeps the subject's measured upper-arm and
 forearm lengths, refused when it would move a joint more than ``max_fill_correction``); both
 are counted in the report and marked in the tracks file (``S_filled``); longer gaps stay
-invalid — nothing is invented silently. Each run of valid frames is then smoothed by a quadratic Savitzky–Golay filter of
-``smoothing_window`` frames (2 px of keypoint noise is ≈ 8 mm at 2.4 m; the filter removes most
-of it at a 20 Hz frame rate).
+invalid — nothing is invented silently. Each run of valid frames is then smoothed by a
+quadratic Savitzky–Golay filter with its 3 dB cutoff at ``smoothing_cutoff`` (2 Hz: 9 frames
+at 20 Hz, :func:`smoothing_window`): 2 px of keypoint noise is ≈ 1 cm at 2.5 m, and a sawing
+stroke of 1–2 s moves the arm well below 2 Hz.
 """
 
 from __future__ import annotations
@@ -90,9 +91,9 @@ class ExtractionSettings(pydantic.BaseModel):
     max_model_gap: NonNegativeInt = 12  # [frames] filled by bone-length-constrained interpolation
     max_fill_correction: PositiveFloat = 0.03  # [m] the most that model moves a joint off the line
     max_jump: PositiveFloat = 150.0  # [px] a person further than this from where it was is not it
-    smoothing_window: NonNegativeInt = (
-        5  # [frames] Savitzky–Golay (quadratic) over valid runs; 0 = off
-    )
+    # [Hz] 3 dB cutoff of the quadratic Savitzky–Golay filter over each run of valid frames
+    # (:func:`smoothing_window`); 0 = off
+    smoothing_cutoff: NonNegativeFloat = 2.0
     surface_offset: dict[str, NonNegativeFloat] = pydantic.Field(
         default_factory=lambda: dict(SURFACE_OFFSET)
     )  # [m] per joint
@@ -787,7 +788,8 @@ def distance_to_segment_line(segment_px: np.ndarray, reference: np.ndarray, ray:
         return -np.inf  # too little of the segment in view to draw its line
     surface = intr.deproject(us[on_arm], vs[on_arm], z[on_arm])  # (n, 3)
     return _axis_line_distance(np.ascontiguousarray(surface), f, np.asarray(reference, float),
-                               anchored, np.asarray(ray, float), radius, settings.line_trim)  # fmt: skip
+                               anchored, np.asarray(ray, float), radius, settings.line_trim,
+                               settings.min_upper_arm_span)  # fmt: skip
 
 
 @njit(cache=True)
@@ -821,14 +823,14 @@ def _along_ray_to_line(ray: np.ndarray, point: np.ndarray, direction: np.ndarray
 
 @njit(cache=True)
 def _axis_line_distance(surface: np.ndarray, f: np.ndarray, reference: np.ndarray, anchored: bool,
-                        ray: np.ndarray, radius: float, trim: float) -> float:  # fmt: skip
+                        ray: np.ndarray, radius: float, trim: float,
+                        min_span: float) -> float:  # fmt: skip
     """The core of :func:`distance_to_segment_line` (compiled): the visible surface samples
     ``surface`` (n, 3) moved by the slanted radius onto the segment's axis (twice: the line's own
     slant to the rays, r / sin θ capped at 3 r), with ``reference`` as the first axis point when
-    ``anchored`` (``f`` then starts with its 0); the points more than ``trim`` in front of their
-    line left out (:func:`_not_in_front_of_their_line`); the median, over the lines through
-    every pair of kept points ≥ 15 % of the segment apart (Theil–Sen-like), of where they meet
-    ``ray`` [m]; −inf when no pair is left."""
+    ``anchored`` (``f`` then starts with its 0); the segment's line through them
+    (:func:`_one_sided_line`), and where it meets ``ray`` [m]; −inf when the points that agree
+    with the line span less than ``min_span`` of the segment."""
     n = surface.shape[0]
     rays = np.empty((n, 3))
     for k in range(n):
@@ -846,43 +848,72 @@ def _axis_line_distance(surface: np.ndarray, f: np.ndarray, reference: np.ndarra
             cosine = rays[k] @ direction
             sin = np.sqrt(max(1.0 - cosine * cosine, 1e-12))
             axis[first + k] = surface[k] + min(radius / sin, 3.0 * radius) * rays[k]
-    keep = _not_in_front_of_their_line(axis, trim, anchored)
-    distances = np.empty((n + first) * (n + first))
-    count = 0
-    for i in range(n + first):
-        for j in range(i + 1, n + first):
-            if keep[i] and keep[j] and f[j] - f[i] >= 0.15:
-                d = axis[j] - axis[i]
-                value = _along_ray_to_line(ray, axis[i], d / np.sqrt(d @ d))
-                if np.isfinite(value):
-                    distances[count] = value
-                    count += 1
-    return np.median(distances[:count]) if count else -np.inf
+    centre, direction, keep = _one_sided_line(axis, f, trim, anchored)
+    lo, hi = np.inf, -np.inf
+    for k in range(n + first):
+        if keep[k]:
+            lo, hi = min(lo, f[k]), max(hi, f[k])
+    if keep.sum() < 2 or hi - lo < min_span:
+        return -np.inf
+    value = _along_ray_to_line(ray, centre, direction)
+    return value if np.isfinite(value) else -np.inf
+
+
+#: Cost (in units of σ = ``line_trim`` / 2) of an axis point in front of a candidate line —
+#: capped low: occluders and thicker tissue bring depth forward by any amount — and behind it:
+#: capped higher, as nothing visible lies behind the limb's surface but a stray pixel.
+FRONT_CAP, BEHIND_CAP = 2.0, 4.0
 
 
 @njit(cache=True)
-def _not_in_front_of_their_line(axis: np.ndarray, trim: float, anchored: bool,
-                                rounds: int = 2) -> np.ndarray:  # fmt: skip
-    """Which of a segment's axis points (n, 3) to keep: those not more than ``trim`` [m] in
-    front (along their own rays) of the least-squares line through the kept ones, refitted
-    ``rounds`` times — one-sided, as an occluder or a thicker part of the limb (a deltoid over
-    the upper arm's first samples) only brings a sample forward. The anchor (row 0, when
-    ``anchored``) is always kept; at least three points are."""
+def _one_sided_line(axis: np.ndarray, f: np.ndarray, trim: float,
+                    anchored: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    r"""A segment's line through its axis points (n, 3) at fractions ``f`` of the segment:
+    (centre, unit direction, which points agree with it).
+
+    Each point's residual e along its own ray (+: behind the line) is scored with the
+    one-sided cost ρ(e) = min((e/σ)², c²), σ = ``trim``/2, c = :data:`FRONT_CAP` in front and
+    :data:`BEHIND_CAP` behind: an occluder (a torso the arm passes behind, the other arm) or a
+    deltoid over the arm's first samples only brings points forward, by any amount, so a line
+    drawn on them leaves the arm's own points *behind* it, which costs more. Of the lines
+    through every pair of points ≥ 15 % of the segment apart (through the anchor, row 0, and
+    each point when ``anchored``), the least total cost wins; the least-squares line through the
+    points within ``trim`` of it (the anchor always among them) is returned."""
     n = axis.shape[0]
-    keep = np.ones(n, np.bool_)
-    for _ in range(rounds):
-        centre, direction = _principal_direction(axis, keep)
-        kept = np.empty(n, np.bool_)
-        for k in range(n):
-            distance = np.sqrt(axis[k] @ axis[k])
-            on_line = _along_ray_to_line(axis[k] / distance, centre, direction)
-            kept[k] = not (on_line - distance > trim)
-        if anchored:
-            kept[0] = True
-        if kept.sum() < 3 or np.all(kept == keep):
+    distance = np.empty(n)
+    unit = np.empty((n, 3))
+    for k in range(n):
+        distance[k] = np.sqrt(axis[k] @ axis[k])
+        unit[k] = axis[k] / distance[k]
+    sigma = 0.5 * trim
+    best, best_i, best_j = np.inf, -1, -1
+    for i in range(n):
+        if anchored and i > 0:
             break
-        keep = kept
-    return keep
+        for j in range(i + 1, n):
+            if f[j] - f[i] < 0.15:
+                continue
+            d = axis[j] - axis[i]
+            d /= np.sqrt(d @ d)
+            cost = 0.0
+            for k in range(n):
+                e = (distance[k] - _along_ray_to_line(unit[k], axis[i], d)) / sigma
+                cap = BEHIND_CAP if e > 0 else FRONT_CAP
+                cost += min(e * e, cap * cap) if np.isfinite(e) else cap * cap
+            if cost < best:
+                best, best_i, best_j = cost, i, j
+    keep = np.zeros(n, np.bool_)
+    if best_i < 0:
+        return axis[0].copy(), np.zeros(3), keep
+    d = axis[best_j] - axis[best_i]
+    d /= np.sqrt(d @ d)
+    for k in range(n):
+        keep[k] = abs(distance[k] - _along_ray_to_line(unit[k], axis[best_i], d)) <= trim
+    if anchored:
+        keep[0] = True
+    keep[best_i] = keep[best_j] = True
+    centre, direction = _principal_direction(axis, keep)
+    return centre, direction, keep
 
 
 def slanted_surface_offsets(points: np.ndarray, rays: np.ndarray, base: np.ndarray,
@@ -980,6 +1011,28 @@ def fill_gaps_with_bones(points: np.ndarray, valid: np.ndarray, min_gap: int, ma
         valid[a + 1 : b] = True
         filled += gap
     return points, valid, filled
+
+
+MAX_SMOOTHING_WINDOW = 61
+
+
+def smoothing_window(cutoff: float, frame_rate: float) -> int:
+    """The longest odd window (frames, ≥ 3) of a quadratic Savitzky–Golay filter whose 3 dB
+    cutoff — measured on its frequency response — is still at least ``cutoff`` [Hz] at
+    ``frame_rate`` [Hz]; 0 (no smoothing) when even 5 frames would cut lower or ``cutoff`` is 0.
+    At 20 Hz, 2 Hz is 9 frames (its cutoff 2.4 Hz); at 30 Hz, 15."""
+    from scipy.signal import freqz, savgol_coeffs
+
+    best = 0
+    if cutoff <= 0.0 or not np.isfinite(frame_rate):
+        return best
+    for window in range(5, MAX_SMOOTHING_WINDOW + 1, 2):
+        w, h = freqz(savgol_coeffs(window, 2), worN=2048)
+        below = np.flatnonzero(np.abs(h) < 2**-0.5)
+        if not len(below) or w[below[0]] / (2 * np.pi) * frame_rate < cutoff:
+            break
+        best = window
+    return best
 
 
 def smooth_runs(points: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
@@ -1213,7 +1266,7 @@ def extract_tracks(
         depths = np.array([f.shoulder_depth for f in first[name] if f is not None])
         depths = depths[np.isfinite(depths)]
         if len(depths) >= MIN_MODEL_FRAMES:
-            quality[name].shoulder_depth = median_and_spread(depths)
+            quality[name].shoulder_depth = (-deepest_mode(-depths, 0.005), median_and_spread(depths)[1])
             offsets = {**used[name].surface_offset, "shoulder": quality[name].shoulder_depth[0]}
             used[name] = used[name].model_copy(
                 update={"surface_offset": offsets, "shoulder_on_axis": False}
@@ -1255,6 +1308,8 @@ def extract_tracks(
         frame_name = "estimated"
     elif camera_pose is None:
         frame_name = "optical"
+    rate = 1.0 / np.median(np.diff(t)) if len(t) > 1 and np.median(np.diff(t)) > 0 else np.nan
+    window = smoothing_window(settings.smoothing_cutoff, rate)
     subjects = {}
     for name, seed in seeds.items():
         p = np.array(pts[name])  # (T, 3, 3) optical frame
@@ -1269,7 +1324,7 @@ def extract_tracks(
             p, valid, settings.max_gap + 1, settings.max_model_gap,
             (bones["upper_arm"][0], bones["forearm"][0]), settings.max_fill_correction,
         )  # fmt: skip
-        p = smooth_runs(p, valid, settings.smoothing_window | 1 if settings.smoothing_window else 0)
+        p = smooth_runs(p, valid, window)
         p[~valid] = 0.0  # invalid frames carry no NaN into the file (contract: valid mask)
         q.valid, q.filled, q.model_filled = int(valid.sum()), filled, model_filled
         q.longest_gap = longest_run(~valid)
