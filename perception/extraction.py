@@ -106,8 +106,8 @@ class ExtractionSettings(pydantic.BaseModel):
     body_model: Literal["measured", "fixed"] = "measured"
     slant_correction: bool = True
     # the shoulder joint's depth behind its visible surface measured as where the upper arm's
-    # axis meets the shoulder's ray (:func:`distance_to_upper_arm`), median over the recording,
-    # rather than ``surface_offset["shoulder"]``
+    # axis meets the shoulder's ray (:func:`distance_to_upper_arm`), over the recording
+    # (:func:`shallowest_mode`), rather than ``surface_offset["shoulder"]``
     shoulder_on_axis: bool = True
     # an elbow whose depth puts it in front of the line of its visible upper arm is taken as
     # occluded and moved back along its ray to that line (:func:`distance_to_upper_arm`)
@@ -174,7 +174,7 @@ class SubjectQuality:
     unmeasured_radii: list[str] = field(default_factory=list)  # not measurable (see line())
     segment_lengths: dict[str, tuple[float, float]] | None = None  # [m] (median, robust std)
     height: float | None = None  # [m] given in subjects.yaml
-    shoulder_depth: tuple[float, float] | None = None  # [m] joint behind surface (median, std)
+    shoulder_depth: tuple[float, float] | None = None  # [m] joint behind surface (mode, std)
     length_priors: dict[str, tuple[float, float]] | None = None  # [m] from the height
 
     def _fused(self) -> dict[str, tuple[float, float]] | None:
@@ -589,6 +589,19 @@ def deepest_mode(values: np.ndarray, bandwidth: float) -> float:
     peak &= density >= 0.5 * density.max()
     mode = grid[np.flatnonzero(peak)[-1]]
     return float(np.median(values[np.abs(values - mode) <= bandwidth]))
+
+
+#: Kernel bandwidth [m] of the per-frame shoulder depths' density (:func:`shallowest_mode`).
+SHOULDER_DEPTH_BANDWIDTH = 0.005
+
+
+def shallowest_mode(values: np.ndarray, bandwidth: float) -> float:
+    """:func:`deepest_mode` from the other side: the smallest well-supported mode. A shoulder's
+    depth behind its surface is where the upper arm's line meets its ray; in a frame where the
+    arm's far half passes behind the torso, whose surface continues the arm's line in front of
+    it, that line tilts forward at the elbow and meets the shoulder's ray too deep — never too
+    shallow — so the frames that see the arm whole cluster at the smallest depths."""
+    return -deepest_mode(-np.asarray(values, dtype=float), bandwidth)
 
 
 def saw_planes(wrists: dict[str, np.ndarray], up: np.ndarray,
@@ -1257,8 +1270,9 @@ def extract_tracks(
             else (settings, None, [])
         )
     # a first lift of every frame measures each subject's shoulder depth behind its surface (the
-    # median of where the upper arm's axis put it) and wrist plane; the second places every
-    # shoulder that depth behind its surface — one frame's axis is noisier than the median
+    # shallowest well-supported mode of where the upper arm's axis put it, :func:`shallowest_mode`)
+    # and wrist plane; the second places every shoulder that depth behind its surface — one
+    # frame's axis is noisier than the recording's
     quick = {n: used[n].model_copy(update={"occlusion_check": False}) for n in seeds}
     first = {n: [None if r is None else lift_from_depths(*r, intr, quick[n]) for r in readings[n]]
              for n in seeds}  # fmt: skip
@@ -1266,7 +1280,10 @@ def extract_tracks(
         depths = np.array([f.shoulder_depth for f in first[name] if f is not None])
         depths = depths[np.isfinite(depths)]
         if len(depths) >= MIN_MODEL_FRAMES:
-            quality[name].shoulder_depth = (-deepest_mode(-depths, 0.005), median_and_spread(depths)[1])
+            quality[name].shoulder_depth = (
+                shallowest_mode(depths, SHOULDER_DEPTH_BANDWIDTH),
+                median_and_spread(depths)[1],
+            )
             offsets = {**used[name].surface_offset, "shoulder": quality[name].shoulder_depth[0]}
             used[name] = used[name].model_copy(
                 update={"surface_offset": offsets, "shoulder_on_axis": False}
