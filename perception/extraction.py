@@ -134,9 +134,9 @@ class ExtractionSettings(pydantic.BaseModel):
     # upper-arm samples in front of a depth step larger than this are on an occluder and not
     # used for the arm's line (:func:`in_front_of_a_depth_step`)
     occluder_step: PositiveFloat = 0.025  # [m]
-    # axis samples more than this in front of their segment's line are left out of it (refitted
-    # twice; one-sided: an occluder or thicker tissue only brings depth forward); ≈ 2σ of a 3×3
-    # median depth sample at 2.4 m with 1.5 mm·Z² sensor noise
+    # 2σ of an axis sample about its segment's line: the one-sided consensus
+    # (:func:`_one_sided_line`) scores residuals in σ and refits through the samples within
+    # this of the best line; ≈ 2σ of a 3×3 median depth sample at 2.4 m with 1.5 mm·Z² noise
     line_trim: PositiveFloat = 0.007  # [m]
     min_upper_arm_span: pydantic.confloat(gt=0.0, le=1.0) = 0.3  # of the 2D segment, for a line
     upper_arm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
@@ -760,15 +760,15 @@ def distance_to_upper_arm(
     never too far (occlusion is one-sided). The part of the upper arm next to the shoulder
     usually stays in view: at each fraction in ``upper_arm_samples`` of the 2D segment
     shoulder → elbow, the visible surface (``sample_depths``, 3×3 medians) moved by the slanted radius
-    r/sin θ along its ray is a point on the arm's axis. The least-squares line through those
-    axis points alone — not through the shoulder estimate, whose own depth error would tilt it
-    — meets (comes closest to) the elbow ray at the returned distance λ: the median over the
-    lines through every pair of samples at least 15 % of the segment apart, so that samples on
-    an occluder do not tilt it, after leaving out the samples more than ``line_trim`` in front of
-    the least-squares line (an occluder, or a deltoid thicker than the arm, only brings them
-    forward). Samples further than
+    r/sin θ along its ray is a point on the arm's axis. The line through those axis points
+    alone — not through the shoulder estimate, whose own depth error would tilt it — meets
+    (comes closest to) the elbow ray at the returned distance λ. It is the one-sided consensus
+    of :func:`_one_sided_line`: an occluder, or a deltoid thicker than the arm, only brings
+    samples forward, so a line drawn through them leaves the arm's own samples behind it, which
+    costs more than leaving the occluded ones in front. Samples further than
     ``outlier_depth`` from the shoulder's depth are not on the arm and are skipped; fewer than
-    three samples, or samples spanning less than 30 % of the segment, give no line. The caller
+    three samples, or samples (those agreeing with the line) spanning less than
+    ``min_upper_arm_span`` of the segment, give no line. The caller
     moves the elbow to λ when that is more than ``occlusion_margin`` behind its depth estimate
     and less than ``max_occlusion_shift`` (the margin keeps the sample noise from moving
     unoccluded elbows; the bound keeps a bad line from moving them far).
@@ -876,6 +876,9 @@ def _axis_line_distance(surface: np.ndarray, f: np.ndarray, reference: np.ndarra
 #: capped low: occluders and thicker tissue bring depth forward by any amount — and behind it:
 #: capped higher, as nothing visible lies behind the limb's surface but a stray pixel.
 FRONT_CAP, BEHIND_CAP = 2.0, 4.0
+#: Least distance (fraction of the segment) between the two samples a candidate line is drawn
+#: through — nearer ones tilt it with their noise (less 1e-9: 0.35 − 0.2 is 0.15 in floating point).
+MIN_PAIR_SPAN = 0.15 - 1e-9
 
 
 @njit(cache=True)
@@ -904,7 +907,7 @@ def _one_sided_line(axis: np.ndarray, f: np.ndarray, trim: float,
         if anchored and i > 0:
             break
         for j in range(i + 1, n):
-            if f[j] - f[i] < 0.15:
+            if f[j] - f[i] < MIN_PAIR_SPAN:
                 continue
             d = axis[j] - axis[i]
             d /= np.sqrt(d @ d)

@@ -1,5 +1,5 @@
 """The recording-level arm model: wrists on the saw's plane, elbows from the bone lengths, the
-deepest mode of one-sided readings — against ground-truth arms of drawn people and cameras,
+deepest and shallowest modes of one-sided readings, segment lines through samples brought forward — against ground-truth arms of drawn people and cameras,
 with readings brought forward along their rays as an occluder does."""
 
 from __future__ import annotations
@@ -14,9 +14,13 @@ from hypothesis import strategies as st
 from perception.camera import CameraPose
 from perception.extraction import (
     ExtractionSettings,
+    _along_ray_to_line,
+    _one_sided_line,
+    _principal_direction,
     deepest_mode,
     elbows_from_bone_lengths,
     saw_planes,
+    shallowest_mode,
 )
 from perception.synthetic_motion import SawingMotionSpec, synthesize_sawing
 from perception.synthetic_recording import draw_subject
@@ -58,6 +62,56 @@ def test_the_deepest_mode_is_the_unoccluded_cluster(centre, share, seed):
     occluded = rng.random(n) < share
     values = centre + 0.004 * rng.normal(size=n) - occluded * rng.uniform(0.03, 0.15, n)
     assert deepest_mode(values, 0.01) == pytest.approx(centre, abs=0.004)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.03, 0.25), st.integers(0, 2**31 - 1))
+def test_the_shallowest_mode_is_the_untilted_cluster(tail, seed):
+    """Shoulder depths of frames whose line tilted (an arm's far half behind the torso) spread
+    only deeper than the frames that saw the arm whole."""
+    rng = np.random.default_rng(seed)
+    n = 120
+    tilted = rng.random(n) < 0.45
+    values = 0.06 + 0.003 * rng.normal(size=n) + tilted * rng.uniform(0.005, tail, n)
+    assert shallowest_mode(values, 0.005) == pytest.approx(0.06, abs=0.003)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 2), st.integers(0, 2))
+def test_a_segments_line_ignores_samples_brought_forward(seed, at_elbow, at_shoulder):
+    """Axis samples at 20–60 % of a drawn segment (2–3 m away, any direction across the view)
+    with 2 mm range noise; some at the elbow's end (an occluder: the torso the arm passes
+    behind, the forearm) and at the shoulder's (a deltoid) brought 1.5–6 cm forward along their
+    rays, as long as the others span the 30 % of the segment a line needs. The consensus line
+    stays within 6 mm of the axis along the rays of the samples that were not moved."""
+    if at_elbow + at_shoulder > 2:
+        at_shoulder = 2 - at_elbow
+    rng = np.random.default_rng(seed)
+    start = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(2.0, 3.0)])
+    direction = rng.normal(size=3)
+    direction[2] *= 0.5  # mostly across the view, as an arm seen by a recordist
+    direction /= np.linalg.norm(direction)
+    f = np.arange(0.2, 0.61, 0.05)
+    axis = start + 0.3 * f[:, None] * direction
+    rays = axis / np.linalg.norm(axis, axis=1)[:, None]
+    shift = 0.002 * rng.normal(size=len(f))
+    shift[len(f) - at_elbow :] -= rng.uniform(0.015, 0.06, at_elbow)
+    shift[:at_shoulder] -= rng.uniform(0.015, 0.06, at_shoulder)
+    samples = axis + shift[:, None] * rays
+
+    clean = np.arange(at_shoulder, len(f) - at_elbow)
+
+    def depth_error(centre: np.ndarray, unit: np.ndarray) -> float:
+        """The most the line is off the axis along the clean samples' rays [m]."""
+        return max(abs(_along_ray_to_line(rays[k], centre, unit) - np.linalg.norm(axis[k]))
+                   for k in clean)  # fmt: skip
+
+    centre, unit, keep = _one_sided_line(samples, f, 0.007, False)
+    assert depth_error(centre, unit) < 0.006
+    assert keep.sum() >= len(f) - at_elbow - at_shoulder - 1  # one good sample lost at most
+    forward = -(shift[:at_shoulder].sum() + shift[len(f) - at_elbow :].sum())
+    if forward > 0.06:  # least squares through all of them is pulled off
+        assert depth_error(*_principal_direction(samples, np.ones(len(f), bool))) > 0.006
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])

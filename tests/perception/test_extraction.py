@@ -79,8 +79,9 @@ def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(occluded):
 
 def test_a_thick_shoulder_does_not_tilt_the_upper_arms_line():
     """A 9 cm deltoid sphere over a 5 cm upper arm covers the arm's first samples, 1–4 cm in
-    front of its cylinder: left out of the line (one-sided trimming), the shoulder joint and
-    the elbow come out within 3 mm; kept in (no trimming), both are ≈ 2 cm off."""
+    front of its cylinder: left out of the line (the one-sided consensus), the shoulder joint
+    and the elbow come out within 3 mm; with a tolerance (``line_trim``) of 1 m every sample
+    agrees with every line and both are ≈ 2 cm off."""
     from perception.camera import TYPICAL_INTRINSICS as intr
     from perception.extraction import ExtractionSettings, arm_depths, lift_from_depths
     from perception.synthetic_recording import _capsule_depth
