@@ -524,7 +524,8 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
     if not (settings.occlusion_check and np.isfinite(points[:2]).all()):
         return LiftedArm(points, float(np.linalg.norm(points[1])), on_plane, shoulder_depth)
     # each visible segment's line, where it meets the elbow's ray; occlusion only brings depth
-    # forward, so a line drawn on an occluder is in front: the deepest credible one is the elbow
+    # forward, so a line drawn on an occluder is in front: the deeper credible one is the elbow
+    # (both within LINES_AGREE: neither is on an occluder, their mean)
     candidates = [distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings)]
     if np.isfinite(points[2]).all():
         candidates.append(distance_to_segment_line(
@@ -532,11 +533,18 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
             settings.segment_radius["forearm"], intr, settings, anchored=True))  # fmt: skip
     reading = float(np.linalg.norm(points[1]))
     credible = [c for c in candidates if c - reading <= settings.max_occlusion_shift]
-    if credible and max(credible) - reading > settings.occlusion_margin:
-        points[1] = max(credible) * rays[1]
+    if len(credible) == 2 and abs(credible[0] - credible[1]) <= LINES_AGREE:
+        choice = 0.5 * (credible[0] + credible[1])  # two lines in agreement: √2 less noise
+    else:
+        choice = max(credible, default=-np.inf)
+    if choice - reading > settings.occlusion_margin:
+        points[1] = choice * rays[1]
     return LiftedArm(points, reading, on_plane, shoulder_depth)
 
 
+#: [m] Where the upper arm's and the forearm's lines meet an elbow's ray within this of each
+#: other, neither is on an occluder: the elbow is their mean, not the deeper one.
+LINES_AGREE = 0.02
 #: Rays more oblique than this to the saw plane's normal do not meet it well enough to place a
 #: wrist (cos 60°: a 1 cm error of the plane is 2 cm along the ray).
 MIN_PLANE_COSINE = 0.5

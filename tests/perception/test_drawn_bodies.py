@@ -3,10 +3,10 @@
 ``draw_render_spec(seed)`` draws each subject's height (1.55–1.95 m), arm proportions, stance,
 limb radii, shoulder girdle and torso, the camera's distance, height and yaw (framing both
 people), and blob-shaped depth holes; the extractor is never told them. Measured on seeds 1–8
-(median / p95 over valid frames, each subject): shoulders 0.6–1.3 / 1.1–2.1 cm, elbows
-0.6–1.4 / 1.3–3.5 cm, wrists 0.6–0.9 / 1.2–2.0 cm, CDS 1.8–4.1 % — the bounds below guard that
-level; the issue's 1 cm / 3 cm is not reached for every shoulder and elbow median and elbow
-p95 (README).
+(median / p95 over valid frames, each subject): shoulders 0.5–1.2 / 0.8–1.8 cm, elbows
+0.5–1.0 / 1.1–2.2 cm, wrists 0.5–0.8 / 1.0–1.5 cm, CDS 1.5–3.5 % — the bounds below are the
+issue's 3 cm p95 and 1.5 cm median: its 1 cm median is not reached by every shoulder (seed 3's
+B: 1.2 cm) nor, on seeds 9–22, by every elbow (README).
 """
 
 from __future__ import annotations
@@ -44,8 +44,8 @@ def test_keypoints_on_drawn_bodies_and_cameras(drawn):
         assert tracks.subjects[name].valid.mean() >= 0.9  # blob holes: gaps filled by the arm model
         for keypoint in ("shoulder", "elbow", "wrist"):
             e = errors(tracks, truth, name, keypoint)
-            assert np.median(e) <= 0.02, (name, keypoint, np.median(e))
-            assert np.percentile(e, 95) <= 0.05, (name, keypoint, np.percentile(e, 95))
+            assert np.median(e) <= 0.015, (name, keypoint, np.median(e))
+            assert np.percentile(e, 95) <= 0.03, (name, keypoint, np.percentile(e, 95))
         assert errors(tracks, truth, name, "wrist").max() < 0.15  # no identity swap (≈ 0.9 m)
 
 
@@ -80,7 +80,7 @@ def _first_half_kyy(k_yy: np.ndarray, valid: np.ndarray, t: np.ndarray, y: np.nd
 
 def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     """What the robots get: the CDS of the extracted tracks against the CDS of the truth (median
-    relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.8–4.1 %, README),
+    relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.5–3.5 %, README),
     and which subject's K_yy is larger over each stroke's first half — equal to the truth's in
     at least 90 % of the strokes."""
     from learning.cds import cds_stiffness, subject_parameters
