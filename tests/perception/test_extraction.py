@@ -469,3 +469,29 @@ def test_identity_kept_through_a_noisy_crossing_with_dropouts(seed):
             seen = np.isfinite(out[name][:, 0])
             offsets = np.array([0.0, 8.0, 15.0])[seen]
             assert np.all(np.abs(out[name][seen, 0] - offsets - u) < 10.0), (k, name)
+
+
+@pytest.mark.parametrize("frame_rate", [15.0, 20.0, 30.0, 60.0])
+def test_smoothing_passes_the_arms_motion_and_stops_the_keypoint_noise(frame_rate):
+    """The smoothing window follows the frame rate: a 2 Hz sinusoid (faster than any sawing
+    stroke's arm motion) keeps ≥ 70 % of its amplitude, a 7 Hz one (keypoint jitter) ≤ 60 %
+    where the frame rate can show it; white noise loses more than 40 % of its standard deviation."""
+    from perception.extraction import smooth_runs, smoothing_window
+
+    window = smoothing_window(2.0, frame_rate)
+    assert window >= 5
+    t = np.arange(0.0, 6.0, 1.0 / frame_rate)
+    valid = np.ones(len(t), bool)
+    inner = slice(window, len(t) - window)
+
+    def gain(frequency: float) -> float:
+        wave = np.sin(2 * np.pi * frequency * t)
+        points = np.repeat(wave[:, None, None], 3, axis=1).repeat(3, axis=2)
+        return float(np.abs(smooth_runs(points, valid, window)[inner, 0, 0]).max())
+
+    assert gain(2.0) >= 0.7
+    if frame_rate >= 20.0:
+        assert gain(7.0) <= 0.6
+    noise = np.random.default_rng(0).normal(size=(len(t), 3, 3))
+    assert smooth_runs(noise, valid, window)[inner].std() < 0.6 * noise[inner].std()
+    assert smoothing_window(0.0, frame_rate) == 0  # off
