@@ -225,9 +225,10 @@ class SubjectQuality:
             if self.given_radii
             else ""
         )
-        if self.unmeasured_radii and self.limb_radii is not None:
-            given += (f" ({', '.join(sorted(self.unmeasured_radii))} not measurable: the "
-                      f"other site's)")  # fmt: skip
+        if self.limb_radii is not None:
+            for site in sorted(self.unmeasured_radii):
+                given += (f" ({site} not measurable: the forearm's / {FOREARM_TO_UPPER_ARM})"
+                          if site == "upper_arm" else f" ({site} not measurable: the other site's)")  # fmt: skip
         spread = self.limb_radii_spread or {}
         body = ("configured body" if self.limb_radii is None else "measured limb radii " +
                 ", ".join(f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
@@ -1138,6 +1139,9 @@ def limb_width_px(depth: np.ndarray, u: float, v: float, nu: float, nv: float,
 
 #: Where each limb's width is measured: (from keypoint, to keypoint, fraction along it).
 _WIDTH_SITES = {"forearm": (1, 2, 0.5), "hand": (1, 2, 1.0)}
+#: Fractions of the 2D segment shoulder → elbow where the upper arm's width is measured (past
+#: the deltoid; the median of those measurable in a frame is its radius there).
+UPPER_ARM_WIDTH_FRACTIONS = (0.4, 0.5, 0.6, 0.7)
 #: Holes (no depth) up to this many pixels wide are stepped over when measuring a width.
 MAX_MISSING_PX = 3
 #: A width whose two halves (either side of the 2D axis) differ more than this is not used.
@@ -1160,20 +1164,29 @@ FOREARM_TO_UPPER_ARM = 0.8
 
 def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str, float]:
     """Each limb's radius [m] from its silhouette in this frame (NaN where not measurable):
-    a cylinder of radius r at distance Z spans 2 r f / Z pixels across its axis."""
-    out = {}
-    for name, (i, j, f) in _WIDTH_SITES.items():
-        (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
-        du, dv = u1 - u0, v1 - v0
-        norm = np.hypot(du, dv)
-        if not (np.isfinite(norm) and norm > 4.0):
-            out[name] = np.nan
-            continue
-        u, v = u0 + f * du, v0 + f * dv
-        z = float(window_depths(depth, np.array([u]), np.array([v]), 1)[0])
-        width = limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
-        out[name] = 0.5 * width * z / intr.fx if np.isfinite(width) and np.isfinite(z) else np.nan
+    a cylinder of radius r at distance Z spans 2 r f / Z pixels across its axis. The upper
+    arm's is the median of its sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable —
+    where it is seen against a background, not merged with the torso beside it."""
+    out = {name: _site_radius(arm, depth, intr, *site) for name, site in _WIDTH_SITES.items()}
+    upper = [_site_radius(arm, depth, intr, 0, 1, f) for f in UPPER_ARM_WIDTH_FRACTIONS]
+    upper = [r for r in upper if np.isfinite(r)]
+    out["upper_arm"] = float(np.median(upper)) if upper else np.nan
     return out
+
+
+def _site_radius(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, i: int, j: int,
+                 f: float) -> float:  # fmt: skip
+    """The limb's radius [m] across the 2D segment keypoint i → j at fraction f (NaN: not
+    measurable in this frame, :func:`limb_width_px`)."""
+    (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
+    du, dv = u1 - u0, v1 - v0
+    norm = np.hypot(du, dv)
+    if not (np.isfinite(norm) and norm > 4.0):
+        return np.nan
+    u, v = u0 + f * du, v0 + f * dv
+    z = float(window_depths(depth, np.array([u]), np.array([v]), 1)[0])
+    width = limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
+    return 0.5 * width * z / intr.fx if np.isfinite(width) and np.isfinite(z) else np.nan
 
 
 def site_radii(widths: list[dict[str, float]], name: str) -> np.ndarray:
@@ -1205,9 +1218,11 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
     radius; with neither measurable nor given, ``settings`` itself and None.
 
     The upper arm hangs beside the torso, whose depth is often within an edge step of it, so
-    its silhouette merges with the torso's or is cut short by it: its radius is the forearm's
-    / :data:`FOREARM_TO_UPPER_ARM` (adult mid-forearm girth is ≈ 0.8 of the mid-upper arm's).
-    Radii in ``given`` (the subject's ``subjects.yaml`` ``body``) replace the measured ones."""
+    its silhouette merges with the torso's or is cut short by it: measured where enough frames
+    see it against a background (the same test as every site's), else the forearm's /
+    :data:`FOREARM_TO_UPPER_ARM` (adult mid-forearm girth is ≈ 0.8 of the mid-upper arm's;
+    then ``upper_arm`` is among the sites not measurable). Radii in ``given`` (the subject's
+    ``subjects.yaml`` ``body``) replace the measured ones."""
     given = given or {}
     measured = {name: given.get(name, measured_radius(site_radii(widths, name)))
                 for name in _WIDTH_SITES}  # fmt: skip
@@ -1218,7 +1233,11 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
     # thickness of the same subject (the configured one is an average adult's)
     known = next(radius for radius in measured.values() if radius is not None)
     radii = {name: known if radius is None else radius for name, radius in measured.items()}
-    radii["upper_arm"] = given.get("upper_arm", radii["forearm"] / FOREARM_TO_UPPER_ARM)
+    upper = given.get("upper_arm", measured_radius(site_radii(widths, "upper_arm")))
+    if upper is None:  # merged with the torso in (nearly) every frame: the girth ratio
+        upper = radii["forearm"] / FOREARM_TO_UPPER_ARM
+        unmeasured.append("upper_arm")
+    radii["upper_arm"] = upper
     offsets = dict(settings.surface_offset)
     offsets["elbow"] = max(radii["upper_arm"], radii["forearm"])
     offsets["wrist"] = max(radii["forearm"], radii["hand"])
@@ -1230,9 +1249,11 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
 
 def limb_radius_spread(widths: list[dict[str, float]]) -> dict[str, float]:
     """Robust standard deviation (:func:`median_and_spread`) [m] of one subject's per-frame limb
-    radii, per site (the upper arm's scaled from the forearm's as its radius is)."""
-    spread = {name: median_and_spread(site_radii(widths, name))[1] for name in _WIDTH_SITES}
-    spread["upper_arm"] = spread["forearm"] / FOREARM_TO_UPPER_ARM
+    radii, per site (the upper arm's scaled from the forearm's when its radius is)."""
+    spread = {name: median_and_spread(site_radii(widths, name))[1]
+              for name in (*_WIDTH_SITES, "upper_arm")}  # fmt: skip
+    if measured_radius(site_radii(widths, "upper_arm")) is None:
+        spread["upper_arm"] = spread["forearm"] / FOREARM_TO_UPPER_ARM
     return spread
 
 

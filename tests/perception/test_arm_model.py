@@ -246,21 +246,36 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
     """Per-frame radii: a forearm of r with 5 % scatter is measured as r; widths outside any
     adult limb (a silhouette merged with the torso, one cut to a sliver) are left out; a site
     whose widths scatter like merged silhouettes is not measurable and takes the other site's
-    radius; with neither, the configured body stays."""
-    from perception.extraction import MAX_RADIUS_SPREAD, MIN_WIDTHS, measured_settings
+    radius; with neither, the configured body stays. The upper arm, seen against a background
+    in a third of the frames (merged with the torso in the others), is measured; never seen so,
+    it is the forearm's / 0.8."""
+    from perception.extraction import (
+        FOREARM_TO_UPPER_ARM,
+        MAX_RADIUS_SPREAD,
+        MIN_WIDTHS,
+        measured_settings,
+    )
 
     rng = np.random.default_rng(seed)
     forearm, hand = rng.uniform(0.025, 0.05), rng.uniform(0.025, 0.05)
+    upper = forearm / rng.uniform(0.7, 0.9)
     n = 60
-    widths = [{"forearm": forearm * (1 + 0.05 * rng.normal()), "hand": hand * (1 + 0.05 * rng.normal())}
-              for _ in range(n)]  # fmt: skip
+    widths = [{"forearm": forearm * (1 + 0.05 * rng.normal()), "hand": hand * (1 + 0.05 * rng.normal()),
+               "upper_arm": upper * (1 + 0.05 * rng.normal()) if k % 3 == 0 else np.nan}
+              for k in range(n)]  # fmt: skip
     for w in widths[::5]:
         w["forearm"] = rng.choice([0.002, 0.15, np.nan])  # merged, cut or not found
     policy = ExtractionSettings()
     used, radii, unmeasured = measured_settings(policy, widths)
     assert radii["forearm"] == pytest.approx(forearm, rel=0.04) and not unmeasured
     assert radii["hand"] == pytest.approx(hand, rel=0.04)
+    assert radii["upper_arm"] == pytest.approx(upper, rel=0.04)
+    assert used.segment_radius["upper_arm"] == radii["upper_arm"]
     assert used.surface_offset["wrist"] == pytest.approx(max(radii["forearm"], radii["hand"]))
+    merged = [{**w, "upper_arm": np.nan} for w in widths]
+    _, radii, unmeasured = measured_settings(policy, merged)
+    assert unmeasured == ["upper_arm"]
+    assert radii["upper_arm"] == pytest.approx(radii["forearm"] / FOREARM_TO_UPPER_ARM)
     scattered = [{**w, "hand": hand * rng.uniform(0.5, 2.0)} for w in widths]
     assert (
         1.4826 * np.median(np.abs(np.log([w["hand"] / hand for w in scattered])))

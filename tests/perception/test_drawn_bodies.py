@@ -3,8 +3,8 @@
 ``draw_render_spec(seed)`` draws each subject's height (1.55–1.95 m), arm proportions, stance,
 limb radii, shoulder girdle and torso, the camera's distance, height and yaw (framing both
 people), and blob-shaped depth holes; the extractor is never told them. Measured on seeds 1–8
-(median / p95 over valid frames, each subject): shoulders 0.5–1.2 / 0.8–1.8 cm, elbows
-0.5–1.0 / 1.1–2.2 cm, wrists 0.5–0.8 / 1.0–1.5 cm, CDS 1.5–3.5 % — the bounds below are the
+(median / p95 over valid frames, each subject): shoulders 0.4–1.2 / 0.8–1.8 cm, elbows
+0.5–1.0 / 1.1–2.2 cm, wrists 0.5–0.8 / 1.0–1.5 cm, CDS 1.4–3.5 % — the bounds below are the
 issue's 3 cm p95 and 1.5 cm median: its 1 cm median is not reached by every shoulder (seed 3's
 B: 1.2 cm) nor, on seeds 9–22, by every elbow (README).
 """
@@ -20,7 +20,7 @@ from perception.synthetic_recording import draw_render_spec, write_synthetic_rec
 
 pytestmark = pytest.mark.slow
 
-SEEDS = (1, 2, 3)
+SEEDS = (1, 2, 3, 4)  # 4: its A's upper arm is seen against the wall often enough to measure
 
 
 @pytest.fixture(scope="module", params=SEEDS)
@@ -59,6 +59,8 @@ def test_the_limb_radii_are_measured_not_assumed(drawn):
         assert measured is not None
         assert measured["forearm"] == pytest.approx(body.forearm, rel=0.15)
         assert measured["hand"] == pytest.approx(body.hand, rel=0.15)
+        if "upper_arm" not in report.subjects[name].unmeasured_radii:  # seen against a background
+            assert measured["upper_arm"] == pytest.approx(body.upper_arm, rel=0.15)
         depth, spread = report.subjects[name].shoulder_depth
         assert depth == pytest.approx(body.shoulder, abs=0.012) and spread < 0.02
         assert tracks.subjects[name].body["shoulder_depth_m"] == [depth, spread]
@@ -80,7 +82,7 @@ def _first_half_kyy(k_yy: np.ndarray, valid: np.ndarray, t: np.ndarray, y: np.nd
 
 def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     """What the robots get: the CDS of the extracted tracks against the CDS of the truth (median
-    relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.5–3.5 %, README),
+    relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.4–3.5 %, README),
     and which subject's K_yy is larger over each stroke's first half — equal to the truth's in
     at least 90 % of the strokes."""
     from learning.cds import cds_stiffness, subject_parameters

@@ -77,6 +77,28 @@ def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(occluded):
         assert np.linalg.norm(plain[1] - elbow) > 0.05
 
 
+def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso():
+    """Seen against a wall 1.6 m behind, each segment's silhouette gives its radius (upper arm
+    5 cm, forearm 4 cm, hand 4.5 cm) within 10 %; with a torso just behind the upper arm —
+    touching it, its surface at the arm's axis — the upper arm's edges are no depth steps and
+    its width is not measured (the forearm's still is)."""
+    from perception.extraction import limb_radii, site_radii
+    from perception.synthetic_recording import _capsule_depth
+
+    arm, depth, intr, _ = _arm_scene(occluded=False)
+    radii = limb_radii(arm, depth, intr)
+    for name, radius in (("upper_arm", 0.05), ("forearm", 0.04), ("hand", 0.045)):
+        assert radii[name] == pytest.approx(radius, rel=0.1), name
+    S, E = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45])
+    behind, along = np.array([0.0, 0.0, 0.2]), 0.3 * (E - S) / np.linalg.norm(E - S)
+    # a 20 cm torso along the upper arm, its near surface at the arm's axis
+    torso = _capsule_depth(intr.rays(), S + behind - along, E + behind + along, 0.2)
+    beside = np.where(np.isfinite(torso) & (torso < depth), torso, depth)
+    radii = limb_radii(arm, beside, intr)
+    assert len(site_radii([radii], "upper_arm")) == 0  # the torso's width, or none: left out
+    assert radii["forearm"] == pytest.approx(0.04, rel=0.1)
+
+
 def test_a_thick_shoulder_does_not_tilt_the_upper_arms_line():
     """A 9 cm deltoid sphere over a 5 cm upper arm covers the arm's first samples, 1–4 cm in
     front of its cylinder: left out of the line (the one-sided consensus), the shoulder joint
