@@ -1167,26 +1167,32 @@ def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str
     a cylinder of radius r at distance Z spans 2 r f / Z pixels across its axis. The upper
     arm's is the median of its sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable —
     where it is seen against a background, not merged with the torso beside it."""
-    out = {name: _site_radius(arm, depth, intr, *site) for name, site in _WIDTH_SITES.items()}
-    upper = [_site_radius(arm, depth, intr, 0, 1, f) for f in UPPER_ARM_WIDTH_FRACTIONS]
-    upper = [r for r in upper if np.isfinite(r)]
-    out["upper_arm"] = float(np.median(upper)) if upper else np.nan
+    out = {name: float(_site_radii(arm, depth, intr, i, j, (f,))[0])
+           for name, (i, j, f) in _WIDTH_SITES.items()}  # fmt: skip
+    upper = _site_radii(arm, depth, intr, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
+    upper = upper[np.isfinite(upper)]
+    out["upper_arm"] = float(np.median(upper)) if len(upper) else np.nan
     return out
 
 
-def _site_radius(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, i: int, j: int,
-                 f: float) -> float:  # fmt: skip
-    """The limb's radius [m] across the 2D segment keypoint i → j at fraction f (NaN: not
-    measurable in this frame, :func:`limb_width_px`)."""
+def _site_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, i: int, j: int,
+                fractions: tuple[float, ...]) -> np.ndarray:  # fmt: skip
+    """The limb's radius [m] across the 2D segment keypoint i → j at each of ``fractions`` (NaN:
+    not measurable in this frame, :func:`limb_width_px`)."""
     (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
     du, dv = u1 - u0, v1 - v0
     norm = np.hypot(du, dv)
+    out = np.full(len(fractions), np.nan)
     if not (np.isfinite(norm) and norm > 4.0):
-        return np.nan
-    u, v = u0 + f * du, v0 + f * dv
-    z = float(window_depths(depth, np.array([u]), np.array([v]), 1)[0])
-    width = limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
-    return 0.5 * width * z / intr.fx if np.isfinite(width) and np.isfinite(z) else np.nan
+        return out
+    f = np.asarray(fractions, dtype=float)
+    us, vs = u0 + f * du, v0 + f * dv
+    zs = window_depths(depth, us, vs, 1)
+    for k, (u, v, z) in enumerate(zip(us, vs, zs, strict=True)):
+        width = limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
+        if np.isfinite(width) and np.isfinite(z):
+            out[k] = 0.5 * width * z / intr.fx
+    return out
 
 
 def site_radii(widths: list[dict[str, float]], name: str) -> np.ndarray:
