@@ -94,6 +94,10 @@ class ExtractionSettings(pydantic.BaseModel):
     # [Hz] 3 dB cutoff of the quadratic Savitzky–Golay filter over each run of valid frames
     # (:func:`smoothing_window`); 0 = off
     smoothing_cutoff: NonNegativeFloat = 2.0
+    # each subject's 2D keypoints smoothed over time by the same filter before the depth is
+    # read at them (:func:`smoothed_keypoints`): a pose detector's pixel noise otherwise puts
+    # the depth samples off the limb's axis, onto its edge or past it
+    keypoint_smoothing: bool = True
     surface_offset: dict[str, NonNegativeFloat] = pydantic.Field(
         default_factory=lambda: dict(SURFACE_OFFSET)
     )  # [m] per joint
@@ -140,8 +144,12 @@ class ExtractionSettings(pydantic.BaseModel):
     line_trim: PositiveFloat = 0.007  # [m]
     min_upper_arm_span: pydantic.confloat(gt=0.0, le=1.0) = 0.3  # of the 2D segment, for a line
     upper_arm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
-        0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6,
+        0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6,
     )  # fmt: skip
+    # the upper arm's line toward a hidden elbow is drawn through the samples from this fraction
+    # on (the shoulder's through all): the first samples, on a deltoid's flank, lever the line
+    # at the far end
+    elbow_line_start: pydantic.confloat(ge=0.0, lt=1.0) = 0.2
     # fractions of the 2D segment wrist → elbow where the forearm is sampled (its line, drawn
     # from the wrist's side, also tells a hidden elbow's depth)
     forearm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
@@ -527,7 +535,9 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
     # each visible segment's line, where it meets the elbow's ray; occlusion only brings depth
     # forward, so a line drawn on an occluder is in front: the deeper credible one is the elbow
     # (both within LINES_AGREE: neither is on an occluder, their mean)
-    candidates = [distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings)]
+    toward = np.asarray(settings.upper_arm_samples) >= settings.elbow_line_start
+    candidates = [distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings,
+                                        toward)]  # fmt: skip
     if np.isfinite(points[2]).all():
         candidates.append(distance_to_segment_line(
             arm[[2, 1], :2], points[2], rays[1], fore, settings.forearm_samples,
@@ -757,10 +767,12 @@ def distance_to_upper_arm(
     sample_depths: np.ndarray,
     intr: Intrinsics,
     settings: ExtractionSettings,
+    use: np.ndarray | None = None,
 ) -> float:
     r"""Distance [m] along a joint's viewing ray ``ray`` (the elbow's or the shoulder's) to the
     line of the visible upper arm (−inf if too little of it is visible); ``shoulder`` is the
-    first estimate of the shoulder, whose depth tells samples on the arm from others.
+    first estimate of the shoulder, whose depth tells samples on the arm from others; ``use``
+    which of the samples to draw it through (all by default).
 
     Both ends of the upper arm lie on its axis: the shoulder joint centre is where the axis
     line meets the shoulder's ray (its visible surface is the deltoid, of unknown thickness).
@@ -782,9 +794,11 @@ def distance_to_upper_arm(
     and less than ``max_occlusion_shift`` (the margin keeps the sample noise from moving
     unoccluded elbows; the bound keeps a bad line from moving them far).
     """
-    return distance_to_segment_line(shoulder_elbow_px, shoulder, ray, sample_depths,
-                                    settings.upper_arm_samples, settings.segment_radius["upper_arm"],
-                                    intr, settings)  # fmt: skip
+    fractions = np.asarray(settings.upper_arm_samples)
+    if use is not None:
+        sample_depths, fractions = sample_depths[use], fractions[use]
+    return distance_to_segment_line(shoulder_elbow_px, shoulder, ray, sample_depths, fractions,
+                                    settings.segment_radius["upper_arm"], intr, settings)  # fmt: skip
 
 
 def distance_to_segment_line(segment_px: np.ndarray, reference: np.ndarray, ray: np.ndarray,
@@ -1060,6 +1074,63 @@ def smoothing_window(cutoff: float, frame_rate: float) -> int:
     return best
 
 
+#: A keypoint this far [px] from its track's local fit is not the track's (a detector's outlier,
+#: a momentary mix-up): left out of the fit (a wrist at 1 m/s moves ≈ 12 px per frame at 2.5 m
+#: and 20 Hz, which the quadratic follows).
+MAX_KEYPOINT_RESIDUAL_PX = 8.0
+#: Fewest keypoints of a window to fit its quadratic through.
+MIN_KEYPOINT_FIT = 5
+
+
+@njit(cache=True)
+def smoothed_keypoints(window: np.ndarray) -> np.ndarray:
+    """The centre frame of ``window`` (2h + 1, 3, 3) — one subject's arms u, v, c over
+    consecutive frames, NaN rows where a keypoint was not detected — with each keypoint's u, v
+    replaced by its quadratic least-squares fit over the window evaluated at the centre (the
+    Savitzky–Golay filter, here tolerant of gaps), refitted once without the samples more than
+    :data:`MAX_KEYPOINT_RESIDUAL_PX` off the first fit. A keypoint missing at the centre stays
+    missing; one with fewer than :data:`MIN_KEYPOINT_FIT` samples, or none on one side of the
+    centre, keeps its detection (compiled: it runs for every subject in every frame)."""
+    n = window.shape[0]
+    half = n // 2
+    out = window[half].copy()
+    for j in range(window.shape[1]):
+        if not (np.isfinite(out[j, 0]) and np.isfinite(out[j, 1])):
+            continue
+        keep = np.empty(n, np.bool_)
+        for w in range(n):
+            keep[w] = np.isfinite(window[w, j, 0]) and np.isfinite(window[w, j, 1])
+        for _ in range(2):
+            normal, right = np.zeros((3, 3)), np.zeros((3, 2))
+            count, before, after = 0, False, False
+            for w in range(n):
+                if keep[w]:
+                    m = float(w - half)
+                    count += 1
+                    before |= m < 0
+                    after |= m > 0
+                    basis = np.array([1.0, m, m * m])
+                    normal += np.outer(basis, basis)
+                    right[:, 0] += basis * window[w, j, 0]
+                    right[:, 1] += basis * window[w, j, 1]
+            if count < MIN_KEYPOINT_FIT or not (before and after):
+                break
+            coef = np.linalg.solve(normal, right)
+            out[j, 0], out[j, 1] = coef[0, 0], coef[0, 1]
+            changed = False
+            for w in range(n):
+                if keep[w]:
+                    m = float(w - half)
+                    du = window[w, j, 0] - (coef[0, 0] + coef[1, 0] * m + coef[2, 0] * m * m)
+                    dv = window[w, j, 1] - (coef[0, 1] + coef[1, 1] * m + coef[2, 1] * m * m)
+                    if np.sqrt(du * du + dv * dv) > MAX_KEYPOINT_RESIDUAL_PX:
+                        keep[w] = False
+                        changed = True
+            if not changed:
+                break
+    return out
+
+
 def smooth_runs(points: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
     """Savitzky–Golay (order 2) along time over each run of valid frames at least ``window`` long."""
     from scipy.signal import savgol_filter
@@ -1263,6 +1334,26 @@ def limb_radius_spread(widths: list[dict[str, float]]) -> dict[str, float]:
     return spread
 
 
+#: Frames whose timestamps tell the frame rate (the keypoint smoothing's window) before any is
+#: read.
+RATE_FRAMES = 5
+
+
+def frame_rate(times: list[float] | np.ndarray) -> float:
+    """Frames per second [Hz] from timestamps [s]: 1 / median interval (NaN if unknown)."""
+    intervals = np.diff(np.asarray(times, dtype=float))
+    if not len(intervals) or not np.median(intervals) > 0:
+        return np.nan
+    return float(1.0 / np.median(intervals))
+
+
+def _keypoint_half_window(times: list[float], settings: ExtractionSettings) -> int:
+    """Half the keypoint-smoothing window [frames] (0: none) at the rate ``times`` show."""
+    if not settings.keypoint_smoothing:
+        return 0
+    return smoothing_window(settings.smoothing_cutoff, frame_rate(times)) // 2
+
+
 def extract_tracks(
     frames: Iterable,
     n_frames: int,
@@ -1282,20 +1373,44 @@ def extract_tracks(
     times: list[float] = []
     pts = {n: [] for n in seeds}
     quality = {n: SubjectQuality() for n in seeds}
+    arms = {n: [] for n in seeds}  # per frame: the 2D arm (3, 3) as detected, NaN if not
     readings: dict[str, list] = {n: [] for n in seeds}  # per frame: (arm, depths) or None
     widths: dict[str, list] = {n: [] for n in seeds}
+    depths: dict[int, np.ndarray] = {}  # the frames not read yet (a delay line of half a window)
+    half = None  # half the keypoint-smoothing window, once the frame rate is known
+
+    def read(k: int) -> None:
+        """Read frame k's depth at each subject's (smoothed) keypoints."""
+        depth = depths.pop(k)
+        for name in seeds:
+            if not np.isfinite(arms[name][k][:, :2]).any():
+                readings[name].append(None)
+                continue
+            arm = arms[name][k]
+            if half:
+                lo, hi = max(k - half, 0), min(k + half + 1, len(arms[name]))
+                window = np.full((2 * half + 1, 3, 3), np.nan)
+                window[lo - k + half : hi - k + half] = arms[name][lo:hi]
+                arm = smoothed_keypoints(window)
+            readings[name].append((arm, *arm_depths(arm, depth, settings)))
+            if settings.body_model == "measured":
+                widths[name].append(limb_radii(arm, depth, intr))
+
     for frame in tqdm(frames, total=n_frames, desc="extract", unit="frame", disable=not progress):
         times.append(frame.t)
         assigned = tracker.assign(detect(frame, dict(tracker.last)))
         for name, arm in assigned.items():
             quality[name].frames += 1
-            if arm is None:
-                readings[name].append(None)
-                continue
-            quality[name].detected += 1
-            readings[name].append((arm, *arm_depths(arm, frame.depth, settings)))
-            if settings.body_model == "measured":
-                widths[name].append(limb_radii(arm, frame.depth, intr))
+            quality[name].detected += arm is not None
+            arms[name].append(np.full((3, 3), np.nan) if arm is None else arm)
+        depths[len(times) - 1] = frame.depth
+        if half is None and len(times) >= RATE_FRAMES:
+            half = _keypoint_half_window(times, settings)
+        while half is not None and depths and min(depths) + half < len(times):
+            read(min(depths))
+    half = _keypoint_half_window(times, settings) if half is None else half
+    while depths:
+        read(min(depths))
     body, used = {}, {}
     for name, seed in seeds.items():
         quality[name].height = seed.height
@@ -1363,8 +1478,7 @@ def extract_tracks(
         frame_name = "estimated"
     elif camera_pose is None:
         frame_name = "optical"
-    rate = 1.0 / np.median(np.diff(t)) if len(t) > 1 and np.median(np.diff(t)) > 0 else np.nan
-    window = smoothing_window(settings.smoothing_cutoff, rate)
+    window = smoothing_window(settings.smoothing_cutoff, frame_rate(t))
     subjects = {}
     for name, seed in seeds.items():
         p = np.array(pts[name])  # (T, 3, 3) optical frame

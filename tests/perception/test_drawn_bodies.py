@@ -44,7 +44,7 @@ def test_keypoints_on_drawn_bodies_and_cameras(drawn):
         assert tracks.subjects[name].valid.mean() >= 0.9  # blob holes: gaps filled by the arm model
         for keypoint in ("shoulder", "elbow", "wrist"):
             e = errors(tracks, truth, name, keypoint)
-            assert np.median(e) <= 0.015, (name, keypoint, np.median(e))
+            assert np.median(e) <= 0.01, (name, keypoint, np.median(e))
             assert np.percentile(e, 95) <= 0.03, (name, keypoint, np.percentile(e, 95))
         assert errors(tracks, truth, name, "wrist").max() < 0.15  # no identity swap (≈ 0.9 m)
 

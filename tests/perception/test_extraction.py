@@ -517,3 +517,55 @@ def test_smoothing_passes_the_arms_motion_and_stops_the_keypoint_noise(frame_rat
     noise = np.random.default_rng(0).normal(size=(len(t), 3, 3))
     assert smooth_runs(noise, valid, window)[inner].std() < 0.6 * noise[inner].std()
     assert smoothing_window(0.0, frame_rate) == 0  # off
+
+
+def _keypoint_window(
+    rng: np.random.Generator, half: int, noise: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A (2h + 1, 3, 3) window of one arm's keypoints moving as a sawing arm does (1 Hz, 40 px
+    at 20 Hz, each keypoint its own phase) with ``noise`` px of detector noise; and the truth."""
+    m = np.arange(-half, half + 1) / 20.0
+    phase = rng.uniform(0, 2 * np.pi, 3)
+    centre = rng.uniform(100, 500, (3, 2))
+    truth = centre[None] + 40.0 * np.sin(2 * np.pi * m[:, None, None] + phase[None, :, None])
+    window = np.concatenate(
+        [truth + noise * rng.normal(size=truth.shape), np.ones((len(m), 3, 1))], axis=2
+    )
+    return window, truth[half]
+
+
+def test_keypoints_smoothed_over_time_are_nearer_the_joints():
+    """2 px of detector noise on a 1 Hz motion: the smoothed centre keypoints are nearer the
+    truth (error ≤ 0.7 of the detections'); one detection 30 px off (a momentary mix-up) does
+    not pull the others' fit; a keypoint missing at the centre stays missing, and one without
+    samples on both sides of the centre keeps its detection."""
+    from scipy.signal import savgol_coeffs
+
+    from perception.extraction import smoothed_keypoints
+
+    rng = np.random.default_rng(3)
+    raw, smooth = [], []
+    for _ in range(300):
+        window, truth = _keypoint_window(rng, 4, 2.0)
+        raw.append(np.linalg.norm(window[4, :, :2] - truth, axis=1))
+        smooth.append(np.linalg.norm(smoothed_keypoints(window)[:, :2] - truth, axis=1))
+    assert np.mean(smooth) <= 0.7 * np.mean(raw)
+    window, truth = _keypoint_window(rng, 4, 0.0)
+    clean = smoothed_keypoints(window)
+    window[2, 1, :2] += 30.0
+    assert np.linalg.norm(smoothed_keypoints(window)[1, :2] - clean[1, :2]) < 1.0
+    plain = savgol_coeffs(9, 2, use="dot") @ window[:, 1, :2]  # the same filter, kept in
+    assert np.linalg.norm(plain - clean[1, :2]) > 2.0
+    window[4, 0, :2] = np.nan
+    window[5:, 2, :2] = np.nan
+    out = smoothed_keypoints(window)
+    assert np.isnan(out[0, :2]).all()
+    np.testing.assert_array_equal(out[2], window[4, 2])
+
+
+def test_the_frame_rate_from_timestamps():
+    from perception.extraction import frame_rate
+
+    t = np.arange(40) / 30.0 + np.random.default_rng(0).normal(0, 1e-3, 40)
+    assert frame_rate(t) == pytest.approx(30.0, rel=0.02)
+    assert np.isnan(frame_rate([0.0])) and np.isnan(frame_rate([1.0, 1.0, 1.0]))
