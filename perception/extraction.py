@@ -1,8 +1,11 @@
 """From a recording to 3D arm keypoint tracks in W (``stiffcast extract``).
 
 Per frame: 2D arm keypoints of every person (a pose backend) → identities A/B by continuity
-(:class:`IdentityTracker`) → depth at each keypoint: the median of the valid depth pixels in a
-small window around it (the paper's "closest proximity pixels"; 0/NaN pixels are skipped) →
+(:class:`IdentityTracker`) → each subject's keypoints smoothed over time by the same filter as
+the tracks below (``keypoint_smoothing``, :func:`smoothed_keypoints`; the depth is read half a
+window later, when the frames after it are in) → depth at each keypoint: the median of the
+valid depth pixels in a small window around it (the paper's "closest proximity pixels"; 0/NaN
+pixels are skipped) →
 outliers (depth further than ``outlier_depth`` from the median of that person's three
 keypoints) dropped → deprojection of the visible surface point, which lies ``surface_offset``
 in front of the joint centre, so the joint is that far further along the viewing ray (the
