@@ -238,8 +238,9 @@ class SubjectQuality:
         )
         if self.limb_radii is not None:
             for site in sorted(self.unmeasured_radii):
-                given += (f" ({site} not measurable: the forearm's / {FOREARM_TO_UPPER_ARM})"
-                          if site == "upper_arm" else f" ({site} not measurable: the other site's)")  # fmt: skip
+                stand_in = (f"the forearm's / {FOREARM_TO_UPPER_ARM}" if site == "upper_arm"
+                            else "the other site's")  # fmt: skip
+                given += f" ({site} not measurable: {stand_in})"
         spread = self.limb_radii_spread or {}
         body = ("configured body" if self.limb_radii is None else "measured limb radii " +
                 ", ".join(f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
@@ -1055,11 +1056,12 @@ def fill_gaps_with_bones(points: np.ndarray, valid: np.ndarray, min_gap: int, ma
     return points, valid, filled
 
 
+#: Longest smoothing window [frames] considered (a 2 Hz cutoff needs 31 at 60 Hz).
 MAX_SMOOTHING_WINDOW = 61
 
 
 def smoothing_window(cutoff: float, frame_rate: float) -> int:
-    """The longest odd window (frames, ≥ 3) of a quadratic Savitzky–Golay filter whose 3 dB
+    """The longest odd window (frames, ≥ 5) of a quadratic Savitzky–Golay filter whose 3 dB
     cutoff — measured on its frequency response — is still at least ``cutoff`` [Hz] at
     ``frame_rate`` [Hz]; 0 (no smoothing) when even 5 frames would cut lower or ``cutoff`` is 0.
     At 20 Hz, 2 Hz is 9 frames (its cutoff 2.4 Hz); at 30 Hz, 15."""
@@ -1379,12 +1381,12 @@ def extract_tracks(
     arms = {n: [] for n in seeds}  # per frame: the 2D arm (3, 3) as detected, NaN if not
     readings: dict[str, list] = {n: [] for n in seeds}  # per frame: (arm, depths) or None
     widths: dict[str, list] = {n: [] for n in seeds}
-    depths: dict[int, np.ndarray] = {}  # the frames not read yet (a delay line of half a window)
+    unread: dict[int, np.ndarray] = {}  # depth images not read yet (a delay line of half a window)
     half = None  # half the keypoint-smoothing window, once the frame rate is known
 
     def read(k: int) -> None:
         """Read frame k's depth at each subject's (smoothed) keypoints."""
-        depth = depths.pop(k)
+        depth = unread.pop(k)
         for name in seeds:
             if not np.isfinite(arms[name][k][:, :2]).any():
                 readings[name].append(None)
@@ -1406,14 +1408,14 @@ def extract_tracks(
             quality[name].frames += 1
             quality[name].detected += arm is not None
             arms[name].append(np.full((3, 3), np.nan) if arm is None else arm)
-        depths[len(times) - 1] = frame.depth
+        unread[len(times) - 1] = frame.depth
         if half is None and len(times) >= RATE_FRAMES:
             half = _keypoint_half_window(times, settings)
-        while half is not None and depths and min(depths) + half < len(times):
-            read(min(depths))
+        while half is not None and unread and min(unread) + half < len(times):
+            read(min(unread))
     half = _keypoint_half_window(times, settings) if half is None else half
-    while depths:
-        read(min(depths))
+    while unread:
+        read(min(unread))
     body, used = {}, {}
     for name, seed in seeds.items():
         quality[name].height = seed.height
