@@ -127,9 +127,10 @@ class ExtractionSettings(pydantic.BaseModel):
     # that is more than bone_margin / √(Σ cos²) from its estimate and not in front of its
     # reading (:func:`elbows_from_bone_lengths`)
     bone_check: bool = True
-    # [m] at Σ cos² = 1; the bones' own uncertainty (shoulder and wrist ≈ 1 cm each, the
-    # lengths ≈ 0.5 cm) grows as 1/√(Σ cos²) along the ray, and so does this margin
-    bone_margin: NonNegativeFloat = 0.025
+    # [m] at Σ cos² = 1: about twice the bones' own uncertainty (shoulder and wrist ≈ 0.5 cm
+    # each with the keypoints smoothed, the lengths ≈ 0.5 cm), which grows as 1/√(Σ cos²) along
+    # the ray, and so does this margin
+    bone_margin: NonNegativeFloat = 0.02
     # least Σ cos² of the two segments to the elbow's ray for the bone lengths to decide (a
     # segment across the ray hardly constrains the depth along it)
     min_bone_conditioning: pydantic.confloat(gt=0.0, le=2.0) = 0.15

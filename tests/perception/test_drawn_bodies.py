@@ -4,7 +4,7 @@
 limb radii, shoulder girdle and torso, the camera's distance, height and yaw (framing both
 people), and blob-shaped depth holes; the extractor is never told them. Measured on seeds 1–8
 (median / p95 over valid frames, each subject): shoulders 0.3–0.8 / 0.6–1.0 cm, elbows
-0.4–0.8 / 0.8–2.1 cm, wrists 0.4–0.7 / 0.8–1.2 cm, CDS 1.1–2.7 % — the bounds below are the
+0.4–0.8 / 0.8–1.8 cm, wrists 0.4–0.7 / 0.8–1.2 cm, CDS 1.1–2.5 % — the bounds below are the
 issue's 1 cm median and 3 cm p95 (on seeds 9–22 two elbows' p95 exceed it: README).
 """
 
@@ -81,7 +81,7 @@ def _first_half_kyy(k_yy: np.ndarray, valid: np.ndarray, t: np.ndarray, y: np.nd
 
 def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     """What the robots get: the CDS of the extracted tracks against the CDS of the truth (median
-    relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.1–2.7 %, README),
+    relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.1–2.5 %, README),
     and which subject's K_yy is larger over each stroke's first half — equal to the truth's in
     at least 90 % of the strokes."""
     from learning.cds import cds_stiffness, subject_parameters
