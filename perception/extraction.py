@@ -1330,12 +1330,13 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
     }), radii, unmeasured  # fmt: skip
 
 
-def limb_radius_spread(widths: list[dict[str, float]]) -> dict[str, float]:
+def limb_radius_spread(widths: list[dict[str, float]], unmeasured: list[str]) -> dict[str, float]:
     """Robust standard deviation (:func:`median_and_spread`) [m] of one subject's per-frame limb
-    radii, per site (the upper arm's scaled from the forearm's when its radius is)."""
+    radii, per site (the upper arm's scaled from the forearm's when its radius is: ``upper_arm``
+    in ``unmeasured``, :func:`measured_settings`)."""
     spread = {name: median_and_spread(site_radii(widths, name))[1]
               for name in (*_WIDTH_SITES, "upper_arm")}  # fmt: skip
-    if measured_radius(site_radii(widths, "upper_arm")) is None:
+    if "upper_arm" in unmeasured:
         spread["upper_arm"] = spread["forearm"] / FOREARM_TO_UPPER_ARM
     return spread
 
@@ -1473,7 +1474,9 @@ def extract_tracks(
         quality[name].limb_radii = body[name]
         quality[name].given_radii = seeds[name].body
         if body[name] is not None:
-            quality[name].limb_radii_spread = limb_radius_spread(widths[name])
+            quality[name].limb_radii_spread = limb_radius_spread(
+                widths[name], quality[name].unmeasured_radii
+            )
     if not times:
         raise PerceptionError("the recording has no usable frames")
     t = np.array(times)
