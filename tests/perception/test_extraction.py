@@ -77,6 +77,42 @@ def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(occluded):
         assert np.linalg.norm(plain[1] - elbow) > 0.05
 
 
+def test_a_hidden_elbow_between_two_lines_that_agree(monkeypatch):
+    """An occluder 9 cm in front of the elbow only; the forearm's radius taken 5 mm too large
+    (a width measurement's error) puts the forearm's line ≈ 1 cm too deep at the elbow, the upper
+    arm's is right: the two agree within LINES_AGREE, so the elbow goes to their mean — half the
+    error the deeper line alone (the rule for lines that disagree) leaves."""
+    from perception import extraction
+    from perception.camera import TYPICAL_INTRINSICS as intr
+    from perception.synthetic_recording import _capsule_depth
+
+    S, E, W = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45]), np.array([0.3, -0.05, 2.3])
+    occluder = E + np.array([0.0, 0.0, -0.09])
+    depth = np.full((intr.height, intr.width), 4.0)
+    for a, b, r in ((S, E, 0.05), (E, W, 0.04), (W, W, 0.045), (occluder, occluder, 0.04)):
+        d = _capsule_depth(intr.rays(), a, b, r)
+        depth = np.where(np.isfinite(d) & (d < depth), d, depth)
+    arm = np.column_stack([intr.project(np.stack([S, E, W])), np.ones(3)])
+    policy = extraction.ExtractionSettings(
+        segment_radius={"upper_arm": 0.05, "forearm": 0.045},
+        surface_offset={"shoulder": 0.05, "elbow": 0.05, "wrist": 0.045},
+    )
+    ray = E / np.linalg.norm(E)
+
+    def elbow_error() -> float:
+        lifted = extraction.lift_from_depths(
+            arm, *extraction.arm_depths(arm, depth, policy), intr, policy
+        )
+        assert lifted.elbow_reading < ray @ E - 0.05  # the reading is on the occluder
+        return float(np.linalg.norm(lifted.points[1]) - ray @ E)
+
+    mean = elbow_error()
+    monkeypatch.setattr(extraction, "LINES_AGREE", 0.0)
+    deeper = elbow_error()
+    assert 0.005 < deeper < 0.02  # the forearm's line, ≈ 1 cm deep
+    assert abs(mean) < 0.6 * deeper
+
+
 def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso():
     """Seen against a wall 1.6 m behind, each segment's silhouette gives its radius (upper arm
     5 cm, forearm 4 cm, hand 4.5 cm) within 10 %; with a torso just behind the upper arm —
