@@ -44,24 +44,37 @@ def test_occluded_elbows_are_found_and_counted(extracted):
     assert "elbows occluded" in report.summary()
 
 
-def _arm_scene(occluded: bool, upper_arm_visible: bool = True):
-    """A bent arm 2.4 m from the camera, optionally a torso-like capsule in front of its elbow."""
+#: The shoulder, elbow and wrist [m] of a bent arm 2.4 m in front of the camera (optical frame),
+#: and its segments' radii: upper arm 5 cm, forearm 4 cm, hand 4.5 cm.
+S, E, W = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45]), np.array([0.3, -0.05, 2.3])
+ARM_PARTS = [(S, E, 0.05), (E, W, 0.04), (W, W, 0.045)]
+
+
+def _scene(parts):
+    """The arm's keypoints (3, 3) u, v, c and the depth image [m] of ``parts`` — capsules
+    (a, b, radius) in the optical frame — before a wall 4 m away (typical intrinsics)."""
     from perception.camera import TYPICAL_INTRINSICS as intr
     from perception.synthetic_recording import _capsule_depth
 
-    S, E, W = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45]), np.array([0.3, -0.05, 2.3])
     depth = np.full((intr.height, intr.width), 4.0)
     rays = intr.rays()
-    parts = [(S, E, 0.05), (E, W, 0.04), (W, W, 0.045)]
+    for a, b, r in parts:
+        d = _capsule_depth(rays, a, b, r)
+        depth = np.where(np.isfinite(d) & (d < depth), d, depth)
+    return np.column_stack([intr.project(np.stack([S, E, W])), np.ones(3)]), depth
+
+
+def _arm_scene(occluded: bool, upper_arm_visible: bool = True):
+    """The bent arm, optionally a torso-like capsule in front of its elbow."""
+    from perception.camera import TYPICAL_INTRINSICS as intr
+
+    parts = list(ARM_PARTS)
     if not upper_arm_visible:  # only the joints themselves: a shoulder and an elbow blob
         parts = [(S, S, 0.05), (E, E, 0.05), (E, W, 0.04), (W, W, 0.045)]
     if occluded:  # a vertical cylinder just in front of the elbow
         parts.append((E + np.array([0.0, -0.3, -0.12]), E + np.array([0.0, 0.3, -0.12]), 0.06))
-    for a, b, r in parts:
-        d = _capsule_depth(rays, a, b, r)
-        depth = np.where(np.isfinite(d) & (d < depth), d, depth)
-    uv = intr.project(np.stack([S, E, W]))
-    return np.column_stack([uv, np.ones(3)]), depth, intr, E
+    arm, depth = _scene(parts)
+    return arm, depth, intr, E
 
 
 @pytest.mark.parametrize("occluded", [False, True])
@@ -84,15 +97,9 @@ def test_a_hidden_elbow_between_two_lines_that_agree(monkeypatch):
     error the deeper line alone (the rule for lines that disagree) leaves."""
     from perception import extraction
     from perception.camera import TYPICAL_INTRINSICS as intr
-    from perception.synthetic_recording import _capsule_depth
 
-    S, E, W = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45]), np.array([0.3, -0.05, 2.3])
     occluder = E + np.array([0.0, 0.0, -0.09])
-    depth = np.full((intr.height, intr.width), 4.0)
-    for a, b, r in ((S, E, 0.05), (E, W, 0.04), (W, W, 0.045), (occluder, occluder, 0.04)):
-        d = _capsule_depth(intr.rays(), a, b, r)
-        depth = np.where(np.isfinite(d) & (d < depth), d, depth)
-    arm = np.column_stack([intr.project(np.stack([S, E, W])), np.ones(3)])
+    arm, depth = _scene([*ARM_PARTS, (occluder, occluder, 0.04)])
     policy = extraction.ExtractionSettings(
         segment_radius={"upper_arm": 0.05, "forearm": 0.045},
         surface_offset={"shoulder": 0.05, "elbow": 0.05, "wrist": 0.045},
@@ -118,18 +125,16 @@ def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso():
     5 cm, forearm 4 cm, hand 4.5 cm) within 10 %; with a torso just behind the upper arm —
     touching it, its surface at the arm's axis — the upper arm's edges are no depth steps and
     its width is not measured (the forearm's still is)."""
+    from perception.camera import TYPICAL_INTRINSICS as intr
     from perception.extraction import limb_radii, site_radii
-    from perception.synthetic_recording import _capsule_depth
 
-    arm, depth, intr, _ = _arm_scene(occluded=False)
+    arm, depth = _scene(ARM_PARTS)
     radii = limb_radii(arm, depth, intr)
     for name, radius in (("upper_arm", 0.05), ("forearm", 0.04), ("hand", 0.045)):
         assert radii[name] == pytest.approx(radius, rel=0.1), name
-    S, E = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45])
     behind, along = np.array([0.0, 0.0, 0.2]), 0.3 * (E - S) / np.linalg.norm(E - S)
     # a 20 cm torso along the upper arm, its near surface at the arm's axis
-    torso = _capsule_depth(intr.rays(), S + behind - along, E + behind + along, 0.2)
-    beside = np.where(np.isfinite(torso) & (torso < depth), torso, depth)
+    _, beside = _scene([*ARM_PARTS, (S + behind - along, E + behind + along, 0.2)])
     radii = limb_radii(arm, beside, intr)
     assert len(site_radii([radii], "upper_arm")) == 0  # the torso's width, or none: left out
     assert radii["forearm"] == pytest.approx(0.04, rel=0.1)
@@ -142,15 +147,8 @@ def test_a_thick_shoulder_does_not_tilt_the_upper_arms_line():
     agrees with every line and both are ≈ 2 cm off."""
     from perception.camera import TYPICAL_INTRINSICS as intr
     from perception.extraction import ExtractionSettings, arm_depths, lift_from_depths
-    from perception.synthetic_recording import _capsule_depth
 
-    S, E, W = np.array([-0.15, -0.05, 2.4]), np.array([0.1, 0.1, 2.45]), np.array([0.3, -0.05, 2.3])
-    depth = np.full((intr.height, intr.width), 4.0)
-    rays = intr.rays()
-    for a, b, r in ((S, E, 0.05), (E, W, 0.04), (W, W, 0.045), (S, S, 0.09)):
-        d = _capsule_depth(rays, a, b, r)
-        depth = np.where(np.isfinite(d) & (d < depth), d, depth)
-    arm = np.column_stack([intr.project(np.stack([S, E, W])), np.ones(3)])
+    arm, depth = _scene([*ARM_PARTS, (S, S, 0.09)])
     for trim, within in ((0.007, 0.003), (1.0, None)):
         policy = ExtractionSettings(line_trim=trim)
         lifted = lift_from_depths(arm, *arm_depths(arm, depth, policy), intr, policy)
