@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from framework.errors import StiffcastError
+from framework.input_limits import parse_json, short
 from framework.npz_io import (
     DataFileError,
     read_npz,
@@ -157,9 +158,9 @@ def _optional_json(data: dict, key: str, path: Path) -> dict:
         return {}
     text = string_value(data, key, path, TracksFileError)
     try:
-        value = json.loads(text)
+        value = parse_json(text, f"{path}: '{key}'")
     except ValueError as exc:
-        raise TracksFileError(f"{path}: '{key}' is not JSON: {exc}") from None
+        raise TracksFileError(f"{path}: '{key}' is not JSON: {short(str(exc))}") from None
     if not isinstance(value, dict):
         raise TracksFileError(f"{path}: '{key}' must be a JSON object")
     return value

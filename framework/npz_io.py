@@ -20,6 +20,7 @@ from typing import BinaryIO
 import numpy as np
 
 from framework.errors import StiffcastError
+from framework.input_limits import InputLimitError, check_array_size, regular_file
 
 _ZIP_MAGICS = (b"PK\x03\x04", b"PK\x05\x06")  # a zip with entries, an empty zip
 
@@ -34,6 +35,8 @@ def _opened(path: Path, kind: str) -> Iterator[None]:
         yield
     except FileNotFoundError:
         raise DataFileError(f"{path}: file not found") from None
+    except InputLimitError:
+        raise
     except ValueError as exc:  # numpy refuses object arrays / pickles with allow_pickle=False
         if "pickle" in str(exc).lower():
             raise DataFileError(
@@ -46,21 +49,43 @@ def _opened(path: Path, kind: str) -> Iterator[None]:
         raise DataFileError(f"{path}: not a readable {kind} file ({exc})") from None
 
 
+def _array_header(f: BinaryIO) -> tuple[tuple[int, ...], int]:
+    """(shape, itemsize) from the ``.npy`` header at ``f``'s position."""
+    version = np.lib.format.read_magic(f)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+    else:
+        shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+    return shape, dtype.itemsize
+
+
 def read_npz(path: str | Path) -> dict[str, np.ndarray]:
-    """Every array of an ``.npz`` file, loaded with ``allow_pickle=False``."""
+    """Every array of an ``.npz`` file, loaded with ``allow_pickle=False``; each array's header
+    is checked against the bytes the archive holds for it before it is read."""
     path = Path(path)
     with _opened(path, ".npz"):
-        with open(path, "rb") as f:
+        with open(regular_file(path), "rb") as f:
             if f.read(4) not in _ZIP_MAGICS:
                 raise DataFileError(f"{path}: not a readable .npz file (no zip header)")
+        with zipfile.ZipFile(path) as archive:
+            for info in archive.infolist():
+                with archive.open(info) as member:
+                    shape, itemsize = _array_header(member)
+                    check_array_size(shape, itemsize, info.file_size, path,
+                                     info.filename.removesuffix(".npy"))  # fmt: skip
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
 
 
 def read_npy(path: str | Path) -> np.ndarray:
-    """One ``.npy`` array, loaded with ``allow_pickle=False``."""
+    """One ``.npy`` array, loaded with ``allow_pickle=False``; its header is checked against
+    the file's size before the data is read."""
     path = Path(path)
     with _opened(path, ".npy"):
+        with open(regular_file(path), "rb") as f:
+            shape, itemsize = _array_header(f)
+            check_array_size(shape, itemsize, os.fstat(f.fileno()).st_size - f.tell(), path,
+                             "array")  # fmt: skip
         return np.load(path, allow_pickle=False)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from framework.input_limits import parse_yaml, regular_file, short
 from perception.errors import PerceptionError
 
 
@@ -106,11 +107,11 @@ class CameraPose:
 
 def read_yaml_mapping(path: Path) -> dict:
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = parse_yaml(regular_file(path, "YAML file").read_text(encoding="utf-8"), path)
     except FileNotFoundError:
         raise PerceptionError(f"{path}: file not found") from None
-    except (OSError, yaml.YAMLError) as exc:
-        raise PerceptionError(f"{path}: not readable YAML ({exc})") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise PerceptionError(f"{path}: not readable YAML ({short(str(exc))})") from None
     if not isinstance(data, dict):
         raise PerceptionError(f"{path}: expected a mapping")
     return data

@@ -39,6 +39,7 @@ import cv2
 import numpy as np
 import yaml
 
+from framework.input_limits import parse_json, regular_file, short
 from perception.camera import CameraPose, Intrinsics, load_camera_pose, load_intrinsics
 from perception.errors import PerceptionError
 from perception.openpose import people_arms
@@ -46,6 +47,8 @@ from perception.openpose import people_arms
 #: Threads that decode a recording's PNGs, and how many frames each keeps decoded ahead.
 DECODE_WORKERS = 2
 READ_AHEAD = 2
+#: Most people one OpenPose frame may list (a crowd scene has a few dozen).
+MAX_PEOPLE = 100
 
 
 @dataclass
@@ -79,13 +82,16 @@ def read_png(path: Path, flags: int) -> np.ndarray:
 
 def read_openpose_json(path: Path) -> dict:
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = parse_json(regular_file(path, "OpenPose file").read_text(encoding="utf-8"), path)
     except FileNotFoundError:
         raise PerceptionError(f"{path}: missing OpenPose file") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PerceptionError(f"{path}: not valid JSON ({exc})") from None
+        raise PerceptionError(f"{path}: not valid JSON ({short(str(exc))})") from None
     if not isinstance(data, dict) or not isinstance(data.get("people"), list):
         raise PerceptionError(f"{path}: not OpenPose output (no 'people' list)")
+    if len(data["people"]) > MAX_PEOPLE:
+        raise PerceptionError(f"{path}: {len(data['people'])} people in one frame, more than the "
+                              f"{MAX_PEOPLE} stiffcast reads")  # fmt: skip
     try:
         people_arms(data)  # every entry well-formed, checked where the file is known
     except PerceptionError as exc:
@@ -121,10 +127,12 @@ class RecordingFolder:
     def _timestamps(self) -> tuple[np.ndarray, np.ndarray]:
         path = self.path / "timestamps.csv"
         try:
-            with open(path, newline="", encoding="utf-8") as f:
+            with open(regular_file(path, "timestamps file"), newline="", encoding="utf-8") as f:
                 rows = list(csv.DictReader(f))
         except FileNotFoundError:
             raise PerceptionError(f"{path}: file not found") from None
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            raise PerceptionError(f"{path}: not a readable CSV file ({short(str(exc))})") from None
         if not rows or not {"frame", "color_time", "depth_time"} <= set(rows[0]):
             raise PerceptionError(f"{path}: needs the columns frame,color_time,depth_time")
         try:
@@ -132,6 +140,8 @@ class RecordingFolder:
             depth = np.array([float(r["depth_time"]) for r in rows])
         except (TypeError, ValueError) as exc:
             raise PerceptionError(f"{path}: bad timestamp ({exc})") from None
+        if not (np.isfinite(color).all() and np.isfinite(depth).all()):
+            raise PerceptionError(f"{path}: timestamps must be finite numbers (found NaN or inf)")
         if np.any(np.diff(color) <= 0):
             raise PerceptionError(f"{path}: colour timestamps must increase")
         return color, depth

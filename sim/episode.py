@@ -6,8 +6,10 @@ sense → reference (FSM) → stiffness (source, then the safety layer's project
 
 Outcome of an episode (``metrics.json``):
 
-* ``stable`` — the saw neither tipped past ``safety.max_tilt_deg`` nor diverged (non-finite
-  saw pose, or a hand more than ``safety.max_tracking_error`` from its reference).
+* ``stable`` — the saw was sawn (the saw phase was reached) and neither tipped past
+  ``safety.max_tilt_deg`` nor diverged (non-finite saw pose, or a hand more than
+  ``safety.max_tracking_error`` from its reference). An episode that never reached the saw
+  phase (an engage timeout, a plugin fault at the start) is not stable: nothing showed it was.
 * ``completed`` — every planned stroke was sawn and the saw retracted, with no fault.
 * ``fault`` — why the episode stopped early (``None`` for a clean run): the instability, an
   engage timeout, a controller's QP infeasible too long, an empty energy tank, or a plugin
@@ -37,6 +39,7 @@ from framework.errors import StiffcastError
 from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
 from framework.stiffness.base import SourceContext
 from sim.episode_log import PHASE_INDEX, EpisodeLog
+from sim.measured import add_measured_forces
 from sim.metrics import compute_metrics
 from sim.safety import SafetyLayer
 from sim.setup import build_scene
@@ -108,7 +111,8 @@ class _Arm:
         self.offset: np.ndarray | None = None  # goal + start offsets, what the reference gets
         self.tau = np.zeros(7)
         self.diagnostics = _NO_DIAGNOSTICS
-        self.stiffness_commanded: np.ndarray | None = None
+        #: K passed to the controller [N/m]; 0 until the first command (nothing commanded yet)
+        self.stiffness_commanded = np.zeros((3, 3))
         self.infeasible_run = 0
 
     def fault(self, stage: str, exc: BaseException) -> PluginFault:
@@ -159,6 +163,7 @@ class Episode:
             offset = self.scene.goal_offsets[arm.name]
             arm.goal_offset = arm.offset = offset if offset.any() else None
         self.each_hand = cfg.task.stroke_start == "each_hand"
+        self.noisy_sensing = bool(cfg.disturbances.joint_position_noise)
         self.impulses = [(i.time, i.time + i.duration, np.array(i.force))
                          for i in cfg.disturbances.impulses]  # fmt: skip
         self.rate_step = PANDA_TORQUE_RATE_LIMIT * self.dt
@@ -227,7 +232,9 @@ class Episode:
         worst_error = 0.0
         held = np.zeros(3)
         for arm in self.arms:
-            q, dq = self._sense(arm)
+            q_true, dq_true = self.world.joint_state(arm.name)
+            self._count_joint_limits(arm, q_true)
+            q, dq = self._sensed(q_true, dq_true)
             x = arm.model.end_effector_placement(q).translation
             if self.each_hand and arm.start_offset is None and reference.phase is Phase.SAW:
                 self._start_from_hand(arm, reference, x)
@@ -237,10 +244,12 @@ class Episode:
             self._count_limits(arm, tau)
             self.world.apply_torques(arm.name, tau)
             arm.tau = tau
+            if self.noisy_sensing:  # the error the framework judges is the true one
+                x = arm.model.end_effector_placement(q_true).translation
             error = hand.position - x  # measured now, also on a dropped tick
             worst_error = max(worst_error, math.sqrt(error @ error))
             if row is not None:
-                self._log_arm(row, arm, x, hand, error, dropped, saw_position)
+                self._log_arm(row, arm, q_true, dq_true, x, hand, error, dropped, saw_position)
         self.held_saw = held / len(self.arms)
         self._push_saw(t)
         self.world.step()
@@ -257,10 +266,8 @@ class Episode:
         arm.start_offset = x - shared
         arm.offset = arm.start_offset + (0.0 if arm.goal_offset is None else arm.goal_offset)
 
-    def _sense(self, arm: _Arm) -> tuple[np.ndarray, np.ndarray]:
-        """(q, q̇) as the controller measures them (with the configured sensor noise)."""
-        q, dq = self.world.joint_state(arm.name)
-        self._count_joint_limits(arm, q)  # the true q
+    def _sensed(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q̇) as the controller measures them: the true ones plus the configured noise."""
         dist = self.config.disturbances
         if dist.joint_position_noise:
             q = q + self.rng.normal(scale=dist.joint_position_noise, size=7)
@@ -277,8 +284,8 @@ class Episode:
             return arm.safety.filter(None, q, dq)[0], False
         stage, command = "stiffness source", None
         try:
-            raw = arm.stiffness_commanded = arm.source.stiffness(x, t)
-            stiffness, nonfinite = arm.safety.stiffness(raw)
+            stiffness, nonfinite = arm.safety.stiffness(arm.source.stiffness(x, t))
+            arm.stiffness_commanded = stiffness
             if nonfinite:
                 raise PluginFault(f"robot {arm.name}: stiffness source plugin {arm.source_name!r} "
                                   f"returned a non-finite or non-3×3 stiffness")  # fmt: skip
@@ -357,9 +364,14 @@ class Episode:
             arm.safety.safe_stop = True
 
     # -- logging and results ------------------------------------------------------------------
-    def _log_arm(self, row: int, arm: _Arm, x, hand: CartesianReference, error, dropped,
+    def _log_arm(self, row: int, arm: _Arm, q, dq, x, hand: CartesianReference, error, dropped,
                  saw_position) -> None:  # fmt: skip
+        """One log row of ``arm``: what the world measured and the framework commanded, and
+        beside it what the controller reports (its last diagnostics, also on a dropped tick)."""
         columns, diag = arm.columns, arm.diagnostics
+        columns["q"][row] = q
+        columns["dq"][row] = dq
+        columns["feedforward"][row] = hand.wrench[:3]
         columns["position"][row] = x
         columns["desired"][row] = hand.position
         columns["error"][row] = error
@@ -373,12 +385,11 @@ class Episode:
         handle = self._saw_rotation @ arm.handle[0] + saw_position
         slip = self.world.tcp_position(arm.name) - handle
         columns["grasp_slip"][row] = math.sqrt(slip @ slip)
-        if np.shape(arm.stiffness_commanded) == (3, 3):
-            columns["stiffness_commanded"][row] = arm.stiffness_commanded
+        columns["stiffness_commanded"][row] = arm.stiffness_commanded
         if diag.reactive_force is not None:
-            columns["reactive_force"][row] = diag.reactive_force
+            columns["reactive_force_reported"][row] = diag.reactive_force
         if diag.stiffness_applied is not None:
-            columns["stiffness_applied"][row] = diag.stiffness_applied
+            columns["stiffness_reported"][row] = diag.stiffness_applied
         if diag.tank_level is not None:
             columns["tank_level"][row] = diag.tank_level
         if diag.qp_solved is not None:
@@ -400,6 +411,7 @@ class Episode:
 
     def _results(self, wall: float) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         arrays = self.log.arrays()
+        add_measured_forces(arrays, {arm.name: arm.model for arm in self.arms})
         retracted = any(tr.target is Phase.RETRACT for tr in self.fsm.transitions)
         strokes = self.strokes_done + 1 if retracted else self.strokes_done
         completed = self.fault is None and self.fsm.phase is Phase.DONE
@@ -422,6 +434,8 @@ class Episode:
             qp_infeasible_ticks=self.infeasible_ticks,
             extra={
                 "completed": completed,
+                "plugins": {"controller": self.config.controller.plugin,
+                            "stiffness": {a.name: a.source_name for a in self.arms}},
                 "joint_limit_violations": self.joint_limit_violations,
                 "fault": self.fault,
                 "fault_kind": self.fault_kind,

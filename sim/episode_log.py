@@ -13,18 +13,25 @@ tilt_deg                    (T,)       angle between the saw's z axis and W's z 
 normal_force                (T,)       kerf floor on blade [N]
 friction_force              (T, 3)     friction on the blade [N]
 cut_depth                   (T,)       [m]
-S_position, S_desired       (T, 3)     TCP and its reference [m]
+S_q, S_dq                   (T, 7)     joint positions [rad] and velocities [rad/s] (true)
+S_position, S_desired       (T, 3)     TCP (from the true q) and its reference [m]
 S_error                     (T, 3)     E = x_d − x [m]
-S_reactive_force            (T, 3)     F = K e + D ė [N] (impedance part, no feed-forward;
-                                       NaN when the controller does not report it)
+S_feedforward               (T, 3)     feed-forward force F_ff of the reference [N]
+S_reactive_force            (T, 3)     F = K e + D ė [N], measured by the framework: the
+                                       force the applied torque exerts at the TCP, Λ J M⁻¹
+                                       (τ − n(q, q̇)), less F_ff (:mod:`sim.measured`)
+S_reactive_force_reported   (T, 3)     the same as the controller reports it (diagnostics;
+                                       NaN when it does not)
 S_grasp_force               (T, 3)     measured force of the hand on the saw [N]
 S_grasp_moment              (T, 3)     measured moment of the hand on the saw [N·m]
 S_grasp_slip                (T,)       distance TCP – handle point [m] (0 = rigid grasp)
-S_stiffness_commanded       (T, 3, 3)  K from the stiffness source [N/m]
-S_stiffness_applied         (T, 3, 3)  K after the energy tank [N/m]
+S_stiffness_commanded       (T, 3, 3)  K the framework passed to the controller: the stiffness
+                                       source's, after the safety layer's projection [N/m]
+S_stiffness_reported        (T, 3, 3)  K the controller reports it applied (diagnostics, e.g.
+                                       after an energy tank; NaN when it does not) [N/m]
 S_tau                       (T, 7)     applied torque [N·m]
-S_tank_level                (T,)       energy tank [J] (NaN without tank)
-S_qp_solved                 (T,)       the QP needed a solve this tick
+S_tank_level                (T,)       energy tank [J] (reported; NaN without tank)
+S_qp_solved                 (T,)       the QP needed a solve this tick (reported)
 S_dropped                   (T,)       the control tick was dropped (the arm kept the last τ)
 S_safety_stop               (T,)       the safety layer drives the arm (safe-stop torque)
 ==========================  =========  ==================================================
@@ -51,21 +58,38 @@ _COMMON = {
     "cut_depth": (),
 }
 _PER_ROBOT = {
+    "q": (7,),
+    "dq": (7,),
     "position": (3,),
     "desired": (3,),
     "error": (3,),
+    "feedforward": (3,),
     "reactive_force": (3,),
+    "reactive_force_reported": (3,),
     "grasp_force": (3,),
     "grasp_moment": (3,),
     "grasp_slip": (),
     "stiffness_commanded": (3, 3),
-    "stiffness_applied": (3, 3),
+    "stiffness_reported": (3, 3),
     "tau": (7,),
     "tank_level": (),
     "qp_solved": (),
     "dropped": (),
     "safety_stop": (),
 }
+
+#: Per-robot keys that hold a controller's own account (its diagnostics): NaN where it does not
+#: report them. Every other key is measured or commanded by the framework and finite in every
+#: row (rows before the first command hold the documented defaults: K commanded 0).
+REPORTED_KEYS = ("reactive_force_reported", "stiffness_reported", "tank_level", "qp_solved")
+
+
+def nonfinite_values(log) -> int:
+    """How many values of the measured and commanded keys of ``log`` are NaN or ±inf (0 in a
+    healthy episode); the reported keys (:data:`REPORTED_KEYS`) are not counted."""
+    reported = {f"{r}_{k}" for r in ("A", "B") for k in REPORTED_KEYS}
+    return sum(int(np.count_nonzero(~np.isfinite(log[k]))) for k in log
+               if k not in reported and np.issubdtype(log[k].dtype, np.number))  # fmt: skip
 
 
 class EpisodeLog:

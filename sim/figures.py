@@ -51,7 +51,7 @@ def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -
     for i, axis in enumerate("xyz"):
         for r in ("A", "B"):
             axes[i].plot(
-                t, log[f"{r}_stiffness_applied"][:, i, i], label=f"Robot {r} applied", **STYLE[r]
+                t, log[f"{r}_stiffness_reported"][:, i, i], label=f"Robot {r} applied", **STYLE[r]
             )
             axes[i].plot(t, log[f"{r}_stiffness_commanded"][:, i, i], alpha=0.4, lw=3,
                          color=STYLE[r]["color"], label=f"Robot {r} commanded")  # fmt: skip
@@ -134,7 +134,7 @@ def draw_role_comparison(runs: dict[str, dict[str, np.ndarray]], path: Path) -> 
         for r in ("A", "B"):
             axes[0, col].plot(t, log[f"{r}_error"][sel, 1], label=f"Robot {r}", **STYLE[r])
             axes[1, col].plot(t, log[f"{r}_reactive_force"][sel, 1], **STYLE[r])
-            axes[2, col].plot(t, log[f"{r}_stiffness_applied"][sel, 1, 1], **STYLE[r])
+            axes[2, col].plot(t, log[f"{r}_stiffness_reported"][sel, 1, 1], **STYLE[r])
         axes[0, col].set_title(label)
         axes[0, col].set_ylabel("E_y [m]")
         axes[1, col].set_ylabel("F_y [N]")

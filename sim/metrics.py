@@ -1,4 +1,9 @@
-"""DESIGN.md metrics from an episode log."""
+"""The metrics of an episode, from its log: what the world measured and the framework commanded.
+
+Roles, forces, stiffness, tracking, tilt and cut come from :mod:`sim.measured` and the logged
+measurements; a controller's diagnostics appear only in ``diagnostics`` (where they disagree
+with the measured values) and in ``leaders_reported``.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ import numpy as np
 
 from controllers.sawing_fsm import Phase
 from sim.episode_log import PHASE_INDEX
+from sim.measured import disagreements, stroke_means
 
 AXES = ("x", "y", "z")
 #: A robot leads a stroke when its mean |F_y| exceeds the other's by this fraction; closer
@@ -24,15 +30,12 @@ def _per_axis(values: np.ndarray) -> dict[str, float]:
     return {a: float(v) for a, v in zip(AXES, values, strict=True)}
 
 
-def stroke_leaders(log: dict[str, np.ndarray]) -> list[str]:
-    """Per stroke, "A" or "B" when that robot's mean |F_y| (reactive force) dominates by
-    :data:`DOMINANCE_MARGIN`, else "-"."""
+def stroke_leaders(log: dict[str, np.ndarray], key: str = "reactive_force") -> list[str]:
+    """Per stroke, "A" or "B" when that robot's mean |F_y| (``S_<key>``: the measured
+    reactive force by default) dominates by :data:`DOMINANCE_MARGIN`, else "-"."""
     leaders = []
-    saw = log["phase"] == PHASE_INDEX[Phase.SAW]
-    for stroke in np.unique(log["stroke"][saw]).astype(int):
-        sel = saw & (log["stroke"] == stroke)
-        fa = np.mean(np.abs(log["A_reactive_force"][sel, 1]))
-        fb = np.mean(np.abs(log["B_reactive_force"][sel, 1]))
+    for fa, fb in zip(stroke_means(log, f"A_{key}", (1,)), stroke_means(log, f"B_{key}", (1,)),
+                      strict=True):  # fmt: skip
         if fa > (1.0 + DOMINANCE_MARGIN) * fb:
             leaders.append("A")
         elif fb > (1.0 + DOMINANCE_MARGIN) * fa:
@@ -68,7 +71,9 @@ def compute_metrics(
     qp_infeasible_ticks: int,
     extra: dict[str, Any],
 ) -> dict[str, Any]:
-    """Metrics over the saw phase (tracking and forces), the whole episode (tilt, cut)."""
+    """Metrics over the saw phase (tracking, forces, stiffness, roles), the whole episode
+    (tilt, cut). ``log`` holds the framework's measured ``S_reactive_force``
+    (:func:`sim.measured.add_measured_forces`)."""
     saw = log["phase"] == PHASE_INDEX[Phase.SAW]
     robots = {}
     for r in ("A", "B"):
@@ -90,11 +95,19 @@ def compute_metrics(
             "grasp_force_z_std_n": float(np.std(log[f"{r}_grasp_force"][saw, 2]))
             if saw.any()
             else np.nan,
+            "stiffness_commanded_mean_n_per_m": _per_axis(
+                np.mean(np.diagonal(log[f"{r}_stiffness_commanded"][saw], axis1=1, axis2=2), 0)
+                if saw.any()
+                else [np.nan] * 3
+            ),
+            "stroke_mean_abs_force_y_n": stroke_means(log, f"{r}_reactive_force", (1,)),
         }
     leaders = stroke_leaders(log)
     switches = role_switches(leaders)
+    reported = {r: disagreements(log, r) for r in ("A", "B")}
     metrics = {
-        "stable": bool(stable),
+        # stable judges a task that was done: no saw phase, no evidence (and the fault says why)
+        "stable": bool(stable) and bool(saw.any()),
         "max_tilt_deg": float(np.nanmax(log["tilt_deg"])) if len(log["tilt_deg"]) else 0.0,
         "max_tilt_saw_phase_deg": float(np.nanmax(log["tilt_deg"][saw])) if saw.any() else np.nan,
         "strokes": int(strokes_done),
@@ -106,6 +119,12 @@ def compute_metrics(
         "torque_rate_violations": int(torque_rate_violations),
         "qp_infeasible_ticks": int(qp_infeasible_ticks),
         "leaders": leaders,
+        "leaders_hand_force": stroke_leaders(log, "grasp_force"),
+        "leaders_reported": stroke_leaders(log, "reactive_force_reported")
+        if np.isfinite(log["A_reactive_force_reported"]).any()
+        else None,
+        "diagnostics_agree": not any(reported.values()),
+        "diagnostics_disagreements": reported,
         "puller_led_fraction": alternation_fraction(leaders),
         "robots": robots,
     }

@@ -71,6 +71,8 @@ def _writable_ancestor(path: Path, what: str) -> None:
     """The folder that will hold ``path`` (its nearest existing ancestor) is a writable folder."""
     ancestor = path.parent
     while not ancestor.exists():
+        if ancestor.is_symlink():  # dangling, or a loop
+            raise ArgumentError(f"{what} {path}: {ancestor} is a broken or looping symlink")
         ancestor = ancestor.parent
     if not ancestor.is_dir():
         raise ArgumentError(f"{what} {path}: {ancestor} is a file, not a folder")
@@ -92,6 +94,8 @@ def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ArgumentError(f"{what} {path} is a file, not a folder")
+    if path.is_symlink() and not path.exists():
+        raise ArgumentError(f"{what} {path} is a broken or looping symlink")
     _writable_ancestor(path / "x", what)
     return path
 

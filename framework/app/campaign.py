@@ -10,8 +10,9 @@ ticks) is drawn too unless a parameter sets it. Every drawn config is validated 
 
 The campaign folder holds ``campaign.yaml`` (the config), one atomic run folder per episode,
 ``summary.json`` (every episode's drawn values, metrics, fault and crash) and ``campaign.md``:
-crashes (an exception in the run, or a plugin fault), faults by kind, safety interventions,
-limit violations and non-finite values in the logs.
+crashes (an exception in the run), faults by kind (a plugin that raised is the fault kind
+``plugin``), safety interventions, limit violations, QP-infeasible ticks and non-finite values
+in the logs (every measured or commanded key).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 import yaml
 
 from framework.app.executor import Executor
+from framework.app.report import markdown_cell
 from framework.app.run_store import RunStore
 from framework.app.runner import (
     Backend,
@@ -35,15 +37,14 @@ from framework.app.runner import (
     simulation_backend,
     write_json_atomic,
 )
-from framework.config.loader import LoadedConfig, set_path, validate
+from framework.config.loader import LoadedConfig, apply_override, validate
 from framework.config.schema import CampaignConfig, DistributionConfig, ImpulseDistributionConfig
 from framework.errors import ConfigError
 
-#: Log keys that must be finite in every row of a healthy episode.
-FINITE_LOG_KEYS = ("t", "saw_position", "tilt_deg", "A_position", "B_position", "A_error",
-                   "B_error", "A_tau", "B_tau")  # fmt: skip
-#: ``metrics.json`` counters of what reached the joints (all zero in a healthy campaign).
-VIOLATIONS = ("torque_limit_violations", "torque_rate_violations", "joint_limit_violations")
+#: ``metrics.json`` counters of what reached the joints (all zero in a healthy campaign), and
+#: the ticks on which a controller reported its QP infeasible.
+VIOLATIONS = ("torque_limit_violations", "torque_rate_violations", "joint_limit_violations",
+              "qp_infeasible_ticks")  # fmt: skip
 
 
 def draw(distribution: DistributionConfig, rng: np.random.Generator) -> Any:
@@ -96,7 +97,7 @@ def draw_episode(loaded: LoadedConfig, campaign: CampaignConfig, index: int) -> 
     if campaign.variants:
         variant = campaign.variants[int(rng.integers(len(campaign.variants)))]
         for key, value in variant.set.items():
-            set_path(raw, key, copy.deepcopy(value))
+            apply_override(raw, key, copy.deepcopy(value))
         parameters.update(variant.parameters)
     for key, distribution in parameters.items():
         drawn[key] = draw(distribution, rng)
@@ -105,13 +106,58 @@ def draw_episode(loaded: LoadedConfig, campaign: CampaignConfig, index: int) -> 
     if "seed" not in drawn:
         drawn["seed"] = int(rng.integers(2**31))
     for key, value in drawn.items():
-        set_path(raw, key, copy.deepcopy(value))
+        apply_override(raw, key, copy.deepcopy(value))
     try:
         child = validate(raw, loaded.path)
     except ConfigError as exc:
         raise ConfigError(loaded.path, [(f"campaign episode {index} -> {k}", m)
                                         for k, m in exc.problems]) from None  # fmt: skip
     return Episode(index, variant.name if variant else None, drawn, child)
+
+
+def support(distribution: DistributionConfig) -> list[Any]:
+    """The values that bound what ``distribution`` can draw: both ends of a range (a normal
+    without bounds: mean ± 5 std), every choice."""
+    if distribution.choice is not None:
+        return copy.deepcopy(distribution.choice)
+    if distribution.uniform is not None:
+        return [np.asarray(v, dtype=float).tolist() for v in distribution.uniform]
+    if distribution.loguniform is not None:
+        return [float(v) for v in distribution.loguniform]
+    n = distribution.normal
+    return [float(max(n.low, n.mean - 5 * n.std)), float(min(n.high, n.mean + 5 * n.std))]
+
+
+def check_campaign(loaded: LoadedConfig) -> list[Episode]:
+    """Every check of a campaign before it runs (``validate`` runs this too): each parameter at
+    each end of its range, in each variant, validated like a file; then every episode drawn
+    and validated. Raises :class:`ConfigError` naming the parameter and the value."""
+    campaign = loaded.config.campaign
+    if campaign is None:
+        raise ConfigError(loaded.path, [("campaign", "this experiment has no campaign block")])
+    base = {k: v for k, v in copy.deepcopy(loaded.raw).items() if k != "campaign"}
+    for variant in campaign.variants or [None]:
+        raw = copy.deepcopy(base)
+        for key, value in (variant.set if variant else {}).items():
+            apply_override(raw, key, copy.deepcopy(value))
+        where = f"campaign.variants.{variant.name}" if variant else "campaign"
+        try:
+            validate(raw, loaded.path)
+        except ConfigError as exc:
+            raise ConfigError(loaded.path, [(f"{where}.set -> {k}", m)
+                                            for k, m in exc.problems]) from None  # fmt: skip
+        parameters = {**campaign.parameters, **(variant.parameters if variant else {})}
+        for key, distribution in parameters.items():
+            for value in support(distribution):
+                trial = copy.deepcopy(raw)
+                apply_override(trial, key, copy.deepcopy(value))
+                try:
+                    validate(trial, loaded.path)
+                except ConfigError as exc:
+                    raise ConfigError(loaded.path, [
+                        (f"{where}.parameters.{key} (can draw {value!r}) -> {k}", m)
+                        for k, m in exc.problems]) from None  # fmt: skip
+    return [draw_episode(loaded, campaign, i) for i in range(campaign.episodes)]
 
 
 @dataclass(frozen=True)
@@ -125,6 +171,12 @@ class CampaignResult:
         return sum(e["crash"] is not None for e in self.summary["episodes"])
 
     @property
+    def faults(self) -> int:
+        """Episodes that ran and ended in a fault (a crash is counted by :attr:`crashes`)."""
+        return sum(e["crash"] is None and (e["metrics"] or {}).get("fault") is not None
+                   for e in self.summary["episodes"])  # fmt: skip
+
+    @property
     def episodes(self) -> int:
         return len(self.summary["episodes"])
 
@@ -133,11 +185,8 @@ def run_campaign(loaded: LoadedConfig, backend: Backend = simulation_backend,
                  progress: bool = True, root: Path | None = None,
                  executor: Executor | None = None) -> CampaignResult:  # fmt: skip
     """Draw and run every episode; write ``summary.json`` and ``campaign.md``."""
-    campaign = loaded.config.campaign
-    if campaign is None:
-        raise ConfigError(loaded.path, [("campaign", "this experiment has no campaign block")])
+    episodes = check_campaign(loaded)
     name = loaded.config.name
-    episodes = [draw_episode(loaded, campaign, i) for i in range(campaign.episodes)]
     store = RunStore(root if root is not None else loaded.config.outputs.root)
     folder = store.new_folder(name)
     (folder / "campaign.yaml").write_text(yaml.safe_dump(loaded.raw, sort_keys=False),
@@ -145,7 +194,8 @@ def run_campaign(loaded: LoadedConfig, backend: Backend = simulation_backend,
     jobs = [PointJob(e.index, f"{name}-{e.index:03d}", e.loaded, folder, backend) for e in episodes]
     results = run_jobs(jobs, executor, progress, f"campaign {name}")
     entries = [_entry(e, results[e.index], folder) for e in episodes]
-    summary = {"name": name, "config": str(loaded.path), "seed": campaign.seed, "episodes": entries}
+    summary = {"name": name, "config": str(loaded.path), "seed": loaded.config.campaign.seed,
+               "episodes": entries}  # fmt: skip
     write_json_atomic(folder / "summary.json", summary)
     report = campaign_report(summary)
     (folder / "campaign.md").write_text(report, encoding="utf-8")
@@ -155,13 +205,12 @@ def run_campaign(loaded: LoadedConfig, backend: Backend = simulation_backend,
 def _entry(episode: Episode, result: dict[str, Any], folder: Path) -> dict[str, Any]:
     metrics = result.get("metrics")
     crash = result.get("error")
-    if crash is None and metrics.get("fault_kind") == "plugin":
-        crash = metrics["fault"]
     nonfinite = None
     if result["folder"] is not None:
+        from sim.episode_log import nonfinite_values
+
         with np.load(folder / result["folder"] / "log.npz") as log:
-            nonfinite = sum(int(np.count_nonzero(~np.isfinite(log[k]))) for k in FINITE_LOG_KEYS
-                            if k in log)  # fmt: skip
+            nonfinite = nonfinite_values({k: log[k] for k in log.files})
     return {"index": episode.index, "variant": episode.variant, "drawn": episode.drawn,
             "folder": result["folder"], "metrics": metrics, "crash": crash,
             "nonfinite_log_values": nonfinite}  # fmt: skip
@@ -177,7 +226,7 @@ def campaign_report(summary: dict[str, Any]) -> str:
     lines = [f"# Campaign {summary['name']} (seed {summary['seed']}, {len(entries)} episodes)", "",
              "| outcome | episodes |", "|---|---|",
              f"| completed (every stroke, no fault) | {completed} |",
-             f"| crashed (exception or plugin fault) | {len(crashes)} |"]  # fmt: skip
+             f"| crashed (an exception in the run) | {len(crashes)} |"]  # fmt: skip
     lines += [f"| fault: {kind} | {count} |" for kind, count in sorted(faults.items())]
     lines += ["", "| what reached the joints / the logs | total |", "|---|---|"]
     for key in VIOLATIONS:
@@ -193,10 +242,11 @@ def campaign_report(summary: dict[str, Any]) -> str:
     reasons = Counter(_reason(e["metrics"]["fault"]) for e in ran if e["metrics"].get("fault"))
     if reasons:
         lines += ["", "| fault | episodes |", "|---|---|"]
-        lines += [f"| {reason} | {n} |" for reason, n in reasons.most_common()]
+        lines += [f"| {markdown_cell(reason)} | {n} |" for reason, n in reasons.most_common()]
     if crashes:
         lines += ["", "| crashed episode | variant | message |", "|---|---|---|"]
-        lines += [f"| {e['index']} | {e['variant']} | {e['crash']} |" for e in crashes]
+        lines += [f"| {e['index']} | {e['variant']} | {markdown_cell(e['crash'])} |"
+                  for e in crashes]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

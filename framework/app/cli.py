@@ -1,7 +1,8 @@
 """The ``stiffcast`` command line.
 
-Every command returns an exit code: 0 success, 1 a stiffcast error (the message says what)
-or an internal error (a bug: "please report"), 2 an invalid config or invalid arguments.
+Every command returns an exit code of :data:`framework.errors.EXIT_CODES`: 0 success, 1 the
+work ran and its outcome is a failure (an episode's fault), 2 invalid input, 3 a crash (an
+internal error — a bug: "please report" — or the environment failing mid-run), 130 interrupted.
 Errors are printed as one line without a traceback; set ``STIFFCAST_DEBUG=1`` to see one. The commands live in :mod:`framework.app.commands`.
 """
 
@@ -41,12 +42,19 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `stiffcast … | head`: the reader left, nothing more to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:  # the environment failed mid-run (a full disk, a vanished folder)
+        if os.environ.get("STIFFCAST_DEBUG"):
+            raise
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"stiffcast: error: cannot go on, {exc.strerror or exc}{where} (nothing "
+              f"half-written was left)", file=sys.stderr)  # fmt: skip
+        return 3
     except Exception as exc:  # a bug: one line, the traceback only on request
         if os.environ.get("STIFFCAST_DEBUG"):
             raise
         print(f"stiffcast: internal error, please report it (STIFFCAST_DEBUG=1 shows the "
               f"traceback): {type(exc).__name__}: {exc}", file=sys.stderr)  # fmt: skip
-        return 1
+        return 3
 
 
 if __name__ == "__main__":

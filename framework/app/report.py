@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from framework.config.loader import sweep_label
-from framework.errors import StiffcastError
+from framework.errors import RunError, StiffcastError
+from framework.input_limits import parse_json, regular_file, short
+from framework.metrics import check_metrics
 
 COLUMNS = (
     ("run", None),
+    ("controller", ("plugins", "controller")),
+    ("K source A", ("plugins", "stiffness", "A")),
+    ("K source B", ("plugins", "stiffness", "B")),
     ("stable", ("stable",)),
     ("completed", ("completed",)),
     ("tilt°", ("max_tilt_deg",)),
@@ -25,15 +29,25 @@ COLUMNS = (
     ("cut m", ("cut_depth_m",)),
     ("RTF", ("real_time_factor",)),
     ("τ viol", ("torque_limit_violations",)),
+    ("leaders", ("leaders",)),
     ("fault", ("fault",)),
 )
 
 
 def _read_json(path: Path) -> Any:
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return parse_json(regular_file(path).read_text(encoding="utf-8"), path)
     except (OSError, ValueError) as exc:  # ValueError: bad JSON or not UTF-8
-        raise StiffcastError(f"cannot read {path}: {exc}") from None
+        raise StiffcastError(f"cannot read {path}: {short(str(exc))}") from None
+
+
+def _run_metrics(path: Path) -> dict[str, Any]:
+    """The metrics of a run folder, checked to be a stiffcast run's (DESIGN keys)."""
+    metrics = _read_json(path)
+    try:
+        return check_metrics(metrics if isinstance(metrics, dict) else {})
+    except RunError as exc:
+        raise StiffcastError(f"{path}: not the metrics of a stiffcast run ({short(str(exc))})") from None
 
 
 def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:
@@ -41,7 +55,7 @@ def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:
     rows = []
     for path in paths:
         if (path / "metrics.json").is_file():
-            rows.append((path.name, _read_json(path / "metrics.json")))
+            rows.append((path.name, _run_metrics(path / "metrics.json")))
         elif (path / "summary.json").is_file():
             summary = _read_json(path / "summary.json")
             runs = summary.get("runs") if isinstance(summary, dict) else None
@@ -73,7 +87,21 @@ def _cell(metrics: dict[str, Any], keys: tuple[str, ...]) -> str:
         return "yes" if value else "NO"
     if isinstance(value, float):
         return f"{value:.4g}"
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return " ".join(value)
     return str(value)
+
+
+def markdown_cell(text: str) -> str:
+    """``text`` as one GitHub-markdown table cell: ``|`` escaped, line breaks as spaces."""
+    return " ".join(text.replace("\\", "\\\\").replace("|", "\\|").split())
+
+
+def markdown_table(header: list[str], body: list[list[str]]) -> str:
+    """A GitHub-markdown table whose cells may hold any text (:func:`markdown_cell`)."""
+    lines = ["| " + " | ".join(markdown_cell(c) for c in header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(markdown_cell(c) for c in row) + " |" for row in body]
+    return "\n".join(lines)
 
 
 def table(rows: list[tuple[str, dict[str, Any]]], markdown: bool = False) -> str:
@@ -81,9 +109,7 @@ def table(rows: list[tuple[str, dict[str, Any]]], markdown: bool = False) -> str
     header = [c for c, _ in COLUMNS]
     body = [[label] + [_cell(m, keys) for _, keys in COLUMNS[1:]] for label, m in rows]
     if markdown:
-        lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines += ["| " + " | ".join(r) + " |" for r in body]
-        return "\n".join(lines)
+        return markdown_table(header, body)
     widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     return "\n".join(fmt.format(*r) for r in [header, *body])
@@ -102,10 +128,15 @@ def draw_roles(runs: list[Path], path: Path) -> Path:
         if not (run / "log.npz").is_file():
             raise StiffcastError(f"{run}: not a run folder (no log.npz); --roles takes run folders")
         config = run / "config.resolved.yaml"
-        label = run.name
+        description = None
         if config.is_file():
-            label = (yaml.safe_load(config.read_text(encoding="utf-8")) or {}).get(
+            description = (yaml.safe_load(config.read_text(encoding="utf-8")) or {}).get(
                 "description"
-            ) or label
+            )
+        # every run keeps its column: the folder name is in each label (runs of one config
+        # share a description)
+        label = f"{description}\n{run.name}" if description else run.name
+        while label in logs:  # the same folder twice
+            label += " "
         logs[label] = read_npz(run / "log.npz")
     return draw_role_comparison(logs, path)

@@ -21,7 +21,7 @@ from tqdm import tqdm
 from framework.app.executor import Executor, SerialExecutor
 from framework.app.run_store import RunStore
 from framework.config.loader import LoadedConfig, expand_sweep
-from framework.errors import RunError
+from framework.errors import RunError, StiffcastError
 from framework.metrics import check_metrics
 
 #: ``backend(loaded, run_dir, progress) -> metrics``; writes ``log.npz`` and ``figures/`` in run_dir.
@@ -134,8 +134,8 @@ def run_sweep(
 
     The sweep folder holds ``sweep.yaml`` (the config it runs), one atomic run folder per point
     and, once every point has run, ``summary.json``. A point that raises leaves no folder and is
-    listed with its ``error``; it and any point ended by a plugin fault are listed in ``failed``
-    (point indices), and the sweep goes on. ``resume`` continues an interrupted sweep folder:
+    listed with its ``error`` and in ``failed`` (point indices: the crashed points; a point whose
+    episode ended in a fault ran, and its metrics say so), and the sweep goes on. ``resume`` continues an interrupted sweep folder:
     only the points without a finished run folder run again. The returned ``metrics`` is the
     summary (entries under ``"runs"``, in point order).
     """
@@ -150,7 +150,7 @@ def run_sweep(
     for point in points:
         result = results[point.index]
         entries.append({"parameters": point.assignments, **result})
-        if "error" in result or result["metrics"].get("fault_kind") == "plugin":
+        if "error" in result:
             failed.append(point.index)
     summary = {"name": name, "config": str(loaded.path), "runs": entries, "failed": failed}
     write_json_atomic(sweep_dir / "summary.json", summary)
@@ -166,9 +166,9 @@ def _sweep_folder(loaded: LoadedConfig, root: Path | None, resume: Path | None) 
     if resume is not None:
         recorded = resume / SWEEP_CONFIG
         if not recorded.is_file():
-            raise RunError(f"{resume}: not a sweep folder (no {SWEEP_CONFIG})")
+            raise StiffcastError(f"{resume}: not a sweep folder (no {SWEEP_CONFIG})")
         if yaml.safe_load(recorded.read_text(encoding="utf-8")) != yaml.safe_load(text):
-            raise RunError(f"{resume} was made from another config than {loaded.path}")
+            raise StiffcastError(f"{resume} was made from another config than {loaded.path}")
         for stale in resume.glob(".tmp-*"):  # runs killed mid-way
             shutil.rmtree(stale, ignore_errors=True)
         return resume
@@ -179,12 +179,17 @@ def _sweep_folder(loaded: LoadedConfig, root: Path | None, resume: Path | None) 
 
 
 def _finished_points(sweep_dir: Path, name: str) -> dict[int, dict[str, Any]]:
-    """Points of ``sweep_dir`` that have a finished run folder (``<name>-NN-…/metrics.json``)."""
+    """Points of ``sweep_dir`` that have a finished run folder (``<name>-NN-…/metrics.json``,
+    readable JSON: a truncated or corrupt one is not finished, and its point runs again)."""
     done = {}
     for metrics in sorted(sweep_dir.glob(f"{name}-[0-9]*/metrics.json")):
         index = int(metrics.parent.name[len(name) + 1 :].split("-")[0])
-        done[index] = {"folder": metrics.parent.name,
-                       "metrics": json.loads(metrics.read_text(encoding="utf-8"))}  # fmt: skip
+        try:
+            recorded = json.loads(metrics.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if isinstance(recorded, dict):
+            done[index] = {"folder": metrics.parent.name, "metrics": recorded}
     return done
 
 

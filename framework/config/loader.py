@@ -4,6 +4,11 @@
 in order; the file's own keys are merged on top. The merge is deliberately small: mappings
 merge key by key, anything else (scalars, lists) is replaced whole. ``--set key.path=value``
 overrides apply after the merge; values are parsed as YAML (``1e-3``, ``[0, 800, 800]``).
+
+A plugin's ``params`` belong to the plugin they were written for: where a file or an override
+switches a plugin (``controller.plugin``, ``stiffness.A.plugin`` to another name), the params
+merged so far are dropped and the new plugin starts from its own defaults plus whatever params
+the same file or later overrides give it. ``params: null`` is the same as ``params: {}``.
 """
 
 from __future__ import annotations
@@ -19,8 +24,11 @@ import yaml
 
 from framework.config.schema import ExperimentConfig
 from framework.errors import ConfigError, PluginError, UnknownPluginError
+from framework.input_limits import InputLimitError, parse_yaml, regular_file, short
 
 Raw = dict[str, Any]
+#: Longest chain of ``extends:`` files.
+MAX_EXTENDS = 32
 
 
 @dataclass(frozen=True)
@@ -47,15 +55,17 @@ class LoadedConfig:
 def read_yaml(path: Path) -> Raw:
     """One YAML mapping from ``path`` (``yaml.safe_load``), or a :class:`ConfigError`."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = regular_file(path, "config").read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(path, [("", "file not found")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, InputLimitError) as exc:
         raise ConfigError(path, [("", f"cannot read: {exc}")]) from None
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text, path)
     except yaml.YAMLError as exc:
-        raise ConfigError(path, [("", f"not valid YAML: {exc}")]) from None
+        raise ConfigError(path, [("", f"not valid YAML: {short(str(exc))}")]) from None
+    except InputLimitError as exc:
+        raise ConfigError(path, [("", str(exc))]) from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -65,12 +75,26 @@ def read_yaml(path: Path) -> Raw:
     return data
 
 
-def merge(base: Raw, top: Raw) -> Raw:
-    """Deep merge: mappings key by key, everything else replaced by ``top``'s value."""
+#: Key paths of the plugin specs (``plugin`` + ``params``) of an experiment.
+PLUGIN_SPECS = ("controller", "stiffness.A", "stiffness.B")
+
+
+def _switches_plugin(base: Any, top: Any) -> bool:
+    """True when the plugin spec ``top`` names another plugin than ``base``."""
+    return (isinstance(base, dict) and isinstance(top, dict) and "plugin" in top
+            and top["plugin"] != base.get("plugin"))  # fmt: skip
+
+
+def merge(base: Raw, top: Raw, _prefix: str = "") -> Raw:
+    """Deep merge: mappings key by key, everything else replaced by ``top``'s value; a plugin
+    spec that switches plugin drops the params merged before it (module docstring)."""
     out = copy.deepcopy(base)
     for key, value in top.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = merge(out[key], value)
+        key_path = f"{_prefix}{key}"
+        if key_path in PLUGIN_SPECS and _switches_plugin(out.get(key), value):
+            out[key] = copy.deepcopy(value)
+        elif isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value, f"{key_path}.")
         else:
             out[key] = copy.deepcopy(value)
     return out
@@ -92,6 +116,9 @@ def resolve_extends(path: Path, _chain: tuple[Path, ...] = ()) -> tuple[Raw, dic
     if path in _chain:
         cycle = " -> ".join(p.name for p in (*_chain, path))
         raise ConfigError(_chain[0], [("extends", f"cycle: {cycle}")])
+    if len(_chain) >= MAX_EXTENDS:
+        raise ConfigError(_chain[0], [("extends", f"a chain of more than {MAX_EXTENDS} files "
+                                                  f"(at {path})")])  # fmt: skip
     data = read_yaml(path)
     bases = data.pop("extends", [])
     if isinstance(bases, str):
@@ -117,9 +144,11 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not sep or not key.strip():
         raise ConfigError(None, [(text, "override must look like key.path=value")])
     try:
-        return key.strip(), yaml.safe_load(value)
+        return key.strip(), parse_yaml(value, f"--set {key.strip()}")
     except yaml.YAMLError as exc:
-        raise ConfigError(None, [(key, f"value is not valid YAML: {exc}")]) from None
+        raise ConfigError(None, [(key, f"value is not valid YAML: {short(str(exc))}")]) from None
+    except InputLimitError as exc:
+        raise ConfigError(None, [(key, str(exc))]) from None
 
 
 def set_path(raw: Raw, key_path: str, value: Any) -> None:
@@ -280,9 +309,30 @@ def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -
     raw, origins = resolve_extends(path)
     for text in overrides:
         key, value = parse_override(text)
-        set_path(raw, key, value)
+        apply_override(raw, key, value)
         origins[key] = Path("<--set>")
     return validate(raw, path.resolve(), origins)
+
+
+def apply_override(raw: Raw, key_path: str, value: Any) -> None:
+    """:func:`set_path`, except that switching a plugin (``controller.plugin=…``, or a whole
+    spec ``controller={plugin: …}``) drops the params written for the previous one."""
+    spec, _, leaf = key_path.rpartition(".")
+    if leaf == "plugin" and spec in PLUGIN_SPECS:
+        node = get_path(raw, spec)
+        if isinstance(node, dict) and node.get("plugin") != value:
+            node.pop("params", None)
+    set_path(raw, key_path, value)
+
+
+def get_path(raw: Raw, key_path: str) -> Any:
+    """``raw[a][b]…`` for ``key_path = "a.b…"``, or None where a part is missing."""
+    node: Any = raw
+    for part in key_path.split("."):
+        if not isinstance(node, dict):
+            return None
+        node = node.get(part)
+    return node
 
 
 @dataclass(frozen=True)
@@ -322,7 +372,7 @@ def expand_sweep(loaded: LoadedConfig) -> list[SweepPoint]:
             assignments.update(part)
         raw = copy.deepcopy(base)
         for key, value in assignments.items():
-            set_path(raw, key, copy.deepcopy(value))
+            apply_override(raw, key, copy.deepcopy(value))
         try:
             child = validate(raw, loaded.path)
         except ConfigError as exc:

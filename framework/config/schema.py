@@ -19,6 +19,11 @@ from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, Pos
 SCHEMA_VERSION = 1
 #: Longest episode a config may ask for [s] (an hour of sawing; the log is preallocated).
 MAX_DURATION = 3600.0
+#: Most control ticks an episode may have (an hour at 1 kHz): duration / time_step is checked
+#: before anything is allocated.
+MAX_TICKS = 3_600_000
+#: Most episodes of one campaign.
+MAX_CAMPAIGN_EPISODES = 100_000
 
 Vec3 = tuple[float, float, float]
 PositiveVec3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
@@ -164,6 +169,12 @@ class PluginSpec(Strict):
     plugin: str
     params: dict[str, Any] = Field(default_factory=dict)
 
+    @pydantic.field_validator("params", mode="before")
+    @classmethod
+    def _null_is_empty(cls, value: Any) -> Any:
+        """``params: null`` (or an empty ``params:``) means the plugin's defaults."""
+        return {} if value is None else value
+
 
 class StiffnessConfig(Strict):
     """Translational stiffness source of each robot."""
@@ -301,7 +312,7 @@ class CampaignVariantConfig(Strict):
 class CampaignConfig(Strict):
     """``stiffcast campaign``: ``episodes`` runs, each drawing its own values from ``seed``."""
 
-    episodes: PositiveInt
+    episodes: Annotated[int, Field(ge=1, le=MAX_CAMPAIGN_EPISODES)]
     seed: NonNegativeInt = 0
     variants: list[CampaignVariantConfig] = Field(
         default_factory=list
@@ -331,6 +342,16 @@ class ExperimentConfig(Strict):
     # axes combine as a Cartesian product.
     sweep: list[dict[str, list[Any]]] | None = None
     campaign: CampaignConfig | None = None
+
+    @pydantic.model_validator(mode="after")
+    def _bounded_ticks(self) -> ExperimentConfig:
+        ticks = self.duration / self.world.time_step
+        if ticks > MAX_TICKS:
+            raise ValueError(
+                f"duration / world.time_step = {ticks:.3g} control ticks, more than the "
+                f"{MAX_TICKS:,} an episode may have (an hour at 1 kHz)"
+            )
+        return self
 
     @pydantic.model_validator(mode="after")
     def _kerf_fits_blade(self) -> ExperimentConfig:

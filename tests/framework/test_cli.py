@@ -59,10 +59,15 @@ def test_list_plugins_shows_origin():
 
 @pytest.mark.slow
 def test_run_then_report(tmp_path):
+    """A run too short to saw its strokes ran (its folder is written) and ended in a fault:
+    exit 1, one line saying so."""
     out = stiffcast(
         "run", "configs/demo.yaml", "--set", "duration=2.5", "--root", str(tmp_path), "-q"
     )
-    assert out.returncode == 0, out.stderr
+    assert out.returncode == 1, out.stderr
+    errors = [ln for ln in out.stderr.splitlines() if ln.startswith("stiffcast: error")]
+    assert len(errors) == 1 and "ended in a fault (task)" in errors[0]
+    assert "duration too short" in errors[0]
     (run,) = list(tmp_path.iterdir())
     assert {p.name for p in run.iterdir()} == {
         "config.resolved.yaml",
@@ -72,16 +77,16 @@ def test_run_then_report(tmp_path):
     }
     assert len(list((run / "figures").glob("*.png"))) == 3
     metrics = json.loads((run / "metrics.json").read_text())
-    assert metrics["torque_limit_violations"] == 0 and metrics["stable"]
+    assert metrics["torque_limit_violations"] == 0 and metrics["fault_kind"] == "task"
     md = tmp_path / "table.md"
     out = stiffcast("report", str(run), "--markdown", str(md))
     assert out.returncode == 0 and run.name in out.stdout
     assert md.read_text().startswith("| run |")
     out = stiffcast("report", str(tmp_path / "nothing"))
-    assert out.returncode == 1 and "nothing does not exist" in out.stderr
+    assert out.returncode == 2 and "nothing does not exist" in out.stderr
     (tmp_path / "empty").mkdir()
     out = stiffcast("report", str(tmp_path / "empty"))
-    assert out.returncode == 1 and "neither metrics.json" in out.stderr
+    assert out.returncode == 2 and "neither metrics.json" in out.stderr
 
 
 def test_stability_command():

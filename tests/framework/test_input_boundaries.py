@@ -7,8 +7,11 @@ malformed files are built in ``tmp_path`` from the project's own valid ones.
 
 from __future__ import annotations
 
+import io
 import json
+import os
 import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +89,69 @@ def report_folder(tmp: Path, name: str, content: bytes) -> Path:
     return folder
 
 
+def forged_npy(tmp: Path, shape=(10**6, 10**6)) -> Path:
+    """A few bytes whose .npy header declares ``shape`` float64 values (8 TB for the default)."""
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False,
+                                                  "shape": shape})  # fmt: skip
+    path = tmp / "forged.npy"
+    path.write_bytes(header.getvalue() + bytes(64))
+    return path
+
+
+def forged_tracks(tmp: Path) -> Path:
+    """The bundled tracks with 'A_t' replaced by a forged header (10¹² timestamps)."""
+    path = tmp / "forged_tracks.npz"
+    with zipfile.ZipFile(DATA / "demo_tracks.npz") as src, zipfile.ZipFile(path, "w") as dst:
+        for info in src.infolist():
+            data = forged_npy(tmp, (10**12,)).read_bytes() if info.filename == "A_t.npy" else src.read(info)
+            dst.writestr(info.filename, data)
+    return path
+
+
+def nested(depth: int) -> str:
+    return "[" * depth + "]" * depth
+
+
+def config_text(tmp: Path, name: str, text: str) -> Path:
+    path = tmp / name
+    path.write_text(f"extends: {CONFIGS / 'demo.yaml'}\n{text}")
+    return path
+
+
+def extends_chain(tmp: Path, length: int) -> Path:
+    previous = CONFIGS / "demo.yaml"
+    for i in range(length):
+        path = tmp / f"chain{i}.yaml"
+        path.write_text(f"extends: {previous}\n")
+        previous = path
+    return previous
+
+
+def alias_bomb(tmp: Path) -> Path:
+    lines = ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    for i, name in enumerate("bcdefghi"):
+        prev = "abcdefghi"[i]
+        lines.append(f"{name}: &{name} [" + ",".join([f"*{prev}"] * 9) + "]")
+    return config_text(tmp, "bomb.yaml", "\n".join(lines) + "\ndescription: *i\n")
+
+
+def named_pipe(tmp: Path) -> Path:
+    path = tmp / "pipe.yaml"
+    os.mkfifo(path)
+    return path
+
+
+def looping_symlink(tmp: Path) -> Path:
+    path = tmp / "loop"
+    path.symlink_to(path)
+    return path
+
+
+def report_metrics(tmp: Path, text: bytes) -> Path:
+    return report_folder(tmp, "metrics.json", text)
+
+
 # (case id, argv builder(tmp, recording) -> list[str], exit code, words the message must hold)
 CASES = [
     # output locations
@@ -115,70 +181,70 @@ CASES = [
     ("payload NaN", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set",
                                   "disturbances.payload_mass_error=.nan"], 2, ["disturbances.payload_mass_error"]),
     # referenced files
-    ("missing model", lambda t, r: ["validate", str(config_with_model(t, t / "none.npz"))], 1,
+    ("missing model", lambda t, r: ["validate", str(config_with_model(t, t / "none.npz"))], 2,
      ["none.npz", "not found"]),
     ("corrupt model", lambda t, r: ["validate", str(config_with_model(t, queries(t, np.zeros(3))))],
-     1, ["q.npy"]),
+     2, ["q.npy"]),
     ("zero mean stiffness", lambda t, r: ["validate", str(config_with_model(
-        t, model_case(t, mean_stiffness=np.zeros((3, 3)))))], 1, ["bad_model.npz", "mean_stiffness"]),
+        t, model_case(t, mean_stiffness=np.zeros((3, 3)))))], 2, ["bad_model.npz", "mean_stiffness"]),
     ("NaN mean stiffness", lambda t, r: ["run", str(config_with_model(
-        t, model_case(t, mean_stiffness=np.full((3, 3), np.nan)))), "--root", str(t / "out")], 1,
+        t, model_case(t, mean_stiffness=np.full((3, 3), np.nan)))), "--root", str(t / "out")], 2,
      ["bad_model.npz", "mean_stiffness"]),
     # tracks files
     ("0-d subjects", lambda t, r: ["learn", str(tracks_case(t, subjects=np.array("A"))), "--subject",
-                                   "A", "-o", str(t / "out" / "m.npz")], 1, ["bad_tracks.npz", "'subjects'"]),
+                                   "A", "-o", str(t / "out" / "m.npz")], 2, ["bad_tracks.npz", "'subjects'"]),
     ("string t", lambda t, r: ["cds", str(tracks_case(t, A_t=np.array(["0"] * 400))), "-o",
-                               str(t / "out" / "c.npz")], 1, ["bad_tracks.npz", "'A_t'", "real numbers"]),
+                               str(t / "out" / "c.npz")], 2, ["bad_tracks.npz", "'A_t'", "real numbers"]),
     ("string intrinsics", lambda t, r: ["cds", str(tracks_case(t, intrinsics=np.array("fx"))), "-o",
-                                        str(t / "out" / "c.npz")], 1, ["'intrinsics'"]),
+                                        str(t / "out" / "c.npz")], 2, ["'intrinsics'"]),
     ("NaN timestamps", lambda t, r: ["learn", str(tracks_case(t, A_t=np.full(400, np.nan))), "--subject",
-                                     "A", "-o", str(t / "out" / "m.npz")], 1, ["'A_t'", "NaN"]),
+                                     "A", "-o", str(t / "out" / "m.npz")], 2, ["'A_t'", "NaN"]),
     ("zero-length arm", lambda t, r: ["cds", str(tracks_case(t, A_elbow=read_npz(DATA / "demo_tracks.npz")["A_shoulder"],
                                                              A_wrist=read_npz(DATA / "demo_tracks.npz")["A_shoulder"])),
-                                      "-o", str(t / "out" / "c.npz")], 1, ["subject A", "valid CDS"]),
+                                      "-o", str(t / "out" / "c.npz")], 2, ["subject A", "valid CDS"]),
     ("zero-length arm, learn", lambda t, r: ["learn", str(tracks_case(t, A_elbow=read_npz(DATA / "demo_tracks.npz")["A_shoulder"],
                                                                       A_wrist=read_npz(DATA / "demo_tracks.npz")["A_shoulder"])),
-                                             "--subject", "A", "-o", str(t / "out" / "m.npz")], 1, ["subject A"]),
+                                             "--subject", "A", "-o", str(t / "out" / "m.npz")], 2, ["subject A"]),
     # model files
     ("0-d input_dims", lambda t, r: ["predict", str(model_case(t, input_dims=np.array(0))),
-                                     str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 1, ["'input_dims'"]),
+                                     str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 2, ["'input_dims'"]),
     ("float input_dims", lambda t, r: ["predict", str(model_case(t, input_dims=np.array([0.0, 1.9]))),
-                                       str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 1, ["'input_dims'", "integers"]),
+                                       str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 2, ["'input_dims'", "integers"]),
     ("vector alpha1", lambda t, r: ["predict", str(model_case(t, alpha1=np.array([1.0, 2.0]))),
-                                    str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 1, ["'alpha1'"]),
+                                    str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 2, ["'alpha1'"]),
     ("string alpha1", lambda t, r: ["predict", str(model_case(t, alpha1=np.array("1"))),
-                                    str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 1, ["'alpha1'"]),
+                                    str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 2, ["'alpha1'"]),
     # queries
     ("string queries", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(queries(t, np.array([["a", "b"]]))),
-                                     "-o", str(t / "out" / "K.npy")], 1, ["q.npy", "real numbers"]),
+                                     "-o", str(t / "out" / "K.npy")], 2, ["q.npy", "real numbers"]),
     ("npz as queries", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(DATA / "model_B.npz"),
-                                     "-o", str(t / "out" / "K.npy")], 1, ["model_B.npz", ".npz"]),
+                                     "-o", str(t / "out" / "K.npy")], 2, ["model_B.npz", ".npz"]),
     ("huge queries", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(queries(t, np.full((2, 2), 1e154))),
-                                   "-o", str(t / "out" / "K.npy")], 1, ["q.npy"]),
+                                   "-o", str(t / "out" / "K.npy")], 2, ["q.npy"]),
     ("complex queries", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(queries(t, np.zeros((2, 2)) + 1j)),
-                                      "-o", str(t / "out" / "K.npy")], 1, ["q.npy", "complex"]),
+                                      "-o", str(t / "out" / "K.npy")], 2, ["q.npy", "complex"]),
     # recordings
     ("people [1]", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: edit_json(
         d / "openpose" / "000002_keypoints.json", lambda j: j.update(people=[1])))), "-o", str(t / "out" / "tr.npz")],
-     1, ["000002_keypoints.json", "people"]),
+     2, ["000002_keypoints.json", "people"]),
     ("string keypoints", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: edit_json(
         d / "openpose" / "000001_keypoints.json",
         lambda j: j["people"][0].update(pose_keypoints_2d=["x"] * 75)))), "-o", str(t / "out" / "tr.npz")],
-     1, ["000001_keypoints.json", "numbers"]),
+     2, ["000001_keypoints.json", "numbers"]),
     ("fx inf", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: (d / "intrinsics.yaml").write_text(
         (d / "intrinsics.yaml").read_text().replace("fx:", "fx: .inf\nold_fx:")))), "-o", str(t / "out" / "tr.npz")],
-     1, ["intrinsics"]),
+     2, ["intrinsics"]),
     ("NaN camera translation", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: (d / "camera_pose.yaml").write_text(
         "rotation: [1, 0, 0, 0, 1, 0, 0, 0, 1]\ntranslation: [.nan, 0, 0]\n"))), "-o", str(t / "out" / "tr.npz")],
-     1, ["translation", "finite"]),
+     2, ["translation", "finite"]),
     # reports
-    ("non-UTF-8 metrics", lambda t, r: ["report", str(report_folder(t, "metrics.json", b"\xff\xfe{"))], 1,
+    ("non-UTF-8 metrics", lambda t, r: ["report", str(report_folder(t, "metrics.json", b"\xff\xfe{"))], 2,
      ["metrics.json"]),
-    ("summary without runs", lambda t, r: ["report", str(report_folder(t, "summary.json", b'{"name": "x"}'))], 1,
+    ("summary without runs", lambda t, r: ["report", str(report_folder(t, "summary.json", b'{"name": "x"}'))], 2,
      ["summary.json", "runs"]),
-    ("runs: 5", lambda t, r: ["report", str(report_folder(t, "summary.json", b'{"runs": 5}'))], 1,
+    ("runs: 5", lambda t, r: ["report", str(report_folder(t, "summary.json", b'{"runs": 5}'))], 2,
      ["summary.json", "runs"]),
-    ("missing report path", lambda t, r: ["report", str(t / "nothing-here")], 1, ["does not exist"]),
+    ("missing report path", lambda t, r: ["report", str(t / "nothing-here")], 2, ["does not exist"]),
     # arguments
     ("synth-demo --duration 0", lambda t, r: ["synth-demo", "--duration", "0", "-o", str(t / "out" / "rec")], 2, ["--duration"]),
     ("synth-demo --duration -1", lambda t, r: ["synth-demo", "--duration", "-1", "-o", str(t / "out" / "rec")], 2, ["--duration"]),
@@ -191,6 +257,51 @@ CASES = [
     ("learn --components -3", lambda t, r: ["learn", str(DATA / "demo_tracks.npz"), "--subject", "A", "--components", "-3",
                                             "-o", str(t / "out" / "m.npz")], 2, ["--components", "at least 1"]),
     ("stability --samples 0", lambda t, r: ["stability", str(CONFIGS / "e2_constant_y.yaml"), "--samples", "0"], 2, ["--samples"]),
+    # sizes declared by headers, checked against the file before anything is allocated
+    ("queries header of 10¹² values", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(forged_npy(t)),
+                                                  "-o", str(t / "out" / "K.npy")], 2, ["forged.npy", "declares"]),
+    ("tracks header of 10¹² values", lambda t, r: ["learn", str(forged_tracks(t)), "--subject", "A",
+                                                 "-o", str(t / "out" / "m.npz")], 2, ["forged_tracks.npz", "'A_t'", "declares"]),
+    # nesting, expansion, chains
+    ("S_body nested 5000 deep", lambda t, r: ["cds", str(tracks_case(t, A_body=np.array(nested(5000)))), "-o",
+                                             str(t / "out" / "c.npz")], 2, ["bad_tracks.npz", "nested"]),
+    ("people nested 5000 deep", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: (
+        d / "openpose" / "000001_keypoints.json").write_text('{"people": ' + nested(5000) + "}"))), "-o",
+        str(t / "out" / "tr.npz")], 2, ["000001_keypoints.json", "nested"]),
+    ("10 000 people in a frame", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: edit_json(
+        d / "openpose" / "000001_keypoints.json", lambda j: j.update(people=j["people"] * 5000)))), "-o",
+        str(t / "out" / "tr.npz")], 2, ["000001_keypoints.json", "values"]),
+    ("300 people in a frame", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: edit_json(
+        d / "openpose" / "000001_keypoints.json", lambda j: j.update(people=j["people"] * 150)))), "-o",
+        str(t / "out" / "tr.npz")], 2, ["000001_keypoints.json", "300 people", "100"]),
+    ("YAML list 3000 deep", lambda t, r: ["validate", str(config_text(t, "deep.yaml", f"description: {nested(3000)}\n"))],
+     2, ["deep.yaml", "nested"]),
+    ("YAML alias bomb", lambda t, r: ["validate", str(alias_bomb(t))], 2, ["bomb.yaml", "values"]),
+    ("extends chain of 40", lambda t, r: ["validate", str(extends_chain(t, 40))], 2, ["extends", "chain of more than 32"]),
+    ("a named pipe as config", lambda t, r: ["validate", str(named_pipe(t))], 2, ["pipe.yaml", "not a regular file"]),
+    # tick counts before allocation
+    ("3600 s at 1e-7 s", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set", "duration=3600",
+                                      "--set", "world.time_step=1e-7"], 2, ["control ticks", "3,600,000"]),
+    ("the same, run", lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--set", "duration=3600", "--set",
+                                   "world.time_step=1e-7", "--root", str(t / "out")], 2, ["control ticks"]),
+    # campaigns: what validate passes, campaign runs; every value a campaign can draw is checked
+    ("campaign draws a negative saw mass", lambda t, r: ["validate", str(config_text(t, "neg.yaml",
+        "campaign: {episodes: 3, parameters: {world.saw.mass: {uniform: [-0.5, 1.0]}}}\n"))], 2,
+     ["campaign.parameters.world.saw.mass", "-0.5"]),
+    ("campaign variant sets an unknown param", lambda t, r: ["validate", str(config_text(t, "var.yaml",
+        "campaign: {episodes: 2, variants: [{name: v, set: {controller.params.tank: 1}}]}\n"))], 2,
+     ["campaign.variants.v.set", "controller.params.tank"]),
+    # output places from configs and flags
+    ("outputs.root a file", lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--set",
+                                         f"outputs.root={t / 'out' / 'afile'}"], 2, ["outputs.root", "is a file"]),
+    ("--root a looping symlink", lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--root",
+                                              str(looping_symlink(t))], 2, ["--root", "symlink"]),
+    # reports and timestamps
+    ("report of non-run metrics", lambda t, r: ["report", str(report_metrics(t, b'{"a": 1}'))], 2,
+     ["metrics.json", "not the metrics of a stiffcast run"]),
+    ("NaN timestamps", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: (d / "timestamps.csv").write_text(
+        (d / "timestamps.csv").read_text().replace(",0.050000,", ",nan,", 1)))), "-o", str(t / "out" / "tr.npz")],
+     2, ["timestamps.csv", "finite"]),
 ]  # fmt: skip
 
 
@@ -241,5 +352,5 @@ def test_malformed_input_is_refused_cleanly(case, argv, code, words, tmp_path, r
     # one error line, "stiffcast…: error: …" (a config error lists its keys below it; argparse
     # prints its usage above it)
     assert len([ln for ln in lines if ln.startswith("stiffcast") and ": error:" in ln]) == 1, err
-    assert message
+    assert message and all(len(line) < 1000 for line in lines if "\r" not in line)  # readable
     assert listing(out) == before  # nothing new, nothing half-written

@@ -159,7 +159,7 @@ def test_a_campaign_reports_a_crashing_episode(tmp_path):
     assert result.crashes == 1 and result.episodes == 4
     crashed = result.summary["episodes"][2]
     assert crashed["crash"] == "RuntimeError: deliberate crash" and crashed["folder"] is None
-    assert "| crashed (exception or plugin fault) | 1 |" in result.report
+    assert "| crashed (an exception in the run) | 1 |" in result.report
     assert "deliberate crash" in (result.path / "campaign.md").read_text()
     assert json.loads((result.path / "summary.json").read_text())["episodes"][2]["crash"]
 

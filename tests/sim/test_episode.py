@@ -128,10 +128,10 @@ def test_e2_learned_stiffness_alternates_the_leader_and_keeps_ez_within_1cm():
     assert max_ez(m) <= 0.01
     # the learned profiles really vary, in opposite phase: A stiff when B is soft
     saw = log["phase"] == 2
-    ka, kb = log["A_stiffness_applied"][saw, 1, 1], log["B_stiffness_applied"][saw, 1, 1]
+    ka, kb = log["A_stiffness_commanded"][saw, 1, 1], log["B_stiffness_commanded"][saw, 1, 1]
     assert np.ptp(ka) > 200.0 and np.ptp(kb) > 200.0
     assert np.corrcoef(ka, kb)[0, 1] < -0.5
-    np.testing.assert_array_equal(log["A_stiffness_applied"][saw, 2, 2], 800.0)  # z fixed
+    np.testing.assert_array_equal(log["A_stiffness_commanded"][saw, 2, 2], 800.0)  # z fixed
 
 
 def test_an_empty_energy_tank_is_a_fault():

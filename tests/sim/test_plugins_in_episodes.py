@@ -20,6 +20,8 @@ import pytest
 from framework.config import load_config
 from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
 from sim.episode import simulate
+from sim.episode_log import nonfinite_values
+from sim.measured import stroke_means
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SHORT = ["task.strokes=3", "duration=10.0"]
@@ -41,7 +43,7 @@ PLUGIN_MODULE = textwrap.dedent(
         rotational_stiffness: float = 30.0  # [N·m/rad]
         mass: float = 3.0  # [kg] assumed apparent mass for the damping 2√(k m)
         joint_damping: float = 1.0  # [N·m·s/rad]
-        mode: str = "good"  # good | nan | huge | raise | late-raise
+        mode: str = "good"  # good | silent | claims-lead | nan | huge | raise | late-raise
 
 
     class JtImpedance(Controller):
@@ -79,6 +81,10 @@ PLUGIN_MODULE = textwrap.dedent(
             return tau
 
         def diagnostics(self):
+            if self.params.mode == "silent":
+                return None
+            if self.params.mode == "claims-lead" and self.robot.model.jointPlacements[1].translation[1] < 0:
+                return ControllerDiagnostics(reactive_force=5.0 * self.last_force)  # robot A boasts
             return ControllerDiagnostics(reactive_force=self.last_force)
 
 
@@ -147,9 +153,46 @@ def test_third_party_controller_saws_through_the_contract(plugins):
     for r in ("A", "B"):
         assert m["robots"][r]["max_abs_error_m"]["y"] < 0.05
         assert m["robots"][r]["max_abs_error_m"]["z"] < 0.03
-    # what the contract reports is logged; what it does not is NaN
+    # what the framework measures is always there; what the contract reports is logged beside
+    # it, and what it does not report is NaN
     assert np.isfinite(log["A_reactive_force"]).all()
-    assert np.isnan(log["A_tank_level"]).all() and np.isnan(log["A_stiffness_applied"]).all()
+    assert np.isfinite(log["A_reactive_force_reported"]).all()
+    assert np.isnan(log["A_tank_level"]).all() and np.isnan(log["A_stiffness_reported"]).all()
+    # the force its torque exerts at the TCP is what its hand puts on the saw, stroke by stroke;
+    # what it reports is its law's K e + D ė, without its joint damping −d q̇ (≈ 2.5 N of it
+    # along y here): the framework shows the report and flags the difference
+    for r in ("A", "B"):
+        measured = stroke_means(log, f"{r}_reactive_force", (1,))
+        on_saw = stroke_means(log, f"{r}_grasp_force", (1,))
+        np.testing.assert_allclose(measured, on_saw, rtol=0.05)
+        reported = stroke_means(log, f"{r}_reactive_force_reported", (1,))
+        assert all(rep > 1.2 * mea for rep, mea in zip(reported, measured, strict=True))
+    assert not m["diagnostics_agree"] and "reported" in m["diagnostics_disagreements"]["A"][0]
+
+
+def learned(*overrides: str):
+    return simulate(load_config(CONFIGS / "e2_learned_y.yaml", [*SHORT, *overrides]))
+
+
+def test_roles_are_measured_whatever_a_controller_reports(plugins):
+    """A controller that reports nothing, and one whose robot A claims five times its force,
+    get the roles the measured forces give: the hands' forces on the saw, and the force their
+    torques exert at the TCP. The claim is shown, and flagged."""
+    undamped = "controller.params.joint_damping=0.0"  # its law's force then near its torque's
+    _, silent = learned(jt("silent"), undamped)
+    assert silent["stable"] and silent["completed"]
+    assert silent["leaders"] == silent["leaders_hand_force"]
+    assert silent["puller_led_fraction"] >= 0.6  # learned K_y: the puller leads
+    assert silent["leaders_reported"] is None and silent["diagnostics_agree"]
+    assert all(v is not None for r in "AB" for v in silent["robots"][r]["mean_abs_force_n"].values())
+    _, boast = learned(jt("claims-lead"), undamped)
+    assert boast["leaders"] == silent["leaders"]
+    assert boast["leaders_reported"] == ["A"] * len(boast["leaders"])
+    assert not boast["diagnostics_agree"]
+    flagged = boast["diagnostics_disagreements"]
+    assert len(flagged["A"]) == len(boast["leaders"])  # every stroke of A's claim is flagged
+    reported = boast["robots"]["A"]["stroke_mean_abs_force_y_n"]
+    assert all(f"measured {f:.4g} N" in line for f, line in zip(reported, flagged["A"], strict=True))
 
 
 def test_non_finite_torque_is_a_plugin_fault_and_a_safe_stop(plugins):
@@ -184,7 +227,7 @@ def test_a_non_spd_stiffness_is_projected_and_counted(plugins, mode):
     log, m = run("stiffness.A={plugin: bad, params: {mode: " + mode + "}}", "duration=3.0")
     assert m["safety"]["robots"]["A"]["stiffness_projected_ticks"] == 3000
     assert m["safety"]["robots"]["B"]["stiffness_projected_ticks"] == 0
-    applied = log["A_stiffness_applied"]
+    applied = log["A_stiffness_commanded"]  # what the framework passed on, after the projection
     assert np.all(np.linalg.eigvalsh(applied) >= -1e-9)  # what acted was SPD
     np.testing.assert_allclose(applied, np.swapaxes(applied, 1, 2), atol=1e-9)
     assert_no_violations(m)
@@ -202,11 +245,16 @@ def test_a_dropped_first_tick_completes():
     assert log["A_dropped"][0] == 1.0 or log["B_dropped"][0] == 1.0
     assert m["completed"] and m["stable"]
     assert_no_violations(m)
+    # before the first command the log holds the documented defaults, never NaN
+    assert nonfinite_values(log) == 0
+    first = "A" if log["A_dropped"][0] else "B"
+    np.testing.assert_array_equal(log[f"{first}_stiffness_commanded"][0], np.zeros((3, 3)))
 
 
 def test_an_engage_timeout_is_not_a_completed_run():
     _, m = run("task.engage_timeout=0.05")
-    assert not m["completed"] and m["stable"]
+    assert not m["completed"]
+    assert not m["stable"]  # nothing was sawn: no evidence of stability, and the fault says why
     assert m["fault_kind"] == "task" and "engage timeout" in m["fault"]
     assert m["strokes"] == 0
 

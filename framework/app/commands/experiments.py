@@ -6,15 +6,34 @@ import argparse
 import sys
 from pathlib import Path
 
-from framework.app.arguments import output_dir_argument, output_file_argument, positive_int
+from framework.app.arguments import (
+    check_output_dir,
+    output_dir_argument,
+    output_file_argument,
+    positive_int,
+)
+
+
+def _checked(args: argparse.Namespace):
+    """The command's config, loaded and through :func:`~framework.app.preflight.preflight`
+    (its warnings printed); (loaded, preflight)."""
+    from framework.app.preflight import preflight
+    from framework.config import load_config
+
+    loaded = load_config(args.file, args.set)
+    if getattr(args, "root", None) is None:  # --root was checked by argparse
+        check_output_dir(loaded.config.outputs.root, "outputs.root")
+    checks = preflight(loaded)
+    for line in checks.warnings:
+        print(f"warning: {line}", file=sys.stderr)
+    return loaded, checks
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from framework.app.campaign import run_campaign
     from framework.app.executor import make_executor
-    from framework.config import load_config
 
-    loaded = load_config(args.file, args.set)
+    loaded, _ = _checked(args)
     executor = make_executor(args.executor, args.workers, args.address)
     result = run_campaign(loaded, progress=not args.quiet, root=args.root, executor=executor)
     print(result.report)
@@ -22,23 +41,21 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if result.crashes:
         print(f"stiffcast: error: {result.crashes} of {result.episodes} episodes crashed "
               f"(see campaign.md)", file=sys.stderr)  # fmt: skip
+        return 3
+    if result.faults:
+        print(f"stiffcast: {result.faults} of {result.episodes} episodes ended in a fault "
+              f"(see campaign.md)", file=sys.stderr)  # fmt: skip
         return 1
     return 0
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from framework.app.transfer_check import stiffness_along_plan, warnings
-    from framework.config import expand_sweep, load_config
-
-    loaded = load_config(args.file, args.set)
-    n = len(expand_sweep(loaded)) if loaded.config.sweep else 0
-    sweep = f", sweep of {n} runs" if n else ""
-    print(
-        f"{args.file}: valid (schema v{loaded.config.schema_version}, "
-        f"experiment {loaded.config.name!r}{sweep})"
-    )
-    for line in warnings(stiffness_along_plan(loaded)):
-        print(f"warning: {line}", file=sys.stderr)
+    loaded, checks = _checked(args)
+    sweep = f", sweep of {checks.sweep_points} runs" if checks.sweep_points else ""
+    if checks.campaign_episodes:
+        sweep += f", campaign of {checks.campaign_episodes} episodes"
+    print(f"{args.file}: valid (schema v{loaded.config.schema_version}, "
+          f"experiment {loaded.config.name!r}{sweep})")  # fmt: skip
     return 0
 
 
@@ -60,15 +77,15 @@ def _cmd_transfer_check(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from framework.app.report import table
     from framework.app.runner import run_experiment
-    from framework.config import load_config
 
-    loaded = load_config(args.file, args.set)
+    loaded, _ = _checked(args)
     result = run_experiment(loaded, progress=not args.quiet, root=args.root)
     print(table([(result.path.name, result.metrics)]))
     print(f"run written to {result.path}")
-    if result.metrics.get("fault_kind") == "plugin":
-        print(f"stiffcast: error: the run was stopped by a plugin: {result.metrics['fault']}",
-              file=sys.stderr)  # fmt: skip
+    if result.metrics.get("fault") is not None:
+        kind = result.metrics.get("fault_kind")
+        print(f"stiffcast: error: the episode ended in a fault ({kind}): "
+              f"{result.metrics['fault']}", file=sys.stderr)  # fmt: skip
         return 1
     return 0
 
@@ -77,19 +94,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from framework.app.executor import make_executor
     from framework.app.report import collect_rows, table
     from framework.app.runner import run_sweep
-    from framework.config import load_config
 
-    loaded = load_config(args.file, args.set)
+    loaded, _ = _checked(args)
     executor = make_executor(args.executor, args.workers, args.address)
     resume = Path(args.resume) if args.resume is not None else None
     result = run_sweep(loaded, progress=not args.quiet, root=args.root, executor=executor,
                        resume=resume)  # fmt: skip
     print(table(collect_rows([result.path])))
     print(f"sweep written to {result.path} (summary.json)")
-    failed = result.metrics["failed"]
+    failed, runs = result.metrics["failed"], result.metrics["runs"]
     if failed:
-        print(f"stiffcast: error: {len(failed)} of {len(result.metrics['runs'])} sweep points "
-              f"failed (points {failed}; see summary.json)", file=sys.stderr)  # fmt: skip
+        print(f"stiffcast: error: {len(failed)} of {len(runs)} sweep points crashed "
+              f"(points {failed}; see summary.json)", file=sys.stderr)  # fmt: skip
+        return 3
+    faulted = [i for i, e in enumerate(runs) if (e.get("metrics") or {}).get("fault") is not None]
+    if faulted:
+        print(f"stiffcast: {len(faulted)} of {len(runs)} sweep points ended in a fault "
+              f"(points {faulted}; see summary.json)", file=sys.stderr)  # fmt: skip
         return 1
     return 0
 
@@ -100,7 +121,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
     rows = collect_rows([Path(p) for p in args.runs])
     print(table(rows))
     if args.markdown:
-        Path(args.markdown).write_text(table(rows, markdown=True) + "\n", encoding="utf-8")
+        from framework.npz_io import write_atomic
+
+        text = table(rows, markdown=True) + "\n"
+        write_atomic(args.markdown, lambda f: f.write(text.encode("utf-8")))
         print(f"markdown table written to {args.markdown}")
     if args.roles:
         from framework.app.report import draw_roles

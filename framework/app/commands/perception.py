@@ -57,10 +57,10 @@ def _cmd_extract(args: argparse.Namespace) -> int:
     short = {n: q for n, q in report.subjects.items()
              if q.valid == 0 or q.valid < args.min_valid * q.frames}  # fmt: skip
     if short:
-        from perception.errors import PerceptionError
+        from framework.errors import OutcomeError
 
         names = ", ".join(f"{n} ({q.valid}/{q.frames})" for n, q in short.items())
-        raise PerceptionError(f"{args.recording}: too few valid frames for subject(s) {names}, "
+        raise OutcomeError(f"{args.recording}: too few valid frames for subject(s) {names}, "
                               f"below --min-valid {args.min_valid:g}; nothing written")  # fmt: skip
     save_tracks(tracks, args.output)
     print(f"keypoint tracks written to {args.output}")
