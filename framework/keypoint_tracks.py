@@ -1,4 +1,4 @@
-"""The keypoint-tracks file (DESIGN.md contract between ``perception`` and ``learning``).
+"""The keypoint-tracks file (docs/DESIGN.md contract between ``perception`` and ``learning``).
 
 One ``.npz`` (``allow_pickle=False``) holding every subject: ``subjects`` (e.g. ["A", "B"]), and
 for each subject S: ``S_t (T,)`` [s], ``S_shoulder``, ``S_elbow``, ``S_wrist`` (T, 3) in W [m],

@@ -1,4 +1,4 @@
-"""The keys every ``metrics.json`` holds (DESIGN.md), so tools that don't know the code can compare runs."""
+"""The keys every ``metrics.json`` holds (docs/DESIGN.md), so tools that don't know the code can compare runs."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ ROBOTS = ("A", "B")
 
 
 def check_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
-    """Return ``metrics`` if it has every DESIGN.md key, else raise :class:`RunError` listing the gaps."""
+    """Return ``metrics`` if it has every docs/DESIGN.md key, else raise :class:`RunError` listing the gaps."""
     missing = [k for k in TOP_LEVEL_KEYS if k not in metrics]
     robots = metrics.get("robots", {})
     if "robots" not in metrics:

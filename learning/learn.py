@@ -40,11 +40,27 @@ class LearnReport:
     samples: int
     strokes: int
     spreads: tuple[InputSpread, ...] = ()
+    inputs_note: str = ""  # why the data chose the inputs ("" when they were given)
 
     def degenerate_inputs(self) -> list[InputSpread]:
         """Inputs spanning less than :data:`DEGENERATE_INPUT_FRACTION` of the widest one."""
         widest = max((s.span for s in self.spreads), default=0.0)
         return [s for s in self.spreads if s.span < DEGENERATE_INPUT_FRACTION * widest]
+
+
+def choose_inputs(wrist_yz: np.ndarray) -> tuple[tuple[str, ...], str]:
+    """The paper's inputs (y, z) unless z spans less than :data:`DEGENERATE_INPUT_FRACTION` of
+    y's range (2nd–98th percentile) in the demonstration — then y alone, since a model of an
+    input that hardly varies extrapolates on it wherever the robot's z differs; with the
+    reason, in words."""
+    low, high = np.percentile(wrist_yz, [2, 98], axis=0)
+    span_y, span_z = high - low
+    if span_z < DEGENERATE_INPUT_FRACTION * span_y:
+        return ("y",), (f"inputs y (the demonstration's wrist z spans {100 * span_z:.1f} cm, less "
+                        f"than {100 * DEGENERATE_INPUT_FRACTION:.0f} % of its y's "
+                        f"{100 * span_y:.1f} cm; --inputs y,z forces the paper's)")  # fmt: skip
+    return ("y", "z"), (f"inputs y, z (the paper's: z spans {100 * span_z:.1f} cm, y "
+                        f"{100 * span_y:.1f} cm)")  # fmt: skip
 
 
 def learn_subject(
@@ -56,11 +72,16 @@ def learn_subject(
     components: int | range = range(2, 11),
     seed: int = 0,
     progress=None,
-    inputs: tuple[str, ...] = ("y", "z"),
+    inputs: tuple[str, ...] | None = None,
 ) -> tuple[StiffnessModel, LearnReport, TrainingSet]:
     """Learn and save the model of ``subject`` on the wrist coordinates ``inputs``; returns it
-    with a report (fit, reproduction error, the spread of every input) and its training set."""
+    with a report (fit, reproduction error, the spread of every input, why these inputs) and
+    its training set. ``inputs=None`` lets the data choose (:func:`choose_inputs`)."""
     tracks = load_tracks(tracks_path)
+    note = ""
+    if inputs is None:
+        paper, _ = training_set(tracks, subject, params, representation, inputs=("y", "z"))
+        inputs, note = choose_inputs(paper.inputs)
     data, _ = training_set(tracks, subject, params, representation, inputs=inputs)
     gmm, fit = fit_gmm(data.data, components, seed=seed, progress=progress)
     model = StiffnessModel(
@@ -91,6 +112,7 @@ def learn_subject(
         samples=len(data.inputs),
         strokes=len(data.strokes),
         spreads=spreads,
+        inputs_note=note,
     )
     save_model(model, output)
     return model, report, data

@@ -1,4 +1,4 @@
-"""The GMR model file (DESIGN.md): one ``.npz`` read with ``allow_pickle=False``.
+"""The GMR model file (docs/DESIGN.md): one ``.npz`` read with ``allow_pickle=False``.
 
 Arrays: ``priors (K,)``, ``means (K, D)``, ``covariances (K, D, D)``, ``input_dims``,
 ``output_dims``, ``representation`` ("cholesky" | "spd"), and metadata: ``alpha1``, ``alpha2``,

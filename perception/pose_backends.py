@@ -105,9 +105,9 @@ def import_mediapipe_pose():
         from mediapipe.python.solutions import pose
     except ImportError as exc:
         raise PerceptionError(
-            "the mediapipe backend needs mediapipe 0.10.21: `make install-pose`, or "
-            "`pip install --no-deps mediapipe==0.10.21` plus `pip install 'stiffcast[pose]'` "
-            f"({exc})"
+            "the mediapipe backend needs mediapipe 0.10.21: `pip install 'stiffcast[pose]'` "
+            "then `pip install --no-deps mediapipe==0.10.21` (`make demo` and `make test` "
+            f"install both) ({exc})"
         ) from None
     return pose
 

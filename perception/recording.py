@@ -1,4 +1,4 @@
-"""The recording folder (DESIGN.md): what the synthetic generator writes and real data is
+"""The recording folder (docs/DESIGN.md): what the synthetic generator writes and real data is
 converted to.
 
 ::

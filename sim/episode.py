@@ -34,6 +34,7 @@ from tqdm import tqdm
 from controllers.base import CartesianReference, ControllerDiagnostics, RobotState
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT
 from controllers.sawing_fsm import Phase, SawingFSM, SawReference
+from framework.compile_notice import compile_notice
 from framework.config.loader import LoadedConfig
 from framework.errors import StiffcastError
 from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
@@ -70,6 +71,22 @@ def limit_flags(tau, tau_previous, tau_max, rate_step) -> tuple[bool, bool]:
         over_limit |= abs(tau[i]) > tau_max[i] + LIMIT_TOLERANCE
         over_rate |= abs(tau[i] - tau_previous[i]) > rate_step + LIMIT_TOLERANCE
     return over_limit, over_rate
+
+
+#: Ticks run before the progress bar starts: the first ticks compile the 1 kHz kernels on a
+#: fresh install (≈ 40 s here, once; later runs load them from the cache).
+WARM_UP_TICKS = 2
+def warm_up(loaded: LoadedConfig) -> None:
+    """Build an episode of ``loaded`` and run its first ticks, so that the kernels it needs are
+    compiled and cached before parallel workers (or a progress bar) start."""
+    with compile_notice():
+        episode = Episode(loaded)
+        try:
+            episode._reset()
+            for k in range(WARM_UP_TICKS):
+                episode.tick(k)
+        finally:
+            episode.close()
 
 
 class PluginFault(Exception):
@@ -174,6 +191,7 @@ class Episode:
         self.fault_kind: str | None = None
         self.plugin_fault_at: float | None = None
         self.ticks_run = 0
+        self._timed_from = 0  # the first tick the real-time factor counts
 
     def close(self) -> None:
         self.world.close()
@@ -182,9 +200,15 @@ class Episode:
     def run(self, progress: bool = False) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Run every tick (or until ``PLUGIN_FAULT_STOP`` after a plugin fault); (log, metrics)."""
         self._reset()
+        warm = min(WARM_UP_TICKS, self.n_ticks)
+        with compile_notice():
+            for k in range(warm):
+                self.tick(k)
+        self.ticks_run = self._timed_from = warm  # the real-time factor leaves out compiling
         start = time.perf_counter()
-        for k in tqdm(range(self.n_ticks), desc=self.config.name, unit="tick", unit_scale=True,
-                      mininterval=0.5, disable=not progress, leave=False):  # fmt: skip
+        for k in tqdm(range(warm, self.n_ticks), desc=self.config.name, unit="tick",
+                      unit_scale=True, mininterval=0.5, disable=not progress, leave=False,
+                      initial=warm, total=self.n_ticks):  # fmt: skip
             self.tick(k)
             self.ticks_run = k + 1
             if self.plugin_fault_at is not None and k * self.dt >= (
@@ -419,6 +443,7 @@ class Episode:
             self._set_fault(f"episode ended in phase {self.fsm.phase.value} after {strokes} of "
                             f"{self.config.task.strokes} strokes (duration too short)", "task")  # fmt: skip
         simulated = self.ticks_run * self.dt
+        timed = (self.ticks_run - self._timed_from) * self.dt
         safety = {"robots": {a.name: a.safety.counts.as_dict() for a in self.arms}}
         for key in self.arms[0].safety.counts.as_dict():
             safety[key] = sum(a.safety.counts.as_dict()[key] for a in self.arms)
@@ -428,7 +453,7 @@ class Episode:
             arrays,
             stable=self.fault_kind != "instability",
             strokes_done=strokes,
-            real_time_factor=simulated / wall if wall > 0 else math.inf,
+            real_time_factor=timed / wall if wall > 0 else math.inf,
             torque_limit_violations=self.limit_violations,
             torque_rate_violations=self.rate_violations,
             qp_infeasible_ticks=self.infeasible_ticks,
@@ -453,7 +478,8 @@ class Episode:
 
 def simulate(loaded: LoadedConfig, progress: bool = False) -> tuple[dict[str, np.ndarray], dict]:
     """Run one episode; return (log arrays, metrics)."""
-    episode = Episode(loaded)
+    with compile_notice():
+        episode = Episode(loaded)
     try:
         return episode.run(progress)
     finally:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from framework.compile_notice import compile_notice
 from framework.config.loader import LoadedConfig, expand_sweep
 
 
@@ -32,4 +33,6 @@ def preflight(loaded: LoadedConfig) -> Preflight:
 
     points = len(expand_sweep(loaded)) if loaded.config.sweep else 0
     episodes = len(check_campaign(loaded)) if loaded.config.campaign else 0
-    return Preflight(points, episodes, warnings(stiffness_along_plan(loaded)))
+    with compile_notice():  # the sources' first queries compile the GMR on a fresh install
+        profiles = stiffness_along_plan(loaded)
+    return Preflight(points, episodes, warnings(profiles))

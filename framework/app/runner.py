@@ -2,7 +2,7 @@
 
 The physics lives in ``sim``; the runner only wires: it writes ``config.resolved.yaml``, calls
 the backend (which writes ``log.npz`` and ``figures/*.png`` and returns the metrics), checks the
-metrics against DESIGN.md's keys and writes ``metrics.json`` — all inside an atomic run folder.
+metrics against docs/DESIGN.md's keys and writes ``metrics.json`` — all inside an atomic run folder.
 """
 
 from __future__ import annotations
@@ -108,14 +108,31 @@ def run_point(job: PointJob) -> dict[str, Any]:
 
 def run_jobs(jobs: list[PointJob], executor: Executor | None, progress: bool,
              description: str) -> dict[int, dict[str, Any]]:  # fmt: skip
-    """Every job on ``executor`` (default: serial), with one progress bar over all of them."""
+    """Every job on ``executor`` (default: serial), with one progress bar over all of them;
+    simulated jobs are warmed up first (:func:`warm_up_simulation`)."""
     executor = executor or SerialExecutor()
+    warm_up_simulation(jobs)
     results = {}
     with tqdm(total=len(jobs), desc=description, unit="run", disable=not progress) as bar:
         for job, result in executor.run(run_point, jobs):
             results[job.index] = result
             bar.update(1)
     return results
+
+
+def warm_up_simulation(jobs: list[PointJob]) -> None:
+    """Compile (or load from the cache) the kernels of each distinct plugin combination of the
+    simulated jobs here, once, before workers start: on a fresh install they would otherwise
+    each compile them behind a progress bar."""
+    seen = set()
+    for job in jobs:
+        cfg = job.loaded.config
+        plugins = (cfg.controller.plugin, cfg.stiffness.A.plugin, cfg.stiffness.B.plugin)
+        if job.backend is simulation_backend and plugins not in seen:
+            seen.add(plugins)
+            from sim.episode import warm_up
+
+            warm_up(job.loaded)
 
 
 SWEEP_CONFIG = "sweep.yaml"

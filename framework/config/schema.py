@@ -1,4 +1,4 @@
-"""Pydantic models of an experiment file (DESIGN.md "Experiment config").
+"""Pydantic models of an experiment file (docs/DESIGN.md "Experiment config").
 
 Every model forbids unknown keys and non-finite numbers (NaN, ±inf); ranges are physical (no
 negative stiffness, friction or mass, positive durations, at most an hour simulated). SI units throughout: m, s, kg, N, N/m, rad unless a key says
@@ -157,7 +157,7 @@ class RobotConfig(Strict):
 
 
 class RobotsConfig(Strict):
-    """Robot A stands at the −y end of the saw, robot B at the +y end (DESIGN.md)."""
+    """Robot A stands at the −y end of the saw, robot B at the +y end (docs/DESIGN.md)."""
 
     A: RobotConfig
     B: RobotConfig

@@ -1,4 +1,4 @@
-"""The one-way layers of DESIGN.md hold, and `make lint` would catch a violation."""
+"""The one-way layers of docs/DESIGN.md hold, and `make lint` would catch a violation."""
 
 from __future__ import annotations
 

@@ -9,6 +9,7 @@ can only find the bundled configs and data inside the installed package.
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -40,9 +41,13 @@ def test_every_package_is_listed_in_pyproject():
 def installed(tmp_path_factory) -> Path:
     """A venv with the built wheel of this checkout; returns its bin folder."""
     root = tmp_path_factory.mktemp("wheel")
-    run = lambda *cmd: subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600)  # noqa: E731
+    run = lambda *cmd: subprocess.run(cmd, check=True, capture_output=True, text=True)  # noqa: E731
+    # built from a copy: setuptools leaves build/ and *.egg-info/ in the tree it builds
+    source = root / "source"
+    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
+        ".venv", ".git", "runs", "build", "*.egg-info", "__pycache__", ".*_cache"))  # fmt: skip
     run(sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-        "-w", str(root / "dist"), str(REPO))  # fmt: skip
+        "-w", str(root / "dist"), str(source))  # fmt: skip
     (wheel,) = (root / "dist").glob("stiffcast-*.whl")
     env_dir = root / "venv"
     venv.create(env_dir, with_pip=False)
@@ -61,8 +66,9 @@ def installed(tmp_path_factory) -> Path:
 def test_demo_runs_from_the_installed_wheel(installed, tmp_path):
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
+    # no wall-clock limit: a loaded CI machine takes what it takes (CI's own limit applies)
     out = subprocess.run([str(installed / "stiffcast"), "demo", "-o", "demo-out", "-q"],
-                         cwd=elsewhere, capture_output=True, text=True, timeout=1200)  # fmt: skip
+                         cwd=elsewhere, capture_output=True, text=True)  # fmt: skip
     assert out.returncode == 0, out.stdout + out.stderr
     assert str(REPO) not in out.stdout  # nothing came from the checkout
     assert "[FAIL]" not in out.stdout
@@ -78,3 +84,20 @@ def test_demo_runs_from_the_installed_wheel(installed, tmp_path):
     e2b = next(result.glob("e2_learned_y-*"))
     metrics = json.loads((e2b / "metrics.json").read_text())
     assert metrics["stable"] and metrics["completed"] and metrics["puller_led_fraction"] >= 0.8
+
+
+def test_bundled_experiments_by_name_and_copied_from_the_wheel(installed, tmp_path):
+    """From any folder: list the bundled experiments, validate one by name, copy them (with
+    the data they use) and validate the copy."""
+    stiffcast = lambda *a: subprocess.run([str(installed / "stiffcast"), *a], cwd=tmp_path,  # noqa: E731
+                                          capture_output=True, text=True)  # fmt: skip
+    listed = stiffcast("configs")
+    assert listed.returncode == 0 and "e2_learned_y" in listed.stdout and "_base" not in listed.stdout
+    by_name = stiffcast("validate", "e2_learned_y")
+    assert by_name.returncode == 0, by_name.stderr
+    assert str(REPO) not in by_name.stdout
+    assert stiffcast("configs", "--copy", "mine").returncode == 0
+    copied = stiffcast("validate", "mine/configs/e2_learned_y.yaml")
+    assert copied.returncode == 0, copied.stderr
+    assert (tmp_path / "mine" / "data" / "model_A.npz").is_file()
+

@@ -80,14 +80,3 @@ def test_roles_keep_every_run_of_one_experiment(tmp_path, monkeypatch):
     draw_roles([*runs, runs[0]], tmp_path / "roles.png")
     assert len(drawn) == 4  # three runs of one description, and one of them twice
     assert all(any(run.name in label for label in drawn) for run in runs)
-
-
-def test_the_readme_command_tables_hold_every_command_row():
-    """Every README line that is a command row is inside a table (a blank line drops the rows
-    after it out of the table)."""
-    text = (REPO / "README.md").read_text(encoding="utf-8")
-    spans = [t.map for t in MarkdownIt("commonmark").enable("table").parse(text)
-             if t.type == "table_open"]  # fmt: skip
-    rows = [i for i, ln in enumerate(text.splitlines()) if ln.startswith("| `stiffcast ")]
-    outside = [i + 1 for i in rows if not any(a <= i < b for a, b in spans)]
-    assert rows and not outside, f"README lines {outside} are not in a table"

@@ -78,7 +78,7 @@ def arm(body: Body, wrist: np.ndarray, side: float, far_end_y: float, t: np.ndar
 
 def sawing_demonstration(seed: int, noise: float = 0.0, duration: float = 30.0,
                          rate: float = 30.0) -> KeypointTracks:  # fmt: skip
-    """Tracks of subjects A and B (DESIGN.md contract) with keypoint noise σ = ``noise`` [m]."""
+    """Tracks of subjects A and B (docs/DESIGN.md contract) with keypoint noise σ = ``noise`` [m]."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration, 1.0 / rate)
     s = saw_displacement(t, rng)

@@ -24,6 +24,6 @@ def models(tracks_file, tmp_path_factory):
         for subject in ("A", "B"):
             path = folder / f"{subject}_{rep}.npz"
             model, report, data = learn_subject(tracks_file, subject, path, representation=rep,
-                                                components=6, seed=0)  # fmt: skip
+                                                components=6, seed=0, inputs=("y", "z"))  # fmt: skip
             out[subject, rep] = (path, model, report, data)
     return out

@@ -90,3 +90,14 @@ def test_tampered_pickled_and_corrupt_files_are_refused(models, tmp_path):
         load_model(tmp_path / "empty.npz")
     with pytest.raises(ModelFileError, match="not found"):
         load_model(tmp_path / "none.npz")
+
+
+def test_the_data_chooses_the_inputs_by_their_spread():
+    """y, z where both vary; y alone where z spans under a quarter of y (and the reason)."""
+    from learning.learn import choose_inputs
+
+    rng = np.random.default_rng(0)
+    y = rng.uniform(-0.65, -0.35, 400)
+    assert choose_inputs(np.column_stack([y, 1.0 + rng.uniform(-0.1, 0.1, 400)]))[0] == ("y", "z")
+    inputs, why = choose_inputs(np.column_stack([y, 1.0 + rng.uniform(-0.01, 0.01, 400)]))
+    assert inputs == ("y",) and "z spans 1.9 cm" in why and "y,z forces" in why

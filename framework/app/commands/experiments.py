@@ -154,6 +154,31 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     return 0 if all(r.report.stable for r in rows) else 1
 
 
+def _experiment(text: str):
+    from framework.bundled import experiment_path
+
+    return experiment_path(text)
+
+
+def _cmd_configs(args: argparse.Namespace) -> int:
+    import yaml
+
+    from framework.bundled import bundled_configs, copy_bundled
+
+    if args.copy is not None:
+        written = copy_bundled(Path(args.copy))
+        print(f"{len(written)} files copied into {args.copy} (configs/ and data/; existing "
+              f"files kept)")  # fmt: skip
+        return 0
+    for name, path in bundled_configs().items():
+        if name.startswith("_"):
+            continue
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        print(f"{name:<26} {data.get('description', '')}")
+    print("run one by name: stiffcast run NAME; copy them to edit: stiffcast configs --copy DIR")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from framework.app.demo import run_demo
 
@@ -163,7 +188,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     def experiment_parser(name: str, help_: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_, description=help_)
-        p.add_argument("file", help="experiment YAML file")
+        p.add_argument("file", type=_experiment, help="experiment YAML file, or the name of a "
+                       "bundled experiment (`stiffcast configs` lists them)")  # fmt: skip
         p.add_argument(
             "--set",
             action="append",
@@ -223,6 +249,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("list", help="list registered things")
     p.add_argument("what", choices=["plugins"])
     p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("configs", help="list the bundled experiments, or copy them to a folder")
+    p.add_argument("--copy", metavar="DIR", type=output_dir_argument, default=None,
+                   help="copy the bundled configs and the data they use into DIR/configs, DIR/data")  # fmt: skip
+    p.set_defaults(func=_cmd_configs)
 
     p = sub.add_parser("demo", help="the end-to-end demonstration that `make demo` runs")
     p.add_argument("-o", "--output", type=output_dir_argument, default="runs/demo",

@@ -56,8 +56,10 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         model, report, _ = learn_subject(
             args.tracks, args.subject, args.output, subject_parameters(args.parameters),
             args.representation, components, seed=args.seed, progress=lambda _msg: bar.update(1),
-            inputs=INPUT_SETS[args.inputs],
+            inputs=None if args.inputs == "auto" else INPUT_SETS[args.inputs],
         )  # fmt: skip
+    if report.inputs_note:
+        print(report.inputs_note)
     bic = ", ".join(f"K={k}: {v:.0f}" for k, v in report.fit.bic.items())
     print(f"subject {args.subject}: {report.strokes} strokes, {report.samples} samples, "
           f"representation {model.representation}")  # fmt: skip
@@ -161,8 +163,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--representation", choices=["cholesky", "spd"], default="cholesky")
     p.add_argument("--components", type=positive_int, default=None,
                    help="fix K ≥ 1 (default: the lowest BIC over 2..10)")  # fmt: skip
-    p.add_argument("--inputs", choices=["y,z", "y"], default="y,z",
-                   help="wrist coordinates the model takes as input (default y,z as the paper)")  # fmt: skip
+    p.add_argument("--inputs", choices=["auto", "y,z", "y"], default="auto",
+                   help="wrist coordinates the model takes as input (default auto: y,z as the "
+                        "paper, y alone where the demonstration's z hardly varies; says which)")  # fmt: skip
     p.add_argument("--parameters", default="paper-default", help="named CDS parameter set")
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
