@@ -15,8 +15,15 @@ from typing import Any
 
 from framework.errors import StiffcastError, short
 
-__all__ = ["InputLimitError", "check_array_size", "check_document", "parse_json", "parse_yaml",
-           "regular_file", "short"]
+__all__ = [
+    "InputLimitError",
+    "check_array_size",
+    "check_document",
+    "parse_json",
+    "parse_yaml",
+    "regular_file",
+    "short",
+]
 
 #: Largest array stiffcast reads from a data file [bytes] (1 GiB: a 60 s 30 Hz tracks file is
 #: ≈ 100 KB, a model file a few KB).

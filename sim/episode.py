@@ -76,6 +76,8 @@ def limit_flags(tau, tau_previous, tau_max, rate_step) -> tuple[bool, bool]:
 #: Ticks run before the progress bar starts: the first ticks compile the 1 kHz kernels on a
 #: fresh install (≈ 40 s here, once; later runs load them from the cache).
 WARM_UP_TICKS = 2
+
+
 def warm_up(loaded: LoadedConfig) -> None:
     """Build an episode of ``loaded`` and run its first ticks, so that the kernels it needs are
     compiled and cached before parallel workers (or a progress bar) start."""
@@ -459,8 +461,10 @@ class Episode:
             qp_infeasible_ticks=self.infeasible_ticks,
             extra={
                 "completed": completed,
-                "plugins": {"controller": self.config.controller.plugin,
-                            "stiffness": {a.name: a.source_name for a in self.arms}},
+                "plugins": {
+                    "controller": self.config.controller.plugin,
+                    "stiffness": {a.name: a.source_name for a in self.arms},
+                },
                 "joint_limit_violations": self.joint_limit_violations,
                 "fault": self.fault,
                 "fault_kind": self.fault_kind,

@@ -43,18 +43,22 @@ def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -
     axes[0, 0].legend(loc="upper right")
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("t [s]")
-    fig.suptitle(f"{title}: tracking error E = x_d − x and reactive force F = K e + D ė")
+    fig.suptitle(
+        f"{title}: tracking error E = x_d − x and reactive force F = K e + D ė "
+        f"(measured: the applied torque's force at the TCP)"
+    )
     fig.tight_layout()
     paths.append(_save(fig, folder / "tracking_and_forces.png"))
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for i, axis in enumerate("xyz"):
         for r in ("A", "B"):
-            axes[i].plot(
-                t, log[f"{r}_stiffness_reported"][:, i, i], label=f"Robot {r} applied", **STYLE[r]
-            )
-            axes[i].plot(t, log[f"{r}_stiffness_commanded"][:, i, i], alpha=0.4, lw=3,
-                         color=STYLE[r]["color"], label=f"Robot {r} commanded")  # fmt: skip
+            axes[i].plot(t, log[f"{r}_stiffness_commanded"][:, i, i], label=f"Robot {r} commanded",
+                         **STYLE[r])  # fmt: skip
+            reported = log[f"{r}_stiffness_reported"][:, i, i]
+            if np.isfinite(reported).any():  # the controller's own account, where it gives one
+                axes[i].plot(t, reported, alpha=0.4, lw=3, color=STYLE[r]["color"],
+                             label=f"Robot {r} reported applied")  # fmt: skip
         axes[i].set_ylabel(f"K_{axis}{axis} [N/m]")
         _shade_saw_phase(axes[i], log)
         axes[i].grid(alpha=0.3)
@@ -125,7 +129,8 @@ def _save(fig, path: Path) -> Path:
 
 def draw_role_comparison(runs: dict[str, dict[str, np.ndarray]], path: Path) -> Path:
     """E_y and F_y of robots A and B, one column per run (e.g. constant vs learned K_y), with
-    their K_y below — the paper's role-allocation figures side by side."""
+    their commanded K_yy below — the paper's role-allocation figures side by side. F_y is the
+    framework's measured reactive force (:mod:`sim.measured`)."""
     fig, axes = plt.subplots(3, len(runs), figsize=(6 * len(runs), 8), sharex="col", squeeze=False)
     for col, (label, log) in enumerate(runs.items()):
         saw = log["phase"] == PHASE_INDEX[Phase.SAW]
@@ -134,7 +139,7 @@ def draw_role_comparison(runs: dict[str, dict[str, np.ndarray]], path: Path) -> 
         for r in ("A", "B"):
             axes[0, col].plot(t, log[f"{r}_error"][sel, 1], label=f"Robot {r}", **STYLE[r])
             axes[1, col].plot(t, log[f"{r}_reactive_force"][sel, 1], **STYLE[r])
-            axes[2, col].plot(t, log[f"{r}_stiffness_reported"][sel, 1, 1], **STYLE[r])
+            axes[2, col].plot(t, log[f"{r}_stiffness_commanded"][sel, 1, 1], **STYLE[r])
         axes[0, col].set_title(label)
         axes[0, col].set_ylabel("E_y [m]")
         axes[1, col].set_ylabel("F_y [N]")

@@ -45,7 +45,9 @@ def tcp_wrench_from_torque(
     """F_τ = Λ J M⁻¹ (τ − n(q, q̇)) [N, N·m] (T, 6) in W for rows of q, q̇, τ (T, 7); NaN rows
     where an input is not finite or J is singular."""
     wrench = np.full((len(q), 6), np.nan)
-    for i in np.flatnonzero(np.isfinite(q).all(1) & np.isfinite(dq).all(1) & np.isfinite(tau).all(1)):
+    for i in np.flatnonzero(
+        np.isfinite(q).all(1) & np.isfinite(dq).all(1) & np.isfinite(tau).all(1)
+    ):
         try:
             dyn = compute_arm_dynamics(model, q[i], dq[i])
         except np.linalg.LinAlgError:
@@ -100,5 +102,7 @@ def disagreements(log: dict[str, np.ndarray], robot: str) -> list[str]:
         for stroke, (r, m) in enumerate(zip(reported, measured, strict=True)):
             if _disagree(r, m, floor):
                 source = "measured" if measured_key == "reactive_force" else "commanded"
-                found.append(f"stroke {stroke}: {what} reported {r:.4g} {unit}, {source} {m:.4g} {unit}")
+                found.append(
+                    f"stroke {stroke}: {what} reported {r:.4g} {unit}, {source} {m:.4g} {unit}"
+                )
     return found

@@ -47,7 +47,9 @@ def _run_metrics(path: Path) -> dict[str, Any]:
     try:
         return check_metrics(metrics if isinstance(metrics, dict) else {})
     except RunError as exc:
-        raise StiffcastError(f"{path}: not the metrics of a stiffcast run ({short(str(exc))})") from None
+        raise StiffcastError(
+            f"{path}: not the metrics of a stiffcast run ({short(str(exc))})"
+        ) from None
 
 
 def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:

@@ -57,8 +57,10 @@ def read_yaml(path: Path) -> Raw:
     try:
         text = regular_file(path, "config").read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(path, [("", "file not found (or name a bundled experiment: "
-                                      "`stiffcast configs` lists them)")]) from None
+        raise ConfigError(
+            path,
+            [("", "file not found (or name a bundled experiment: `stiffcast configs` lists them)")],
+        ) from None
     except (OSError, UnicodeDecodeError, InputLimitError) as exc:
         raise ConfigError(path, [("", f"cannot read: {exc}")]) from None
     try:

@@ -145,3 +145,11 @@ def test_too_few_valid_frames_is_an_outcome_not_an_input_error(tmp_path, capsys,
                    "--param", "threshold=0.99", "-q")  # fmt: skip
     assert got == 1, err
     assert "too few valid frames" in err and not out.exists()
+
+
+def test_report_markdown_into_a_new_folder(simulator, tmp_path, capsys):
+    assert cli(capsys, "run", *demo(-4.0), "--root", str(tmp_path / "runs"))[0] == 0
+    (run,) = (tmp_path / "runs").iterdir()
+    got, err = cli(capsys, "report", str(run), "--markdown", str(tmp_path / "new" / "t.md"))
+    assert got == 0, err
+    assert (tmp_path / "new" / "t.md").read_text().startswith("| run |")

@@ -104,7 +104,11 @@ def forged_tracks(tmp: Path) -> Path:
     path = tmp / "forged_tracks.npz"
     with zipfile.ZipFile(DATA / "demo_tracks.npz") as src, zipfile.ZipFile(path, "w") as dst:
         for info in src.infolist():
-            data = forged_npy(tmp, (10**12,)).read_bytes() if info.filename == "A_t.npy" else src.read(info)
+            data = (
+                forged_npy(tmp, (10**12,)).read_bytes()
+                if info.filename == "A_t.npy"
+                else src.read(info)
+            )
             dst.writestr(info.filename, data)
     return path
 

@@ -92,7 +92,9 @@ def test_bundled_experiments_by_name_and_copied_from_the_wheel(installed, tmp_pa
     stiffcast = lambda *a: subprocess.run([str(installed / "stiffcast"), *a], cwd=tmp_path,  # noqa: E731
                                           capture_output=True, text=True)  # fmt: skip
     listed = stiffcast("configs")
-    assert listed.returncode == 0 and "e2_learned_y" in listed.stdout and "_base" not in listed.stdout
+    assert (
+        listed.returncode == 0 and "e2_learned_y" in listed.stdout and "_base" not in listed.stdout
+    )
     by_name = stiffcast("validate", "e2_learned_y")
     assert by_name.returncode == 0, by_name.stderr
     assert str(REPO) not in by_name.stdout
@@ -100,4 +102,3 @@ def test_bundled_experiments_by_name_and_copied_from_the_wheel(installed, tmp_pa
     copied = stiffcast("validate", "mine/configs/e2_learned_y.yaml")
     assert copied.returncode == 0, copied.stderr
     assert (tmp_path / "mine" / "data" / "model_A.npz").is_file()
-

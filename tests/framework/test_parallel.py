@@ -80,6 +80,15 @@ def test_resume_runs_only_the_points_without_a_finished_folder(tmp_path, config_
     assert [
         e["metrics"]["robots"]["A"]["max_abs_error_m"]["z"] for e in resumed.metrics["runs"]
     ] == [-4, -8, -10]
+    # a point whose metrics.json was cut short (a full disk, a kill mid-write) is not done
+    third = next(first.path.glob("unit-02-*"))
+    (third / "metrics.json").write_text('{"stable": tr')
+    (first.path / "summary.json").unlink()
+    CALLS.clear()
+    again = run_sweep(loaded, counting_backend, progress=False, sweep_figures=None,
+                      resume=first.path)  # fmt: skip
+    assert CALLS == [-10]
+    assert again.metrics["failed"] == []
     # a folder of another config is refused
     other = load_config(config_file, ["seed=5"])
     with pytest.raises(StiffcastError, match="another config"):

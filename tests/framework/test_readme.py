@@ -7,6 +7,9 @@ from pathlib import Path
 
 from markdown_it import MarkdownIt
 
+from framework.config import load_config
+from tests.sim.test_plugins_in_episodes import forget_readme_plugins, install_readme_plugins
+
 REPO = Path(__file__).resolve().parents[2]
 README = (REPO / "README.md").read_text(encoding="utf-8")
 
@@ -23,8 +26,37 @@ def test_the_readme_command_tables_hold_every_command_row():
 
 
 def test_every_project_file_the_readme_cites_exists():
-    cited = set(re.findall(r"`((?:framework|controllers|learning|perception|sim|tests|benchmarks|"
-                           r"configs|data|docs)/[\w./-]+\.(?:py|md|yaml|npz|png))`", README))
+    cited = set(
+        re.findall(
+            r"`((?:framework|controllers|learning|perception|sim|tests|benchmarks|"
+            r"configs|data|docs)/[\w./-]+\.(?:py|md|yaml|npz|png))`",
+            README,
+        )
+    )
     cited |= set(re.findall(r"\]\((docs/[\w./-]+)\)", README))
     missing = sorted(c for c in cited if not (REPO / c).exists())
     assert "docs/DESIGN.md" in README and not missing, missing
+
+
+def readme_yaml(marker: str) -> str:
+    text = README
+    start = text.index(f"```yaml\n{marker}\n") + len("```yaml\n")
+    return text[start : text.index("```", start)]
+
+
+def test_the_readme_plugin_config_composes_with_a_bundled_one(tmp_path, monkeypatch):
+    """The README's config, in a copy of the bundled configs, with the README's plugins: valid,
+    and the built-in controller's params from _base.yaml did not follow the switch."""
+    from framework.bundled import copy_bundled
+
+    install_readme_plugins(tmp_path, monkeypatch, controller="jt-impedance")
+    try:
+        copy_bundled(tmp_path / "project")
+        path = tmp_path / "project" / "configs" / "my_e2.yaml"
+        path.write_text(readme_yaml("# configs/my_e2.yaml"))
+        loaded = load_config(path)
+    finally:
+        forget_readme_plugins()
+    assert loaded.raw["controller"] == {"plugin": "jt-impedance", "params": {"mass": 2.5}}
+    assert loaded.raw["stiffness"]["B"] == {"plugin": "ramp", "params": {"k0": 300}}
+    assert loaded.config.stiffness.A.plugin == "gmr-cds"

@@ -40,8 +40,10 @@ def tables(text: str) -> list[list[list[str]]]:
 def run_folder(tmp: Path, name: str, **metrics) -> Path:
     folder = tmp / name
     folder.mkdir()
-    data = {**fake_metrics(0.01), "plugins": {"controller": "jt|custom",
-                                               "stiffness": {"A": "gmr-cds", "B": "constant"}}}
+    data = {
+        **fake_metrics(0.01),
+        "plugins": {"controller": "jt|custom", "stiffness": {"A": "gmr-cds", "B": "constant"}},
+    }
     data.update(metrics)
     (folder / "metrics.json").write_text(json.dumps(data))
     (folder / "config.resolved.yaml").write_text("description: E2b — learned\n")
@@ -50,7 +52,10 @@ def run_folder(tmp: Path, name: str, **metrics) -> Path:
 
 
 def test_the_markdown_table_is_a_table_whatever_its_cells_hold(tmp_path):
-    runs = [run_folder(tmp_path, "a", fault="tilt | 12°"), run_folder(tmp_path, "b", leaders=["A", "B"])]
+    runs = [
+        run_folder(tmp_path, "a", fault="tilt | 12°"),
+        run_folder(tmp_path, "b", leaders=["A", "B"]),
+    ]
     rows = collect_rows(runs)
     (parsed,) = tables(table(rows, markdown=True))
     header, *body = parsed

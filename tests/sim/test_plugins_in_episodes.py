@@ -184,7 +184,9 @@ def test_roles_are_measured_whatever_a_controller_reports(plugins):
     assert silent["leaders"] == silent["leaders_hand_force"]
     assert silent["puller_led_fraction"] >= 0.6  # learned K_y: the puller leads
     assert silent["leaders_reported"] is None and silent["diagnostics_agree"]
-    assert all(v is not None for r in "AB" for v in silent["robots"][r]["mean_abs_force_n"].values())
+    assert all(
+        v is not None for r in "AB" for v in silent["robots"][r]["mean_abs_force_n"].values()
+    )
     _, boast = learned(jt("claims-lead"), undamped)
     assert boast["leaders"] == silent["leaders"]
     assert boast["leaders_reported"] == ["A"] * len(boast["leaders"])
@@ -192,7 +194,9 @@ def test_roles_are_measured_whatever_a_controller_reports(plugins):
     flagged = boast["diagnostics_disagreements"]
     assert len(flagged["A"]) == len(boast["leaders"])  # every stroke of A's claim is flagged
     reported = boast["robots"]["A"]["stroke_mean_abs_force_y_n"]
-    assert all(f"measured {f:.4g} N" in line for f, line in zip(reported, flagged["A"], strict=True))
+    assert all(
+        f"measured {f:.4g} N" in line for f, line in zip(reported, flagged["A"], strict=True)
+    )
 
 
 def test_non_finite_torque_is_a_plugin_fault_and_a_safe_stop(plugins):
@@ -280,13 +284,14 @@ def readme_block(marker: str) -> str:
     return text[start : text.index("```", start)]
 
 
-def test_the_readme_controller_saws_as_written(tmp_path, monkeypatch):
-    """The Jᵀ controller of the README's plugin section, copied verbatim, in a real episode."""
+def install_readme_plugins(tmp_path: Path, monkeypatch, controller: str = "readme-jt") -> None:
+    """The README's two plugin modules, copied verbatim, as an installed distribution (the
+    controller under the name ``controller``, the source as ``ramp``)."""
     dist = tmp_path / "readme_plugin-1.0.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: readme-plugin\nVersion: 1.0\n")
     (dist / "entry_points.txt").write_text(
-        "[stiffcast.controllers]\nreadme-jt = readme_controllers:JtImpedance\n"
+        f"[stiffcast.controllers]\n{controller} = readme_controllers:JtImpedance\n"
         "[stiffcast.stiffness_sources]\nramp = readme_sources:RampStiffness\n"
     )
     (tmp_path / "readme_controllers.py").write_text(readme_block("# mypkg/controllers.py"))
@@ -294,14 +299,23 @@ def test_the_readme_controller_saws_as_written(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     CONTROLLERS.refresh()
     STIFFNESS_SOURCES.refresh()
+
+
+def forget_readme_plugins() -> None:
+    for module in ("readme_controllers", "readme_sources"):
+        sys.modules.pop(module, None)
+    CONTROLLERS.refresh()
+    STIFFNESS_SOURCES.refresh()
+
+
+def test_the_readme_controller_saws_as_written(tmp_path, monkeypatch):
+    """The Jᵀ controller of the README's plugin section, copied verbatim, in a real episode."""
+    install_readme_plugins(tmp_path, monkeypatch)
     try:
         log, m = run("controller={plugin: readme-jt, params: {mass: 2.5}}",
                      "stiffness.B={plugin: ramp, params: {k0: 600, slope: 20}}")  # fmt: skip
     finally:
-        for module in ("readme_controllers", "readme_sources"):
-            sys.modules.pop(module, None)
-        CONTROLLERS.refresh()
-        STIFFNESS_SOURCES.refresh()
+        forget_readme_plugins()
     assert_no_violations(m)
     assert m["stable"] and m["completed"] and m["strokes"] == 3
     for r in ("A", "B"):
