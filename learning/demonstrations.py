@@ -63,6 +63,7 @@ class TrainingSet:
     strokes: list[Stroke]
     stroke_index: np.ndarray  # (N,) which stroke each sample comes from
     phase: np.ndarray  # (N,) normalised time within its stroke, in [0, 1]
+    wrist_yz: np.ndarray  # (N, 2) the wrist's y, z [m] (figures), whatever the inputs
     representation: str
     input_names: tuple[str, ...] = ("y", "z")
 
@@ -145,7 +146,7 @@ def training_set(
             f"subject {subject}: found {len(strokes)} stroke(s) in the wrist motion along y; "
             "at least 2 needed (is y the sawing direction of the task frame?)"
         )
-    wrist_samples, mats, index, phases = [], [], [], []
+    wrist_samples, planes, mats, index, phases = [], [], [], [], []
     s = np.linspace(0.0, 1.0, samples_per_stroke)
     for k, st in enumerate(strokes):
         tt = t[st.start : st.end + 1]
@@ -155,6 +156,8 @@ def training_set(
         Kk = K[st.start : st.end + 1].reshape(len(u), 9)
         Ks = np.stack([np.interp(s, u, Kk[:, j]) for j in range(9)], axis=-1).reshape(-1, 3, 3)
         wrist_samples.append(yz)
+        planes.append(np.stack([np.interp(s, u, wrist[st.start : st.end + 1, axis])
+                                for axis in (1, 2)], axis=-1))  # fmt: skip
         mats.append(0.5 * (Ks + np.swapaxes(Ks, 1, 2)))
         index.append(np.full(samples_per_stroke, k))
         phases.append(s)
@@ -169,6 +172,7 @@ def training_set(
             phase=np.concatenate(phases),
             representation=representation,
             input_names=tuple(inputs),
+            wrist_yz=np.concatenate(planes),
         ),
         series,
     )

@@ -28,13 +28,14 @@ def _ellipses(ax, centres: np.ndarray, K: np.ndarray, color: str, scale: float) 
 
 def draw_ellipses(models: dict[str, StiffnessModel], data: dict[str, TrainingSet], path: Path,
                   every: int = 10) -> Path:  # fmt: skip
-    """Demonstrated CDS (green) and GMR reproduction (blue), projected on y–z, per subject."""
+    """Demonstrated CDS (green) and GMR reproduction (blue), projected on y–z, per subject, at
+    the demonstrated wrist positions (a model on y alone is queried at their y)."""
     fig, axes = plt.subplots(len(models), 2, figsize=(11, 4 * len(models)), squeeze=False)
     for row, (name, model) in enumerate(models.items()):
         ts = data[name]
-        centres = ts.inputs[::every]
+        centres = ts.wrist_yz[::every]  # drawn on the y–z plane whatever the model's inputs
         K_demo = ts.stiffness[::every]
-        K_gmr = decode(model.gmr().predict(centres), model.representation)
+        K_gmr = decode(model.gmr().predict(ts.inputs[::every]), model.representation)
         scale = 0.02 / np.max(np.linalg.eigvalsh(K_demo[:, 1:, 1:]))
         for col, (K, color, title) in enumerate(((K_demo, "tab:green", "demonstrated CDS"),
                                                  (K_gmr, "tab:blue", "GMR reproduction"))):  # fmt: skip

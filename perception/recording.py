@@ -5,7 +5,7 @@ converted to.
 
     intrinsics.yaml            fx, fy, cx, cy, width, height, depth_scale
     timestamps.csv             frame,color_time,depth_time   (seconds)
-    color/000000.png …         8-bit BGR
+    color/000000.png …         8-bit BGR (optional with OpenPose JSON: a depth-only sensor)
     depth/000000.png …         uint16, depth / depth_scale (millimetres for 0.001), 0 = no depth
     openpose/000000_keypoints.json …   optional, OpenPose BODY_25 JSON per colour frame
     camera_pose.yaml           optional, the camera's optical frame in W: rotation (3×3
@@ -14,6 +14,10 @@ converted to.
 Colour and depth are paired by timestamp: each colour frame takes the nearest depth frame within
 ``tolerance`` seconds (default: half the median colour period); colour frames with none are
 dropped and counted.
+
+Without a ``color/`` folder the recording is depth-only (a depth camera with its keypoints in
+``openpose/``): a backend that uses no colour reads it; one that needs colour is told which
+file is missing. With the folder, every frame's colour file must be there.
 
 A video file plus a depth folder is the same layout with the colour frames taken, in order, from
 the video (``video=``) instead of ``color/``; ``timestamps.csv`` then dates the video's frames.
@@ -114,6 +118,7 @@ class RecordingFolder:
         pose = self.path / "camera_pose.yaml"
         self.camera_pose: CameraPose | None = load_camera_pose(pose) if pose.is_file() else None
         self.has_openpose = (self.path / "openpose").is_dir()
+        self.has_color = (self.path / "color").is_dir()
         color_t, depth_t = self._timestamps()
         period = float(np.median(np.diff(color_t))) if len(color_t) > 1 else 1.0
         tol = 0.5 * period if tolerance is None else tolerance
@@ -185,7 +190,7 @@ class RecordingFolder:
         color_path = self.path / "color" / f"{i:06d}.png"
         if color:
             image = read_png(color_path, cv2.IMREAD_COLOR)
-        elif self.video is None and not color_path.is_file():  # not decoded, still required
+        elif self.video is None and self.has_color and not color_path.is_file():  # still required
             raise PerceptionError(f"{color_path}: missing frame")
         path = self.path / "depth" / f"{j:06d}.png"
         raw = read_png(path, cv2.IMREAD_UNCHANGED)

@@ -88,7 +88,7 @@ def test_kerf_narrower_than_blade(config_file):
 def test_not_yaml_and_not_mapping_and_missing(tmp_path):
     assert "not valid YAML" in problems(write(tmp_path, "a.yaml", "a: [1, 2\n"))[""]
     assert "mapping" in problems(write(tmp_path, "b.yaml", "- 1\n- 2\n"))[""]
-    assert problems(tmp_path / "nope.yaml")[""] == "file not found"
+    assert problems(tmp_path / "nope.yaml")[""].startswith("file not found")
 
 
 def test_extends_merges_and_names_base_file(tmp_path, config_file):

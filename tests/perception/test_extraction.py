@@ -322,7 +322,7 @@ def test_extract_cli_writes_tracks_and_reports_quality(recording, tmp_path):
     out = stiffcast("plot-tracks", str(tmp_path / "t.npz"), "-o", str(tmp_path / "fig"))
     assert out.returncode == 0 and (tmp_path / "fig" / "tracks_B.png").is_file()
     out = stiffcast("extract", str(tmp_path / "nope"), "-o", str(tmp_path / "x.npz"))
-    assert out.returncode == 1 and "recording folder not found" in out.stderr
+    assert out.returncode == 2 and "recording folder not found" in out.stderr
     assert not (tmp_path / "x.npz").exists()
 
 

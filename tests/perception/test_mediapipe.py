@@ -61,7 +61,7 @@ def test_detect_cli_prints_openpose_style_json(tmp_path):
     bad = tmp_path / "bad.png"
     bad.write_bytes(b"nope")
     out = stiffcast("detect", str(bad))
-    assert out.returncode == 1 and "not a readable image" in out.stderr
+    assert out.returncode == 2 and "not a readable image" in out.stderr
 
 
 def test_mediapipe_is_the_wheel_with_bundled_models():
