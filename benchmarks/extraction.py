@@ -8,6 +8,8 @@
 2. A 60 s, 30 Hz recording (1800 frames) → keypoint tracks (``openpose``) → the GMR models of
    both subjects: the time a user waits from a recording to the models (the rendering of the
    synthetic recording itself is not counted).
+3. The same 60 s recording with the arm model (``--setting estimator=arm-model``): the
+   extraction, and the fit of both subjects' models within it.
 
 Prints the figures, then one JSON line.
 """
@@ -22,6 +24,7 @@ from pathlib import Path
 
 from framework.keypoint_tracks import save_tracks
 from learning.learn import learn_subject
+from perception.extraction import ExtractionSettings
 from perception.pipeline import extract_recording
 from perception.synthetic_recording import RenderSpec, write_synthetic_recording
 
@@ -65,6 +68,13 @@ def main() -> None:
                        recording_frames=report.subjects["A"].frames)  # fmt: skip
         print(f"60 s recording ({report.subjects['A'].frames} frames) → tracks → models of A, B: "
               f"{total:.1f} s (extraction {extracted:.1f} s, learning {total - extracted:.1f} s)")  # fmt: skip
+        model = ExtractionSettings(estimator="arm-model")
+        extract_recording(warm, "openpose", progress=False, settings=model)
+        start = time.perf_counter()
+        extract_recording(long, "openpose", progress=False, settings=model)
+        figures["recording_extraction_arm_model_s"] = time.perf_counter() - start
+        print(f"the same with the arm model fitted to each subject: "
+              f"{figures['recording_extraction_arm_model_s']:.1f} s")  # fmt: skip
     print(json.dumps(figures))
 
 

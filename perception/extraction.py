@@ -42,6 +42,7 @@ stroke of 1–2 s moves the arm well below 2 Hz.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -55,6 +56,7 @@ from tqdm import tqdm
 
 from framework.keypoint_tracks import KeypointTracks, SubjectTrack
 from perception.anthropometry import disagreement, fuse, implied_height, segment_length_priors
+from perception.arm_model import ArmRecording
 from perception.camera import CameraPose, Intrinsics
 from perception.errors import PerceptionError
 from perception.openpose import ARM_KEYPOINTS
@@ -159,6 +161,13 @@ class ExtractionSettings(pydantic.BaseModel):
     forearm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
         0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65,
     )  # fmt: skip
+    # "rules": the per-frame lifting above with its recording-level corrections; "arm-model":
+    # one model of each arm fitted to the whole recording by robust least squares
+    # (:mod:`perception.arm_model`); the settings above that it does not use are ignored
+    estimator: Literal["rules", "arm-model"] = "rules"
+    # arm-model: a frame is valid when its three keypoints were detected and at least this
+    # fraction of its depth samples is explained by the model (within 3 σ)
+    min_inlier_fraction: pydantic.confloat(ge=0.0, le=1.0) = 0.5
 
     @pydantic.field_validator("surface_offset", "segment_radius")
     @classmethod
@@ -188,6 +197,9 @@ class SubjectQuality:
     height: float | None = None  # [m] given in subjects.yaml
     shoulder_depth: tuple[float, float] | None = None  # [m] joint behind surface (mode, std)
     length_priors: dict[str, tuple[float, float]] | None = None  # [m] from the height
+    # the arm model's fitted constants [m] (value, std) and mean per-frame inlier fraction
+    model_constants: dict[str, tuple[float, float]] | None = None
+    model_confidence: float | None = None
 
     def _fused(self) -> dict[str, tuple[float, float]] | None:
         if self.segment_lengths is None or self.length_priors is None:
@@ -220,6 +232,9 @@ class SubjectQuality:
             body["height_m"] = self.height
             body["segment_length_prior_m"] = {k: list(v) for k, v in self.length_priors.items()}
             body["segment_length_used_m"] = {k: list(v) for k, v in self._fused().items()}
+        if self.model_constants is not None:
+            body["arm_model_m"] = {k: list(v) for k, v in self.model_constants.items()}
+            body["arm_model_inlier_fraction"] = self.model_confidence
         return body
 
     def prior_conflicts(self) -> list[str]:
@@ -253,6 +268,10 @@ class SubjectQuality:
         if self.shoulder_depth is not None:
             m, sd = self.shoulder_depth
             body += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"
+        if self.model_constants is not None:
+            body += "; arm model " + ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                                               for k, (m, sd) in self.model_constants.items())  # fmt: skip
+            body += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"
         if self.height is not None and self._fused() is not None:
             body += (f"; height {self.height:.2f} m from subjects.yaml: priors " +
                      ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
@@ -1385,6 +1404,8 @@ def extract_tracks(
     widths: dict[str, list] = {n: [] for n in seeds}
     unread: dict[int, np.ndarray] = {}  # depth images not read yet (a delay line of half a window)
     half = None  # half the keypoint-smoothing window, once the frame rate is known
+    models = ({n: ArmRecording((intr.fx, intr.fy, intr.cx, intr.cy)) for n in seeds}
+              if settings.estimator == "arm-model" else {})  # fmt: skip
 
     def read(k: int) -> None:
         """Read frame k's depth at each subject's (smoothed) keypoints."""
@@ -1392,6 +1413,8 @@ def extract_tracks(
         for name in seeds:
             if not np.isfinite(arms[name][k][:, :2]).any():
                 readings[name].append(None)
+                if models:
+                    models[name].add(arms[name][k], depth)
                 continue
             arm = arms[name][k]
             if half:
@@ -1399,7 +1422,11 @@ def extract_tracks(
                 window = np.full((2 * half + 1, 3, 3), np.nan)
                 window[lo - k + half : hi - k + half] = arms[name][lo:hi]
                 arm = smoothed_keypoints(window)
-            readings[name].append((arm, *arm_depths(arm, depth, settings)))
+            if models:  # the model's 2D terms take the detections, its depth samples the smoothed
+                models[name].add(arms[name][k], depth, sample_at=arm)
+                readings[name].append((arm,))
+            else:
+                readings[name].append((arm, *arm_depths(arm, depth, settings)))
             if settings.body_model == "measured":
                 widths[name].append(limb_radii(arm, depth, intr))
 
@@ -1429,6 +1456,12 @@ def extract_tracks(
             if settings.body_model == "measured" or seeds[name].body
             else (settings, None, [])
         )
+    if models:
+        if not times:
+            raise PerceptionError("the recording has no usable frames")
+        measured = _fit_arm_models(models, body, widths, quality, times, settings)
+        return _tracks(times, measured, intr, camera_pose, seeds, quality, settings, source,
+                       smooth=False)  # fmt: skip
     # a first lift of every frame measures each subject's shoulder depth behind its surface (the
     # shallowest well-supported mode of where the upper arm's axis put it, :func:`shallowest_mode`)
     # and wrist plane; the second places every shoulder that depth behind its surface — one
@@ -1479,10 +1512,53 @@ def extract_tracks(
             )
     if not times:
         raise PerceptionError("the recording has no usable frames")
+    return _tracks(times, {n: np.array(pts[n]) for n in seeds}, intr, camera_pose, seeds,
+                   quality, settings, source)  # fmt: skip
+
+
+def _fit_arm_models(models: dict[str, ArmRecording], body: dict, widths: dict, quality: dict,
+                    times: list[float], settings: ExtractionSettings) -> dict[str, np.ndarray]:  # fmt: skip
+    """Each subject's arm model fitted to the recording: its joints (T, 3, 3) in the optical
+    frame, NaN in the frames it does not hold valid (keypoints missing, or fewer than
+    ``min_inlier_fraction`` of the depth samples explained). The radii measured from the
+    limbs' silhouettes, where they were, and the height's segment priors, where one was
+    given, replace the adult priors."""
+    dt = 1.0 / frame_rate(np.array(times))
+    out = {}
+    for name, recording in models.items():
+        q, radii = quality[name], body[name]
+        prior = dict(recording.settings.radius_prior)
+        if radii is not None:
+            q.limb_radii = radii
+            q.limb_radii_spread = limb_radius_spread(widths[name], q.unmeasured_radii)
+            for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
+                if part not in q.unmeasured_radii:
+                    prior[key] = (radii[part], prior[key][1])
+        recording.settings = dataclasses.replace(recording.settings, radius_prior=prior)
+        fit = recording.fit(dt, q.length_priors)
+        q.model_constants = fit.constants
+        q.model_confidence = float(np.nanmean(fit.inlier_fraction))
+        kp = np.array(recording.keypoints)
+        keep = np.isfinite(kp[:, :, :2]).all(axis=(1, 2)) & (
+            np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
+        )
+        joints = fit.joints.copy()
+        joints[~keep] = np.nan
+        out[name] = joints
+    return out
+
+
+def _tracks(times: list[float], points: dict[str, np.ndarray], intr: Intrinsics,
+            camera_pose: CameraPose | None, seeds: dict[str, SubjectSeed], quality: dict,
+            settings: ExtractionSettings, source: str,
+            smooth: bool = True) -> tuple[KeypointTracks, ExtractionReport]:  # fmt: skip
+    """Each subject's lifted joints (T, 3, 3, optical frame, NaN where not measured) → the
+    tracks in W: gaps filled (interpolation, the arm model's bones), runs smoothed (``smooth``),
+    invalid frames zeroed, and the report."""
     t = np.array(times)
     frame_name = "W"
     if camera_pose is None and {"A", "B"} <= set(seeds):
-        wrists = [np.nanmean(np.array(pts[n])[:, 2], axis=0) for n in ("A", "B")]
+        wrists = [np.nanmean(points[n][:, 2], axis=0) for n in ("A", "B")]
         camera_pose = task_frame_from_saw_line(*wrists)
         frame_name = "estimated"
     elif camera_pose is None:
@@ -1490,7 +1566,7 @@ def extract_tracks(
     window = smoothing_window(settings.smoothing_cutoff, frame_rate(t))
     subjects = {}
     for name, seed in seeds.items():
-        p = np.array(pts[name])  # (T, 3, 3) optical frame
+        p = points[name]  # (T, 3, 3) optical frame
         if camera_pose is not None:
             p = camera_pose.to_world(p.reshape(-1, 3)).reshape(p.shape)
         measured = np.isfinite(p).all(axis=(1, 2))
@@ -1502,7 +1578,8 @@ def extract_tracks(
             p, valid, settings.max_gap + 1, settings.max_model_gap,
             (bones["upper_arm"][0], bones["forearm"][0]), settings.max_fill_correction,
         )  # fmt: skip
-        p = smooth_runs(p, valid, window)
+        if smooth:  # the arm model is smooth already: its acceleration term
+            p = smooth_runs(p, valid, window)
         p[~valid] = 0.0  # invalid frames carry no NaN into the file (contract: valid mask)
         q.valid, q.filled, q.model_filled = int(valid.sum()), filled, model_filled
         q.longest_gap = longest_run(~valid)

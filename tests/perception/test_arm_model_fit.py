@@ -1,0 +1,218 @@
+"""The arm model fitted to a recording (``perception.arm_model``): its geometry against an
+independent ray tracer, its Jacobian against finite differences, and the fit against drawn arms
+seen by a depth sensor with a real sensor's noise — error growing with depth squared, disparity
+quantisation, flying pixels at the silhouette, holes — and an occluder in front of the elbow."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from perception.arm_model import (
+    ArmFitSettings,
+    ArmRecording,
+    DepthSamples,
+    _Problem,
+    entry_depth,
+    sample_depths,
+)
+from perception.synthetic_recording import _capsule_depth
+
+INTR = (300.0, 300.0, 160.0, 120.0)  # a 320×240 depth camera (Kinect v1 class)
+SIZE = (240, 320)
+
+
+def rays_grid() -> np.ndarray:
+    fx, fy, cx, cy = INTR
+    v, u = np.mgrid[0 : SIZE[0], 0 : SIZE[1]].astype(float)
+    return np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], -1)
+
+
+RAYS = rays_grid()
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_the_entry_depth_is_where_an_independent_tracer_meets_the_capsule(seed):
+    rng = np.random.default_rng(seed)
+    a = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(1.5, 3.5)])
+    b = a + rng.normal(size=3) * rng.uniform(0.1, 0.3)
+    r = rng.uniform(0.02, 0.06)
+    # rays toward the capsule (most hit it, some graze or miss)
+    points = a + rng.uniform(0, 1, (400, 1)) * (b - a) + rng.normal(scale=1.5 * r, size=(400, 3))
+    ray = points / points[:, 2:3]
+    truth = _capsule_depth(ray[:, None], a, b, r)[:, 0]
+    got = entry_depth(
+        ray, np.tile(a, (len(ray), 1)), np.tile(b, (len(ray), 1)), np.full(len(ray), r)
+    )
+    hit = np.isfinite(truth)
+    np.testing.assert_allclose(got[hit], truth[hit], atol=1e-9 * max(a[2], b[2]))
+    # a ray that misses gets the depth of its closest approach to the axis: finite, no NaN
+    assert np.isfinite(got).all()
+
+
+def drawn_arm(rng: np.random.Generator, T: int, dt: float):
+    """A person's arm: lengths and radii drawn, the shoulder 2–3.5 m from the camera, the
+    elbow and wrist swinging (a sawing-like stroke, ~0.5 Hz) with the forearm at times toward
+    the camera."""
+    L_u, L_f = rng.uniform(0.26, 0.34), rng.uniform(0.22, 0.29)
+    r_u, r_f = rng.uniform(0.035, 0.055), rng.uniform(0.03, 0.045)
+    S0 = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.0), rng.uniform(2.0, 3.5)])
+    t = np.arange(T) * dt
+    phase = 2 * np.pi * rng.uniform(0.4, 0.6) * t
+    S = S0 + 0.02 * np.stack([np.sin(phase), 0 * t, np.cos(phase)], 1)
+    up = np.stack([0.3 * np.sin(phase), np.ones(T), -0.4 + 0.3 * np.cos(phase)], 1)
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    E = S + L_u * up
+    fore = np.stack([0.6 * np.cos(phase), 0.3 + 0.2 * np.sin(phase), -0.8 + 0.5 * np.sin(phase)], 1)
+    fore /= np.linalg.norm(fore, axis=1, keepdims=True)
+    W = E + L_f * fore
+    return np.stack([S, E, W], 1), (L_u, L_f, r_u, r_f)
+
+
+def sensor_depth(joints: np.ndarray, radii, rng: np.random.Generator, occluder: bool) -> np.ndarray:
+    """The depth a structured-light sensor would give of the arm (and the torso behind its
+    shoulder): σ = 1.4e-3 Z² noise, quantised in disparity (1/8 px at a 7.5 cm baseline),
+    flying pixels at the silhouette, 5 % holes; an occluding box in front of the elbow when
+    ``occluder``."""
+    S, E, W = joints
+    r_u, r_f = radii
+    depth = np.full(SIZE, np.inf)
+    for a, b, r in (
+        (S, E, r_u),
+        (E, W, r_f),
+        (S + np.array([0.12, 0.1, 0.15]), S + np.array([0.12, 0.6, 0.15]), 0.16),
+    ):
+        depth = np.fmin(depth, np.nan_to_num(_capsule_depth(RAYS, a, b, r), nan=np.inf))
+    if occluder:
+        box = np.abs(RAYS[..., :2] * (E[2] - 0.25) - E[:2]) < 0.07
+        depth[box.all(-1)] = E[2] - 0.25
+    background = np.isinf(depth)
+    depth[background] = 4.5
+    depth = depth + rng.normal(size=SIZE) * 1.4e-3 * depth**2
+    disparity = 300.0 * 0.075 / depth
+    depth = 300.0 * 0.075 / (np.round(disparity * 8) / 8)
+    edge = np.abs(np.diff(depth, axis=1, prepend=depth[:, :1])) > 0.2
+    depth[edge & (rng.random(SIZE) < 0.5)] = np.nan  # flying pixels dropped or averaged
+    mixed = edge & np.isfinite(depth) & (rng.random(SIZE) < 0.5)
+    depth[mixed] = 0.5 * (depth[mixed] + np.roll(depth, 1, axis=1)[mixed])
+    depth[rng.random(SIZE) < 0.05] = np.nan
+    return depth
+
+
+def project(joints: np.ndarray, noise: float, rng) -> np.ndarray:
+    fx, fy, cx, cy = INTR
+    uv = np.stack(
+        [cx + fx * joints[..., 0] / joints[..., 2], cy + fy * joints[..., 1] / joints[..., 2]], -1
+    )
+    uv = uv + rng.normal(scale=noise, size=uv.shape)
+    return np.concatenate([uv, np.ones((*uv.shape[:-1], 1))], -1)
+
+
+def fit_drawn(seed: int, occluded_frames: slice = slice(0, 0), T: int = 90):
+    rng = np.random.default_rng(seed)
+    dt = 1 / 30
+    joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, dt)
+    settings_ = ArmFitSettings(radius_prior={"upper_arm_radius": (r_u, 0.003),
+                                             "forearm_radius": (r_f, 0.003),
+                                             "shoulder_depth": (r_u, 0.005)})  # fmt: skip
+    recording = ArmRecording(INTR, settings_)
+    keypoints = project(joints, 2.0, rng)
+    occluded = np.zeros(T, bool)
+    occluded[occluded_frames] = True
+    for k in range(T):
+        recording.add(keypoints[k], sensor_depth(joints[k], (r_u, r_f), rng, occluded[k]))
+    fit = recording.fit(dt)
+    return joints, fit, (L_u, L_f), occluded
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_a_drawn_arm_is_recovered_through_a_real_sensors_noise(seed):
+    """Joints within 1.5 cm median and 4 cm p95 of the drawn ones (the sensor's own σ at 3 m is
+    ≈ 1.3 cm, its disparity step ≈ 5 cm), the bones within 1.5 cm, every frame explained."""
+    joints, fit, (L_u, L_f), _ = fit_drawn(seed)
+    err = np.linalg.norm(fit.joints - joints, axis=2)
+    assert np.median(err) < 0.015, np.median(err, axis=0)
+    assert np.percentile(err, 95) < 0.04, np.percentile(err, 95, axis=0)
+    assert fit.constants["upper_arm"][0] == pytest.approx(L_u, abs=0.015)
+    assert fit.constants["forearm"][0] == pytest.approx(L_f, abs=0.015)
+    assert 0 < fit.constants["upper_arm"][1] < 0.01  # its uncertainty is stated, and small
+    assert np.nanmin(fit.inlier_fraction) > 0.5
+
+
+def test_an_occluder_in_front_of_the_elbow_costs_a_bounded_amount():
+    """A box 25 cm in front of the elbow for a third of the frames: those elbows stay where
+    the arm's visible surfaces and bones put them (within 4 cm), not on the box; the frames'
+    confidence drops."""
+    joints, fit, _, occluded = fit_drawn(21, slice(30, 60))
+    err = np.linalg.norm(fit.joints[:, 1] - joints[:, 1], axis=1)
+    assert np.median(err[occluded]) < 0.04, np.median(err[occluded])
+    assert np.nanmedian(fit.inlier_fraction[occluded]) < np.nanmedian(
+        fit.inlier_fraction[~occluded]
+    )
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_the_jacobian_is_the_residuals_derivative(seed):
+    rng = np.random.default_rng(seed)
+    T = 6
+    joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, 1 / 30)
+    keypoints = project(joints, 1.0, rng)
+    depths = [sensor_depth(joints[k], (r_u, r_f), rng, False) for k in range(T)]
+    s = ArmFitSettings()
+    radius_px = np.full((T, 2), 4.0)
+    samples = sample_depths(keypoints, depths, *INTR, s, radius_px)
+    problem = _Problem(keypoints, samples, INTR, 1 / 30, s, s.length_prior)
+    x = np.concatenate([joints.ravel(), [L_u, L_f, r_u, r_f, 0.05]]) + rng.normal(
+        0, 0.003, 9 * T + 5
+    )
+    analytic = problem.jacobian(x).toarray()
+    numeric = np.empty_like(analytic)
+    for i in range(len(x)):
+        e = np.zeros(len(x))
+        e[i] = 1e-6
+        numeric[:, i] = (problem.residuals(x + e) - problem.residuals(x - e)) / 2e-6
+    scale = np.abs(numeric).max()
+    # a sample whose ray grazes its capsule changes branch within the difference step
+    close = np.isclose(analytic, numeric, rtol=1e-4, atol=1e-6 * scale)
+    assert close.mean() > 0.999
+
+
+def test_no_depth_reading_is_an_error_not_nan():
+    recording = ArmRecording(INTR)
+    kp = np.array([[100.0, 100.0, 1.0], [120.0, 130.0, 1.0], [140.0, 150.0, 1.0]])
+    recording.add(kp, np.full(SIZE, np.nan))
+    with pytest.raises(ValueError, match="no frame has a keypoint with a depth reading"):
+        recording.fit(1 / 30)
+
+
+def test_samples_skip_holes_and_pixels_outside_the_image():
+    kp = np.array([[[5.0, 5.0, 1.0], [-40.0, 60.0, 1.0], [150.0, 100.0, 1.0]]])
+    depth = np.full(SIZE, 2.0)
+    depth[:, :10] = np.nan
+    got = sample_depths(kp, [depth], *INTR, ArmFitSettings(), np.full((1, 2), 4.0))
+    assert isinstance(got, DepthSamples) and np.isfinite(got.depth).all() and len(got.depth)
+
+
+def test_the_extractor_runs_the_arm_model_on_a_recording(recording):
+    """``--setting estimator=arm-model`` end to end: every frame valid, the fitted constants in
+    ``S_body``, and the joints where the rules put them to a few cm (on drawn sawing the model
+    is not yet as close as the rules: README "What is left")."""
+    from perception.extraction import ExtractionSettings
+    from perception.pipeline import extract_recording
+
+    folder, truth = recording
+    tracks, report = extract_recording(folder, progress=False,
+                                       settings=ExtractionSettings(estimator="arm-model"))  # fmt: skip
+    for name in ("A", "B"):
+        s, g = tracks.subjects[name], truth.subjects[name]
+        assert s.valid.mean() >= 0.9
+        for kp in ("shoulder", "elbow", "wrist"):
+            e = np.linalg.norm(getattr(s, kp)[s.valid] - getattr(g, kp)[s.valid], axis=1)
+            assert np.median(e) < 0.04, (name, kp, np.median(e))
+        lengths = s.body["arm_model_m"]
+        assert set(lengths) >= {"upper_arm", "forearm"} and lengths["upper_arm"][1] > 0
+        assert "arm model" in report.subjects[name].line(name)
