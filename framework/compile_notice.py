@@ -27,8 +27,11 @@ def compile_notice() -> Iterator[None]:
     def notice() -> None:
         if not _shown.is_set():
             _shown.set()
-            print("stiffcast: compiling the 1 kHz kernels (once per install, about a minute)…",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                "stiffcast: compiling the 1 kHz kernels (once per install, about a minute)…",
+                file=sys.stderr,
+                flush=True,
+            )
 
     timer = threading.Timer(COMPILE_NOTICE_AFTER, notice)
     timer.daemon = True

@@ -50,8 +50,9 @@ def regular_file(path: str | Path, what: str = "input file") -> Path:
     return path
 
 
-def check_array_size(shape: tuple[int, ...], itemsize: int, available: int, path: Path,
-                     name: str) -> None:  # fmt: skip
+def check_array_size(
+    shape: tuple[int, ...], itemsize: int, available: int, path: Path, name: str
+) -> None:
     """A stored array's header (``shape``, ``itemsize``) against the bytes that hold it and
     :data:`MAX_ARRAY_BYTES`, before any is allocated."""
     count = 1
@@ -59,11 +60,15 @@ def check_array_size(shape: tuple[int, ...], itemsize: int, available: int, path
         count *= int(n)
     nbytes = count * int(itemsize)
     if nbytes > MAX_ARRAY_BYTES:
-        raise InputLimitError(f"{path}: '{name}' declares {nbytes:,} bytes of data, more than the "
-                              f"{MAX_ARRAY_BYTES:,} stiffcast reads")  # fmt: skip
+        raise InputLimitError(
+            f"{path}: '{name}' declares {nbytes:,} bytes of data, more than the "
+            f"{MAX_ARRAY_BYTES:,} stiffcast reads"
+        )
     if nbytes > available:
-        raise InputLimitError(f"{path}: '{name}' declares {nbytes:,} bytes of data but the file "
-                              f"holds {available:,}: truncated or corrupt")  # fmt: skip
+        raise InputLimitError(
+            f"{path}: '{name}' declares {nbytes:,} bytes of data but the file "
+            f"holds {available:,}: truncated or corrupt"
+        )
 
 
 def check_document(data: Any, path: Path | str) -> Any:
@@ -83,8 +88,10 @@ def check_document(data: Any, path: Path | str) -> Any:
             raise InputLimitError(f"{path}: nested more than {MAX_NESTING} levels deep")
         values += len(children)
         if values > MAX_VALUES:
-            raise InputLimitError(f"{path}: holds more than {MAX_VALUES:,} values (as expanded; "
-                                  f"YAML aliases count each time they are used)")  # fmt: skip
+            raise InputLimitError(
+                f"{path}: holds more than {MAX_VALUES:,} values (as expanded; "
+                f"YAML aliases count each time they are used)"
+            )
         stack.extend((child, depth + 1) for child in children)
     return data
 

@@ -123,8 +123,16 @@ class DepthSamples:
     depth: np.ndarray
 
 
-def sample_depths(keypoints: np.ndarray, depths, fx: float, fy: float, cx: float, cy: float,
-                  settings: ArmFitSettings, radius_px: np.ndarray) -> DepthSamples:  # fmt: skip
+def sample_depths(
+    keypoints: np.ndarray,
+    depths,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    settings: ArmFitSettings,
+    radius_px: np.ndarray,
+) -> DepthSamples:
     """Pixels along and across each detected segment, and around the shoulder, with their
     depth (NaN and 0 readings dropped). ``keypoints`` (T, 3, 3) u, v, c (NaN: missing);
     ``depths[t]`` the frame's depth image [m] (NaN: no reading); ``radius_px`` (T, 2) each
@@ -142,8 +150,11 @@ def sample_depths(keypoints: np.ndarray, depths, fx: float, fy: float, cx: float
             if n < 1.0:
                 continue
             normal = np.array([-d[1], d[0]]) / n
-            pts = (uv[a] + along[:, None, None] * d
-                   + (across[None, :, None] * radius_px[t, part]) * normal).reshape(-1, 2)  # fmt: skip
+            pts = (
+                uv[a]
+                + along[:, None, None] * d
+                + (across[None, :, None] * radius_px[t, part]) * normal
+            ).reshape(-1, 2)
             frames.append(np.full(len(pts), t))
             parts.append(np.full(len(pts), part))
             us.append(pts[:, 0])
@@ -208,8 +219,11 @@ def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius):
         along = (side * rx - ax) * wx + (side * ry - ay) * wy + (side * rz - az) * wz
         if 0.0 <= along <= length:
             hit = side
-    hit = min(hit, _sphere_z(rx, ry, rz, ax, ay, az, radius, np.inf),
-              _sphere_z(rx, ry, rz, bx, by, bz, radius, np.inf))  # fmt: skip
+    hit = min(
+        hit,
+        _sphere_z(rx, ry, rz, ax, ay, az, radius, np.inf),
+        _sphere_z(rx, ry, rz, bx, by, bz, radius, np.inf),
+    )
     return hit if np.isfinite(hit) else side
 
 
@@ -222,8 +236,18 @@ def entry_depth(ray: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarra
     along its axis) meets its near end sphere."""
     out = np.empty(len(ray))
     for i in range(len(ray)):
-        out[i] = _capsule_z(ray[i, 0], ray[i, 1], ray[i, 2], a[i, 0], a[i, 1], a[i, 2],
-                            b[i, 0], b[i, 1], b[i, 2], radius[i])  # fmt: skip
+        out[i] = _capsule_z(
+            ray[i, 0],
+            ray[i, 1],
+            ray[i, 2],
+            a[i, 0],
+            a[i, 1],
+            a[i, 2],
+            b[i, 0],
+            b[i, 1],
+            b[i, 2],
+            radius[i],
+        )
     return out
 
 
@@ -237,8 +261,15 @@ def entry_depth_gradient(ray, a, b, radius) -> tuple[np.ndarray, np.ndarray]:
     h = 1e-6
     p = np.empty(7)
     for i in range(n):
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6] = (a[i, 0], a[i, 1], a[i, 2], b[i, 0], b[i, 1],
-                                                    b[i, 2], radius[i])  # fmt: skip
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6] = (
+            a[i, 0],
+            a[i, 1],
+            a[i, 2],
+            b[i, 0],
+            b[i, 1],
+            b[i, 2],
+            radius[i],
+        )
         rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
         z[i] = _capsule_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
         for k in range(7):
@@ -257,8 +288,16 @@ def sphere_entry_depth(ray: np.ndarray, centre: np.ndarray, radius: np.ndarray) 
     approach to the centre (continuous at the tangent)."""
     out = np.empty(len(ray))
     for i in range(len(ray)):
-        out[i] = _sphere_z(ray[i, 0], ray[i, 1], ray[i, 2], centre[i, 0], centre[i, 1],
-                           centre[i, 2], radius[i], np.nan)  # fmt: skip
+        out[i] = _sphere_z(
+            ray[i, 0],
+            ray[i, 1],
+            ray[i, 2],
+            centre[i, 0],
+            centre[i, 1],
+            centre[i, 2],
+            radius[i],
+            np.nan,
+        )
     return out
 
 
@@ -287,8 +326,15 @@ def sphere_entry_gradient(ray, centre, radius) -> tuple[np.ndarray, np.ndarray]:
 class _Problem:
     """Residuals of the arm model for :func:`scipy.optimize.least_squares`."""
 
-    def __init__(self, keypoints, samples: DepthSamples, intr, dt: float, settings: ArmFitSettings,
-                 length_prior: dict[str, tuple[float, float]]):  # fmt: skip
+    def __init__(
+        self,
+        keypoints,
+        samples: DepthSamples,
+        intr,
+        dt: float,
+        settings: ArmFitSettings,
+        length_prior: dict[str, tuple[float, float]],
+    ):
         self.T = len(keypoints)
         self.k = keypoints
         self.s = samples
@@ -309,8 +355,10 @@ class _Problem:
         J, c = self.unpack(x)
         s = self.s
         # 2D
-        uv = np.stack([self.cx + self.fx * J[..., 0] / J[..., 2],
-                       self.cy + self.fy * J[..., 1] / J[..., 2]], -1)  # fmt: skip
+        uv = np.stack(
+            [self.cx + self.fx * J[..., 0] / J[..., 2], self.cy + self.fy * J[..., 1] / J[..., 2]],
+            -1,
+        )
         r2d = (uv - np.nan_to_num(self.k[:, :, :2])) / self.settings.pixel_sigma
         r2d = (r2d * self.weight[..., None]).ravel()
         # depth
@@ -353,8 +401,9 @@ class _Problem:
             r = np.full(len(sel), c[ci])
             _, g = entry_depth_gradient(s.ray[sel], a, b, r)
             g = g / self.sigma_z[sel, None]  # (m, 7)
-            cc = np.concatenate([col(f[sel], ja), col(f[sel], jb),
-                                 np.full((len(sel), 1), 9 * T + ci)], 1)  # fmt: skip
+            cc = np.concatenate(
+                [col(f[sel], ja), col(f[sel], jb), np.full((len(sel), 1), 9 * T + ci)], 1
+            )
             rows.append(np.repeat(sel, 7))
             cols.append(cc.ravel())
             vals.append(g.ravel())
@@ -373,9 +422,12 @@ class _Problem:
         t_idx, j_idx = np.meshgrid(np.arange(T), np.arange(3), indexing="ij")
         base = 9 * t_idx + 3 * j_idx  # (T, 3)
         ru = r0 + 2 * (3 * t_idx + j_idx)
-        for rr, cc, vv in ((ru, base, w * self.fx / Z), (ru, base + 2, -w * self.fx * X / Z**2),
-                           (ru + 1, base + 1, w * self.fy / Z),
-                           (ru + 1, base + 2, -w * self.fy * Y / Z**2)):  # fmt: skip
+        for rr, cc, vv in (
+            (ru, base, w * self.fx / Z),
+            (ru, base + 2, -w * self.fx * X / Z**2),
+            (ru + 1, base + 1, w * self.fy / Z),
+            (ru + 1, base + 2, -w * self.fy * Y / Z**2),
+        ):
             rows.append(rr.ravel())
             cols.append(cc.ravel())
             vals.append(vv.ravel())
@@ -446,8 +498,9 @@ class ArmRecording:
         settings: noise and prior scales.
     """
 
-    def __init__(self, intr: tuple[float, float, float, float],
-                 settings: ArmFitSettings | None = None):  # fmt: skip
+    def __init__(
+        self, intr: tuple[float, float, float, float], settings: ArmFitSettings | None = None
+    ):
         self.intr = intr
         self.settings = settings or ArmFitSettings()
         prior = {**self.settings.length_prior, **self.settings.radius_prior}
@@ -456,8 +509,9 @@ class ArmRecording:
         self.lifts: list[np.ndarray] = []
         self._samples: list[DepthSamples] = []
 
-    def add(self, keypoints: np.ndarray, depth: np.ndarray,
-            sample_at: np.ndarray | None = None) -> None:  # fmt: skip
+    def add(
+        self, keypoints: np.ndarray, depth: np.ndarray, sample_at: np.ndarray | None = None
+    ) -> None:
         """Frame ``len(self)``: ``keypoints`` (3, 3) u, v, c as detected (NaN: missing), its
         depth image [m] (NaN: no reading), and where to sample it (``sample_at``, e.g. the
         keypoints smoothed over time; default the detections)."""
@@ -468,10 +522,14 @@ class ArmRecording:
         lift = surface_lift(at, depth, self.intr, np.array([c0[4], c0[2], c0[3]]))
         self.lifts.append(lift)
         z = lift[:, 2]
-        radius_px = np.array([[
-            self.intr[0] * c0[2] / np.nanmean(z[:2]) if np.isfinite(z[:2]).any() else 4.0,
-            self.intr[0] * c0[3] / np.nanmean(z[1:]) if np.isfinite(z[1:]).any() else 3.0,
-        ]])  # fmt: skip
+        radius_px = np.array(
+            [
+                [
+                    self.intr[0] * c0[2] / np.nanmean(z[:2]) if np.isfinite(z[:2]).any() else 4.0,
+                    self.intr[0] * c0[3] / np.nanmean(z[1:]) if np.isfinite(z[1:]).any() else 3.0,
+                ]
+            ]
+        )
         one = sample_depths(at[None], [depth], *self.intr, self.settings, radius_px)
         self._samples.append(DepthSamples(one.frame + t, one.part, one.ray, one.depth))
 
@@ -495,8 +553,12 @@ class ArmRecording:
                 if not ok.any():
                     raise ValueError("no frame has a keypoint with a depth reading")
                 J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
-        samples = DepthSamples(*(np.concatenate([getattr(p, f) for p in self._samples])
-                                 for f in ("frame", "part", "ray", "depth")))  # fmt: skip
+        samples = DepthSamples(
+            *(
+                np.concatenate([getattr(p, f) for p in self._samples])
+                for f in ("frame", "part", "ray", "depth")
+            )
+        )
         problem = _Problem(keypoints, samples, self.intr, dt, settings, length_prior)
         J0 = search_along_rays(problem, J0, c0)
         x0 = np.concatenate([J0.ravel(), c0])
@@ -537,8 +599,14 @@ def search_along_rays(
     s, T, K = problem.s, problem.T, len(RAY_SEARCH)
     J = J0.copy()
     kp = problem.k
-    rays = np.stack([(kp[..., 0] - problem.cx) / problem.fx, (kp[..., 1] - problem.cy) / problem.fy,
-                     np.ones(kp.shape[:2])], -1)  # (T, 3, 3)  # fmt: skip
+    rays = np.stack(
+        [
+            (kp[..., 0] - problem.cx) / problem.fx,
+            (kp[..., 1] - problem.cy) / problem.fy,
+            np.ones(kp.shape[:2]),
+        ],
+        -1,
+    )  # (T, 3, 3)
     seen = np.isfinite(rays).all(-1)
     sigma_b = problem.settings.bone_sigma
     segments = ((0, 1, 2, 0, 0), (1, 2, 3, 1, 1))  # joints a, b, radius, length, sample part
@@ -556,15 +624,20 @@ def search_along_rays(
                 f = s.frame[sel]
                 pa = cand[f] if j == a else np.broadcast_to(other[f][:, None], (len(sel), K, 3))
                 pb = cand[f] if j == b else np.broadcast_to(other[f][:, None], (len(sel), K, 3))
-                zhat = entry_depth(np.repeat(s.ray[sel], K, 0), pa.reshape(-1, 3), pb.reshape(-1, 3),
-                                   np.full(len(sel) * K, c[ci])).reshape(len(sel), K)  # fmt: skip
+                zhat = entry_depth(
+                    np.repeat(s.ray[sel], K, 0),
+                    pa.reshape(-1, 3),
+                    pb.reshape(-1, 3),
+                    np.full(len(sel) * K, c[ci]),
+                ).reshape(len(sel), K)
                 r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
                 np.add.at(cost, f, np.log1p(r**2))
             if j == 0:
                 sel = np.flatnonzero(s.part == 2)
                 f = s.frame[sel]
-                zhat = sphere_entry_depth(np.repeat(s.ray[sel], K, 0), cand[f].reshape(-1, 3),
-                                          np.full(len(sel) * K, c[4])).reshape(len(sel), K)  # fmt: skip
+                zhat = sphere_entry_depth(
+                    np.repeat(s.ray[sel], K, 0), cand[f].reshape(-1, 3), np.full(len(sel) * K, c[4])
+                ).reshape(len(sel), K)
                 r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
                 np.add.at(cost, f, np.log1p(r**2))
             best = cand[np.arange(T), np.argmin(cost, axis=1)]
@@ -572,9 +645,14 @@ def search_along_rays(
     return J
 
 
-def fit_arm(keypoints: np.ndarray, depths, intr: tuple[float, float, float, float], dt: float,
-            settings: ArmFitSettings | None = None,
-            length_prior: dict[str, tuple[float, float]] | None = None) -> ArmFit:  # fmt: skip
+def fit_arm(
+    keypoints: np.ndarray,
+    depths,
+    intr: tuple[float, float, float, float],
+    dt: float,
+    settings: ArmFitSettings | None = None,
+    length_prior: dict[str, tuple[float, float]] | None = None,
+) -> ArmFit:
     """:class:`ArmRecording` of ``keypoints`` (T, 3, 3) and ``depths`` (T images), fitted."""
     recording = ArmRecording(intr, settings)
     for kp, depth in zip(keypoints, depths, strict=True):

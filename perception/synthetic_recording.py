@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from framework.keypoint_tracks import KeypointTracks, SubjectTrack, save_tracks
 from perception.camera import TYPICAL_INTRINSICS, CameraPose, Intrinsics
+from perception.depth_sensor import SENSORS
 from perception.openpose import BODY25_ARM, person_json
 from perception.recording import RecordingWriter
 from perception.synthetic_motion import SawingMotionSpec, SubjectSpec, synthesize_sawing
@@ -58,7 +59,10 @@ class RenderSpec:
     intrinsics: Intrinsics = TYPICAL_INTRINSICS
     camera_eye: tuple[float, float, float] = (2.4, 0.0, 1.35)  # [m] in W
     camera_target: tuple[float, float, float] = (0.0, 0.0, 1.15)
-    depth_noise: float = 0.0015  # σ = depth_noise·Z² [m]
+    depth_noise: float = 0.0015  # σ = depth_noise·Z² [m] (without a ``sensor``)
+    # a real camera's measurement model instead (:data:`perception.depth_sensor.SENSORS`):
+    # noise ∝ Z², disparity quantisation, flying and missing pixels at silhouettes, range
+    sensor: str | None = None
     hole_fraction: float = 0.20
     keypoint_noise_px: float = 2.0
     dropout: float = 0.03
@@ -408,7 +412,10 @@ def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(
             ha, hb = tracks.subjects["A"].wrist[i], tracks.subjects["B"].wrist[i]
             objects.append(((120, 120, 120), ha, hb, 0.012))  # the saw's back
             draw_capsules(objects, intr, pose, rays, depth, colour, light if spec.shaded else None)
-            noisy = depth + spec.depth_noise * depth**2 * rng.normal(size=depth.shape)
+            if spec.sensor is None:
+                noisy = depth + spec.depth_noise * depth**2 * rng.normal(size=depth.shape)
+            else:
+                noisy = SENSORS[spec.sensor].measure(depth, intr.fx, rng)
             noisy[hole_mask(depth.shape, spec.hole_fraction, spec.hole_blob_px, rng)] = np.nan
             t = float(tracks.subjects["A"].t[i])
             people = openpose_people(

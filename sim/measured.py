@@ -59,8 +59,9 @@ def tcp_wrench_from_torque(
 def add_measured_forces(log: dict[str, np.ndarray], models: dict[str, PandaModel]) -> None:
     """Write each robot's ``S_reactive_force`` (F_τ less F_ff, [N]) into ``log``."""
     for name, model in models.items():
-        wrench = tcp_wrench_from_torque(model, log[f"{name}_q"], log[f"{name}_dq"],
-                                        log[f"{name}_tau"])  # fmt: skip
+        wrench = tcp_wrench_from_torque(
+            model, log[f"{name}_q"], log[f"{name}_dq"], log[f"{name}_tau"]
+        )
         log[f"{name}_reactive_force"] = wrench[:, :3] - log[f"{name}_feedforward"]
 
 

@@ -54,16 +54,20 @@ def demo(force: float) -> list[str]:
 
 def sweep_file(tmp_path: Path, forces) -> Path:
     path = tmp_path / "sweep.yaml"
-    path.write_text(f"extends: {CONFIGS / 'demo.yaml'}\nname: s\noutputs: {{figures: false}}\n"
-                    f"sweep:\n  - {{task.desired_force_z: {list(forces)}}}\n")  # fmt: skip
+    path.write_text(
+        f"extends: {CONFIGS / 'demo.yaml'}\nname: s\noutputs: {{figures: false}}\n"
+        f"sweep:\n  - {{task.desired_force_z: {list(forces)}}}\n"
+    )
     return path
 
 
 def campaign_file(tmp_path: Path, forces) -> Path:
     path = tmp_path / "campaign.yaml"
-    path.write_text(f"extends: {CONFIGS / 'demo.yaml'}\nname: c\noutputs: {{figures: false}}\n"
-                    f"campaign: {{episodes: 6, parameters: {{task.desired_force_z: "
-                    f"{{choice: {list(forces)}}}}}}}\n")  # fmt: skip
+    path.write_text(
+        f"extends: {CONFIGS / 'demo.yaml'}\nname: c\noutputs: {{figures: false}}\n"
+        f"campaign: {{episodes: 6, parameters: {{task.desired_force_z: "
+        f"{{choice: {list(forces)}}}}}}}\n"
+    )
     return path
 
 
@@ -71,11 +75,14 @@ def test_every_code_is_documented():
     assert set(EXIT_CODES) == {0, 1, 2, 3, 130}
 
 
-@pytest.mark.parametrize(("force", "code", "words"), [
-    (-4.0, 0, []),
-    (-8.0, 1, ["ended in a fault (instability)", "saw tilt"]),
-    (-10.0, 3, ["internal error", "the backend crashed"]),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("force", "code", "words"),
+    [
+        (-4.0, 0, []),
+        (-8.0, 1, ["ended in a fault (instability)", "saw tilt"]),
+        (-10.0, 3, ["internal error", "the backend crashed"]),
+    ],
+)
 def test_run(simulator, tmp_path, capsys, force, code, words):
     got, err = cli(capsys, "run", *demo(force), "--root", str(tmp_path))
     assert got == code, err
@@ -91,22 +98,38 @@ def test_run_with_invalid_input(simulator, tmp_path, capsys):
     assert not tmp_path.exists() or not any(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize(("forces", "code"), [([-4.0, -4.0], 0), ([-4.0, -8.0], 1),
-                                              ([-4.0, -8.0, -10.0], 3)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("forces", "code"), [([-4.0, -4.0], 0), ([-4.0, -8.0], 1), ([-4.0, -8.0, -10.0], 3)]
+)
 def test_sweep(simulator, tmp_path, capsys, forces, code):
-    got, err = cli(capsys, "sweep", str(sweep_file(tmp_path, forces)), "--root",
-                   str(tmp_path / "runs"), "--workers", "1", "-q")  # fmt: skip
+    got, err = cli(
+        capsys,
+        "sweep",
+        str(sweep_file(tmp_path, forces)),
+        "--root",
+        str(tmp_path / "runs"),
+        "--workers",
+        "1",
+        "-q",
+    )
     assert got == code, err
     (folder,) = (tmp_path / "runs").iterdir()
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["failed"] == ([2] if code == 3 else [])  # crashed points only
 
 
-@pytest.mark.parametrize(("forces", "code"), [([-4.0], 0), ([-4.0, -8.0], 1),
-                                              ([-4.0, -10.0], 3)])  # fmt: skip
+@pytest.mark.parametrize(("forces", "code"), [([-4.0], 0), ([-4.0, -8.0], 1), ([-4.0, -10.0], 3)])
 def test_campaign(simulator, tmp_path, capsys, forces, code):
-    got, err = cli(capsys, "campaign", str(campaign_file(tmp_path, forces)), "--root",
-                   str(tmp_path / "runs"), "--workers", "1", "-q")  # fmt: skip
+    got, err = cli(
+        capsys,
+        "campaign",
+        str(campaign_file(tmp_path, forces)),
+        "--root",
+        str(tmp_path / "runs"),
+        "--workers",
+        "1",
+        "-q",
+    )
     assert got == code, err
 
 
@@ -115,8 +138,9 @@ def test_validate_and_stability(capsys):
     assert cli(capsys, "validate", str(CONFIGS / "nothing.yaml"))[0] == 2
 
 
-def test_a_full_disk_mid_run_is_one_line_and_nothing_half_written(simulator, tmp_path, capsys,
-                                                                  monkeypatch):  # fmt: skip
+def test_a_full_disk_mid_run_is_one_line_and_nothing_half_written(
+    simulator, tmp_path, capsys, monkeypatch
+):
     import framework.app.runner
 
     def full(path, data):
@@ -141,8 +165,18 @@ def test_too_few_valid_frames_is_an_outcome_not_an_input_error(tmp_path, capsys,
     spec = dataclasses.replace(base, motion=dataclasses.replace(base.motion, duration=0.5))
     write_synthetic_recording(tmp_path / "rec", spec, progress=False)
     out = tmp_path / "tracks.npz"
-    got, err = cli(capsys, "extract", str(tmp_path / "rec"), "-o", str(out), "--min-valid", "1.0",
-                   "--param", "threshold=0.99", "-q")  # fmt: skip
+    got, err = cli(
+        capsys,
+        "extract",
+        str(tmp_path / "rec"),
+        "-o",
+        str(out),
+        "--min-valid",
+        "1.0",
+        "--param",
+        "threshold=0.99",
+        "-q",
+    )
     assert got == 1, err
     assert "too few valid frames" in err and not out.exists()
 

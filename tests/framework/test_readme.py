@@ -18,8 +18,11 @@ def test_the_readme_command_tables_hold_every_command_row():
     """Every README line that is a command row is inside a table (a blank line drops the rows
     after it out of the table)."""
     text = README
-    spans = [t.map for t in MarkdownIt("commonmark").enable("table").parse(text)
-             if t.type == "table_open"]  # fmt: skip
+    spans = [
+        t.map
+        for t in MarkdownIt("commonmark").enable("table").parse(text)
+        if t.type == "table_open"
+    ]
     rows = [i for i, ln in enumerate(text.splitlines()) if ln.startswith("| `stiffcast ")]
     outside = [i + 1 for i in rows if not any(a <= i < b for a, b in spans)]
     assert rows and not outside, f"README lines {outside} are not in a table"

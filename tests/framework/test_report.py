@@ -67,8 +67,15 @@ def test_the_markdown_table_is_a_table_whatever_its_cells_hold(tmp_path):
 
 
 def test_campaign_markdown_is_tables():
-    entry = {"index": 0, "variant": "v", "drawn": {}, "folder": None, "metrics": None,
-             "crash": "ValueError: a | b", "nonfinite_log_values": None}  # fmt: skip
+    entry = {
+        "index": 0,
+        "variant": "v",
+        "drawn": {},
+        "folder": None,
+        "metrics": None,
+        "crash": "ValueError: a | b",
+        "nonfinite_log_values": None,
+    }
     report = campaign_report({"name": "c", "seed": 0, "episodes": [entry]})
     parsed = tables(report)
     assert parsed and all(len(r) == len(t[0]) for t in parsed for r in t)
@@ -79,8 +86,9 @@ def test_roles_keep_every_run_of_one_experiment(tmp_path, monkeypatch):
     import sim.figures
 
     drawn = {}
-    monkeypatch.setattr(sim.figures, "draw_role_comparison",
-                        lambda logs, path: drawn.update(logs) or path)  # fmt: skip
+    monkeypatch.setattr(
+        sim.figures, "draw_role_comparison", lambda logs, path: drawn.update(logs) or path
+    )
     runs = [run_folder(tmp_path, f"e2_learned_y-2026121{i}") for i in range(3)]
     draw_roles([*runs, runs[0]], tmp_path / "roles.png")
     assert len(drawn) == 4  # three runs of one description, and one of them twice

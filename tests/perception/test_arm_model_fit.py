@@ -115,9 +115,13 @@ def fit_drawn(seed: int, occluded_frames: slice = slice(0, 0), T: int = 90):
     rng = np.random.default_rng(seed)
     dt = 1 / 30
     joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, dt)
-    settings_ = ArmFitSettings(radius_prior={"upper_arm_radius": (r_u, 0.003),
-                                             "forearm_radius": (r_f, 0.003),
-                                             "shoulder_depth": (r_u, 0.005)})  # fmt: skip
+    settings_ = ArmFitSettings(
+        radius_prior={
+            "upper_arm_radius": (r_u, 0.003),
+            "forearm_radius": (r_f, 0.003),
+            "shoulder_depth": (r_u, 0.005),
+        }
+    )
     recording = ArmRecording(INTR, settings_)
     keypoints = project(joints, 2.0, rng)
     occluded = np.zeros(T, bool)
@@ -205,8 +209,9 @@ def test_the_extractor_runs_the_arm_model_on_a_recording(recording):
     from perception.pipeline import extract_recording
 
     folder, truth = recording
-    tracks, report = extract_recording(folder, progress=False,
-                                       settings=ExtractionSettings(estimator="arm-model"))  # fmt: skip
+    tracks, report = extract_recording(
+        folder, progress=False, settings=ExtractionSettings(estimator="arm-model")
+    )
     for name in ("A", "B"):
         s, g = tracks.subjects[name], truth.subjects[name]
         assert s.valid.mean() >= 0.9
