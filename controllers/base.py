@@ -79,7 +79,8 @@ class Controller(abc.ABC):
     * ``__init__(params, robot, dt)``: ``robot`` a :class:`~controllers.robot_model.PandaModel`
       (Pinocchio model of this arm, base placed in W; limits), ``dt`` the control period [s].
     * :meth:`reset` once before the episode, :meth:`compute` every tick (1 kHz), and
-      :meth:`diagnostics` right after each :meth:`compute`.
+      :meth:`diagnostics` right after each :meth:`compute`; :meth:`damping_ratio` (optional)
+      for the stability analysis.
 
     The framework's safety layer sits between :meth:`compute` and the robot: non-finite torques
     stop the episode, and torques are saturated at the Panda's limits and rate limit, so a
@@ -105,4 +106,10 @@ class Controller(abc.ABC):
 
     def diagnostics(self) -> ControllerDiagnostics | None:
         """What the last :meth:`compute` did (optional; ``None`` logs NaN)."""
+        return None
+
+    def damping_ratio(self) -> float | None:
+        """The damping ratio ζ the controller designs its Cartesian damping for, if it has one
+        (``stiffcast stability`` predicts the poles with it; ``None``, the default: ζ = 1 is
+        assumed and said)."""
         return None

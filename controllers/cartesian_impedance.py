@@ -192,6 +192,10 @@ class _ImpedanceBase(Controller):
         self.tau_previous = tau
         return tau
 
+    def damping_ratio(self) -> float:
+        """ζ of the damping design (:func:`~controllers.impedance_law.damping_matrix`)."""
+        return float(self.params.damping_ratio)
+
     def diagnostics(self) -> ControllerDiagnostics | None:
         last = self.last
         if last is None:

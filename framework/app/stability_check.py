@@ -20,6 +20,7 @@ from controllers.arm_dynamics import compute_arm_dynamics
 from controllers.stability import SawAxisModel, StabilityReport, analyse, critical_damping
 from framework.app.transfer_check import stiffness_along_plan
 from framework.config.loader import LoadedConfig
+from framework.registry import CONTROLLERS
 
 G = 9.81
 
@@ -39,7 +40,11 @@ def stability_along_stroke(
 
     cfg = loaded.config
     scene = build_scene(cfg)
-    zeta = float(loaded.plugin_params["controller"].model_dump().get("damping_ratio", 1.0))
+    controller = CONTROLLERS.get(cfg.controller.plugin)(
+        loaded.plugin_params["controller"], scene.models["A"], cfg.world.time_step
+    )
+    declared = controller.damping_ratio()
+    zeta = 1.0 if declared is None else float(declared)
     masses = {}
     for name, model in scene.models.items():
         dyn = compute_arm_dynamics(model, scene.initial_q[name], np.zeros(7))
@@ -63,13 +68,18 @@ def stability_along_stroke(
         )  # fmt: skip
         rows.append(StabilityRow(float(profiles.saw_y[i]), (k[0], k[1]),
                                  analyse(model, cfg.world.time_step)))  # fmt: skip
-    return rows, {"Lambda_yy": masses, "friction_viscous": friction, "zeta": zeta}
+    return rows, {
+        "Lambda_yy": masses,
+        "friction_viscous": friction,
+        "zeta": zeta,
+        "zeta_assumed": declared is None,
+    }
 
 
 def format_rows(rows: list[StabilityRow], info: dict) -> str:
     lines = [
         f"apparent mass Λ_yy: A {info['Lambda_yy']['A']:.3f} kg, B {info['Lambda_yy']['B']:.3f} kg; "
-        f"ζ = {info['zeta']:g}; friction linearised as {info['friction_viscous']:.1f} N·s/m",
+        f"ζ = {info['zeta']:g}{' (assumed: the controller declares none)' if info.get('zeta_assumed') else ''}; friction linearised as {info['friction_viscous']:.1f} N·s/m",
         f"{'saw y [m]':>10} {'K_A [N/m]':>10} {'K_B [N/m]':>10} {'min ζ':>7} "
         f"{'slowest pole [1/s]':>19} {'|z|max':>9} {'stable':>7}",
     ]

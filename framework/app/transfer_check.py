@@ -5,7 +5,7 @@ Each robot's stiffness source is built as the episode builds it (with the planne
 :class:`~framework.stiffness.base.SourceContext`) and queried along that path at the control
 rate with the planned timing — so a filtered source (``gmr-cds``) moves as it will on the
 robot. From the two profiles: the fraction of each path inside the demonstrated data (sources
-that can tell, ``inside_data``), the phase relation of the robots' K_yy (correlation over the
+that can tell, :meth:`~framework.stiffness.base.StiffnessSource.inside_data`), the phase relation of the robots' K_yy (correlation over the
 saw phase), and the leader each stroke should have if stiffness alone decides. Both hands
 hold one rigid saw, so they see the same tracking error and share the force in proportion to
 their K_yy; the error is largest in the first half of a stroke, where the saw breaks away
@@ -105,10 +105,9 @@ def stiffness_along_plan(loaded: LoadedConfig, offset=(0.0, 0.0, 0.0),
         positions[name], plugins[name] = path, spec.plugin
         stiffness[name] = np.array([source.stiffness(p, t) for p, t in
                                     zip(path, scene.planned_time, strict=True)])  # fmt: skip
-        judge = getattr(source, "inside_data", None)
-        inside[name] = None if judge is None else float(np.mean([judge(p) for p in path[::10]]))
-        describe = getattr(source, "describe_input_map", None)
-        maps[name] = None if describe is None else describe()
+        judged = [source.inside_data(p) for p in path[::10]]
+        inside[name] = None if None in judged else float(np.mean(judged))
+        maps[name] = source.describe_input_map()
     saw_y = scene.planned_paths["A"][:, 1] - scene.handles["A"].translation[1]
     return StiffnessProfiles(scene.planned_time, scene.planned_stroke, saw_y, positions,
                              stiffness, inside, maps, plugins)  # fmt: skip

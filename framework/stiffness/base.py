@@ -53,6 +53,17 @@ class StiffnessSource(abc.ABC):
     def stiffness(self, position: np.ndarray, t: float) -> np.ndarray:
         """Translational stiffness K (3, 3) [N/m] in W at end-effector ``position`` (3,) [m]."""
 
+    def inside_data(self, position: np.ndarray) -> bool | None:
+        """Whether ``position`` (3,) [m] lies where the source has data (a learned source: the
+        demonstrated input box); ``None`` (the default): it cannot tell. The transfer check
+        reports the fraction of the planned path inside."""
+        return None
+
+    def describe_input_map(self) -> str | None:
+        """How the robot's TCP maps onto the source's inputs, for the transfer check; ``None``
+        (the default): not a learned source."""
+        return None
+
 
 def check_stiffness_matrix(matrix: np.ndarray) -> np.ndarray:
     r"""Return ``matrix`` as a float (3, 3) array if it is a valid stiffness, else raise.

@@ -60,3 +60,20 @@ def test_check_accepts_exactly_psd_symmetric(values):
     shifted = k - (lam[0] + 1.0 + 1e-6 * abs(lam[-1])) * np.eye(3)  # λ_min < 0
     with pytest.raises(ValueError, match="semidefinite"):
         check_stiffness_matrix(shifted)
+
+
+def test_the_optional_contracts_have_declared_defaults(config_file):
+    """What the transfer and stability checks ask of a plugin is in the base classes: a source
+    that is not learned says it cannot tell (None), a controller without a damping design gets
+    ζ = 1, and the check says it assumed it."""
+    from framework.app.stability_check import format_rows, stability_along_stroke
+    from framework.config import load_config
+
+    cls = STIFFNESS_SOURCES.get("constant")
+    source = cls(
+        cls.Params(diagonal=[0.0, 800.0, 800.0]), SourceContext("A", config_file.parent, 1e-3)
+    )
+    assert source.inside_data(np.zeros(3)) is None and source.describe_input_map() is None
+    rows, info = stability_along_stroke(load_config(config_file), samples=3)
+    assert info["zeta"] == 1.0 and info["zeta_assumed"]
+    assert "assumed" in format_rows(rows, info)
