@@ -80,14 +80,17 @@ def draw_impulses(spec: ImpulseDistributionConfig, rng: np.random.Generator) -> 
 
 
 @dataclass(frozen=True)
-class Episode:
+class CampaignEpisode:
+    """One drawn episode of a campaign: its index, variant, drawn values (key path → value)
+    and the validated config they make."""
+
     index: int
     variant: str | None
     drawn: dict[str, Any]  # key.path → value
     loaded: LoadedConfig
 
 
-def draw_episode(loaded: LoadedConfig, campaign: CampaignConfig, index: int) -> Episode:
+def draw_episode(loaded: LoadedConfig, campaign: CampaignConfig, index: int) -> CampaignEpisode:
     """Episode ``index`` of the campaign (module docstring)."""
     rng = np.random.default_rng([campaign.seed, index])
     raw = {k: v for k, v in copy.deepcopy(loaded.raw).items() if k != "campaign"}
@@ -112,7 +115,7 @@ def draw_episode(loaded: LoadedConfig, campaign: CampaignConfig, index: int) -> 
     except ConfigError as exc:
         raise ConfigError(loaded.path, [(f"campaign episode {index} -> {k}", m)
                                         for k, m in exc.problems]) from None  # fmt: skip
-    return Episode(index, variant.name if variant else None, drawn, child)
+    return CampaignEpisode(index, variant.name if variant else None, drawn, child)
 
 
 def support(distribution: DistributionConfig) -> list[Any]:
@@ -128,7 +131,7 @@ def support(distribution: DistributionConfig) -> list[Any]:
     return [float(max(n.low, n.mean - 5 * n.std)), float(min(n.high, n.mean + 5 * n.std))]
 
 
-def check_campaign(loaded: LoadedConfig) -> list[Episode]:
+def check_campaign(loaded: LoadedConfig) -> list[CampaignEpisode]:
     """Every check of a campaign before it runs (``validate`` runs this too): each parameter at
     each end of its range, in each variant, validated like a file; then every episode drawn
     and validated. Raises :class:`ConfigError` naming the parameter and the value."""
@@ -202,7 +205,7 @@ def run_campaign(loaded: LoadedConfig, backend: Backend = simulation_backend,
     return CampaignResult(folder, summary, report)
 
 
-def _entry(episode: Episode, result: dict[str, Any], folder: Path) -> dict[str, Any]:
+def _entry(episode: CampaignEpisode, result: dict[str, Any], folder: Path) -> dict[str, Any]:
     metrics = result.get("metrics")
     crash = result.get("error")
     nonfinite = None

@@ -8,7 +8,7 @@ from typing import Any
 from framework.config.loader import sweep_label
 from framework.errors import RunError, StiffcastError
 from framework.input_limits import parse_json, regular_file, short
-from framework.metrics import check_metrics
+from framework.metrics_keys import check_metrics
 
 COLUMNS = (
     ("run", None),

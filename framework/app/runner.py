@@ -22,7 +22,7 @@ from framework.app.executor import Executor, SerialExecutor
 from framework.app.run_store import RunStore
 from framework.config.loader import LoadedConfig, expand_sweep
 from framework.errors import RunError, StiffcastError
-from framework.metrics import check_metrics
+from framework.metrics_keys import check_metrics
 
 #: ``backend(loaded, run_dir, progress) -> metrics``; writes ``log.npz`` and ``figures/`` in run_dir.
 Backend = Callable[[LoadedConfig, Path, bool], dict[str, Any]]

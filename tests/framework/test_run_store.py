@@ -9,7 +9,7 @@ from framework.app.run_store import RunStore
 from framework.app.runner import run_experiment, run_sweep
 from framework.config import load_config
 from framework.errors import RunError
-from framework.metrics import check_metrics
+from framework.metrics_keys import check_metrics
 
 
 def fake_metrics(value: float) -> dict:
