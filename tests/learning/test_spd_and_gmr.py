@@ -78,7 +78,20 @@ def test_sine_is_recovered_with_small_error_and_bic_picks_several_components():
     pred = GMR(gmm, [0], [1], input_floor=0.0).predict(q)[:, 0]
     assert np.sqrt(np.mean((pred - np.sin(q[:, 0])) ** 2)) < 0.03
     assert report.n_components >= 5
-    assert min(report.bic, key=report.bic.get) == report.n_components
+    # the chosen model's BIC, computed here from its parameters alone (scipy's densities, the
+    # free-parameter count of a full-covariance mixture), is the one reported, and the lowest
+    from scipy.stats import multivariate_normal
+
+    data = np.column_stack([t, y])
+    density = sum(
+        w * multivariate_normal(m, c).pdf(data)
+        for w, m, c in zip(gmm.priors, gmm.means, gmm.covariances, strict=True)
+    )
+    k, d = report.n_components, data.shape[1]
+    free = (k - 1) + k * d + k * d * (d + 1) // 2
+    bic = -2.0 * np.sum(np.log(density)) + free * np.log(len(data))
+    assert bic == pytest.approx(report.bic[k], rel=1e-6)
+    assert bic <= min(report.bic.values()) + 1e-6 * abs(bic)
 
 
 def test_far_queries_never_nan():
