@@ -1535,7 +1535,12 @@ def _fit_arm_models(models: dict[str, ArmRecording], body: dict, widths: dict, q
                 if part not in q.unmeasured_radii:
                     prior[key] = (radii[part], prior[key][1])
         recording.settings = dataclasses.replace(recording.settings, radius_prior=prior)
-        fit = recording.fit(dt, q.length_priors)
+        try:
+            fit = recording.fit(dt, q.length_priors)
+        except ValueError as exc:  # no depth under any of its keypoints
+            raise PerceptionError(
+                f"subject {name}: {exc}; the arm model has nothing to fit"
+            ) from None
         q.model_constants = fit.constants
         q.model_confidence = float(np.nanmean(fit.inlier_fraction))
         kp = np.array(recording.keypoints)

@@ -221,3 +221,21 @@ def test_the_extractor_runs_the_arm_model_on_a_recording(recording):
         lengths = s.body["arm_model_m"]
         assert set(lengths) >= {"upper_arm", "forearm"} and lengths["upper_arm"][1] > 0
         assert "arm model" in report.subjects[name].line(name)
+
+
+def test_a_subject_without_any_depth_is_refused_by_name(recording, tmp_path):
+    """A recording whose depth images hold no reading: one error naming the subject."""
+    import shutil
+
+    import cv2
+
+    from perception.errors import PerceptionError
+    from perception.extraction import ExtractionSettings
+    from perception.pipeline import extract_recording
+
+    folder = tmp_path / "no-depth"
+    shutil.copytree(recording[0], folder)
+    for png in (folder / "depth").glob("*.png"):
+        cv2.imwrite(str(png), 0 * cv2.imread(str(png), cv2.IMREAD_UNCHANGED))
+    with pytest.raises(PerceptionError, match="subject A: no frame has a keypoint with a depth reading"):
+        extract_recording(folder, progress=False, settings=ExtractionSettings(estimator="arm-model"))
