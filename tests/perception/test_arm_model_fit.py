@@ -237,5 +237,9 @@ def test_a_subject_without_any_depth_is_refused_by_name(recording, tmp_path):
     shutil.copytree(recording[0], folder)
     for png in (folder / "depth").glob("*.png"):
         cv2.imwrite(str(png), 0 * cv2.imread(str(png), cv2.IMREAD_UNCHANGED))
-    with pytest.raises(PerceptionError, match="subject A: no frame has a keypoint with a depth reading"):
-        extract_recording(folder, progress=False, settings=ExtractionSettings(estimator="arm-model"))
+    with pytest.raises(
+        PerceptionError, match="subject A: no frame has a keypoint with a depth reading"
+    ):
+        extract_recording(
+            folder, progress=False, settings=ExtractionSettings(estimator="arm-model")
+        )
