@@ -79,10 +79,12 @@ def learn_subject(
     its training set. ``inputs=None`` lets the data choose (:func:`choose_inputs`)."""
     tracks = load_tracks(tracks_path)
     note = ""
+    data = None
     if inputs is None:
-        paper, _ = training_set(tracks, subject, params, representation, inputs=("y", "z"))
-        inputs, note = choose_inputs(paper.inputs)
-    data, _ = training_set(tracks, subject, params, representation, inputs=inputs)
+        data, _ = training_set(tracks, subject, params, representation, inputs=("y", "z"))
+        inputs, note = choose_inputs(data.inputs)
+    if data is None or data.input_names != tuple(inputs):
+        data, _ = training_set(tracks, subject, params, representation, inputs=inputs)
     gmm, fit = fit_gmm(data.data, components, seed=seed, progress=progress)
     model = StiffnessModel(
         gmm=gmm,

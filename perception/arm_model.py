@@ -324,7 +324,8 @@ def sphere_entry_gradient(ray, centre, radius) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _Problem:
-    """Residuals of the arm model for :func:`scipy.optimize.least_squares`."""
+    """Residuals of the arm model and their Jacobian, for :func:`solve_irls`; ``priors`` the
+    (value, std) [m] of every constant of :data:`CONSTANTS`."""
 
     def __init__(
         self,
@@ -333,7 +334,7 @@ class _Problem:
         intr,
         dt: float,
         settings: ArmFitSettings,
-        length_prior: dict[str, tuple[float, float]],
+        priors: dict[str, tuple[float, float]],
     ):
         self.T = len(keypoints)
         self.k = keypoints
@@ -345,7 +346,6 @@ class _Problem:
         self.seen = seen
         self.weight = np.sqrt(np.where(seen, np.clip(np.nan_to_num(keypoints[:, :, 2]), 0, 1), 0))
         self.acc = settings.acceleration_sigma * dt**2
-        priors = {**length_prior, **settings.radius_prior}
         self.prior = np.array([priors[n] for n in CONSTANTS])  # (5, 2)
 
     def unpack(self, x):
@@ -536,13 +536,21 @@ class ArmRecording:
     def __len__(self) -> int:
         return len(self.keypoints)
 
-    def fit(self, dt: float, length_prior: dict[str, tuple[float, float]] | None = None) -> ArmFit:
+    def fit(
+        self,
+        dt: float,
+        length_prior: dict[str, tuple[float, float]] | None = None,
+        radius_prior: dict[str, tuple[float, float]] | None = None,
+    ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
-        defaults (from a given body height)."""
+        defaults (from a given body height), ``radius_prior`` the radii and shoulder depth
+        (e.g. measured from the silhouettes) replacing the settings'."""
         settings = self.settings
-        length_prior = length_prior or settings.length_prior
-        prior = {**length_prior, **settings.radius_prior}
+        prior = {
+            **(length_prior or settings.length_prior),
+            **(radius_prior or settings.radius_prior),
+        }
         c0 = np.array([prior[n][0] for n in CONSTANTS])
         keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
         J0 = np.array(self.lifts).reshape(-1, 3, 3)
@@ -559,7 +567,7 @@ class ArmRecording:
                 for f in ("frame", "part", "ray", "depth")
             )
         )
-        problem = _Problem(keypoints, samples, self.intr, dt, settings, length_prior)
+        problem = _Problem(keypoints, samples, self.intr, dt, settings, prior)
         J0 = search_along_rays(problem, J0, c0)
         x0 = np.concatenate([J0.ravel(), c0])
         lower = np.full(len(x0), -np.inf)

@@ -42,7 +42,6 @@ stroke of 1–2 s moves the arm well below 2 Hz.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -1534,9 +1533,8 @@ def _fit_arm_models(models: dict[str, ArmRecording], body: dict, widths: dict, q
             for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
                 if part not in q.unmeasured_radii:
                     prior[key] = (radii[part], prior[key][1])
-        recording.settings = dataclasses.replace(recording.settings, radius_prior=prior)
         try:
-            fit = recording.fit(dt, q.length_priors)
+            fit = recording.fit(dt, q.length_priors, prior)
         except ValueError as exc:  # no depth under any of its keypoints
             raise PerceptionError(
                 f"subject {name}: {exc}; the arm model has nothing to fit"

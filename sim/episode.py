@@ -83,12 +83,10 @@ def warm_up(loaded: LoadedConfig) -> None:
     compiled and cached before parallel workers (or a progress bar) start."""
     with compile_notice():
         episode = Episode(loaded)
-        try:
-            episode._reset()
-            for k in range(WARM_UP_TICKS):
-                episode.tick(k)
-        finally:
-            episode.close()
+    try:
+        episode.start()
+    finally:
+        episode.close()
 
 
 class PluginFault(Exception):
@@ -201,12 +199,7 @@ class Episode:
     # -- the loop -----------------------------------------------------------------------------
     def run(self, progress: bool = False) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Run every tick (or until ``PLUGIN_FAULT_STOP`` after a plugin fault); (log, metrics)."""
-        self._reset()
-        warm = min(WARM_UP_TICKS, self.n_ticks)
-        with compile_notice():
-            for k in range(warm):
-                self.tick(k)
-        self.ticks_run = self._timed_from = warm  # the real-time factor leaves out compiling
+        warm = self.start()
         start = time.perf_counter()
         for k in tqdm(range(warm, self.n_ticks), desc=self.config.name, unit="tick",
                       unit_scale=True, mininterval=0.5, disable=not progress, leave=False,
@@ -218,6 +211,18 @@ class Episode:
             ):
                 break
         return self._results(time.perf_counter() - start)
+
+    def start(self) -> int:
+        """Reset, then run the first :data:`WARM_UP_TICKS` ticks (where a fresh install compiles
+        the kernels, said by :func:`compile_notice`); returns how many ran. The real-time factor
+        counts the ticks after them."""
+        self._reset()
+        warm = min(WARM_UP_TICKS, self.n_ticks)
+        with compile_notice():
+            for k in range(warm):
+                self.tick(k)
+        self.ticks_run = self._timed_from = warm
+        return warm
 
     def _reset(self) -> None:
         for arm in self.arms:

@@ -33,9 +33,13 @@ def _per_axis(values: np.ndarray) -> dict[str, float]:
 def stroke_leaders(log: dict[str, np.ndarray], key: str = "reactive_force") -> list[str]:
     """Per stroke, "A" or "B" when that robot's mean |F_y| (``S_<key>``: the measured
     reactive force by default) dominates by :data:`DOMINANCE_MARGIN`, else "-"."""
+    return leaders_of(stroke_means(log, f"A_{key}", (1,)), stroke_means(log, f"B_{key}", (1,)))
+
+
+def leaders_of(force_a: list[float], force_b: list[float]) -> list[str]:
+    """Per stroke, the leader of :func:`stroke_leaders` from both robots' mean |F_y| [N]."""
     leaders = []
-    for fa, fb in zip(stroke_means(log, f"A_{key}", (1,)), stroke_means(log, f"B_{key}", (1,)),
-                      strict=True):  # fmt: skip
+    for fa, fb in zip(force_a, force_b, strict=True):
         if fa > (1.0 + DOMINANCE_MARGIN) * fb:
             leaders.append("A")
         elif fb > (1.0 + DOMINANCE_MARGIN) * fa:
@@ -102,7 +106,7 @@ def compute_metrics(
             ),
             "stroke_mean_abs_force_y_n": stroke_means(log, f"{r}_reactive_force", (1,)),
         }
-    leaders = stroke_leaders(log)
+    leaders = leaders_of(*(robots[r]["stroke_mean_abs_force_y_n"] for r in ("A", "B")))
     switches = role_switches(leaders)
     reported = {r: disagreements(log, r) for r in ("A", "B")}
     metrics = {

@@ -323,7 +323,7 @@ def apply_override(raw: Raw, key_path: str, value: Any) -> None:
     spec, _, leaf = key_path.rpartition(".")
     if leaf == "plugin" and spec in PLUGIN_SPECS:
         node = get_path(raw, spec)
-        if isinstance(node, dict) and node.get("plugin") != value:
+        if _switches_plugin(node, {"plugin": value}):
             node.pop("params", None)
     set_path(raw, key_path, value)
 
