@@ -48,6 +48,11 @@ def cli(capsys, *argv: str) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
+def run_many(capsys, command: str, config: Path, root: Path) -> tuple[int, str]:
+    """``stiffcast sweep|campaign CONFIG`` serially into ``root``: (exit code, stderr)."""
+    return cli(capsys, command, str(config), "--root", str(root), "--workers", "1", "-q")
+
+
 def demo(force: float) -> list[str]:
     return [str(CONFIGS / "demo.yaml"), "--set", f"task.desired_force_z={force}", "-q"]
 
@@ -102,16 +107,7 @@ def test_run_with_invalid_input(simulator, tmp_path, capsys):
     ("forces", "code"), [([-4.0, -4.0], 0), ([-4.0, -8.0], 1), ([-4.0, -8.0, -10.0], 3)]
 )
 def test_sweep(simulator, tmp_path, capsys, forces, code):
-    got, err = cli(
-        capsys,
-        "sweep",
-        str(sweep_file(tmp_path, forces)),
-        "--root",
-        str(tmp_path / "runs"),
-        "--workers",
-        "1",
-        "-q",
-    )
+    got, err = run_many(capsys, "sweep", sweep_file(tmp_path, forces), tmp_path / "runs")
     assert got == code, err
     (folder,) = (tmp_path / "runs").iterdir()
     summary = json.loads((folder / "summary.json").read_text())
@@ -120,16 +116,7 @@ def test_sweep(simulator, tmp_path, capsys, forces, code):
 
 @pytest.mark.parametrize(("forces", "code"), [([-4.0], 0), ([-4.0, -8.0], 1), ([-4.0, -10.0], 3)])
 def test_campaign(simulator, tmp_path, capsys, forces, code):
-    got, err = cli(
-        capsys,
-        "campaign",
-        str(campaign_file(tmp_path, forces)),
-        "--root",
-        str(tmp_path / "runs"),
-        "--workers",
-        "1",
-        "-q",
-    )
+    got, err = run_many(capsys, "campaign", campaign_file(tmp_path, forces), tmp_path / "runs")
     assert got == code, err
 
 
