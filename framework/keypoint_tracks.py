@@ -121,8 +121,6 @@ def load_tracks(path: str | Path) -> KeypointTracks:
             n = len(t)
             if n == 0:
                 raise TracksFileError(f"{path}: subject {name} has no frames")
-            points = {k: real_array(data, f"{name}_{k}", path, error, shape=(n, 3))
-                      for k in KEYPOINTS}  # fmt: skip
             valid_key = f"{name}_valid"
             if (
                 valid_key not in data
@@ -130,11 +128,17 @@ def load_tracks(path: str | Path) -> KeypointTracks:
                 or data[valid_key].shape != (n,)
             ):
                 raise TracksFileError(f"{path}: '{valid_key}' must be {n} booleans")
+            valid = data[valid_key].astype(bool)
+            points = {
+                k: real_array(data, f"{name}_{k}", path, error, shape=(n, 3), finite_rows=valid)
+                for k in KEYPOINTS
+            }
             filled = _optional_mask(data, f"{name}_filled", n, path)
             body = _optional_json(data, f"{name}_body", path)
-            subjects[name] = SubjectTrack(t=t, valid=data[valid_key].astype(bool),
-                                          side=string_value(data, f"{name}_side", path, error),
-                                          filled=filled, body=body, **points)  # fmt: skip
+            side = string_value(data, f"{name}_side", path, error)
+            subjects[name] = SubjectTrack(
+                t=t, valid=valid, side=side, filled=filled, body=body, **points
+            )
         except TracksFileError as exc:
             message = str(exc)
             raise TracksFileError(message if message.startswith(str(path)) else

@@ -114,12 +114,21 @@ def write_npy(path: str | Path, array: np.ndarray) -> Path:
     return write_atomic(path, lambda f: np.save(f, array))
 
 
-def real_array(data: dict[str, np.ndarray], key: str, path: Path, error: type[StiffcastError],
-               ndim: int | None = None, shape: tuple | None = None,
-               integer: bool = False) -> np.ndarray:  # fmt: skip
+def real_array(
+    data: dict[str, np.ndarray],
+    key: str,
+    path: Path,
+    error: type[StiffcastError],
+    ndim: int | None = None,
+    shape: tuple | None = None,
+    integer: bool = False,
+    finite_rows: np.ndarray | None = None,
+) -> np.ndarray:
     """``data[key]`` checked: real numbers (no strings, booleans or complex), finite, with
     ``ndim``/``shape`` (None entries of ``shape`` match any length); float64 (int64 when
-    ``integer``). Raises ``error`` naming the file and the key."""
+    ``integer``). ``finite_rows`` (a boolean mask over the first axis) limits the finiteness
+    check to those rows: NaN marks missing data in the others. Raises ``error`` naming the file
+    and the key."""
     if key not in data:
         raise error(f"{path}: missing '{key}'")
     value = data[key]
@@ -133,8 +142,10 @@ def real_array(data: dict[str, np.ndarray], key: str, path: Path, error: type[St
             s is not None and s != v for s, v in zip(shape, value.shape, strict=True))):  # fmt: skip
         want = "×".join("N" if s is None else str(s) for s in shape)
         raise error(f"{path}: '{key}' must be {want}, got shape {value.shape}")
-    if not integer and not np.all(np.isfinite(value)):
-        raise error(f"{path}: '{key}' holds NaN or infinite values")
+    checked = value if finite_rows is None else value[finite_rows]
+    if not integer and not np.all(np.isfinite(checked)):
+        where = "" if finite_rows is None else " in frames marked valid"
+        raise error(f"{path}: '{key}' holds NaN or infinite values{where}")
     return value.astype(np.int64 if integer else np.float64)
 
 
