@@ -21,7 +21,7 @@ from controllers.arm_dynamics import compute_arm_dynamics, pinocchio_pass
 from controllers.base import CartesianReference, Controller, ControllerDiagnostics, RobotState
 from controllers.energy_tank import EnergyTank
 from controllers.impedance_law import ImpedanceOutput
-from controllers.impedance_tick import TickBuffers, impedance_tick, pack_settings
+from controllers.impedance_tick import TickBuffers, TickSettings, impedance_tick
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
 from controllers.torque_qp import QPSolution, TorqueQP, TorqueQPSolver
 from framework.registry import CONTROLLERS
@@ -109,11 +109,23 @@ class _ImpedanceBase(Controller):
     def __init__(self, params: ImpedanceParams, robot: PandaModel, dt: float):
         super().__init__(params, robot, dt)
         p = params
-        self._settings = pack_settings(
-            p.damping_ratio, p.rotational_stiffness, p.nullspace_stiffness,
-            p.nullspace_damping_ratio, p.damping_refresh_period, p.damping_refresh_tolerance,
-            dt, p.torque_rate_limit, *self._limit_settings, self._task_priority,
-        )  # fmt: skip
+        horizon, braking, margin = self._limit_settings
+        self._settings = TickSettings(
+            damping_ratio=float(p.damping_ratio),
+            rotational_stiffness=float(p.rotational_stiffness),
+            nullspace_stiffness=float(p.nullspace_stiffness),
+            nullspace_damping=float(
+                2.0 * p.nullspace_damping_ratio * math.sqrt(p.nullspace_stiffness)
+            ),
+            damping_refresh_period=float(p.damping_refresh_period),
+            damping_refresh_tolerance=float(p.damping_refresh_tolerance),
+            dt=float(dt),
+            torque_rate_limit=float(p.torque_rate_limit),
+            limit_horizon=float(horizon),
+            braking_acceleration=float(braking),
+            limit_margin=float(margin),
+            task_priority=float(self._task_priority),
+        )
         self._joints = np.zeros((5, 7))
         self._joints[1:] = robot.tau_max, robot.q_min, robot.q_max, robot.dq_max
         self._buffers = buffers = TickBuffers()

@@ -12,11 +12,9 @@ damping design (:func:`controllers.impedance_law.damping_kernel`), the law
 (:func:`controllers.torque_qp.qp_vectors`). It computes nothing of its own: one call instead
 of a dozen keeps the Python and dispatch overhead of a 1 kHz, two-arm loop to one call per arm.
 
-Packed arguments (built once per controller, :func:`pack_settings`):
+Arguments built once per controller:
 
-* ``settings`` (11,): ζ, k_r [N·m/rad], K_ns [N·m/rad], D_ns [N·m·s/rad], damping refresh
-  period [s], refresh tolerance [-], Δt [s], τ̇_max [N·m/s], look-ahead h [s], braking
-  acceleration [rad/s²], limit margin [rad]; then the QP's task priority p [-].
+* ``settings``: a :class:`TickSettings` (the gains and limits, by name, SI units).
 * ``joints`` (5, 7): q_ns (posture target) [rad], τ_max [N·m], q_min, q_max [rad], q̇_max [rad/s].
 * ``tank`` (5,): enabled (0/1), level, floor, ceiling [J], dissipation fraction σ [-].
 * ``damping`` (3, 3, 3): D_t, D_r and the K they were designed for; ``damping_age`` [s] its age.
@@ -24,6 +22,8 @@ Packed arguments (built once per controller, :func:`pack_settings`):
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -87,28 +87,22 @@ class TickBuffers:
         return self.out[offset : offset + int(np.prod(shape))].reshape(shape)
 
 
-SETTINGS_SIZE = 12
+class TickSettings(NamedTuple):
+    """The constant arguments of :func:`impedance_tick`, by name (SI units; all floats, so
+    Numba types the record as one homogeneous tuple)."""
 
-
-def pack_settings(
-    damping_ratio: float,
-    rotational_stiffness: float,
-    nullspace_stiffness: float,
-    nullspace_damping_ratio: float,
-    refresh_period: float,
-    refresh_tolerance: float,
-    dt: float,
-    torque_rate_limit: float,
-    limit_horizon: float,
-    braking_acceleration: float,
-    limit_margin: float,
-    task_priority: float,
-) -> np.ndarray:
-    """The ``settings`` vector of :func:`impedance_tick` (module docstring), SI units."""
-    d_ns = 2.0 * nullspace_damping_ratio * np.sqrt(nullspace_stiffness)
-    return np.array([damping_ratio, rotational_stiffness, nullspace_stiffness, d_ns,
-                     refresh_period, refresh_tolerance, dt, torque_rate_limit, limit_horizon,
-                     braking_acceleration, limit_margin, task_priority], dtype=float)  # fmt: skip
+    damping_ratio: float  # ζ of the damping designs [-]
+    rotational_stiffness: float  # k_r [N·m/rad]
+    nullspace_stiffness: float  # K_ns [N·m/rad]
+    nullspace_damping: float  # D_ns [N·m·s/rad]
+    damping_refresh_period: float  # the damping design is redone at least this often [s]
+    damping_refresh_tolerance: float  # ... and when K moves by more than this × max|K| [-]
+    dt: float  # control period Δt [s]
+    torque_rate_limit: float  # τ̇_max [N·m/s]
+    limit_horizon: float  # look-ahead h of the joint-limit bounds [s]
+    braking_acceleration: float  # a_b assumed available to stop a joint [rad/s²]
+    limit_margin: float  # kept clear of each position limit [rad]
+    task_priority: float  # p of the QP metric [-] (0: M⁻¹ alone)
 
 
 @njit(cache=True)
@@ -119,8 +113,7 @@ def impedance_tick(
 ) -> bool:  # fmt: skip
     """One tick (module docstring): writes ``out`` (:data:`OUTPUT_LAYOUT`), updates the state
     arrays in place, and returns whether τ* already satisfies every QP constraint."""
-    zeta, k_r, k_ns, d_ns = settings[0], settings[1], settings[2], settings[3]
-    period, tolerance, dt, rate = settings[4], settings[5], settings[6], settings[7]
+    zeta, k_r, dt = settings.damping_ratio, settings.rotational_stiffness, settings.dt
     position, rotation = oMf[:3, 3].copy(), oMf[:3, :3].copy()
     _, M_inv, mobility, chol, twist = task_space_terms(M_upper, J, dq)
     applied = stiffness
@@ -130,7 +123,9 @@ def impedance_tick(
         applied, tank[1], _ = tank_admit(tank[1], tank[2], tank[3], tank[4], stiffness_previous,
                                          stiffness, e, e_dot, damping[0], dt)  # fmt: skip
     clock[0] += dt
-    if clock[0] >= period or stiffness_moved(applied, damping[2], tolerance):
+    if clock[0] >= settings.damping_refresh_period or stiffness_moved(
+        applied, damping[2], settings.damping_refresh_tolerance
+    ):
         d_t, d_r = damping_kernel(applied, mobility, zeta, k_r)
         damping[0] = d_t
         damping[1] = d_r
@@ -141,13 +136,15 @@ def impedance_tick(
     e_r = orientation_error(rotation_desired, rotation)
     tau, wrench, e_p, e_v = impedance_wrench_and_torque(
         J, M_inv, chol, nle, q, dq, position, twist, position_desired, velocity_desired,
-        angular_velocity_desired, wrench_ff, applied, damping[0], damping[1], k_r, e_r, k_ns,
-        d_ns, joints[0],
+        angular_velocity_desired, wrench_ff, applied, damping[0], damping[1], k_r, e_r,
+        settings.nullspace_stiffness, settings.nullspace_damping, joints[0],
     )  # fmt: skip
-    lb, ub = torque_box(joints[1], tau_previous, rate, dt)
-    accel_lower, accel_upper = acceleration_bounds(q, dq, joints[2], joints[3], joints[4],
-                                                   settings[8], settings[9], settings[10])  # fmt: skip
-    H = qp_metric(M_inv, J, settings[11])
+    lb, ub = torque_box(joints[1], tau_previous, settings.torque_rate_limit, dt)
+    accel_lower, accel_upper = acceleration_bounds(
+        q, dq, joints[2], joints[3], joints[4], settings.limit_horizon,
+        settings.braking_acceleration, settings.limit_margin,
+    )  # fmt: skip
+    H = qp_metric(M_inv, J, settings.task_priority)
     g, lower, upper, feasible = qp_vectors(H, tau, M_inv, nle, accel_lower, accel_upper, lb, ub)
     out[_TAU : _TAU + 7] = tau
     out[_WRENCH : _WRENCH + 6] = wrench
