@@ -233,7 +233,7 @@ def test_qp_compute_is_the_closest_torque_inside_every_limit(panda, data, seed):
         # the rows: q̈ = M⁻¹(τ − n) within [lower, upper]
         rows = np.vstack([M_inv, -M_inv])
         bounds = np.concatenate([upper + M_inv @ n, -(lower + M_inv @ n)])
-        feasible = linprog(np.zeros(7), A_ub=rows, b_ub=bounds, bounds=list(zip(lb, ub))).status
+        feasible = linprog(np.zeros(7), A_ub=rows, b_ub=bounds, bounds=list(zip(lb, ub, strict=True))).status
         if feasible == 2:  # infeasible: the documented fallback, saturate and damp
             assert controller.last.infeasible, f"tick {tick}: the QP is infeasible"
             want = np.clip(n - params.fallback_damping * dq, lb, ub)
