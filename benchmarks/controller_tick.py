@@ -70,13 +70,19 @@ def main() -> None:
         "qp_solved_ticks": int(solved.sum()),
         "ticks": TICKS,
     }
-    print(f"impedance law   : median {figures['law_median_us']:.1f} µs, "
-          f"p99 {figures['law_p99_us']:.1f} µs")  # fmt: skip
-    print(f"qp-impedance    : median {figures['median_us']:.1f} µs, p99 {figures['p99_us']:.1f} µs "
-          f"over all {TICKS} ticks")  # fmt: skip
+    print(
+        f"impedance law   : median {figures['law_median_us']:.1f} µs, "
+        f"p99 {figures['law_p99_us']:.1f} µs"
+    )
+    print(
+        f"qp-impedance    : median {figures['median_us']:.1f} µs, p99 {figures['p99_us']:.1f} µs "
+        f"over all {TICKS} ticks"
+    )
     if solved.any():
-        print(f"  ProxQP solves : {solved.sum()} ticks, median {figures['solved_median_us']:.1f} µs, "
-              f"p99 {figures['solved_p99_us']:.1f} µs")  # fmt: skip
+        print(
+            f"  ProxQP solves : {solved.sum()} ticks, median {figures['solved_median_us']:.1f} µs, "
+            f"p99 {figures['solved_p99_us']:.1f} µs"
+        )
     print(f"  no solve      : median {figures['unconstrained_median_us']:.1f} µs")
     print(f"ratio QP / law  : {figures['ratio_qp_to_law']:.2f}")
     print(json.dumps(figures))

@@ -53,8 +53,10 @@ def main() -> None:
             detected = sum(q.detected for q in report.subjects.values()) / (2 * frames)
             figures[f"fps_{backend}"] = frames / elapsed
             figures[f"detection_rate_{backend}"] = detected
-            print(f"{backend:9s}: {frames / elapsed:6.1f} frames/s at 640×480 ({frames} frames), "
-                  f"people found in {100 * detected:.0f} % of (frame, subject)")  # fmt: skip
+            print(
+                f"{backend:9s}: {frames / elapsed:6.1f} frames/s at 640×480 ({frames} frames), "
+                f"people found in {100 * detected:.0f} % of (frame, subject)"
+            )
 
         long = render(tmp / "sixty-seconds", 60.0)
         start = time.perf_counter()
@@ -64,17 +66,24 @@ def main() -> None:
         for subject in ("A", "B"):
             learn_subject(tmp / "tracks.npz", subject, tmp / f"model_{subject}.npz")
         total = time.perf_counter() - start
-        figures.update(recording_to_models_s=total, recording_extraction_s=extracted,
-                       recording_frames=report.subjects["A"].frames)  # fmt: skip
-        print(f"60 s recording ({report.subjects['A'].frames} frames) → tracks → models of A, B: "
-              f"{total:.1f} s (extraction {extracted:.1f} s, learning {total - extracted:.1f} s)")  # fmt: skip
+        figures.update(
+            recording_to_models_s=total,
+            recording_extraction_s=extracted,
+            recording_frames=report.subjects["A"].frames,
+        )
+        print(
+            f"60 s recording ({report.subjects['A'].frames} frames) → tracks → models of A, B: "
+            f"{total:.1f} s (extraction {extracted:.1f} s, learning {total - extracted:.1f} s)"
+        )
         model = ExtractionSettings(estimator="arm-model")
         extract_recording(warm, "openpose", progress=False, settings=model)
         start = time.perf_counter()
         extract_recording(long, "openpose", progress=False, settings=model)
         figures["recording_extraction_arm_model_s"] = time.perf_counter() - start
-        print(f"the same with the arm model fitted to each subject: "
-              f"{figures['recording_extraction_arm_model_s']:.1f} s")  # fmt: skip
+        print(
+            f"the same with the arm model fitted to each subject: "
+            f"{figures['recording_extraction_arm_model_s']:.1f} s"
+        )
     print(json.dumps(figures))
 
 

@@ -33,9 +33,14 @@ def main() -> None:
         gmr.predict(q[None])
     single_us = (time.perf_counter() - start) / len(singles) * 1e6
 
-    figures = {"batch_queries_per_s": len(queries) / batch_s, "single_query_us": single_us,
-               "em_fit_s": em_fit_s, "em_converged": report.converged, "components": 8,
-               "em_points": n}  # fmt: skip
+    figures = {
+        "batch_queries_per_s": len(queries) / batch_s,
+        "single_query_us": single_us,
+        "em_fit_s": em_fit_s,
+        "em_converged": report.converged,
+        "components": 8,
+        "em_points": n,
+    }
     print(f"EM fit, 10 000 points × 8-D, K = 8: {em_fit_s:.2f} s (converged {report.converged})")
     print(f"batched GMR: {figures['batch_queries_per_s']:.0f} queries/s (100 000 at once)")
     print(f"single GMR query: {single_us:.1f} µs")

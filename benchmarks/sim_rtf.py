@@ -56,19 +56,34 @@ def main() -> None:
     loaded = load_config(CONFIGS / "e2_constant_y.yaml", SHORT)
     bare = max(bare_rtf(loaded, 5.0) for _ in range(REPEATS))
     tick = 1e6 * loaded.config.world.time_step
-    figures = {"rtf": rtf, "rtf_learned": rtf_learned, "bare_rtf": bare,
-               "ratio_to_bare": rtf / bare, "ratio_learned_to_bare": rtf_learned / bare,
-               "us_per_tick": tick / rtf, "us_per_tick_learned": tick / rtf_learned,
-               "bare_us_per_tick": tick / bare, "rtf_soft_hands": rtf_soft,
-               "us_per_tick_soft_hands": tick / rtf_soft}  # fmt: skip
-    print(f"E2a episode (constant K; physics + 2 controllers + FSM + log): RTF {rtf:.2f} "
-          f"({figures['us_per_tick']:.0f} µs per 1 ms tick)")  # fmt: skip
-    print(f"E2b episode (learned K, GMR at 100 Hz):                      RTF {rtf_learned:.2f} "
-          f"({figures['us_per_tick_learned']:.0f} µs per tick)")  # fmt: skip
-    print(f"E2a under the paper's set-up (soft hands, goal offsets):      RTF {rtf_soft:.2f} "
-          f"({figures['us_per_tick_soft_hands']:.0f} µs per tick)")  # fmt: skip
-    print(f"bare PyBullet stepping of the same world:                    RTF {bare:.2f} "
-          f"({figures['bare_us_per_tick']:.0f} µs per tick)")  # fmt: skip
+    figures = {
+        "rtf": rtf,
+        "rtf_learned": rtf_learned,
+        "bare_rtf": bare,
+        "ratio_to_bare": rtf / bare,
+        "ratio_learned_to_bare": rtf_learned / bare,
+        "us_per_tick": tick / rtf,
+        "us_per_tick_learned": tick / rtf_learned,
+        "bare_us_per_tick": tick / bare,
+        "rtf_soft_hands": rtf_soft,
+        "us_per_tick_soft_hands": tick / rtf_soft,
+    }
+    print(
+        f"E2a episode (constant K; physics + 2 controllers + FSM + log): RTF {rtf:.2f} "
+        f"({figures['us_per_tick']:.0f} µs per 1 ms tick)"
+    )
+    print(
+        f"E2b episode (learned K, GMR at 100 Hz):                      RTF {rtf_learned:.2f} "
+        f"({figures['us_per_tick_learned']:.0f} µs per tick)"
+    )
+    print(
+        f"E2a under the paper's set-up (soft hands, goal offsets):      RTF {rtf_soft:.2f} "
+        f"({figures['us_per_tick_soft_hands']:.0f} µs per tick)"
+    )
+    print(
+        f"bare PyBullet stepping of the same world:                    RTF {bare:.2f} "
+        f"({figures['bare_us_per_tick']:.0f} µs per tick)"
+    )
     print(
         f"ratio to bare: E2a {figures['ratio_to_bare']:.2f}, E2b {figures['ratio_learned_to_bare']:.2f}"
     )

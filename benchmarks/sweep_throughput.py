@@ -44,8 +44,12 @@ def main() -> None:
         loaded = load_config(sweep_file(tmp))
         serial = timed(loaded, SerialExecutor(), tmp / "serial")
         pool = timed(loaded, PoolExecutor(2), tmp / "pool")
-        figures = {"points": POINTS, "serial_points_per_min": 60 * POINTS / serial,
-                   "pool2_points_per_min": 60 * POINTS / pool, "speedup_2_workers": serial / pool}  # fmt: skip
+        figures = {
+            "points": POINTS,
+            "serial_points_per_min": 60 * POINTS / serial,
+            "pool2_points_per_min": 60 * POINTS / pool,
+            "speedup_2_workers": serial / pool,
+        }
         try:
             ray_s = timed(loaded, make_executor("ray", 2), tmp / "ray")
             figures["ray2_points_per_min"] = 60 * POINTS / ray_s
@@ -53,11 +57,15 @@ def main() -> None:
         except Exception as exc:
             figures["ray_error"] = f"{type(exc).__name__}: {exc}"
     print(f"serial      : {figures['serial_points_per_min']:.1f} points/min")
-    print(f"pool, 2     : {figures['pool2_points_per_min']:.1f} points/min "
-          f"(speedup {figures['speedup_2_workers']:.2f}× on 2 cores)")  # fmt: skip
+    print(
+        f"pool, 2     : {figures['pool2_points_per_min']:.1f} points/min "
+        f"(speedup {figures['speedup_2_workers']:.2f}× on 2 cores)"
+    )
     if "ray2_points_per_min" in figures:
-        print(f"Ray, 2      : {figures['ray2_points_per_min']:.1f} points/min "
-              f"(overhead {figures['ray_overhead_per_point_s']:+.2f} s per point vs the pool)")  # fmt: skip
+        print(
+            f"Ray, 2      : {figures['ray2_points_per_min']:.1f} points/min "
+            f"(overhead {figures['ray_overhead_per_point_s']:+.2f} s per point vs the pool)"
+        )
     else:
         print(f"Ray         : {figures['ray_error']}")
     print(json.dumps(figures))

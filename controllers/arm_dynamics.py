@@ -97,5 +97,17 @@ def compute_arm_dynamics(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> Ar
     J, oMf = pinocchio_pass(robot, q, dq)
     M, M_inv, mobility, mobility_chol, twist = task_space_terms(data.M, J, dq)
     gravity = pin.computeGeneralizedGravity(robot.model, data, q).copy()
-    return ArmDynamics(q, dq, M, M_inv, data.nle.copy(), gravity, J, oMf.translation.copy(),
-                       oMf.rotation.copy(), twist, mobility, mobility_chol)  # fmt: skip
+    return ArmDynamics(
+        q,
+        dq,
+        M,
+        M_inv,
+        data.nle.copy(),
+        gravity,
+        J,
+        oMf.translation.copy(),
+        oMf.rotation.copy(),
+        twist,
+        mobility,
+        mobility_chol,
+    )

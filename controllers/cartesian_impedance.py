@@ -186,13 +186,27 @@ class _ImpedanceBase(Controller):
             tank[:] = 1.0, t.level, t.floor, t.ceiling, t.dissipation_fraction
         stiffness = _floats(stiffness)
         feasible = impedance_tick(
-            data.M, J, data.nle, q, dq, oMf.homogeneous,
-            _floats(reference.position), _floats(reference.rotation),
-            _floats(reference.linear_velocity), _floats(reference.angular_velocity),
-            _floats(reference.wrench), stiffness, self.tau_previous, self._settings,
-            self._joints, tank, buffers.damping, buffers.stiffness_previous, buffers.clock,
+            data.M,
+            J,
+            data.nle,
+            q,
+            dq,
+            oMf.homogeneous,
+            _floats(reference.position),
+            _floats(reference.rotation),
+            _floats(reference.linear_velocity),
+            _floats(reference.angular_velocity),
+            _floats(reference.wrench),
+            stiffness,
+            self.tau_previous,
+            self._settings,
+            self._joints,
+            tank,
+            buffers.damping,
+            buffers.stiffness_previous,
+            buffers.clock,
             buffers.out,
-        )  # fmt: skip
+        )
         if self.tank is not None:
             self.tank.level = float(tank[1])
         problem = TorqueQP(*self._qp_views, feasible)
@@ -247,8 +261,11 @@ class QPImpedanceController(_ImpedanceBase):
     params: QPImpedanceParams
 
     def __init__(self, params: QPImpedanceParams, robot: PandaModel, dt: float):
-        self._limit_settings = (params.limit_horizon, params.braking_acceleration,
-                                params.limit_margin)  # fmt: skip
+        self._limit_settings = (
+            params.limit_horizon,
+            params.braking_acceleration,
+            params.limit_margin,
+        )
         self._task_priority = params.task_priority
         super().__init__(params, robot, dt)
         self.solver = TorqueQPSolver(fallback_damping=params.fallback_damping)

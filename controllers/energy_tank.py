@@ -63,11 +63,17 @@ class EnergyTank:
             (K applied (3, 3) [N/m], β ∈ [0, 1] the admitted fraction of the change).
         """
         applied, self.level, beta = tank_admit(
-            self.level, self.floor, self.ceiling, self.dissipation_fraction,
-            np.asarray(k_previous, dtype=float), np.asarray(k_requested, dtype=float),
-            np.asarray(position_error, dtype=float), np.asarray(velocity_error, dtype=float),
-            np.asarray(damping, dtype=float), float(dt),
-        )  # fmt: skip
+            self.level,
+            self.floor,
+            self.ceiling,
+            self.dissipation_fraction,
+            np.asarray(k_previous, dtype=float),
+            np.asarray(k_requested, dtype=float),
+            np.asarray(position_error, dtype=float),
+            np.asarray(velocity_error, dtype=float),
+            np.asarray(damping, dtype=float),
+            float(dt),
+        )
         return applied, beta
 
 

@@ -109,8 +109,14 @@ class Damping(NamedTuple):
 
 def damping_design(dyn: ArmDynamics, stiffness: np.ndarray, gains: ImpedanceGains) -> Damping:
     """D_t for K_t and Λ_t by the factorisation design; D_r = 2ζ √k_r Λ_r^½ for K_r = k_r I."""
-    return Damping(*damping_kernel(_floats(stiffness), dyn.mobility, float(gains.damping_ratio),
-                                    float(gains.rotational_stiffness)))  # fmt: skip
+    return Damping(
+        *damping_kernel(
+            _floats(stiffness),
+            dyn.mobility,
+            float(gains.damping_ratio),
+            float(gains.rotational_stiffness),
+        )
+    )
 
 
 @njit(cache=True)
@@ -128,10 +134,27 @@ def stiffness_moved(stiffness: np.ndarray, reference: np.ndarray, tolerance: flo
 
 @njit(cache=True)
 def impedance_wrench_and_torque(
-    J, M_inv, mobility_chol, nle, q, dq, position, twist,
-    position_desired, velocity_desired, angular_velocity_desired, wrench_ff,
-    stiffness, d_t, d_r, k_r, e_r, k_ns, d_ns, posture,
-):  # fmt: skip
+    J,
+    M_inv,
+    mobility_chol,
+    nle,
+    q,
+    dq,
+    position,
+    twist,
+    position_desired,
+    velocity_desired,
+    angular_velocity_desired,
+    wrench_ff,
+    stiffness,
+    d_t,
+    d_r,
+    k_r,
+    e_r,
+    k_ns,
+    d_ns,
+    posture,
+):
     """The law of this module on plain arrays (compiled); returns (τ, F, e_p, e_v).
 
     The null-space term is :math:`N^T τ_{ns} = τ_{ns} − J^T Λ J M^{-1} τ_{ns}`, evaluated with
@@ -171,12 +194,27 @@ def impedance_torque(
     e_r = orientation_error(reference.rotation, dyn.rotation)
     k_ns = gains.nullspace_stiffness
     tau, wrench, e_p, e_v = impedance_wrench_and_torque(
-        dyn.J, dyn.M_inv, dyn.mobility_chol, dyn.nle, dyn.q, dyn.dq, dyn.position, dyn.twist,
-        _floats(reference.position), _floats(reference.linear_velocity),
-        _floats(reference.angular_velocity), _floats(reference.wrench),
-        _floats(stiffness), d_t, d_r, float(gains.rotational_stiffness), e_r, float(k_ns),
-        float(2.0 * gains.nullspace_damping_ratio * np.sqrt(k_ns)), _floats(posture),
-    )  # fmt: skip
+        dyn.J,
+        dyn.M_inv,
+        dyn.mobility_chol,
+        dyn.nle,
+        dyn.q,
+        dyn.dq,
+        dyn.position,
+        dyn.twist,
+        _floats(reference.position),
+        _floats(reference.linear_velocity),
+        _floats(reference.angular_velocity),
+        _floats(reference.wrench),
+        _floats(stiffness),
+        d_t,
+        d_r,
+        float(gains.rotational_stiffness),
+        e_r,
+        float(k_ns),
+        float(2.0 * gains.nullspace_damping_ratio * np.sqrt(k_ns)),
+        _floats(posture),
+    )
     return ImpedanceOutput(tau, wrench, e_p, e_v, e_r, d_t)
 
 

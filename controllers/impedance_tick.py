@@ -107,10 +107,27 @@ class TickSettings(NamedTuple):
 
 @njit(cache=True)
 def impedance_tick(
-    M_upper, J, nle, q, dq, oMf,
-    position_desired, rotation_desired, velocity_desired, angular_velocity_desired, wrench_ff,
-    stiffness, tau_previous, settings, joints, tank, damping, stiffness_previous, clock, out,
-) -> bool:  # fmt: skip
+    M_upper,
+    J,
+    nle,
+    q,
+    dq,
+    oMf,
+    position_desired,
+    rotation_desired,
+    velocity_desired,
+    angular_velocity_desired,
+    wrench_ff,
+    stiffness,
+    tau_previous,
+    settings,
+    joints,
+    tank,
+    damping,
+    stiffness_previous,
+    clock,
+    out,
+) -> bool:
     """One tick (module docstring): writes ``out`` (:data:`OUTPUT_LAYOUT`), updates the state
     arrays in place, and returns whether τ* already satisfies every QP constraint."""
     zeta, k_r, dt = settings.damping_ratio, settings.rotational_stiffness, settings.dt
@@ -120,8 +137,18 @@ def impedance_tick(
     if tank[0] > 0.0 and clock[1] > 0.0:
         e = position_desired - position
         e_dot = velocity_desired - twist[:3]
-        applied, tank[1], _ = tank_admit(tank[1], tank[2], tank[3], tank[4], stiffness_previous,
-                                         stiffness, e, e_dot, damping[0], dt)  # fmt: skip
+        applied, tank[1], _ = tank_admit(
+            tank[1],
+            tank[2],
+            tank[3],
+            tank[4],
+            stiffness_previous,
+            stiffness,
+            e,
+            e_dot,
+            damping[0],
+            dt,
+        )
     clock[0] += dt
     if clock[0] >= settings.damping_refresh_period or stiffness_moved(
         applied, damping[2], settings.damping_refresh_tolerance
@@ -135,15 +162,38 @@ def impedance_tick(
     clock[1] = 1.0
     e_r = orientation_error(rotation_desired, rotation)
     tau, wrench, e_p, e_v = impedance_wrench_and_torque(
-        J, M_inv, chol, nle, q, dq, position, twist, position_desired, velocity_desired,
-        angular_velocity_desired, wrench_ff, applied, damping[0], damping[1], k_r, e_r,
-        settings.nullspace_stiffness, settings.nullspace_damping, joints[0],
-    )  # fmt: skip
+        J,
+        M_inv,
+        chol,
+        nle,
+        q,
+        dq,
+        position,
+        twist,
+        position_desired,
+        velocity_desired,
+        angular_velocity_desired,
+        wrench_ff,
+        applied,
+        damping[0],
+        damping[1],
+        k_r,
+        e_r,
+        settings.nullspace_stiffness,
+        settings.nullspace_damping,
+        joints[0],
+    )
     lb, ub = torque_box(joints[1], tau_previous, settings.torque_rate_limit, dt)
     accel_lower, accel_upper = acceleration_bounds(
-        q, dq, joints[2], joints[3], joints[4], settings.limit_horizon,
-        settings.braking_acceleration, settings.limit_margin,
-    )  # fmt: skip
+        q,
+        dq,
+        joints[2],
+        joints[3],
+        joints[4],
+        settings.limit_horizon,
+        settings.braking_acceleration,
+        settings.limit_margin,
+    )
     H = qp_metric(M_inv, J, settings.task_priority)
     g, lower, upper, feasible = qp_vectors(H, tau, M_inv, nle, accel_lower, accel_upper, lb, ub)
     out[_TAU : _TAU + 7] = tau

@@ -47,17 +47,25 @@ def joint_acceleration_bounds(
 ) -> AccelerationBounds:
     """Bounds on q̈ that keep every joint able to stop inside its limits (see module docstring)."""
     lower, upper = acceleration_bounds(
-        np.asarray(q, dtype=float), np.asarray(dq, dtype=float), q_min, q_max, dq_max,
-        float(horizon), float(braking_acceleration), float(margin),
-    )  # fmt: skip
+        np.asarray(q, dtype=float),
+        np.asarray(dq, dtype=float),
+        q_min,
+        q_max,
+        dq_max,
+        float(horizon),
+        float(braking_acceleration),
+        float(margin),
+    )
     return AccelerationBounds(lower, upper)
 
 
 @njit(cache=True)
 def acceleration_bounds(q, dq, q_min, q_max, dq_max, horizon, braking_acceleration, margin):
     q_ahead = q + dq * horizon
-    v_hi = np.minimum(np.maximum(braking_speed(q_max - margin - q_ahead, braking_acceleration),
-                                 -dq_max), dq_max)  # fmt: skip
-    v_lo = np.minimum(np.maximum(-braking_speed(q_ahead - q_min - margin, braking_acceleration),
-                                 -dq_max), dq_max)  # fmt: skip
+    v_hi = np.minimum(
+        np.maximum(braking_speed(q_max - margin - q_ahead, braking_acceleration), -dq_max), dq_max
+    )
+    v_lo = np.minimum(
+        np.maximum(-braking_speed(q_ahead - q_min - margin, braking_acceleration), -dq_max), dq_max
+    )
     return (v_lo - dq) / horizon, (v_hi - dq) / horizon

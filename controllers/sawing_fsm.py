@@ -44,8 +44,9 @@ def rigid_attachment_motion(
     """
     r = rotation @ offset
     w = angular_velocity
-    cross = np.array([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2],
-                      w[0] * r[1] - w[1] * r[0]])  # fmt: skip
+    cross = np.array(
+        [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
+    )
     return position + r, rotation @ offset_rotation, velocity + cross
 
 
@@ -108,8 +109,9 @@ class SawReference(NamedTuple):
     stroke: int = -1
     direction: int = 0
 
-    def hand(self, translation: np.ndarray, rotation: np.ndarray,
-             goal_offset: np.ndarray | None = None) -> CartesianReference:  # fmt: skip
+    def hand(
+        self, translation: np.ndarray, rotation: np.ndarray, goal_offset: np.ndarray | None = None
+    ) -> CartesianReference:
         """Reference of a hand rigidly holding the handle placed at (translation [m], rotation) in
         the saw frame, shifted by the robot's planner goal error ``goal_offset`` [m] (W)."""
         position, rotation, velocity = rigid_attachment_motion(
@@ -156,9 +158,13 @@ class SawingFSM:
         self._cut_at_contact = self._cut_offset = 0.0
         self._enter(t, Phase.APPROACH, "start")
         self._segment = QuinticSegment(
-            np.asarray(saw_position, dtype=float), self.plan.hover_position,
-            self.plan.approach_time, t, saw_rotation, self.plan.rotation,
-        )  # fmt: skip
+            np.asarray(saw_position, dtype=float),
+            self.plan.hover_position,
+            self.plan.approach_time,
+            t,
+            saw_rotation,
+            self.plan.rotation,
+        )
 
     def fault(self, t: float, reason: str, saw_position: np.ndarray) -> None:
         """Enter safe-stop (once), holding ``saw_position``."""
@@ -170,8 +176,9 @@ class SawingFSM:
         zero = np.zeros(3)
         return SawReference(self.phase, position, self.plan.rotation, zero, zero, force_z)
 
-    def step(self, t: float, saw_position: np.ndarray, normal_force: float,
-             cut_depth: float = 0.0) -> SawReference:  # fmt: skip
+    def step(
+        self, t: float, saw_position: np.ndarray, normal_force: float, cut_depth: float = 0.0
+    ) -> SawReference:
         """Advance to time ``t`` [s] given the measured saw centre [m], normal force [N, ≥ 0] and
         cut depth [m] (used with ``plan.follow_cut`` only)."""
         plan = self.plan
@@ -191,13 +198,22 @@ class SawingFSM:
             else:
                 self._force_since = None
             if self.phase is Phase.ENGAGE and t - self._phase_start > plan.engage_timeout:
-                self.fault(t, f"engage timeout: normal force {normal_force:.2f} N < {target:.2f} N",
-                           saw_position)  # fmt: skip
+                self.fault(
+                    t,
+                    f"engage timeout: normal force {normal_force:.2f} N < {target:.2f} N",
+                    saw_position,
+                )
         if self.phase is Phase.SAW and t >= self._segment.end:
             self._enter(t, Phase.RETRACT, f"{plan.strokes} strokes done")
             p = self._segment.segments[-1].p1 - np.array([0.0, 0.0, self._cut_offset])
-            self._segment = QuinticSegment(p, p + np.array([0.0, 0.0, plan.retract_height]),
-                                           plan.retract_time, t, plan.rotation, plan.rotation)  # fmt: skip
+            self._segment = QuinticSegment(
+                p,
+                p + np.array([0.0, 0.0, plan.retract_height]),
+                plan.retract_time,
+                t,
+                plan.rotation,
+                plan.rotation,
+            )
         if self.phase is Phase.RETRACT and t >= self._segment.end:
             self._enter(t, Phase.DONE, "retracted")
             self._hold = self._segment.p1.copy()
@@ -216,12 +232,25 @@ class SawingFSM:
             position = sample.position
             if self._cut_offset:
                 position = position - np.array([0.0, 0.0, self._cut_offset])
-            return SawReference(self.phase, position, sample.rotation, sample.velocity,
-                                sample.angular_velocity, plan.desired_force_z, stroke,
-                                -1 if stroke % 2 == 0 else 1)  # fmt: skip
+            return SawReference(
+                self.phase,
+                position,
+                sample.rotation,
+                sample.velocity,
+                sample.angular_velocity,
+                plan.desired_force_z,
+                stroke,
+                -1 if stroke % 2 == 0 else 1,
+            )
         sample = self._segment.sample(t)
-        return SawReference(self.phase, sample.position, sample.rotation, sample.velocity,
-                            sample.angular_velocity, 0.0)  # fmt: skip
+        return SawReference(
+            self.phase,
+            sample.position,
+            sample.rotation,
+            sample.velocity,
+            sample.angular_velocity,
+            0.0,
+        )
 
     def _start_strokes(self, t: float, saw_position: np.ndarray, cut_depth: float) -> None:
         self._enter(t, Phase.SAW, "normal force reached")
@@ -234,8 +263,15 @@ def planned_strokes(plan: SawingPlan, saw_position: np.ndarray, t0: float) -> Se
     (the kerf fixes x: the planned line's x is kept)."""
     start = np.array(saw_position, dtype=float)
     start[0] = plan.hover_position[0]
-    return stroke_sequence(start, np.array(plan.stroke_axis), plan.stroke_length,
-                           plan.stroke_period, plan.strokes, t0, plan.rotation)  # fmt: skip
+    return stroke_sequence(
+        start,
+        np.array(plan.stroke_axis),
+        plan.stroke_length,
+        plan.stroke_period,
+        plan.strokes,
+        t0,
+        plan.rotation,
+    )
 
 
 def sample_strokes(

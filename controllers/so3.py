@@ -61,8 +61,9 @@ def jlog3(theta: np.ndarray) -> np.ndarray:
 
     (the coefficient's series 1/12 + |θ|²/720 near 0)."""
     t = math.sqrt(theta @ theta)
-    W = np.array([[0.0, -theta[2], theta[1]], [theta[2], 0.0, -theta[0]],
-                  [-theta[1], theta[0], 0.0]])  # fmt: skip
+    W = np.array(
+        [[0.0, -theta[2], theta[1]], [theta[2], 0.0, -theta[0]], [-theta[1], theta[0], 0.0]]
+    )
     if t < _SMALL_ANGLE:
         c = 1.0 / 12.0 + t * t / 720.0
     else:

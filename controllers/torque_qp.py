@@ -94,8 +94,9 @@ def build_torque_qp(
     """
     H = qp_metric(dyn.M_inv, dyn.J, float(task_priority))
     lb, ub = box
-    g, lower, upper, feasible = qp_vectors(H, tau_target, dyn.M_inv, dyn.nle, accel.lower,
-                                            accel.upper, lb, ub)  # fmt: skip
+    g, lower, upper, feasible = qp_vectors(
+        H, tau_target, dyn.M_inv, dyn.nle, accel.lower, accel.upper, lb, ub
+    )
     return TorqueQP(H, g, dyn.M_inv, lower, upper, lb, ub, tau_target, feasible)
 
 
@@ -170,8 +171,17 @@ class TorqueQPSolver:
             tau = problem.tau_target.copy()
             return QPSolution(tau, "unconstrained", False, 0, problem)
         qp = self._qp
-        args = (problem.H, problem.g, None, None, problem.C, problem.l, problem.u,
-                problem.lb, problem.ub)  # fmt: skip
+        args = (
+            problem.H,
+            problem.g,
+            None,
+            None,
+            problem.C,
+            problem.l,
+            problem.u,
+            problem.lb,
+            problem.ub,
+        )
         if self._initialised:
             qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT

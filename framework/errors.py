@@ -50,8 +50,12 @@ class ConfigError(StiffcastError):
 
     exit_code = 2
 
-    def __init__(self, path: Path | str | None, problems: list[tuple[str, str]],
-                 what: str = "experiment config"):  # fmt: skip
+    def __init__(
+        self,
+        path: Path | str | None,
+        problems: list[tuple[str, str]],
+        what: str = "experiment config",
+    ):
         self.path = Path(path) if path is not None else None
         self.problems = problems
         where = str(self.path) if self.path is not None else "<command line>"

@@ -141,11 +141,15 @@ def load_tracks(path: str | Path) -> KeypointTracks:
             )
         except TracksFileError as exc:
             message = str(exc)
-            raise TracksFileError(message if message.startswith(str(path)) else
-                                  f"{path}: subject {name}: {message}") from None  # fmt: skip
+            raise TracksFileError(
+                message if message.startswith(str(path)) else f"{path}: subject {name}: {message}"
+            ) from None
     source = string_value(data, "source", path, error) if "source" in data else ""
-    intr = (tuple(float(v) for v in real_array(data, "intrinsics", path, error, shape=(4,)))
-            if "intrinsics" in data else (0.0,) * 4)  # fmt: skip
+    intr = (
+        tuple(float(v) for v in real_array(data, "intrinsics", path, error, shape=(4,)))
+        if "intrinsics" in data
+        else (0.0,) * 4
+    )
     return KeypointTracks(subjects, source, intr)
 
 

@@ -71,8 +71,9 @@ def read_npz(path: str | Path) -> dict[str, np.ndarray]:
             for info in archive.infolist():
                 with archive.open(info) as member:
                     shape, itemsize = _array_header(member)
-                    check_array_size(shape, itemsize, info.file_size, path,
-                                     info.filename.removesuffix(".npy"))  # fmt: skip
+                    check_array_size(
+                        shape, itemsize, info.file_size, path, info.filename.removesuffix(".npy")
+                    )
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
 
@@ -84,8 +85,9 @@ def read_npy(path: str | Path) -> np.ndarray:
     with _opened(path, ".npy"):
         with open(regular_file(path), "rb") as f:
             shape, itemsize = _array_header(f)
-            check_array_size(shape, itemsize, os.fstat(f.fileno()).st_size - f.tell(), path,
-                             "array")  # fmt: skip
+            check_array_size(
+                shape, itemsize, os.fstat(f.fileno()).st_size - f.tell(), path, "array"
+            )
         return np.load(path, allow_pickle=False)
 
 
@@ -138,8 +140,10 @@ def real_array(
         raise error(f"{path}: '{key}' must hold {want}, got dtype {value.dtype}")
     if ndim is not None and value.ndim != ndim:
         raise error(f"{path}: '{key}' must be {ndim}-dimensional, got shape {value.shape}")
-    if shape is not None and (value.ndim != len(shape) or any(
-            s is not None and s != v for s, v in zip(shape, value.shape, strict=True))):  # fmt: skip
+    if shape is not None and (
+        value.ndim != len(shape)
+        or any(s is not None and s != v for s, v in zip(shape, value.shape, strict=True))
+    ):
         want = "×".join("N" if s is None else str(s) for s in shape)
         raise error(f"{path}: '{key}' must be {want}, got shape {value.shape}")
     checked = value if finite_rows is None else value[finite_rows]
@@ -149,8 +153,9 @@ def real_array(
     return value.astype(np.int64 if integer else np.float64)
 
 
-def string_value(data: dict[str, np.ndarray], key: str, path: Path,
-                 error: type[StiffcastError]) -> str:  # fmt: skip
+def string_value(
+    data: dict[str, np.ndarray], key: str, path: Path, error: type[StiffcastError]
+) -> str:
     """``data[key]`` as one string (a 0-d unicode array)."""
     if key not in data:
         raise error(f"{path}: missing '{key}'")
@@ -160,13 +165,16 @@ def string_value(data: dict[str, np.ndarray], key: str, path: Path,
     return str(value)
 
 
-def string_list(data: dict[str, np.ndarray], key: str, path: Path,
-                error: type[StiffcastError]) -> list[str]:  # fmt: skip
+def string_list(
+    data: dict[str, np.ndarray], key: str, path: Path, error: type[StiffcastError]
+) -> list[str]:
     """``data[key]`` as a non-empty list of strings (a 1-d unicode array)."""
     if key not in data:
         raise error(f"{path}: missing '{key}'")
     value = data[key]
     if value.dtype.kind != "U" or value.ndim != 1 or len(value) == 0:
-        raise error(f"{path}: '{key}' must be a non-empty list of strings, got {value.dtype} "
-                    f"of shape {value.shape}")  # fmt: skip
+        raise error(
+            f"{path}: '{key}' must be a non-empty list of strings, got {value.dtype} "
+            f"of shape {value.shape}"
+        )
     return [str(v) for v in value]

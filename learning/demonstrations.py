@@ -72,8 +72,9 @@ class TrainingSet:
         return np.hstack([self.inputs, self.outputs])
 
 
-def subject_cds(tracks: KeypointTracks, subject: str, params: CDSParameters,
-                smoothing_window: int = 7) -> SubjectCDS:  # fmt: skip
+def subject_cds(
+    tracks: KeypointTracks, subject: str, params: CDSParameters, smoothing_window: int = 7
+) -> SubjectCDS:
     """Smoothed keypoints → CDS of every valid frame of ``subject``.
 
     Raises:
@@ -98,8 +99,9 @@ def subject_cds(tracks: KeypointTracks, subject: str, params: CDSParameters,
     return SubjectCDS(track.t[keep], points[2], result)
 
 
-def segment_strokes(t: np.ndarray, y: np.ndarray, min_stroke_duration: float = 0.3,
-                    min_stroke_travel: float = 0.03) -> list[Stroke]:  # fmt: skip
+def segment_strokes(
+    t: np.ndarray, y: np.ndarray, min_stroke_duration: float = 0.3, min_stroke_travel: float = 0.03
+) -> list[Stroke]:
     """Strokes between sign changes of ẏ (see the module docstring)."""
     vy = np.gradient(y, t)
     sign = np.sign(vy)
@@ -151,13 +153,18 @@ def training_set(
     for k, st in enumerate(strokes):
         tt = t[st.start : st.end + 1]
         u = (tt - tt[0]) / (tt[-1] - tt[0])
-        yz = np.stack([np.interp(s, u, wrist[st.start : st.end + 1, AXIS_INDEX[name]])
-                       for name in inputs], axis=-1)  # fmt: skip
+        yz = np.stack(
+            [np.interp(s, u, wrist[st.start : st.end + 1, AXIS_INDEX[name]]) for name in inputs],
+            axis=-1,
+        )
         Kk = K[st.start : st.end + 1].reshape(len(u), 9)
         Ks = np.stack([np.interp(s, u, Kk[:, j]) for j in range(9)], axis=-1).reshape(-1, 3, 3)
         wrist_samples.append(yz)
-        planes.append(np.stack([np.interp(s, u, wrist[st.start : st.end + 1, axis])
-                                for axis in (1, 2)], axis=-1))  # fmt: skip
+        planes.append(
+            np.stack(
+                [np.interp(s, u, wrist[st.start : st.end + 1, axis]) for axis in (1, 2)], axis=-1
+            )
+        )
         mats.append(0.5 * (Ks + np.swapaxes(Ks, 1, 2)))
         index.append(np.full(samples_per_stroke, k))
         phases.append(s)

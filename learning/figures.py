@@ -21,13 +21,24 @@ def _ellipses(ax, centres: np.ndarray, K: np.ndarray, color: str, scale: float) 
         block = k[1:, 1:]  # the y–z projection
         w, v = np.linalg.eigh(block)
         angle = np.degrees(np.arctan2(v[1, 1], v[0, 1]))
-        ax.add_patch(Ellipse(c, 2 * scale * w[1], 2 * scale * w[0], angle=angle, fill=False,
-                             color=color, lw=0.8, alpha=0.8))  # fmt: skip
+        ax.add_patch(
+            Ellipse(
+                c,
+                2 * scale * w[1],
+                2 * scale * w[0],
+                angle=angle,
+                fill=False,
+                color=color,
+                lw=0.8,
+                alpha=0.8,
+            )
+        )
     ax.plot(centres[:, 0], centres[:, 1], ".", color=color, ms=2)
 
 
-def draw_ellipses(models: dict[str, StiffnessModel], data: dict[str, TrainingSet], path: Path,
-                  every: int = 10) -> Path:  # fmt: skip
+def draw_ellipses(
+    models: dict[str, StiffnessModel], data: dict[str, TrainingSet], path: Path, every: int = 10
+) -> Path:
     """Demonstrated CDS (green) and GMR reproduction (blue), projected on y–z, per subject, at
     the demonstrated wrist positions (a model on y alone is queried at their y)."""
     fig, axes = plt.subplots(len(models), 2, figsize=(11, 4 * len(models)), squeeze=False)
@@ -37,8 +48,9 @@ def draw_ellipses(models: dict[str, StiffnessModel], data: dict[str, TrainingSet
         K_demo = ts.stiffness[::every]
         K_gmr = decode(model.gmr().predict(ts.inputs[::every]), model.representation)
         scale = 0.02 / np.max(np.linalg.eigvalsh(K_demo[:, 1:, 1:]))
-        for col, (K, color, title) in enumerate(((K_demo, "tab:green", "demonstrated CDS"),
-                                                 (K_gmr, "tab:blue", "GMR reproduction"))):  # fmt: skip
+        for col, (K, color, title) in enumerate(
+            ((K_demo, "tab:green", "demonstrated CDS"), (K_gmr, "tab:blue", "GMR reproduction"))
+        ):
             ax = axes[row, col]
             _ellipses(ax, centres, K, color, scale)
             ax.set_title(f"subject {name}: {title}")
@@ -55,8 +67,9 @@ def draw_ellipses(models: dict[str, StiffnessModel], data: dict[str, TrainingSet
     return path
 
 
-def draw_axis_profiles(models: dict[str, StiffnessModel], data: dict[str, TrainingSet],
-                       path: Path) -> Path:  # fmt: skip
+def draw_axis_profiles(
+    models: dict[str, StiffnessModel], data: dict[str, TrainingSet], path: Path
+) -> Path:
     """K_xx, K_yy, K_zz of every subject over the first pull + push of subject A (GMR at the demo inputs)."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
     for name, model in models.items():

@@ -222,14 +222,16 @@ class GMR:
 
     def _terms(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         """:func:`conditional_terms` at queries already validated by :meth:`_as_queries`."""
-        return conditional_terms(x, self._mu_i, self._chol_ii_inv, self._log_norm, self._mu_o,
-                                 self._gain)  # fmt: skip
+        return conditional_terms(
+            x, self._mu_i, self._chol_ii_inv, self._log_norm, self._mu_o, self._gain
+        )
 
     def box_distance(self, x) -> np.ndarray:
         """d(x) (N,): distance from the demonstrated input box in units of its largest extent
         [-] (0 inside)."""
-        return box_distances(self._as_queries(x), self.input_lo, self.input_hi,
-                             float(self.input_extent.max()))  # fmt: skip
+        return box_distances(
+            self._as_queries(x), self.input_lo, self.input_hi, float(self.input_extent.max())
+        )
 
     def far_field_weight(self, x) -> np.ndarray:
         """β(x) ∈ [0, 1] (N,): 1 up to ``near`` box extents from the data, 0 beyond ``far``."""
@@ -269,7 +271,8 @@ class GMR:
         if far_field == "prior":
             # mixture of the GMR conditional (weight β) and the prior output distribution
             prior_second = np.einsum("k,koq->oq", self.gmm.priors, self._cov_cond) + np.einsum(
-                "k,ko,kq->oq", self.gmm.priors, self._mu_o, self._mu_o)  # fmt: skip
+                "k,ko,kq->oq", self.gmm.priors, self._mu_o, self._mu_o
+            )
             total = (
                 beta[..., None] * (cov + np.einsum("no,nq->noq", mean, mean))
                 + (1 - beta[..., None]) * prior_second[None]
@@ -315,8 +318,14 @@ def fit_gmm(
         raise LearningError(f"too few samples ({len(data)}) for the requested component counts")
     best, bic = None, {}
     for k in counts:
-        gm = GaussianMixture(k, covariance_type="full", reg_covar=reg_covar, init_params="kmeans",
-                             random_state=seed, max_iter=max_iter)  # fmt: skip
+        gm = GaussianMixture(
+            k,
+            covariance_type="full",
+            reg_covar=reg_covar,
+            init_params="kmeans",
+            random_state=seed,
+            max_iter=max_iter,
+        )
         gm.fit(data)
         bic[k] = float(gm.bic(data))
         if progress is not None:

@@ -56,11 +56,14 @@ def choose_inputs(wrist_yz: np.ndarray) -> tuple[tuple[str, ...], str]:
     low, high = np.percentile(wrist_yz, [2, 98], axis=0)
     span_y, span_z = high - low
     if span_z < DEGENERATE_INPUT_FRACTION * span_y:
-        return ("y",), (f"inputs y (the demonstration's wrist z spans {100 * span_z:.1f} cm, less "
-                        f"than {100 * DEGENERATE_INPUT_FRACTION:.0f} % of its y's "
-                        f"{100 * span_y:.1f} cm; --inputs y,z forces the paper's)")  # fmt: skip
-    return ("y", "z"), (f"inputs y, z (the paper's: z spans {100 * span_z:.1f} cm, y "
-                        f"{100 * span_y:.1f} cm)")  # fmt: skip
+        return ("y",), (
+            f"inputs y (the demonstration's wrist z spans {100 * span_z:.1f} cm, less "
+            f"than {100 * DEGENERATE_INPUT_FRACTION:.0f} % of its y's "
+            f"{100 * span_y:.1f} cm; --inputs y,z forces the paper's)"
+        )
+    return ("y", "z"), (
+        f"inputs y, z (the paper's: z spans {100 * span_z:.1f} cm, y {100 * span_y:.1f} cm)"
+    )
 
 
 def learn_subject(

@@ -53,8 +53,9 @@ class StiffnessModel:
 
     def gmr(self) -> GMR:
         """The regression, with the demonstrated input box (far-field rule, input floor)."""
-        return GMR(self.gmm, self.input_dims, self.output_dims,
-                   input_box=(self.input_min, self.input_max))  # fmt: skip
+        return GMR(
+            self.gmm, self.input_dims, self.output_dims, input_box=(self.input_min, self.input_max)
+        )
 
 
 def file_hash(path: str | Path) -> str:
@@ -87,9 +88,22 @@ def save_model(model: StiffnessModel, path: str | Path) -> Path:
     return write_npz(path, arrays, compressed=False)
 
 
-_REQUIRED = ("priors", "means", "covariances", "input_dims", "output_dims", "representation",
-             "alpha1", "alpha2", "acc", "subject", "source_hash", "input_min", "input_max",
-             "mean_stiffness")  # fmt: skip
+_REQUIRED = (
+    "priors",
+    "means",
+    "covariances",
+    "input_dims",
+    "output_dims",
+    "representation",
+    "alpha1",
+    "alpha2",
+    "acc",
+    "subject",
+    "source_hash",
+    "input_min",
+    "input_max",
+    "mean_stiffness",
+)
 
 
 def load_model(path: str | Path) -> StiffnessModel:
@@ -109,8 +123,9 @@ def load_model(path: str | Path) -> StiffnessModel:
         raise ModelFileError(f"{path}: not a stiffcast model file, missing {', '.join(missing)}")
     error = ModelFileError
     input_dims = real_array(arrays, "input_dims", path, error, ndim=1, integer=True)
-    output_dims = real_array(arrays, "output_dims", path, error, shape=(STIFFNESS_VECTOR_DIM,),
-                             integer=True)  # fmt: skip
+    output_dims = real_array(
+        arrays, "output_dims", path, error, shape=(STIFFNESS_VECTOR_DIM,), integer=True
+    )
     scalars = {
         k: float(real_array(arrays, k, path, error, ndim=0)) for k in ("alpha1", "alpha2", "acc")
     }
@@ -123,20 +138,24 @@ def load_model(path: str | Path) -> StiffnessModel:
     if np.any(input_max < input_min):
         raise ModelFileError(f"{path}: 'input_max' must not be below 'input_min'")
     mean_stiffness = real_array(arrays, "mean_stiffness", path, error, shape=(3, 3))
-    if np.abs(mean_stiffness - mean_stiffness.T).max() > 1e-6 * max(1.0, np.abs(mean_stiffness).max()) or (
-            np.linalg.eigvalsh(0.5 * (mean_stiffness + mean_stiffness.T))[0] <= 0):  # fmt: skip
-        raise ModelFileError(f"{path}: 'mean_stiffness' must be symmetric positive definite "
-                             f"(the CMS scaling divides by it)")  # fmt: skip
+    if np.abs(mean_stiffness - mean_stiffness.T).max() > 1e-6 * max(
+        1.0, np.abs(mean_stiffness).max()
+    ) or (np.linalg.eigvalsh(0.5 * (mean_stiffness + mean_stiffness.T))[0] <= 0):
+        raise ModelFileError(
+            f"{path}: 'mean_stiffness' must be symmetric positive definite "
+            f"(the CMS scaling divides by it)"
+        )
     representation = string_value(arrays, "representation", path, error)
     if representation not in REPRESENTATIONS:
         raise ModelFileError(
             f"{path}: representation {representation!r} is not one of {REPRESENTATIONS}"
         )
-    inputs = (tuple(string_list(arrays, "inputs", path, error)) if "inputs" in arrays
-              else ("y", "z"))  # fmt: skip
+    inputs = tuple(string_list(arrays, "inputs", path, error)) if "inputs" in arrays else ("y", "z")
     if inputs not in INPUT_SETS.values() or len(inputs) != n_in:
-        raise ModelFileError(f"{path}: inputs {list(inputs)} must be one of {list(INPUT_SETS)} "
-                             f"with one name per input dimension ({n_in})")  # fmt: skip
+        raise ModelFileError(
+            f"{path}: inputs {list(inputs)} must be one of {list(INPUT_SETS)} "
+            f"with one name per input dimension ({n_in})"
+        )
     try:
         gmm = GaussianMixtureModel(
             real_array(arrays, "priors", path, error, ndim=1),
@@ -144,13 +163,20 @@ def load_model(path: str | Path) -> StiffnessModel:
             real_array(arrays, "covariances", path, error, ndim=3),
         )
         model = StiffnessModel(
-            gmm=gmm, input_dims=input_dims, output_dims=output_dims, representation=representation,
-            alpha1=scalars["alpha1"], alpha2=scalars["alpha2"], acc=scalars["acc"],
+            gmm=gmm,
+            input_dims=input_dims,
+            output_dims=output_dims,
+            representation=representation,
+            alpha1=scalars["alpha1"],
+            alpha2=scalars["alpha2"],
+            acc=scalars["acc"],
             subject=string_value(arrays, "subject", path, error),
             source_hash=string_value(arrays, "source_hash", path, error),
-            input_min=input_min, input_max=input_max, mean_stiffness=mean_stiffness,
+            input_min=input_min,
+            input_max=input_max,
+            mean_stiffness=mean_stiffness,
             inputs=inputs,
-        )  # fmt: skip
+        )
         model.gmr()  # dims consistent with D
     except LearningError as exc:
         raise ModelFileError(f"{path}: {exc}") from None

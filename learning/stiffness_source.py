@@ -142,8 +142,12 @@ class GmrCdsStiffness(StiffnessSource):
         self.cms_gain = params.cms.target_mean / float(self.model.mean_stiffness[ref, ref])
         self.input_axes = np.array([AXIS[name] for name in self.model.inputs])
         self.input_map = self._input_map(params.input_map, context.planned_path)
-        maps = [self.input_map[name].affine(lo, hi) for name, lo, hi in
-                zip(self.model.inputs, self.model.input_min, self.model.input_max, strict=True)]  # fmt: skip
+        maps = [
+            self.input_map[name].affine(lo, hi)
+            for name, lo, hi in zip(
+                self.model.inputs, self.model.input_min, self.model.input_max, strict=True
+            )
+        ]
         self.input_scale = np.array([m[0] for m in maps])
         self.input_offset = np.array([m[1] for m in maps])
         # read every tick: plain attributes, not the (slower) pydantic model's
@@ -162,23 +166,36 @@ class GmrCdsStiffness(StiffnessSource):
         for name in self.model.inputs:
             values = np.asarray(planned, dtype=float)[:, AXIS[name]]
             lo, hi = float(values.min()), float(values.max())
-            out[name] = (AxisMapParams(robot_range=(lo, hi)) if hi - lo > AUTO_RANGE_MIN
-                         else AxisMapParams(robot_centre=float(values.mean())))  # fmt: skip
+            out[name] = (
+                AxisMapParams(robot_range=(lo, hi))
+                if hi - lo > AUTO_RANGE_MIN
+                else AxisMapParams(robot_centre=float(values.mean()))
+            )
         return out
 
     def describe_input_map(self) -> str:
         """One line per input: robot TCP coordinate → demonstrated wrist coordinate."""
         lines = []
-        for name, scale, offset, lo, hi in zip(self.model.inputs, self.input_scale,
-                                               self.input_offset, self.model.input_min,
-                                               self.model.input_max, strict=True):  # fmt: skip
+        for name, scale, offset, lo, hi in zip(
+            self.model.inputs,
+            self.input_scale,
+            self.input_offset,
+            self.model.input_min,
+            self.model.input_max,
+            strict=True,
+        ):
             spec = self.input_map[name]
-            how = ("robot range [{:.3f}, {:.3f}] m".format(*spec.robot_range)
-                   if spec.robot_range is not None else
-                   f"robot centre {spec.robot_centre:.3f} m" if spec.robot_centre is not None
-                   else "explicit scale/offset")  # fmt: skip
-            lines.append(f"{name}: wrist = {scale:.4g}·tcp {offset:+.4f} m ({how} → demonstrated "
-                         f"[{lo:.3f}, {hi:.3f}] m)")  # fmt: skip
+            how = (
+                "robot range [{:.3f}, {:.3f}] m".format(*spec.robot_range)
+                if spec.robot_range is not None
+                else f"robot centre {spec.robot_centre:.3f} m"
+                if spec.robot_centre is not None
+                else "explicit scale/offset"
+            )
+            lines.append(
+                f"{name}: wrist = {scale:.4g}·tcp {offset:+.4f} m ({how} → demonstrated "
+                f"[{lo:.3f}, {hi:.3f}] m)"
+            )
         return "; ".join(lines)
 
     def reset(self) -> None:

@@ -38,8 +38,10 @@ class Intrinsics:
             and self.height > 0
             and self.depth_scale > 0
         ):
-            raise PerceptionError(f"invalid intrinsics {self}: fx, fy, depth_scale must be "
-                                  f"finite and positive, cx, cy finite, the size positive")  # fmt: skip
+            raise PerceptionError(
+                f"invalid intrinsics {self}: fx, fy, depth_scale must be "
+                f"finite and positive, cx, cy finite, the size positive"
+            )
 
     def deproject(self, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
         """(…,) pixels and depths [m] → (…, 3) points in the optical frame [m]."""
@@ -49,8 +51,10 @@ class Intrinsics:
     def project(self, points: np.ndarray) -> np.ndarray:
         """(…, 3) optical-frame points → (…, 2) pixels (u, v)."""
         p = np.asarray(points, float)
-        return np.stack([self.fx * p[..., 0] / p[..., 2] + self.cx,
-                         self.fy * p[..., 1] / p[..., 2] + self.cy], axis=-1)  # fmt: skip
+        return np.stack(
+            [self.fx * p[..., 0] / p[..., 2] + self.cx, self.fy * p[..., 1] / p[..., 2] + self.cy],
+            axis=-1,
+        )
 
     def rays(self) -> np.ndarray:
         """(H, W, 3) optical-frame directions with z = 1 through every pixel centre."""
@@ -60,8 +64,15 @@ class Intrinsics:
         )
 
     def as_dict(self) -> dict:
-        return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy, "width": self.width,
-                "height": self.height, "depth_scale": self.depth_scale}  # fmt: skip
+        return {
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+            "width": self.width,
+            "height": self.height,
+            "depth_scale": self.depth_scale,
+        }
 
 
 #: A typical 640×480 RGB-D camera (RealSense D435-class colour intrinsics).
@@ -125,8 +136,12 @@ def load_intrinsics(path: Path) -> Intrinsics:
     if missing or unknown:
         raise PerceptionError(f"{path}: missing keys {missing}, unknown keys {unknown}")
     try:
-        return Intrinsics(*(float(data[k]) for k in keys[:4]), int(data["width"]), int(data["height"]),
-                          float(data["depth_scale"]))  # fmt: skip
+        return Intrinsics(
+            *(float(data[k]) for k in keys[:4]),
+            int(data["width"]),
+            int(data["height"]),
+            float(data["depth_scale"]),
+        )
     except (TypeError, ValueError) as exc:
         raise PerceptionError(f"{path}: {exc}") from None
 

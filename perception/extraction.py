@@ -149,8 +149,17 @@ class ExtractionSettings(pydantic.BaseModel):
     line_trim: PositiveFloat = 0.007  # [m]
     min_upper_arm_span: pydantic.confloat(gt=0.0, le=1.0) = 0.3  # of the 2D segment, for a line
     upper_arm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
-        0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6,
-    )  # fmt: skip
+        0.15,
+        0.2,
+        0.25,
+        0.3,
+        0.35,
+        0.4,
+        0.45,
+        0.5,
+        0.55,
+        0.6,
+    )
     # the upper arm's line toward a hidden elbow is drawn through the samples from this fraction
     # on (the shoulder's through all): the first samples, on a deltoid's flank, lever the line
     # at the far end
@@ -158,8 +167,16 @@ class ExtractionSettings(pydantic.BaseModel):
     # fractions of the 2D segment wrist → elbow where the forearm is sampled (its line, drawn
     # from the wrist's side, also tells a hidden elbow's depth)
     forearm_samples: tuple[pydantic.confloat(gt=0.0, lt=1.0), ...] = (
-        0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65,
-    )  # fmt: skip
+        0.25,
+        0.3,
+        0.35,
+        0.4,
+        0.45,
+        0.5,
+        0.55,
+        0.6,
+        0.65,
+    )
     # "rules": the per-frame lifting above with its recording-level corrections; "arm-model":
     # one model of each arm fitted to the whole recording by robust least squares
     # (:mod:`perception.arm_model`); the settings above that it does not use are ignored
@@ -220,8 +237,9 @@ class SubjectQuality:
             body["not_measurable"] = sorted(self.unmeasured_radii)
         if self.limb_radii is not None:
             spread = self.limb_radii_spread or {}
-            body["limb_radius_m"] = {k: [v, spread.get(k, float("nan"))]
-                                     for k, v in self.limb_radii.items()}  # fmt: skip
+            body["limb_radius_m"] = {
+                k: [v, spread.get(k, float("nan"))] for k, v in self.limb_radii.items()
+            }
         if self.segment_lengths is not None:
             body["segment_length_m"] = {k: list(v) for k, v in self.segment_lengths.items()}
             body["implied_height_m"] = implied_height(self.segment_lengths)
@@ -241,8 +259,11 @@ class SubjectQuality:
         prior (a wrong height in subjects.yaml, or a failing extraction)."""
         if self.segment_lengths is None or self.length_priors is None:
             return []
-        return [k for k, prior in self.length_priors.items()
-                if disagreement(self.segment_lengths[k], prior) > 3.0]  # fmt: skip
+        return [
+            k
+            for k, prior in self.length_priors.items()
+            if disagreement(self.segment_lengths[k], prior) > 3.0
+        ]
 
     def line(self, name: str) -> str:
         f = max(self.frames, 1)
@@ -253,41 +274,65 @@ class SubjectQuality:
         )
         if self.limb_radii is not None:
             for site in sorted(self.unmeasured_radii):
-                stand_in = (f"the forearm's / {FOREARM_TO_UPPER_ARM}" if site == "upper_arm"
-                            else "the other site's")  # fmt: skip
+                stand_in = (
+                    f"the forearm's / {FOREARM_TO_UPPER_ARM}"
+                    if site == "upper_arm"
+                    else "the other site's"
+                )
                 given += f" ({site} not measurable: {stand_in})"
         spread = self.limb_radii_spread or {}
-        body = ("configured body" if self.limb_radii is None else "measured limb radii " +
-                ", ".join(f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
-                          for k, v in self.limb_radii.items()) + given)  # fmt: skip
+        body = (
+            "configured body"
+            if self.limb_radii is None
+            else "measured limb radii "
+            + ", ".join(
+                f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
+                for k, v in self.limb_radii.items()
+            )
+            + given
+        )
         if self.segment_lengths:
-            body += "; segments " + ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
-                                              for k, (m, sd) in self.segment_lengths.items())  # fmt: skip
+            body += "; segments " + ", ".join(
+                f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                for k, (m, sd) in self.segment_lengths.items()
+            )
             body += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
         if self.shoulder_depth is not None:
             m, sd = self.shoulder_depth
             body += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"
         if self.model_constants is not None:
-            body += "; arm model " + ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
-                                               for k, (m, sd) in self.model_constants.items())  # fmt: skip
+            body += "; arm model " + ", ".join(
+                f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                for k, (m, sd) in self.model_constants.items()
+            )
             body += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"
         if self.height is not None and self._fused() is not None:
-            body += (f"; height {self.height:.2f} m from subjects.yaml: priors " +
-                     ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
-                               for k, (m, sd) in self.length_priors.items()) + ", used " +
-                     ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
-                               for k, (m, sd) in self._fused().items()))  # fmt: skip
+            body += (
+                f"; height {self.height:.2f} m from subjects.yaml: priors "
+                + ", ".join(
+                    f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                    for k, (m, sd) in self.length_priors.items()
+                )
+                + ", used "
+                + ", ".join(
+                    f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm" for k, (m, sd) in self._fused().items()
+                )
+            )
             conflicts = self.prior_conflicts()
             if conflicts:
-                body += (f" — WARNING: measured {', '.join(conflicts)} more than 3 σ from "
-                         f"the height's prior (is the height right?)")  # fmt: skip
-        return (f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
-                f"detected in {self.detected}, {self.filled} filled by interpolation, "
-                f"{self.model_filled} by the arm model, "
-                f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
-                f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
-                f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths; "
-                f"{body}")  # fmt: skip
+                body += (
+                    f" — WARNING: measured {', '.join(conflicts)} more than 3 σ from "
+                    f"the height's prior (is the height right?)"
+                )
+        return (
+            f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
+            f"detected in {self.detected}, {self.filled} filled by interpolation, "
+            f"{self.model_filled} by the arm model, "
+            f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
+            f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
+            f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths; "
+            f"{body}"
+        )
 
 
 @dataclass
@@ -302,8 +347,10 @@ class ExtractionReport:
         lines += [q.line(n) for n, q in self.subjects.items()]
         lines.append(f"{self.dropped_frames} colour frames dropped (no depth within tolerance)")
         if self.frame == "estimated":
-            lines.append("no camera pose: the task frame was estimated from the saw line "
-                         "(y from A's wrists to B's, z the image's up)")  # fmt: skip
+            lines.append(
+                "no camera pose: the task frame was estimated from the saw line "
+                "(y from A's wrists to B's, z the image's up)"
+            )
         elif self.frame != "W":
             lines.append("no camera pose: keypoints are in the camera's optical frame, not W")
         return "\n".join(lines)
@@ -487,8 +534,9 @@ def lift_arm(
     return points, bool(np.linalg.norm(points[1]) > reading)
 
 
-def arm_depths(arm: np.ndarray, depth: np.ndarray,
-               settings: ExtractionSettings) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def arm_depths(
+    arm: np.ndarray, depth: np.ndarray, settings: ExtractionSettings
+) -> tuple[np.ndarray, np.ndarray]:
     """What lifting an arm reads from the depth image: the window depth at each keypoint (3,)
     and the 3×3 depth at each upper-arm sample (``upper_arm_samples``, from the shoulder) then at
     each forearm sample (``forearm_samples``, from the wrist) [m]."""
@@ -518,9 +566,14 @@ class LiftedArm(NamedTuple):
     shoulder_depth: float
 
 
-def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: Intrinsics,
-                     settings: ExtractionSettings, saw_plane: SawPlane | None = None,
-                     ) -> LiftedArm:  # fmt: skip
+def lift_from_depths(
+    arm: np.ndarray,
+    z: np.ndarray,
+    samples: np.ndarray,
+    intr: Intrinsics,
+    settings: ExtractionSettings,
+    saw_plane: SawPlane | None = None,
+) -> LiftedArm:
     """:func:`lift_arm` from the depths :func:`arm_depths` read (:class:`LiftedArm`). With
     ``saw_plane`` (the subject's wrist plane, :func:`saw_planes`) a wrist whose depth is
     missing, or puts it more than ``occlusion_margin`` in front of that plane, is placed on
@@ -559,12 +612,23 @@ def lift_from_depths(arm: np.ndarray, z: np.ndarray, samples: np.ndarray, intr: 
     # forward, so a line drawn on an occluder is in front: the deeper credible one is the elbow
     # (both within LINES_AGREE: neither is on an occluder, their mean)
     toward = np.asarray(settings.upper_arm_samples) >= settings.elbow_line_start
-    candidates = [distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings,
-                                        toward)]  # fmt: skip
+    candidates = [
+        distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings, toward)
+    ]
     if np.isfinite(points[2]).all():
-        candidates.append(distance_to_segment_line(
-            arm[[2, 1], :2], points[2], rays[1], fore, settings.forearm_samples,
-            settings.segment_radius["forearm"], intr, settings, anchored=True))  # fmt: skip
+        candidates.append(
+            distance_to_segment_line(
+                arm[[2, 1], :2],
+                points[2],
+                rays[1],
+                fore,
+                settings.forearm_samples,
+                settings.segment_radius["forearm"],
+                intr,
+                settings,
+                anchored=True,
+            )
+        )
     reading = float(np.linalg.norm(points[1]))
     credible = [c for c in candidates if c - reading <= settings.max_occlusion_shift]
     if len(credible) == 2 and abs(credible[0] - credible[1]) <= LINES_AGREE:
@@ -646,8 +710,9 @@ def shallowest_mode(values: np.ndarray, bandwidth: float) -> float:
     return -deepest_mode(-np.asarray(values, dtype=float), bandwidth)
 
 
-def saw_planes(wrists: dict[str, np.ndarray], up: np.ndarray,
-               bandwidth: float = 0.01) -> dict[str, SawPlane]:  # fmt: skip
+def saw_planes(
+    wrists: dict[str, np.ndarray], up: np.ndarray, bandwidth: float = 0.01
+) -> dict[str, SawPlane]:
     """Each subject's wrist plane (:class:`SawPlane`) from its wrists over the recording
     (``wrists``: (T, 3) optical-frame points, NaN where not measured, of subjects A and B):
     the normal is horizontal (``up``: the vertical in the optical frame) and across the saw
@@ -700,10 +765,12 @@ BONE_REFERENCE_FRAMES = 5
 BONE_ITERATIONS = 3
 
 
-def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
-                             settings: ExtractionSettings,
-                             priors: dict[str, tuple[float, float]] | None = None,
-                             ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def elbows_from_bone_lengths(
+    points: np.ndarray,
+    readings: np.ndarray,
+    settings: ExtractionSettings,
+    priors: dict[str, tuple[float, float]] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     r"""Elbows placed by the bone lengths (camera frame, ``points`` (T, 3, 3), NaN rows not
     measured; ``readings`` (T,) each elbow's distance along its ray as read, before an occlusion
     move [m]): with the subject's upper-arm and forearm lengths L_u, L_f (medians over the
@@ -730,8 +797,10 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
 
     # the bones hang from the shoulder and wrist as they move — slowly — over a few frames: one
     # frame's keypoint noise (2 px ≈ 0.8 cm at 2.4 m) would move an elbow by 1/cos of it
-    s, w = (median_filter(points[complete, k], size=(BONE_REFERENCE_FRAMES, 1), mode="nearest")
-            for k in (0, 2))  # fmt: skip
+    s, w = (
+        median_filter(points[complete, k], size=(BONE_REFERENCE_FRAMES, 1), mode="nearest")
+        for k in (0, 2)
+    )
     e = points[complete, 1]
     current = np.linalg.norm(e, axis=1)
     ray = e / current[:, None]
@@ -743,20 +812,25 @@ def elbows_from_bone_lengths(points: np.ndarray, readings: np.ndarray,
     placed, decides = e, np.zeros(len(e), bool)
     rows = np.arange(len(grid))
     for _ in range(BONE_ITERATIONS):  # the lengths of the arm as last placed
-        upper, fore = _lengths(np.linalg.norm(placed - s, axis=1),
-                               np.linalg.norm(w - placed, axis=1), priors)  # fmt: skip
-        best = nearest_minimum((to_shoulder - upper) ** 2 + (to_wrist - fore) ** 2,
-                               np.abs(grid - current[:, None]))  # fmt: skip
+        upper, fore = _lengths(
+            np.linalg.norm(placed - s, axis=1), np.linalg.norm(w - placed, axis=1), priors
+        )
+        best = nearest_minimum(
+            (to_shoulder - upper) ** 2 + (to_wrist - fore) ** 2, np.abs(grid - current[:, None])
+        )
         depth = grid[rows, best]
         elbow = depth[:, None] * ray  # the segments' slant to the ray, where the bones put it
-        cosines = [np.abs(np.einsum("ij,ij->i", ray, d)) / np.linalg.norm(d, axis=1)
-                   for d in (elbow - s, elbow - w)]  # fmt: skip
+        cosines = [
+            np.abs(np.einsum("ij,ij->i", ray, d)) / np.linalg.norm(d, axis=1)
+            for d in (elbow - s, elbow - w)
+        ]
         conditioning = cosines[0] ** 2 + cosines[1] ** 2
         decides = conditioning >= settings.min_bone_conditioning
         decides &= np.abs(depth - current) > settings.bone_margin / np.sqrt(conditioning)
         decides &= best > 0
-        residual = np.maximum(np.abs(to_shoulder[rows, best] - upper),
-                              np.abs(to_wrist[rows, best] - fore))  # fmt: skip
+        residual = np.maximum(
+            np.abs(to_shoulder[rows, best] - upper), np.abs(to_wrist[rows, best] - fore)
+        )
         decides &= residual <= settings.bone_tolerance
         placed = np.where(decides[:, None], elbow, e)
     index = np.flatnonzero(complete)[decides]
@@ -820,14 +894,29 @@ def distance_to_upper_arm(
     fractions = np.asarray(settings.upper_arm_samples)
     if use is not None:
         sample_depths, fractions = sample_depths[use], fractions[use]
-    return distance_to_segment_line(shoulder_elbow_px, shoulder, ray, sample_depths, fractions,
-                                    settings.segment_radius["upper_arm"], intr, settings)  # fmt: skip
+    return distance_to_segment_line(
+        shoulder_elbow_px,
+        shoulder,
+        ray,
+        sample_depths,
+        fractions,
+        settings.segment_radius["upper_arm"],
+        intr,
+        settings,
+    )
 
 
-def distance_to_segment_line(segment_px: np.ndarray, reference: np.ndarray, ray: np.ndarray,
-                             sample_depths: np.ndarray, fractions, radius: float,
-                             intr: Intrinsics, settings: ExtractionSettings,
-                             anchored: bool = False) -> float:  # fmt: skip
+def distance_to_segment_line(
+    segment_px: np.ndarray,
+    reference: np.ndarray,
+    ray: np.ndarray,
+    sample_depths: np.ndarray,
+    fractions,
+    radius: float,
+    intr: Intrinsics,
+    settings: ExtractionSettings,
+    anchored: bool = False,
+) -> float:
     """:func:`distance_to_upper_arm` for any segment: ``segment_px`` its 2D ends (the samples at
     ``fractions`` from the first), ``reference`` the 3D first end (its depth gates the samples),
     ``radius`` the segment's (the forearm's line gives the elbow from the wrist's side).
@@ -846,9 +935,16 @@ def distance_to_segment_line(segment_px: np.ndarray, reference: np.ndarray, ray:
     if on_arm.sum() < 3 or np.ptp(f) < settings.min_upper_arm_span:
         return -np.inf  # too little of the segment in view to draw its line
     surface = intr.deproject(us[on_arm], vs[on_arm], z[on_arm])  # (n, 3)
-    return _axis_line_distance(np.ascontiguousarray(surface), f, np.asarray(reference, float),
-                               anchored, np.asarray(ray, float), radius, settings.line_trim,
-                               settings.min_upper_arm_span)  # fmt: skip
+    return _axis_line_distance(
+        np.ascontiguousarray(surface),
+        f,
+        np.asarray(reference, float),
+        anchored,
+        np.asarray(ray, float),
+        radius,
+        settings.line_trim,
+        settings.min_upper_arm_span,
+    )
 
 
 @njit(cache=True)
@@ -881,9 +977,16 @@ def _along_ray_to_line(ray: np.ndarray, point: np.ndarray, direction: np.ndarray
 
 
 @njit(cache=True)
-def _axis_line_distance(surface: np.ndarray, f: np.ndarray, reference: np.ndarray, anchored: bool,
-                        ray: np.ndarray, radius: float, trim: float,
-                        min_span: float) -> float:  # fmt: skip
+def _axis_line_distance(
+    surface: np.ndarray,
+    f: np.ndarray,
+    reference: np.ndarray,
+    anchored: bool,
+    ray: np.ndarray,
+    radius: float,
+    trim: float,
+    min_span: float,
+) -> float:
     """The core of :func:`distance_to_segment_line` (compiled): the visible surface samples
     ``surface`` (n, 3) moved by the slanted radius onto the segment's axis (twice: the line's own
     slant to the rays, r / sin θ capped at 3 r), with ``reference`` as the first axis point when
@@ -928,8 +1031,9 @@ MIN_PAIR_SPAN = 0.15 - 1e-9
 
 
 @njit(cache=True)
-def _one_sided_line(axis: np.ndarray, f: np.ndarray, trim: float,
-                    anchored: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def _one_sided_line(
+    axis: np.ndarray, f: np.ndarray, trim: float, anchored: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""A segment's line through its axis points (n, 3) at fractions ``f`` of the segment:
     (centre, unit direction, which points agree with it).
 
@@ -978,8 +1082,9 @@ def _one_sided_line(axis: np.ndarray, f: np.ndarray, trim: float,
     return centre, direction, keep
 
 
-def slanted_surface_offsets(points: np.ndarray, rays: np.ndarray, base: np.ndarray,
-                            settings: ExtractionSettings) -> np.ndarray:  # fmt: skip
+def slanted_surface_offsets(
+    points: np.ndarray, rays: np.ndarray, base: np.ndarray, settings: ExtractionSettings
+) -> np.ndarray:
     r"""Distance along each viewing ray from the visible surface to the joint centre [m].
 
     A limb segment of radius r that runs from the joint *toward* the camera, at an angle θ to
@@ -1034,13 +1139,20 @@ def median_and_spread(values: np.ndarray) -> tuple[float, float]:
 def segment_lengths(points: np.ndarray, valid: np.ndarray) -> dict[str, tuple[float, float]]:
     """Upper-arm and forearm lengths [m] over the valid frames: (median, robust std)
     (:func:`median_and_spread`)."""
-    return {name: median_and_spread(np.linalg.norm(points[valid, j] - points[valid, i], axis=1))
-            for name, (i, j) in (("upper_arm", (0, 1)), ("forearm", (1, 2)))}  # fmt: skip
+    return {
+        name: median_and_spread(np.linalg.norm(points[valid, j] - points[valid, i], axis=1))
+        for name, (i, j) in (("upper_arm", (0, 1)), ("forearm", (1, 2)))
+    }
 
 
-def fill_gaps_with_bones(points: np.ndarray, valid: np.ndarray, min_gap: int, max_gap: int,
-                         lengths: tuple[float, float], max_correction: float,
-                         ) -> tuple[np.ndarray, np.ndarray, int]:  # fmt: skip
+def fill_gaps_with_bones(
+    points: np.ndarray,
+    valid: np.ndarray,
+    min_gap: int,
+    max_gap: int,
+    lengths: tuple[float, float],
+    max_correction: float,
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Fill runs of ``min_gap``–``max_gap`` invalid frames between valid ones with the arm
     model: the shoulder interpolated linearly; the elbow at the upper-arm length L_u from it and
     the wrist at the forearm length L_f from the elbow, each along its linearly interpolated
@@ -1178,8 +1290,9 @@ def longest_run(mask: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def limb_width_px(depth: np.ndarray, u: float, v: float, nu: float, nv: float,
-                  jump: float, max_px: int) -> float:  # fmt: skip
+def limb_width_px(
+    depth: np.ndarray, u: float, v: float, nu: float, nv: float, jump: float, max_px: int
+) -> float:
     """Width [px] of the depth silhouette through (u, v) along the unit direction (nu, nv):
     pixels are walked both ways until the depth jumps by more than ``jump`` [m] from the last
     valid pixel (an edge); single holes are stepped over. NaN when a hole wider than
@@ -1262,16 +1375,24 @@ def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str
     a cylinder of radius r at distance Z spans 2 r f / Z pixels across its axis. The upper
     arm's is the median of its sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable —
     where it is seen against a background, not merged with the torso beside it."""
-    out = {name: float(_site_radii(arm, depth, intr, i, j, (f,))[0])
-           for name, (i, j, f) in _WIDTH_SITES.items()}  # fmt: skip
+    out = {
+        name: float(_site_radii(arm, depth, intr, i, j, (f,))[0])
+        for name, (i, j, f) in _WIDTH_SITES.items()
+    }
     upper = _site_radii(arm, depth, intr, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
     upper = upper[np.isfinite(upper)]
     out["upper_arm"] = float(np.median(upper)) if len(upper) else np.nan
     return out
 
 
-def _site_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics, i: int, j: int,
-                fractions: tuple[float, ...]) -> np.ndarray:  # fmt: skip
+def _site_radii(
+    arm: np.ndarray,
+    depth: np.ndarray,
+    intr: Intrinsics,
+    i: int,
+    j: int,
+    fractions: tuple[float, ...],
+) -> np.ndarray:
     """The limb's radius [m] across the 2D segment keypoint i → j at each of ``fractions`` (NaN:
     not measurable in this frame, :func:`limb_width_px`)."""
     (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
@@ -1309,9 +1430,11 @@ def measured_radius(values: np.ndarray) -> float | None:
     return median if spread <= MAX_RADIUS_SPREAD * median else None
 
 
-def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float]],
-                      given: dict[str, float] | None = None,
-                      ) -> tuple[ExtractionSettings, dict[str, float] | None, list[str]]:  # fmt: skip
+def measured_settings(
+    settings: ExtractionSettings,
+    widths: list[dict[str, float]],
+    given: dict[str, float] | None = None,
+) -> tuple[ExtractionSettings, dict[str, float] | None, list[str]]:
     """``settings`` with one subject's surface offsets and segment radii from the medians of its
     per-frame limb radii (elbow: the thicker of upper arm and forearm, wrist: of forearm and
     hand; the shoulder keeps its setting: its surface is the deltoid, not measurable here), the
@@ -1325,8 +1448,9 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
     then ``upper_arm`` is among the sites not measurable). Radii in ``given`` (the subject's
     ``subjects.yaml`` ``body``) replace the measured ones."""
     given = given or {}
-    measured = {name: given.get(name, measured_radius(site_radii(widths, name)))
-                for name in _WIDTH_SITES}  # fmt: skip
+    measured = {
+        name: given.get(name, measured_radius(site_radii(widths, name))) for name in _WIDTH_SITES
+    }
     unmeasured = [name for name, radius in measured.items() if radius is None]
     if len(unmeasured) == len(_WIDTH_SITES):
         return settings, None, unmeasured
@@ -1342,18 +1466,26 @@ def measured_settings(settings: ExtractionSettings, widths: list[dict[str, float
     offsets = dict(settings.surface_offset)
     offsets["elbow"] = max(radii["upper_arm"], radii["forearm"])
     offsets["wrist"] = max(radii["forearm"], radii["hand"])
-    return settings.model_copy(update={
-        "surface_offset": offsets,
-        "segment_radius": {"upper_arm": radii["upper_arm"], "forearm": radii["forearm"]},
-    }), radii, unmeasured  # fmt: skip
+    return (
+        settings.model_copy(
+            update={
+                "surface_offset": offsets,
+                "segment_radius": {"upper_arm": radii["upper_arm"], "forearm": radii["forearm"]},
+            }
+        ),
+        radii,
+        unmeasured,
+    )
 
 
 def limb_radius_spread(widths: list[dict[str, float]], unmeasured: list[str]) -> dict[str, float]:
     """Robust standard deviation (:func:`median_and_spread`) [m] of one subject's per-frame limb
     radii, per site (the upper arm's scaled from the forearm's when its radius is: ``upper_arm``
     in ``unmeasured``, :func:`measured_settings`)."""
-    spread = {name: median_and_spread(site_radii(widths, name))[1]
-              for name in (*_WIDTH_SITES, "upper_arm")}  # fmt: skip
+    spread = {
+        name: median_and_spread(site_radii(widths, name))[1]
+        for name in (*_WIDTH_SITES, "upper_arm")
+    }
     if "upper_arm" in unmeasured:
         spread["upper_arm"] = spread["forearm"] / FOREARM_TO_UPPER_ARM
     return spread
@@ -1403,8 +1535,11 @@ def extract_tracks(
     widths: dict[str, list] = {n: [] for n in seeds}
     unread: dict[int, np.ndarray] = {}  # depth images not read yet (a delay line of half a window)
     half = None  # half the keypoint-smoothing window, once the frame rate is known
-    models = ({n: ArmRecording((intr.fx, intr.fy, intr.cx, intr.cy)) for n in seeds}
-              if settings.estimator == "arm-model" else {})  # fmt: skip
+    models = (
+        {n: ArmRecording((intr.fx, intr.fy, intr.cx, intr.cy)) for n in seeds}
+        if settings.estimator == "arm-model"
+        else {}
+    )
 
     def read(k: int) -> None:
         """Read frame k's depth at each subject's (smoothed) keypoints."""
@@ -1459,15 +1594,18 @@ def extract_tracks(
         if not times:
             raise PerceptionError("the recording has no usable frames")
         measured = _fit_arm_models(models, body, widths, quality, times, settings)
-        return _tracks(times, measured, intr, camera_pose, seeds, quality, settings, source,
-                       smooth=False)  # fmt: skip
+        return _tracks(
+            times, measured, intr, camera_pose, seeds, quality, settings, source, smooth=False
+        )
     # a first lift of every frame measures each subject's shoulder depth behind its surface (the
     # shallowest well-supported mode of where the upper arm's axis put it, :func:`shallowest_mode`)
     # and wrist plane; the second places every shoulder that depth behind its surface — one
     # frame's axis is noisier than the recording's
     quick = {n: used[n].model_copy(update={"occlusion_check": False}) for n in seeds}
-    first = {n: [None if r is None else lift_from_depths(*r, intr, quick[n]) for r in readings[n]]
-             for n in seeds}  # fmt: skip
+    first = {
+        n: [None if r is None else lift_from_depths(*r, intr, quick[n]) for r in readings[n]]
+        for n in seeds
+    }
     for name in seeds:
         depths = np.array([f.shoulder_depth for f in first[name] if f is not None])
         depths = depths[np.isfinite(depths)]
@@ -1483,8 +1621,13 @@ def extract_tracks(
     planes = {}
     if settings.saw_plane:
         up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
-        planes = saw_planes({n: np.array([np.full(3, np.nan) if f is None else f.points[2]
-                                          for f in first[n]]) for n in seeds}, up)  # fmt: skip
+        planes = saw_planes(
+            {
+                n: np.array([np.full(3, np.nan) if f is None else f.points[2] for f in first[n]])
+                for n in seeds
+            },
+            up,
+        )
     for name in seeds:  # lift every frame
         elbow_readings = []
         for reading in readings[name]:
@@ -1492,16 +1635,17 @@ def extract_tracks(
                 pts[name].append(np.full((3, 3), np.nan))
                 elbow_readings.append(np.nan)
                 continue
-            points, elbow, on_plane, _ = lift_from_depths(*reading, intr, used[name],
-                                                          planes.get(name))  # fmt: skip
+            points, elbow, on_plane, _ = lift_from_depths(
+                *reading, intr, used[name], planes.get(name)
+            )
             pts[name].append(points)
             elbow_readings.append(elbow)
             quality[name].occluded_elbows += bool(np.linalg.norm(points[1]) > elbow)
             quality[name].wrists_on_plane += on_plane
         if settings.bone_check:
-            moved, pts[name] = elbows_from_bone_lengths(np.array(pts[name]),
-                                                        np.array(elbow_readings), settings,
-                                                        quality[name].length_priors)  # fmt: skip
+            moved, pts[name] = elbows_from_bone_lengths(
+                np.array(pts[name]), np.array(elbow_readings), settings, quality[name].length_priors
+            )
             quality[name].elbows_from_bones = int(moved.sum())
         quality[name].limb_radii = body[name]
         quality[name].given_radii = seeds[name].body
@@ -1511,12 +1655,26 @@ def extract_tracks(
             )
     if not times:
         raise PerceptionError("the recording has no usable frames")
-    return _tracks(times, {n: np.array(pts[n]) for n in seeds}, intr, camera_pose, seeds,
-                   quality, settings, source)  # fmt: skip
+    return _tracks(
+        times,
+        {n: np.array(pts[n]) for n in seeds},
+        intr,
+        camera_pose,
+        seeds,
+        quality,
+        settings,
+        source,
+    )
 
 
-def _fit_arm_models(models: dict[str, ArmRecording], body: dict, widths: dict, quality: dict,
-                    times: list[float], settings: ExtractionSettings) -> dict[str, np.ndarray]:  # fmt: skip
+def _fit_arm_models(
+    models: dict[str, ArmRecording],
+    body: dict,
+    widths: dict,
+    quality: dict,
+    times: list[float],
+    settings: ExtractionSettings,
+) -> dict[str, np.ndarray]:
     """Each subject's arm model fitted to the recording: its joints (T, 3, 3) in the optical
     frame, NaN in the frames it does not hold valid (keypoints missing, or fewer than
     ``min_inlier_fraction`` of the depth samples explained). The radii measured from the
@@ -1551,10 +1709,17 @@ def _fit_arm_models(models: dict[str, ArmRecording], body: dict, widths: dict, q
     return out
 
 
-def _tracks(times: list[float], points: dict[str, np.ndarray], intr: Intrinsics,
-            camera_pose: CameraPose | None, seeds: dict[str, SubjectSeed], quality: dict,
-            settings: ExtractionSettings, source: str,
-            smooth: bool = True) -> tuple[KeypointTracks, ExtractionReport]:  # fmt: skip
+def _tracks(
+    times: list[float],
+    points: dict[str, np.ndarray],
+    intr: Intrinsics,
+    camera_pose: CameraPose | None,
+    seeds: dict[str, SubjectSeed],
+    quality: dict,
+    settings: ExtractionSettings,
+    source: str,
+    smooth: bool = True,
+) -> tuple[KeypointTracks, ExtractionReport]:
     """Each subject's lifted joints (T, 3, 3, optical frame, NaN where not measured) → the
     tracks in W: gaps filled (interpolation, the arm model's bones), runs smoothed (``smooth``),
     invalid frames zeroed, and the report."""
@@ -1578,17 +1743,28 @@ def _tracks(times: list[float], points: dict[str, np.ndarray], intr: Intrinsics,
         bones = q.bone_lengths()
         p, valid, filled = fill_gaps(p, measured, settings.max_gap)
         p, valid, model_filled = fill_gaps_with_bones(
-            p, valid, settings.max_gap + 1, settings.max_model_gap,
-            (bones["upper_arm"][0], bones["forearm"][0]), settings.max_fill_correction,
-        )  # fmt: skip
+            p,
+            valid,
+            settings.max_gap + 1,
+            settings.max_model_gap,
+            (bones["upper_arm"][0], bones["forearm"][0]),
+            settings.max_fill_correction,
+        )
         if smooth:  # the arm model is smooth already: its acceleration term
             p = smooth_runs(p, valid, window)
         p[~valid] = 0.0  # invalid frames carry no NaN into the file (contract: valid mask)
         q.valid, q.filled, q.model_filled = int(valid.sum()), filled, model_filled
         q.longest_gap = longest_run(~valid)
-        subjects[name] = SubjectTrack(t=t, shoulder=p[:, 0], elbow=p[:, 1], wrist=p[:, 2],
-                                      valid=valid, side=seed.side, filled=valid & ~measured,
-                                      body=q.body_estimates())  # fmt: skip
+        subjects[name] = SubjectTrack(
+            t=t,
+            shoulder=p[:, 0],
+            elbow=p[:, 1],
+            wrist=p[:, 2],
+            valid=valid,
+            side=seed.side,
+            filled=valid & ~measured,
+            body=q.body_estimates(),
+        )
     report = ExtractionReport(quality, frame=frame_name)
     return KeypointTracks(
         subjects, source=source, intrinsics=(intr.fx, intr.fy, intr.cx, intr.cy)

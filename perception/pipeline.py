@@ -31,8 +31,10 @@ def load_subjects(path: Path) -> dict[str, SubjectSeed]:
     for name, entry in data.items():
         unknown = sorted(set(entry) - SUBJECT_KEYS) if isinstance(entry, dict) else []
         if unknown:
-            raise PerceptionError(f"{path}: subject {name}: unknown key(s) {', '.join(map(str, unknown))} "
-                                  f"(known: {', '.join(sorted(SUBJECT_KEYS))})")  # fmt: skip
+            raise PerceptionError(
+                f"{path}: subject {name}: unknown key(s) {', '.join(map(str, unknown))} "
+                f"(known: {', '.join(sorted(SUBJECT_KEYS))})"
+            )
         try:
             side, pixel = entry["side"], entry["seed_pixel"]
             if side not in ("right", "left") or len(pixel) != 2:
@@ -42,8 +44,12 @@ def load_subjects(path: Path) -> dict[str, SubjectSeed]:
             raise PerceptionError(
                 f"{path}: subject {name} needs side (right|left) and seed_pixel [u, v]"
             ) from None
-        seeds[str(name)] = SubjectSeed(side, seed_pixel, _body(path, name, entry.get("body")),
-                                       _height(path, name, entry.get("height")))  # fmt: skip
+        seeds[str(name)] = SubjectSeed(
+            side,
+            seed_pixel,
+            _body(path, name, entry.get("body")),
+            _height(path, name, entry.get("height")),
+        )
     if not seeds:
         raise PerceptionError(f"{path}: no subjects")
     return seeds
@@ -55,8 +61,10 @@ def _height(path: Path, name, height) -> float | None:
         return None
     low, high = HEIGHT_RANGE
     if isinstance(height, bool) or not isinstance(height, int | float) or not low <= height <= high:
-        raise PerceptionError(f"{path}: subject {name}: height must be a body height in "
-                              f"[{low}, {high}] m, got {height!r}")  # fmt: skip
+        raise PerceptionError(
+            f"{path}: subject {name}: height must be a body height in "
+            f"[{low}, {high}] m, got {height!r}"
+        )
     return float(height)
 
 
@@ -69,11 +77,13 @@ def _body(path: Path, name, body) -> dict[str, float] | None:
     out = {}
     for key, value in body.items():
         if key not in BODY_KEYS:
-            raise PerceptionError(f"{path}: subject {name}: body.{key} is not one of "
-                                  f"{', '.join(BODY_KEYS)}")  # fmt: skip
+            raise PerceptionError(
+                f"{path}: subject {name}: body.{key} is not one of {', '.join(BODY_KEYS)}"
+            )
         if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 < value <= 0.2:
-            raise PerceptionError(f"{path}: subject {name}: body.{key} must be a radius in "
-                                  f"(0, 0.2] m, got {value!r}")  # fmt: skip
+            raise PerceptionError(
+                f"{path}: subject {name}: body.{key} must be a radius in (0, 0.2] m, got {value!r}"
+            )
         out[key] = float(value)
     return out
 
@@ -83,12 +93,17 @@ def is_bag(path: Path) -> bool:
     return path.suffix == ".bag" or (path.is_dir() and (path / "metadata.yaml").is_file())
 
 
-def extract_recording(path: str | Path, backend: str = "openpose", progress: bool = True,
-                      settings: ExtractionSettings | None = None,
-                      subjects: str | Path | None = None, camera_pose: str | Path | None = None,
-                      topics: tuple[str, str, str] | None = None, video: str | Path | None = None,
-                      backend_params: dict | None = None,
-                      ) -> tuple[KeypointTracks, ExtractionReport]:  # fmt: skip
+def extract_recording(
+    path: str | Path,
+    backend: str = "openpose",
+    progress: bool = True,
+    settings: ExtractionSettings | None = None,
+    subjects: str | Path | None = None,
+    camera_pose: str | Path | None = None,
+    topics: tuple[str, str, str] | None = None,
+    video: str | Path | None = None,
+    backend_params: dict | None = None,
+) -> tuple[KeypointTracks, ExtractionReport]:
     """A recording folder or a bag → tracks. ``subjects``/``camera_pose`` override (bags: give
     them) the folder's ``subjects.yaml``/``camera_pose.yaml``; ``topics`` = colour, depth, info;
     ``backend_params`` the pose backend's own parameters (validated by its schema)."""
@@ -114,9 +129,16 @@ def extract_recording(path: str | Path, backend: str = "openpose", progress: boo
         else:
             seeds = load_subjects(subjects_file)
         tracks, report = extract_tracks(
-            recording.frames(color=detector.uses_color), len(recording), recording.intrinsics, recording.camera_pose, seeds,
-            detector.detect, settings, progress, source=f"{recording.path.name} ({backend})",
-        )  # fmt: skip
+            recording.frames(color=detector.uses_color),
+            len(recording),
+            recording.intrinsics,
+            recording.camera_pose,
+            seeds,
+            detector.detect,
+            settings,
+            progress,
+            source=f"{recording.path.name} ({backend})",
+        )
     finally:
         detector.close()
     report.dropped_frames = recording.dropped
@@ -132,5 +154,6 @@ def _seed_from_first_frame(recording, detector) -> tuple[dict[str, SubjectSeed],
     first = next(iter(recording.frames(color=detector.uses_color)), None)
     if first is None:
         raise PerceptionError(f"{recording.path}: the recording has no frames")
-    return seed_subjects(detector.detect_all(first), first.depth, recording.intrinsics,
-                         recording.camera_pose)  # fmt: skip
+    return seed_subjects(
+        detector.detect_all(first), first.depth, recording.intrinsics, recording.camera_pose
+    )

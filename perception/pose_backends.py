@@ -123,8 +123,9 @@ def mediapipe_arms(
     w, h = size
     arms = {}
     for side, idx in MEDIAPIPE_ARM.items():
-        arm = np.array([[lm[i].x * w + offset[0], lm[i].y * h + offset[1], lm[i].visibility]
-                        for i in idx])  # fmt: skip
+        arm = np.array(
+            [[lm[i].x * w + offset[0], lm[i].y * h + offset[1], lm[i].visibility] for i in idx]
+        )
         arm[arm[:, 2] < visibility_threshold, :2] = np.nan
         arms[side] = arm
     return arms
@@ -142,9 +143,10 @@ class MediaPipeBackend(PoseBackend):
     def _tracker(self, name: str):
         if name not in self._trackers:
             self._trackers[name] = self._pose_module.Pose(
-                static_image_mode=self.params.static_image_mode, model_complexity=1,
+                static_image_mode=self.params.static_image_mode,
+                model_complexity=1,
                 min_detection_confidence=self.params.min_detection_confidence,
-            )  # fmt: skip
+            )
         return self._trackers[name]
 
     def people_in_image(self, rgb: np.ndarray) -> list[dict[str, np.ndarray]]:
@@ -160,9 +162,11 @@ class MediaPipeBackend(PoseBackend):
         starts = np.linspace(0, w - width, max(2, round(4 * (w - width) / w) + 2))
         windows = [(0, w)] + [(int(u), int(u) + width) for u in np.unique(starts.astype(int))]
         people = []
-        with self._pose_module.Pose(static_image_mode=True, model_complexity=1,
-                                    min_detection_confidence=self.params.min_detection_confidence,
-                                    ) as pose:  # fmt: skip
+        with self._pose_module.Pose(
+            static_image_mode=True,
+            model_complexity=1,
+            min_detection_confidence=self.params.min_detection_confidence,
+        ) as pose:
             while len(people) < self.params.max_people:
                 found = None
                 for u0, u1 in windows:
@@ -174,10 +178,12 @@ class MediaPipeBackend(PoseBackend):
                 if found is None:
                     break
                 result, u0, crop_w = found
-                people.append(mediapipe_arms(result, (u0, 0), (crop_w, h),
-                                             self.params.visibility_threshold))  # fmt: skip
-                points = np.array([[lm.x * crop_w + u0, lm.y * h]
-                                   for lm in result.pose_landmarks.landmark])  # fmt: skip
+                people.append(
+                    mediapipe_arms(result, (u0, 0), (crop_w, h), self.params.visibility_threshold)
+                )
+                points = np.array(
+                    [[lm.x * crop_w + u0, lm.y * h] for lm in result.pose_landmarks.landmark]
+                )
                 lo, hi = points.min(axis=0), points.max(axis=0)
                 pad = 0.25 * (hi - lo)
                 a0, b0 = np.clip(np.floor(lo - pad), 0, [w, h]).astype(int)
@@ -203,8 +209,12 @@ class MediaPipeBackend(PoseBackend):
             u0 = int(np.clip(centre[0] - rw / 2, 0, max(w - rw, 0)))
             v0 = int(np.clip(centre[1] - rh / 3, 0, max(h - rh, 0)))
             crop = np.ascontiguousarray(rgb[v0 : v0 + rh, u0 : u0 + rw])
-            arms = mediapipe_arms(self._tracker(name).process(crop), (u0, v0), crop.shape[1::-1],
-                                  self.params.visibility_threshold)  # fmt: skip
+            arms = mediapipe_arms(
+                self._tracker(name).process(crop),
+                (u0, v0),
+                crop.shape[1::-1],
+                self.params.visibility_threshold,
+            )
             if arms is not None:
                 people.append(arms)
         return people

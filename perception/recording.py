@@ -94,8 +94,10 @@ def read_openpose_json(path: Path) -> dict:
     if not isinstance(data, dict) or not isinstance(data.get("people"), list):
         raise PerceptionError(f"{path}: not OpenPose output (no 'people' list)")
     if len(data["people"]) > MAX_PEOPLE:
-        raise PerceptionError(f"{path}: {len(data['people'])} people in one frame, more than the "
-                              f"{MAX_PEOPLE} stiffcast reads")  # fmt: skip
+        raise PerceptionError(
+            f"{path}: {len(data['people'])} people in one frame, more than the "
+            f"{MAX_PEOPLE} stiffcast reads"
+        )
     try:
         people_arms(data)  # every entry well-formed, checked where the file is known
     except PerceptionError as exc:
@@ -106,8 +108,9 @@ def read_openpose_json(path: Path) -> dict:
 class RecordingFolder:
     """Reader of the recording folder format (module docstring)."""
 
-    def __init__(self, path: str | Path, tolerance: float | None = None,
-                 video: str | Path | None = None):  # fmt: skip
+    def __init__(
+        self, path: str | Path, tolerance: float | None = None, video: str | Path | None = None
+    ):
         self.path = Path(path)
         self.video = Path(video) if video is not None else None
         if self.video is not None and not self.video.is_file():
@@ -253,8 +256,14 @@ class RecordingWriter:
             self.path.rmdir()
         os.rename(self._tmp, self.path)
 
-    def add(self, color: np.ndarray, depth_m: np.ndarray, color_time: float, depth_time: float,
-            openpose: dict | None = None) -> None:  # fmt: skip
+    def add(
+        self,
+        color: np.ndarray,
+        depth_m: np.ndarray,
+        color_time: float,
+        depth_time: float,
+        openpose: dict | None = None,
+    ) -> None:
         i = len(self._rows)
         cv2.imwrite(str(self._tmp / "color" / f"{i:06d}.png"), color)
         raw = np.where(np.isfinite(depth_m), np.round(depth_m / self.intrinsics.depth_scale), 0)
@@ -280,8 +289,10 @@ class RecordingWriter:
             w.writerow(["frame", "color_time", "depth_time"])
             w.writerows([(i, f"{c:.6f}", f"{d:.6f}") for i, c, d in self._rows])
         if self.camera_pose is not None:
-            pose = {"rotation": np.asarray(self.camera_pose.rotation).tolist(),
-                    "translation": np.asarray(self.camera_pose.translation).tolist()}  # fmt: skip
+            pose = {
+                "rotation": np.asarray(self.camera_pose.rotation).tolist(),
+                "translation": np.asarray(self.camera_pose.translation).tolist(),
+            }
             (self._tmp / "camera_pose.yaml").write_text(yaml.safe_dump(pose))
         if not any((self._tmp / "openpose").iterdir()):
             (self._tmp / "openpose").rmdir()

@@ -45,8 +45,15 @@ def _stamp(msg) -> float:
 class RosbagRecording:
     """A bag read as paired frames, with the intrinsics of its CameraInfo."""
 
-    def __init__(self, path: str | Path, color_topic: str, depth_topic: str, info_topic: str,
-                 depth_scale: float = 0.001, tolerance: float = 0.025):  # fmt: skip
+    def __init__(
+        self,
+        path: str | Path,
+        color_topic: str,
+        depth_topic: str,
+        info_topic: str,
+        depth_scale: float = 0.001,
+        tolerance: float = 0.025,
+    ):
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
 

@@ -57,8 +57,12 @@ def _sawing_side(person: dict[str, np.ndarray], other: np.ndarray) -> str:
     return best
 
 
-def seed_subjects(people: list[dict[str, np.ndarray]], depth: np.ndarray, intr: Intrinsics,
-                  camera_pose: CameraPose | None) -> tuple[dict[str, SubjectSeed], str]:  # fmt: skip
+def seed_subjects(
+    people: list[dict[str, np.ndarray]],
+    depth: np.ndarray,
+    intr: Intrinsics,
+    camera_pose: CameraPose | None,
+) -> tuple[dict[str, SubjectSeed], str]:
     """Seeds of subjects A and B from the first frame's ``people``; (seeds, what was decided)."""
     if len(people) < 2:
         raise PerceptionError(
@@ -74,20 +78,28 @@ def seed_subjects(people: list[dict[str, np.ndarray]], depth: np.ndarray, intr: 
             depth, np.array([p[0] for p in pixels]), np.array([p[1] for p in pixels]), 3
         )
         if not np.isfinite(z).all():
-            raise PerceptionError("no depth at a sawyer's shoulder in the first frame: write "
-                                  "subjects.yaml")  # fmt: skip
-        world = camera_pose.to_world(intr.deproject(np.array([p[0] for p in pixels]),
-                                                    np.array([p[1] for p in pixels]), z))  # fmt: skip
+            raise PerceptionError(
+                "no depth at a sawyer's shoulder in the first frame: write subjects.yaml"
+            )
+        world = camera_pose.to_world(
+            intr.deproject(np.array([p[0] for p in pixels]), np.array([p[1] for p in pixels]), z)
+        )
         order = np.argsort(world[:, 1])
-        reason = (f"A is the sawyer at −y in W (shoulders at y = {world[order[0], 1]:+.2f} m and "
-                  f"{world[order[1], 1]:+.2f} m)")  # fmt: skip
+        reason = (
+            f"A is the sawyer at −y in W (shoulders at y = {world[order[0], 1]:+.2f} m and "
+            f"{world[order[1], 1]:+.2f} m)"
+        )
     else:
         order = np.argsort([p[0] for p in pixels])
         reason = "no camera pose: A is the sawyer on the image's left"
-    seeds = {name: SubjectSeed(sides[k], (float(pixels[k][0]), float(pixels[k][1])))
-             for name, k in zip(("A", "B"), order, strict=True)}  # fmt: skip
-    text = "; ".join(f"{n}: {s.side} arm, shoulder at ({s.seed_pixel[0]:.0f}, {s.seed_pixel[1]:.0f}) px"
-                     for n, s in seeds.items())  # fmt: skip
+    seeds = {
+        name: SubjectSeed(sides[k], (float(pixels[k][0]), float(pixels[k][1])))
+        for name, k in zip(("A", "B"), order, strict=True)
+    }
+    text = "; ".join(
+        f"{n}: {s.side} arm, shoulder at ({s.seed_pixel[0]:.0f}, {s.seed_pixel[1]:.0f}) px"
+        for n, s in seeds.items()
+    )
     return (
         seeds,
         f"subjects seeded from the first frame ({len(people)} people found): {text}; {reason}",

@@ -83,8 +83,9 @@ def saw_stroke_profile(
     return start + (end - start) * 0.5 * (1 - np.cos(np.pi * phase)), np.sin(np.pi * phase)
 
 
-def elbow_position(shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: float,
-                   swivel: float) -> np.ndarray:  # fmt: skip
+def elbow_position(
+    shoulder: np.ndarray, wrist: np.ndarray, upper: float, fore: float, swivel: float
+) -> np.ndarray:
     """2-link IK: the elbow on the circle of solutions, rotated by ``swivel`` [rad] from 'down'.
 
     Unreachable wrists (|w − s| ≥ upper + fore) are clamped to a straight arm along s→w.
@@ -109,8 +110,14 @@ def synthesize_sawing(spec: SawingMotionSpec = SawingMotionSpec()) -> KeypointTr
     saw_y, saw_dip = saw_stroke_profile(spec, t, rng)
     subjects = {}
     for name, sub, sign in (("A", spec.subject_a, -1.0), ("B", spec.subject_b, 1.0)):
-        handle = np.stack([np.zeros_like(t), saw_y + sign * 0.5 * spec.saw_length,
-                           spec.handle_height - spec.handle_dip * saw_dip], axis=-1)  # fmt: skip
+        handle = np.stack(
+            [
+                np.zeros_like(t),
+                saw_y + sign * 0.5 * spec.saw_length,
+                spec.handle_height - spec.handle_dip * saw_dip,
+            ],
+            axis=-1,
+        )
         wrist = handle + spec.hand_jitter * rng.normal(size=handle.shape)
         sway = sub.sway * (saw_y / (0.5 * spec.stroke_amplitude))
         shoulder = np.array(sub.shoulder) + np.stack(
@@ -119,6 +126,12 @@ def synthesize_sawing(spec: SawingMotionSpec = SawingMotionSpec()) -> KeypointTr
         elbow = elbow_position(
             shoulder, wrist, sub.upper_arm, sub.forearm, np.deg2rad(sub.swivel_deg)
         )
-        subjects[name] = SubjectTrack(t=t.copy(), shoulder=shoulder, elbow=elbow, wrist=wrist,
-                                      valid=np.ones(len(t), dtype=bool), side="right")  # fmt: skip
+        subjects[name] = SubjectTrack(
+            t=t.copy(),
+            shoulder=shoulder,
+            elbow=elbow,
+            wrist=wrist,
+            valid=np.ones(len(t), dtype=bool),
+            side="right",
+        )
     return KeypointTracks(subjects, source=f"synthetic ground truth (seed {spec.seed})")

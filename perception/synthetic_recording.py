@@ -131,8 +131,9 @@ def _pixel_box(intr: Intrinsics, a: np.ndarray, b: np.ndarray, r: float):
     return None if u0 >= u1 or v0 >= v1 else ((u0, u1), (v0, v1))
 
 
-def _body_capsules(track: SubjectTrack, i: int, body: BodyShape, whole: bool = False,
-                   facing: float = 1.0) -> list[tuple[str, np.ndarray, np.ndarray, float]]:  # fmt: skip
+def _body_capsules(
+    track: SubjectTrack, i: int, body: BodyShape, whole: bool = False, facing: float = 1.0
+) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
     """Torso, head, upper arm, forearm and hand of one person (``body``'s sizes); ``whole``
     adds the neck, hair, face (eyes, nose, mouth toward ``facing`` = ±1 along y), the other arm
     hanging and both legs."""
@@ -176,8 +177,11 @@ def _body_capsules(track: SubjectTrack, i: int, body: BodyShape, whole: bool = F
         eye = head + 0.085 * f + np.array([0.035 * side, 0.0, 0.03])
         joint = hip + np.array([0.09 * side, 0.0, 0.0])
         knee = joint + np.array([0.0, 0.05 * facing, -0.45])
-        parts += [("eye", eye, eye, 0.015), ("leg", joint, knee, 0.07),
-                  ("leg", knee, knee + np.array([0.0, -0.02 * facing, -0.43]), 0.055)]  # fmt: skip
+        parts += [
+            ("eye", eye, eye, 0.015),
+            ("leg", joint, knee, 0.07),
+            ("leg", knee, knee + np.array([0.0, -0.02 * facing, -0.43]), 0.055),
+        ]
     return parts
 
 
@@ -188,29 +192,41 @@ def draw_subject(rng: np.random.Generator, end: float, motion: SawingMotionSpec)
     that the farthest handle (where the subject's pull starts) is at 88–96 % of the reach, the
     elbow swung 15–35° out of the vertical."""
     height = rng.uniform(1.55, 1.95)
-    spec = SubjectSpec(height=height, shoulder=(0.0, 0.0, 0.0),
-                       upper_arm_ratio=0.186 * rng.uniform(0.94, 1.06),
-                       forearm_ratio=0.146 * rng.uniform(0.94, 1.06))  # fmt: skip
+    spec = SubjectSpec(
+        height=height,
+        shoulder=(0.0, 0.0, 0.0),
+        upper_arm_ratio=0.186 * rng.uniform(0.94, 1.06),
+        forearm_ratio=0.146 * rng.uniform(0.94, 1.06),
+    )
     across, up = rng.uniform(0.14, 0.22), 0.777 * height * rng.uniform(0.98, 1.02)
     farthest = end * 0.5 * (motion.saw_length - motion.stroke_amplitude)
     reach = rng.uniform(0.88, 0.96) * (spec.upper_arm + spec.forearm)
     along = np.sqrt(max(reach**2 - across**2 - (up - motion.handle_height) ** 2, 0.01))
-    return dataclasses.replace(spec, shoulder=(across, farthest + end * along, up),
-                               swivel_deg=-end * rng.uniform(15.0, 35.0))  # fmt: skip
+    return dataclasses.replace(
+        spec,
+        shoulder=(across, farthest + end * along, up),
+        swivel_deg=-end * rng.uniform(15.0, 35.0),
+    )
 
 
 #: Margin [px] a drawn camera keeps between every arm keypoint and the image border.
 FRAMING_MARGIN_PX = 15.0
 
 
-def _draw_framing_camera(rng: np.random.Generator, target: np.ndarray, truth: KeypointTracks,
-                         intr: Intrinsics, tries: int = 200) -> np.ndarray:  # fmt: skip
+def _draw_framing_camera(
+    rng: np.random.Generator,
+    target: np.ndarray,
+    truth: KeypointTracks,
+    intr: Intrinsics,
+    tries: int = 200,
+) -> np.ndarray:
     """A camera eye [m] in W looking at ``target``: 1.5–3 m away, 0.8–1.6 m high, turned ±30°
     about the vertical — redrawn until every keypoint of both subjects stays
     :data:`FRAMING_MARGIN_PX` inside the image in every frame, as a recordist frames the two
     people (a close camera sees both only when turned so that the saw is foreshortened)."""
-    joints = np.concatenate([np.concatenate([tr.shoulder, tr.elbow, tr.wrist])
-                             for tr in truth.subjects.values()])  # fmt: skip
+    joints = np.concatenate(
+        [np.concatenate([tr.shoulder, tr.elbow, tr.wrist]) for tr in truth.subjects.values()]
+    )
     for _ in range(tries):
         distance, height = rng.uniform(1.5, 3.0), rng.uniform(0.8, 1.6)
         yaw = np.deg2rad(rng.uniform(-30.0, 30.0))
@@ -233,26 +249,39 @@ def draw_render_spec(seed: int, duration: float = 4.0, hole_fraction: float = 0.
     rng = np.random.default_rng(seed)
     base = RenderSpec()
     motion = dataclasses.replace(base.motion, duration=duration, seed=seed)
-    motion = dataclasses.replace(motion, subject_a=draw_subject(rng, -1.0, motion),
-                                 subject_b=draw_subject(rng, 1.0, motion))  # fmt: skip
+    motion = dataclasses.replace(
+        motion, subject_a=draw_subject(rng, -1.0, motion), subject_b=draw_subject(rng, 1.0, motion)
+    )
     bodies = {}
     for name in ("A", "B"):
         upper = rng.uniform(0.03, 0.06)
         forearm = upper * rng.uniform(0.7, 0.9)
         torso = rng.uniform(0.13, 0.19)
-        bodies[name] = BodyShape(upper, forearm, forearm * rng.uniform(0.95, 1.2),
-                                 max(upper, rng.uniform(0.04, 0.08)), torso,
-                                 torso + rng.uniform(0.0, 0.04))  # fmt: skip
+        bodies[name] = BodyShape(
+            upper,
+            forearm,
+            forearm * rng.uniform(0.95, 1.2),
+            max(upper, rng.uniform(0.04, 0.08)),
+            torso,
+            torso + rng.uniform(0.0, 0.04),
+        )
     target = np.array([0.0, 0.0, 1.1])
     eye = _draw_framing_camera(rng, target, synthesize_sawing(motion), base.intrinsics)
     return dataclasses.replace(
-        base, camera_eye=tuple(eye), camera_target=tuple(target), hole_fraction=hole_fraction,
-        hole_blob_px=rng.uniform(4.0, 12.0), bodies=bodies, seed=seed, motion=motion,
-    )  # fmt: skip
+        base,
+        camera_eye=tuple(eye),
+        camera_target=tuple(target),
+        hole_fraction=hole_fraction,
+        hole_blob_px=rng.uniform(4.0, 12.0),
+        bodies=bodies,
+        seed=seed,
+        motion=motion,
+    )
 
 
-def hole_mask(shape: tuple[int, int], fraction: float, blob_px: float,
-              rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+def hole_mask(
+    shape: tuple[int, int], fraction: float, blob_px: float, rng: np.random.Generator
+) -> np.ndarray:
     """Pixels without depth: ``fraction`` of the image, independent pixels (``blob_px`` 0) or
     blobs (a Gaussian-smoothed random field of scale ``blob_px`` [px], thresholded)."""
     if fraction <= 0:
@@ -266,23 +295,46 @@ def hole_mask(shape: tuple[int, int], fraction: float, blob_px: float,
     return field_ < np.quantile(field_, fraction)
 
 
-COLOURS = {"A": {"torso": (190, 90, 40), "arm": (200, 110, 60), "head": (150, 170, 220), "hand": (150, 170, 220)},
-           "B": {"torso": (40, 60, 190), "arm": (60, 80, 210), "head": (140, 160, 210), "hand": (140, 160, 210)}}  # fmt: skip
+COLOURS = {
+    "A": {
+        "torso": (190, 90, 40),
+        "arm": (200, 110, 60),
+        "head": (150, 170, 220),
+        "hand": (150, 170, 220),
+    },
+    "B": {
+        "torso": (40, 60, 190),
+        "arm": (60, 80, 210),
+        "head": (140, 160, 210),
+        "hand": (140, 160, 210),
+    },
+}
 _SKIN, _HAIR, _TROUSERS = (120, 160, 215), (30, 35, 45), (70, 60, 50)  # BGR albedos
 #: BGR albedo of each part of a shaded person (``RenderSpec.shaded``): the shirt is the person's.
 SHADED_COLOURS = {
-    name: {"torso": shirt, "sleeve": tuple(min(255, 1.1 * c) for c in shirt), "arm": _SKIN,
-           "hand": _SKIN, "head": _SKIN, "neck": _SKIN, "nose": tuple(0.95 * c for c in _SKIN),
-           "hair": _HAIR, "eye": (40, 30, 30), "mouth": (60, 60, 140), "leg": _TROUSERS}
+    name: {
+        "torso": shirt,
+        "sleeve": tuple(min(255, 1.1 * c) for c in shirt),
+        "arm": _SKIN,
+        "hand": _SKIN,
+        "head": _SKIN,
+        "neck": _SKIN,
+        "nose": tuple(0.95 * c for c in _SKIN),
+        "hair": _HAIR,
+        "eye": (40, 30, 30),
+        "mouth": (60, 60, 140),
+        "leg": _TROUSERS,
+    }
     for name, shirt in (("A", (170, 90, 40)), ("B", (40, 60, 170)))
-}  # fmt: skip
+}
 #: Direction of the light in W (from the camera's side, above) and its ambient share.
 LIGHT = np.array([0.4, -0.3, 0.85]) / np.linalg.norm([0.4, -0.3, 0.85])
 AMBIENT, DIFFUSE = 0.35, 0.75
 
 
-def _lambert(rays: np.ndarray, depth: np.ndarray, a: np.ndarray, b: np.ndarray,
-             light: np.ndarray) -> np.ndarray:  # fmt: skip
+def _lambert(
+    rays: np.ndarray, depth: np.ndarray, a: np.ndarray, b: np.ndarray, light: np.ndarray
+) -> np.ndarray:
     """AMBIENT + DIFFUSE·max(0, n·l) of capsule a–b (camera frame) at the pixels ``rays`` hit at
     ``depth``: n from the axis's closest point to the hit point."""
     points = rays * depth[:, None]
@@ -306,8 +358,15 @@ def _textured_wall(shape: tuple[int, int], seed: int) -> np.ndarray:
     return np.array([150.0, 160.0, 160.0]) * (0.75 + 0.5 * texture[..., None])
 
 
-def openpose_people(tracks: KeypointTracks, i: int, intr: Intrinsics, pose: CameraPose,
-                    rng: np.random.Generator, noise_px: float, dropout: float) -> dict:  # fmt: skip
+def openpose_people(
+    tracks: KeypointTracks,
+    i: int,
+    intr: Intrinsics,
+    pose: CameraPose,
+    rng: np.random.Generator,
+    noise_px: float,
+    dropout: float,
+) -> dict:
     people = []
     for name in tracks.subjects:
         tr = tracks.subjects[name]
@@ -345,14 +404,20 @@ def draw_capsules(
         view_depth, view_colour = depth[v0:v1, u0:u1], colour[v0:v1, u0:u1]
         closer = np.isfinite(d) & (d < view_depth)
         view_depth[closer] = d[closer]
-        shade = (_lambert(rays[v0:v1, u0:u1][closer], d[closer], ac, bc, light)
-                 if light is not None else 1.25 - 0.1 * d[closer])  # fmt: skip
+        shade = (
+            _lambert(rays[v0:v1, u0:u1][closer], d[closer], ac, bc, light)
+            if light is not None
+            else 1.25 - 0.1 * d[closer]
+        )
         view_colour[closer] = np.asarray(colour_bgr, float) * shade[:, None]
 
 
-def render_people_image(arms: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
-                        facings: list[float], spec: RenderSpec = RenderSpec(),
-                        seed: int = 0) -> np.ndarray:  # fmt: skip
+def render_people_image(
+    arms: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    facings: list[float],
+    spec: RenderSpec = RenderSpec(),
+    seed: int = 0,
+) -> np.ndarray:
     """A shaded BGR image of whole people standing with their sawing arm at (shoulder, elbow,
     wrist) [m] in W, each facing ±y, seen by ``spec``'s camera (e.g. ``stiffcast detect``'s
     test with three people)."""
@@ -364,26 +429,27 @@ def render_people_image(arms: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     palettes = list(SHADED_COLOURS.values())
     objects = []
     for k, ((s, e, w), facing) in enumerate(zip(arms, facings, strict=True)):
-        track = SubjectTrack(t=np.zeros(1), shoulder=s[None], elbow=e[None], wrist=w[None],
-                             valid=np.ones(1, bool))  # fmt: skip
+        track = SubjectTrack(
+            t=np.zeros(1), shoulder=s[None], elbow=e[None], wrist=w[None], valid=np.ones(1, bool)
+        )
         for part, a, b, r in _body_capsules(track, 0, BodyShape(), True, facing):
             objects.append((palettes[k % len(palettes)][part], a, b, r))
     draw_capsules(objects, intr, pose, rays, depth, colour, pose.rotation.T @ LIGHT)
     return np.clip(colour, 0, 255).astype(np.uint8)
 
 
-def write_synthetic_recording(folder: str | Path, spec: RenderSpec = RenderSpec(),
-                              progress: bool = True) -> KeypointTracks:  # fmt: skip
+def write_synthetic_recording(
+    folder: str | Path, spec: RenderSpec = RenderSpec(), progress: bool = True
+) -> KeypointTracks:
     """Render ``spec`` into ``folder`` (a new recording folder); returns the ground truth."""
     folder = Path(folder)
     rng = np.random.default_rng(spec.seed)
     tracks = synthesize_sawing(spec.motion)
     tracks = KeypointTracks(
-        {"A": tracks.subjects["A"],
-         "B": dataclasses.replace(tracks.subjects["B"], side="left")},
-        source=f"synthetic recording (seed {spec.seed})", intrinsics=(spec.intrinsics.fx, spec.intrinsics.fy,
-                                                                      spec.intrinsics.cx, spec.intrinsics.cy),
-    )  # fmt: skip
+        {"A": tracks.subjects["A"], "B": dataclasses.replace(tracks.subjects["B"], side="left")},
+        source=f"synthetic recording (seed {spec.seed})",
+        intrinsics=(spec.intrinsics.fx, spec.intrinsics.fy, spec.intrinsics.cx, spec.intrinsics.cy),
+    )
     intr = spec.intrinsics
     pose = CameraPose.looking_at(np.array(spec.camera_eye), np.array(spec.camera_target))
     rays = intr.rays()

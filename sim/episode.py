@@ -96,8 +96,7 @@ class PluginFault(Exception):
 class _Arm:
     """One robot in the loop: its controller, stiffness source and safety layer."""
 
-    def __init__(self, name: str, loaded: LoadedConfig, model, dt: float,
-                 planned_path: np.ndarray):  # fmt: skip
+    def __init__(self, name: str, loaded: LoadedConfig, model, dt: float, planned_path: np.ndarray):
         cfg = loaded.config
         self.name = name
         self.model = model
@@ -136,8 +135,9 @@ class _Arm:
         """The fault of a plugin that raised ``exc`` during ``stage`` ("controller" or
         "stiffness source"), naming it and the exception."""
         plugin = self.controller_name if stage == "controller" else self.source_name
-        return PluginFault(f"robot {self.name}: {stage} plugin {plugin!r} raised "
-                           f"{type(exc).__name__}: {exc}")  # fmt: skip
+        return PluginFault(
+            f"robot {self.name}: {stage} plugin {plugin!r} raised {type(exc).__name__}: {exc}"
+        )
 
 
 def _as_torque(command, arm: _Arm) -> np.ndarray:
@@ -149,8 +149,10 @@ def _as_torque(command, arm: _Arm) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         raise arm.fault("controller", exc) from exc
     if tau.shape != (7,):
-        raise PluginFault(f"robot {arm.name}: controller plugin {arm.controller_name!r} "
-                          f"returned a torque of shape {tau.shape}, not (7,)")  # fmt: skip
+        raise PluginFault(
+            f"robot {arm.name}: controller plugin {arm.controller_name!r} "
+            f"returned a torque of shape {tau.shape}, not (7,)"
+        )
     return tau
 
 
@@ -163,8 +165,10 @@ class Episode:
         self.scene = build_scene(cfg)
         self.world = SawingWorld(cfg, self.scene.saw_start, self.scene.initial_q)
         self.rng = np.random.default_rng(cfg.seed)
-        self.arms = [_Arm(n, loaded, self.scene.models[n], self.dt, self.scene.planned_paths[n])
-                     for n in ROBOT_NAMES]  # fmt: skip
+        self.arms = [
+            _Arm(n, loaded, self.scene.models[n], self.dt, self.scene.planned_paths[n])
+            for n in ROBOT_NAMES
+        ]
         self._saw_rotation = np.eye(3)
         #: Where the robots measure the saw [m]: the mean over the hands of TCP − handle offset
         #: (the plan's orientation), from the last tick's joint readings — what the planner reads
@@ -181,8 +185,9 @@ class Episode:
             arm.goal_offset = arm.offset = offset if offset.any() else None
         self.each_hand = cfg.task.stroke_start == "each_hand"
         self.noisy_sensing = bool(cfg.disturbances.joint_position_noise)
-        self.impulses = [(i.time, i.time + i.duration, np.array(i.force))
-                         for i in cfg.disturbances.impulses]  # fmt: skip
+        self.impulses = [
+            (i.time, i.time + i.duration, np.array(i.force)) for i in cfg.disturbances.impulses
+        ]
         self.rate_step = PANDA_TORQUE_RATE_LIMIT * self.dt
         self.limit_violations = self.rate_violations = self.infeasible_ticks = 0
         self.joint_limit_violations = 0
@@ -201,9 +206,17 @@ class Episode:
         """Run every tick (or until ``PLUGIN_FAULT_STOP`` after a plugin fault); (log, metrics)."""
         warm = self.start()
         start = time.perf_counter()
-        for k in tqdm(range(warm, self.n_ticks), desc=self.config.name, unit="tick",
-                      unit_scale=True, mininterval=0.5, disable=not progress, leave=False,
-                      initial=warm, total=self.n_ticks):  # fmt: skip
+        for k in tqdm(
+            range(warm, self.n_ticks),
+            desc=self.config.name,
+            unit="tick",
+            unit_scale=True,
+            mininterval=0.5,
+            disable=not progress,
+            leave=False,
+            initial=warm,
+            total=self.n_ticks,
+        ):
             self.tick(k)
             self.ticks_run = k + 1
             if self.plugin_fault_at is not None and k * self.dt >= (
@@ -226,8 +239,10 @@ class Episode:
 
     def _reset(self) -> None:
         for arm in self.arms:
-            arm.handle = (self.scene.handles[arm.name].translation,
-                          self.scene.handles[arm.name].rotation)  # fmt: skip
+            arm.handle = (
+                self.scene.handles[arm.name].translation,
+                self.scene.handles[arm.name].rotation,
+            )
             # the handle's offset from the saw centre with the saw as planned (level): constant
             arm.handle_offset = self.scene.plan.rotation @ arm.handle[0]
             q, dq = self.world.joint_state(arm.name)
@@ -318,8 +333,10 @@ class Episode:
             stiffness, nonfinite = arm.safety.stiffness(arm.source.stiffness(x, t))
             arm.stiffness_commanded = stiffness
             if nonfinite:
-                raise PluginFault(f"robot {arm.name}: stiffness source plugin {arm.source_name!r} "
-                                  f"returned a non-finite or non-3×3 stiffness")  # fmt: skip
+                raise PluginFault(
+                    f"robot {arm.name}: stiffness source plugin {arm.source_name!r} "
+                    f"returned a non-finite or non-3×3 stiffness"
+                )
             stage = "controller"
             command = _as_torque(arm.controller.compute(RobotState(q, dq, t), hand, stiffness), arm)
             arm.diagnostics = arm.controller.diagnostics() or _NO_DIAGNOSTICS
@@ -329,8 +346,11 @@ class Episode:
             command = None  # the safety layer holds the arm
         tau, nonfinite = arm.safety.filter(command, q, dq)  # once per tick: it rate-limits
         if nonfinite:
-            self._plugin_fault(t, f"robot {arm.name}: controller plugin "
-                                  f"{arm.controller_name!r} returned a non-finite torque")  # fmt: skip
+            self._plugin_fault(
+                t,
+                f"robot {arm.name}: controller plugin "
+                f"{arm.controller_name!r} returned a non-finite torque",
+            )
         elif command is not None:
             self._controller_checks(arm)
         return tau, False
@@ -341,13 +361,15 @@ class Episode:
             self.infeasible_ticks += 1
             arm.infeasible_run += 1
             if arm.infeasible_run >= safety.max_qp_infeasible_ticks:
-                self._set_fault(f"robot {arm.name}: QP infeasible for {arm.infeasible_run} ticks",
-                                "controller")  # fmt: skip
+                self._set_fault(
+                    f"robot {arm.name}: QP infeasible for {arm.infeasible_run} ticks", "controller"
+                )
         else:
             arm.infeasible_run = 0
         if safety.stop_on_empty_tank and diag.tank_empty:
-            self._set_fault(f"robot {arm.name}: energy tank empty ({diag.tank_level:.3g} J)",
-                            "controller")  # fmt: skip
+            self._set_fault(
+                f"robot {arm.name}: energy tank empty ({diag.tank_level:.3g} J)", "controller"
+            )
 
     def _count_joint_limits(self, arm: _Arm, q: np.ndarray) -> None:
         """Ticks on which a joint is past its position limit (by more than JOINT_TOLERANCE)."""
@@ -373,8 +395,9 @@ class Episode:
         elif tilt > safety.max_tilt_deg:
             self._set_fault(f"saw tilt {tilt:.1f} deg > {safety.max_tilt_deg} deg", "instability")
         elif worst_error > safety.max_tracking_error:
-            self._set_fault(f"tracking error {worst_error:.3f} m > {safety.max_tracking_error} m",
-                            "instability")  # fmt: skip
+            self._set_fault(
+                f"tracking error {worst_error:.3f} m > {safety.max_tracking_error} m", "instability"
+            )
         if self.fault is None and self.fsm.phase is Phase.SAFE_STOP:
             self._set_fault(self.fsm.transitions[-1].reason, "task")  # the FSM's (engage timeout)
         if self.fault is not None:
@@ -395,8 +418,9 @@ class Episode:
             arm.safety.safe_stop = True
 
     # -- logging and results ------------------------------------------------------------------
-    def _log_arm(self, row: int, arm: _Arm, q, dq, x, hand: CartesianReference, error, dropped,
-                 saw_position) -> None:  # fmt: skip
+    def _log_arm(
+        self, row: int, arm: _Arm, q, dq, x, hand: CartesianReference, error, dropped, saw_position
+    ) -> None:
         """One log row of ``arm``: what the world measured and the framework commanded, and
         beside it what the controller reports (its last diagnostics, also on a dropped tick)."""
         columns, diag = arm.columns, arm.diagnostics
@@ -427,8 +451,9 @@ class Episode:
             columns["qp_solved"][row] = diag.qp_solved
         columns["safety_stop"][row] = arm.safety.safe_stop
 
-    def _log_world(self, row: int, t, reference: SawReference, saw_position, tilt, normal,
-                   friction) -> None:  # fmt: skip
+    def _log_world(
+        self, row: int, t, reference: SawReference, saw_position, tilt, normal, friction
+    ) -> None:
         columns = self.log.common
         columns["t"][row] = t
         columns["phase"][row] = PHASE_INDEX[reference.phase]
@@ -447,15 +472,25 @@ class Episode:
         strokes = self.strokes_done + 1 if retracted else self.strokes_done
         completed = self.fault is None and self.fsm.phase is Phase.DONE
         if self.fault is None and not completed:
-            self._set_fault(f"episode ended in phase {self.fsm.phase.value} after {strokes} of "
-                            f"{self.config.task.strokes} strokes (duration too short)", "task")  # fmt: skip
+            self._set_fault(
+                f"episode ended in phase {self.fsm.phase.value} after {strokes} of "
+                f"{self.config.task.strokes} strokes (duration too short)",
+                "task",
+            )
         simulated = self.ticks_run * self.dt
         timed = (self.ticks_run - self._timed_from) * self.dt
         safety = {"robots": {a.name: a.safety.counts.as_dict() for a in self.arms}}
         for key in self.arms[0].safety.counts.as_dict():
             safety[key] = sum(a.safety.counts.as_dict()[key] for a in self.arms)
-        transitions = [{"t": round(tr.t, 4), "from": tr.source.value, "to": tr.target.value,
-                        "reason": tr.reason} for tr in self.fsm.transitions]  # fmt: skip
+        transitions = [
+            {
+                "t": round(tr.t, 4),
+                "from": tr.source.value,
+                "to": tr.target.value,
+                "reason": tr.reason,
+            }
+            for tr in self.fsm.transitions
+        ]
         metrics = compute_metrics(
             arrays,
             stable=self.fault_kind != "instability",

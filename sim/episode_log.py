@@ -88,8 +88,11 @@ def nonfinite_values(log) -> int:
     """How many values of the measured and commanded keys of ``log`` are NaN or ±inf (0 in a
     healthy episode); the reported keys (:data:`REPORTED_KEYS`) are not counted."""
     reported = {f"{r}_{k}" for r in ("A", "B") for k in REPORTED_KEYS}
-    return sum(int(np.count_nonzero(~np.isfinite(log[k]))) for k in log
-               if k not in reported and np.issubdtype(log[k].dtype, np.number))  # fmt: skip
+    return sum(
+        int(np.count_nonzero(~np.isfinite(log[k])))
+        for k in log
+        if k not in reported and np.issubdtype(log[k].dtype, np.number)
+    )
 
 
 class EpisodeLog:

@@ -53,12 +53,22 @@ def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for i, axis in enumerate("xyz"):
         for r in ("A", "B"):
-            axes[i].plot(t, log[f"{r}_stiffness_commanded"][:, i, i], label=f"Robot {r} commanded",
-                         **STYLE[r])  # fmt: skip
+            axes[i].plot(
+                t,
+                log[f"{r}_stiffness_commanded"][:, i, i],
+                label=f"Robot {r} commanded",
+                **STYLE[r],
+            )
             reported = log[f"{r}_stiffness_reported"][:, i, i]
             if np.isfinite(reported).any():  # the controller's own account, where it gives one
-                axes[i].plot(t, reported, alpha=0.4, lw=3, color=STYLE[r]["color"],
-                             label=f"Robot {r} reported applied")  # fmt: skip
+                axes[i].plot(
+                    t,
+                    reported,
+                    alpha=0.4,
+                    lw=3,
+                    color=STYLE[r]["color"],
+                    label=f"Robot {r} reported applied",
+                )
         axes[i].set_ylabel(f"K_{axis}{axis} [N/m]")
         _shade_saw_phase(axes[i], log)
         axes[i].grid(alpha=0.3)
@@ -106,8 +116,12 @@ def draw_sweep_figures(sweep_dir: Path, summary: dict) -> list[Path]:
                 continue
             t = log["t"][saw] - log["t"][saw][0]
             style = "-" if stable else ":"
-            (line,) = axes[0].plot(t, log["A_error"][saw, axis_index], style,
-                                   label=label + ("" if stable else " (unstable)"))  # fmt: skip
+            (line,) = axes[0].plot(
+                t,
+                log["A_error"][saw, axis_index],
+                style,
+                label=label + ("" if stable else " (unstable)"),
+            )
             axes[1].plot(t, log["A_grasp_force"][saw, axis_index], style, color=line.get_color())
         axes[0].set_ylabel(f"E_{name} robot A [m]")
         axes[1].set_ylabel(f"measured F_{name}, hand A on saw [N]")

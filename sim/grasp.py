@@ -62,9 +62,17 @@ class CouplingGains:
 
     @classmethod
     def from_config(cls, config: SoftHandGraspConfig) -> CouplingGains:
-        return cls(*(np.array(v, dtype=float) for v in (
-            config.stiffness, config.rotational_stiffness, config.damping,
-            config.rotational_damping)))  # fmt: skip
+        return cls(
+            *(
+                np.array(v, dtype=float)
+                for v in (
+                    config.stiffness,
+                    config.rotational_stiffness,
+                    config.damping,
+                    config.rotational_damping,
+                )
+            )
+        )
 
 
 class CouplingWrench(NamedTuple):
@@ -82,10 +90,19 @@ def coupling_wrench(hand: FrameMotion, handle: FrameMotion, gains: CouplingGains
     """The spring–damper wrench between the hand's frame G (``hand``: G's pose, the hand body's
     velocity *at the handle point* and its angular velocity) and the handle frame S."""
     force, moment, deflection, theta, energy, dissipation = _coupling(
-        hand.rotation, hand.position, hand.velocity, hand.angular_velocity,
-        handle.rotation, handle.position, handle.velocity, handle.angular_velocity,
-        gains.stiffness, gains.rotational_stiffness, gains.damping, gains.rotational_damping,
-    )  # fmt: skip
+        hand.rotation,
+        hand.position,
+        hand.velocity,
+        hand.angular_velocity,
+        handle.rotation,
+        handle.position,
+        handle.velocity,
+        handle.angular_velocity,
+        gains.stiffness,
+        gains.rotational_stiffness,
+        gains.damping,
+        gains.rotational_damping,
+    )
     return CouplingWrench(force, moment, deflection, theta, energy, dissipation)
 
 
@@ -113,8 +130,11 @@ class SlipRecord:
     angle: float = 0.0  # [rad] summed rotational slip
 
     def as_dict(self) -> dict[str, float]:
-        return {"slip_ticks": self.ticks, "slip_distance_m": self.distance,
-                "slip_angle_rad": self.angle}  # fmt: skip
+        return {
+            "slip_ticks": self.ticks,
+            "slip_distance_m": self.distance,
+            "slip_angle_rad": self.angle,
+        }
 
 
 class Grasp(ABC):
@@ -143,18 +163,31 @@ class RigidGrasp(Grasp):
 
     model = "rigid"
 
-    def __init__(self, pb, hands: dict[str, tuple[int, int]], saw: int,
-                 handles: dict[str, pin.SE3], max_force: float):  # fmt: skip
+    def __init__(
+        self,
+        pb,
+        hands: dict[str, tuple[int, int]],
+        saw: int,
+        handles: dict[str, pin.SE3],
+        max_force: float,
+    ):
         super().__init__()
         self._pb = pb
         self.constraints: dict[str, int] = {}
         for name, (body, link) in hands.items():
             handle = handles[name]
             cid = pb.createConstraint(
-                body, link, saw, -1, p.JOINT_FIXED, [0, 0, 0],
-                parentFramePosition=[0, 0, 0], childFramePosition=list(handle.translation),
-                parentFrameOrientation=[0, 0, 0, 1], childFrameOrientation=xyzw(handle.rotation),
-            )  # fmt: skip
+                body,
+                link,
+                saw,
+                -1,
+                p.JOINT_FIXED,
+                [0, 0, 0],
+                parentFramePosition=[0, 0, 0],
+                childFramePosition=list(handle.translation),
+                parentFrameOrientation=[0, 0, 0, 1],
+                childFrameOrientation=xyzw(handle.rotation),
+            )
             pb.changeConstraint(cid, maxForce=max_force)
             self.constraints[name] = cid
             self.slips[name] = SlipRecord()
@@ -186,8 +219,14 @@ class SoftHandGrasp(Grasp):
 
     model = "soft-hand"
 
-    def __init__(self, pb, hands: dict[str, tuple[int, int]], saw: int,
-                 handles: dict[str, pin.SE3], config: SoftHandGraspConfig):  # fmt: skip
+    def __init__(
+        self,
+        pb,
+        hands: dict[str, tuple[int, int]],
+        saw: int,
+        handles: dict[str, pin.SE3],
+        config: SoftHandGraspConfig,
+    ):
         super().__init__()
         self._pb, self.saw = pb, saw
         self.gains = CouplingGains.from_config(config)
@@ -259,11 +298,18 @@ class SoftHandGrasp(Grasp):
     def _grasp_frame(hand: _SoftHand, tcp: FrameMotion) -> FrameMotion:
         """G from the TCP: its pose, and the hand's velocity at the handle point (``tcp``'s)."""
         position = tcp.position + tcp.rotation @ hand.rest_translation
-        return FrameMotion(position, tcp.rotation @ hand.rest_rotation, tcp.velocity,
-                           tcp.angular_velocity)  # fmt: skip
+        return FrameMotion(
+            position, tcp.rotation @ hand.rest_rotation, tcp.velocity, tcp.angular_velocity
+        )
 
-    def _slip(self, hand: _SoftHand, tcp: FrameMotion, grasp: FrameMotion, handle: FrameMotion,
-              wrench: CouplingWrench) -> bool:  # fmt: skip
+    def _slip(
+        self,
+        hand: _SoftHand,
+        tcp: FrameMotion,
+        grasp: FrameMotion,
+        handle: FrameMotion,
+        wrench: CouplingWrench,
+    ) -> bool:
         """Move G's rest placement so that the springs' force and moment stay within the limits;
         True when it moved."""
         gains = self.gains
@@ -304,8 +350,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def build_grasp(config, pb, hands: dict[str, tuple[int, int]], saw: int,
-                handles: dict[str, pin.SE3]) -> Grasp:  # fmt: skip
+def build_grasp(
+    config, pb, hands: dict[str, tuple[int, int]], saw: int, handles: dict[str, pin.SE3]
+) -> Grasp:
     """The grasp the experiment's ``world.grasp`` names."""
     grasp = config.world.grasp
     if grasp.model == "soft-hand":

@@ -181,9 +181,17 @@ class SafetyLayer:
             applied, code = self._limit(self.safe_stop_torque(q, dq))
         else:
             applied, code, guard = filter_torque(
-                tau, self.tau_previous, q, dq, robot.tau_max, self.rate_step, robot.q_min,
-                robot.q_max, robot.dq_max, self.guard_margin,
-            )  # fmt: skip
+                tau,
+                self.tau_previous,
+                q,
+                dq,
+                robot.tau_max,
+                self.rate_step,
+                robot.q_min,
+                robot.q_max,
+                robot.dq_max,
+                self.guard_margin,
+            )
             if code & NONFINITE:
                 counts.nonfinite_ticks += 1
                 nonfinite = self.safe_stop = True

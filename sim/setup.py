@@ -49,11 +49,13 @@ def build_scene(config: ExperimentConfig) -> Scene:
     saw, wood = world.saw, world.wood
     geometry = SawGeometry.from_config(saw)
     kerf_bottom = wood.position[2] - wood.initial_kerf_depth
-    hover = np.array([
-        wood.position[0],
-        wood.position[1] + 0.5 * task.stroke_length,  # stroke 0 (A pulls) runs toward −y
-        kerf_bottom + 0.5 * saw.blade_height + task.hover_clearance,
-    ])  # fmt: skip
+    hover = np.array(
+        [
+            wood.position[0],
+            wood.position[1] + 0.5 * task.stroke_length,  # stroke 0 (A pulls) runs toward −y
+            kerf_bottom + 0.5 * saw.blade_height + task.hover_clearance,
+        ]
+    )
     saw_start = hover + np.array([0.0, 0.0, task.approach_height])
     models, handles, initial_q = {}, {}, {}
     for name in ROBOT_NAMES:

@@ -14,18 +14,28 @@ from sim.world import ARM_JOINTS, TCP_LINK, _Client
 class SingleArmWorld:
     """A Panda on a fixed base at ``base`` (oMb) with joints at ``q0``, stepped at ``dt``."""
 
-    def __init__(self, base: pin.SE3, q0: np.ndarray, dt: float = 1e-3,
-                 gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)):  # fmt: skip
+    def __init__(
+        self,
+        base: pin.SE3,
+        q0: np.ndarray,
+        dt: float = 1e-3,
+        gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+    ):
         self.client = p.connect(p.DIRECT)
         pb = self._pb = _Client(self.client)
         pb.setTimeStep(dt)
         pb.setGravity(*gravity)
-        self.robot = pb.loadURDF(str(locked_panda_urdf()), list(base.translation),
-                                 xyzw(base.rotation), useFixedBase=True,
-                                 flags=p.URDF_USE_INERTIA_FROM_FILE)  # fmt: skip
+        self.robot = pb.loadURDF(
+            str(locked_panda_urdf()),
+            list(base.translation),
+            xyzw(base.rotation),
+            useFixedBase=True,
+            flags=p.URDF_USE_INERTIA_FROM_FILE,
+        )
         for link in range(-1, pb.getNumJoints(self.robot)):
-            pb.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0,
-                              jointDamping=0.0)  # fmt: skip
+            pb.changeDynamics(
+                self.robot, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0
+            )
         for j, qj in zip(ARM_JOINTS, q0, strict=True):
             pb.resetJointState(self.robot, j, float(qj), 0.0)
         pb.setJointMotorControlArray(self.robot, ARM_JOINTS, p.VELOCITY_CONTROL, forces=[0.0] * 7)
@@ -52,11 +62,13 @@ class SingleArmWorld:
         self._force = None if force is None else np.asarray(force, dtype=float)
 
     def step(self, tau: np.ndarray) -> None:
-        self._pb.setJointMotorControlArray(self.robot, ARM_JOINTS, p.TORQUE_CONTROL,
-                                           forces=[float(t) for t in tau])  # fmt: skip
+        self._pb.setJointMotorControlArray(
+            self.robot, ARM_JOINTS, p.TORQUE_CONTROL, forces=[float(t) for t in tau]
+        )
         if self._force is not None:
-            self._pb.applyExternalForce(self.robot, TCP_LINK, list(self._force),
-                                        list(self.tcp_position()), p.WORLD_FRAME)  # fmt: skip
+            self._pb.applyExternalForce(
+                self.robot, TCP_LINK, list(self._force), list(self.tcp_position()), p.WORLD_FRAME
+            )
         self._pb.stepSimulation()
 
     def close(self) -> None:

@@ -78,8 +78,9 @@ class SawGeometry:
 class SawingWorld:
     """Builds and steps the PyBullet scene of one experiment."""
 
-    def __init__(self, config: ExperimentConfig, saw_position: np.ndarray,
-                 initial_q: dict[str, np.ndarray]):  # fmt: skip
+    def __init__(
+        self, config: ExperimentConfig, saw_position: np.ndarray, initial_q: dict[str, np.ndarray]
+    ):
         world = config.world
         self.config = config
         self.dt = world.time_step
@@ -92,12 +93,16 @@ class SawingWorld:
         for name in ROBOT_NAMES:
             rc = getattr(config.robots, name)
             rid = pb.loadURDF(
-                urdf, rc.base_position, xyzw(pin.rpy.rpyToMatrix(0, 0, np.deg2rad(rc.base_yaw_deg))),
-                useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
-            )  # fmt: skip
+                urdf,
+                rc.base_position,
+                xyzw(pin.rpy.rpyToMatrix(0, 0, np.deg2rad(rc.base_yaw_deg))),
+                useFixedBase=True,
+                flags=p.URDF_USE_INERTIA_FROM_FILE,
+            )
             for link in range(-1, pb.getNumJoints(rid)):
-                pb.changeDynamics(rid, link, linearDamping=0.0, angularDamping=0.0,
-                                  jointDamping=0.0)  # fmt: skip
+                pb.changeDynamics(
+                    rid, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0
+                )
             for j, qj in zip(ARM_JOINTS, initial_q[name], strict=True):
                 pb.resetJointState(rid, j, float(qj), 0.0)
             pb.setJointMotorControlArray(rid, ARM_JOINTS, p.VELOCITY_CONTROL, forces=[0.0] * 7)
@@ -116,8 +121,7 @@ class SawingWorld:
         shape = pb.createCollisionShape(p.GEOM_BOX, halfExtents=half)
         mass = cfg.world.saw.mass * (1.0 + mass_error)
         self.saw = pb.createMultiBody(mass, shape, -1, list(position), [0, 0, 0, 1])
-        pb.changeDynamics(self.saw, -1, lateralFriction=1.0, linearDamping=0.0,
-                          angularDamping=0.0)  # fmt: skip
+        pb.changeDynamics(self.saw, -1, lateralFriction=1.0, linearDamping=0.0, angularDamping=0.0)
         for rid in self.robots.values():
             for link in HAND_LINKS:
                 pb.setCollisionFilterPair(rid, self.saw, link, -1, 0)
@@ -141,9 +145,13 @@ class SawingWorld:
         top = pz - wood.initial_kerf_depth
         self.floor = pb.createMultiBody(0.0, floor, -1, [px, py, top - 0.5 * sz])
         for body in (*self.walls, self.floor):
-            pb.changeDynamics(body, -1, lateralFriction=wood.friction,
-                              contactStiffness=wood.contact_stiffness,
-                              contactDamping=wood.contact_damping)  # fmt: skip
+            pb.changeDynamics(
+                body,
+                -1,
+                lateralFriction=wood.friction,
+                contactStiffness=wood.contact_stiffness,
+                contactDamping=wood.contact_damping,
+            )
 
     # -- sensing --------------------------------------------------------------------------
     def joint_state(self, name: str) -> tuple[np.ndarray, np.ndarray]:

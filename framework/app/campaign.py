@@ -43,8 +43,12 @@ from framework.errors import ConfigError
 
 #: ``metrics.json`` counters of what reached the joints (all zero in a healthy campaign), and
 #: the ticks on which a controller reported its QP infeasible.
-VIOLATIONS = ("torque_limit_violations", "torque_rate_violations", "joint_limit_violations",
-              "qp_infeasible_ticks")  # fmt: skip
+VIOLATIONS = (
+    "torque_limit_violations",
+    "torque_rate_violations",
+    "joint_limit_violations",
+    "qp_infeasible_ticks",
+)
 
 
 def draw(distribution: DistributionConfig, rng: np.random.Generator) -> Any:
@@ -73,9 +77,13 @@ def draw_impulses(spec: ImpulseDistributionConfig, rng: np.random.Generator) -> 
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)
         magnitude = rng.uniform(*spec.magnitude)
-        impulses.append({"time": float(rng.uniform(*spec.time)),
-                         "duration": float(rng.uniform(*spec.duration)),
-                         "force": (magnitude * direction).tolist()})  # fmt: skip
+        impulses.append(
+            {
+                "time": float(rng.uniform(*spec.time)),
+                "duration": float(rng.uniform(*spec.duration)),
+                "force": (magnitude * direction).tolist(),
+            }
+        )
     return impulses
 
 
@@ -113,8 +121,9 @@ def draw_episode(loaded: LoadedConfig, campaign: CampaignConfig, index: int) -> 
     try:
         child = validate(raw, loaded.path)
     except ConfigError as exc:
-        raise ConfigError(loaded.path, [(f"campaign episode {index} -> {k}", m)
-                                        for k, m in exc.problems]) from None  # fmt: skip
+        raise ConfigError(
+            loaded.path, [(f"campaign episode {index} -> {k}", m) for k, m in exc.problems]
+        ) from None
     return CampaignEpisode(index, variant.name if variant else None, drawn, child)
 
 
@@ -147,8 +156,9 @@ def check_campaign(loaded: LoadedConfig) -> list[CampaignEpisode]:
         try:
             validate(raw, loaded.path)
         except ConfigError as exc:
-            raise ConfigError(loaded.path, [(f"{where}.set -> {k}", m)
-                                            for k, m in exc.problems]) from None  # fmt: skip
+            raise ConfigError(
+                loaded.path, [(f"{where}.set -> {k}", m) for k, m in exc.problems]
+            ) from None
         parameters = {**campaign.parameters, **(variant.parameters if variant else {})}
         for key, distribution in parameters.items():
             for value in support(distribution):
@@ -157,9 +167,13 @@ def check_campaign(loaded: LoadedConfig) -> list[CampaignEpisode]:
                 try:
                     validate(trial, loaded.path)
                 except ConfigError as exc:
-                    raise ConfigError(loaded.path, [
-                        (f"{where}.parameters.{key} (can draw {value!r}) -> {k}", m)
-                        for k, m in exc.problems]) from None  # fmt: skip
+                    raise ConfigError(
+                        loaded.path,
+                        [
+                            (f"{where}.parameters.{key} (can draw {value!r}) -> {k}", m)
+                            for k, m in exc.problems
+                        ],
+                    ) from None
     return [draw_episode(loaded, campaign, i) for i in range(campaign.episodes)]
 
 
@@ -176,29 +190,40 @@ class CampaignResult:
     @property
     def faults(self) -> int:
         """Episodes that ran and ended in a fault (a crash is counted by :attr:`crashes`)."""
-        return sum(e["crash"] is None and (e["metrics"] or {}).get("fault") is not None
-                   for e in self.summary["episodes"])  # fmt: skip
+        return sum(
+            e["crash"] is None and (e["metrics"] or {}).get("fault") is not None
+            for e in self.summary["episodes"]
+        )
 
     @property
     def episodes(self) -> int:
         return len(self.summary["episodes"])
 
 
-def run_campaign(loaded: LoadedConfig, backend: Backend = simulation_backend,
-                 progress: bool = True, root: Path | None = None,
-                 executor: Executor | None = None) -> CampaignResult:  # fmt: skip
+def run_campaign(
+    loaded: LoadedConfig,
+    backend: Backend = simulation_backend,
+    progress: bool = True,
+    root: Path | None = None,
+    executor: Executor | None = None,
+) -> CampaignResult:
     """Draw and run every episode; write ``summary.json`` and ``campaign.md``."""
     episodes = check_campaign(loaded)
     name = loaded.config.name
     store = RunStore(root if root is not None else loaded.config.outputs.root)
     folder = store.new_folder(name)
-    (folder / "campaign.yaml").write_text(yaml.safe_dump(loaded.raw, sort_keys=False),
-                                          encoding="utf-8")  # fmt: skip
+    (folder / "campaign.yaml").write_text(
+        yaml.safe_dump(loaded.raw, sort_keys=False), encoding="utf-8"
+    )
     jobs = [PointJob(e.index, f"{name}-{e.index:03d}", e.loaded, folder, backend) for e in episodes]
     results = run_jobs(jobs, executor, progress, f"campaign {name}")
     entries = [_entry(e, results[e.index], folder) for e in episodes]
-    summary = {"name": name, "config": str(loaded.path), "seed": loaded.config.campaign.seed,
-               "episodes": entries}  # fmt: skip
+    summary = {
+        "name": name,
+        "config": str(loaded.path),
+        "seed": loaded.config.campaign.seed,
+        "episodes": entries,
+    }
     write_json_atomic(folder / "summary.json", summary)
     report = campaign_report(summary)
     (folder / "campaign.md").write_text(report, encoding="utf-8")
@@ -214,9 +239,15 @@ def _entry(episode: CampaignEpisode, result: dict[str, Any], folder: Path) -> di
 
         with np.load(folder / result["folder"] / "log.npz") as log:
             nonfinite = nonfinite_values({k: log[k] for k in log.files})
-    return {"index": episode.index, "variant": episode.variant, "drawn": episode.drawn,
-            "folder": result["folder"], "metrics": metrics, "crash": crash,
-            "nonfinite_log_values": nonfinite}  # fmt: skip
+    return {
+        "index": episode.index,
+        "variant": episode.variant,
+        "drawn": episode.drawn,
+        "folder": result["folder"],
+        "metrics": metrics,
+        "crash": crash,
+        "nonfinite_log_values": nonfinite,
+    }
 
 
 def campaign_report(summary: dict[str, Any]) -> str:
@@ -226,10 +257,14 @@ def campaign_report(summary: dict[str, Any]) -> str:
     crashes = [e for e in entries if e["crash"] is not None]
     faults = Counter(e["metrics"].get("fault_kind") or "none" for e in ran)
     completed = sum(bool(e["metrics"].get("completed")) for e in ran)
-    lines = [f"# Campaign {summary['name']} (seed {summary['seed']}, {len(entries)} episodes)", "",
-             "| outcome | episodes |", "|---|---|",
-             f"| completed (every stroke, no fault) | {completed} |",
-             f"| crashed (an exception in the run) | {len(crashes)} |"]  # fmt: skip
+    lines = [
+        f"# Campaign {summary['name']} (seed {summary['seed']}, {len(entries)} episodes)",
+        "",
+        "| outcome | episodes |",
+        "|---|---|",
+        f"| completed (every stroke, no fault) | {completed} |",
+        f"| crashed (an exception in the run) | {len(crashes)} |",
+    ]
     lines += [f"| fault: {kind} | {count} |" for kind, count in sorted(faults.items())]
     lines += ["", "| what reached the joints / the logs | total |", "|---|---|"]
     for key in VIOLATIONS:
@@ -248,8 +283,9 @@ def campaign_report(summary: dict[str, Any]) -> str:
         lines += [f"| {markdown_cell(reason)} | {n} |" for reason, n in reasons.most_common()]
     if crashes:
         lines += ["", "| crashed episode | variant | message |", "|---|---|---|"]
-        lines += [f"| {e['index']} | {e['variant']} | {markdown_cell(e['crash'])} |"
-                  for e in crashes]  # fmt: skip
+        lines += [
+            f"| {e['index']} | {e['variant']} | {markdown_cell(e['crash'])} |" for e in crashes
+        ]
     return "\n".join(lines) + "\n"
 
 

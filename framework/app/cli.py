@@ -46,14 +46,20 @@ def main(argv: list[str] | None = None) -> int:
         if os.environ.get("STIFFCAST_DEBUG"):
             raise
         where = f": {exc.filename}" if exc.filename else ""
-        print(f"stiffcast: error: cannot go on, {exc.strerror or exc}{where} (nothing "
-              f"half-written was left)", file=sys.stderr)  # fmt: skip
+        print(
+            f"stiffcast: error: cannot go on, {exc.strerror or exc}{where} (nothing "
+            f"half-written was left)",
+            file=sys.stderr,
+        )
         return 3
     except Exception as exc:  # a bug: one line, the traceback only on request
         if os.environ.get("STIFFCAST_DEBUG"):
             raise
-        print(f"stiffcast: internal error, please report it (STIFFCAST_DEBUG=1 shows the "
-              f"traceback): {type(exc).__name__}: {exc}", file=sys.stderr)  # fmt: skip
+        print(
+            f"stiffcast: internal error, please report it (STIFFCAST_DEBUG=1 shows the "
+            f"traceback): {type(exc).__name__}: {exc}",
+            file=sys.stderr,
+        )
         return 3
 
 

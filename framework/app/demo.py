@@ -25,8 +25,10 @@ def _stage_robot_model() -> str:
 
     robot = PandaModel.load()
     p = robot.end_effector_placement(NEUTRAL_Q).translation
-    return (f"Panda from {locked_panda_urdf()} — 7 joints, τ_max {robot.tau_max.tolist()} N·m, "
-            f"TCP at neutral q = {np.round(p, 4).tolist()} m")  # fmt: skip
+    return (
+        f"Panda from {locked_panda_urdf()} — 7 joints, τ_max {robot.tau_max.tolist()} N·m, "
+        f"TCP at neutral q = {np.round(p, 4).tolist()} m"
+    )
 
 
 def _stage_configs() -> str:
@@ -74,8 +76,10 @@ def run_demo(output: Path, progress: bool = True) -> int:
                 e = np.linalg.norm(getattr(s, kp)[s.valid] - getattr(g, kp)[s.valid], axis=1)
                 errs.append(f"{name} {kp} {100 * np.median(e):.1f}")
         valid = min(q.valid / max(q.frames, 1) for q in report.subjects.values())
-        return (f"4 s RGB-D recording (20 % depth holes, 2 px keypoint noise) → OpenPose JSON → 3D: "
-                f"{100 * valid:.0f} % frames valid; median error [cm] {', '.join(errs)} → {folder}")  # fmt: skip
+        return (
+            f"4 s RGB-D recording (20 % depth holes, 2 px keypoint noise) → OpenPose JSON → 3D: "
+            f"{100 * valid:.0f} % frames valid; median error [cm] {', '.join(errs)} → {folder}"
+        )
 
     def learn() -> str:
         from framework.keypoint_tracks import load_tracks
@@ -103,8 +107,11 @@ def run_demo(output: Path, progress: bool = True) -> int:
         overrides = [*SHORT] + [
             f"stiffness.{s}.params.model={p.resolve()}" for s, p in models.items()
         ]
-        result = run_experiment(load_config(configs_dir() / "e2_learned_y.yaml", overrides),
-                                progress=progress, root=output)  # fmt: skip
+        result = run_experiment(
+            load_config(configs_dir() / "e2_learned_y.yaml", overrides),
+            progress=progress,
+            root=output,
+        )
         results.append(result.path)
         m = result.metrics
         if e2a_path:
@@ -112,21 +119,27 @@ def run_demo(output: Path, progress: bool = True) -> int:
             from sim.figures import draw_role_comparison
 
             draw_role_comparison(
-                {"E2a: equal constant K_y": read_npz(e2a_path[0] / "log.npz"),
-                 "E2b: learned CDS K_y": read_npz(result.path / "log.npz")},
+                {
+                    "E2a: equal constant K_y": read_npz(e2a_path[0] / "log.npz"),
+                    "E2b: learned CDS K_y": read_npz(result.path / "log.npz"),
+                },
                 output / "e2_roles_constant_vs_learned.png",
-            )  # fmt: skip
+            )
         return f"leaders per stroke {m['leaders']} → {result.path}"
 
     def e1() -> str:
-        result = run_sweep(load_config(configs_dir() / "e1_stiffness_z.yaml", SHORT), progress=progress,
-                           root=output)  # fmt: skip
+        result = run_sweep(
+            load_config(configs_dir() / "e1_stiffness_z.yaml", SHORT),
+            progress=progress,
+            root=output,
+        )
         results.append(result.path)
         return f"6 runs (K_z × F_z) in {result.path}"
 
     def e2_constant() -> str:
-        result = run_experiment(load_config(configs_dir() / "e2_constant_y.yaml", SHORT),
-                                progress=progress, root=output)  # fmt: skip
+        result = run_experiment(
+            load_config(configs_dir() / "e2_constant_y.yaml", SHORT), progress=progress, root=output
+        )
         results.append(result.path)
         e2a_path.append(result.path)
         return f"{result.path}"
@@ -153,8 +166,11 @@ def run_demo(output: Path, progress: bool = True) -> int:
         write_atomic(summary, lambda f: f.write((text + "\n").encode("utf-8")))
         print()
         print(table(collect_rows(results)))
-        figures = [output / "recording-figures", output / "learned" / "figures",
-                   *(p / "figures" for p in results)]  # fmt: skip
+        figures = [
+            output / "recording-figures",
+            output / "learned" / "figures",
+            *(p / "figures" for p in results),
+        ]
         if (output / "e2_roles_constant_vs_learned.png").is_file():
             figures.append(output / "e2_roles_constant_vs_learned.png")
         print(f"\nfigures: {', '.join(str(f) for f in figures)} (and figures/ of each sweep run)")

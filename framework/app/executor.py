@@ -53,8 +53,9 @@ class PoolExecutor:
     def run(self, fn, items):
         items = list(items)
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(self.workers, max(1, len(items))),
-                                 mp_context=context) as pool:  # fmt: skip
+        with ProcessPoolExecutor(
+            max_workers=min(self.workers, max(1, len(items))), mp_context=context
+        ) as pool:
             pending = {pool.submit(fn, item): item for item in items}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -77,8 +78,12 @@ class RayExecutor:
         self._started_here = not ray.is_initialized()
         if self._started_here:
             if address is None:
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                         configure_logging=False)  # fmt: skip
+                ray.init(
+                    num_cpus=workers,
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    configure_logging=False,
+                )
             else:
                 ray.init(address=address, log_to_driver=False, configure_logging=False)
 
@@ -96,8 +101,9 @@ class RayExecutor:
                 ray.shutdown()
 
 
-def make_executor(kind: str = "pool", workers: int | None = None,
-                  address: str | None = None) -> Executor:  # fmt: skip
+def make_executor(
+    kind: str = "pool", workers: int | None = None, address: str | None = None
+) -> Executor:
     """The executor of ``--executor``/``--workers``/``--address`` (``workers`` default: cores)."""
     workers = workers if workers is not None else (os.cpu_count() or 1)
     if workers < 1:

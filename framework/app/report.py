@@ -64,8 +64,10 @@ def collect_rows(paths: list[Path]) -> list[tuple[str, dict[str, Any]]]:
             if not isinstance(runs, list) or not all(
                 isinstance(e, dict) and isinstance(e.get("parameters"), dict) for e in runs
             ):
-                raise StiffcastError(f"{path / 'summary.json'}: not a sweep summary (expected "
-                                     f"'runs': a list of entries with 'parameters')")  # fmt: skip
+                raise StiffcastError(
+                    f"{path / 'summary.json'}: not a sweep summary (expected "
+                    f"'runs': a list of entries with 'parameters')"
+                )
             for entry in runs:
                 metrics = entry.get("metrics") or {"fault": entry.get("error", "no metrics")}
                 rows.append((f"{path.name}/{sweep_label(entry['parameters'])}", metrics))

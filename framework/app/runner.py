@@ -106,8 +106,9 @@ def run_point(job: PointJob) -> dict[str, Any]:
     return {"folder": store.last_run.name, "metrics": metrics}
 
 
-def run_jobs(jobs: list[PointJob], executor: Executor | None, progress: bool,
-             description: str) -> dict[int, dict[str, Any]]:  # fmt: skip
+def run_jobs(
+    jobs: list[PointJob], executor: Executor | None, progress: bool, description: str
+) -> dict[int, dict[str, Any]]:
     """Every job on ``executor`` (default: serial), with one progress bar over all of them;
     simulated jobs are warmed up first (:func:`warm_up_simulation`)."""
     executor = executor or SerialExecutor()
@@ -160,8 +161,11 @@ def run_sweep(
     name = loaded.config.name
     sweep_dir = _sweep_folder(loaded, root, resume)
     done = _finished_points(sweep_dir, name) if resume is not None else {}
-    jobs = [PointJob(p.index, f"{name}-{p.index:02d}", p.loaded, sweep_dir, backend)
-            for p in points if p.index not in done]  # fmt: skip
+    jobs = [
+        PointJob(p.index, f"{name}-{p.index:02d}", p.loaded, sweep_dir, backend)
+        for p in points
+        if p.index not in done
+    ]
     results = {**done, **run_jobs(jobs, executor, progress, f"sweep {name}")}
     entries, failed = [], []
     for point in points:

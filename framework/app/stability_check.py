@@ -54,20 +54,31 @@ def stability_along_stroke(
     mean_speed = cfg.task.stroke_length / cfg.task.stroke_period
     friction = cfg.world.wood.friction * normal / mean_speed
     grasp = cfg.world.grasp  # a soft hand is the grasp spring along y; rigid: the model's default
-    coupling = ({"grasp_stiffness": grasp.stiffness[1], "grasp_damping": grasp.damping[1]}
-                if grasp.model == "soft-hand" else {})  # fmt: skip
+    coupling = (
+        {"grasp_stiffness": grasp.stiffness[1], "grasp_damping": grasp.damping[1]}
+        if grasp.model == "soft-hand"
+        else {}
+    )
     rows = []
     first = np.flatnonzero(profiles.stroke == 0)
     for i in first[np.linspace(0, len(first) - 1, samples).round().astype(int)]:
         k = [float(profiles.stiffness[name][i, 1, 1]) for name in ("A", "B")]
         model = SawAxisModel(
-            mass_a=masses["A"], mass_b=masses["B"], stiffness_a=k[0], stiffness_b=k[1],
+            mass_a=masses["A"],
+            mass_b=masses["B"],
+            stiffness_a=k[0],
+            stiffness_b=k[1],
             damping_a=critical_damping(k[0], masses["A"], zeta),
             damping_b=critical_damping(k[1], masses["B"], zeta),
-            saw_mass=cfg.world.saw.mass, friction_viscous=friction, **coupling,
-        )  # fmt: skip
-        rows.append(StabilityRow(float(profiles.saw_y[i]), (k[0], k[1]),
-                                 analyse(model, cfg.world.time_step)))  # fmt: skip
+            saw_mass=cfg.world.saw.mass,
+            friction_viscous=friction,
+            **coupling,
+        )
+        rows.append(
+            StabilityRow(
+                float(profiles.saw_y[i]), (k[0], k[1]), analyse(model, cfg.world.time_step)
+            )
+        )
     return rows, {
         "Lambda_yy": masses,
         "friction_viscous": friction,

@@ -84,8 +84,9 @@ class StiffnessProfiles:
         return float(np.corrcoef(ka, kb)[0, 1])
 
 
-def stiffness_along_plan(loaded: LoadedConfig, offset=(0.0, 0.0, 0.0),
-                         scene=None) -> StiffnessProfiles:  # fmt: skip
+def stiffness_along_plan(
+    loaded: LoadedConfig, offset=(0.0, 0.0, 0.0), scene=None
+) -> StiffnessProfiles:
     """Query both robots' sources along their planned paths (shifted by ``offset`` [m], e.g. to
     see what a hand riding 1 cm higher than planned would get); ``scene`` is the config's
     :func:`sim.setup.build_scene`, built here when not given."""
@@ -98,19 +99,23 @@ def stiffness_along_plan(loaded: LoadedConfig, offset=(0.0, 0.0, 0.0),
     for name in ROBOTS:
         spec = getattr(cfg.stiffness, name)
         cls = STIFFNESS_SOURCES.get(spec.plugin)
-        source = cls(loaded.plugin_params[f"stiffness.{name}"],
-                     SourceContext(name, loaded.config_dir, dt, scene.planned_paths[name]))  # fmt: skip
+        source = cls(
+            loaded.plugin_params[f"stiffness.{name}"],
+            SourceContext(name, loaded.config_dir, dt, scene.planned_paths[name]),
+        )
         source.reset()
         path = scene.planned_paths[name] + np.asarray(offset, dtype=float)
         positions[name], plugins[name] = path, spec.plugin
-        stiffness[name] = np.array([source.stiffness(p, t) for p, t in
-                                    zip(path, scene.planned_time, strict=True)])  # fmt: skip
+        stiffness[name] = np.array(
+            [source.stiffness(p, t) for p, t in zip(path, scene.planned_time, strict=True)]
+        )
         judged = [source.inside_data(p) for p in path[::10]]
         inside[name] = None if None in judged else float(np.mean(judged))
         maps[name] = source.describe_input_map()
     saw_y = scene.planned_paths["A"][:, 1] - scene.handles["A"].translation[1]
-    return StiffnessProfiles(scene.planned_time, scene.planned_stroke, saw_y, positions,
-                             stiffness, inside, maps, plugins)  # fmt: skip
+    return StiffnessProfiles(
+        scene.planned_time, scene.planned_stroke, saw_y, positions, stiffness, inside, maps, plugins
+    )
 
 
 def summary_lines(profiles: StiffnessProfiles) -> list[str]:
@@ -120,29 +125,41 @@ def summary_lines(profiles: StiffnessProfiles) -> list[str]:
     lines = []
     for name in ROBOTS:
         k = profiles.stiffness[name][:, 1, 1]
-        where = ("" if profiles.inside[name] is None else
-                 f"; path inside the demonstrated data {100 * profiles.inside[name]:.0f} %")  # fmt: skip
-        lines.append(f"robot {name} ({profiles.plugins[name]}): K_yy {k.min():.0f}–{k.max():.0f} N/m, "
-                     f"mean {k.mean():.0f}{where}")  # fmt: skip
+        where = (
+            ""
+            if profiles.inside[name] is None
+            else f"; path inside the demonstrated data {100 * profiles.inside[name]:.0f} %"
+        )
+        lines.append(
+            f"robot {name} ({profiles.plugins[name]}): K_yy {k.min():.0f}–{k.max():.0f} N/m, "
+            f"mean {k.mean():.0f}{where}"
+        )
         if profiles.input_map[name]:
             lines.append(f"  input map: {profiles.input_map[name]}")
     corr = profiles.phase_correlation()
-    relation = ("constant on at least one robot" if corr is None else
-                f"correlation {corr:+.2f} ({'opposite phase' if corr < -0.5 else 'in phase' if corr > 0.5 else 'no clear phase relation'})")  # fmt: skip
+    relation = (
+        "constant on at least one robot"
+        if corr is None
+        else f"correlation {corr:+.2f} ({'opposite phase' if corr < -0.5 else 'in phase' if corr > 0.5 else 'no clear phase relation'})"
+    )
     lines.append(f"K_yy of A and B along the strokes: {relation}")
     leaders = profiles.predicted_leaders(DOMINANCE_MARGIN)
     puller = alternation_fraction(leaders)
-    lines.append(f"predicted leaders (stiffness alone): {' '.join(leaders)} — the pulling robot "
-                 f"leads {round(puller * len(leaders))}/{len(leaders)} strokes")  # fmt: skip
+    lines.append(
+        f"predicted leaders (stiffness alone): {' '.join(leaders)} — the pulling robot "
+        f"leads {round(puller * len(leaders))}/{len(leaders)} strokes"
+    )
     return lines
 
 
 def warnings(profiles: StiffnessProfiles) -> list[str]:
     """What ``validate`` warns about: paths that leave the demonstrated data."""
-    return [f"robot {name}: only {100 * frac:.0f} % of the planned path maps inside the "
-            f"demonstrated data of its model (see stiffcast transfer-check)"
-            for name, frac in profiles.inside.items()
-            if frac is not None and frac < MIN_INSIDE_FRACTION]  # fmt: skip
+    return [
+        f"robot {name}: only {100 * frac:.0f} % of the planned path maps inside the "
+        f"demonstrated data of its model (see stiffcast transfer-check)"
+        for name, frac in profiles.inside.items()
+        if frac is not None and frac < MIN_INSIDE_FRACTION
+    ]
 
 
 def draw(profiles: StiffnessProfiles, path: Path, title: str) -> Path:
@@ -161,16 +178,26 @@ def draw(profiles: StiffnessProfiles, path: Path, title: str) -> Path:
     for row, (axis, label) in enumerate(zip(range(3), ("K_xx", "K_yy", "K_zz"), strict=True)):
         ax = axes[row]
         for name in ROBOTS:
-            ax.plot(profiles.t, profiles.stiffness[name][:, axis, axis], color=colours[name],
-                    label=f"robot {name}")  # fmt: skip
+            ax.plot(
+                profiles.t,
+                profiles.stiffness[name][:, axis, axis],
+                color=colours[name],
+                label=f"robot {name}",
+            )
         ax.set_ylabel(f"{label} [N/m]")
         for s, leader in zip(np.unique(profiles.stroke), leaders, strict=True):
             span = profiles.t[profiles.stroke == s]
             if leader != "-":
                 ax.axvspan(span[0], span[-1], color=colours[leader], alpha=0.08)
             if row == 0:
-                ax.text(0.5 * (span[0] + span[-1]), 1.02, leader, transform=ax.get_xaxis_transform(),
-                        ha="center", color=colours.get(leader, "grey"))  # fmt: skip
+                ax.text(
+                    0.5 * (span[0] + span[-1]),
+                    1.02,
+                    leader,
+                    transform=ax.get_xaxis_transform(),
+                    ha="center",
+                    color=colours.get(leader, "grey"),
+                )
     axes[0].legend(loc="upper right")
     axes[-1].set_xlabel("time in the saw phase [s]")
     fig.suptitle(f"{title}: stiffness along the planned strokes (shading: predicted leader)")

@@ -84,8 +84,12 @@ PLUGIN_SPECS = ("controller", "stiffness.A", "stiffness.B")
 
 def _switches_plugin(base: Any, top: Any) -> bool:
     """True when the plugin spec ``top`` names another plugin than ``base``."""
-    return (isinstance(base, dict) and isinstance(top, dict) and "plugin" in top
-            and top["plugin"] != base.get("plugin"))  # fmt: skip
+    return (
+        isinstance(base, dict)
+        and isinstance(top, dict)
+        and "plugin" in top
+        and top["plugin"] != base.get("plugin")
+    )
 
 
 def merge(base: Raw, top: Raw, _prefix: str = "") -> Raw:
@@ -120,8 +124,9 @@ def resolve_extends(path: Path, _chain: tuple[Path, ...] = ()) -> tuple[Raw, dic
         cycle = " -> ".join(p.name for p in (*_chain, path))
         raise ConfigError(_chain[0], [("extends", f"cycle: {cycle}")])
     if len(_chain) >= MAX_EXTENDS:
-        raise ConfigError(_chain[0], [("extends", f"a chain of more than {MAX_EXTENDS} files "
-                                                  f"(at {path})")])  # fmt: skip
+        raise ConfigError(
+            _chain[0], [("extends", f"a chain of more than {MAX_EXTENDS} files (at {path})")]
+        )
     data = read_yaml(path)
     bases = data.pop("extends", [])
     if isinstance(bases, str):
@@ -247,8 +252,9 @@ class RelativeToConfig:
 ConfigPath = Annotated[str, RelativeToConfig()]
 
 
-def _resolve_paths(params: pydantic.BaseModel, key: str, origins: dict[str, Path],
-                   top: Path) -> pydantic.BaseModel:  # fmt: skip
+def _resolve_paths(
+    params: pydantic.BaseModel, key: str, origins: dict[str, Path], top: Path
+) -> pydantic.BaseModel:
     """``params`` with its :data:`ConfigPath` fields made absolute (see :class:`RelativeToConfig`)."""
     updates = {}
     for name, info in type(params).model_fields.items():
@@ -263,8 +269,9 @@ def _resolve_paths(params: pydantic.BaseModel, key: str, origins: dict[str, Path
     return params.model_copy(update=updates) if updates else params
 
 
-def validate_plugins(config: ExperimentConfig, origins: dict[str, Path] | None = None,
-                     top: Path | None = None) -> tuple[dict[str, pydantic.BaseModel], list]:  # fmt: skip
+def validate_plugins(
+    config: ExperimentConfig, origins: dict[str, Path] | None = None, top: Path | None = None
+) -> tuple[dict[str, pydantic.BaseModel], list]:
     """Validate every plugin's params with its own schema; returns (params, problems).
 
     File-path parameters (:data:`ConfigPath`) come back absolute, resolved against the file

@@ -119,7 +119,7 @@ class SoftHandGraspConfig(Strict):
         0.03,
         0.03,
         0.03,
-    )  # fmt: skip  [N·m·s/rad]
+    )  # [N·m·s/rad]
     max_force: PositiveFloat = 40.0  # [N] spring force beyond which the grasp slips, 20–60
     max_moment: PositiveFloat = 2.0  # [N·m] spring moment beyond which it turns, 1–4
 

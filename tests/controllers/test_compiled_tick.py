@@ -81,17 +81,24 @@ class _Hand:
             root_inv = np.linalg.inv(root)
             d_t = 2 * p.damping_ratio * root @ np.real(sqrtm(root_inv @ K @ root_inv)) @ root
             d_r = (
-                2 * p.damping_ratio * np.sqrt(p.rotational_stiffness)
+                2
+                * p.damping_ratio
+                * np.sqrt(p.rotational_stiffness)
                 * _spd_power(mobility[3:, 3:], -0.5)
-            )  # fmt: skip
+            )
             self.damping, self.designed_for, self.age = (d_t, d_r), K.copy(), 0.0
         d_t, d_r = self.damping
         twist = J @ dq
-        wrench = np.concatenate([
-            K @ (ref.position - oMf.translation) + d_t @ (ref.linear_velocity - twist[:3]),
-            p.rotational_stiffness * pin.log3(ref.rotation @ oMf.rotation.T)
-            + d_r @ (ref.angular_velocity - twist[3:]),
-        ]) + ref.wrench  # fmt: skip
+        wrench = (
+            np.concatenate(
+                [
+                    K @ (ref.position - oMf.translation) + d_t @ (ref.linear_velocity - twist[:3]),
+                    p.rotational_stiffness * pin.log3(ref.rotation @ oMf.rotation.T)
+                    + d_r @ (ref.angular_velocity - twist[3:]),
+                ]
+            )
+            + ref.wrench
+        )
         d_ns = 2 * p.nullspace_damping_ratio * np.sqrt(p.nullspace_stiffness)
         tau_ns = p.nullspace_stiffness * (self.posture - q) - d_ns * dq
         projector = np.eye(7) - J.T @ np.linalg.inv(mobility) @ J @ M_inv
@@ -233,7 +240,9 @@ def test_qp_compute_is_the_closest_torque_inside_every_limit(panda, data, seed):
         # the rows: q̈ = M⁻¹(τ − n) within [lower, upper]
         rows = np.vstack([M_inv, -M_inv])
         bounds = np.concatenate([upper + M_inv @ n, -(lower + M_inv @ n)])
-        feasible = linprog(np.zeros(7), A_ub=rows, b_ub=bounds, bounds=list(zip(lb, ub, strict=True))).status
+        feasible = linprog(
+            np.zeros(7), A_ub=rows, b_ub=bounds, bounds=list(zip(lb, ub, strict=True))
+        ).status
         if feasible == 2:  # infeasible: the documented fallback, saturate and damp
             assert controller.last.infeasible, f"tick {tick}: the QP is infeasible"
             want = np.clip(n - params.fallback_damping * dq, lb, ub)

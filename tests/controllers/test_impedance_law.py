@@ -44,8 +44,10 @@ def test_dynamics_match_pinocchio_reference(panda):
     for i in range(7):
         dqi = np.zeros(7)
         dqi[i] = eps
-        dp = (panda.end_effector_placement(q + dqi).translation
-              - panda.end_effector_placement(q - dqi).translation) / (2 * eps)  # fmt: skip
+        dp = (
+            panda.end_effector_placement(q + dqi).translation
+            - panda.end_effector_placement(q - dqi).translation
+        ) / (2 * eps)
         np.testing.assert_allclose(J[:3, i], dp, atol=1e-7)
 
 
@@ -113,8 +115,12 @@ def test_law_against_hand_computation(panda):
     x = dyn.position
     v = J @ dq
     e_r = pin.log3(ref.rotation @ dyn.rotation.T)
-    F = np.concatenate([K @ (ref.position - x) + Dt @ (ref.linear_velocity - v[:3]) + ref.wrench[:3],
-                        40.0 * e_r + Dr @ (ref.angular_velocity - v[3:])])  # fmt: skip
+    F = np.concatenate(
+        [
+            K @ (ref.position - x) + Dt @ (ref.linear_velocity - v[:3]) + ref.wrench[:3],
+            40.0 * e_r + Dr @ (ref.angular_velocity - v[3:]),
+        ]
+    )
     tau_ns = 3.0 * (posture - q) - 2 * np.sqrt(3.0) * dq
     N_T = np.eye(7) - J.T @ Lam @ J @ Minv
     tau = (

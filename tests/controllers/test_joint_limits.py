@@ -38,8 +38,9 @@ def test_following_the_bounds_never_crosses_a_limit(q0, dq0, push_up):
     dt = 1e-3
     q, dq = q0, dq0
     for _ in range(3000):
-        lo, hi = joint_acceleration_bounds(np.array([q]), np.array([dq]), Q_MIN[:1], Q_MAX[:1],
-                                           DQ_MAX[:1], H, A_B, 0.0)  # fmt: skip
+        lo, hi = joint_acceleration_bounds(
+            np.array([q]), np.array([dq]), Q_MIN[:1], Q_MAX[:1], DQ_MAX[:1], H, A_B, 0.0
+        )
         assert lo[0] <= hi[0]
         dq += (hi[0] if push_up else lo[0]) * dt
         q += dq * dt

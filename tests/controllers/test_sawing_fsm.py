@@ -12,9 +12,20 @@ HOVER = np.array([0.0, 0.1, 0.45])
 
 
 def plan(**kw):
-    base = dict(hover_position=HOVER, rotation=np.eye(3), stroke_length=0.2, stroke_period=1.0,
-                strokes=3, desired_force_z=-8.0, approach_time=1.0, engage_speed=0.02,
-                engage_timeout=2.0, engage_settle=0.05, retract_height=0.05, retract_time=0.5)  # fmt: skip
+    base = dict(
+        hover_position=HOVER,
+        rotation=np.eye(3),
+        stroke_length=0.2,
+        stroke_period=1.0,
+        strokes=3,
+        desired_force_z=-8.0,
+        approach_time=1.0,
+        engage_speed=0.02,
+        engage_timeout=2.0,
+        engage_settle=0.05,
+        retract_height=0.05,
+        retract_time=0.5,
+    )
     base.update(kw)
     return SawingPlan(**base)
 
@@ -122,7 +133,8 @@ def test_follow_cut_lowers_the_saw_reference_by_the_cut_since_contact():
     start_cut = following[saw[0]][1]
     for i in saw[1:]:
         _, cut, ref = following[i]
-        assert ref.position[2] == pytest.approx(fixed[i][2].position[2] - (cut - start_cut),
-                                                abs=1e-12)  # fmt: skip
+        assert ref.position[2] == pytest.approx(
+            fixed[i][2].position[2] - (cut - start_cut), abs=1e-12
+        )
         assert ref.position[1] == fixed[i][2].position[1]
     assert following[saw[-1]][1] - start_cut > 1e-3  # the test did see a cut

@@ -31,7 +31,10 @@ def test_jlog3_is_the_derivative_of_log3():
     rng = np.random.default_rng(3)
     R = pin.exp3(rng.normal(size=3))
     h = 1e-6
-    numeric = np.column_stack([
-        (pin.log3(R @ pin.exp3(h * e)) - pin.log3(R @ pin.exp3(-h * e))) / (2 * h) for e in np.eye(3)
-    ])  # fmt: skip
+    numeric = np.column_stack(
+        [
+            (pin.log3(R @ pin.exp3(h * e)) - pin.log3(R @ pin.exp3(-h * e))) / (2 * h)
+            for e in np.eye(3)
+        ]
+    )
     np.testing.assert_allclose(jlog3(log3(R)), numeric, atol=1e-6)

@@ -105,18 +105,25 @@ def test_solution_is_the_m_inverse_projection():
     dyn = compute_arm_dynamics(PANDA, q, np.zeros(7))
     target = dyn.nle + rng.normal(scale=5.0, size=7)
     box = torque_box(PANDA.tau_max, dyn.nle, 1000.0, DT)
-    accel = joint_acceleration_bounds(q, np.zeros(7), PANDA.q_min, PANDA.q_max, PANDA.dq_max,
-                                      0.02, 10.0, 0.02)  # fmt: skip
+    accel = joint_acceleration_bounds(
+        q, np.zeros(7), PANDA.q_min, PANDA.q_max, PANDA.dq_max, 0.02, 10.0, 0.02
+    )
     problem = build_torque_qp(dyn, target, box, accel)
     sol = TorqueQPSolver().solve(problem, dyn.nle, dyn.dq)
     assert sol.status == "solved"
     f = lambda t: 0.5 * (t - target) @ dyn.M_inv @ (t - target)  # noqa: E731
     ref = scipy.optimize.minimize(
-        f, np.clip(target, *box), jac=lambda t: dyn.M_inv @ (t - target),
-        bounds=list(zip(*box, strict=True)), method="SLSQP", options={"ftol": 1e-14, "maxiter": 500},
-        constraints=[{"type": "ineq", "fun": lambda t: problem.C @ t - problem.l},
-                     {"type": "ineq", "fun": lambda t: problem.u - problem.C @ t}],
-    )  # fmt: skip
+        f,
+        np.clip(target, *box),
+        jac=lambda t: dyn.M_inv @ (t - target),
+        bounds=list(zip(*box, strict=True)),
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+        constraints=[
+            {"type": "ineq", "fun": lambda t: problem.C @ t - problem.l},
+            {"type": "ineq", "fun": lambda t: problem.u - problem.C @ t},
+        ],
+    )
     np.testing.assert_allclose(sol.tau, ref.x, atol=1e-5)
     assert f(sol.tau) <= f(ref.x) * (1 + 1e-7)  # SLSQP's own feasibility tolerance
 
@@ -152,8 +159,9 @@ def test_task_priority_keeps_the_end_effector_acceleration_when_limits_bite():
     # the law asks the wrist for more than its 12 N·m: only those joints saturate
     target = dyn.nle + np.array([1.0, -0.5, 0.8, 0.5, 12.5, -3.0, 2.0])
     box = (-PANDA_TORQUE_LIMITS, PANDA_TORQUE_LIMITS)
-    accel = joint_acceleration_bounds(q, np.zeros(7), PANDA.q_min, PANDA.q_max, PANDA.dq_max,
-                                      0.02, 10.0, 0.02)  # fmt: skip
+    accel = joint_acceleration_bounds(
+        q, np.zeros(7), PANDA.q_min, PANDA.q_max, PANDA.dq_max, 0.02, 10.0, 0.02
+    )
     task_error, total_error = {}, {}
     for priority in (0.0, 100.0):
         problem = build_torque_qp(dyn, target, box, accel, task_priority=priority)

@@ -179,9 +179,15 @@ CONFIGS = __import__("pathlib").Path(__file__).resolve().parents[2] / "configs"
 def test_switching_a_plugin_through_extends_starts_from_its_defaults(tmp_path):
     """The base's qp-impedance params (limit_horizon is not an impedance key) and constant's
     diagonal do not follow a file that switches to another plugin."""
-    path = write(tmp_path, "switch.yaml", f"extends: {CONFIGS / 'e2_constant_y.yaml'}\n"
-                 "controller: {plugin: impedance}\n"
-                 "stiffness:\n  A: {plugin: gmr-cds, params: {model: " + str(CONFIGS.parent / "data" / "model_A.npz") + "}}\n")  # fmt: skip
+    path = write(
+        tmp_path,
+        "switch.yaml",
+        f"extends: {CONFIGS / 'e2_constant_y.yaml'}\n"
+        "controller: {plugin: impedance}\n"
+        "stiffness:\n  A: {plugin: gmr-cds, params: {model: "
+        + str(CONFIGS.parent / "data" / "model_A.npz")
+        + "}}\n",
+    )
     loaded = load_config(path)
     assert loaded.raw["controller"] == {"plugin": "impedance"}
     assert loaded.plugin_params["controller"].damping_ratio == 1.0  # impedance's default
@@ -193,8 +199,10 @@ def test_switching_a_plugin_on_the_command_line_drops_its_params():
     found = problems(CONFIGS / "e2_constant_y.yaml", ["stiffness.A.plugin=gmr-cds"])
     assert "stiffness.A.params.model" in found  # gmr-cds's own required key ...
     assert not any("diagonal" in key for key in found)  # ... not constant's leftovers
-    loaded = load_config(CONFIGS / "e2_constant_y.yaml",
-                         ["controller.plugin=impedance", "controller.params.damping_ratio=0.7"])  # fmt: skip
+    loaded = load_config(
+        CONFIGS / "e2_constant_y.yaml",
+        ["controller.plugin=impedance", "controller.params.damping_ratio=0.7"],
+    )
     assert loaded.raw["controller"] == {"plugin": "impedance", "params": {"damping_ratio": 0.7}}
     same = load_config(CONFIGS / "e2_constant_y.yaml", ["controller.plugin=qp-impedance"])
     assert same.raw["controller"]["params"]["nullspace_stiffness"] == 5.0  # no switch: kept
@@ -202,6 +210,10 @@ def test_switching_a_plugin_on_the_command_line_drops_its_params():
 
 @pytest.mark.parametrize("params", ["null", "{}", ""])
 def test_empty_params_are_the_plugins_defaults(tmp_path, params):
-    path = write(tmp_path, "empty.yaml", f"extends: {CONFIGS / 'e2_constant_y.yaml'}\n"
-                 f"controller:\n  plugin: impedance\n  params: {params}\n")  # fmt: skip
+    path = write(
+        tmp_path,
+        "empty.yaml",
+        f"extends: {CONFIGS / 'e2_constant_y.yaml'}\n"
+        f"controller:\n  plugin: impedance\n  params: {params}\n",
+    )
     assert load_config(path).plugin_params["controller"].rotational_stiffness == 30.0

@@ -77,8 +77,10 @@ def queries(tmp: Path, array) -> Path:
 
 def config_with_model(tmp: Path, model: Path) -> Path:
     path = tmp / "learned.yaml"
-    path.write_text(f"extends: {CONFIGS / 'e2_learned_y.yaml'}\nstiffness:\n  A:\n    params:\n"
-                    f"      model: {model}\n")  # fmt: skip
+    path.write_text(
+        f"extends: {CONFIGS / 'e2_learned_y.yaml'}\nstiffness:\n  A:\n    params:\n"
+        f"      model: {model}\n"
+    )
     return path
 
 
@@ -92,8 +94,9 @@ def report_folder(tmp: Path, name: str, content: bytes) -> Path:
 def forged_npy(tmp: Path, shape=(10**6, 10**6)) -> Path:
     """A few bytes whose .npy header declares ``shape`` float64 values (8 TB for the default)."""
     header = io.BytesIO()
-    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False,
-                                                  "shape": shape})  # fmt: skip
+    np.lib.format.write_array_header_1_0(
+        header, {"descr": "<f8", "fortran_order": False, "shape": shape}
+    )
     path = tmp / "forged.npy"
     path.write_bytes(header.getvalue() + bytes(64))
     return path
@@ -159,154 +162,732 @@ def report_metrics(tmp: Path, text: bytes) -> Path:
 # (case id, argv builder(tmp, recording) -> list[str], exit code, words the message must hold)
 CASES = [
     # output locations
-    ("learn -o a folder", lambda t, r: ["learn", str(DATA / "demo_tracks.npz"), "--subject", "A",
-                                        "-o", str(t / "out")], 2, ["-o/--output", "is a folder"]),
-    ("cds -o under a file", lambda t, r: ["cds", str(DATA / "demo_tracks.npz"), "-o",
-                                          str(t / "out" / "afile" / "cds.npz")], 2, ["is a file, not a folder"]),
-    ("run --root a file", lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--root",
-                                        str(t / "out" / "afile")], 2, ["--root", "is a file"]),
-    ("report --markdown a folder", lambda t, r: ["report", str(t), "--markdown", str(t / "out")],
-     2, ["--markdown", "is a folder"]),
-    ("plot-tracks -o a file", lambda t, r: ["plot-tracks", str(DATA / "demo_tracks.npz"), "-o",
-                                            str(t / "out" / "afile")], 2, ["is a file, not a folder"]),
+    (
+        "learn -o a folder",
+        lambda t, r: [
+            "learn",
+            str(DATA / "demo_tracks.npz"),
+            "--subject",
+            "A",
+            "-o",
+            str(t / "out"),
+        ],
+        2,
+        ["-o/--output", "is a folder"],
+    ),
+    (
+        "cds -o under a file",
+        lambda t, r: [
+            "cds",
+            str(DATA / "demo_tracks.npz"),
+            "-o",
+            str(t / "out" / "afile" / "cds.npz"),
+        ],
+        2,
+        ["is a file, not a folder"],
+    ),
+    (
+        "run --root a file",
+        lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--root", str(t / "out" / "afile")],
+        2,
+        ["--root", "is a file"],
+    ),
+    (
+        "report --markdown a folder",
+        lambda t, r: ["report", str(t), "--markdown", str(t / "out")],
+        2,
+        ["--markdown", "is a folder"],
+    ),
+    (
+        "plot-tracks -o a file",
+        lambda t, r: ["plot-tracks", str(DATA / "demo_tracks.npz"), "-o", str(t / "out" / "afile")],
+        2,
+        ["is a file, not a folder"],
+    ),
     # non-finite or absurd numbers in configs
-    ("duration 1e12", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set", "duration=1e12"],
-     2, ["duration", "3600"]),
-    ("seed -1", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set", "seed=-1"], 2, ["seed"]),
-    ("NaN gravity", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set",
-                                  "world.gravity=[0, 0, .nan]"], 2, ["world.gravity.2", "finite"]),
-    ("inf impulse", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set",
-                                  "disturbances.impulses=[{time: 1, force: [.inf, 0, 0]}]"], 2,
-     ["disturbances.impulses.0.force.0", "finite"]),
-    ("inf stiffness", lambda t, r: ["validate", str(CONFIGS / "e2_constant_y.yaml"), "--set",
-                                    "stiffness.A.params.diagonal=[0, .inf, 800]"], 2, ["stiffness.A.params.diagonal.1"]),
-    ("payload -2", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set",
-                                 "disturbances.payload_mass_error=-2"], 2, ["disturbances.payload_mass_error"]),
-    ("payload NaN", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set",
-                                  "disturbances.payload_mass_error=.nan"], 2, ["disturbances.payload_mass_error"]),
+    (
+        "duration 1e12",
+        lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set", "duration=1e12"],
+        2,
+        ["duration", "3600"],
+    ),
+    (
+        "seed -1",
+        lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set", "seed=-1"],
+        2,
+        ["seed"],
+    ),
+    (
+        "NaN gravity",
+        lambda t, r: [
+            "validate",
+            str(CONFIGS / "demo.yaml"),
+            "--set",
+            "world.gravity=[0, 0, .nan]",
+        ],
+        2,
+        ["world.gravity.2", "finite"],
+    ),
+    (
+        "inf impulse",
+        lambda t, r: [
+            "validate",
+            str(CONFIGS / "demo.yaml"),
+            "--set",
+            "disturbances.impulses=[{time: 1, force: [.inf, 0, 0]}]",
+        ],
+        2,
+        ["disturbances.impulses.0.force.0", "finite"],
+    ),
+    (
+        "inf stiffness",
+        lambda t, r: [
+            "validate",
+            str(CONFIGS / "e2_constant_y.yaml"),
+            "--set",
+            "stiffness.A.params.diagonal=[0, .inf, 800]",
+        ],
+        2,
+        ["stiffness.A.params.diagonal.1"],
+    ),
+    (
+        "payload -2",
+        lambda t, r: [
+            "validate",
+            str(CONFIGS / "demo.yaml"),
+            "--set",
+            "disturbances.payload_mass_error=-2",
+        ],
+        2,
+        ["disturbances.payload_mass_error"],
+    ),
+    (
+        "payload NaN",
+        lambda t, r: [
+            "validate",
+            str(CONFIGS / "demo.yaml"),
+            "--set",
+            "disturbances.payload_mass_error=.nan",
+        ],
+        2,
+        ["disturbances.payload_mass_error"],
+    ),
     # referenced files
-    ("missing model", lambda t, r: ["validate", str(config_with_model(t, t / "none.npz"))], 2,
-     ["none.npz", "not found"]),
-    ("corrupt model", lambda t, r: ["validate", str(config_with_model(t, queries(t, np.zeros(3))))],
-     2, ["q.npy"]),
-    ("zero mean stiffness", lambda t, r: ["validate", str(config_with_model(
-        t, model_case(t, mean_stiffness=np.zeros((3, 3)))))], 2, ["bad_model.npz", "mean_stiffness"]),
-    ("NaN mean stiffness", lambda t, r: ["run", str(config_with_model(
-        t, model_case(t, mean_stiffness=np.full((3, 3), np.nan)))), "--root", str(t / "out")], 2,
-     ["bad_model.npz", "mean_stiffness"]),
+    (
+        "missing model",
+        lambda t, r: ["validate", str(config_with_model(t, t / "none.npz"))],
+        2,
+        ["none.npz", "not found"],
+    ),
+    (
+        "corrupt model",
+        lambda t, r: ["validate", str(config_with_model(t, queries(t, np.zeros(3))))],
+        2,
+        ["q.npy"],
+    ),
+    (
+        "zero mean stiffness",
+        lambda t, r: [
+            "validate",
+            str(config_with_model(t, model_case(t, mean_stiffness=np.zeros((3, 3))))),
+        ],
+        2,
+        ["bad_model.npz", "mean_stiffness"],
+    ),
+    (
+        "NaN mean stiffness",
+        lambda t, r: [
+            "run",
+            str(config_with_model(t, model_case(t, mean_stiffness=np.full((3, 3), np.nan)))),
+            "--root",
+            str(t / "out"),
+        ],
+        2,
+        ["bad_model.npz", "mean_stiffness"],
+    ),
     # tracks files
-    ("0-d subjects", lambda t, r: ["learn", str(tracks_case(t, subjects=np.array("A"))), "--subject",
-                                   "A", "-o", str(t / "out" / "m.npz")], 2, ["bad_tracks.npz", "'subjects'"]),
-    ("string t", lambda t, r: ["cds", str(tracks_case(t, A_t=np.array(["0"] * 400))), "-o",
-                               str(t / "out" / "c.npz")], 2, ["bad_tracks.npz", "'A_t'", "real numbers"]),
-    ("string intrinsics", lambda t, r: ["cds", str(tracks_case(t, intrinsics=np.array("fx"))), "-o",
-                                        str(t / "out" / "c.npz")], 2, ["'intrinsics'"]),
-    ("NaN timestamps", lambda t, r: ["learn", str(tracks_case(t, A_t=np.full(400, np.nan))), "--subject",
-                                     "A", "-o", str(t / "out" / "m.npz")], 2, ["'A_t'", "NaN"]),
-    ("zero-length arm", lambda t, r: ["cds", str(tracks_case(t, A_elbow=read_npz(DATA / "demo_tracks.npz")["A_shoulder"],
-                                                             A_wrist=read_npz(DATA / "demo_tracks.npz")["A_shoulder"])),
-                                      "-o", str(t / "out" / "c.npz")], 2, ["subject A", "valid CDS"]),
-    ("zero-length arm, learn", lambda t, r: ["learn", str(tracks_case(t, A_elbow=read_npz(DATA / "demo_tracks.npz")["A_shoulder"],
-                                                                      A_wrist=read_npz(DATA / "demo_tracks.npz")["A_shoulder"])),
-                                             "--subject", "A", "-o", str(t / "out" / "m.npz")], 2, ["subject A"]),
+    (
+        "0-d subjects",
+        lambda t, r: [
+            "learn",
+            str(tracks_case(t, subjects=np.array("A"))),
+            "--subject",
+            "A",
+            "-o",
+            str(t / "out" / "m.npz"),
+        ],
+        2,
+        ["bad_tracks.npz", "'subjects'"],
+    ),
+    (
+        "string t",
+        lambda t, r: [
+            "cds",
+            str(tracks_case(t, A_t=np.array(["0"] * 400))),
+            "-o",
+            str(t / "out" / "c.npz"),
+        ],
+        2,
+        ["bad_tracks.npz", "'A_t'", "real numbers"],
+    ),
+    (
+        "string intrinsics",
+        lambda t, r: [
+            "cds",
+            str(tracks_case(t, intrinsics=np.array("fx"))),
+            "-o",
+            str(t / "out" / "c.npz"),
+        ],
+        2,
+        ["'intrinsics'"],
+    ),
+    (
+        "NaN timestamps",
+        lambda t, r: [
+            "learn",
+            str(tracks_case(t, A_t=np.full(400, np.nan))),
+            "--subject",
+            "A",
+            "-o",
+            str(t / "out" / "m.npz"),
+        ],
+        2,
+        ["'A_t'", "NaN"],
+    ),
+    (
+        "zero-length arm",
+        lambda t, r: [
+            "cds",
+            str(
+                tracks_case(
+                    t,
+                    A_elbow=read_npz(DATA / "demo_tracks.npz")["A_shoulder"],
+                    A_wrist=read_npz(DATA / "demo_tracks.npz")["A_shoulder"],
+                )
+            ),
+            "-o",
+            str(t / "out" / "c.npz"),
+        ],
+        2,
+        ["subject A", "valid CDS"],
+    ),
+    (
+        "zero-length arm, learn",
+        lambda t, r: [
+            "learn",
+            str(
+                tracks_case(
+                    t,
+                    A_elbow=read_npz(DATA / "demo_tracks.npz")["A_shoulder"],
+                    A_wrist=read_npz(DATA / "demo_tracks.npz")["A_shoulder"],
+                )
+            ),
+            "--subject",
+            "A",
+            "-o",
+            str(t / "out" / "m.npz"),
+        ],
+        2,
+        ["subject A"],
+    ),
     # model files
-    ("0-d input_dims", lambda t, r: ["predict", str(model_case(t, input_dims=np.array(0))),
-                                     str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 2, ["'input_dims'"]),
-    ("float input_dims", lambda t, r: ["predict", str(model_case(t, input_dims=np.array([0.0, 1.9]))),
-                                       str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 2, ["'input_dims'", "integers"]),
-    ("vector alpha1", lambda t, r: ["predict", str(model_case(t, alpha1=np.array([1.0, 2.0]))),
-                                    str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 2, ["'alpha1'"]),
-    ("string alpha1", lambda t, r: ["predict", str(model_case(t, alpha1=np.array("1"))),
-                                    str(queries(t, np.zeros((2, 2)))), "-o", str(t / "out" / "K.npy")], 2, ["'alpha1'"]),
+    (
+        "0-d input_dims",
+        lambda t, r: [
+            "predict",
+            str(model_case(t, input_dims=np.array(0))),
+            str(queries(t, np.zeros((2, 2)))),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["'input_dims'"],
+    ),
+    (
+        "float input_dims",
+        lambda t, r: [
+            "predict",
+            str(model_case(t, input_dims=np.array([0.0, 1.9]))),
+            str(queries(t, np.zeros((2, 2)))),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["'input_dims'", "integers"],
+    ),
+    (
+        "vector alpha1",
+        lambda t, r: [
+            "predict",
+            str(model_case(t, alpha1=np.array([1.0, 2.0]))),
+            str(queries(t, np.zeros((2, 2)))),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["'alpha1'"],
+    ),
+    (
+        "string alpha1",
+        lambda t, r: [
+            "predict",
+            str(model_case(t, alpha1=np.array("1"))),
+            str(queries(t, np.zeros((2, 2)))),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["'alpha1'"],
+    ),
     # queries
-    ("string queries", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(queries(t, np.array([["a", "b"]]))),
-                                     "-o", str(t / "out" / "K.npy")], 2, ["q.npy", "real numbers"]),
-    ("npz as queries", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(DATA / "model_B.npz"),
-                                     "-o", str(t / "out" / "K.npy")], 2, ["model_B.npz", ".npz"]),
-    ("huge queries", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(queries(t, np.full((2, 2), 1e154))),
-                                   "-o", str(t / "out" / "K.npy")], 2, ["q.npy"]),
-    ("complex queries", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(queries(t, np.zeros((2, 2)) + 1j)),
-                                      "-o", str(t / "out" / "K.npy")], 2, ["q.npy", "complex"]),
+    (
+        "string queries",
+        lambda t, r: [
+            "predict",
+            str(DATA / "model_A.npz"),
+            str(queries(t, np.array([["a", "b"]]))),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["q.npy", "real numbers"],
+    ),
+    (
+        "npz as queries",
+        lambda t, r: [
+            "predict",
+            str(DATA / "model_A.npz"),
+            str(DATA / "model_B.npz"),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["model_B.npz", ".npz"],
+    ),
+    (
+        "huge queries",
+        lambda t, r: [
+            "predict",
+            str(DATA / "model_A.npz"),
+            str(queries(t, np.full((2, 2), 1e154))),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["q.npy"],
+    ),
+    (
+        "complex queries",
+        lambda t, r: [
+            "predict",
+            str(DATA / "model_A.npz"),
+            str(queries(t, np.zeros((2, 2)) + 1j)),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["q.npy", "complex"],
+    ),
     # recordings
-    ("people [1]", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: edit_json(
-        d / "openpose" / "000002_keypoints.json", lambda j: j.update(people=[1])))), "-o", str(t / "out" / "tr.npz")],
-     2, ["000002_keypoints.json", "people"]),
-    ("string keypoints", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: edit_json(
-        d / "openpose" / "000001_keypoints.json",
-        lambda j: j["people"][0].update(pose_keypoints_2d=["x"] * 75)))), "-o", str(t / "out" / "tr.npz")],
-     2, ["000001_keypoints.json", "numbers"]),
-    ("fx inf", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: (d / "intrinsics.yaml").write_text(
-        (d / "intrinsics.yaml").read_text().replace("fx:", "fx: .inf\nold_fx:")))), "-o", str(t / "out" / "tr.npz")],
-     2, ["intrinsics"]),
-    ("NaN camera translation", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: (d / "camera_pose.yaml").write_text(
-        "rotation: [1, 0, 0, 0, 1, 0, 0, 0, 1]\ntranslation: [.nan, 0, 0]\n"))), "-o", str(t / "out" / "tr.npz")],
-     2, ["translation", "finite"]),
+    (
+        "people [1]",
+        lambda t, r: [
+            "extract",
+            str(
+                damaged_recording(
+                    r,
+                    t,
+                    lambda d: edit_json(
+                        d / "openpose" / "000002_keypoints.json", lambda j: j.update(people=[1])
+                    ),
+                )
+            ),
+            "-o",
+            str(t / "out" / "tr.npz"),
+        ],
+        2,
+        ["000002_keypoints.json", "people"],
+    ),
+    (
+        "string keypoints",
+        lambda t, r: [
+            "extract",
+            str(
+                damaged_recording(
+                    r,
+                    t,
+                    lambda d: edit_json(
+                        d / "openpose" / "000001_keypoints.json",
+                        lambda j: j["people"][0].update(pose_keypoints_2d=["x"] * 75),
+                    ),
+                )
+            ),
+            "-o",
+            str(t / "out" / "tr.npz"),
+        ],
+        2,
+        ["000001_keypoints.json", "numbers"],
+    ),
+    (
+        "fx inf",
+        lambda t, r: [
+            "extract",
+            str(
+                damaged_recording(
+                    r,
+                    t,
+                    lambda d: (d / "intrinsics.yaml").write_text(
+                        (d / "intrinsics.yaml").read_text().replace("fx:", "fx: .inf\nold_fx:")
+                    ),
+                )
+            ),
+            "-o",
+            str(t / "out" / "tr.npz"),
+        ],
+        2,
+        ["intrinsics"],
+    ),
+    (
+        "NaN camera translation",
+        lambda t, r: [
+            "extract",
+            str(
+                damaged_recording(
+                    r,
+                    t,
+                    lambda d: (d / "camera_pose.yaml").write_text(
+                        "rotation: [1, 0, 0, 0, 1, 0, 0, 0, 1]\ntranslation: [.nan, 0, 0]\n"
+                    ),
+                )
+            ),
+            "-o",
+            str(t / "out" / "tr.npz"),
+        ],
+        2,
+        ["translation", "finite"],
+    ),
     # reports
-    ("non-UTF-8 metrics", lambda t, r: ["report", str(report_folder(t, "metrics.json", b"\xff\xfe{"))], 2,
-     ["metrics.json"]),
-    ("summary without runs", lambda t, r: ["report", str(report_folder(t, "summary.json", b'{"name": "x"}'))], 2,
-     ["summary.json", "runs"]),
-    ("runs: 5", lambda t, r: ["report", str(report_folder(t, "summary.json", b'{"runs": 5}'))], 2,
-     ["summary.json", "runs"]),
-    ("missing report path", lambda t, r: ["report", str(t / "nothing-here")], 2, ["does not exist"]),
+    (
+        "non-UTF-8 metrics",
+        lambda t, r: ["report", str(report_folder(t, "metrics.json", b"\xff\xfe{"))],
+        2,
+        ["metrics.json"],
+    ),
+    (
+        "summary without runs",
+        lambda t, r: ["report", str(report_folder(t, "summary.json", b'{"name": "x"}'))],
+        2,
+        ["summary.json", "runs"],
+    ),
+    (
+        "runs: 5",
+        lambda t, r: ["report", str(report_folder(t, "summary.json", b'{"runs": 5}'))],
+        2,
+        ["summary.json", "runs"],
+    ),
+    (
+        "missing report path",
+        lambda t, r: ["report", str(t / "nothing-here")],
+        2,
+        ["does not exist"],
+    ),
     # arguments
-    ("synth-demo --duration 0", lambda t, r: ["synth-demo", "--duration", "0", "-o", str(t / "out" / "rec")], 2, ["--duration"]),
-    ("synth-demo --duration -1", lambda t, r: ["synth-demo", "--duration", "-1", "-o", str(t / "out" / "rec")], 2, ["--duration"]),
-    ("synth-demo --duration nan", lambda t, r: ["synth-demo", "--duration", "nan", "-o", str(t / "out" / "rec")], 2, ["--duration", "finite"]),
-    ("synth-demo --holes 1.5", lambda t, r: ["synth-demo", "--holes", "1.5", "-o", str(t / "out" / "rec")], 2, ["--holes"]),
-    ("synth-demo --holes -1", lambda t, r: ["synth-demo", "--holes", "-1", "-o", str(t / "out" / "rec")], 2, ["--holes"]),
-    ("synth-demo --noise-px nan", lambda t, r: ["synth-demo", "--noise-px", "nan", "-o", str(t / "out" / "rec")], 2, ["--noise-px"]),
-    ("learn --components 0", lambda t, r: ["learn", str(DATA / "demo_tracks.npz"), "--subject", "A", "--components", "0",
-                                           "-o", str(t / "out" / "m.npz")], 2, ["--components", "at least 1"]),
-    ("learn --components -3", lambda t, r: ["learn", str(DATA / "demo_tracks.npz"), "--subject", "A", "--components", "-3",
-                                            "-o", str(t / "out" / "m.npz")], 2, ["--components", "at least 1"]),
-    ("stability --samples 0", lambda t, r: ["stability", str(CONFIGS / "e2_constant_y.yaml"), "--samples", "0"], 2, ["--samples"]),
+    (
+        "synth-demo --duration 0",
+        lambda t, r: ["synth-demo", "--duration", "0", "-o", str(t / "out" / "rec")],
+        2,
+        ["--duration"],
+    ),
+    (
+        "synth-demo --duration -1",
+        lambda t, r: ["synth-demo", "--duration", "-1", "-o", str(t / "out" / "rec")],
+        2,
+        ["--duration"],
+    ),
+    (
+        "synth-demo --duration nan",
+        lambda t, r: ["synth-demo", "--duration", "nan", "-o", str(t / "out" / "rec")],
+        2,
+        ["--duration", "finite"],
+    ),
+    (
+        "synth-demo --holes 1.5",
+        lambda t, r: ["synth-demo", "--holes", "1.5", "-o", str(t / "out" / "rec")],
+        2,
+        ["--holes"],
+    ),
+    (
+        "synth-demo --holes -1",
+        lambda t, r: ["synth-demo", "--holes", "-1", "-o", str(t / "out" / "rec")],
+        2,
+        ["--holes"],
+    ),
+    (
+        "synth-demo --noise-px nan",
+        lambda t, r: ["synth-demo", "--noise-px", "nan", "-o", str(t / "out" / "rec")],
+        2,
+        ["--noise-px"],
+    ),
+    (
+        "learn --components 0",
+        lambda t, r: [
+            "learn",
+            str(DATA / "demo_tracks.npz"),
+            "--subject",
+            "A",
+            "--components",
+            "0",
+            "-o",
+            str(t / "out" / "m.npz"),
+        ],
+        2,
+        ["--components", "at least 1"],
+    ),
+    (
+        "learn --components -3",
+        lambda t, r: [
+            "learn",
+            str(DATA / "demo_tracks.npz"),
+            "--subject",
+            "A",
+            "--components",
+            "-3",
+            "-o",
+            str(t / "out" / "m.npz"),
+        ],
+        2,
+        ["--components", "at least 1"],
+    ),
+    (
+        "stability --samples 0",
+        lambda t, r: ["stability", str(CONFIGS / "e2_constant_y.yaml"), "--samples", "0"],
+        2,
+        ["--samples"],
+    ),
     # sizes declared by headers, checked against the file before anything is allocated
-    ("queries header of 10¹² values", lambda t, r: ["predict", str(DATA / "model_A.npz"), str(forged_npy(t)),
-                                                  "-o", str(t / "out" / "K.npy")], 2, ["forged.npy", "declares"]),
-    ("tracks header of 10¹² values", lambda t, r: ["learn", str(forged_tracks(t)), "--subject", "A",
-                                                 "-o", str(t / "out" / "m.npz")], 2, ["forged_tracks.npz", "'A_t'", "declares"]),
+    (
+        "queries header of 10¹² values",
+        lambda t, r: [
+            "predict",
+            str(DATA / "model_A.npz"),
+            str(forged_npy(t)),
+            "-o",
+            str(t / "out" / "K.npy"),
+        ],
+        2,
+        ["forged.npy", "declares"],
+    ),
+    (
+        "tracks header of 10¹² values",
+        lambda t, r: [
+            "learn",
+            str(forged_tracks(t)),
+            "--subject",
+            "A",
+            "-o",
+            str(t / "out" / "m.npz"),
+        ],
+        2,
+        ["forged_tracks.npz", "'A_t'", "declares"],
+    ),
     # nesting, expansion, chains
-    ("S_body nested 5000 deep", lambda t, r: ["cds", str(tracks_case(t, A_body=np.array(nested(5000)))), "-o",
-                                             str(t / "out" / "c.npz")], 2, ["bad_tracks.npz", "nested"]),
-    ("people nested 5000 deep", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: (
-        d / "openpose" / "000001_keypoints.json").write_text('{"people": ' + nested(5000) + "}"))), "-o",
-        str(t / "out" / "tr.npz")], 2, ["000001_keypoints.json", "nested"]),
-    ("10 000 people in a frame", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: edit_json(
-        d / "openpose" / "000001_keypoints.json", lambda j: j.update(people=j["people"] * 5000)))), "-o",
-        str(t / "out" / "tr.npz")], 2, ["000001_keypoints.json", "values"]),
-    ("300 people in a frame", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: edit_json(
-        d / "openpose" / "000001_keypoints.json", lambda j: j.update(people=j["people"] * 150)))), "-o",
-        str(t / "out" / "tr.npz")], 2, ["000001_keypoints.json", "300 people", "100"]),
-    ("YAML list 3000 deep", lambda t, r: ["validate", str(config_text(t, "deep.yaml", f"description: {nested(3000)}\n"))],
-     2, ["deep.yaml", "nested"]),
+    (
+        "S_body nested 5000 deep",
+        lambda t, r: [
+            "cds",
+            str(tracks_case(t, A_body=np.array(nested(5000)))),
+            "-o",
+            str(t / "out" / "c.npz"),
+        ],
+        2,
+        ["bad_tracks.npz", "nested"],
+    ),
+    (
+        "people nested 5000 deep",
+        lambda t, r: [
+            "extract",
+            str(
+                damaged_recording(
+                    r,
+                    t,
+                    lambda d: (d / "openpose" / "000001_keypoints.json").write_text(
+                        '{"people": ' + nested(5000) + "}"
+                    ),
+                )
+            ),
+            "-o",
+            str(t / "out" / "tr.npz"),
+        ],
+        2,
+        ["000001_keypoints.json", "nested"],
+    ),
+    (
+        "10 000 people in a frame",
+        lambda t, r: [
+            "extract",
+            str(
+                damaged_recording(
+                    r,
+                    t,
+                    lambda d: edit_json(
+                        d / "openpose" / "000001_keypoints.json",
+                        lambda j: j.update(people=j["people"] * 5000),
+                    ),
+                )
+            ),
+            "-o",
+            str(t / "out" / "tr.npz"),
+        ],
+        2,
+        ["000001_keypoints.json", "values"],
+    ),
+    (
+        "300 people in a frame",
+        lambda t, r: [
+            "extract",
+            str(
+                damaged_recording(
+                    r,
+                    t,
+                    lambda d: edit_json(
+                        d / "openpose" / "000001_keypoints.json",
+                        lambda j: j.update(people=j["people"] * 150),
+                    ),
+                )
+            ),
+            "-o",
+            str(t / "out" / "tr.npz"),
+        ],
+        2,
+        ["000001_keypoints.json", "300 people", "100"],
+    ),
+    (
+        "YAML list 3000 deep",
+        lambda t, r: [
+            "validate",
+            str(config_text(t, "deep.yaml", f"description: {nested(3000)}\n")),
+        ],
+        2,
+        ["deep.yaml", "nested"],
+    ),
     ("YAML alias bomb", lambda t, r: ["validate", str(alias_bomb(t))], 2, ["bomb.yaml", "values"]),
-    ("extends chain of 40", lambda t, r: ["validate", str(extends_chain(t, 40))], 2, ["extends", "chain of more than 32"]),
-    ("a named pipe as config", lambda t, r: ["validate", str(named_pipe(t))], 2, ["pipe.yaml", "not a regular file"]),
+    (
+        "extends chain of 40",
+        lambda t, r: ["validate", str(extends_chain(t, 40))],
+        2,
+        ["extends", "chain of more than 32"],
+    ),
+    (
+        "a named pipe as config",
+        lambda t, r: ["validate", str(named_pipe(t))],
+        2,
+        ["pipe.yaml", "not a regular file"],
+    ),
     # tick counts before allocation
-    ("3600 s at 1e-7 s", lambda t, r: ["validate", str(CONFIGS / "demo.yaml"), "--set", "duration=3600",
-                                      "--set", "world.time_step=1e-7"], 2, ["control ticks", "3,600,000"]),
-    ("the same, run", lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--set", "duration=3600", "--set",
-                                   "world.time_step=1e-7", "--root", str(t / "out")], 2, ["control ticks"]),
+    (
+        "3600 s at 1e-7 s",
+        lambda t, r: [
+            "validate",
+            str(CONFIGS / "demo.yaml"),
+            "--set",
+            "duration=3600",
+            "--set",
+            "world.time_step=1e-7",
+        ],
+        2,
+        ["control ticks", "3,600,000"],
+    ),
+    (
+        "the same, run",
+        lambda t, r: [
+            "run",
+            str(CONFIGS / "demo.yaml"),
+            "--set",
+            "duration=3600",
+            "--set",
+            "world.time_step=1e-7",
+            "--root",
+            str(t / "out"),
+        ],
+        2,
+        ["control ticks"],
+    ),
     # campaigns: what validate passes, campaign runs; every value a campaign can draw is checked
-    ("campaign draws a negative saw mass", lambda t, r: ["validate", str(config_text(t, "neg.yaml",
-        "campaign: {episodes: 3, parameters: {world.saw.mass: {uniform: [-0.5, 1.0]}}}\n"))], 2,
-     ["campaign.parameters.world.saw.mass", "-0.5"]),
-    ("campaign variant sets an unknown param", lambda t, r: ["validate", str(config_text(t, "var.yaml",
-        "campaign: {episodes: 2, variants: [{name: v, set: {controller.params.tank: 1}}]}\n"))], 2,
-     ["campaign.variants.v.set", "controller.params.tank"]),
+    (
+        "campaign draws a negative saw mass",
+        lambda t, r: [
+            "validate",
+            str(
+                config_text(
+                    t,
+                    "neg.yaml",
+                    "campaign: {episodes: 3, parameters: {world.saw.mass: {uniform: [-0.5, 1.0]}}}\n",
+                )
+            ),
+        ],
+        2,
+        ["campaign.parameters.world.saw.mass", "-0.5"],
+    ),
+    (
+        "campaign variant sets an unknown param",
+        lambda t, r: [
+            "validate",
+            str(
+                config_text(
+                    t,
+                    "var.yaml",
+                    "campaign: {episodes: 2, variants: [{name: v, set: {controller.params.tank: 1}}]}\n",
+                )
+            ),
+        ],
+        2,
+        ["campaign.variants.v.set", "controller.params.tank"],
+    ),
     # output places from configs and flags
-    ("outputs.root a file", lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--set",
-                                         f"outputs.root={t / 'out' / 'afile'}"], 2, ["outputs.root", "is a file"]),
-    ("--root a looping symlink", lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--root",
-                                              str(looping_symlink(t))], 2, ["--root", "symlink"]),
+    (
+        "outputs.root a file",
+        lambda t, r: [
+            "run",
+            str(CONFIGS / "demo.yaml"),
+            "--set",
+            f"outputs.root={t / 'out' / 'afile'}",
+        ],
+        2,
+        ["outputs.root", "is a file"],
+    ),
+    (
+        "--root a looping symlink",
+        lambda t, r: ["run", str(CONFIGS / "demo.yaml"), "--root", str(looping_symlink(t))],
+        2,
+        ["--root", "symlink"],
+    ),
     # reports and timestamps
-    ("report of non-run metrics", lambda t, r: ["report", str(report_metrics(t, b'{"a": 1}'))], 2,
-     ["metrics.json", "not the metrics of a stiffcast run"]),
-    ("NaN timestamps", lambda t, r: ["extract", str(damaged_recording(r, t, lambda d: (d / "timestamps.csv").write_text(
-        (d / "timestamps.csv").read_text().replace(",0.050000,", ",nan,", 1)))), "-o", str(t / "out" / "tr.npz")],
-     2, ["timestamps.csv", "finite"]),
-]  # fmt: skip
+    (
+        "report of non-run metrics",
+        lambda t, r: ["report", str(report_metrics(t, b'{"a": 1}'))],
+        2,
+        ["metrics.json", "not the metrics of a stiffcast run"],
+    ),
+    (
+        "NaN timestamps",
+        lambda t, r: [
+            "extract",
+            str(
+                damaged_recording(
+                    r,
+                    t,
+                    lambda d: (d / "timestamps.csv").write_text(
+                        (d / "timestamps.csv").read_text().replace(",0.050000,", ",nan,", 1)
+                    ),
+                )
+            ),
+            "-o",
+            str(t / "out" / "tr.npz"),
+        ],
+        2,
+        ["timestamps.csv", "finite"],
+    ),
+]
 
 
 def test_existing_outputs_are_overwritten_and_new_folders_created(tmp_path, capsys):
@@ -318,8 +899,10 @@ def test_existing_outputs_are_overwritten_and_new_folders_created(tmp_path, caps
     code, err = run_cli(["predict", str(DATA / "model_A.npz"), str(q), "-o", str(target)], capsys)
     assert code == 0, err
     assert np.load(target).shape == (2, 3, 3)
-    code, err = run_cli(["plot-tracks", str(DATA / "demo_tracks.npz"), "-o",
-                         str(tmp_path / "new" / "deeper")], capsys)  # fmt: skip
+    code, err = run_cli(
+        ["plot-tracks", str(DATA / "demo_tracks.npz"), "-o", str(tmp_path / "new" / "deeper")],
+        capsys,
+    )
     assert code == 0, err
     assert any((tmp_path / "new" / "deeper").iterdir())
 
@@ -338,8 +921,9 @@ def listing(folder: Path) -> set[str]:
 
 
 @pytest.mark.parametrize(("case", "argv", "code", "words"), CASES, ids=[c[0] for c in CASES])
-def test_malformed_input_is_refused_cleanly(case, argv, code, words, tmp_path, recording, capsys,
-                                            monkeypatch):  # fmt: skip
+def test_malformed_input_is_refused_cleanly(
+    case, argv, code, words, tmp_path, recording, capsys, monkeypatch
+):
     monkeypatch.delenv("STIFFCAST_DEBUG", raising=False)
     out = tmp_path / "out"
     out.mkdir()

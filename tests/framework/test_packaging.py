@@ -44,21 +44,46 @@ def installed(tmp_path_factory) -> Path:
     run = lambda *cmd: subprocess.run(cmd, check=True, capture_output=True, text=True)  # noqa: E731
     # built from a copy: setuptools leaves build/ and *.egg-info/ in the tree it builds
     source = root / "source"
-    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
-        ".venv", ".git", "runs", "build", "*.egg-info", "__pycache__", ".*_cache"))  # fmt: skip
-    run(sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-        "-w", str(root / "dist"), str(source))  # fmt: skip
+    shutil.copytree(
+        REPO,
+        source,
+        ignore=shutil.ignore_patterns(
+            ".venv", ".git", "runs", "build", "*.egg-info", "__pycache__", ".*_cache"
+        ),
+    )
+    run(
+        sys.executable,
+        "-m",
+        "pip",
+        "wheel",
+        "--no-deps",
+        "--no-build-isolation",
+        "-q",
+        "-w",
+        str(root / "dist"),
+        str(source),
+    )
     (wheel,) = (root / "dist").glob("stiffcast-*.whl")
     env_dir = root / "venv"
     venv.create(env_dir, with_pip=False)
-    site = Path(sysconfig.get_path("purelib", vars={"base": str(env_dir),
-                                                    "platbase": str(env_dir)}))  # fmt: skip
+    site = Path(
+        sysconfig.get_path("purelib", vars={"base": str(env_dir), "platbase": str(env_dir)})
+    )
     # addsitedir: the dependencies' own .pth files (cmeel's Pinocchio path) are processed too;
     # this checkout's editable finder then comes after the wheel, which wins every import
     borrowed = sysconfig.get_path("purelib")
     (site / "test-dependencies.pth").write_text(f"import site; site.addsitedir({borrowed!r})\n")
-    run(sys.executable, "-m", "pip", "--python", str(env_dir / "bin" / "python"), "install",
-        "--no-deps", "-q", str(wheel))  # fmt: skip
+    run(
+        sys.executable,
+        "-m",
+        "pip",
+        "--python",
+        str(env_dir / "bin" / "python"),
+        "install",
+        "--no-deps",
+        "-q",
+        str(wheel),
+    )
     return env_dir / "bin"
 
 
@@ -67,8 +92,12 @@ def test_demo_runs_from_the_installed_wheel(installed, tmp_path):
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     # no wall-clock limit: a loaded CI machine takes what it takes (CI's own limit applies)
-    out = subprocess.run([str(installed / "stiffcast"), "demo", "-o", "demo-out", "-q"],
-                         cwd=elsewhere, capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run(
+        [str(installed / "stiffcast"), "demo", "-o", "demo-out", "-q"],
+        cwd=elsewhere,
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     assert str(REPO) not in out.stdout  # nothing came from the checkout
     assert "[FAIL]" not in out.stdout
@@ -89,8 +118,11 @@ def test_demo_runs_from_the_installed_wheel(installed, tmp_path):
 def test_bundled_experiments_by_name_and_copied_from_the_wheel(installed, tmp_path):
     """From any folder: list the bundled experiments, validate one by name, copy them (with
     the data they use) and validate the copy."""
-    stiffcast = lambda *a: subprocess.run([str(installed / "stiffcast"), *a], cwd=tmp_path,  # noqa: E731
-                                          capture_output=True, text=True)  # fmt: skip
+
+    def stiffcast(*args):
+        command = [str(installed / "stiffcast"), *args]
+        return subprocess.run(command, cwd=tmp_path, capture_output=True, text=True)
+
     listed = stiffcast("configs")
     assert (
         listed.returncode == 0 and "e2_learned_y" in listed.stdout and "_base" not in listed.stdout

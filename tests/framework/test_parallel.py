@@ -43,9 +43,13 @@ def test_a_process_pool_gives_the_serial_results(tmp_path):
     pooled = run_sweep(loaded, progress=False, root=tmp_path / "pool", executor=PoolExecutor(2))
     assert summary_metrics(serial) == summary_metrics(pooled)
     assert [e["parameters"] for e in pooled.metrics["runs"]] == [
-        {"task.desired_force_z": -4.0}, {"task.desired_force_z": -8.0}]  # fmt: skip
-    assert all(e["metrics"]["completed"] or "duration" in e["metrics"]["fault"]
-               for e in pooled.metrics["runs"])  # fmt: skip
+        {"task.desired_force_z": -4.0},
+        {"task.desired_force_z": -8.0},
+    ]
+    assert all(
+        e["metrics"]["completed"] or "duration" in e["metrics"]["fault"]
+        for e in pooled.metrics["runs"]
+    )
     saved = json.loads((pooled.path / "summary.json").read_text())
     assert [without_timing(e["metrics"]) for e in saved["runs"]] == summary_metrics(serial)
 
@@ -73,8 +77,9 @@ def test_resume_runs_only_the_points_without_a_finished_folder(tmp_path, config_
     second_point.rmdir()
     (first.path / "summary.json").unlink()
     CALLS.clear()
-    resumed = run_sweep(loaded, counting_backend, progress=False, sweep_figures=None,
-                        resume=first.path)  # fmt: skip
+    resumed = run_sweep(
+        loaded, counting_backend, progress=False, sweep_figures=None, resume=first.path
+    )
     assert CALLS == [-8]
     assert resumed.path == first.path
     assert [
@@ -85,8 +90,9 @@ def test_resume_runs_only_the_points_without_a_finished_folder(tmp_path, config_
     (third / "metrics.json").write_text('{"stable": tr')
     (first.path / "summary.json").unlink()
     CALLS.clear()
-    again = run_sweep(loaded, counting_backend, progress=False, sweep_figures=None,
-                      resume=first.path)  # fmt: skip
+    again = run_sweep(
+        loaded, counting_backend, progress=False, sweep_figures=None, resume=first.path
+    )
     assert CALLS == [-10]
     assert again.metrics["failed"] == []
     # a folder of another config is refused
@@ -100,8 +106,9 @@ def test_a_local_ray_cluster_gives_the_serial_results(tmp_path):
     pytest.importorskip("ray")
     loaded = load_config(short_sweep(tmp_path))
     serial = run_sweep(loaded, progress=False, root=tmp_path / "serial", executor=SerialExecutor())
-    on_ray = run_sweep(loaded, progress=False, root=tmp_path / "ray",
-                       executor=RayExecutor(workers=2))  # fmt: skip
+    on_ray = run_sweep(
+        loaded, progress=False, root=tmp_path / "ray", executor=RayExecutor(workers=2)
+    )
     assert summary_metrics(serial) == summary_metrics(on_ray)
 
 
@@ -116,8 +123,11 @@ def test_executor_arguments_are_checked():
 
 def campaign_file(tmp_path: Path, episodes: int = 4, seed: int = 3) -> Path:
     path = tmp_path / "small_campaign.yaml"
-    text = (CONFIGS / "campaign_faults.yaml").read_text().replace("extends: e2_constant_y.yaml",
-                                                                  f"extends: {CONFIGS / 'e2_constant_y.yaml'}")  # fmt: skip
+    text = (
+        (CONFIGS / "campaign_faults.yaml")
+        .read_text()
+        .replace("extends: e2_constant_y.yaml", f"extends: {CONFIGS / 'e2_constant_y.yaml'}")
+    )
     text = text.replace("../data/", f"{CONFIGS.parent / 'data'}/")
     text = text.replace("episodes: 200", f"episodes: {episodes}").replace(
         "seed: 0", f"seed: {seed}"
@@ -163,8 +173,9 @@ CRASHING_SEED = [None]
 def test_a_campaign_reports_a_crashing_episode(tmp_path):
     loaded = load_config(campaign_file(tmp_path))
     CRASHING_SEED[0] = draw_episode(loaded, loaded.config.campaign, 2).loaded.config.seed
-    result = run_campaign(loaded, crashing_backend, progress=False, root=tmp_path / "runs",
-                          executor=SerialExecutor())  # fmt: skip
+    result = run_campaign(
+        loaded, crashing_backend, progress=False, root=tmp_path / "runs", executor=SerialExecutor()
+    )
     assert result.crashes == 1 and result.episodes == 4
     crashed = result.summary["episodes"][2]
     assert crashed["crash"] == "RuntimeError: deliberate crash" and crashed["folder"] is None
@@ -177,8 +188,9 @@ def test_a_campaign_reports_a_crashing_episode(tmp_path):
 def test_a_short_real_campaign_on_two_workers(tmp_path):
     path = campaign_file(tmp_path, episodes=4)
     path.write_text(path.read_text().replace("duration: 14.0", "duration: 4.0"))
-    result = run_campaign(load_config(path), progress=False, root=tmp_path / "runs",
-                          executor=make_executor("pool", 2))  # fmt: skip
+    result = run_campaign(
+        load_config(path), progress=False, root=tmp_path / "runs", executor=make_executor("pool", 2)
+    )
     assert result.crashes == 0
     for e in result.summary["episodes"]:
         m = e["metrics"]

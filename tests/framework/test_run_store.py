@@ -115,8 +115,9 @@ def test_sweep_summary_and_failed_points(config_file, tmp_path):
         return backend(loaded, run_dir, progress)
 
     # a failing point leaves no folder of its own, is listed, and the sweep goes on
-    result = run_sweep(loaded, second_fails, progress=False, root=tmp_path / "bad",
-                       sweep_figures=None)  # fmt: skip
+    result = run_sweep(
+        loaded, second_fails, progress=False, root=tmp_path / "bad", sweep_figures=None
+    )
     summary = json.loads((result.path / "summary.json").read_text())
     assert summary["failed"] == [1]
     first, second = summary["runs"]

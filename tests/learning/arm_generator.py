@@ -33,12 +33,18 @@ class Body:
 
 def draw_body(rng: np.random.Generator) -> Body:
     height = rng.uniform(1.6, 1.9)
-    return Body(height, rng.uniform(0.88, 0.96), rng.uniform(0.12, 0.22),
-                rng.uniform(0.18, 0.30), rng.uniform(15.0, 35.0))  # fmt: skip
+    return Body(
+        height,
+        rng.uniform(0.88, 0.96),
+        rng.uniform(0.12, 0.22),
+        rng.uniform(0.18, 0.30),
+        rng.uniform(15.0, 35.0),
+    )
 
 
-def saw_displacement(t: np.ndarray, rng: np.random.Generator, half_stroke: float = 0.1,
-                     period: float = 1.5) -> np.ndarray:  # fmt: skip
+def saw_displacement(
+    t: np.ndarray, rng: np.random.Generator, half_stroke: float = 0.1, period: float = 1.5
+) -> np.ndarray:
     """s(t) ∈ [−h, h]: minimum-jerk-like strokes with periods jittered by ±15 %."""
     bounds = [0.0]
     while bounds[-1] < t[-1]:
@@ -71,13 +77,17 @@ def arm(body: Body, wrist: np.ndarray, side: float, far_end_y: float, t: np.ndar
     v2 = np.cross(u, v1)
     swivel = np.deg2rad(body.swivel_deg + 8.0 * np.sin(2 * np.pi * t / 7.0))
     outward = np.sign(body.shoulder_x)
-    elbow = shoulders + a[:, None] * u + r[:, None] * (np.cos(swivel)[:, None] * v1
-                                                     + outward * np.sin(swivel)[:, None] * v2)  # fmt: skip
+    elbow = (
+        shoulders
+        + a[:, None] * u
+        + r[:, None] * (np.cos(swivel)[:, None] * v1 + outward * np.sin(swivel)[:, None] * v2)
+    )
     return shoulders, elbow
 
 
-def sawing_demonstration(seed: int, noise: float = 0.0, duration: float = 30.0,
-                         rate: float = 30.0) -> KeypointTracks:  # fmt: skip
+def sawing_demonstration(
+    seed: int, noise: float = 0.0, duration: float = 30.0, rate: float = 30.0
+) -> KeypointTracks:
     """Tracks of subjects A and B (docs/DESIGN.md contract) with keypoint noise σ = ``noise`` [m]."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration, 1.0 / rate)
@@ -90,7 +100,9 @@ def sawing_demonstration(seed: int, noise: float = 0.0, duration: float = 30.0,
         wrist = np.column_stack([np.zeros_like(t), side * handle_y + s, handle_z + bow])
         far_end_y = side * handle_y - side * 0.1  # the stroke end farthest from this shoulder
         shoulder, elbow = arm(body, wrist, side, far_end_y, t)
-        points = [p + rng.normal(scale=noise, size=p.shape) if noise else p
-                  for p in (shoulder, elbow, wrist)]  # fmt: skip
+        points = [
+            p + rng.normal(scale=noise, size=p.shape) if noise else p
+            for p in (shoulder, elbow, wrist)
+        ]
         subjects[name] = SubjectTrack(t.copy(), *points, np.ones(len(t), bool), arm_side)
     return KeypointTracks(subjects, source=f"tests arm generator (seed {seed}, noise {noise} m)")

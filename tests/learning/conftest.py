@@ -23,7 +23,14 @@ def models(tracks_file, tmp_path_factory):
     for rep in ("cholesky", "spd"):
         for subject in ("A", "B"):
             path = folder / f"{subject}_{rep}.npz"
-            model, report, data = learn_subject(tracks_file, subject, path, representation=rep,
-                                                components=6, seed=0, inputs=("y", "z"))  # fmt: skip
+            model, report, data = learn_subject(
+                tracks_file,
+                subject,
+                path,
+                representation=rep,
+                components=6,
+                seed=0,
+                inputs=("y", "z"),
+            )
             out[subject, rep] = (path, model, report, data)
     return out

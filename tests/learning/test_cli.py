@@ -13,8 +13,21 @@ def test_cds_learn_predict_plot(tracks_file, tmp_path):
     assert cds["A_K"].shape[1:] == (3, 3) and cds["B_valid"].all() and float(cds["acc"]) == 400.0
 
     model = tmp_path / "model_A.npz"
-    out = stiffcast("learn", str(tracks_file), "--subject", "A", "-o", str(model),
-                    "--representation", "spd", "--components", "5", "--inputs", "y,z", "-q")  # fmt: skip
+    out = stiffcast(
+        "learn",
+        str(tracks_file),
+        "--subject",
+        "A",
+        "-o",
+        str(model),
+        "--representation",
+        "spd",
+        "--components",
+        "5",
+        "--inputs",
+        "y,z",
+        "-q",
+    )
     assert out.returncode == 0, out.stderr
     assert "components K = 5" in out.stdout and "BIC" in out.stdout and "RMSE" in out.stdout
 
@@ -50,21 +63,52 @@ def test_bad_inputs_exit_nonzero_with_the_file_named(tracks_file, tmp_path):
 
 def test_learn_reports_input_spreads_and_learns_on_y_alone(tracks_file, tmp_path):
     # a sawing wrist hardly moves in z: by default the learner takes y alone and says why ...
-    out = stiffcast("learn", str(tracks_file), "--subject", "B", "-o", str(tmp_path / "auto.npz"),
-                    "--components", "4", "-q")  # fmt: skip
+    out = stiffcast(
+        "learn",
+        str(tracks_file),
+        "--subject",
+        "B",
+        "-o",
+        str(tmp_path / "auto.npz"),
+        "--components",
+        "4",
+        "-q",
+    )
     assert out.returncode == 0, out.stderr
     assert "inputs y (the demonstration's wrist z spans" in out.stdout
     assert "warning" not in out.stderr
     assert [str(n) for n in np.atleast_1d(read_npz(tmp_path / "auto.npz")["inputs"])] == ["y"]
     # ... and forced to the paper's y, z, it warns
-    out = stiffcast("learn", str(tracks_file), "--subject", "B", "-o", str(tmp_path / "yz.npz"),
-                    "--components", "4", "--inputs", "y,z", "-q")  # fmt: skip
+    out = stiffcast(
+        "learn",
+        str(tracks_file),
+        "--subject",
+        "B",
+        "-o",
+        str(tmp_path / "yz.npz"),
+        "--components",
+        "4",
+        "--inputs",
+        "y,z",
+        "-q",
+    )
     assert out.returncode == 0, out.stderr
     assert "inputs (2nd–98th percentile): y " in out.stdout and ", z " in out.stdout
     assert "warning: input z spans only" in out.stderr and "--inputs y" in out.stderr
     model = tmp_path / "y.npz"
-    out = stiffcast("learn", str(tracks_file), "--subject", "B", "-o", str(model),
-                    "--components", "4", "--inputs", "y", "-q")  # fmt: skip
+    out = stiffcast(
+        "learn",
+        str(tracks_file),
+        "--subject",
+        "B",
+        "-o",
+        str(model),
+        "--components",
+        "4",
+        "--inputs",
+        "y",
+        "-q",
+    )
     assert out.returncode == 0, out.stderr
     assert "warning" not in out.stderr
     assert [str(n) for n in np.atleast_1d(read_npz(model)["inputs"])] == ["y"]

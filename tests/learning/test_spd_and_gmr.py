@@ -62,8 +62,9 @@ def test_linear_gaussian_model_is_recovered_by_em():
     x = rng.uniform(-1, 1, size=(3000, 1))
     y = 2.0 * x[:, 0] - 0.5 + 0.05 * rng.normal(size=3000)
     gmm, report = fit_gmm(np.column_stack([x, y]), 1, seed=0)
-    mean, cov = GMR(gmm, [0], [1], input_floor=0.0).predict(np.array([[0.3], [-0.7]]),
-                                                      return_cov=True)  # fmt: skip
+    mean, cov = GMR(gmm, [0], [1], input_floor=0.0).predict(
+        np.array([[0.3], [-0.7]]), return_cov=True
+    )
     np.testing.assert_allclose(mean[:, 0], [0.1, -1.9], atol=0.01)
     np.testing.assert_allclose(np.sqrt(cov[:, 0, 0]), 0.05, rtol=0.1)
     assert report.n_components == 1 and report.converged

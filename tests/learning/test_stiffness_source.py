@@ -58,8 +58,10 @@ def test_robot_range_maps_onto_the_demonstrated_range(models):
     src = source(path, input_map={"y": {"robot_range": [-0.6, -0.4]}, "z": {"robot_centre": 0.42}})
     np.testing.assert_allclose(src.model_input(np.array([0.0, -0.6, 0.42]))[0], model.input_min[0])
     np.testing.assert_allclose(src.model_input(np.array([0.0, -0.4, 0.42]))[0], model.input_max[0])
-    np.testing.assert_allclose(src.model_input(np.array([0.0, -0.5, 0.42]))[1],
-                               0.5 * (model.input_min[1] + model.input_max[1]))  # fmt: skip
+    np.testing.assert_allclose(
+        src.model_input(np.array([0.0, -0.5, 0.42]))[1],
+        0.5 * (model.input_min[1] + model.input_max[1]),
+    )
 
 
 def test_filter_and_rate_limit_on_increases_only(models):

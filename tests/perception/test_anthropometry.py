@@ -78,14 +78,18 @@ def test_a_given_height_sets_priors_reported_with_the_fused_lengths(recording, t
     assert report.subjects["A"].prior_conflicts() and "WARNING" in report.summary()
 
 
-@pytest.mark.parametrize(("entry", "message"), [
-    ({"height": 3.5}, "height must be a body height"),
-    ({"height": "tall"}, "height must be a body height"),
-    ({"height": True}, "height must be a body height"),
-    ({"heigth": 1.8}, "unknown key.*heigth"),
-])  # fmt: skip
-def test_a_bad_height_or_key_is_an_error_naming_the_file_and_key(recording, tmp_path, entry,
-                                                                 message):  # fmt: skip
+@pytest.mark.parametrize(
+    ("entry", "message"),
+    [
+        ({"height": 3.5}, "height must be a body height"),
+        ({"height": "tall"}, "height must be a body height"),
+        ({"height": True}, "height must be a body height"),
+        ({"heigth": 1.8}, "unknown key.*heigth"),
+    ],
+)
+def test_a_bad_height_or_key_is_an_error_naming_the_file_and_key(
+    recording, tmp_path, entry, message
+):
     copy = _with_subjects(recording, tmp_path, lambda s: s["B"].update(entry))
     with pytest.raises(PerceptionError, match=message) as info:
         extract_recording(copy, progress=False)

@@ -30,8 +30,9 @@ def drawn_arms(seed: int) -> tuple[dict[str, np.ndarray], CameraPose]:
     """Both subjects' true (T, 3, 3) shoulder/elbow/wrist in a drawn camera's optical frame."""
     rng = np.random.default_rng(seed)
     motion = SawingMotionSpec(duration=8.0, seed=seed)
-    motion = dataclasses.replace(motion, subject_a=draw_subject(rng, -1.0, motion),
-                                 subject_b=draw_subject(rng, 1.0, motion))  # fmt: skip
+    motion = dataclasses.replace(
+        motion, subject_a=draw_subject(rng, -1.0, motion), subject_b=draw_subject(rng, 1.0, motion)
+    )
     yaw, distance = np.deg2rad(rng.uniform(-30, 30)), rng.uniform(1.8, 3.0)
     target = np.array([0.0, 0.0, 1.1])
     eye = target + np.array(
@@ -39,13 +40,18 @@ def drawn_arms(seed: int) -> tuple[dict[str, np.ndarray], CameraPose]:
     )
     pose = CameraPose.looking_at(eye, target)
     truth = synthesize_sawing(motion)
-    arms = {n: np.stack([pose.to_camera(getattr(tr, k)) for k in ("shoulder", "elbow", "wrist")],
-                        axis=1) for n, tr in truth.subjects.items()}  # fmt: skip
+    arms = {
+        n: np.stack(
+            [pose.to_camera(getattr(tr, k)) for k in ("shoulder", "elbow", "wrist")], axis=1
+        )
+        for n, tr in truth.subjects.items()
+    }
     return arms, pose
 
 
-def brought_forward(points: np.ndarray, rng: np.random.Generator, share: float,
-                    noise: float = 0.004) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def brought_forward(
+    points: np.ndarray, rng: np.random.Generator, share: float, noise: float = 0.004
+) -> tuple[np.ndarray, np.ndarray]:
     """``points`` (T, 3) with range noise and ``share`` of them 3–12 cm toward the camera along
     their rays (an occluder's depth); returns (readings, which were occluded)."""
     occluded = rng.random(len(points)) < share
@@ -103,8 +109,9 @@ def test_a_segments_line_ignores_samples_brought_forward(seed, at_elbow, at_shou
 
     def depth_error(centre: np.ndarray, unit: np.ndarray) -> float:
         """The most the line is off the axis along the clean samples' rays [m]."""
-        return max(abs(_along_ray_to_line(rays[k], centre, unit) - np.linalg.norm(axis[k]))
-                   for k in clean)  # fmt: skip
+        return max(
+            abs(_along_ray_to_line(rays[k], centre, unit) - np.linalg.norm(axis[k])) for k in clean
+        )
 
     centre, unit, keep = _one_sided_line(samples, f, 0.007, False)
     assert depth_error(centre, unit) < 0.006
@@ -142,8 +149,9 @@ def test_wrists_brought_forward_go_back_to_their_saw_plane(seed):
         placed = np.array(placed)
         assert placed[occluded[name]].all()
         assert placed[~occluded[name]].mean() < 0.05  # 4 mm noise, a 1 cm margin
-        missing = plane.holds(np.full(3, np.nan), arms[name][0, 2] / np.linalg.norm(arms[name][0, 2]),
-                              policy)  # fmt: skip
+        missing = plane.holds(
+            np.full(3, np.nan), arms[name][0, 2] / np.linalg.norm(arms[name][0, 2]), policy
+        )
         assert missing  # no depth at all: the plane places it
 
 
@@ -155,8 +163,10 @@ def test_no_saw_plane_without_both_subjects():
 def conditioning(arm: np.ndarray) -> np.ndarray:
     """Σ cos² of the upper arm's and forearm's angles to the elbow's ray, per frame."""
     ray = arm[:, 1] / np.linalg.norm(arm[:, 1], axis=1)[:, None]
-    return sum((np.einsum("ij,ij->i", ray, d) / np.linalg.norm(d, axis=1)) ** 2
-               for d in (arm[:, 1] - arm[:, 0], arm[:, 1] - arm[:, 2]))  # fmt: skip
+    return sum(
+        (np.einsum("ij,ij->i", ray, d) / np.linalg.norm(d, axis=1)) ** 2
+        for d in (arm[:, 1] - arm[:, 0], arm[:, 1] - arm[:, 2])
+    )
 
 
 def decidable(arm: np.ndarray, shift: np.ndarray, policy: ExtractionSettings) -> np.ndarray:
@@ -234,8 +244,9 @@ def test_an_elbow_whose_shoulder_is_off_stays_where_it_is():
     moved, placed = elbows_from_bone_lengths(points, readings, ExtractionSettings())
     assert not moved[off].any()
     np.testing.assert_array_equal(placed[off], points[off])
-    loose, moved_anyway = elbows_from_bone_lengths(points, readings,
-                                                   ExtractionSettings(bone_tolerance=1.0))  # fmt: skip
+    loose, moved_anyway = elbows_from_bone_lengths(
+        points, readings, ExtractionSettings(bone_tolerance=1.0)
+    )
     assert loose[off].all()
     worse = np.linalg.norm(moved_anyway[off, 1] - arm[off, 1], axis=1)
     assert np.median(worse) > 0.06  # 5 cm as read
@@ -260,9 +271,14 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
     forearm, hand = rng.uniform(0.025, 0.05), rng.uniform(0.025, 0.05)
     upper = forearm / rng.uniform(0.7, 0.9)
     n = 60
-    widths = [{"forearm": forearm * (1 + 0.05 * rng.normal()), "hand": hand * (1 + 0.05 * rng.normal()),
-               "upper_arm": upper * (1 + 0.05 * rng.normal()) if k % 3 == 0 else np.nan}
-              for k in range(n)]  # fmt: skip
+    widths = [
+        {
+            "forearm": forearm * (1 + 0.05 * rng.normal()),
+            "hand": hand * (1 + 0.05 * rng.normal()),
+            "upper_arm": upper * (1 + 0.05 * rng.normal()) if k % 3 == 0 else np.nan,
+        }
+        for k in range(n)
+    ]
     for w in widths[::5]:
         w["forearm"] = rng.choice([0.002, 0.15, np.nan])  # merged, cut or not found
     policy = ExtractionSettings()

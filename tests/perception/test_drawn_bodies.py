@@ -33,8 +33,11 @@ def drawn(request, tmp_path_factory):
 
 def errors(tracks, truth, name, keypoint):
     valid = tracks.subjects[name].valid
-    return np.linalg.norm(getattr(tracks.subjects[name], keypoint)[valid]
-                          - getattr(truth.subjects[name], keypoint)[valid], axis=1)  # fmt: skip
+    return np.linalg.norm(
+        getattr(tracks.subjects[name], keypoint)[valid]
+        - getattr(truth.subjects[name], keypoint)[valid],
+        axis=1,
+    )
 
 
 def test_keypoints_on_drawn_bodies_and_cameras(drawn):

@@ -167,14 +167,20 @@ def test_identities_follow_continuity_not_detection_order(extracted):
         assert errors(tracks, truth, name, "wrist").max() < 0.05
 
 
+def _right_arm_at(u: float) -> dict[str, np.ndarray]:
+    """One detected person: a vertical right arm at image column u, no left arm."""
+    right = np.array([[u, 200, 1], [u, 250, 1], [u, 300, 1]], float)
+    return {"right": right, "left": np.full((3, 3), np.nan)}
+
+
 def test_identity_kept_through_a_crossing():
     seeds = {"A": SubjectSeed("right", (100.0, 200.0)), "B": SubjectSeed("right", (500.0, 200.0))}
     tracker = IdentityTracker(seeds, max_jump=150.0)
     for k in range(41):  # A moves right, B left; they cross at frame 20
         ua, ub = 100.0 + 20 * k, 500.0 - 20 * k
-        arm = lambda u: {"right": np.array([[u, 200, 1], [u, 250, 1], [u, 300, 1]], float),  # noqa: E731
-                         "left": np.full((3, 3), np.nan)}  # fmt: skip
-        people = [arm(ub), arm(ua)] if k % 2 else [arm(ua), arm(ub)]
+        people = [_right_arm_at(ub), _right_arm_at(ua)]
+        if k % 2 == 0:
+            people.reverse()
         out = tracker.assign(people)
         assert out["A"][0, 0] == pytest.approx(ua) and out["B"][0, 0] == pytest.approx(ub)
 
@@ -364,8 +370,9 @@ def test_task_frame_estimated_from_the_saw_line_without_camera_pose(recording, t
         np.testing.assert_allclose(la, lb, atol=1e-9)
     assert tracks.subjects["B"].wrist[:, 1].mean() > tracks.subjects["A"].wrist[:, 1].mean() + 0.5
     # the saw line is along W's y in the truth, so y motion is reproduced, centred at 0
-    np.testing.assert_allclose(tracks.subjects["A"].wrist[:, 1].mean(),
-                               truth.subjects["A"].wrist[:, 1].mean(), atol=0.05)  # fmt: skip
+    np.testing.assert_allclose(
+        tracks.subjects["A"].wrist[:, 1].mean(), truth.subjects["A"].wrist[:, 1].mean(), atol=0.05
+    )
 
 
 def test_upper_arm_samples_off_the_person_are_not_used():
@@ -401,12 +408,27 @@ def test_extract_cli_takes_extraction_settings_and_refuses_bad_ones(recording, t
     from tests.framework.test_cli import stiffcast
 
     folder, _ = recording
-    out = stiffcast("extract", str(folder), "-o", str(tmp_path / "t.npz"), "-q",
-                    "--setting", "occlusion_check=false")  # fmt: skip
+    out = stiffcast(
+        "extract",
+        str(folder),
+        "-o",
+        str(tmp_path / "t.npz"),
+        "-q",
+        "--setting",
+        "occlusion_check=false",
+    )
     assert out.returncode == 0, out.stderr
     assert "0 elbows occluded" in out.stdout
-    bad = stiffcast("extract", str(folder), "-o", str(tmp_path / "no.npz"), "--setting",
-                    "window=-1", "--setting", "surface_offset={elbow: 0.06}")  # fmt: skip
+    bad = stiffcast(
+        "extract",
+        str(folder),
+        "-o",
+        str(tmp_path / "no.npz"),
+        "--setting",
+        "window=-1",
+        "--setting",
+        "surface_offset={elbow: 0.06}",
+    )
     assert bad.returncode == 2
     assert "settings.window" in bad.stderr and "settings.surface_offset" in bad.stderr
     assert not (tmp_path / "no.npz").exists()
@@ -428,8 +450,11 @@ def test_extract_refuses_a_subject_valid_in_too_few_frames(
     if kept == 0:
         for path in (copy / "openpose").glob("*_keypoints.json"):
             data = json.loads(path.read_text())
-            data["people"] = [p for p in data["people"]
-                              if np.asarray(p["pose_keypoints_2d"]).reshape(-1, 3)[5, 0] < 320]  # fmt: skip
+            data["people"] = [
+                p
+                for p in data["people"]
+                if np.asarray(p["pose_keypoints_2d"]).reshape(-1, 3)[5, 0] < 320
+            ]
             path.write_text(json.dumps(data))
     out = tmp_path / "tracks.npz"
     result = stiffcast("extract", str(copy), "-o", str(out), "--min-valid", min_valid, "-q")
@@ -461,9 +486,11 @@ def test_subjects_yaml_body_radii_replace_the_measured_ones(recording, tmp_path)
     assert report.subjects["B"].limb_radii == base_report.subjects["B"].limb_radii
     moved = np.median(np.linalg.norm(given.subjects["A"].wrist - base.subjects["A"].wrist, axis=1))
     assert moved > 0.02  # the wrist now sits 8 cm behind its surface instead of ≈ 4.5
-    for body, message in (({"forarm": 0.04}, "body.forarm is not one of"),
-                          ({"hand": -1}, "body.hand must be a radius"),
-                          ({"hand": float("nan")}, "body.hand must be a radius")):  # fmt: skip
+    for body, message in (
+        ({"forarm": 0.04}, "body.forarm is not one of"),
+        ({"hand": -1}, "body.hand must be a radius"),
+        ({"hand": float("nan")}, "body.hand must be a radius"),
+    ):
         subjects["A"]["body"] = body
         (copy / "subjects.yaml").write_text(yaml.safe_dump(subjects))
         with pytest.raises(PerceptionError, match=message) as info:

@@ -31,8 +31,9 @@ TOLERANCE_PX = 40.0
 def arms():
     """Every landmark, whatever its visibility (the right wrist at the image edge is rated 0.3:
     missing at the default threshold 0.5, see below)."""
-    backend = MediaPipeBackend(MediaPipeBackend.Params(static_image_mode=True,
-                                                       visibility_threshold=0.0))  # fmt: skip
+    backend = MediaPipeBackend(
+        MediaPipeBackend.Params(static_image_mode=True, visibility_threshold=0.0)
+    )
     try:
         return backend.people_in_image(data.astronaut())[0]
     finally:
@@ -68,8 +69,11 @@ def test_mediapipe_is_the_wheel_with_bundled_models():
     import mediapipe
 
     assert mediapipe.__version__ == "0.10.21"
-    out = subprocess.run([sys.executable, "-m", "pip", "show", "opencv-contrib-python"],
-                         capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "pip", "show", "opencv-contrib-python"],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode != 0  # no second cv2 beside opencv-python-headless
 
 

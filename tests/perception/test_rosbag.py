@@ -25,8 +25,15 @@ def header(t: float):
 def image(t, array, encoding):
     h, w = array.shape[:2]
     data = np.ascontiguousarray(array).view(np.uint8).reshape(-1)
-    return T["sensor_msgs/msg/Image"](header=header(t), height=h, width=w, encoding=encoding,
-                                      is_bigendian=0, step=data.size // h, data=data)  # fmt: skip
+    return T["sensor_msgs/msg/Image"](
+        header=header(t),
+        height=h,
+        width=w,
+        encoding=encoding,
+        is_bigendian=0,
+        step=data.size // h,
+        data=data,
+    )
 
 
 def write_bag(path, n=5, skip_depth=()):
@@ -45,9 +52,18 @@ def write_bag(path, n=5, skip_depth=()):
         )
         k = np.array([610.0, 0, 321.0, 0, 612.0, 239.0, 0, 0, 1.0])
         info = T["sensor_msgs/msg/CameraInfo"](
-            header=header(0.0), height=48, width=64, distortion_model="plumb_bob", d=np.zeros(5), k=k,
-            r=np.eye(3).ravel(), p=np.zeros(12), binning_x=0, binning_y=0, roi=roi,
-        )  # fmt: skip
+            header=header(0.0),
+            height=48,
+            width=64,
+            distortion_model="plumb_bob",
+            d=np.zeros(5),
+            k=k,
+            r=np.eye(3).ravel(),
+            p=np.zeros(12),
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
         w.write(ci, 0, TS.serialize_cdr(info, "sensor_msgs/msg/CameraInfo"))
         for i in range(n):
             t = 1.0 + 0.05 * i
@@ -69,8 +85,13 @@ def write_bag(path, n=5, skip_depth=()):
 
 
 def reader(path, **kw):
-    return RosbagRecording(path, "/camera/color/image_raw", "/camera/aligned_depth_to_color/image_raw",
-                           "/camera/color/camera_info", **kw)  # fmt: skip
+    return RosbagRecording(
+        path,
+        "/camera/color/image_raw",
+        "/camera/aligned_depth_to_color/image_raw",
+        "/camera/color/camera_info",
+        **kw,
+    )
 
 
 def test_bag_round_trip(tmp_path):
@@ -91,7 +112,11 @@ def test_unpaired_frames_are_dropped_and_bad_topics_named(tmp_path):
     rec = reader(tmp_path / "bag", tolerance=0.02)
     assert len(rec) == 4 and rec.dropped == 2
     with pytest.raises(PerceptionError, match="no topics"):
-        RosbagRecording(tmp_path / "bag", "/nope", "/camera/aligned_depth_to_color/image_raw",
-                        "/camera/color/camera_info")  # fmt: skip
+        RosbagRecording(
+            tmp_path / "bag",
+            "/nope",
+            "/camera/aligned_depth_to_color/image_raw",
+            "/camera/color/camera_info",
+        )
     with pytest.raises(PerceptionError, match="not found"):
         reader(tmp_path / "missing")

@@ -24,8 +24,16 @@ def test_full_episode_is_stable_attached_and_cuts(constant_episode):
     assert_limits_respected(m)
     assert m["stable"] and m["fault"] is None and m["completed"]
     assert m["final_phase"] == "done" and m["strokes"] == 3
-    assert all(m["safety"][k] == 0 for k in ("saturated_ticks", "rate_limited_ticks", "nonfinite_ticks",
-                                             "guard_ticks", "stiffness_projected_ticks"))  # fmt: skip
+    assert all(
+        m["safety"][k] == 0
+        for k in (
+            "saturated_ticks",
+            "rate_limited_ticks",
+            "nonfinite_ticks",
+            "guard_ticks",
+            "stiffness_projected_ticks",
+        )
+    )
     assert [t["to"] for t in m["transitions"]] == ["engage", "saw", "retract", "done"]
     assert m["max_tilt_deg"] < 1.0
     for r in ("A", "B"):
@@ -52,9 +60,12 @@ def e1_runs():
         for fz in (-4.0, -10.0):
             k = f"[0.0, 800.0, {kz}]"
             runs[kz, fz] = episode(
-                "e1_stiffness_z.yaml", "sweep=null", f"stiffness.A.params.diagonal={k}",
-                f"stiffness.B.params.diagonal={k}", f"task.desired_force_z={fz}",
-            )[1]  # fmt: skip
+                "e1_stiffness_z.yaml",
+                "sweep=null",
+                f"stiffness.A.params.diagonal={k}",
+                f"stiffness.B.params.diagonal={k}",
+                f"task.desired_force_z={fz}",
+            )[1]
     return runs
 
 
@@ -88,9 +99,14 @@ def test_e2_equal_constant_stiffness_gives_no_clean_alternation(constant_episode
 
 def test_instability_is_detected_and_the_run_completes():
     """No z stiffness and a nearly free wrist: the friction moment tips the saw past 10°."""
-    log, m = episode("e1_stiffness_z.yaml", "sweep=null", "stiffness.A.params.diagonal=[0, 800, 0]",
-                     "stiffness.B.params.diagonal=[0, 800, 0]", "task.desired_force_z=-10",
-                     "controller.params.rotational_stiffness=0.5")  # fmt: skip
+    log, m = episode(
+        "e1_stiffness_z.yaml",
+        "sweep=null",
+        "stiffness.A.params.diagonal=[0, 800, 0]",
+        "stiffness.B.params.diagonal=[0, 800, 0]",
+        "task.desired_force_z=-10",
+        "controller.params.rotational_stiffness=0.5",
+    )
     assert not m["stable"] and not m["completed"]
     assert "tilt" in m["fault"]
     assert m["final_phase"] == "safe_stop"
@@ -104,9 +120,10 @@ def test_disturbances_are_injected_and_survived(constant_episode):
     log, m = episode(
         "e2_constant_y.yaml",
         "disturbances.impulses=[{time: 5.0, duration: 0.05, force: [0.0, 30.0, 0.0]}]",
-        "disturbances.joint_position_noise=1e-5", "disturbances.dropped_tick_probability=0.01",
+        "disturbances.joint_position_noise=1e-5",
+        "disturbances.dropped_tick_probability=0.01",
         "disturbances.payload_mass_error=0.2",
-    )  # fmt: skip
+    )
     assert m["stable"]
     assert_limits_respected(m)
     t = log["t"]
@@ -136,8 +153,11 @@ def test_e2_learned_stiffness_alternates_the_leader_and_keeps_ez_within_1cm():
 
 def test_an_empty_energy_tank_is_a_fault():
     """A tank with almost nothing to spend, under learned (varying) stiffness, runs dry and stops."""
-    _, m = episode("e2_learned_y.yaml", "controller.params.energy_tank={enabled: true, initial: "
-                   "0.0011, floor: 0.001, ceiling: 0.002, dissipation_fraction: 0.0}")  # fmt: skip
+    _, m = episode(
+        "e2_learned_y.yaml",
+        "controller.params.energy_tank={enabled: true, initial: "
+        "0.0011, floor: 0.001, ceiling: 0.002, dissipation_fraction: 0.0}",
+    )
     assert m["stable"]  # the saw did not tip: the controller stopped, safely
     assert not m["completed"]
     assert "energy tank empty" in m["fault"]

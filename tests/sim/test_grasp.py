@@ -46,8 +46,9 @@ def _frame(rng: np.random.Generator, offset: np.ndarray, amplitude: float, angle
 
 
 @settings(max_examples=8, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), log_gains=st.lists(st.floats(-1.0, 1.0), min_size=4,
-                                                          max_size=4))  # fmt: skip
+@given(
+    seed=st.integers(0, 2**31 - 1), log_gains=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4)
+)
 def test_coupling_conserves_energy_and_only_dissipates(seed, log_gains):
     """∫ (power the bodies put in) dt = ΔU + ∫ dissipation, over a random excitation of both
     frames (anisotropic gains), to 1e-4 of the work's scale; the dissipation is never negative."""
@@ -74,8 +75,10 @@ def test_coupling_conserves_energy_and_only_dissipates(seed, log_gains):
         )
         w = coupling_wrench(g_at_s, s, gains)
         # power into the coupling = −(power it delivers to the saw and to the hand)
-        power[i] = -(w.force @ (s.velocity - g_at_s.velocity)
-                     + w.moment @ (s.angular_velocity - g.angular_velocity))  # fmt: skip
+        power[i] = -(
+            w.force @ (s.velocity - g_at_s.velocity)
+            + w.moment @ (s.angular_velocity - g.angular_velocity)
+        )
         dissipation[i] = w.dissipation
         if i in (0, n):
             energy.append(w.energy)
@@ -122,8 +125,12 @@ class _Bench:
         p.disconnect(self.client)
 
 
-GAINS = {"stiffness": (2000.0, 3500.0, 5000.0), "rotational_stiffness": (8.0, 12.0, 20.0),
-         "damping": (30.0, 30.0, 30.0), "rotational_damping": (0.4, 0.4, 0.4)}  # fmt: skip
+GAINS = {
+    "stiffness": (2000.0, 3500.0, 5000.0),
+    "rotational_stiffness": (8.0, 12.0, 20.0),
+    "damping": (30.0, 30.0, 30.0),
+    "rotational_damping": (0.4, 0.4, 0.4),
+}
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -144,10 +151,12 @@ def test_static_deflection_is_the_compliance_times_the_wrench(seed):
         R_s = np.array(bench.pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
         expected_p = force / np.array(GAINS["stiffness"])
         expected_theta = (R_s.T @ moment) / np.array(GAINS["rotational_stiffness"])
-        np.testing.assert_allclose(deflection, expected_p, rtol=0.02,
-                                   atol=0.02 * np.abs(expected_p).max())  # fmt: skip
-        np.testing.assert_allclose(rotation, expected_theta, rtol=0.02,
-                                   atol=0.02 * np.abs(expected_theta).max())  # fmt: skip
+        np.testing.assert_allclose(
+            deflection, expected_p, rtol=0.02, atol=0.02 * np.abs(expected_p).max()
+        )
+        np.testing.assert_allclose(
+            rotation, expected_theta, rtol=0.02, atol=0.02 * np.abs(expected_theta).max()
+        )
         assert bench.grasp.slips["A"].ticks == 0
     finally:
         bench.close()

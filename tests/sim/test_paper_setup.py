@@ -19,8 +19,13 @@ def test_a_goal_offset_loads_the_saw_like_springs_in_series(grasp):
     δ / Σ 1/k (rigid grasps: δ / (2/K_y)). Each controller's reactive force K_y e_y is that
     force, A's pointing one way and B's the other."""
     delta = 0.005
-    log, m = episode("paper_e2_constant.yaml", f"world.grasp={grasp}", "task.goal_offset.random=0",
-                     f"task.goal_offset.A=[0, {delta}, 0]", "duration=2.0")  # fmt: skip
+    log, m = episode(
+        "paper_e2_constant.yaml",
+        f"world.grasp={grasp}",
+        "task.goal_offset.random=0",
+        f"task.goal_offset.A=[0, {delta}, 0]",
+        "duration=2.0",
+    )
     assert m["goal_offsets"]["A"] == [0.0, delta, 0.0] and m["goal_offsets"]["B"] == [0.0] * 3
     k_y = 800.0
     compliance = 2.0 / k_y
@@ -44,10 +49,13 @@ def soft_e1():
     for k_z in (0.0, 800.0):
         for force in (-4.0, -10.0):
             diag = f"[0, 800, {k_z}]"
-            runs[k_z, force] = episode("paper_e1.yaml", "sweep=null",
-                                       f"stiffness.A.params.diagonal={diag}",
-                                       f"stiffness.B.params.diagonal={diag}",
-                                       f"task.desired_force_z={force}")  # fmt: skip
+            runs[k_z, force] = episode(
+                "paper_e1.yaml",
+                "sweep=null",
+                f"stiffness.A.params.diagonal={diag}",
+                f"stiffness.B.params.diagonal={diag}",
+                f"task.desired_force_z={force}",
+            )
     return runs
 
 
@@ -84,9 +92,14 @@ def test_a_soft_wrist_grasp_tips_the_saw_under_a_large_force_and_the_run_is_stop
     rotated significantly" at −10 N and the task was interrupted)."""
     outcome = {}
     for force in (-4.0, -10.0):
-        log, m = episode("paper_e1.yaml", "sweep=null", "stiffness.A.params.diagonal=[0, 800, 0]",
-                         "stiffness.B.params.diagonal=[0, 800, 0]", f"task.desired_force_z={force}",
-                         "world.grasp.rotational_stiffness=[1, 1, 1]")  # fmt: skip
+        log, m = episode(
+            "paper_e1.yaml",
+            "sweep=null",
+            "stiffness.A.params.diagonal=[0, 800, 0]",
+            "stiffness.B.params.diagonal=[0, 800, 0]",
+            f"task.desired_force_z={force}",
+            "world.grasp.rotational_stiffness=[1, 1, 1]",
+        )
         assert_limits_respected(m)
         assert np.isfinite(log["A_tau"]).all()
         outcome[force] = m

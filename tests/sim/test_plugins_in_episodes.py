@@ -266,8 +266,20 @@ def test_an_engage_timeout_is_not_a_completed_run():
 def test_the_cli_reports_a_plugin_fault_in_one_line_and_keeps_the_run(plugins, tmp_path):
     env = {**os.environ, "PYTHONPATH": f"{plugins}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     env.pop("STIFFCAST_DEBUG", None)
-    cmd = [sys.executable, "-m", "framework", "run", str(CONFIGS / "e2_constant_y.yaml"),
-           "--set", jt("raise"), "--set", "outputs.figures=false", "--root", str(tmp_path), "-q"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "framework",
+        "run",
+        str(CONFIGS / "e2_constant_y.yaml"),
+        "--set",
+        jt("raise"),
+        "--set",
+        "outputs.figures=false",
+        "--root",
+        str(tmp_path),
+        "-q",
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert out.returncode == 1
     assert "Traceback" not in out.stderr
@@ -312,8 +324,10 @@ def test_the_readme_controller_saws_as_written(tmp_path, monkeypatch):
     """The Jᵀ controller of the README's plugin section, copied verbatim, in a real episode."""
     install_readme_plugins(tmp_path, monkeypatch)
     try:
-        log, m = run("controller={plugin: readme-jt, params: {mass: 2.5}}",
-                     "stiffness.B={plugin: ramp, params: {k0: 600, slope: 20}}")  # fmt: skip
+        log, m = run(
+            "controller={plugin: readme-jt, params: {mass: 2.5}}",
+            "stiffness.B={plugin: ramp, params: {k0: 600, slope: 20}}",
+        )
     finally:
         forget_readme_plugins()
     assert_no_violations(m)

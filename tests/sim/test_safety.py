@@ -24,8 +24,9 @@ def layer(margin=0.01, k_max=5000.0) -> SafetyLayer:
 
 torques = st.lists(
     st.one_of(st.floats(-1e4, 1e4), st.sampled_from([np.nan, np.inf, -np.inf])),
-    min_size=7, max_size=7,
-)  # fmt: skip
+    min_size=7,
+    max_size=7,
+)
 
 
 @settings(max_examples=200, deadline=None)

@@ -50,8 +50,10 @@ def learned(tmp_path_factory):
 
 def e2b(models, *overrides):
     a, b = models
-    return load_config(CONFIGS / "e2_learned_y.yaml",
-                       [f"stiffness.A.params.model={a}", f"stiffness.B.params.model={b}", *overrides])  # fmt: skip
+    return load_config(
+        CONFIGS / "e2_learned_y.yaml",
+        [f"stiffness.A.params.model={a}", f"stiffness.B.params.model={b}", *overrides],
+    )
 
 
 @pytest.mark.parametrize("rep", REPRESENTATIONS)
@@ -88,9 +90,15 @@ def test_e2b_alternates_the_leader_with_every_model(learned, rep):
 def test_the_map_follows_the_planned_path_when_the_set_up_changes(learned):
     """A longer stroke, a longer saw, the robots moved: the derived map still puts the whole
     path inside the demonstrated data (hand-written ranges would not)."""
-    for overrides in (["task.stroke_length=0.3"], ["world.saw.length=1.2",
-                      "robots.A.base_position=[0.0, -1.15, 0.0]", "robots.B.base_position=[0.0, 1.15, 0.0]"],
-                      ["robots.A.base_position=[0.1, -1.05, 0.0]"]):  # fmt: skip
+    for overrides in (
+        ["task.stroke_length=0.3"],
+        [
+            "world.saw.length=1.2",
+            "robots.A.base_position=[0.0, -1.15, 0.0]",
+            "robots.B.base_position=[0.0, 1.15, 0.0]",
+        ],
+        ["robots.A.base_position=[0.1, -1.05, 0.0]"],
+    ):
         profiles = stiffness_along_plan(e2b(learned[0.0, "cholesky"], *overrides))
         # all of it but the odd sample at a range's edge (EM's last digits differ by machine:
         # 99.75 % was measured on one where this one gives 100 %)

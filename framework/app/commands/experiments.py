@@ -39,12 +39,18 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     print(result.report)
     print(f"campaign written to {result.path} (summary.json, campaign.md)")
     if result.crashes:
-        print(f"stiffcast: error: {result.crashes} of {result.episodes} episodes crashed "
-              f"(see campaign.md)", file=sys.stderr)  # fmt: skip
+        print(
+            f"stiffcast: error: {result.crashes} of {result.episodes} episodes crashed "
+            f"(see campaign.md)",
+            file=sys.stderr,
+        )
         return 3
     if result.faults:
-        print(f"stiffcast: {result.faults} of {result.episodes} episodes ended in a fault "
-              f"(see campaign.md)", file=sys.stderr)  # fmt: skip
+        print(
+            f"stiffcast: {result.faults} of {result.episodes} episodes ended in a fault "
+            f"(see campaign.md)",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -54,8 +60,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     sweep = f", sweep of {checks.sweep_points} runs" if checks.sweep_points else ""
     if checks.campaign_episodes:
         sweep += f", campaign of {checks.campaign_episodes} episodes"
-    print(f"{args.file}: valid (schema v{loaded.config.schema_version}, "
-          f"experiment {loaded.config.name!r}{sweep})")  # fmt: skip
+    print(
+        f"{args.file}: valid (schema v{loaded.config.schema_version}, "
+        f"experiment {loaded.config.name!r}{sweep})"
+    )
     return 0
 
 
@@ -84,8 +92,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"run written to {result.path}")
     if result.metrics.get("fault") is not None:
         kind = result.metrics.get("fault_kind")
-        print(f"stiffcast: error: the episode ended in a fault ({kind}): "
-              f"{result.metrics['fault']}", file=sys.stderr)  # fmt: skip
+        print(
+            f"stiffcast: error: the episode ended in a fault ({kind}): {result.metrics['fault']}",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -98,19 +108,26 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     loaded, _ = _checked(args)
     executor = make_executor(args.executor, args.workers, args.address)
     resume = Path(args.resume) if args.resume is not None else None
-    result = run_sweep(loaded, progress=not args.quiet, root=args.root, executor=executor,
-                       resume=resume)  # fmt: skip
+    result = run_sweep(
+        loaded, progress=not args.quiet, root=args.root, executor=executor, resume=resume
+    )
     print(table(collect_rows([result.path])))
     print(f"sweep written to {result.path} (summary.json)")
     failed, runs = result.metrics["failed"], result.metrics["runs"]
     if failed:
-        print(f"stiffcast: error: {len(failed)} of {len(runs)} sweep points crashed "
-              f"(points {failed}; see summary.json)", file=sys.stderr)  # fmt: skip
+        print(
+            f"stiffcast: error: {len(failed)} of {len(runs)} sweep points crashed "
+            f"(points {failed}; see summary.json)",
+            file=sys.stderr,
+        )
         return 3
     faulted = [i for i, e in enumerate(runs) if (e.get("metrics") or {}).get("fault") is not None]
     if faulted:
-        print(f"stiffcast: {len(faulted)} of {len(runs)} sweep points ended in a fault "
-              f"(points {faulted}; see summary.json)", file=sys.stderr)  # fmt: skip
+        print(
+            f"stiffcast: {len(faulted)} of {len(runs)} sweep points ended in a fault "
+            f"(points {faulted}; see summary.json)",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -167,8 +184,10 @@ def _cmd_configs(args: argparse.Namespace) -> int:
 
     if args.copy is not None:
         written = copy_bundled(Path(args.copy))
-        print(f"{len(written)} files copied into {args.copy} (configs/ and data/; existing "
-              f"files kept)")  # fmt: skip
+        print(
+            f"{len(written)} files copied into {args.copy} (configs/ and data/; existing "
+            f"files kept)"
+        )
         return 0
     for name, path in bundled_configs().items():
         if name.startswith("_"):
@@ -188,8 +207,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     def experiment_parser(name: str, help_: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_, description=help_)
-        p.add_argument("file", type=_experiment, help="experiment YAML file, or the name of a "
-                       "bundled experiment (`stiffcast configs` lists them)")  # fmt: skip
+        p.add_argument(
+            "file",
+            type=_experiment,
+            help="experiment YAML file, or the name of a "
+            "bundled experiment (`stiffcast configs` lists them)",
+        )
         p.add_argument(
             "--set",
             action="append",
@@ -215,15 +238,28 @@ def register(sub: argparse._SubParsersAction) -> None:
         )
         p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
         if name != "run":
-            p.add_argument("--workers", type=positive_int, default=None,
-                           help="parallel runs (default: the number of cores; 1 = serial)")  # fmt: skip
-            p.add_argument("--executor", choices=["pool", "ray"], default="pool",
-                           help="a local process pool (default) or Ray tasks")  # fmt: skip
-            p.add_argument("--address", default=None,
-                           help="an existing Ray cluster (with --executor ray)")  # fmt: skip
+            p.add_argument(
+                "--workers",
+                type=positive_int,
+                default=None,
+                help="parallel runs (default: the number of cores; 1 = serial)",
+            )
+            p.add_argument(
+                "--executor",
+                choices=["pool", "ray"],
+                default="pool",
+                help="a local process pool (default) or Ray tasks",
+            )
+            p.add_argument(
+                "--address", default=None, help="an existing Ray cluster (with --executor ray)"
+            )
         if name == "sweep":
-            p.add_argument("--resume", default=None, metavar="DIR",
-                           help="complete an interrupted sweep folder: only missing points run")  # fmt: skip
+            p.add_argument(
+                "--resume",
+                default=None,
+                metavar="DIR",
+                help="complete an interrupted sweep folder: only missing points run",
+            )
         p.set_defaults(func=func)
 
     p = experiment_parser("stability", "closed-loop poles of the sawing axis along one stroke")
@@ -233,17 +269,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = experiment_parser(
         "transfer-check", "each robot's stiffness along its planned path, before any simulation"
     )
-    p.add_argument("-o", "--output", type=output_dir_argument, default=".",
-                   help="folder of transfer_check.png (default .)")  # fmt: skip
+    p.add_argument(
+        "-o",
+        "--output",
+        type=output_dir_argument,
+        default=".",
+        help="folder of transfer_check.png (default .)",
+    )
     p.set_defaults(func=_cmd_transfer_check)
 
     p = sub.add_parser("report", help="print a metrics table of runs or sweeps")
     p.add_argument("runs", nargs="+", help="run or sweep folders")
-    p.add_argument("--markdown", metavar="FILE", type=output_file_argument,
-                   help="also write the table as markdown")  # fmt: skip
-    p.add_argument("--roles", metavar="PNG", type=output_file_argument,
-                   help="also draw E_y, F_y, K_yy of both robots, one column per run (run "
-                        "folders only), as the paper's role-allocation figures")  # fmt: skip
+    p.add_argument(
+        "--markdown",
+        metavar="FILE",
+        type=output_file_argument,
+        help="also write the table as markdown",
+    )
+    p.add_argument(
+        "--roles",
+        metavar="PNG",
+        type=output_file_argument,
+        help="also draw E_y, F_y, K_yy of both robots, one column per run (run "
+        "folders only), as the paper's role-allocation figures",
+    )
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("list", help="list registered things")
@@ -251,12 +300,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser("configs", help="list the bundled experiments, or copy them to a folder")
-    p.add_argument("--copy", metavar="DIR", type=output_dir_argument, default=None,
-                   help="copy the bundled configs and the data they use into DIR/configs, DIR/data")  # fmt: skip
+    p.add_argument(
+        "--copy",
+        metavar="DIR",
+        type=output_dir_argument,
+        default=None,
+        help="copy the bundled configs and the data they use into DIR/configs, DIR/data",
+    )
     p.set_defaults(func=_cmd_configs)
 
     p = sub.add_parser("demo", help="the end-to-end demonstration that `make demo` runs")
-    p.add_argument("-o", "--output", type=output_dir_argument, default="runs/demo",
-                   help="output folder (default runs/demo)")  # fmt: skip
+    p.add_argument(
+        "-o",
+        "--output",
+        type=output_dir_argument,
+        default="runs/demo",
+        help="output folder (default runs/demo)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_demo)

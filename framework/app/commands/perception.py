@@ -22,13 +22,18 @@ def _cmd_synth_demo(args: argparse.Namespace) -> int:
 
     base = RenderSpec()
     spec = dataclasses.replace(
-        base, seed=args.seed, hole_fraction=args.holes, keypoint_noise_px=args.noise_px,
+        base,
+        seed=args.seed,
+        hole_fraction=args.holes,
+        keypoint_noise_px=args.noise_px,
         motion=dataclasses.replace(base.motion, duration=args.duration, seed=args.seed),
-    )  # fmt: skip
+    )
     tracks = write_synthetic_recording(args.output, spec, progress=not args.quiet)
-    print(f"synthetic recording of subjects {', '.join(tracks.subjects)} "
-          f"({len(tracks.subjects['A'].t)} frames) written to {args.output}, "
-          f"ground truth in {Path(args.output) / 'ground_truth.npz'}")  # fmt: skip
+    print(
+        f"synthetic recording of subjects {', '.join(tracks.subjects)} "
+        f"({len(tracks.subjects['A'].t)} frames) written to {args.output}, "
+        f"ground truth in {Path(args.output) / 'ground_truth.npz'}"
+    )
     return 0
 
 
@@ -45,23 +50,34 @@ def _cmd_extract(args: argparse.Namespace) -> int:
     from perception.extraction import ExtractionSettings
     from perception.pipeline import extract_recording
 
-    settings = validated(ExtractionSettings, _key_values(args.setting), "settings",
-                         "extraction settings")  # fmt: skip
+    settings = validated(
+        ExtractionSettings, _key_values(args.setting), "settings", "extraction settings"
+    )
     tracks, report = extract_recording(
-        args.recording, args.backend, progress=not args.quiet, settings=settings,
-        subjects=args.subjects, camera_pose=args.camera_pose,
-        topics=tuple(args.topics) if args.topics else None, video=args.video,
+        args.recording,
+        args.backend,
+        progress=not args.quiet,
+        settings=settings,
+        subjects=args.subjects,
+        camera_pose=args.camera_pose,
+        topics=tuple(args.topics) if args.topics else None,
+        video=args.video,
         backend_params=_key_values(args.param),
-    )  # fmt: skip
+    )
     print(report.summary())
-    short = {n: q for n, q in report.subjects.items()
-             if q.valid == 0 or q.valid < args.min_valid * q.frames}  # fmt: skip
+    short = {
+        n: q
+        for n, q in report.subjects.items()
+        if q.valid == 0 or q.valid < args.min_valid * q.frames
+    }
     if short:
         from framework.errors import OutcomeError
 
         names = ", ".join(f"{n} ({q.valid}/{q.frames})" for n, q in short.items())
-        raise OutcomeError(f"{args.recording}: too few valid frames for subject(s) {names}, "
-                              f"below --min-valid {args.min_valid:g}; nothing written")  # fmt: skip
+        raise OutcomeError(
+            f"{args.recording}: too few valid frames for subject(s) {names}, "
+            f"below --min-valid {args.min_valid:g}; nothing written"
+        )
     save_tracks(tracks, args.output)
     print(f"keypoint tracks written to {args.output}")
     return 0
@@ -103,38 +119,62 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "synth-demo", help="synthetic two-person sawing RGB-D recording with ground truth"
     )
-    p.add_argument("-o", "--output", type=output_dir_argument, required=True,
-                   help="new recording folder")  # fmt: skip
+    p.add_argument(
+        "-o", "--output", type=output_dir_argument, required=True, help="new recording folder"
+    )
     p.add_argument("--duration", type=positive_float, default=20.0, help="[s] (> 0)")
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument(
         "--holes", type=fraction, default=0.2, help="fraction of depth pixels without depth [0, 1]"
     )
-    p.add_argument("--noise-px", type=non_negative_float, default=2.0,
-                   help="OpenPose keypoint noise [px] (≥ 0)")  # fmt: skip
+    p.add_argument(
+        "--noise-px",
+        type=non_negative_float,
+        default=2.0,
+        help="OpenPose keypoint noise [px] (≥ 0)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_synth_demo)
 
     p = sub.add_parser("extract", help="recording folder → 3D arm keypoint tracks")
     p.add_argument("recording", help="recording folder")
-    p.add_argument("-o", "--output", type=output_file_argument, required=True,
-                   help="keypoint tracks (.npz)")  # fmt: skip
+    p.add_argument(
+        "-o", "--output", type=output_file_argument, required=True, help="keypoint tracks (.npz)"
+    )
     p.add_argument("--backend", default="openpose", help="2D pose backend (openpose, mediapipe, …)")
     p.add_argument("--subjects", help="subjects.yaml (default: the recording's own)")
     p.add_argument("--camera-pose", help="camera_pose.yaml (default: the recording's own)")
     p.add_argument(
         "--video", help="colour frames from this video instead of color/ (depth folder + video)"
     )
-    p.add_argument("--topics", nargs=3, metavar=("COLOR", "DEPTH", "INFO"),
-                   help="bag topics: colour Image, aligned depth Image, CameraInfo")  # fmt: skip
-    p.add_argument("--setting", action="append", default=[], metavar="KEY=VALUE",
-                   help="an extraction setting (perception.extraction.ExtractionSettings, YAML "
-                        "value); repeatable")  # fmt: skip
-    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
-                   help="a parameter of the pose backend (YAML value); repeatable")  # fmt: skip
-    p.add_argument("--min-valid", type=fraction, default=0.5,
-                   help="fewest valid frames per subject, as a fraction (default 0.5): below it "
-                        "nothing is written and the exit code is 1")  # fmt: skip
+    p.add_argument(
+        "--topics",
+        nargs=3,
+        metavar=("COLOR", "DEPTH", "INFO"),
+        help="bag topics: colour Image, aligned depth Image, CameraInfo",
+    )
+    p.add_argument(
+        "--setting",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an extraction setting (perception.extraction.ExtractionSettings, YAML "
+        "value); repeatable",
+    )
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a parameter of the pose backend (YAML value); repeatable",
+    )
+    p.add_argument(
+        "--min-valid",
+        type=fraction,
+        default=0.5,
+        help="fewest valid frames per subject, as a fraction (default 0.5): below it "
+        "nothing is written and the exit code is 1",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_extract)
 
@@ -143,12 +183,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("images", nargs="+")
     p.add_argument("--backend", choices=["mediapipe"], default="mediapipe")
-    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
-                   help="a parameter of the pose backend (YAML value); repeatable")  # fmt: skip
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a parameter of the pose backend (YAML value); repeatable",
+    )
     p.set_defaults(func=_cmd_detect)
 
     p = sub.add_parser("plot-tracks", help="raw x/y/z of shoulder, elbow, wrist per subject")
     p.add_argument("tracks", help="keypoint tracks (.npz)")
-    p.add_argument("-o", "--output", type=output_dir_argument, default="figures",
-                   help="output folder")  # fmt: skip
+    p.add_argument(
+        "-o", "--output", type=output_dir_argument, default="figures", help="output folder"
+    )
     p.set_defaults(func=_cmd_plot_tracks)
