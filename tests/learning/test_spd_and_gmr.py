@@ -95,6 +95,27 @@ def test_sine_is_recovered_with_small_error_and_bic_picks_several_components():
     assert bic <= min(report.bic.values()) + 1e-6 * abs(bic)
 
 
+@settings(max_examples=10, deadline=None)
+@given(k=st.integers(2, 4), dim=st.integers(2, 3), seed=st.integers(0, 2**16))
+def test_bic_picks_the_component_count_of_well_separated_clusters(k, dim, seed):
+    """Data drawn from k Gaussians with random shapes, their means ≥ 12 σ apart: BIC over
+    1–7 components finds k (a known answer, not the code's own table)."""
+    rng = np.random.default_rng(seed)
+    means = []
+    while len(means) < k:
+        m = rng.uniform(-30, 30, dim)
+        if all(np.linalg.norm(m - other) > 12.0 for other in means):
+            means.append(m)
+    samples = []
+    for m in means:
+        a = rng.normal(size=(dim, dim))
+        cov = a @ a.T / dim + 0.2 * np.eye(dim)
+        cov /= np.linalg.eigvalsh(cov).max()  # largest σ = 1
+        samples.append(rng.multivariate_normal(m, cov, size=int(rng.integers(150, 400))))
+    _, report = fit_gmm(np.vstack(samples), range(1, 8), seed=0)
+    assert report.n_components == k, report.bic
+
+
 def test_far_queries_never_nan():
     rng = np.random.default_rng(4)
     gmm, _ = fit_gmm(rng.normal(size=(500, 3)), 3, seed=0)
