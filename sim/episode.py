@@ -31,19 +31,19 @@ import numpy as np
 from numba import njit
 from tqdm import tqdm
 
-from controllers.base import CartesianReference, ControllerDiagnostics, RobotState
-from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT
+from controllers.base import CartesianReference, Controller, ControllerDiagnostics, RobotState
+from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
 from controllers.sawing_fsm import Phase, SawingFSM, SawReference
 from framework.compile_notice import compile_notice
 from framework.config.loader import LoadedConfig
 from framework.errors import StiffcastError
 from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
-from framework.stiffness.base import SourceContext
+from framework.stiffness.base import SourceContext, StiffnessSource
 from sim.episode_log import PHASE_INDEX, EpisodeLog
 from sim.measured import add_measured_forces
 from sim.metrics import compute_metrics
 from sim.safety import SafetyLayer
-from sim.setup import build_scene
+from sim.setup import Scene, build_scene
 from sim.world import ROBOT_NAMES, SawingWorld
 
 #: Torque and rate checks allow for float rounding only.
@@ -94,40 +94,87 @@ class PluginFault(Exception):
 
 
 class _Arm:
-    """One robot in the loop: its controller, stiffness source and safety layer."""
+    """One robot in the loop: its plugins, its safety layer and what the loop keeps of it
+    from tick to tick (every attribute declared here; ``__slots__`` refuses others)."""
 
-    def __init__(self, name: str, loaded: LoadedConfig, model, dt: float, planned_path: np.ndarray):
+    __slots__ = (
+        "columns",
+        "controller",
+        "controller_name",
+        "diagnostics",
+        "goal_offset",
+        "handle",
+        "handle_offset",
+        "infeasible_run",
+        "model",
+        "name",
+        "offset",
+        "safety",
+        "setup_fault",
+        "source",
+        "source_name",
+        "start_offset",
+        "stiffness_commanded",
+        "tau",
+    )
+    name: str
+    model: PandaModel
+    controller_name: str  # the registered names of its plugins
+    source_name: str
+    source: StiffnessSource | None  # None when it failed to construct (setup_fault says why)
+    controller: Controller | None
+    #: A plugin that failed to construct (not for a stiffcast error: a missing model file is
+    #: the config's fault and stops the run): the arm starts in safe stop.
+    setup_fault: PluginFault | None
+    safety: SafetyLayer
+    columns: dict[str, np.ndarray]  # this robot's columns of the episode log
+    handle: tuple[np.ndarray, np.ndarray]  # the grasp in the saw frame: position [m], rotation
+    handle_offset: np.ndarray  # [m] in W, the handle from the saw centre with the saw level
+    goal_offset: np.ndarray | None  # the planner's goal error [m], None: none
+    #: ``task.stroke_start: each_hand``: this hand's pose at contact minus its share of the saw
+    #: reference [m], added to its reference from then on (None: not yet, or not used)
+    start_offset: np.ndarray | None
+    offset: np.ndarray | None  # goal + start offsets, what the reference gets [m]
+    tau: np.ndarray  # the torque applied on the last tick [N·m]
+    diagnostics: ControllerDiagnostics  # the controller's last report
+    stiffness_commanded: np.ndarray  # K passed to the controller [N/m]; 0 before the first
+    infeasible_run: int  # consecutive ticks the controller reported its QP infeasible
+
+    def __init__(
+        self,
+        name: str,
+        loaded: LoadedConfig,
+        scene: Scene,
+        dt: float,
+        columns: dict[str, np.ndarray],
+    ):
         cfg = loaded.config
         self.name = name
-        self.model = model
+        self.model = scene.models[name]
         self.controller_name = cfg.controller.plugin
         self.source_name = getattr(cfg.stiffness, name).plugin
         controller_cls = CONTROLLERS.get(self.controller_name)
         source_cls = STIFFNESS_SOURCES.get(self.source_name)
-        #: A plugin that failed to construct (not for a stiffcast error: a missing model file
-        #: is the config's fault and stops the run): the arm starts in safe stop.
-        self.setup_fault: PluginFault | None = None
+        self.setup_fault = self.source = self.controller = None
         stage = "stiffness source"
         try:
-            context = SourceContext(name, loaded.config_dir, dt, planned_path)
+            context = SourceContext(name, loaded.config_dir, dt, scene.planned_paths[name])
             self.source = source_cls(loaded.plugin_params[f"stiffness.{name}"], context)
             stage = "controller"
-            self.controller = controller_cls(loaded.plugin_params["controller"], model, dt)
+            self.controller = controller_cls(loaded.plugin_params["controller"], self.model, dt)
         except StiffcastError:
             raise
         except Exception as exc:  # a plugin's failure is a fault
             self.setup_fault = self.fault(stage, exc)
-        self.safety = SafetyLayer(model, dt, cfg.safety.guard_margin, cfg.safety.max_stiffness)
-        self.handle = (None, None)
-        self.handle_offset = np.zeros(3)  # [m] in W, the saw level (set by Episode._reset)
-        self.goal_offset: np.ndarray | None = None  # the planner goal error [m], None: none
-        #: ``task.stroke_start: each_hand``: this hand's pose at contact minus its share of the
-        #: saw reference [m], added to its reference from then on (None: not yet, or not used)
-        self.start_offset: np.ndarray | None = None
-        self.offset: np.ndarray | None = None  # goal + start offsets, what the reference gets
+        self.safety = SafetyLayer(self.model, dt, cfg.safety.guard_margin, cfg.safety.max_stiffness)
+        self.columns = columns
+        self.handle = (scene.handles[name].translation, scene.handles[name].rotation)
+        self.handle_offset = scene.plan.rotation @ self.handle[0]
+        goal = scene.goal_offsets[name]
+        self.goal_offset = self.offset = goal if goal.any() else None
+        self.start_offset = None
         self.tau = np.zeros(7)
         self.diagnostics = _NO_DIAGNOSTICS
-        #: K passed to the controller [N/m]; 0 until the first command (nothing commanded yet)
         self.stiffness_commanded = np.zeros((3, 3))
         self.infeasible_run = 0
 
@@ -165,11 +212,6 @@ class Episode:
         self.scene = build_scene(cfg)
         self.world = SawingWorld(cfg, self.scene.saw_start, self.scene.initial_q)
         self.rng = np.random.default_rng(cfg.seed)
-        self.arms = [
-            _Arm(n, loaded, self.scene.models[n], self.dt, self.scene.planned_paths[n])
-            for n in ROBOT_NAMES
-        ]
-        self._saw_rotation = np.eye(3)
         #: Where the robots measure the saw [m]: the mean over the hands of TCP − handle offset
         #: (the plan's orientation), from the last tick's joint readings — what the planner reads
         #: (the simulator's own saw pose is for the checks and the log only; they differ by the
@@ -179,10 +221,7 @@ class Episode:
         self.n_ticks = round(cfg.duration / self.dt)
         self.log_every = max(1, round(1.0 / (cfg.logging.rate_hz * self.dt)))
         self.log = EpisodeLog(self.n_ticks // self.log_every + 1, ROBOT_NAMES)
-        for arm in self.arms:
-            arm.columns = self.log.robot(arm.name)
-            offset = self.scene.goal_offsets[arm.name]
-            arm.goal_offset = arm.offset = offset if offset.any() else None
+        self.arms = [_Arm(n, loaded, self.scene, self.dt, self.log.robot(n)) for n in ROBOT_NAMES]
         self.each_hand = cfg.task.stroke_start == "each_hand"
         self.noisy_sensing = bool(cfg.disturbances.joint_position_noise)
         self.impulses = [
@@ -239,12 +278,6 @@ class Episode:
 
     def _reset(self) -> None:
         for arm in self.arms:
-            arm.handle = (
-                self.scene.handles[arm.name].translation,
-                self.scene.handles[arm.name].rotation,
-            )
-            # the handle's offset from the saw centre with the saw as planned (level): constant
-            arm.handle_offset = self.scene.plan.rotation @ arm.handle[0]
             q, dq = self.world.joint_state(arm.name)
             arm.safety.reset(q)
             arm.tau = arm.safety.tau_previous.copy()
@@ -269,9 +302,10 @@ class Episode:
         saw_position, tilt = self.world.saw_position_and_tilt()
         row = self.log.next_row() if k % self.log_every == 0 else None
         if row is None:
-            normal, friction = self.world.floor_normal_force(), None
-        else:  # the friction vector only for the log: one contact query either way
+            normal, friction, saw_rotation = self.world.floor_normal_force(), None, None
+        else:  # the friction vector and the saw's rotation only for the log
             normal, friction = self.world.floor_contact()
+            saw_rotation = self.world.saw_rotation()
         reference = self.fsm.step(t, self.held_saw, normal, self.world.cut_depth)
         if reference.phase is Phase.SAW:
             self.strokes_done = max(self.strokes_done, reference.stroke)
@@ -295,7 +329,8 @@ class Episode:
             error = hand.position - x  # measured now, also on a dropped tick
             worst_error = max(worst_error, math.sqrt(error @ error))
             if row is not None:
-                self._log_arm(row, arm, q_true, dq_true, x, hand, error, dropped, saw_position)
+                saw = (saw_position, saw_rotation)
+                self._log_arm(row, arm, q_true, dq_true, x, hand, error, dropped, saw)
         self.held_saw = held / len(self.arms)
         self._push_saw(t)
         self.world.step()
@@ -419,10 +454,20 @@ class Episode:
 
     # -- logging and results ------------------------------------------------------------------
     def _log_arm(
-        self, row: int, arm: _Arm, q, dq, x, hand: CartesianReference, error, dropped, saw_position
+        self,
+        row: int,
+        arm: _Arm,
+        q,
+        dq,
+        x,
+        hand: CartesianReference,
+        error,
+        dropped,
+        saw: tuple[np.ndarray, np.ndarray],
     ) -> None:
         """One log row of ``arm``: what the world measured and the framework commanded, and
-        beside it what the controller reports (its last diagnostics, also on a dropped tick)."""
+        beside it what the controller reports (its last diagnostics, also on a dropped tick).
+        ``saw``: the simulator's saw position [m] and rotation this tick."""
         columns, diag = arm.columns, arm.diagnostics
         columns["q"][row] = q
         columns["dq"][row] = dq
@@ -435,9 +480,8 @@ class Episode:
         wrench = self.world.grasp_wrench(arm.name)
         columns["grasp_force"][row] = wrench[:3]
         columns["grasp_moment"][row] = wrench[3:]
-        if arm.name == ROBOT_NAMES[0]:
-            self._saw_rotation = self.world.saw_rotation()
-        handle = self._saw_rotation @ arm.handle[0] + saw_position
+        saw_position, saw_rotation = saw
+        handle = saw_rotation @ arm.handle[0] + saw_position
         slip = self.world.tcp_position(arm.name) - handle
         columns["grasp_slip"][row] = math.sqrt(slip @ slip)
         columns["stiffness_commanded"][row] = arm.stiffness_commanded
