@@ -15,8 +15,8 @@ from perception.extraction import (
     SubjectSeed,
     extract_tracks,
 )
-from perception.pose_backends import make_backend
-from perception.recording import RecordingFolder
+from perception.pose_backends import PoseBackend, make_backend
+from perception.recording import Recording, RecordingFolder
 
 #: The keys of one subject in subjects.yaml.
 SUBJECT_KEYS = {"side", "seed_pixel", "body", "height"}
@@ -108,6 +108,7 @@ def extract_recording(
     them) the folder's ``subjects.yaml``/``camera_pose.yaml``; ``topics`` = colour, depth, info;
     ``backend_params`` the pose backend's own parameters (validated by its schema)."""
     path = Path(path)
+    recording: Recording
     if is_bag(path):
         from perception.rosbag_reader import RosbagRecording
 
@@ -146,7 +147,9 @@ def extract_recording(
     return tracks, report
 
 
-def _seed_from_first_frame(recording, detector) -> tuple[dict[str, SubjectSeed], str]:
+def _seed_from_first_frame(
+    recording: Recording, detector: PoseBackend
+) -> tuple[dict[str, SubjectSeed], str]:
     """No ``subjects.yaml``: A and B, and their sawing arms, from the first frame
     (:func:`perception.seeding.seed_subjects`)."""
     from perception.seeding import seed_subjects

@@ -11,9 +11,9 @@ converted to.
     camera_pose.yaml           optional, the camera's optical frame in W: rotation (3×3
                                row-major), translation [m]
 
-Colour and depth are paired by timestamp: each colour frame takes the nearest depth frame within
-``tolerance`` seconds (default: half the median colour period); colour frames with none are
-dropped and counted.
+Colour and depth are paired by timestamp (:func:`pair_by_time`, the one pairing of every
+reader): each colour frame takes the nearest depth frame within ``tolerance`` seconds (default:
+half the median colour period); colour frames with none are dropped and counted.
 
 Without a ``color/`` folder the recording is depth-only (a depth camera with its keypoints in
 ``openpose/``): a backend that uses no colour reads it; one that needs colour is told which
@@ -38,6 +38,7 @@ from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -73,6 +74,52 @@ class Frame:
     color: np.ndarray | None
     depth: np.ndarray
     openpose: dict | None = None
+
+
+class Recording(Protocol):
+    """What the extraction reads of a recording, whatever stores it (a folder, a bag).
+
+    ``frames`` decodes lazily, one frame at a time in time order; ``dropped`` counts the colour
+    frames :func:`pair_by_time` found no depth for.
+    """
+
+    path: Path
+    intrinsics: Intrinsics
+    camera_pose: CameraPose | None
+    dropped: int
+
+    def __len__(self) -> int: ...
+
+    def frames(self, color: bool = True) -> Iterator[Frame]: ...
+
+
+def pair_by_time(
+    color_t: np.ndarray, depth_t: np.ndarray, tolerance: float | None = None
+) -> list[tuple[int, int]]:
+    """(colour index i, depth index j) for each colour frame whose nearest depth frame in time
+    is within ``tolerance`` [s]: :math:`j = \\arg\\min_j |t^d_j - t^c_i|`,
+    :math:`|t^d_j - t^c_i| \\le` tolerance (default half the median colour period; 1 s for a
+    single frame). Colour frames without one are left out: the caller counts them."""
+    color_t, depth_t = np.asarray(color_t, float), np.asarray(depth_t, float)
+    if len(depth_t) == 0:
+        return []
+    if tolerance is None:
+        tolerance = 0.5 * float(np.median(np.diff(color_t))) if len(color_t) > 1 else 1.0
+    order = np.argsort(depth_t, kind="stable")
+    sorted_t = depth_t[order]
+    right = np.clip(np.searchsorted(sorted_t, color_t), 1, len(sorted_t) - 1)
+    left = right - 1
+    if len(sorted_t) == 1:
+        nearest = np.zeros(len(color_t), dtype=int)
+    else:  # the nearer neighbour; the earlier one on a tie
+        nearer_right = np.abs(sorted_t[right] - color_t) < np.abs(sorted_t[left] - color_t)
+        nearest = np.where(nearer_right, right, left)
+    gap = np.abs(sorted_t[nearest] - color_t)
+    return [
+        (i, int(order[k]))
+        for i, (k, g) in enumerate(zip(nearest, gap, strict=True))
+        if g <= tolerance
+    ]
 
 
 def read_png(path: Path, flags: int) -> np.ndarray:
@@ -123,13 +170,9 @@ class RecordingFolder:
         self.has_openpose = (self.path / "openpose").is_dir()
         self.has_color = (self.path / "color").is_dir()
         color_t, depth_t = self._timestamps()
-        period = float(np.median(np.diff(color_t))) if len(color_t) > 1 else 1.0
-        tol = 0.5 * period if tolerance is None else tolerance
-        self.pairs: list[tuple[int, float, int]] = []
-        for i, t in enumerate(color_t):
-            j = int(np.argmin(np.abs(depth_t - t)))
-            if abs(depth_t[j] - t) <= tol:
-                self.pairs.append((i, float(t), j))
+        self.pairs: list[tuple[int, float, int]] = [
+            (i, float(color_t[i]), j) for i, j in pair_by_time(color_t, depth_t, tolerance)
+        ]
         self.dropped = len(color_t) - len(self.pairs)
 
     def _timestamps(self) -> tuple[np.ndarray, np.ndarray]:

@@ -3,12 +3,19 @@
 Topics: a colour ``sensor_msgs/Image`` (``rgb8``, ``bgr8`` or ``mono8``), an aligned depth
 ``sensor_msgs/Image`` (``16UC1`` in millimetres × ``depth_scale``, or ``32FC1`` in metres), and a
 ``sensor_msgs/CameraInfo`` (K row-major: fx = K[0], cx = K[2], fy = K[4], cy = K[5]). Colour and
-depth are paired by header stamp, nearest within ``tolerance``; unpaired colour frames are
-dropped and counted. Frames carry no OpenPose JSON: use an image backend (``mediapipe``).
+depth are paired by header stamp (:func:`perception.recording.pair_by_time`); unpaired colour
+frames are dropped and counted. Frames carry no OpenPose JSON: use an image backend
+(``mediapipe``).
+
+The constructor reads only the stamps; :meth:`RosbagRecording.frames` reads the bag again and
+decodes each image when its frame is due, keeping only the images of frames not yet given out
+(a few, where the bag's order and the stamps' differ), so a long bag never fills memory.
 """
 
 from __future__ import annotations
 
+import collections
+import contextlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -17,7 +24,7 @@ import numpy as np
 
 from perception.camera import Intrinsics
 from perception.errors import PerceptionError
-from perception.recording import Frame
+from perception.recording import Frame, pair_by_time
 
 
 def image_to_array(msg) -> np.ndarray:
@@ -43,7 +50,8 @@ def _stamp(msg) -> float:
 
 
 class RosbagRecording:
-    """A bag read as paired frames, with the intrinsics of its CameraInfo."""
+    """A bag read as paired frames (the :class:`~perception.recording.Recording` protocol),
+    with the intrinsics of its CameraInfo."""
 
     def __init__(
         self,
@@ -52,66 +60,99 @@ class RosbagRecording:
         depth_topic: str,
         info_topic: str,
         depth_scale: float = 0.001,
-        tolerance: float = 0.025,
+        tolerance: float | None = None,
     ):
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
-
         self.path = Path(path)
         if not self.path.exists():
             raise PerceptionError(f"{self.path}: bag not found")
-        colour, depth, info = [], [], None
-        try:
-            with AnyReader(
-                [self.path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)
-            ) as reader:
-                topics = {c.topic for c in reader.connections}
-                missing = [t for t in (color_topic, depth_topic, info_topic) if t not in topics]
-                if missing:
-                    raise PerceptionError(
-                        f"{self.path}: no topics {missing}; the bag has {sorted(topics)}"
-                    )
-                for conn, _, raw in reader.messages(connections=reader.connections):
-                    msg = reader.deserialize(raw, conn.msgtype)
-                    if conn.topic == color_topic:
-                        colour.append((_stamp(msg), image_to_array(msg)))
-                    elif conn.topic == depth_topic:
-                        depth.append((_stamp(msg), image_to_array(msg)))
-                    elif conn.topic == info_topic and info is None:
-                        info = msg
-        except PerceptionError:
-            raise
-        except Exception as exc:  # rosbags raises its own error types for corrupt bags
-            raise PerceptionError(
-                f"{self.path}: cannot read the bag ({type(exc).__name__}: {exc})"
-            ) from None
-        if info is None or not colour or not depth:
+        self._topics = (color_topic, depth_topic)
+        stamps: dict[str, list[float]] = {color_topic: [], depth_topic: []}
+        info = None
+        with self._reading(info_topic) as (reader, connections):
+            for conn, _, raw in reader.messages(connections=connections):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == info_topic:
+                    info = msg if info is None else info
+                else:
+                    stamps[conn.topic].append(_stamp(msg))
+        colour_t, depth_t = np.array(stamps[color_topic]), np.array(stamps[depth_topic])
+        if info is None or not len(colour_t) or not len(depth_t):
             raise PerceptionError(f"{self.path}: needs colour, depth and CameraInfo messages")
         k = np.asarray(info.k, dtype=float)
         self.intrinsics = Intrinsics(
             k[0], k[4], k[2], k[5], int(info.width), int(info.height), depth_scale
         )
         self.camera_pose = None
-        colour.sort(key=lambda x: x[0])
-        depth.sort(key=lambda x: x[0])
-        depth_t = np.array([t for t, _ in depth])
-        self._frames = []
-        for t, img in colour:
-            j = int(np.argmin(np.abs(depth_t - t)))
-            if abs(depth_t[j] - t) <= tolerance:
-                self._frames.append((t, img, depth[j][1]))
-        self.dropped = len(colour) - len(self._frames)
+        # messages are numbered per topic in bag order; frames go out in colour-stamp order
+        by_time = np.argsort(colour_t, kind="stable")
+        pairs = pair_by_time(colour_t[by_time], depth_t, tolerance)
+        self._pairs = [(int(by_time[i]), j, float(colour_t[by_time[i]])) for i, j in pairs]
+        self.dropped = len(colour_t) - len(self._pairs)
+
+    @contextlib.contextmanager
+    def _reading(self, *more_topics: str):
+        """The bag open, with the connections of the colour and depth topics (and ``more``);
+        a missing topic or a corrupt bag is one error naming the bag."""
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        try:
+            with AnyReader(
+                [self.path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)
+            ) as reader:
+                wanted = (*self._topics, *more_topics)
+                topics = {c.topic for c in reader.connections}
+                missing = [t for t in wanted if t not in topics]
+                if missing:
+                    raise PerceptionError(
+                        f"{self.path}: no topics {missing}; the bag has {sorted(topics)}"
+                    )
+                yield reader, [c for c in reader.connections if c.topic in wanted]
+        except PerceptionError:
+            raise
+        except Exception as exc:  # rosbags raises its own error types for corrupt bags
+            raise PerceptionError(
+                f"{self.path}: cannot read the bag ({type(exc).__name__}: {exc})"
+            ) from None
 
     def __len__(self) -> int:
-        return len(self._frames)
+        return len(self._pairs)
 
     def frames(self, color: bool = True) -> Iterator[Frame]:
-        """The bag's paired frames (colour is always decoded: it comes with the messages)."""
-        scale = self.intrinsics.depth_scale
-        for i, (t, img, raw) in enumerate(self._frames):
-            if raw.dtype == np.uint16:
-                d = raw.astype(float) * scale
-                d[raw == 0] = np.nan
-            else:
-                d = np.where(np.isfinite(raw) & (raw > 0), raw, np.nan)
-            yield Frame(i, t, img, d, None)
+        """The bag's paired frames in time order (colour is always decoded: it comes with the
+        messages)."""
+        color_topic, depth_topic = self._topics
+        needed = {
+            color_topic: {i for i, _, _ in self._pairs},
+            depth_topic: {j for _, j, _ in self._pairs},
+        }
+        users = collections.Counter(j for _, j, _ in self._pairs)  # frames sharing a depth image
+        images: dict[tuple[str, int], np.ndarray] = {}
+        count = {color_topic: 0, depth_topic: 0}
+        due = 0
+        with self._reading() as (reader, connections):
+            for conn, _, raw in reader.messages(connections=connections):
+                n = count[conn.topic]
+                count[conn.topic] += 1
+                if n in needed[conn.topic]:
+                    images[conn.topic, n] = image_to_array(reader.deserialize(raw, conn.msgtype))
+                while due < len(self._pairs):
+                    i, j, t = self._pairs[due]
+                    if (color_topic, i) not in images or (depth_topic, j) not in images:
+                        break
+                    raw_depth = images[depth_topic, j]
+                    users[j] -= 1
+                    if users[j] == 0:
+                        del images[depth_topic, j]
+                    yield Frame(due, t, images.pop((color_topic, i)), self._depth(raw_depth))
+                    due += 1
+        if due < len(self._pairs):
+            raise PerceptionError(f"{self.path}: the bag changed while it was read")
+
+    def _depth(self, raw: np.ndarray) -> np.ndarray:
+        """A depth image in metres, NaN where the sensor gave none."""
+        if raw.dtype == np.uint16:
+            depth = raw.astype(float) * self.intrinsics.depth_scale
+            depth[raw == 0] = np.nan
+            return depth
+        return np.where(np.isfinite(raw) & (raw > 0), raw, np.nan)

@@ -36,7 +36,9 @@ def image(t, array, encoding):
     )
 
 
-def write_bag(path, n=5, skip_depth=()):
+def write_bag(path, n=5, skip_depth=(), colour_order=None):
+    """A bag of n colour frames at 20 Hz and their depth 4 ms later; ``colour_order`` writes
+    the colour messages in that order of their frames (stamps unchanged), after the depth."""
     rng = np.random.default_rng(0)
     colours, depths = [], []
     roi = T["sensor_msgs/msg/RegionOfInterest"](
@@ -71,9 +73,9 @@ def write_bag(path, n=5, skip_depth=()):
             dep = rng.integers(0, 4000, (48, 64)).astype(np.uint16)
             colours.append(rgb)
             depths.append(dep)
-            w.write(
-                cc, int(t * 1e9), TS.serialize_cdr(image(t, rgb, "rgb8"), "sensor_msgs/msg/Image")
-            )
+            if colour_order is None:
+                message = TS.serialize_cdr(image(t, rgb, "rgb8"), "sensor_msgs/msg/Image")
+                w.write(cc, int(t * 1e9), message)
             if i not in skip_depth:
                 td = t + 0.004  # depth stamped 4 ms later
                 w.write(
@@ -81,6 +83,10 @@ def write_bag(path, n=5, skip_depth=()):
                     int(td * 1e9),
                     TS.serialize_cdr(image(td, dep, "16UC1"), "sensor_msgs/msg/Image"),
                 )
+        for k, i in enumerate(colour_order or ()):
+            t = 1.0 + 0.05 * i
+            message = TS.serialize_cdr(image(t, colours[i], "rgb8"), "sensor_msgs/msg/Image")
+            w.write(cc, int((2.0 + 0.05 * k) * 1e9), message)
     return colours, depths
 
 
@@ -120,3 +126,31 @@ def test_unpaired_frames_are_dropped_and_bad_topics_named(tmp_path):
         )
     with pytest.raises(PerceptionError, match="not found"):
         reader(tmp_path / "missing")
+
+
+def test_frames_are_decoded_when_due_not_when_the_bag_is_opened(tmp_path, monkeypatch):
+    """Opening reads stamps only; while frames are read, only the images of frames not yet
+    given out are held (here: at most the next frame's)."""
+    import perception.rosbag_reader as module
+
+    write_bag(tmp_path / "bag", n=8)
+    decoded = []
+    real = module.image_to_array
+    monkeypatch.setattr(module, "image_to_array", lambda msg: decoded.append(1) or real(msg))
+    rec = reader(tmp_path / "bag")
+    assert decoded == [] and len(rec) == 8
+    frames = rec.frames()
+    for k in range(8):
+        next(frames)
+        assert len(decoded) <= 2 * (k + 1) + 1  # this frame's pair and at most one image more
+    assert len(decoded) == 16
+
+
+def test_frames_come_in_stamp_order_when_the_bag_order_differs(tmp_path):
+    order = [3, 0, 4, 1, 2]
+    colours, depths = write_bag(tmp_path / "bag", n=5, colour_order=order)
+    frames = list(reader(tmp_path / "bag").frames())
+    assert [f.t for f in frames] == pytest.approx([1.0 + 0.05 * i for i in range(5)])
+    for f, rgb, dep in zip(frames, colours, depths, strict=True):
+        np.testing.assert_array_equal(f.color, rgb[:, :, ::-1])
+        np.testing.assert_allclose(f.depth, np.where(dep == 0, np.nan, dep * 0.001))
