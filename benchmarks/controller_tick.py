@@ -15,9 +15,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from controllers.base import CartesianReference, RobotState
 from controllers.robot_model import NEUTRAL_Q, PandaModel
-from framework.registry import CONTROLLERS
+from framework.core.controller import CartesianReference, RobotState
+from framework.core.registry import CONTROLLERS
 
 TICKS = 5000
 DT = 1e-3

@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from framework.keypoint_tracks import save_tracks
+from framework.core.keypoint_tracks import save_tracks
 from learning.learn import learn_subject
 from perception.extraction import ExtractionSettings
 from perception.pipeline import extract_recording

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.config import load_config
+from framework.core.config import load_config
 from sim.episode import simulate
 from sim.setup import build_scene
 from sim.world import ROBOT_NAMES, SawingWorld

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from framework.app.executor import PoolExecutor, SerialExecutor, make_executor
 from framework.app.runner import run_sweep
-from framework.config import load_config
+from framework.core.config import load_config
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 POINTS = 16

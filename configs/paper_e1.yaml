@@ -1,5 +1,5 @@
 # E1 under the paper's robot set-up: the saw held by soft hands (world.grasp: soft-hand, the
-# defaults of framework.config.schema.SoftHandGraspConfig), each robot planning from its own
+# defaults of framework.core.config.schema.SoftHandGraspConfig), each robot planning from its own
 # pose at contact (task.stroke_start: each_hand); K_y = 800 N/m, K_x = 0 on both
 # robots; K_z ∈ {0, 800} N/m × desired F_z ∈ {−4, −8, −10} N (6 runs).
 # Paper (Fig. 9): with K_z = 0 the z error grows with |F_z| (0.08 m in stable runs) and at

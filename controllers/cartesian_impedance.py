@@ -18,13 +18,17 @@ import pydantic
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
 from controllers.arm_dynamics import compute_arm_dynamics, pinocchio_pass
-from controllers.base import CartesianReference, Controller, ControllerDiagnostics, RobotState
 from controllers.energy_tank import EnergyTank
 from controllers.impedance_law import ImpedanceOutput
 from controllers.impedance_tick import TickBuffers, TickSettings, impedance_tick
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
 from controllers.torque_qp import QPSolution, TorqueQP, TorqueQPSolver
-from framework.registry import CONTROLLERS
+from framework.core.controller import (
+    CartesianReference,
+    Controller,
+    ControllerDiagnostics,
+    RobotState,
+)
 
 
 class EnergyTankParams(pydantic.BaseModel):
@@ -68,7 +72,7 @@ class QPImpedanceParams(ImpedanceParams):
 
 class ImpedanceTickRecord(NamedTuple):
     """What the last :meth:`compute` of a built-in controller did (tests and debugging; the
-    framework reads :meth:`~controllers.base.Controller.diagnostics`).
+    framework reads :meth:`~framework.core.controller.Controller.diagnostics`).
 
     Attributes:
         law: The impedance law's output (errors, wrench, damping, unconstrained torque).
@@ -241,7 +245,6 @@ def _floats(a) -> np.ndarray:
     return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
 
 
-@CONTROLLERS.register("impedance")
 class CartesianImpedanceController(_ImpedanceBase):
     """The impedance law with per-joint torque and torque-rate saturation."""
 
@@ -253,7 +256,6 @@ class CartesianImpedanceController(_ImpedanceBase):
         return self._finish(tau, law, stiffness, applied, None)
 
 
-@CONTROLLERS.register("qp-impedance")
 class QPImpedanceController(_ImpedanceBase):
     """The impedance law projected onto the torque, torque-rate and joint limits by a QP."""
 

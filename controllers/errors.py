@@ -1,8 +1,8 @@
-"""Errors of the controllers package (all :class:`framework.errors.StiffcastError`)."""
+"""Errors of the controllers package (all :class:`framework.core.errors.StiffcastError`)."""
 
 from __future__ import annotations
 
-from framework.errors import StiffcastError
+from framework.core.errors import StiffcastError
 
 
 class ControllerError(StiffcastError):

@@ -30,7 +30,6 @@ import numpy as np
 from numba import njit
 
 from controllers.arm_dynamics import ArmDynamics
-from controllers.base import CartesianReference
 from controllers.so3 import orientation_error
 from controllers.spd_linalg import (
     cholesky_solve,
@@ -40,6 +39,7 @@ from controllers.spd_linalg import (
     spd_sqrt,
     triangular_inverse,
 )
+from framework.core.controller import CartesianReference
 
 
 def damping_matrix(stiffness: np.ndarray, inertia: np.ndarray, zeta: float) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from controllers.robot_model import PandaModel
-from framework.errors import StiffcastError
+from framework.core.errors import StiffcastError
 
 
 class InverseKinematicsError(StiffcastError):

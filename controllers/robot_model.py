@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from framework.errors import RobotModelError
-from framework.npz_io import write_atomic
+from framework.core.errors import RobotModelError
+from framework.core.npz_io import write_atomic
 
 #: Joint torque limits of the Panda [N·m] (Franka datasheet).
 PANDA_TORQUE_LIMITS = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])

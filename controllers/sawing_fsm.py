@@ -28,9 +28,9 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from controllers.base import CartesianReference
 from controllers.errors import ControllerError
 from controllers.trajectory import QuinticSegment, SegmentSequence, stroke_sequence
+from framework.core.controller import CartesianReference
 
 
 @njit(cache=True)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from framework.keypoint_tracks import KeypointTracks
+from framework.core.keypoint_tracks import KeypointTracks
 from learning.cds import CDSParameters, CDSResult, cds_stiffness
 from learning.errors import LearningError
 from learning.spd import Representation, encode

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.keypoint_tracks import load_tracks
+from framework.core.keypoint_tracks import load_tracks
 from learning.cds import CDSParameters
 from learning.demonstrations import TrainingSet, training_set
 from learning.gmr import FitReport, fit_gmm

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.npz_io import (
+from framework.core.npz_io import (
     DataFileError,
     read_npz,
     real_array,

@@ -36,9 +36,8 @@ import pydantic
 from numba import njit
 from pydantic import NonNegativeFloat, PositiveFloat
 
-from framework.config.loader import ConfigPath
-from framework.registry import STIFFNESS_SOURCES
-from framework.stiffness.base import SourceContext, StiffnessSource
+from framework.core.config.loader import ConfigPath
+from framework.core.stiffness_source import SourceContext, StiffnessSource
 from learning.model_file import load_model
 from learning.spd import decode
 
@@ -126,7 +125,6 @@ class GmrCdsParams(pydantic.BaseModel):
         return self
 
 
-@STIFFNESS_SOURCES.register("gmr-cds")
 class GmrCdsStiffness(StiffnessSource):
     """Learned CDS stiffness (module docstring); ``model`` is loaded at construction."""
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from framework.input_limits import parse_yaml, regular_file, short
+from framework.core.input_limits import parse_yaml, regular_file, short
 from perception.errors import PerceptionError
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from framework.errors import StiffcastError
+from framework.core.errors import StiffcastError
 
 
 class PerceptionError(StiffcastError):

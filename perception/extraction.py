@@ -53,7 +53,7 @@ from numba import njit
 from pydantic import NonNegativeFloat, NonNegativeInt, PositiveFloat
 from tqdm import tqdm
 
-from framework.keypoint_tracks import KeypointTracks, SubjectTrack
+from framework.core.keypoint_tracks import KeypointTracks, SubjectTrack
 from perception.anthropometry import disagreement, fuse, implied_height, segment_length_priors
 from perception.arm_model import ArmRecording
 from perception.camera import CameraPose, Intrinsics

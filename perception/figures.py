@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from framework.keypoint_tracks import KeypointTracks
+from framework.core.keypoint_tracks import KeypointTracks
 
 COLOURS = {"shoulder": "tab:blue", "elbow": "tab:red", "wrist": "tab:purple"}
 

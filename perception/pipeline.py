@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from framework.keypoint_tracks import KeypointTracks
+from framework.core.keypoint_tracks import KeypointTracks
 from perception.anthropometry import HEIGHT_RANGE
 from perception.camera import load_camera_pose, read_yaml_mapping
 from perception.errors import PerceptionError

@@ -17,38 +17,15 @@ rows shoulder, elbow, wrist of (u [px], v [px], confidence), NaN u, v where miss
 
 from __future__ import annotations
 
-import abc
-from typing import ClassVar
-
 import numpy as np
 import pydantic
 
-from framework.registry import POSE_BACKENDS
+from framework.core.pose_backend import PoseBackend
+from framework.core.registry import POSE_BACKENDS
 from perception.errors import PerceptionError
 from perception.openpose import people_arms
 
 MEDIAPIPE_ARM = {"left": (11, 13, 15), "right": (12, 14, 16)}
-
-
-class PoseBackend(abc.ABC):
-    """Detects the people of a frame; ``regions`` maps subject → last image position [px]."""
-
-    Params: ClassVar[type[pydantic.BaseModel]]
-    #: False when :meth:`detect` never reads ``frame.color`` (the reader then skips decoding it).
-    uses_color: ClassVar[bool] = True
-
-    def __init__(self, params: pydantic.BaseModel):
-        self.params = params
-
-    @abc.abstractmethod
-    def detect(self, frame, regions: dict[str, np.ndarray]) -> list[dict[str, np.ndarray]]: ...
-
-    def detect_all(self, frame) -> list[dict[str, np.ndarray]]:
-        """Every person in the whole frame, with no prior on where they are."""
-        return self.detect(frame, {})
-
-    def close(self) -> None:  # noqa: B027 — optional hook
-        """Release models or files."""
 
 
 def make_backend(name: str, params: dict | None = None) -> PoseBackend:
@@ -57,7 +34,7 @@ def make_backend(name: str, params: dict | None = None) -> PoseBackend:
     Raises:
         ConfigError: (exit code 2) naming each bad key as ``backend.<key>``.
     """
-    from framework.config.loader import validated
+    from framework.core.config.loader import validated
 
     cls = POSE_BACKENDS.get(name)
     return cls(
@@ -70,7 +47,6 @@ class OpenPoseParams(pydantic.BaseModel):
     threshold: float = pydantic.Field(0.1, ge=0.0, le=1.0)
 
 
-@POSE_BACKENDS.register("openpose")
 class OpenPoseJsonBackend(PoseBackend):
     Params = OpenPoseParams
     uses_color = False
@@ -131,7 +107,6 @@ def mediapipe_arms(
     return arms
 
 
-@POSE_BACKENDS.register("mediapipe")
 class MediaPipeBackend(PoseBackend):
     Params = MediaPipeParams
 

@@ -36,7 +36,6 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -44,7 +43,8 @@ import cv2
 import numpy as np
 import yaml
 
-from framework.input_limits import parse_json, regular_file, short
+from framework.core.input_limits import parse_json, regular_file, short
+from framework.core.pose_backend import Frame
 from perception.camera import CameraPose, Intrinsics, load_camera_pose, load_intrinsics
 from perception.errors import PerceptionError
 from perception.openpose import people_arms
@@ -54,26 +54,6 @@ DECODE_WORKERS = 2
 READ_AHEAD = 2
 #: Most people one OpenPose frame may list (a crowd scene has a few dozen).
 MAX_PEOPLE = 100
-
-
-@dataclass
-class Frame:
-    """One paired colour + depth frame.
-
-    Attributes:
-        index: Colour frame number.
-        t: Colour timestamp [s].
-        color: (H, W, 3) uint8 BGR; ``None`` when the reader was told the backend does not
-            use colour (``PoseBackend.uses_color``).
-        depth: (H, W) float [m], NaN where the sensor gave no depth.
-        openpose: Parsed OpenPose JSON of this frame, if the recording has it.
-    """
-
-    index: int
-    t: float
-    color: np.ndarray | None
-    depth: np.ndarray
-    openpose: dict | None = None
 
 
 class Recording(Protocol):

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from framework.keypoint_tracks import KeypointTracks, SubjectTrack
+from framework.core.keypoint_tracks import KeypointTracks, SubjectTrack
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from framework.keypoint_tracks import KeypointTracks, SubjectTrack, save_tracks
+from framework.core.keypoint_tracks import KeypointTracks, SubjectTrack, save_tracks
 from perception.camera import TYPICAL_INTRINSICS, CameraPose, Intrinsics
 from perception.depth_sensor import SENSORS
 from perception.openpose import BODY25_ARM, person_json

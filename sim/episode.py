@@ -31,14 +31,19 @@ import numpy as np
 from numba import njit
 from tqdm import tqdm
 
-from controllers.base import CartesianReference, Controller, ControllerDiagnostics, RobotState
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
 from controllers.sawing_fsm import Phase, SawingFSM, SawReference
-from framework.compile_notice import compile_notice
-from framework.config.loader import LoadedConfig
-from framework.errors import StiffcastError
-from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
-from framework.stiffness.base import SourceContext, StiffnessSource
+from framework.core.compile_notice import compile_notice
+from framework.core.config.loader import LoadedConfig
+from framework.core.controller import (
+    CartesianReference,
+    Controller,
+    ControllerDiagnostics,
+    RobotState,
+)
+from framework.core.errors import StiffcastError
+from framework.core.registry import CONTROLLERS, STIFFNESS_SOURCES
+from framework.core.stiffness_source import SourceContext, StiffnessSource
 from sim.episode_log import PHASE_INDEX, EpisodeLog
 from sim.measured import add_measured_forces
 from sim.metrics import compute_metrics

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from controllers.sawing_fsm import Phase
-from framework.config.loader import sweep_label
+from framework.core.config.loader import sweep_label
 from sim.episode_log import PHASE_INDEX
 
 STYLE = {"A": {"color": "tab:red", "linestyle": "-"}, "B": {"color": "k", "linestyle": "--"}}

@@ -38,7 +38,7 @@ import pinocchio as pin
 from numba import njit
 
 from controllers.so3 import jlog3, log3
-from framework.config.schema import SoftHandGraspConfig
+from framework.core.config.schema import SoftHandGraspConfig
 from sim._pybullet import p, xyzw
 
 

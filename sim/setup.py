@@ -10,7 +10,7 @@ import pinocchio as pin
 from controllers.inverse_kinematics import solve_pose
 from controllers.robot_model import PandaModel, base_placement
 from controllers.sawing_fsm import SawingPlan, planned_strokes, sample_strokes
-from framework.config.schema import ExperimentConfig
+from framework.core.config.schema import ExperimentConfig
 from sim.world import ROBOT_NAMES, SawGeometry
 
 
@@ -29,7 +29,7 @@ class Scene:
         planned_paths: Each robot's planned TCP positions (N, 3) [m] in W over the saw phase:
             the strokes started at the contact height, the saw level, shifted by the robot's
             goal offset (what the stiffness sources are told,
-            :attr:`framework.stiffness.base.SourceContext.planned_path`).
+            :attr:`framework.core.stiffness_source.SourceContext.planned_path`).
         goal_offsets: Each robot's planner goal error [m] (3,) in W (``task.goal_offset``).
     """
 

@@ -34,7 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from controllers.robot_model import locked_panda_urdf
-from framework.config.schema import ExperimentConfig
+from framework.core.config.schema import ExperimentConfig
 from sim._pybullet import p, xyzw
 from sim.grasp import build_grasp
 

@@ -6,7 +6,6 @@ import os
 import textwrap
 from pathlib import Path
 
-import numpy as np
 import pytest
 from hypothesis import settings
 
@@ -33,28 +32,49 @@ BASE_CONFIG = textwrap.dedent(
 )
 
 
+ZERO_TORQUE_MODULE = """\
+import numpy as np
+import pydantic
+
+from framework.core.controller import Controller
+
+
+class ZeroTorqueParams(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="forbid")
+    gain: float = pydantic.Field(default=1.0, ge=0.0)
+
+
+class ZeroTorque(Controller):
+    Params = ZeroTorqueParams
+
+    def compute(self, state, reference, stiffness):
+        return np.zeros(7)
+"""
+
+
 @pytest.fixture
-def zero_torque_controller(monkeypatch):
-    """Register a trivial controller plugin named ``test-zero-torque`` for this test only."""
-    import pydantic
+def zero_torque_controller(tmp_path_factory, monkeypatch):
+    """A trivial controller plugin ``test-zero-torque``, installed for this test only the way
+    every plugin is: a module and a distribution declaring it as an entry point."""
+    import sys
 
-    from controllers.base import Controller
-    from framework.registry import CONTROLLERS
+    from framework.core.registry import CONTROLLERS
 
-    class ZeroTorqueParams(pydantic.BaseModel):
-        model_config = pydantic.ConfigDict(extra="forbid")
-        gain: float = pydantic.Field(default=1.0, ge=0.0)
-
-    class ZeroTorque(Controller):
-        Params = ZeroTorqueParams
-
-        def compute(self, state, reference, stiffness):
-            return np.zeros(7)
-
-    CONTROLLERS.names()  # load built-ins and entry points first
-    monkeypatch.setitem(CONTROLLERS._classes, "test-zero-torque", ZeroTorque)
-    monkeypatch.setitem(CONTROLLERS._origins, "test-zero-torque", "built-in tests")
-    return ZeroTorque
+    folder = tmp_path_factory.mktemp("plugin")
+    (folder / "stiffcast_zero_torque.py").write_text(ZERO_TORQUE_MODULE)
+    dist = folder / "stiffcast_zero_torque-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: stiffcast-zero-torque\nVersion: 1.0\n"
+    )
+    (dist / "entry_points.txt").write_text(
+        "[stiffcast.controllers]\ntest-zero-torque = stiffcast_zero_torque:ZeroTorque\n"
+    )
+    monkeypatch.syspath_prepend(str(folder))
+    CONTROLLERS.refresh()
+    yield CONTROLLERS.get("test-zero-torque")
+    CONTROLLERS.refresh()
+    sys.modules.pop("stiffcast_zero_torque", None)
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ import math
 import os
 from pathlib import Path
 
-from framework.errors import StiffcastError
+from framework.core.errors import StiffcastError
 
 
 class ArgumentError(StiffcastError):

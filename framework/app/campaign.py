@@ -1,6 +1,6 @@
 """``stiffcast campaign FILE``: a randomised fault campaign of episodes, on any executor.
 
-The config's ``campaign:`` block (:class:`framework.config.schema.CampaignConfig`) says how many
+The config's ``campaign:`` block (:class:`framework.core.config.schema.CampaignConfig`) says how many
 episodes, a seed, and what to draw. Episode i draws from its own generator
 ``numpy.random.default_rng([seed, i])`` — so an episode's values do not depend on how many
 episodes run or in which order — in this order: a variant (uniformly, if any; it sets its
@@ -37,9 +37,13 @@ from framework.app.runner import (
     simulation_backend,
     write_json_atomic,
 )
-from framework.config.loader import LoadedConfig, apply_override, validate
-from framework.config.schema import CampaignConfig, DistributionConfig, ImpulseDistributionConfig
-from framework.errors import ConfigError
+from framework.core.config.loader import LoadedConfig, apply_override, validate
+from framework.core.config.schema import (
+    CampaignConfig,
+    DistributionConfig,
+    ImpulseDistributionConfig,
+)
+from framework.core.errors import ConfigError
 
 #: ``metrics.json`` counters of what reached the joints (all zero in a healthy campaign), and
 #: the ticks on which a controller reported its QP infeasible.

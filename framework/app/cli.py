@@ -1,6 +1,6 @@
 """The ``stiffcast`` command line.
 
-Every command returns an exit code of :data:`framework.errors.EXIT_CODES`: 0 success, 1 the
+Every command returns an exit code of :data:`framework.core.errors.EXIT_CODES`: 0 success, 1 the
 work ran and its outcome is a failure (an episode's fault), 2 invalid input, 3 a crash (an
 internal error — a bug: "please report" — or the environment failing mid-run), 130 interrupted.
 Errors are printed as one line without a traceback; set ``STIFFCAST_DEBUG=1`` to see one. The commands live in :mod:`framework.app.commands`.
@@ -13,7 +13,7 @@ import os
 import sys
 
 from framework.app.commands import experiments, learning, perception
-from framework.errors import StiffcastError
+from framework.core.errors import StiffcastError
 
 
 def build_parser() -> argparse.ArgumentParser:

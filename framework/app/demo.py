@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from framework.bundled import configs_dir, data_dir
-from framework.errors import StiffcastError
-from framework.npz_io import write_atomic
+from framework.core.errors import StiffcastError
+from framework.core.npz_io import write_atomic
 
 #: The demo runs short versions of the experiments: 3 strokes instead of 6.
 SHORT = ("task.strokes=3", "duration=10.0")
@@ -34,7 +34,7 @@ def _stage_robot_model(demo: DemoRun) -> str:
 
 
 def _stage_configs(demo: DemoRun) -> str:
-    from framework.config import load_config
+    from framework.core.config import load_config
 
     names = []
     for f in sorted(configs_dir().glob("*.yaml")):
@@ -87,7 +87,7 @@ def _stage_perception(demo: DemoRun) -> str:
 
 def _stage_learning(demo: DemoRun) -> str:
     """The bundled demonstration → CDS → GMM/GMR models of A and B, with their figures."""
-    from framework.keypoint_tracks import load_tracks
+    from framework.core.keypoint_tracks import load_tracks
     from learning.figures import draw_axis_profiles, draw_ellipses
     from learning.learn import learn_subject
 
@@ -109,7 +109,7 @@ def _stage_learning(demo: DemoRun) -> str:
 
 def _stage_e1(demo: DemoRun) -> str:
     from framework.app.runner import run_sweep
-    from framework.config import load_config
+    from framework.core.config import load_config
 
     config = load_config(configs_dir() / "e1_stiffness_z.yaml", SHORT)
     result = run_sweep(config, progress=demo.progress, root=demo.output)
@@ -119,7 +119,7 @@ def _stage_e1(demo: DemoRun) -> str:
 
 def _stage_e2_constant(demo: DemoRun) -> str:
     from framework.app.runner import run_experiment
-    from framework.config import load_config
+    from framework.core.config import load_config
 
     config = load_config(configs_dir() / "e2_constant_y.yaml", SHORT)
     result = run_experiment(config, progress=demo.progress, root=demo.output)
@@ -131,8 +131,8 @@ def _stage_e2_constant(demo: DemoRun) -> str:
 def _stage_e2_learned(demo: DemoRun) -> str:
     """E2b with the models the learning stage wrote; its roles drawn beside E2a's."""
     from framework.app.runner import run_experiment
-    from framework.config import load_config
-    from framework.npz_io import read_npz
+    from framework.core.config import load_config
+    from framework.core.npz_io import read_npz
     from sim.figures import draw_role_comparison
 
     if not demo.models:

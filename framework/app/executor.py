@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Protocol
 
-from framework.errors import StiffcastError
+from framework.core.errors import StiffcastError
 
 EXECUTORS = ("pool", "ray")
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from framework.compile_notice import compile_notice
-from framework.config.loader import LoadedConfig, expand_sweep
+from framework.core.compile_notice import compile_notice
+from framework.core.config.loader import LoadedConfig, expand_sweep
 
 
 @dataclass(frozen=True)

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from framework.config.loader import sweep_label
-from framework.errors import RunError, StiffcastError
-from framework.input_limits import parse_json, regular_file, short
-from framework.metrics_keys import check_metrics
+from framework.core.config.loader import sweep_label
+from framework.core.errors import RunError, StiffcastError
+from framework.core.input_limits import parse_json, regular_file, short
+from framework.core.metrics_keys import check_metrics
 
 COLUMNS = (
     ("run", None),
@@ -124,7 +124,7 @@ def draw_roles(runs: list[Path], path: Path) -> Path:
     one column per run, titled by the run's config ``description`` (or its folder name)."""
     import yaml
 
-    from framework.npz_io import read_npz
+    from framework.core.npz_io import read_npz
     from sim.figures import draw_role_comparison
 
     logs = {}

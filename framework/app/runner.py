@@ -20,9 +20,9 @@ from tqdm import tqdm
 
 from framework.app.executor import Executor, SerialExecutor
 from framework.app.run_store import RunStore
-from framework.config.loader import LoadedConfig, expand_sweep
-from framework.errors import RunError, StiffcastError
-from framework.metrics_keys import check_metrics
+from framework.core.config.loader import LoadedConfig, expand_sweep
+from framework.core.errors import RunError, StiffcastError
+from framework.core.metrics_keys import check_metrics
 
 #: ``backend(loaded, run_dir, progress) -> metrics``; writes ``log.npz`` and ``figures/`` in run_dir.
 Backend = Callable[[LoadedConfig, Path, bool], dict[str, Any]]

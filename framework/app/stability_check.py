@@ -19,8 +19,8 @@ import numpy as np
 from controllers.arm_dynamics import compute_arm_dynamics
 from controllers.stability import SawAxisModel, StabilityReport, analyse, critical_damping
 from framework.app.transfer_check import stiffness_along_plan
-from framework.config.loader import LoadedConfig
-from framework.registry import CONTROLLERS
+from framework.core.config.loader import LoadedConfig
+from framework.core.registry import CONTROLLERS
 
 G = 9.81
 

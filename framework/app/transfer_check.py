@@ -2,10 +2,10 @@
 any simulation.
 
 Each robot's stiffness source is built as the episode builds it (with the planned path in its
-:class:`~framework.stiffness.base.SourceContext`) and queried along that path at the control
+:class:`~framework.core.stiffness_source.SourceContext`) and queried along that path at the control
 rate with the planned timing — so a filtered source (``gmr-cds``) moves as it will on the
 robot. From the two profiles: the fraction of each path inside the demonstrated data (sources
-that can tell, :meth:`~framework.stiffness.base.StiffnessSource.inside_data`), the phase relation of the robots' K_yy (correlation over the
+that can tell, :meth:`~framework.core.stiffness_source.StiffnessSource.inside_data`), the phase relation of the robots' K_yy (correlation over the
 saw phase), and the leader each stroke should have if stiffness alone decides. Both hands
 hold one rigid saw, so they see the same tracking error and share the force in proportion to
 their K_yy; the error is largest in the first half of a stroke, where the saw breaks away
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.config.loader import LoadedConfig
-from framework.registry import STIFFNESS_SOURCES
-from framework.stiffness.base import SourceContext
+from framework.core.config.loader import LoadedConfig
+from framework.core.registry import STIFFNESS_SOURCES
+from framework.core.stiffness_source import SourceContext
 
 ROBOTS = ("A", "B")
 #: Below this fraction of the path inside the demonstrated data, ``validate`` warns.

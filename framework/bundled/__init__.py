@@ -17,7 +17,7 @@ import shutil
 from importlib import resources
 from pathlib import Path
 
-from framework.errors import StiffcastError
+from framework.core.errors import StiffcastError
 
 
 def _folder(package: str) -> Path:

@@ -1,5 +1,2 @@
-"""Stiffness sources: where each robot's 3×3 translational stiffness comes from, tick by tick."""
-
-from framework.stiffness.base import SourceContext, StiffnessSource, check_stiffness_matrix
-
-__all__ = ["SourceContext", "StiffnessSource", "check_stiffness_matrix"]
+"""The framework's own stiffness source, ``constant`` (the contract is
+:mod:`framework.core.stiffness_source`)."""

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pydantic
 
-from framework.registry import STIFFNESS_SOURCES
-from framework.stiffness.base import SourceContext, StiffnessSource, check_stiffness_matrix
+from framework.core.stiffness_source import SourceContext, StiffnessSource, check_stiffness_matrix
 
 Row = tuple[float, float, float]
 
@@ -37,7 +36,6 @@ class ConstantStiffnessParams(pydantic.BaseModel):
         return np.array(self.matrix, dtype=float)
 
 
-@STIFFNESS_SOURCES.register("constant")
 class ConstantStiffness(StiffnessSource):
     """K(x, t) = K₀, a symmetric positive semidefinite matrix from the config."""
 

@@ -20,7 +20,6 @@ from hypothesis import strategies as st
 from scipy.linalg import expm, sqrtm
 from scipy.optimize import linprog, nnls
 
-from controllers.base import CartesianReference, RobotState
 from controllers.cartesian_impedance import (
     CartesianImpedanceController,
     ImpedanceParams,
@@ -28,6 +27,7 @@ from controllers.cartesian_impedance import (
     QPImpedanceParams,
 )
 from controllers.robot_model import PandaModel
+from framework.core.controller import CartesianReference, RobotState
 
 DT = 1e-3
 

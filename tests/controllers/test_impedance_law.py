@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers.arm_dynamics import compute_arm_dynamics
-from controllers.base import CartesianReference
 from controllers.impedance_law import (
     ImpedanceGains,
     damping_matrix,
@@ -16,6 +15,7 @@ from controllers.impedance_law import (
     orientation_error,
 )
 from controllers.robot_model import NEUTRAL_Q
+from framework.core.controller import CartesianReference
 from tests.controllers.conftest import random_q
 
 

@@ -7,11 +7,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers.arm_dynamics import compute_arm_dynamics
-from controllers.base import CartesianReference, RobotState
 from controllers.joint_limits import AccelerationBounds, joint_acceleration_bounds
 from controllers.robot_model import PANDA_TORQUE_LIMITS, PandaModel
 from controllers.torque_qp import TorqueQPSolver, build_torque_qp, torque_box
-from framework.registry import CONTROLLERS
+from framework.core.controller import CartesianReference, RobotState
+from framework.core.registry import CONTROLLERS
 
 DT = 1e-3
 PANDA = PandaModel.load()

@@ -2,8 +2,8 @@ from __future__ import annotations
 
 import pytest
 
-from framework.config import expand_sweep, load_config
-from framework.errors import ConfigError
+from framework.core.config import expand_sweep, load_config
+from framework.core.errors import ConfigError
 
 
 def write(tmp_path, name, text):

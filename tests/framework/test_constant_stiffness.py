@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from framework.registry import STIFFNESS_SOURCES
-from framework.stiffness.base import SourceContext, check_stiffness_matrix
+from framework.core.registry import STIFFNESS_SOURCES
+from framework.core.stiffness_source import SourceContext, check_stiffness_matrix
 
 CTX = SourceContext("A", Path("."), 1e-3)
 
@@ -67,7 +67,7 @@ def test_the_optional_contracts_have_declared_defaults(config_file):
     that is not learned says it cannot tell (None), a controller without a damping design gets
     ζ = 1, and the check says it assumed it."""
     from framework.app.stability_check import format_rows, stability_along_stroke
-    from framework.config import load_config
+    from framework.core.config import load_config
 
     cls = STIFFNESS_SOURCES.get("constant")
     source = cls(

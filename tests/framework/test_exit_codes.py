@@ -1,4 +1,4 @@
-"""One meaning per exit code, whatever the command (``framework.errors.EXIT_CODES``): 0 success,
+"""One meaning per exit code, whatever the command (``framework.core.errors.EXIT_CODES``): 0 success,
 1 the work ran and an episode ended in a fault, 2 invalid input, 3 a crash.
 
 The simulator is replaced by a stand-in (``sim.episode.run_episode``) whose episodes end as
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from framework.app.cli import main
-from framework.errors import EXIT_CODES
+from framework.core.errors import EXIT_CODES
 from tests.framework.test_run_store import fake_metrics
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

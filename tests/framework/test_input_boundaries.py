@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from framework.app.cli import main
-from framework.npz_io import read_npz
+from framework.core.npz_io import read_npz
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIGS = REPO / "configs"

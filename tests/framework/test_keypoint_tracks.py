@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from framework.keypoint_tracks import KEYPOINTS, TracksFileError, load_tracks, save_tracks
+from framework.core.keypoint_tracks import KEYPOINTS, TracksFileError, load_tracks, save_tracks
 from learning.cds import CDSParameters
 from learning.demonstrations import training_set
 from perception.synthetic_motion import SawingMotionSpec, synthesize_sawing

@@ -33,7 +33,7 @@ def tree(tmp_path: Path) -> Path:
 @pytest.mark.parametrize(
     ("module", "line", "contract"),
     [
-        ("framework/errors.py", "import sim.world", "framework's core imports none"),
+        ("framework/core/errors.py", "import sim.world", "framework's core imports none"),
         ("controllers/trajectory.py", "import learning.gmr", "independent of each other"),
         ("learning/cds.py", "from sim import episode", "neither sim nor framework.app"),
         ("controllers/so3.py", "import pybullet", "only sim touches PyBullet"),

@@ -11,8 +11,8 @@ import pytest
 from framework.app.campaign import draw_episode, run_campaign
 from framework.app.executor import PoolExecutor, RayExecutor, SerialExecutor, make_executor
 from framework.app.runner import run_sweep
-from framework.config import load_config
-from framework.errors import StiffcastError
+from framework.core.config import load_config
+from framework.core.errors import StiffcastError
 from tests.framework.test_run_store import backend as fake_backend
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from markdown_it import MarkdownIt
 
-from framework.config import load_config
+from framework.core.config import load_config
 from tests.sim.test_plugins_in_episodes import forget_readme_plugins, install_readme_plugins
 
 REPO = Path(__file__).resolve().parents[2]

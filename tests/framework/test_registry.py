@@ -4,18 +4,17 @@ import sys
 import textwrap
 
 import numpy as np
-import pydantic
 import pytest
 
-from framework.errors import PluginError, UnknownPluginError
-from framework.registry import STIFFNESS_SOURCES, Registry
-from framework.stiffness.base import SourceContext, StiffnessSource
+from framework.core.errors import PluginError, UnknownPluginError
+from framework.core.registry import REGISTRIES, STIFFNESS_SOURCES
+from framework.core.stiffness_source import SourceContext
 
 PLUGIN_MODULE = textwrap.dedent(
     """\
     import numpy as np
     import pydantic
-    from framework.stiffness.base import StiffnessSource
+    from framework.core.stiffness_source import StiffnessSource
 
     class Params(pydantic.BaseModel):
         model_config = pydantic.ConfigDict(extra="forbid")
@@ -30,7 +29,7 @@ PLUGIN_MODULE = textwrap.dedent(
 
 
 def _make_distribution(tmp_path, name, entry_points_txt, module_name=None, module_text=None):
-    dist = tmp_path / f"{name}-1.0.dist-info"
+    dist = tmp_path / f"{name.replace('-', '_')}-1.0.dist-info"  # the wheel spec's folder name
     dist.mkdir()
     (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 1.0\n")
     (dist / "entry_points.txt").write_text(entry_points_txt)
@@ -104,39 +103,65 @@ def test_entry_point_duplicating_builtin_is_rejected(plugin_path):
         STIFFNESS_SOURCES.names()
 
 
-def _fresh_registry() -> Registry:
-    return Registry(
-        "stiffness source", "stiffcast.none", "framework.stiffness.base:StiffnessSource", ()
-    )
-
-
-def test_decorator_rejects_duplicates_and_non_plugins():
-    registry = _fresh_registry()
-
-    class P(pydantic.BaseModel):
-        pass
-
-    @registry.register("one")
-    class One(StiffnessSource):
-        Params = P
-
-        def stiffness(self, position, t):
-            return np.eye(3)
-
-    assert registry.get("one") is One
-
-    with pytest.raises(PluginError, match="duplicate"):
-
-        @registry.register("one")
-        class Other(One):
-            pass
-
-    with pytest.raises(PluginError, match="not a subclass"):
-        registry.register("two")(dict)
+NOT_PLUGINS = textwrap.dedent(
+    """\
+    import numpy as np
+    from framework.core.stiffness_source import StiffnessSource
 
     class NoParams(StiffnessSource):
         def stiffness(self, position, t):
             return np.eye(3)
+    """
+)
 
-    with pytest.raises(PluginError, match="Params"):
-        registry.register("three")(NoParams)
+
+def test_an_entry_point_that_is_not_a_plugin_is_refused_naming_it(plugin_path):
+    _make_distribution(
+        plugin_path,
+        "stiffcast-test-plugin",
+        "[stiffcast.stiffness_sources]\nno-params = stiffcast_test_plugin:NoParams\n"
+        "not-a-class = stiffcast_test_plugin:np\n",
+        "stiffcast_test_plugin",
+        NOT_PLUGINS,
+    )
+    STIFFNESS_SOURCES.refresh()
+    with pytest.raises(PluginError, match=r"'no-params'.*no pydantic 'Params'"):
+        STIFFNESS_SOURCES.get("no-params")
+    with pytest.raises(PluginError, match=r"'not-a-class'.*not a subclass of .*StiffnessSource"):
+        STIFFNESS_SOURCES.get("not-a-class")
+
+
+def test_the_built_ins_are_stiffcasts_own_entry_points_and_every_plugin_class_is_one():
+    """One way in: each built-in plugin is declared in pyproject.toml and listed as built-in;
+    no plugin class of the project's packages is left undeclared."""
+    import importlib
+    import inspect
+    import pkgutil
+    import tomllib
+    from pathlib import Path
+
+    import controllers
+    import framework.stiffness
+    import learning
+    import perception
+
+    root = Path(__file__).resolve().parents[2]
+    declared = tomllib.loads((root / "pyproject.toml").read_text())["project"]["entry-points"]
+    found = set()
+    for registry in REGISTRIES.values():
+        infos = {i.name: i.origin for i in registry.infos()}
+        for name, value in declared[registry.group].items():
+            assert infos[name] == f"built-in {value}"
+            module, _, attr = value.partition(":")
+            assert registry.get(name) is getattr(importlib.import_module(module), attr)
+            found.add(registry.get(name))
+    classes = set()
+    for package in (controllers, learning, perception, framework.stiffness):
+        for info in pkgutil.iter_modules(package.__path__, package.__name__ + "."):
+            module = importlib.import_module(info.name)
+            for _, cls in inspect.getmembers(module, inspect.isclass):
+                concrete = not inspect.isabstract(cls) and not cls.__name__.startswith("_")
+                bases = tuple(r.base for r in REGISTRIES.values())
+                if issubclass(cls, bases) and concrete and cls.__module__ == info.name:
+                    classes.add(cls)
+    assert classes == found

@@ -7,9 +7,9 @@ import pytest
 
 from framework.app.run_store import RunStore
 from framework.app.runner import run_experiment, run_sweep
-from framework.config import load_config
-from framework.errors import RunError
-from framework.metrics_keys import check_metrics
+from framework.core.config import load_config
+from framework.core.errors import RunError
+from framework.core.metrics_keys import check_metrics
 
 
 def fake_metrics(value: float) -> dict:

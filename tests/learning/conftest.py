@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from framework.keypoint_tracks import save_tracks
+from framework.core.keypoint_tracks import save_tracks
 from perception.synthetic_motion import SawingMotionSpec, synthesize_sawing
 
 

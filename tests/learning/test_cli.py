@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from framework.npz_io import read_npz
+from framework.core.npz_io import read_npz
 from tests.framework.test_cli import stiffcast
 
 

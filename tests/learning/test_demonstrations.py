@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from framework.keypoint_tracks import KeypointTracks, SubjectTrack, load_tracks
+from framework.core.keypoint_tracks import KeypointTracks, SubjectTrack, load_tracks
 from learning.cds import CDSParameters
 from learning.demonstrations import segment_strokes, training_set
 from learning.errors import LearningError

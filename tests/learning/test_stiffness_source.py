@@ -6,8 +6,8 @@ import numpy as np
 import pydantic
 import pytest
 
-from framework.registry import STIFFNESS_SOURCES
-from framework.stiffness.base import SourceContext
+from framework.core.registry import STIFFNESS_SOURCES
+from framework.core.stiffness_source import SourceContext
 from learning.errors import ModelFileError
 from learning.spd import decode
 

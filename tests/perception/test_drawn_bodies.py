@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.keypoint_tracks import load_tracks
+from framework.core.keypoint_tracks import load_tracks
 from perception.pipeline import extract_recording
 from perception.synthetic_recording import draw_render_spec, write_synthetic_recording
 

@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from framework.keypoint_tracks import load_tracks
+from framework.core.keypoint_tracks import load_tracks
 from perception.errors import PerceptionError
 from perception.extraction import IdentityTracker, SubjectSeed, fill_gaps, window_depths
 from perception.pipeline import extract_recording
@@ -272,7 +272,7 @@ def test_a_gap_of_several_frames_is_filled_by_the_arm_model_and_marked(recording
         assert error.max() < 0.03, kp
     upper = np.linalg.norm(b.elbow[list(gap)] - b.shoulder[list(gap)], axis=1)
     np.testing.assert_allclose(upper, lengths["upper_arm"][0], rtol=0.05)  # smoothing aside
-    from framework.keypoint_tracks import save_tracks
+    from framework.core.keypoint_tracks import save_tracks
 
     again = load_tracks(save_tracks(tracks, tmp_path / "tracks.npz")).subjects["B"]
     np.testing.assert_array_equal(again.filled, b.filled)

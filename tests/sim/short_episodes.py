@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from framework.config import load_config
+from framework.core.config import load_config
 from sim.episode import simulate
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

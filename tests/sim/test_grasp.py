@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from framework.config.schema import SoftHandGraspConfig
+from framework.core.config.schema import SoftHandGraspConfig
 from sim._pybullet import p
 from sim.grasp import CouplingGains, FrameMotion, SoftHandGrasp, coupling_wrench
 from sim.world import _Client

@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers.base import CartesianReference, RobotState
 from controllers.robot_model import PandaModel, base_placement
 from controllers.sawing_fsm import Phase
-from framework.registry import CONTROLLERS
+from framework.core.controller import CartesianReference, RobotState
+from framework.core.registry import CONTROLLERS
 from sim.episode_log import PHASE_INDEX
 from sim.measured import disagreements, tcp_wrench_from_torque
 from sim.single_arm import SingleArmWorld

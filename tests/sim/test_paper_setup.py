@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.config import load_config
+from framework.core.config import load_config
 from tests.sim.short_episodes import CONFIGS, assert_limits_respected, episode
 
 pytestmark = pytest.mark.slow

@@ -1,6 +1,6 @@
 """Third-party plugins, installed as distributions through entry points, in real episodes.
 
-The controller below is written from the README's contract alone (``controllers.base``,
+The controller below is written from the README's contract alone (``framework.core.controller``,
 Pinocchio), as a user would: a plain Jᵀ Cartesian impedance with gravity compensation. The
 misbehaving plugins each end in the documented fault or in counted safety interventions —
 never in a traceback — and the torques that reach the joints never break a limit.
@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from framework.config import load_config
-from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
+from framework.core.config import load_config
+from framework.core.registry import CONTROLLERS, STIFFNESS_SOURCES
 from sim.episode import simulate
 from sim.episode_log import nonfinite_values
 from sim.measured import stroke_means
@@ -34,8 +34,8 @@ PLUGIN_MODULE = textwrap.dedent(
     import pinocchio as pin
     import pydantic
 
-    from controllers.base import Controller, ControllerDiagnostics
-    from framework.stiffness.base import StiffnessSource
+    from framework.core.controller import Controller, ControllerDiagnostics
+    from framework.core.stiffness_source import StiffnessSource
 
 
     class JtParams(pydantic.BaseModel):

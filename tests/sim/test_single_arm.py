@@ -6,10 +6,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controllers.base import CartesianReference, RobotState
 from controllers.robot_model import PANDA_TORQUE_LIMITS, PandaModel, base_placement
 from controllers.trajectory import QuinticSegment
-from framework.registry import CONTROLLERS
+from framework.core.controller import CartesianReference, RobotState
+from framework.core.registry import CONTROLLERS
 from sim.single_arm import SingleArmWorld
 
 DT = 1e-3

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from framework.app.transfer_check import stiffness_along_plan, summary_lines, warnings
-from framework.config import load_config
-from framework.keypoint_tracks import save_tracks
+from framework.core.config import load_config
+from framework.core.keypoint_tracks import save_tracks
 from learning.learn import learn_subject
 from sim.episode import simulate
 from sim.metrics import DOMINANCE_MARGIN, alternation_fraction

@@ -18,7 +18,7 @@ def _checked(args: argparse.Namespace):
     """The command's config, loaded and through :func:`~framework.app.preflight.preflight`
     (its warnings printed); (loaded, preflight)."""
     from framework.app.preflight import preflight
-    from framework.config import load_config
+    from framework.core.config import load_config
 
     loaded = load_config(args.file, args.set)
     if getattr(args, "root", None) is None:  # --root was checked by argparse
@@ -69,7 +69,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def _cmd_transfer_check(args: argparse.Namespace) -> int:
     from framework.app.transfer_check import draw, stiffness_along_plan, summary_lines, warnings
-    from framework.config import load_config
+    from framework.core.config import load_config
 
     loaded = load_config(args.file, args.set)
     profiles = stiffness_along_plan(loaded)
@@ -138,7 +138,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     rows = collect_rows([Path(p) for p in args.runs])
     print(table(rows))
     if args.markdown:
-        from framework.npz_io import write_atomic
+        from framework.core.npz_io import write_atomic
 
         text = table(rows, markdown=True) + "\n"
         write_atomic(args.markdown, lambda f: f.write(text.encode("utf-8")))
@@ -153,7 +153,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from framework.registry import REGISTRIES
+    from framework.core.registry import REGISTRIES
 
     for group, registry in REGISTRIES.items():
         print(f"{group} (entry-point group {registry.group}):")
@@ -164,7 +164,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 def _cmd_stability(args: argparse.Namespace) -> int:
     from framework.app.stability_check import format_rows, stability_along_stroke
-    from framework.config import load_config
+    from framework.core.config import load_config
 
     rows, info = stability_along_stroke(load_config(args.file, args.set), samples=args.samples)
     print(format_rows(rows, info))

@@ -14,12 +14,12 @@ from framework.app.arguments import (
     output_file_argument,
     positive_int,
 )
-from framework.errors import StiffcastError
+from framework.core.errors import StiffcastError
 
 
 def _cmd_cds(args: argparse.Namespace) -> int:
-    from framework.keypoint_tracks import load_tracks
-    from framework.npz_io import write_npz
+    from framework.core.keypoint_tracks import load_tracks
+    from framework.core.npz_io import write_npz
     from learning.cds import subject_parameters
     from learning.demonstrations import subject_cds
 
@@ -104,7 +104,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
-    from framework.npz_io import read_npy, write_npy
+    from framework.core.npz_io import read_npy, write_npy
     from learning.model_file import load_model
     from learning.spd import decode
 
@@ -144,7 +144,7 @@ def _queries(array: np.ndarray, path, n_inputs: int) -> np.ndarray:
 
 
 def _cmd_plot_stiffness(args: argparse.Namespace) -> int:
-    from framework.keypoint_tracks import load_tracks
+    from framework.core.keypoint_tracks import load_tracks
     from learning.cds import CDSParameters
     from learning.demonstrations import training_set
     from learning.figures import draw_axis_profiles, draw_ellipses

@@ -39,14 +39,14 @@ def _cmd_synth_demo(args: argparse.Namespace) -> int:
 
 def _key_values(pairs: list[str]) -> dict:
     """``["threshold=0.3", …]`` → ``{"threshold": 0.3}`` (values parsed as YAML)."""
-    from framework.config.loader import parse_override
+    from framework.core.config.loader import parse_override
 
     return dict(parse_override(pair) for pair in pairs)
 
 
 def _cmd_extract(args: argparse.Namespace) -> int:
-    from framework.config.loader import validated
-    from framework.keypoint_tracks import save_tracks
+    from framework.core.config.loader import validated
+    from framework.core.keypoint_tracks import save_tracks
     from perception.extraction import ExtractionSettings
     from perception.pipeline import extract_recording
 
@@ -71,7 +71,7 @@ def _cmd_extract(args: argparse.Namespace) -> int:
         if q.valid == 0 or q.valid < args.min_valid * q.frames
     }
     if short:
-        from framework.errors import OutcomeError
+        from framework.core.errors import OutcomeError
 
         names = ", ".join(f"{n} ({q.valid}/{q.frames})" for n, q in short.items())
         raise OutcomeError(
@@ -107,7 +107,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot_tracks(args: argparse.Namespace) -> int:
-    from framework.keypoint_tracks import load_tracks
+    from framework.core.keypoint_tracks import load_tracks
     from perception.figures import draw_tracks
 
     paths = draw_tracks(load_tracks(args.tracks), Path(args.output))

@@ -13,7 +13,7 @@ import stat
 from pathlib import Path
 from typing import Any
 
-from framework.errors import StiffcastError, short
+from framework.core.errors import StiffcastError, short
 
 __all__ = [
     "InputLimitError",

@@ -4,12 +4,24 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
-from typing import ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
 import pydantic
 
-from controllers.robot_model import PandaModel
+
+class ArmModel(Protocol):
+    """What a controller is given of its arm (the built-in one is
+    ``controllers.robot_model.PandaModel``): the Pinocchio model and data of this arm, base
+    placed in W, its TCP frame and its limits."""
+
+    model: Any  # pinocchio.Model
+    data: Any  # pinocchio.Data
+    ee_frame_id: int  # the TCP frame panda_hand_tcp
+    q_min: np.ndarray  # [rad] (7,)
+    q_max: np.ndarray  # [rad] (7,)
+    dq_max: np.ndarray  # [rad/s] (7,)
+    tau_max: np.ndarray  # [N·m] (7,)
 
 
 @dataclass
@@ -76,7 +88,7 @@ class Controller(abc.ABC):
     The whole contract (the framework calls nothing else and reads nothing else):
 
     * ``Params``: a pydantic model (``extra="forbid"``) of the controller's config ``params``.
-    * ``__init__(params, robot, dt)``: ``robot`` a :class:`~controllers.robot_model.PandaModel`
+    * ``__init__(params, robot, dt)``: ``robot`` an :class:`ArmModel` (a ``PandaModel``)
       (Pinocchio model of this arm, base placed in W; limits), ``dt`` the control period [s].
     * :meth:`reset` once before the episode, :meth:`compute` every tick (1 kHz), and
       :meth:`diagnostics` right after each :meth:`compute`; :meth:`damping_ratio` (optional)
@@ -90,7 +102,7 @@ class Controller(abc.ABC):
 
     Params: ClassVar[type[pydantic.BaseModel]]
 
-    def __init__(self, params: pydantic.BaseModel, robot: PandaModel, dt: float):
+    def __init__(self, params: pydantic.BaseModel, robot: ArmModel, dt: float):
         self.params = params
         self.robot = robot
         self.dt = dt

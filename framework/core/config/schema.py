@@ -3,7 +3,7 @@
 Every model forbids unknown keys and non-finite numbers (NaN, ±inf); ranges are physical (no
 negative stiffness, friction or mass, positive durations, at most an hour simulated). SI units throughout: m, s, kg, N, N/m, rad unless a key says
 ``_deg``. Plugin parameters (``controller.params``, ``stiffness.<robot>.params``) are validated
-by the plugin's own ``Params`` model, see :func:`framework.config.loader.validate_plugins`.
+by the plugin's own ``Params`` model, see :func:`framework.core.config.loader.validate_plugins`.
 Bump :data:`SCHEMA_VERSION` and record it in CHANGELOG.md on any incompatible change.
 """
 

@@ -22,9 +22,9 @@ from typing import Annotated, Any
 import pydantic
 import yaml
 
-from framework.config.schema import ExperimentConfig
-from framework.errors import ConfigError, PluginError, UnknownPluginError
-from framework.input_limits import InputLimitError, parse_yaml, regular_file, short
+from framework.core.config.schema import ExperimentConfig
+from framework.core.errors import ConfigError, PluginError, UnknownPluginError
+from framework.core.input_limits import InputLimitError, parse_yaml, regular_file, short
 
 Raw = dict[str, Any]
 #: Longest chain of ``extends:`` files.
@@ -276,7 +276,7 @@ def validate_plugins(
 
     File-path parameters (:data:`ConfigPath`) come back absolute, resolved against the file
     that set them (``origins``: key path → file; ``top``: the experiment file)."""
-    from framework.registry import CONTROLLERS, STIFFNESS_SOURCES
+    from framework.core.registry import CONTROLLERS, STIFFNESS_SOURCES
 
     specs = [("controller", CONTROLLERS, config.controller)]
     specs += [(f"stiffness.{r}", STIFFNESS_SOURCES, getattr(config.stiffness, r)) for r in "AB"]

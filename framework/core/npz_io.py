@@ -19,8 +19,8 @@ from typing import BinaryIO
 
 import numpy as np
 
-from framework.errors import StiffcastError
-from framework.input_limits import InputLimitError, check_array_size, regular_file
+from framework.core.errors import StiffcastError
+from framework.core.input_limits import InputLimitError, check_array_size, regular_file
 
 _ZIP_MAGICS = (b"PK\x03\x04", b"PK\x05\x06")  # a zip with entries, an empty zip
 

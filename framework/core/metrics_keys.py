@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from framework.errors import RunError
+from framework.core.errors import RunError
 
 TOP_LEVEL_KEYS = (
     "stable",

@@ -1,6 +1,6 @@
 """Experiment files: schema, loading (``extends``, ``--set``), sweeps."""
 
-from framework.config.loader import (
+from framework.core.config.loader import (
     LoadedConfig,
     SweepPoint,
     expand_sweep,
@@ -9,7 +9,7 @@ from framework.config.loader import (
     parse_override,
     set_path,
 )
-from framework.config.schema import SCHEMA_VERSION, ExperimentConfig
+from framework.core.config.schema import SCHEMA_VERSION, ExperimentConfig
 
 __all__ = [
     "SCHEMA_VERSION",

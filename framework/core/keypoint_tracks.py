@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.errors import StiffcastError
-from framework.input_limits import parse_json, short
-from framework.npz_io import (
+from framework.core.errors import StiffcastError
+from framework.core.input_limits import parse_json, short
+from framework.core.npz_io import (
     DataFileError,
     read_npz,
     real_array,
