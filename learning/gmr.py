@@ -165,7 +165,8 @@ class GMR:
             hull of the components' μ ± 2σ.
         input_floor: f of the input-covariance floor (f s_max)² I [-]; 0 = the plain GMM
             conditional.
-        near, far: the far-field smoothstep bounds, in box extents [-].
+        near: Where the far-field smoothstep starts, in box extents outside the box [-].
+        far: Where it reaches the prior, in box extents [-].
     """
 
     def __init__(

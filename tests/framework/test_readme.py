@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
 from markdown_it import MarkdownIt
 
 from framework.core.config import load_config
@@ -63,3 +64,32 @@ def test_the_readme_plugin_config_composes_with_a_bundled_one(tmp_path, monkeypa
     assert loaded.raw["controller"] == {"plugin": "jt-impedance", "params": {"mass": 2.5}}
     assert loaded.raw["stiffness"]["B"] == {"plugin": "ramp", "params": {"k0": 300}}
     assert loaded.config.stiffness.A.plugin == "gmr-cds"
+
+
+@pytest.mark.slow
+def test_the_quickstart_runs_as_written_from_a_recording_to_two_robots(tmp_path):
+    """The README's quickstart block, line by line in a fresh folder: a recording → tracks →
+    models → the learned E2b episode → its role figure; the run is stable, complete, tracks
+    within a few cm, and its roles alternate."""
+    import itertools
+    import json
+    import os
+    import subprocess
+    import sys
+
+    start = README.index("## Quickstart")
+    block = README[README.index("```bash\n", start) + len("```bash\n") :]
+    block = block[: block.index("```")]
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    for line in block.strip().splitlines():
+        out = subprocess.run(
+            ["bash", "-c", line], cwd=tmp_path, env=env, capture_output=True, text=True
+        )
+        assert out.returncode == 0, f"{line}\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}"
+    (run,) = (tmp_path / "runs").glob("e2_learned_y-*")
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["stable"] and metrics["completed"] and metrics["strokes"] == 6
+    assert max(metrics["robots"][r]["max_abs_error_m"]["y"] for r in "AB") < 0.05
+    leaders = metrics["leaders"]
+    assert "-" not in leaders and all(a != b for a, b in itertools.pairwise(leaders))
+    assert (tmp_path / "roles.png").stat().st_size > 10_000
