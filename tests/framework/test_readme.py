@@ -29,15 +29,14 @@ def test_the_readme_command_tables_hold_every_command_row():
     assert rows and not outside, f"README lines {outside} are not in a table"
 
 
-def test_every_project_file_the_readme_cites_exists():
-    cited = set(
-        re.findall(
-            r"`((?:framework|controllers|learning|perception|sim|tests|benchmarks|"
-            r"configs|data|docs)/[\w./-]+\.(?:py|md|yaml|npz|png))`",
-            README,
-        )
+def test_every_project_file_the_readme_and_the_docs_cite_exists():
+    pattern = (
+        r"`((?:framework|controllers|learning|perception|sim|tests|benchmarks|"
+        r"configs|data|docs)/[\w./-]+\.(?:py|md|yaml|npz|png))`"
     )
-    cited |= set(re.findall(r"\]\((docs/[\w./-]+)\)", README))
+    cited = set(re.findall(pattern, README)) | set(re.findall(r"\]\((docs/[\w./-]+)\)", README))
+    for page in (REPO / "docs").rglob("*.md"):
+        cited |= set(re.findall(pattern, page.read_text(encoding="utf-8")))
     missing = sorted(c for c in cited if not (REPO / c).exists())
     assert "docs/DESIGN.md" in README and not missing, missing
 
