@@ -16,7 +16,8 @@ import numpy as np
 
 from perception.camera import CameraPose, Intrinsics
 from perception.errors import PerceptionError
-from perception.extraction import SubjectSeed, window_depths
+from perception.extraction import SubjectSeed
+from perception.extraction.depth_sampling import window_depths
 
 SIDES = ("right", "left")
 

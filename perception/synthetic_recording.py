@@ -37,7 +37,7 @@ from perception.synthetic_motion import SawingMotionSpec, SubjectSpec, synthesiz
 
 #: Radii of the rendered segments [m] (upper arm, forearm, hand) of the default body; the
 #: extractor does not assume them (it measures each subject's limbs in the depth images).
-SEGMENT_RADIUS = {"upper_arm": 0.05, "forearm": 0.04, "hand": 0.045}
+DRAWN_LIMB_RADIUS = {"upper_arm": 0.05, "forearm": 0.04, "hand": 0.045}
 
 
 @dataclass(frozen=True)
@@ -46,9 +46,9 @@ class BodyShape:
     depth behind its visible surface (a sphere of that radius, the deltoid; 0 = the upper arm's
     own end), the torso radius and how far the torso's axis is from the sawing shoulder."""
 
-    upper_arm: float = SEGMENT_RADIUS["upper_arm"]
-    forearm: float = SEGMENT_RADIUS["forearm"]
-    hand: float = SEGMENT_RADIUS["hand"]
+    upper_arm: float = DRAWN_LIMB_RADIUS["upper_arm"]
+    forearm: float = DRAWN_LIMB_RADIUS["forearm"]
+    hand: float = DRAWN_LIMB_RADIUS["hand"]
     shoulder: float = 0.0
     torso: float = 0.16
     torso_axis: float = 0.18  # [m] across (x), behind the shoulder

@@ -12,15 +12,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from perception.camera import CameraPose
-from perception.extraction import (
-    ExtractionSettings,
+from perception.extraction import ExtractionSettings
+from perception.extraction.bones import elbows_from_bone_lengths
+from perception.extraction.saw_plane import deepest_mode, saw_planes, shallowest_mode
+from perception.extraction.segment_lines import (
     _along_ray_to_line,
     _one_sided_line,
     _principal_direction,
-    deepest_mode,
-    elbows_from_bone_lengths,
-    saw_planes,
-    shallowest_mode,
 )
 from perception.synthetic_motion import SawingMotionSpec, synthesize_sawing
 from perception.synthetic_recording import draw_subject
@@ -126,7 +124,7 @@ def test_wrists_brought_forward_go_back_to_their_saw_plane(seed):
     """Half of A's and a fifth of B's wrist readings are 3–12 cm in front (torso, other arm):
     the plane is found from the rest, every occluded wrist goes back within 1 cm, and few
     others move (only noise beyond the margin, and then onto the plane)."""
-    from perception.extraction import SawPlane
+    from perception.extraction.saw_plane import SawPlane
 
     rng = np.random.default_rng(seed)
     arms, pose = drawn_arms(seed)
@@ -260,7 +258,7 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
     radius; with neither, the configured body stays. The upper arm, seen against a background
     in a third of the frames (merged with the torso in the others), is measured; never seen so,
     it is the forearm's / 0.8."""
-    from perception.extraction import (
+    from perception.extraction.limb_widths import (
         FOREARM_TO_UPPER_ARM,
         MAX_RADIUS_SPREAD,
         MIN_WIDTHS,

@@ -8,7 +8,10 @@ import pytest
 
 from framework.core.keypoint_tracks import load_tracks
 from perception.errors import PerceptionError
-from perception.extraction import IdentityTracker, SubjectSeed, fill_gaps, window_depths
+from perception.extraction import SubjectSeed
+from perception.extraction.depth_sampling import window_depths
+from perception.extraction.identity import IdentityTracker
+from perception.extraction.smoothing import fill_gaps
 from perception.pipeline import extract_recording
 from perception.recording import RecordingFolder
 
@@ -79,7 +82,8 @@ def _arm_scene(occluded: bool, upper_arm_visible: bool = True):
 
 @pytest.mark.parametrize("occluded", [False, True])
 def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(occluded):
-    from perception.extraction import ExtractionSettings, lift_arm
+    from perception.extraction import ExtractionSettings
+    from perception.extraction.depth_sampling import lift_arm
 
     arm, depth, intr, elbow = _arm_scene(occluded)
     points, moved = lift_arm(arm, depth, intr, ExtractionSettings())
@@ -95,26 +99,26 @@ def test_a_hidden_elbow_between_two_lines_that_agree(monkeypatch):
     (a width measurement's error) puts the forearm's line ≈ 1 cm too deep at the elbow, the upper
     arm's is right: the two agree within LINES_AGREE, so the elbow goes to their mean — half the
     error the deeper line alone (the rule for lines that disagree) leaves."""
-    from perception import extraction
     from perception.camera import TYPICAL_INTRINSICS as intr
+    from perception.extraction import ExtractionSettings, depth_sampling
 
     occluder = E + np.array([0.0, 0.0, -0.09])
     arm, depth = _scene([*ARM_PARTS, (occluder, occluder, 0.04)])
-    policy = extraction.ExtractionSettings(
+    policy = ExtractionSettings(
         segment_radius={"upper_arm": 0.05, "forearm": 0.045},
         surface_offset={"shoulder": 0.05, "elbow": 0.05, "wrist": 0.045},
     )
     ray = E / np.linalg.norm(E)
 
     def elbow_error() -> float:
-        lifted = extraction.lift_from_depths(
-            arm, *extraction.arm_depths(arm, depth, policy), intr, policy
+        lifted = depth_sampling.lift_from_depths(
+            arm, *depth_sampling.arm_depths(arm, depth, policy), intr, policy
         )
         assert lifted.elbow_reading < ray @ E - 0.05  # the reading is on the occluder
         return float(np.linalg.norm(lifted.points[1]) - ray @ E)
 
     mean = elbow_error()
-    monkeypatch.setattr(extraction, "LINES_AGREE", 0.0)
+    monkeypatch.setattr(depth_sampling, "LINES_AGREE", 0.0)
     deeper = elbow_error()
     assert 0.005 < deeper < 0.02  # the forearm's line, ≈ 1 cm deep
     assert abs(mean) < 0.6 * deeper
@@ -126,7 +130,7 @@ def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso():
     touching it, its surface at the arm's axis — the upper arm's edges are no depth steps and
     its width is not measured (the forearm's still is)."""
     from perception.camera import TYPICAL_INTRINSICS as intr
-    from perception.extraction import limb_radii, site_radii
+    from perception.extraction.limb_widths import limb_radii, plausible_site_radii
 
     arm, depth = _scene(ARM_PARTS)
     radii = limb_radii(arm, depth, intr)
@@ -136,7 +140,9 @@ def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso():
     # a 20 cm torso along the upper arm, its near surface at the arm's axis
     _, beside = _scene([*ARM_PARTS, (S + behind - along, E + behind + along, 0.2)])
     radii = limb_radii(arm, beside, intr)
-    assert len(site_radii([radii], "upper_arm")) == 0  # the torso's width, or none: left out
+    assert (
+        len(plausible_site_radii([radii], "upper_arm")) == 0
+    )  # the torso's width, or none: left out
     assert radii["forearm"] == pytest.approx(0.04, rel=0.1)
 
 
@@ -146,7 +152,8 @@ def test_a_thick_shoulder_does_not_tilt_the_upper_arms_line():
     and the elbow come out within 3 mm; with a tolerance (``line_trim``) of 1 m every sample
     agrees with every line and both are ≈ 2 cm off."""
     from perception.camera import TYPICAL_INTRINSICS as intr
-    from perception.extraction import ExtractionSettings, arm_depths, lift_from_depths
+    from perception.extraction import ExtractionSettings
+    from perception.extraction.depth_sampling import arm_depths, lift_from_depths
 
     arm, depth = _scene([*ARM_PARTS, (S, S, 0.09)])
     for trim, within in ((0.007, 0.003), (1.0, None)):
@@ -379,7 +386,8 @@ def test_upper_arm_samples_off_the_person_are_not_used():
     """With the upper arm out of view (its pixels see a wall 0.5 m behind the person), nothing
     moves the elbow: samples beyond ``outlier_depth`` are not the arm, and a shift beyond
     ``max_occlusion_shift`` is refused (without both, the wall would push the elbow back)."""
-    from perception.extraction import ExtractionSettings, lift_arm
+    from perception.extraction import ExtractionSettings
+    from perception.extraction.depth_sampling import lift_arm
 
     arm, depth, intr, _ = _arm_scene(occluded=False, upper_arm_visible=False)
     depth[depth == 4.0] = 2.9
@@ -503,7 +511,7 @@ def test_joint_filter_is_consistent_and_coasts_with_growing_uncertainty():
     the velocity error over 300 tracks has the variance the filter claims (normalised error
     squared ≈ 1 per axis, the Kalman consistency test); a joint then unseen for 5 frames is
     predicted along its velocity and its variance grows every frame."""
-    from perception.extraction import JointFilter
+    from perception.extraction.identity import JointFilter
 
     rng = np.random.default_rng(11)
     nees = []
@@ -559,7 +567,7 @@ def test_smoothing_passes_the_arms_motion_and_stops_the_keypoint_noise(frame_rat
     """The smoothing window follows the frame rate: a 2 Hz sinusoid (faster than any sawing
     stroke's arm motion) keeps ≥ 70 % of its amplitude, a 7 Hz one (keypoint jitter) ≤ 60 %
     where the frame rate can show it; white noise loses more than 40 % of its standard deviation."""
-    from perception.extraction import smooth_runs, smoothing_window
+    from perception.extraction.smoothing import smooth_runs, smoothing_window
 
     window = smoothing_window(2.0, frame_rate)
     assert window >= 5
@@ -602,7 +610,7 @@ def test_keypoints_smoothed_over_time_are_nearer_the_joints():
     samples on both sides of the centre keeps its detection."""
     from scipy.signal import savgol_coeffs
 
-    from perception.extraction import smoothed_keypoints
+    from perception.extraction.smoothing import smoothed_keypoints
 
     rng = np.random.default_rng(3)
     raw, smooth = [], []
@@ -625,7 +633,7 @@ def test_keypoints_smoothed_over_time_are_nearer_the_joints():
 
 
 def test_the_frame_rate_from_timestamps():
-    from perception.extraction import frame_rate
+    from perception.extraction.smoothing import frame_rate
 
     t = np.arange(40) / 30.0 + np.random.default_rng(0).normal(0, 1e-3, 40)
     assert frame_rate(t) == pytest.approx(30.0, rel=0.02)

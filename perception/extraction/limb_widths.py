@@ -1,0 +1,228 @@
+"""Limb radii measured from the limbs' widths in the depth image."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from perception.camera import Intrinsics
+from perception.extraction.bones import median_and_spread
+from perception.extraction.depth_sampling import window_depths
+from perception.extraction.settings import ExtractionSettings
+
+
+@njit(cache=True)
+def limb_width_px(
+    depth: np.ndarray, u: float, v: float, nu: float, nv: float, jump: float, max_px: int
+) -> float:
+    """Width [px] of the depth silhouette through (u, v) along the unit direction (nu, nv):
+    pixels are walked both ways until the depth jumps by more than ``jump`` [m] from the last
+    valid pixel (an edge); single holes are stepped over. NaN when a hole wider than
+    :data:`MAX_MISSING_PX` pixels or the image border comes before an edge, or when the two
+    sides differ by more than :data:`MAX_SIDE_RATIO` (the silhouette merges with a surface
+    beside the limb on one side: a torso, a saw)."""
+    h, w = depth.shape
+    iu, iv = int(np.rint(u)), int(np.rint(v))
+    if not (0 <= iu < w and 0 <= iv < h) or not np.isfinite(depth[iv, iu]):
+        return np.nan
+    sides = np.zeros(2)
+    for side in range(2):
+        sign = -1.0 if side == 0 else 1.0
+        last = depth[iv, iu]
+        found = False
+        missing = 0
+        for k in range(1, max_px):
+            x, y = int(np.rint(u + sign * k * nu)), int(np.rint(v + sign * k * nv))
+            if not (0 <= x < w and 0 <= y < h):
+                return np.nan
+            d = depth[y, x]
+            if not np.isfinite(d):
+                missing += 1
+                if missing > MAX_MISSING_PX:
+                    return np.nan
+                continue
+            missing = 0
+            if abs(d - last) > jump:
+                # an edge persists: the next pixel is beyond the jump too, on the same side
+                # (a single pixel's noise, σ ≈ 1.4 cm at 3 m for a 1.5 mm·Z² sensor, is not)
+                x2, y2 = (
+                    int(np.rint(u + sign * (k + 1) * nu)),
+                    int(np.rint(v + sign * (k + 1) * nv)),
+                )
+                beyond = True
+                if 0 <= x2 < w and 0 <= y2 < h and np.isfinite(depth[y2, x2]):
+                    beyond = (depth[y2, x2] - last) * (d - last) > 0 and abs(
+                        depth[y2, x2] - last
+                    ) > jump
+                if beyond:
+                    sides[side] = k - 0.5
+                    found = True
+                    break
+                continue
+            last = d
+        if not found:
+            return np.nan
+    if max(sides[0], sides[1]) > MAX_SIDE_RATIO * min(sides[0], sides[1]):
+        return np.nan
+    return sides[0] + sides[1]
+
+
+#: Where each limb's width is measured: (from keypoint, to keypoint, fraction along it).
+_WIDTH_SITES = {"forearm": (1, 2, 0.5), "hand": (1, 2, 1.0)}
+
+
+#: Fractions of the 2D segment shoulder → elbow where the upper arm's width is measured (past
+#: the deltoid; the median of those measurable in a frame is its radius there).
+UPPER_ARM_WIDTH_FRACTIONS = (0.4, 0.5, 0.6, 0.7)
+
+
+#: Holes (no depth) up to this many pixels wide are stepped over when measuring a width.
+MAX_MISSING_PX = 3
+
+
+#: A width whose two halves (either side of the 2D axis) differ more than this is not used.
+MAX_SIDE_RATIO = 1.5
+
+
+#: A depth step above this between neighbouring pixels is a silhouette edge [m].
+EDGE_JUMP = 0.025
+
+
+#: Fewest width measurements for a subject's measured body; with fewer the settings are used.
+MIN_WIDTHS = 8
+
+
+#: Radii an adult limb can have [m] (forearm and hand: about 2–6 cm).
+PLAUSIBLE_RADIUS = (0.015, 0.08)
+
+
+#: Most a site's per-frame radii may spread (robust std over median) to be one limb's width
+#: (measured: 1–7 % where the silhouette is the limb's, 19–44 % where it is not).
+MAX_RADIUS_SPREAD = 0.15
+
+
+#: Mid-forearm radius over mid-upper-arm radius of an adult: mid-forearm girth ≈ 25–26 cm
+#: against a relaxed upper-arm girth of ≈ 31–33 cm (ANSUR II anthropometric survey means).
+FOREARM_TO_UPPER_ARM = 0.8
+
+
+def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str, float]:
+    """Each limb's radius [m] from its silhouette in this frame (NaN where not measurable):
+    a cylinder of radius r at distance Z spans 2 r f / Z pixels across its axis. The upper
+    arm's is the median of its sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable —
+    where it is seen against a background, not merged with the torso beside it."""
+    out = {
+        name: float(radii_across_segment(arm, depth, intr, i, j, (f,))[0])
+        for name, (i, j, f) in _WIDTH_SITES.items()
+    }
+    upper = radii_across_segment(arm, depth, intr, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
+    upper = upper[np.isfinite(upper)]
+    out["upper_arm"] = float(np.median(upper)) if len(upper) else np.nan
+    return out
+
+
+def radii_across_segment(
+    arm: np.ndarray,
+    depth: np.ndarray,
+    intr: Intrinsics,
+    i: int,
+    j: int,
+    fractions: tuple[float, ...],
+) -> np.ndarray:
+    """The limb's radius [m] across the 2D segment keypoint i → j at each of ``fractions`` (NaN:
+    not measurable in this frame, :func:`limb_width_px`)."""
+    (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
+    du, dv = u1 - u0, v1 - v0
+    norm = np.hypot(du, dv)
+    out = np.full(len(fractions), np.nan)
+    if not (np.isfinite(norm) and norm > 4.0):
+        return out
+    f = np.asarray(fractions, dtype=float)
+    us, vs = u0 + f * du, v0 + f * dv
+    zs = window_depths(depth, us, vs, 1)
+    for k, (u, v, z) in enumerate(zip(us, vs, zs, strict=True)):
+        width = limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
+        if np.isfinite(width) and np.isfinite(z):
+            out[k] = 0.5 * width * z / intr.fx
+    return out
+
+
+def plausible_site_radii(widths: list[dict[str, float]], name: str) -> np.ndarray:
+    """One site's per-frame radii [m] that can be a limb's (finite, within
+    :data:`PLAUSIBLE_RADIUS`: wider is a silhouette merged with what is behind, narrower one cut
+    by an occluder)."""
+    values = np.array([w[name] for w in widths], dtype=float)
+    low, high = PLAUSIBLE_RADIUS
+    return values[np.isfinite(values) & (values >= low) & (values <= high)]
+
+
+def measured_radius(values: np.ndarray) -> float | None:
+    """The median of a site's radii [m], or None when it is not measurable: fewer than
+    :data:`MIN_WIDTHS` of them, or spread (robust std) more than :data:`MAX_RADIUS_SPREAD` of
+    their median — not one limb's width (a camera seeing the limb end-on, merged silhouettes)."""
+    if len(values) < MIN_WIDTHS:
+        return None
+    median, spread = median_and_spread(values)
+    return median if spread <= MAX_RADIUS_SPREAD * median else None
+
+
+def measured_settings(
+    settings: ExtractionSettings,
+    widths: list[dict[str, float]],
+    given: dict[str, float] | None = None,
+) -> tuple[ExtractionSettings, dict[str, float] | None, list[str]]:
+    """``settings`` with one subject's surface offsets and segment radii from the medians of its
+    per-frame limb radii (elbow: the thicker of upper arm and forearm, wrist: of forearm and
+    hand; the shoulder keeps its setting: its surface is the deltoid, not measurable here), the
+    radii, and the sites not measurable (:func:`measured_radius`), which take the other site's
+    radius; with neither measurable nor given, ``settings`` itself and None.
+
+    The upper arm hangs beside the torso, whose depth is often within an edge step of it, so
+    its silhouette merges with the torso's or is cut short by it: measured where enough frames
+    see it against a background (the same test as every site's), else the forearm's /
+    :data:`FOREARM_TO_UPPER_ARM` (adult mid-forearm girth is ≈ 0.8 of the mid-upper arm's;
+    then ``upper_arm`` is among the sites not measurable). Radii in ``given`` (the subject's
+    ``subjects.yaml`` ``body``) replace the measured ones."""
+    given = given or {}
+    measured = {
+        name: given.get(name, measured_radius(plausible_site_radii(widths, name)))
+        for name in _WIDTH_SITES
+    }
+    unmeasured = [name for name, radius in measured.items() if radius is None]
+    if len(unmeasured) == len(_WIDTH_SITES):
+        return settings, None, unmeasured
+    # one site not measurable: the distal arm's other site stands in for it, the nearest
+    # thickness of the same subject (the configured one is an average adult's)
+    known = next(radius for radius in measured.values() if radius is not None)
+    radii = {name: known if radius is None else radius for name, radius in measured.items()}
+    upper = given.get("upper_arm", measured_radius(plausible_site_radii(widths, "upper_arm")))
+    if upper is None:  # merged with the torso in (nearly) every frame: the girth ratio
+        upper = radii["forearm"] / FOREARM_TO_UPPER_ARM
+        unmeasured.append("upper_arm")
+    radii["upper_arm"] = upper
+    offsets = dict(settings.surface_offset)
+    offsets["elbow"] = max(radii["upper_arm"], radii["forearm"])
+    offsets["wrist"] = max(radii["forearm"], radii["hand"])
+    return (
+        settings.model_copy(
+            update={
+                "surface_offset": offsets,
+                "segment_radius": {"upper_arm": radii["upper_arm"], "forearm": radii["forearm"]},
+            }
+        ),
+        radii,
+        unmeasured,
+    )
+
+
+def limb_radius_spread(widths: list[dict[str, float]], unmeasured: list[str]) -> dict[str, float]:
+    """Robust standard deviation (:func:`median_and_spread`) [m] of one subject's per-frame limb
+    radii, per site (the upper arm's scaled from the forearm's when its radius is: ``upper_arm``
+    in ``unmeasured``, :func:`measured_settings`)."""
+    spread = {
+        name: median_and_spread(plausible_site_radii(widths, name))[1]
+        for name in (*_WIDTH_SITES, "upper_arm")
+    }
+    if "upper_arm" in unmeasured:
+        spread["upper_arm"] = spread["forearm"] / FOREARM_TO_UPPER_ARM
+    return spread

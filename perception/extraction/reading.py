@@ -1,0 +1,88 @@
+"""Step 1 of the extraction, frame by frame: who is who, and each subject's depth read at its
+keypoints smoothed over time."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.arm_model import ArmRecording
+from perception.camera import Intrinsics
+from perception.extraction.depth_sampling import arm_depths
+from perception.extraction.identity import IdentityTracker
+from perception.extraction.limb_widths import limb_radii
+from perception.extraction.report import SubjectQuality
+from perception.extraction.settings import ExtractionSettings, SubjectSeed
+from perception.extraction.smoothing import RATE_FRAMES, keypoint_half_window, smoothed_keypoints
+
+
+class FrameReader:
+    """Step 1, frame by frame: the people detected, who is who (:class:`IdentityTracker`), and
+    each subject's depth read at its keypoints smoothed over time — half a smoothing window
+    later, once the frames after it are in (a delay line of depth images). With the arm model,
+    the frames go to each subject's :class:`ArmRecording` instead."""
+
+    def __init__(
+        self, intr: Intrinsics, seeds: dict[str, SubjectSeed], settings: ExtractionSettings
+    ):
+        self.intr, self.seeds, self.settings = intr, seeds, settings
+        self.tracker = IdentityTracker(seeds, settings.max_jump)
+        self.times: list[float] = []
+        self.quality = {n: SubjectQuality() for n in seeds}
+        self.arms: dict[str, list] = {n: [] for n in seeds}  # per frame: 2D arm (3, 3), NaN: none
+        self.readings: dict[str, list] = {n: [] for n in seeds}  # per frame: (arm, depths) or None
+        self.widths: dict[str, list] = {n: [] for n in seeds}  # per frame: measured limb radii
+        self.models = (
+            {n: ArmRecording((intr.fx, intr.fy, intr.cx, intr.cy)) for n in seeds}
+            if settings.estimator == "arm-model"
+            else {}
+        )
+        self._unread: dict[int, np.ndarray] = {}  # depth images not read yet
+        self._half: int | None = None  # half the keypoint-smoothing window, once the rate is known
+
+    def add(self, frame, detect) -> None:
+        self.times.append(frame.t)
+        assigned = self.tracker.assign(detect(frame, dict(self.tracker.last)))
+        for name, arm in assigned.items():
+            self.quality[name].frames += 1
+            self.quality[name].detected += arm is not None
+            self.arms[name].append(np.full((3, 3), np.nan) if arm is None else arm)
+        self._unread[len(self.times) - 1] = frame.depth
+        if self._half is None and len(self.times) >= RATE_FRAMES:
+            self._half = keypoint_half_window(self.times, self.settings)
+        while (
+            self._half is not None
+            and self._unread
+            and min(self._unread) + self._half < len(self.times)
+        ):
+            self._read(min(self._unread))
+
+    def finish(self) -> None:
+        """Read the frames still in the delay line."""
+        if self._half is None:
+            self._half = keypoint_half_window(self.times, self.settings)
+        while self._unread:
+            self._read(min(self._unread))
+
+    def _read(self, k: int) -> None:
+        """Read frame k's depth at each subject's (smoothed) keypoints."""
+        depth, half, settings = self._unread.pop(k), self._half, self.settings
+        for name in self.seeds:
+            arms = self.arms[name]
+            if not np.isfinite(arms[k][:, :2]).any():
+                self.readings[name].append(None)
+                if self.models:
+                    self.models[name].add(arms[k], depth)
+                continue
+            arm = arms[k]
+            if half:
+                lo, hi = max(k - half, 0), min(k + half + 1, len(arms))
+                window = np.full((2 * half + 1, 3, 3), np.nan)
+                window[lo - k + half : hi - k + half] = arms[lo:hi]
+                arm = smoothed_keypoints(window)
+            if self.models:  # the model's 2D terms take the detections, its depth the smoothed
+                self.models[name].add(arms[k], depth, sample_at=arm)
+                self.readings[name].append((arm,))
+            else:
+                self.readings[name].append((arm, *arm_depths(arm, depth, settings)))
+            if settings.body_model == "measured":
+                self.widths[name].append(limb_radii(arm, depth, self.intr))

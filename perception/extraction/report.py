@@ -1,0 +1,172 @@
+"""What the extraction tells its user: per-subject quality and the measured body."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from perception.anthropometry import disagreement, fuse, implied_height
+from perception.extraction.limb_widths import FOREARM_TO_UPPER_ARM
+
+
+@dataclass
+class SubjectQuality:
+    frames: int = 0
+    detected: int = 0
+    valid: int = 0
+    filled: int = 0
+    model_filled: int = 0
+    longest_gap: int = 0
+    occluded_elbows: int = 0
+    wrists_on_plane: int = 0  # placed on the saw's plane (depth missing or in front of it)
+    elbows_from_bones: int = 0  # moved to where the bone lengths put them
+    limb_radii: dict[str, float] | None = None  # measured [m], None: the settings' were used
+    limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
+    given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
+    unmeasured_radii: list[str] = field(default_factory=list)  # not measurable (see line())
+    segment_lengths: dict[str, tuple[float, float]] | None = None  # [m] (median, robust std)
+    height: float | None = None  # [m] given in subjects.yaml
+    shoulder_depth: tuple[float, float] | None = None  # [m] joint behind surface (mode, std)
+    length_priors: dict[str, tuple[float, float]] | None = None  # [m] from the height
+    # the arm model's fitted constants [m] (value, std) and mean per-frame inlier fraction
+    model_constants: dict[str, tuple[float, float]] | None = None
+    model_confidence: float | None = None
+
+    def _fused(self) -> dict[str, tuple[float, float]] | None:
+        if self.segment_lengths is None or self.length_priors is None:
+            return None
+        return {k: fuse(self.segment_lengths[k], self.length_priors[k]) for k in self.length_priors}
+
+    def bone_lengths(self) -> dict[str, tuple[float, float]] | None:
+        """The lengths the arm model keeps [m] (value, std): measured, fused with the height's
+        priors when a height is given."""
+        return self._fused() or self.segment_lengths
+
+    def body_estimates(self) -> dict:
+        """What the extraction estimated of this subject's body (the tracks file's ``S_body``):
+        limb radii and segment lengths [m], each with its robust standard deviation."""
+        body: dict = {"body_model": "measured" if self.limb_radii is not None else "configured"}
+        if self.given_radii:
+            body["given_in_subjects_yaml"] = sorted(self.given_radii)
+        if self.unmeasured_radii:
+            body["not_measurable"] = sorted(self.unmeasured_radii)
+        if self.limb_radii is not None:
+            spread = self.limb_radii_spread or {}
+            body["limb_radius_m"] = {
+                k: [v, spread.get(k, float("nan"))] for k, v in self.limb_radii.items()
+            }
+        if self.segment_lengths is not None:
+            body["segment_length_m"] = {k: list(v) for k, v in self.segment_lengths.items()}
+            body["implied_height_m"] = implied_height(self.segment_lengths)
+        if self.shoulder_depth is not None:
+            body["shoulder_depth_m"] = list(self.shoulder_depth)
+        if self.height is not None and self._fused() is not None:
+            body["height_m"] = self.height
+            body["segment_length_prior_m"] = {k: list(v) for k, v in self.length_priors.items()}
+            body["segment_length_used_m"] = {k: list(v) for k, v in self._fused().items()}
+        if self.model_constants is not None:
+            body["arm_model_m"] = {k: list(v) for k, v in self.model_constants.items()}
+            body["arm_model_inlier_fraction"] = self.model_confidence
+        return body
+
+    def prior_conflicts(self) -> list[str]:
+        """Segments whose measured length is more than 3 standard deviations from the height's
+        prior (a wrong height in subjects.yaml, or a failing extraction)."""
+        if self.segment_lengths is None or self.length_priors is None:
+            return []
+        return [
+            k
+            for k, prior in self.length_priors.items()
+            if disagreement(self.segment_lengths[k], prior) > 3.0
+        ]
+
+    def line(self, name: str) -> str:
+        f = max(self.frames, 1)
+        given = (
+            f" ({', '.join(sorted(self.given_radii))} from subjects.yaml)"
+            if self.given_radii
+            else ""
+        )
+        if self.limb_radii is not None:
+            for site in sorted(self.unmeasured_radii):
+                stand_in = (
+                    f"the forearm's / {FOREARM_TO_UPPER_ARM}"
+                    if site == "upper_arm"
+                    else "the other site's"
+                )
+                given += f" ({site} not measurable: {stand_in})"
+        spread = self.limb_radii_spread or {}
+        body = (
+            "configured body"
+            if self.limb_radii is None
+            else "measured limb radii "
+            + ", ".join(
+                f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
+                for k, v in self.limb_radii.items()
+            )
+            + given
+        )
+        if self.segment_lengths:
+            body += "; segments " + ", ".join(
+                f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                for k, (m, sd) in self.segment_lengths.items()
+            )
+            body += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
+        if self.shoulder_depth is not None:
+            m, sd = self.shoulder_depth
+            body += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"
+        if self.model_constants is not None:
+            body += "; arm model " + ", ".join(
+                f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                for k, (m, sd) in self.model_constants.items()
+            )
+            body += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"
+        if self.height is not None and self._fused() is not None:
+            body += (
+                f"; height {self.height:.2f} m from subjects.yaml: priors "
+                + ", ".join(
+                    f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
+                    for k, (m, sd) in self.length_priors.items()
+                )
+                + ", used "
+                + ", ".join(
+                    f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm" for k, (m, sd) in self._fused().items()
+                )
+            )
+            conflicts = self.prior_conflicts()
+            if conflicts:
+                body += (
+                    f" — WARNING: measured {', '.join(conflicts)} more than 3 σ from "
+                    f"the height's prior (is the height right?)"
+                )
+        return (
+            f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
+            f"detected in {self.detected}, {self.filled} filled by interpolation, "
+            f"{self.model_filled} by the arm model, "
+            f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
+            f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
+            f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths; "
+            f"{body}"
+        )
+
+
+@dataclass
+class ExtractionReport:
+    subjects: dict[str, SubjectQuality]
+    dropped_frames: int = 0
+    frame: str = "W"
+    seeding: str | None = None  # how the subjects were seeded without subjects.yaml
+
+    def summary(self) -> str:
+        lines = [] if self.seeding is None else [self.seeding]
+        lines += [q.line(n) for n, q in self.subjects.items()]
+        lines.append(f"{self.dropped_frames} colour frames dropped (no depth within tolerance)")
+        if self.frame == "estimated":
+            lines.append(
+                "no camera pose: the task frame was estimated from the saw line "
+                "(y from A's wrists to B's, z the image's up)"
+            )
+        elif self.frame != "W":
+            lines.append("no camera pose: keypoints are in the camera's optical frame, not W")
+        return "\n".join(lines)
