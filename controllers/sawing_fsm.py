@@ -181,9 +181,16 @@ class SawingFSM:
     ) -> SawReference:
         """Advance to time ``t`` [s] given the measured saw centre [m], normal force [N, ≥ 0] and
         cut depth [m] (used with ``plan.follow_cut`` only)."""
-        plan = self.plan
         if self.phase is None:
             raise ControllerError("call start() before step()")
+        self._advance(t, saw_position, normal_force, cut_depth)
+        return self._reference(t)
+
+    def _advance(
+        self, t: float, saw_position: np.ndarray, normal_force: float, cut_depth: float
+    ) -> None:
+        """The phase transitions at time ``t`` (module docstring)."""
+        plan = self.plan
         if plan.follow_cut and self.phase is Phase.SAW:
             self._cut_offset = cut_depth - self._cut_at_contact
         if self.phase is Phase.APPROACH and t >= self._segment.end:
@@ -218,6 +225,9 @@ class SawingFSM:
             self._enter(t, Phase.DONE, "retracted")
             self._hold = self._segment.p1.copy()
 
+    def _reference(self, t: float) -> SawReference:
+        """The saw reference of the current phase at time ``t``."""
+        plan = self.plan
         if self.phase in (Phase.DONE, Phase.SAFE_STOP):
             return self._still(self._hold, 0.0)
         if self.phase is Phase.ENGAGE:

@@ -118,6 +118,27 @@ def segment_strokes(
     return strokes
 
 
+def _resample_stroke(
+    t: np.ndarray,
+    wrist: np.ndarray,
+    K: np.ndarray,
+    stroke: Stroke,
+    s: np.ndarray,
+    inputs: tuple[str, ...],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One stroke at the normalised times ``s`` ∈ [0, 1]: the wrist's ``inputs`` (S, I) [m],
+    its (y, z) (S, 2) [m] and the stiffness (S, 3, 3) [N/m], linearly interpolated, K
+    symmetrised."""
+    frames = slice(stroke.start, stroke.end + 1)
+    tt = t[frames]
+    u = (tt - tt[0]) / (tt[-1] - tt[0])
+    chosen = np.stack([np.interp(s, u, wrist[frames, AXIS_INDEX[n]]) for n in inputs], axis=-1)
+    plane = np.stack([np.interp(s, u, wrist[frames, axis]) for axis in (1, 2)], axis=-1)
+    Kk = K[frames].reshape(len(u), 9)
+    Ks = np.stack([np.interp(s, u, Kk[:, j]) for j in range(9)], axis=-1).reshape(-1, 3, 3)
+    return chosen, plane, 0.5 * (Ks + np.swapaxes(Ks, 1, 2))
+
+
 def training_set(
     tracks: KeypointTracks,
     subject: str,
@@ -148,26 +169,11 @@ def training_set(
             f"subject {subject}: found {len(strokes)} stroke(s) in the wrist motion along y; "
             "at least 2 needed (is y the sawing direction of the task frame?)"
         )
-    wrist_samples, planes, mats, index, phases = [], [], [], [], []
     s = np.linspace(0.0, 1.0, samples_per_stroke)
-    for k, st in enumerate(strokes):
-        tt = t[st.start : st.end + 1]
-        u = (tt - tt[0]) / (tt[-1] - tt[0])
-        yz = np.stack(
-            [np.interp(s, u, wrist[st.start : st.end + 1, AXIS_INDEX[name]]) for name in inputs],
-            axis=-1,
-        )
-        Kk = K[st.start : st.end + 1].reshape(len(u), 9)
-        Ks = np.stack([np.interp(s, u, Kk[:, j]) for j in range(9)], axis=-1).reshape(-1, 3, 3)
-        wrist_samples.append(yz)
-        planes.append(
-            np.stack(
-                [np.interp(s, u, wrist[st.start : st.end + 1, axis]) for axis in (1, 2)], axis=-1
-            )
-        )
-        mats.append(0.5 * (Ks + np.swapaxes(Ks, 1, 2)))
-        index.append(np.full(samples_per_stroke, k))
-        phases.append(s)
+    resampled = [_resample_stroke(t, wrist, K, st, s, inputs) for st in strokes]
+    wrist_samples, planes, mats = (list(parts) for parts in zip(*resampled, strict=True))
+    index = [np.full(samples_per_stroke, k) for k in range(len(strokes))]
+    phases = [s] * len(strokes)
     stiffness = np.concatenate(mats)
     return (
         TrainingSet(

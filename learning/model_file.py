@@ -126,36 +126,19 @@ def load_model(path: str | Path) -> StiffnessModel:
     output_dims = real_array(
         arrays, "output_dims", path, error, shape=(STIFFNESS_VECTOR_DIM,), integer=True
     )
-    scalars = {
-        k: float(real_array(arrays, k, path, error, ndim=0)) for k in ("alpha1", "alpha2", "acc")
-    }
-    for key, value in scalars.items():
-        if value <= 0:
-            raise ModelFileError(f"{path}: '{key}' must be positive, got {value}")
+    scalars = _cds_parameters(arrays, path)
     n_in = len(input_dims)
     input_min = real_array(arrays, "input_min", path, error, shape=(n_in,))
     input_max = real_array(arrays, "input_max", path, error, shape=(n_in,))
     if np.any(input_max < input_min):
         raise ModelFileError(f"{path}: 'input_max' must not be below 'input_min'")
-    mean_stiffness = real_array(arrays, "mean_stiffness", path, error, shape=(3, 3))
-    if np.abs(mean_stiffness - mean_stiffness.T).max() > 1e-6 * max(
-        1.0, np.abs(mean_stiffness).max()
-    ) or (np.linalg.eigvalsh(0.5 * (mean_stiffness + mean_stiffness.T))[0] <= 0):
-        raise ModelFileError(
-            f"{path}: 'mean_stiffness' must be symmetric positive definite "
-            f"(the CMS scaling divides by it)"
-        )
+    mean_stiffness = _mean_stiffness(arrays, path)
     representation = string_value(arrays, "representation", path, error)
     if representation not in REPRESENTATIONS:
         raise ModelFileError(
             f"{path}: representation {representation!r} is not one of {REPRESENTATIONS}"
         )
-    inputs = tuple(string_list(arrays, "inputs", path, error)) if "inputs" in arrays else ("y", "z")
-    if inputs not in INPUT_SETS.values() or len(inputs) != n_in:
-        raise ModelFileError(
-            f"{path}: inputs {list(inputs)} must be one of {list(INPUT_SETS)} "
-            f"with one name per input dimension ({n_in})"
-        )
+    inputs = _input_names(arrays, path, n_in)
     try:
         gmm = GaussianMixtureModel(
             real_array(arrays, "priors", path, error, ndim=1),
@@ -181,3 +164,44 @@ def load_model(path: str | Path) -> StiffnessModel:
     except LearningError as exc:
         raise ModelFileError(f"{path}: {exc}") from None
     return model
+
+
+def _mean_stiffness(arrays: dict[str, np.ndarray], path: Path) -> np.ndarray:
+    """``mean_stiffness`` (3, 3) [N/m], symmetric positive definite (the CMS scaling divides
+    by it)."""
+    k = real_array(arrays, "mean_stiffness", path, ModelFileError, shape=(3, 3))
+    asymmetric = np.abs(k - k.T).max() > 1e-6 * max(1.0, np.abs(k).max())
+    if asymmetric or np.linalg.eigvalsh(0.5 * (k + k.T))[0] <= 0:
+        raise ModelFileError(
+            f"{path}: 'mean_stiffness' must be symmetric positive definite "
+            f"(the CMS scaling divides by it)"
+        )
+    return k
+
+
+def _input_names(arrays: dict[str, np.ndarray], path: Path, n_in: int) -> tuple[str, ...]:
+    """The model's input names, one of :data:`INPUT_SETS`, one per input dimension (files
+    written before they were stored: ("y", "z"))."""
+    if "inputs" not in arrays:
+        inputs: tuple[str, ...] = ("y", "z")
+    else:
+        inputs = tuple(string_list(arrays, "inputs", path, ModelFileError))
+    if inputs not in INPUT_SETS.values() or len(inputs) != n_in:
+        raise ModelFileError(
+            f"{path}: inputs {list(inputs)} must be one of {list(INPUT_SETS)} "
+            f"with one name per input dimension ({n_in})"
+        )
+    return inputs
+
+
+def _cds_parameters(arrays: dict[str, np.ndarray], path: Path) -> dict[str, float]:
+    """The CDS parameters ``alpha1``, ``alpha2`` [-] and ``acc`` [N/m] the model was learned
+    with, each positive."""
+    scalars = {
+        k: float(real_array(arrays, k, path, ModelFileError, ndim=0))
+        for k in ("alpha1", "alpha2", "acc")
+    }
+    for key, value in scalars.items():
+        if value <= 0:
+            raise ModelFileError(f"{path}: '{key}' must be positive, got {value}")
+    return scalars

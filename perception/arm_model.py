@@ -137,40 +137,21 @@ def sample_depths(
     depth (NaN and 0 readings dropped). ``keypoints`` (T, 3, 3) u, v, c (NaN: missing);
     ``depths[t]`` the frame's depth image [m] (NaN: no reading); ``radius_px`` (T, 2) each
     segment's radius in pixels, for the across offsets."""
+    along, across = np.asarray(settings.along), np.asarray(settings.across_radii)
     frames, parts, us, vs = [], [], [], []
-    along = np.asarray(settings.along)
-    across = np.asarray(settings.across_radii)
     for t in range(len(keypoints)):
-        uv = keypoints[t, :, :2]
-        for part, (a, b) in enumerate(((0, 1), (1, 2))):
-            if not np.isfinite(uv[[a, b]]).all():
-                continue
-            d = uv[b] - uv[a]
-            n = np.linalg.norm(d)
-            if n < 1.0:
-                continue
-            normal = np.array([-d[1], d[0]]) / n
-            pts = (
-                uv[a]
-                + along[:, None, None] * d
-                + (across[None, :, None] * radius_px[t, part]) * normal
-            ).reshape(-1, 2)
-            frames.append(np.full(len(pts), t))
-            parts.append(np.full(len(pts), part))
-            us.append(pts[:, 0])
-            vs.append(pts[:, 1])
-        if np.isfinite(uv[0]).all():
-            h = settings.shoulder_samples_px
-            grid = np.array([(du, dv) for du in (-h, 0, h) for dv in (-h, 0, h)])
-            frames.append(np.full(len(grid), t))
-            parts.append(np.full(len(grid), 2))
-            us.append(uv[0, 0] + grid[:, 0])
-            vs.append(uv[0, 1] + grid[:, 1])
-    if not frames:
+        part, u, v = _frame_pixels(
+            keypoints[t, :, :2], radius_px[t], along, across, settings.shoulder_samples_px
+        )
+        frames.append(np.full(len(u), t))
+        parts.append(part)
+        us.append(u)
+        vs.append(v)
+    frame = np.concatenate(frames).astype(int) if frames else np.zeros(0, int)
+    if len(frame) == 0:
         empty = np.zeros(0)
         return DepthSamples(empty.astype(int), empty.astype(int), np.zeros((0, 3)), empty)
-    frame, part = np.concatenate(frames), np.concatenate(parts)
-    u, v = np.concatenate(us), np.concatenate(vs)
+    part, u, v = np.concatenate(parts), np.concatenate(us), np.concatenate(vs)
     z = np.full(len(u), np.nan)
     for t in np.unique(frame):
         sel = frame == t
@@ -184,6 +165,37 @@ def sample_depths(
     keep = np.isfinite(z) & (z > 0)
     ray = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=-1)
     return DepthSamples(frame[keep], part[keep], ray[keep], z[keep])
+
+
+def _frame_pixels(
+    uv: np.ndarray, radius_px: np.ndarray, along: np.ndarray, across: np.ndarray, half: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One frame's sample pixels (part, u, v): along each detected segment (parts 0, 1) at
+    ``along`` fractions and ``across`` radii (``radius_px`` (2,) [px]) either side, and a 3×3
+    grid of spacing ``half`` [px] around the shoulder (part 2)."""
+    parts, us, vs = [], [], []
+    for part, (a, b) in enumerate(((0, 1), (1, 2))):
+        if not np.isfinite(uv[[a, b]]).all():
+            continue
+        d = uv[b] - uv[a]
+        n = np.linalg.norm(d)
+        if n < 1.0:
+            continue
+        normal = np.array([-d[1], d[0]]) / n
+        pts = (
+            uv[a] + along[:, None, None] * d + (across[None, :, None] * radius_px[part]) * normal
+        ).reshape(-1, 2)
+        parts.append(np.full(len(pts), part))
+        us.append(pts[:, 0])
+        vs.append(pts[:, 1])
+    if np.isfinite(uv[0]).all():
+        grid = np.array([(du, dv) for du in (-half, 0, half) for dv in (-half, 0, half)])
+        parts.append(np.full(len(grid), 2))
+        us.append(uv[0, 0] + grid[:, 0])
+        vs.append(uv[0, 1] + grid[:, 1])
+    if not parts:
+        return np.zeros(0, int), np.zeros(0), np.zeros(0)
+    return np.concatenate(parts), np.concatenate(us), np.concatenate(vs)
 
 
 @njit(cache=True)

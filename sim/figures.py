@@ -27,9 +27,13 @@ def _shade_saw_phase(ax, log) -> None:
 def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -> list[Path]:
     """Tracking errors, reactive forces, stiffness and saw state; returns the PNG paths."""
     folder.mkdir(parents=True, exist_ok=True)
-    t = log["t"]
-    paths = []
+    draw = (_draw_tracking_and_forces, _draw_stiffness, _draw_saw_state)
+    return [figure(log, folder, title) for figure in draw]
 
+
+def _draw_tracking_and_forces(log: dict[str, np.ndarray], folder: Path, title: str) -> Path:
+    """E_x,y,z and F_x,y,z of both robots over the episode."""
+    t = log["t"]
     fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
     for i, axis in enumerate("xyz"):
         for r in ("A", "B"):
@@ -48,8 +52,12 @@ def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -
         f"(measured: the applied torque's force at the TCP)"
     )
     fig.tight_layout()
-    paths.append(_save(fig, folder / "tracking_and_forces.png"))
+    return _save(fig, folder / "tracking_and_forces.png")
 
+
+def _draw_stiffness(log: dict[str, np.ndarray], folder: Path, title: str) -> Path:
+    """K_xx, K_yy, K_zz commanded (and reported, where a controller reports it)."""
+    t = log["t"]
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for i, axis in enumerate("xyz"):
         for r in ("A", "B"):
@@ -76,8 +84,12 @@ def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(f"{title}: translational stiffness")
     fig.tight_layout()
-    paths.append(_save(fig, folder / "stiffness.png"))
+    return _save(fig, folder / "stiffness.png")
 
+
+def _draw_saw_state(log: dict[str, np.ndarray], folder: Path, title: str) -> Path:
+    """Saw tilt, normal force, cut depth and the FSM phase."""
+    t = log["t"]
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
     axes[0].plot(t, log["tilt_deg"], color="tab:purple")
     axes[0].set_ylabel("saw tilt [deg]")
@@ -93,8 +105,7 @@ def draw_episode_figures(log: dict[str, np.ndarray], folder: Path, title: str) -
         ax.grid(alpha=0.3)
     fig.suptitle(f"{title}: saw and task state")
     fig.tight_layout()
-    paths.append(_save(fig, folder / "saw_state.png"))
-    return paths
+    return _save(fig, folder / "saw_state.png")
 
 
 def draw_sweep_figures(sweep_dir: Path, summary: dict) -> list[Path]:

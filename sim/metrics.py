@@ -79,33 +79,7 @@ def compute_metrics(
     (tilt, cut). ``log`` holds the framework's measured ``S_reactive_force``
     (:func:`sim.measured.add_measured_forces`)."""
     saw = log["phase"] == PHASE_INDEX[Phase.SAW]
-    robots = {}
-    for r in ("A", "B"):
-        err = log[f"{r}_error"][saw]
-        force = log[f"{r}_reactive_force"][saw]
-        if len(err) == 0:
-            err = force = np.full((1, 3), np.nan)
-        robots[r] = {
-            "max_abs_error_m": _per_axis(np.max(np.abs(err), axis=0)),
-            "rms_error_m": _per_axis(np.sqrt(np.mean(err**2, axis=0))),
-            "max_abs_force_n": _per_axis(np.max(np.abs(force), axis=0)),
-            "mean_abs_force_n": _per_axis(np.mean(np.abs(force), axis=0)),
-            "max_grasp_slip_m": float(np.nanmax(log[f"{r}_grasp_slip"])),
-            "max_abs_grasp_force_n": _per_axis(
-                np.max(np.abs(log[f"{r}_grasp_force"][saw]), axis=0) if saw.any() else [np.nan] * 3
-            ),
-            # force tracking (paper Fig. 9, bottom): the hand's force on the saw along z
-            "grasp_force_z_mean_n": _mean(log[f"{r}_grasp_force"][saw, 2]),
-            "grasp_force_z_std_n": float(np.std(log[f"{r}_grasp_force"][saw, 2]))
-            if saw.any()
-            else np.nan,
-            "stiffness_commanded_mean_n_per_m": _per_axis(
-                np.mean(np.diagonal(log[f"{r}_stiffness_commanded"][saw], axis1=1, axis2=2), 0)
-                if saw.any()
-                else [np.nan] * 3
-            ),
-            "stroke_mean_abs_force_y_n": stroke_means(log, f"{r}_reactive_force", (1,)),
-        }
+    robots = {r: _robot_metrics(log, r, saw) for r in ("A", "B")}
     leaders = leaders_of(*(robots[r]["stroke_mean_abs_force_y_n"] for r in ("A", "B")))
     switches = role_switches(leaders)
     reported = {r: disagreements(log, r) for r in ("A", "B")}
@@ -134,6 +108,35 @@ def compute_metrics(
     }
     metrics.update(extra)
     return _finite(metrics)
+
+
+def _robot_metrics(log: dict[str, np.ndarray], r: str, saw: np.ndarray) -> dict[str, Any]:
+    """Robot ``r``'s tracking, force and stiffness over the saw phase (``saw``: the log rows)."""
+    err = log[f"{r}_error"][saw]
+    force = log[f"{r}_reactive_force"][saw]
+    if len(err) == 0:
+        err = force = np.full((1, 3), np.nan)
+    return {
+        "max_abs_error_m": _per_axis(np.max(np.abs(err), axis=0)),
+        "rms_error_m": _per_axis(np.sqrt(np.mean(err**2, axis=0))),
+        "max_abs_force_n": _per_axis(np.max(np.abs(force), axis=0)),
+        "mean_abs_force_n": _per_axis(np.mean(np.abs(force), axis=0)),
+        "max_grasp_slip_m": float(np.nanmax(log[f"{r}_grasp_slip"])),
+        "max_abs_grasp_force_n": _per_axis(
+            np.max(np.abs(log[f"{r}_grasp_force"][saw]), axis=0) if saw.any() else [np.nan] * 3
+        ),
+        # force tracking (paper Fig. 9, bottom): the hand's force on the saw along z
+        "grasp_force_z_mean_n": _mean(log[f"{r}_grasp_force"][saw, 2]),
+        "grasp_force_z_std_n": float(np.std(log[f"{r}_grasp_force"][saw, 2]))
+        if saw.any()
+        else np.nan,
+        "stiffness_commanded_mean_n_per_m": _per_axis(
+            np.mean(np.diagonal(log[f"{r}_stiffness_commanded"][saw], axis1=1, axis2=2), 0)
+            if saw.any()
+            else [np.nan] * 3
+        ),
+        "stroke_mean_abs_force_y_n": stroke_means(log, f"{r}_reactive_force", (1,)),
+    }
 
 
 def _finite(value: Any) -> Any:

@@ -78,7 +78,7 @@ def _stage_perception(demo: DemoRun) -> str:
         for kp in ("shoulder", "elbow", "wrist"):
             e = np.linalg.norm(getattr(s, kp)[s.valid] - getattr(g, kp)[s.valid], axis=1)
             errors.append(f"{name} {kp} {100 * np.median(e):.1f}")
-    valid = min(q.valid / max(q.frames, 1) for q in report.subjects.values())
+    valid = min(s.valid / max(s.frames, 1) for s in report.subjects.values())
     return (
         f"4 s RGB-D recording (20 % depth holes, 2 px keypoint noise) → OpenPose JSON → 3D: "
         f"{100 * valid:.0f} % frames valid; median error [cm] {', '.join(errors)} → {folder}"

@@ -77,10 +77,28 @@ def elbows_from_bone_lengths(
         median_filter(points[complete, k], size=(BONE_REFERENCE_FRAMES, 1), mode="nearest")
         for k in (0, 2)
     )
-    e = points[complete, 1]
+    elbow, decides = _place_by_bones(
+        s, w, points[complete, 1], readings[complete], settings, priors
+    )
+    index = np.flatnonzero(complete)[decides]
+    points[index, 1] = elbow[decides]
+    moved[index] = True
+    return moved, points
+
+
+def _place_by_bones(
+    s: np.ndarray,
+    w: np.ndarray,
+    e: np.ndarray,
+    reading: np.ndarray,
+    settings: ExtractionSettings,
+    priors: dict[str, tuple[float, float]] | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The search of :func:`elbows_from_bone_lengths` over the frames with all three joints
+    (shoulders ``s``, wrists ``w``, elbows ``e`` (n, 3) [m], the elbows' ``reading`` (n,)):
+    (each elbow where the bones put it (n, 3), whether that decides it (n,))."""
     current = np.linalg.norm(e, axis=1)
     ray = e / current[:, None]
-    reading = readings[complete]
     grid = reading[:, None] + np.arange(-0.01, settings.max_occlusion_shift + 1e-9, 0.001)
     candidate = grid[..., None] * ray[:, None]  # (n, k, 3)
     to_shoulder = np.linalg.norm(candidate - s[:, None], axis=2)
@@ -109,10 +127,7 @@ def elbows_from_bone_lengths(
         )
         decides &= residual <= settings.bone_tolerance
         placed = np.where(decides[:, None], elbow, e)
-    index = np.flatnonzero(complete)[decides]
-    points[index, 1] = elbow[decides]
-    moved[index] = True
-    return moved, points
+    return elbow, decides
 
 
 def median_and_spread(values: np.ndarray) -> tuple[float, float]:

@@ -147,9 +147,26 @@ def lift_from_depths(
             shoulder_depth = float(behind)
     if not (settings.occlusion_check and np.isfinite(points[:2]).all()):
         return LiftedArm(points, float(np.linalg.norm(points[1])), on_plane, shoulder_depth)
-    # each visible segment's line, where it meets the elbow's ray; occlusion only brings depth
-    # forward, so a line drawn on an occluder is in front: the deeper credible one is the elbow
-    # (both within LINES_AGREE: neither is on an occluder, their mean)
+    reading = float(np.linalg.norm(points[1]))
+    choice = _elbow_on_segment_lines(arm, points, rays, upper, fore, intr, settings)
+    if choice - reading > settings.occlusion_margin:
+        points[1] = choice * rays[1]
+    return LiftedArm(points, reading, on_plane, shoulder_depth)
+
+
+def _elbow_on_segment_lines(
+    arm: np.ndarray,
+    points: np.ndarray,
+    rays: np.ndarray,
+    upper: np.ndarray,
+    fore: np.ndarray,
+    intr: Intrinsics,
+    settings: ExtractionSettings,
+) -> float:
+    """Where the elbow lies along its ray [m] by its visible segments' lines (−inf: nowhere
+    credible). Each line's crossing of the ray is a candidate; occlusion only brings depth
+    forward, so a line drawn on an occluder is in front: the deeper credible one is the elbow,
+    or, both within :data:`LINES_AGREE`, their mean (neither is on an occluder)."""
     toward = np.asarray(settings.upper_arm_samples) >= settings.elbow_line_start
     candidates = [
         distance_to_upper_arm(arm[:2, :2], points[0], rays[1], upper, intr, settings, toward)
@@ -171,12 +188,8 @@ def lift_from_depths(
     reading = float(np.linalg.norm(points[1]))
     credible = [c for c in candidates if c - reading <= settings.max_occlusion_shift]
     if len(credible) == 2 and abs(credible[0] - credible[1]) <= LINES_AGREE:
-        choice = 0.5 * (credible[0] + credible[1])  # two lines in agreement: √2 less noise
-    else:
-        choice = max(credible, default=-np.inf)
-    if choice - reading > settings.occlusion_margin:
-        points[1] = choice * rays[1]
-    return LiftedArm(points, reading, on_plane, shoulder_depth)
+        return 0.5 * (credible[0] + credible[1])  # two lines in agreement: √2 less noise
+    return max(credible, default=-np.inf)
 
 
 def slanted_surface_offsets(

@@ -82,10 +82,12 @@ def extract_tracks(
     points = {}
     for name in seeds:
         points[name] = _lift_subject(reader, name, used[name], planes.get(name), settings)
-        q = reader.quality[name]
-        q.limb_radii, q.given_radii = body[name], seeds[name].body
+        subject_quality = reader.quality[name]
+        subject_quality.limb_radii, subject_quality.given_radii = body[name], seeds[name].body
         if body[name] is not None:
-            q.limb_radii_spread = limb_radius_spread(reader.widths[name], q.unmeasured_radii)
+            subject_quality.limb_radii_spread = limb_radius_spread(
+                reader.widths[name], subject_quality.unmeasured_radii
+            )
     return _tracks(reader, points, camera_pose, seeds, settings, source)
 
 
@@ -96,11 +98,11 @@ def _subject_bodies(
     settings its lift uses, and the radii measured (None: not measured)."""
     used, body = {}, {}
     for name, seed in seeds.items():
-        q = reader.quality[name]
-        q.height = seed.height
+        subject_quality = reader.quality[name]
+        subject_quality.height = seed.height
         if seed.height is not None:
-            q.length_priors = segment_length_priors(seed.height)
-        used[name], body[name], q.unmeasured_radii = (
+            subject_quality.length_priors = segment_length_priors(seed.height)
+        used[name], body[name], subject_quality.unmeasured_radii = (
             measured_settings(settings, reader.widths[name], seed.body)
             if settings.body_model == "measured" or seed.body
             else (settings, None, [])
@@ -153,7 +155,7 @@ def _lift_subject(
 ) -> np.ndarray:
     """Step 5: every frame of one subject lifted to 3D (T, 3, 3) in the optical frame (NaN where
     not detected), wrists on its saw plane where hidden, elbows kept at its bone lengths."""
-    q = reader.quality[name]
+    subject_quality = reader.quality[name]
     points, elbow_readings = [], []
     for reading in reader.readings[name]:
         if reading is None:
@@ -163,14 +165,14 @@ def _lift_subject(
         lifted, elbow, on_plane, _ = lift_from_depths(*reading, reader.intr, used, plane)
         points.append(lifted)
         elbow_readings.append(elbow)
-        q.occluded_elbows += bool(np.linalg.norm(lifted[1]) > elbow)
-        q.wrists_on_plane += on_plane
+        subject_quality.occluded_elbows += bool(np.linalg.norm(lifted[1]) > elbow)
+        subject_quality.wrists_on_plane += on_plane
     if not settings.bone_check:
         return np.array(points)
     moved, points = elbows_from_bone_lengths(
-        np.array(points), np.array(elbow_readings), settings, q.length_priors
+        np.array(points), np.array(elbow_readings), settings, subject_quality.length_priors
     )
-    q.elbows_from_bones = int(moved.sum())
+    subject_quality.elbows_from_bones = int(moved.sum())
     return np.array(points)
 
 
@@ -190,22 +192,24 @@ def _fit_arm_models(
     dt = 1.0 / frame_rate(np.array(times))
     out = {}
     for name, recording in models.items():
-        q, radii = quality[name], body[name]
+        subject_quality, radii = quality[name], body[name]
         prior = dict(recording.settings.radius_prior)
         if radii is not None:
-            q.limb_radii = radii
-            q.limb_radii_spread = limb_radius_spread(widths[name], q.unmeasured_radii)
+            subject_quality.limb_radii = radii
+            subject_quality.limb_radii_spread = limb_radius_spread(
+                widths[name], subject_quality.unmeasured_radii
+            )
             for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
-                if part not in q.unmeasured_radii:
+                if part not in subject_quality.unmeasured_radii:
                     prior[key] = (radii[part], prior[key][1])
         try:
-            fit = recording.fit(dt, q.length_priors, prior)
+            fit = recording.fit(dt, subject_quality.length_priors, prior)
         except ValueError as exc:  # no depth under any of its keypoints
             raise PerceptionError(
                 f"subject {name}: {exc}; the arm model has nothing to fit"
             ) from None
-        q.model_constants = fit.constants
-        q.model_confidence = float(np.nanmean(fit.inlier_fraction))
+        subject_quality.model_constants = fit.constants
+        subject_quality.model_confidence = float(np.nanmean(fit.inlier_fraction))
         kp = np.array(recording.keypoints)
         keep = np.isfinite(kp[:, :, :2]).all(axis=(1, 2)) & (
             np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
@@ -230,13 +234,7 @@ def _tracks(
     (``smooth``), invalid frames zeroed, and the report."""
     intr, quality = reader.intr, reader.quality
     t = np.array(reader.times)
-    frame_name = "W"
-    if camera_pose is None and {"A", "B"} <= set(seeds):
-        wrists = [np.nanmean(points[n][:, 2], axis=0) for n in ("A", "B")]
-        camera_pose = task_frame_from_saw_line(*wrists)
-        frame_name = "estimated"
-    elif camera_pose is None:
-        frame_name = "optical"
+    camera_pose, frame_name = _world_frame(points, seeds, camera_pose)
     window = smoothing_window(settings.smoothing_cutoff, frame_rate(t))
     subjects = {}
     for name, seed in seeds.items():
@@ -244,9 +242,9 @@ def _tracks(
         if camera_pose is not None:
             p = camera_pose.to_world(p.reshape(-1, 3)).reshape(p.shape)
         measured = np.isfinite(p).all(axis=(1, 2))
-        q = quality[name]
-        q.segment_lengths = segment_lengths(p, measured)
-        bones = q.bone_lengths()
+        subject_quality = quality[name]
+        subject_quality.segment_lengths = segment_lengths(p, measured)
+        bones = subject_quality.bone_lengths()
         p, valid, filled = fill_gaps(p, measured, settings.max_gap)
         p, valid, model_filled = fill_gaps_with_bones(
             p,
@@ -259,8 +257,12 @@ def _tracks(
         if smooth:  # the arm model is smooth already: its acceleration term
             p = smooth_runs(p, valid, window)
         p[~valid] = 0.0  # invalid frames carry no NaN into the file (contract: valid mask)
-        q.valid, q.filled, q.model_filled = int(valid.sum()), filled, model_filled
-        q.longest_gap = longest_run(~valid)
+        subject_quality.valid, subject_quality.filled, subject_quality.model_filled = (
+            int(valid.sum()),
+            filled,
+            model_filled,
+        )
+        subject_quality.longest_gap = longest_run(~valid)
         subjects[name] = SubjectTrack(
             t=t,
             shoulder=p[:, 0],
@@ -269,9 +271,23 @@ def _tracks(
             valid=valid,
             side=seed.side,
             filled=valid & ~measured,
-            body=q.body_estimates(),
+            body=subject_quality.body_estimates(),
         )
     report = ExtractionReport(quality, frame=frame_name)
     return KeypointTracks(
         subjects, source=source, intrinsics=(intr.fx, intr.fy, intr.cx, intr.cy)
     ), report
+
+
+def _world_frame(
+    points: dict[str, np.ndarray], seeds: dict[str, SubjectSeed], camera_pose: CameraPose | None
+) -> tuple[CameraPose | None, str]:
+    """The camera's pose in W and what W is: the given pose ("W"); without one, the task frame
+    estimated from the saw line between A's and B's mean wrists ("estimated"); with neither,
+    the optical frame itself (None, "optical")."""
+    if camera_pose is not None:
+        return camera_pose, "W"
+    if {"A", "B"} <= set(seeds):
+        wrists = [np.nanmean(points[n][:, 2], axis=0) for n in ("A", "B")]
+        return task_frame_from_saw_line(*wrists), "estimated"
+    return None, "optical"

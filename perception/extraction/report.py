@@ -82,64 +82,9 @@ class SubjectQuality:
         ]
 
     def line(self, name: str) -> str:
+        """The summary's line of subject ``name``: frames, fills, the rules' counts, the body."""
         f = max(self.frames, 1)
-        given = (
-            f" ({', '.join(sorted(self.given_radii))} from subjects.yaml)"
-            if self.given_radii
-            else ""
-        )
-        if self.limb_radii is not None:
-            for site in sorted(self.unmeasured_radii):
-                stand_in = (
-                    f"the forearm's / {FOREARM_TO_UPPER_ARM}"
-                    if site == "upper_arm"
-                    else "the other site's"
-                )
-                given += f" ({site} not measurable: {stand_in})"
-        spread = self.limb_radii_spread or {}
-        body = (
-            "configured body"
-            if self.limb_radii is None
-            else "measured limb radii "
-            + ", ".join(
-                f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
-                for k, v in self.limb_radii.items()
-            )
-            + given
-        )
-        if self.segment_lengths:
-            body += "; segments " + ", ".join(
-                f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
-                for k, (m, sd) in self.segment_lengths.items()
-            )
-            body += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
-        if self.shoulder_depth is not None:
-            m, sd = self.shoulder_depth
-            body += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"
-        if self.model_constants is not None:
-            body += "; arm model " + ", ".join(
-                f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
-                for k, (m, sd) in self.model_constants.items()
-            )
-            body += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"
-        if self.height is not None and self._fused() is not None:
-            body += (
-                f"; height {self.height:.2f} m from subjects.yaml: priors "
-                + ", ".join(
-                    f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm"
-                    for k, (m, sd) in self.length_priors.items()
-                )
-                + ", used "
-                + ", ".join(
-                    f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm" for k, (m, sd) in self._fused().items()
-                )
-            )
-            conflicts = self.prior_conflicts()
-            if conflicts:
-                body += (
-                    f" — WARNING: measured {', '.join(conflicts)} more than 3 σ from "
-                    f"the height's prior (is the height right?)"
-                )
+        body = self._radii_text() + self._lengths_text() + self._height_text()
         return (
             f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
             f"detected in {self.detected}, {self.filled} filled by interpolation, "
@@ -149,6 +94,57 @@ class SubjectQuality:
             f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths; "
             f"{body}"
         )
+
+    def _radii_text(self) -> str:
+        if self.limb_radii is None:
+            return "configured body"
+        given = (
+            f" ({', '.join(sorted(self.given_radii))} from subjects.yaml)"
+            if self.given_radii
+            else ""
+        )
+        for site in sorted(self.unmeasured_radii):
+            stand_in = (
+                f"the forearm's / {FOREARM_TO_UPPER_ARM}"
+                if site == "upper_arm"
+                else "the other site's"
+            )
+            given += f" ({site} not measurable: {stand_in})"
+        spread = self.limb_radii_spread or {}
+        radii = ", ".join(
+            f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
+            for k, v in self.limb_radii.items()
+        )
+        return "measured limb radii " + radii + given
+
+    def _lengths_text(self) -> str:
+        text = ""
+        if self.segment_lengths:
+            text += "; segments " + _centimetres(self.segment_lengths)
+            text += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
+        if self.shoulder_depth is not None:
+            m, sd = self.shoulder_depth
+            text += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"
+        if self.model_constants is not None:
+            text += "; arm model " + _centimetres(self.model_constants)
+            text += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"
+        return text
+
+    def _height_text(self) -> str:
+        fused = self._fused() if self.height is not None else None
+        if fused is None:
+            return ""
+        text = (
+            f"; height {self.height:.2f} m from subjects.yaml: priors "
+            f"{_centimetres(self.length_priors)}, used {_centimetres(fused)}"
+        )
+        conflicts = self.prior_conflicts()
+        if conflicts:
+            text += (
+                f" — WARNING: measured {', '.join(conflicts)} more than 3 σ from "
+                f"the height's prior (is the height right?)"
+            )
+        return text
 
 
 @dataclass
@@ -170,3 +166,8 @@ class ExtractionReport:
         elif self.frame != "W":
             lines.append("no camera pose: keypoints are in the camera's optical frame, not W")
         return "\n".join(lines)
+
+
+def _centimetres(values: dict[str, tuple[float, float]]) -> str:
+    """``{name: (value, sd)}`` [m] as "name 32.6 ± 0.6 cm, …"."""
+    return ", ".join(f"{k} {100 * m:.1f} ± {100 * sd:.1f} cm" for k, (m, sd) in values.items())

@@ -205,31 +205,42 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    def experiment_parser(name: str, help_: str) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_, description=help_)
-        p.add_argument(
-            "file",
-            type=_experiment,
-            help="experiment YAML file, or the name of a "
-            "bundled experiment (`stiffcast configs` lists them)",
-        )
-        p.add_argument(
-            "--set",
-            action="append",
-            default=[],
-            metavar="KEY.PATH=VALUE",
-            help="override one config value (YAML syntax); repeatable",
-        )
-        return p
+    _register_runners(sub)
+    _register_analyses(sub)
+    _register_reports(sub)
 
-    p = experiment_parser("validate", "check an experiment file without running it")
+
+def _experiment_parser(
+    sub: argparse._SubParsersAction, name: str, help_: str
+) -> argparse.ArgumentParser:
+    """A command taking an experiment file (or a bundled experiment's name) and ``--set``."""
+    p = sub.add_parser(name, help=help_, description=help_)
+    p.add_argument(
+        "file",
+        type=_experiment,
+        help="experiment YAML file, or the name of a "
+        "bundled experiment (`stiffcast configs` lists them)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUE",
+        help="override one config value (YAML syntax); repeatable",
+    )
+    return p
+
+
+def _register_runners(sub: argparse._SubParsersAction) -> None:
+    """validate, run, sweep, campaign."""
+    p = _experiment_parser(sub, "validate", "check an experiment file without running it")
     p.set_defaults(func=_cmd_validate)
     for name, func, help_ in (
         ("run", _cmd_run, "run one experiment"),
         ("sweep", _cmd_sweep, "run every point of a config's sweep block"),
         ("campaign", _cmd_campaign, "run a randomised campaign of episodes (campaign: block)"),
     ):
-        p = experiment_parser(name, help_)
+        p = _experiment_parser(sub, name, help_)
         p.add_argument(
             "--root",
             type=output_dir_argument,
@@ -262,12 +273,19 @@ def register(sub: argparse._SubParsersAction) -> None:
             )
         p.set_defaults(func=func)
 
-    p = experiment_parser("stability", "closed-loop poles of the sawing axis along one stroke")
+
+def _register_analyses(sub: argparse._SubParsersAction) -> None:
+    """stability, transfer-check: what a config predicts, before any simulation."""
+    p = _experiment_parser(
+        sub, "stability", "closed-loop poles of the sawing axis along one stroke"
+    )
     p.add_argument("--samples", type=positive_int, default=11, help="positions along the stroke")
     p.set_defaults(func=_cmd_stability)
 
-    p = experiment_parser(
-        "transfer-check", "each robot's stiffness along its planned path, before any simulation"
+    p = _experiment_parser(
+        sub,
+        "transfer-check",
+        "each robot's stiffness along its planned path, before any simulation",
     )
     p.add_argument(
         "-o",
@@ -278,6 +296,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.set_defaults(func=_cmd_transfer_check)
 
+
+def _register_reports(sub: argparse._SubParsersAction) -> None:
+    """report, list, configs, demo."""
     p = sub.add_parser("report", help="print a metrics table of runs or sweeps")
     p.add_argument("runs", nargs="+", help="run or sweep folders")
     p.add_argument(

@@ -116,6 +116,12 @@ def _cmd_plot_tracks(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    _register_synth_demo(sub)
+    _register_extract(sub)
+    _register_detect_and_plot(sub)
+
+
+def _register_synth_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "synth-demo", help="synthetic two-person sawing RGB-D recording with ground truth"
     )
@@ -136,6 +142,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_synth_demo)
 
+
+def _register_extract(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("extract", help="recording folder → 3D arm keypoint tracks")
     p.add_argument("recording", help="recording folder")
     p.add_argument(
@@ -178,6 +186,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_extract)
 
+
+def _register_detect_and_plot(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "detect", help="2D arm keypoints of images (MediaPipe) as OpenPose-style JSON"
     )
