@@ -5,6 +5,8 @@ import shutil
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from framework.core.keypoint_tracks import load_tracks
 from perception.errors import PerceptionError
@@ -67,31 +69,78 @@ def _scene(parts):
     return np.column_stack([intr.project(np.stack([S, E, W])), np.ones(3)]), depth
 
 
-def _arm_scene(occluded: bool, upper_arm_visible: bool = True):
-    """The bent arm, optionally a torso-like capsule in front of its elbow."""
+def _arm_scene(
+    occluded: bool,
+    upper_arm_visible: bool = True,
+    radii: tuple[float, float, float] = (0.05, 0.04, 0.045),
+    occluder: tuple[float, float] = (0.12, 0.06),
+):
+    """The bent arm (upper arm, forearm, hand ``radii`` [m]), optionally a torso-like vertical
+    cylinder (its axis ``occluder[0]`` in front of the elbow, radius ``occluder[1]``)."""
     from perception.camera import TYPICAL_INTRINSICS as intr
 
-    parts = list(ARM_PARTS)
+    upper, fore, hand = radii
+    parts = [(S, E, upper), (E, W, fore), (W, W, hand)]
     if not upper_arm_visible:  # only the joints themselves: a shoulder and an elbow blob
-        parts = [(S, S, 0.05), (E, E, 0.05), (E, W, 0.04), (W, W, 0.045)]
-    if occluded:  # a vertical cylinder just in front of the elbow
-        parts.append((E + np.array([0.0, -0.3, -0.12]), E + np.array([0.0, 0.3, -0.12]), 0.06))
+        parts = [(S, S, upper), (E, E, upper), (E, W, fore), (W, W, hand)]
+    if occluded:
+        front, radius = occluder
+        axis = E + np.array([0.0, 0.0, -front])
+        parts.append((axis + np.array([0.0, -0.3, 0.0]), axis + np.array([0.0, 0.3, 0.0]), radius))
     arm, depth = _scene(parts)
     return arm, depth, intr, E
 
 
-@pytest.mark.parametrize("occluded", [False, True])
-def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(occluded):
+def _radii(draw) -> tuple[float, float, float]:
+    """An arm's radii [m] as people differ: upper arm 3–6 cm, forearm 70–90 % of it, the hand
+    95–125 % of the forearm."""
+    upper = draw(st.floats(0.03, 0.06))
+    fore = upper * draw(st.floats(0.7, 0.9))
+    return upper, fore, fore * draw(st.floats(0.95, 1.25))
+
+
+@settings(max_examples=10, deadline=None)
+@given(data=st.data(), occluded=st.booleans())
+def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(data, occluded):
+    """Drawn radii (given to the extraction as a subjects.yaml ``body``) and a drawn occluder in
+    front of the elbow: the elbow comes out within 1 cm, moved exactly when occluded, where the
+    depth alone puts it on the occluder. (A thicker one, covering both segments near the
+    elbow, defeats the rules: the next test.)"""
     from perception.extraction import ExtractionSettings
     from perception.extraction.depth_sampling import lift_arm
+    from perception.extraction.limb_widths import measured_settings
 
-    arm, depth, intr, elbow = _arm_scene(occluded)
-    points, moved = lift_arm(arm, depth, intr, ExtractionSettings())
+    radii = _radii(data.draw)
+    radius = data.draw(st.floats(0.04, 0.065))  # the torso's, its surface 2–6 cm before the arm's
+    occluder = (radius + radii[0] + data.draw(st.floats(0.02, 0.06)), radius)
+    arm, depth, intr, elbow = _arm_scene(occluded, radii=radii, occluder=occluder)
+    body = dict(zip(("upper_arm", "forearm", "hand"), radii, strict=True))
+    policy, _, _ = measured_settings(ExtractionSettings(), [], body)
+    points, moved = lift_arm(arm, depth, intr, policy)
     assert moved == occluded
     assert np.linalg.norm(points[1] - elbow) < 0.01
-    if occluded:  # the depth alone would put it on the occluder, ≥ 5 cm in front
-        plain, _ = lift_arm(arm, depth, intr, ExtractionSettings(occlusion_check=False))
-        assert np.linalg.norm(plain[1] - elbow) > 0.05
+    if occluded:  # the depth alone would put it on the occluder, in front
+        plain, _ = lift_arm(arm, depth, intr, policy.model_copy(update={"occlusion_check": False}))
+        assert np.linalg.norm(plain[1] - elbow) > 0.03
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue #22: a torso of 8–9 cm radius 5–8 cm in front of the elbow hides both "
+    "segments near it; the rules leave the elbow on it (≈ 21–26 cm off)",
+)
+@pytest.mark.parametrize(("radius", "gap"), [(0.08, 0.06), (0.09, 0.05)])
+def test_an_elbow_behind_a_thick_torso_close_in_front(radius, gap):
+    from perception.extraction import ExtractionSettings
+    from perception.extraction.depth_sampling import lift_arm
+    from perception.extraction.limb_widths import measured_settings
+
+    radii = (0.04, 0.032, 0.035)
+    arm, depth, intr, elbow = _arm_scene(True, radii=radii, occluder=(radius + 0.04 + gap, radius))
+    body = dict(zip(("upper_arm", "forearm", "hand"), radii, strict=True))
+    policy, _, _ = measured_settings(ExtractionSettings(), [], body)
+    points, _ = lift_arm(arm, depth, intr, policy)
+    assert np.linalg.norm(points[1] - elbow) < 0.01
 
 
 def test_a_hidden_elbow_between_two_lines_that_agree(monkeypatch):
@@ -124,26 +173,33 @@ def test_a_hidden_elbow_between_two_lines_that_agree(monkeypatch):
     assert abs(mean) < 0.6 * deeper
 
 
-def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso():
-    """Seen against a wall 1.6 m behind, each segment's silhouette gives its radius (upper arm
-    5 cm, forearm 4 cm, hand 4.5 cm) within 10 %; with a torso just behind the upper arm —
-    touching it, its surface at the arm's axis — the upper arm's edges are no depth steps and
-    its width is not measured (the forearm's still is)."""
+@settings(max_examples=8, deadline=None)
+@given(data=st.data())
+def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso(data):
+    """Seen against a wall 1.6 m behind, each segment's silhouette gives its drawn radius
+    (3–6 cm upper arm, thinner forearm and hand) to a pixel. With a drawn torso just behind the
+    upper arm, touching it (its surface at the arm's axis), the upper arm's width is either not
+    measured (its edges are no depth steps) or still the arm's, never the torso's; the
+    forearm's is measured."""
     from perception.camera import TYPICAL_INTRINSICS as intr
     from perception.extraction.limb_widths import limb_radii, plausible_site_radii
 
-    arm, depth = _scene(ARM_PARTS)
+    upper, fore, hand = _radii(data.draw)
+    parts = [(S, E, upper), (E, W, fore), (W, W, hand)]
+    arm, depth = _scene(parts)
     radii = limb_radii(arm, depth, intr)
-    for name, radius in (("upper_arm", 0.05), ("forearm", 0.04), ("hand", 0.045)):
-        assert radii[name] == pytest.approx(radius, rel=0.1), name
-    behind, along = np.array([0.0, 0.0, 0.2]), 0.3 * (E - S) / np.linalg.norm(E - S)
-    # a 20 cm torso along the upper arm, its near surface at the arm's axis
-    _, beside = _scene([*ARM_PARTS, (S + behind - along, E + behind + along, 0.2)])
+    # each silhouette edge is found to a pixel: every radius within 5 % or one pixel at the
+    # arm's depth (3.9 mm here), whichever is larger
+    pixel = np.mean([S[2], E[2], W[2]]) / intr.fx
+    for name, radius in (("upper_arm", upper), ("forearm", fore), ("hand", hand)):
+        assert radii[name] == pytest.approx(radius, rel=0.05, abs=pixel), name
+    torso = data.draw(st.floats(0.14, 0.22))
+    behind, along = np.array([0.0, 0.0, torso]), 0.3 * (E - S) / np.linalg.norm(E - S)
+    _, beside = _scene([*parts, (S + behind - along, E + behind + along, torso)])
     radii = limb_radii(arm, beside, intr)
-    assert (
-        len(plausible_site_radii([radii], "upper_arm")) == 0
-    )  # the torso's width, or none: left out
-    assert radii["forearm"] == pytest.approx(0.04, rel=0.1)
+    for radius in plausible_site_radii([radii], "upper_arm"):  # none, or the arm's: not the torso's
+        assert radius == pytest.approx(upper, rel=0.05, abs=pixel)
+    assert radii["forearm"] == pytest.approx(fore, rel=0.05, abs=pixel)
 
 
 def test_a_thick_shoulder_does_not_tilt_the_upper_arms_line():
