@@ -4,7 +4,9 @@ Measures, in one run, the per-tick wall time of the plain ``impedance`` controll
 ``qp-impedance`` in closed loop with a simulated arm (Pinocchio ABA) tracking a 0.5 Hz,
 ±10 cm sinusoid along y, started from rest (so the torque-rate limit binds at the start and
 the QP really solves on those ticks). Every tick counts; the ticks where ProxQP solves are also
-reported on their own. Prints the figures, then one JSON line.
+reported on their own. Each figure is also given as a ratio to Pinocchio's
+``computeAllTerms`` on the same arm, measured in the same run (``calibration.py``): that ratio
+holds across hosts, the µs do not. Prints the figures, then one JSON line.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import time
 
 import numpy as np
 import pinocchio as pin
+from calibration import compute_all_terms_us
 
 from controllers.robot_model import NEUTRAL_Q, PandaModel
 from framework.core.controller import CartesianReference, RobotState
@@ -57,8 +60,12 @@ def main() -> None:
     measure("qp-impedance")  # warm-up: loads (or compiles) the kernels
     law, _ = measure("impedance")
     qp, solved = measure("qp-impedance")
+    unit = compute_all_terms_us()
     unconstrained = qp[~solved]
     figures = {
+        "compute_all_terms_us": unit,
+        "median_per_compute_all_terms": float(np.median(qp) / unit),
+        "p99_per_compute_all_terms": float(np.percentile(qp, 99) / unit),
         "median_us": float(np.median(qp)),
         "p99_us": float(np.percentile(qp, 99)),
         "unconstrained_median_us": float(np.median(unconstrained)),
@@ -85,6 +92,11 @@ def main() -> None:
         )
     print(f"  no solve      : median {figures['unconstrained_median_us']:.1f} µs")
     print(f"ratio QP / law  : {figures['ratio_qp_to_law']:.2f}")
+    print(
+        f"in units of computeAllTerms ({unit:.2f} µs in this run): qp-impedance median "
+        f"{figures['median_per_compute_all_terms']:.1f}×, p99 "
+        f"{figures['p99_per_compute_all_terms']:.1f}×"
+    )
     print(json.dumps(figures))
 
 

@@ -11,7 +11,9 @@
 3. The same 60 s recording with the arm model (``--setting estimator=arm-model``): the
    extraction, and the fit of both subjects' models within it.
 
-Prints the figures, then one JSON line.
+Each speed is also given as a ratio to decoding the same recording's depth PNGs alone (one
+thread, measured in the same run, ``calibration.py``), and the recording-to-models time in
+units of that decode time: ratios hold across hosts. Prints the figures, then one JSON line.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ import json
 import tempfile
 import time
 from pathlib import Path
+
+from calibration import png_decode_fps
 
 from framework.core.keypoint_tracks import save_tracks
 from learning.learn import learn_subject
@@ -44,6 +48,9 @@ def main() -> None:
         tmp = Path(tmp)
         warm = render(tmp / "warm-up", 1.0)
         short = render(tmp / "ten-seconds", 10.0)
+        decode = max(png_decode_fps(short / "depth") for _ in range(2))
+        figures["png_decode_fps"] = decode
+        print(f"decoding its depth PNGs alone: {decode:.0f} frames/s (the unit below)")
         for backend in ("openpose", "mediapipe"):
             extract_recording(warm, backend, progress=False)
             start = time.perf_counter()
@@ -52,9 +59,11 @@ def main() -> None:
             frames = report.subjects["A"].frames
             detected = sum(q.detected for q in report.subjects.values()) / (2 * frames)
             figures[f"fps_{backend}"] = frames / elapsed
+            figures[f"fps_{backend}_per_decode"] = frames / elapsed / decode
             figures[f"detection_rate_{backend}"] = detected
             print(
-                f"{backend:9s}: {frames / elapsed:6.1f} frames/s at 640×480 ({frames} frames), "
+                f"{backend:9s}: {frames / elapsed:6.1f} frames/s at 640×480 ({frames} frames; "
+                f"{frames / elapsed / decode:.2f} of the decode rate), "
                 f"people found in {100 * detected:.0f} % of (frame, subject)"
             )
 
@@ -66,14 +75,17 @@ def main() -> None:
         for subject in ("A", "B"):
             learn_subject(tmp / "tracks.npz", subject, tmp / f"model_{subject}.npz")
         total = time.perf_counter() - start
+        decode_long = report.subjects["A"].frames / decode  # [s] decoding its PNGs alone
         figures.update(
             recording_to_models_s=total,
+            recording_to_models_per_decode=total / decode_long,
             recording_extraction_s=extracted,
             recording_frames=report.subjects["A"].frames,
         )
         print(
             f"60 s recording ({report.subjects['A'].frames} frames) → tracks → models of A, B: "
-            f"{total:.1f} s (extraction {extracted:.1f} s, learning {total - extracted:.1f} s)"
+            f"{total:.1f} s (extraction {extracted:.1f} s, learning {total - extracted:.1f} s; "
+            f"{total / decode_long:.1f}× the time its PNGs take to decode)"
         )
         model = ExtractionSettings(estimator="arm-model")
         extract_recording(warm, "openpose", progress=False, settings=model)

@@ -5,7 +5,8 @@ Two episodes run physics and both controllers at 1 kHz, shortened to 3 strokes: 
 the learned ``gmr-cds`` stiffness, GMR at 100 Hz and its filter every tick). The bare run
 steps the identical world with zero torques for the same simulated time. Each figure is the
 best of ``REPEATS`` runs (this VM's speed varies up to 2× between runs; the best run is the
-one least disturbed). Prints the figures, then one JSON line; ``rtf`` is E2a's.
+one least disturbed). The ratios to bare stepping (measured in the same run) hold across
+hosts; the RTFs do not. Prints the figures, then one JSON line; ``rtf`` is E2a's.
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ def main() -> None:
         "us_per_tick_learned": tick / rtf_learned,
         "bare_us_per_tick": tick / bare,
         "rtf_soft_hands": rtf_soft,
+        "ratio_soft_hands_to_bare": rtf_soft / bare,
         "us_per_tick_soft_hands": tick / rtf_soft,
     }
     print(
@@ -85,7 +87,9 @@ def main() -> None:
         f"({figures['bare_us_per_tick']:.0f} µs per tick)"
     )
     print(
-        f"ratio to bare: E2a {figures['ratio_to_bare']:.2f}, E2b {figures['ratio_learned_to_bare']:.2f}"
+        f"ratio to bare: E2a {figures['ratio_to_bare']:.2f}, E2b "
+        f"{figures['ratio_learned_to_bare']:.2f}, E2a soft hands "
+        f"{figures['ratio_soft_hands_to_bare']:.2f}"
     )
     print(json.dumps(figures))
 

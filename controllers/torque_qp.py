@@ -145,7 +145,10 @@ class QPSolution(NamedTuple):
 
 
 class TorqueQPSolver:
-    """Dense ProxQP for :class:`TorqueQP`, warm-started from the previous tick.
+    """Dense ProxQP for :class:`TorqueQP`, warm-started from the previous tick; a warm-started
+    solve that does not succeed is solved again cold (warm-started from the previous tick's
+    solution and multipliers, ProxQP can report a problem with a margin of 0.28 N·m primal
+    infeasible — found by ``tests/controllers/test_compiled_tick.py``).
 
     Fallback when ProxQP does not report success (primal infeasible: the torque box cannot
     produce the accelerations the joint limits demand): *saturate and damp* —
@@ -182,7 +185,26 @@ class TorqueQPSolver:
             problem.lb,
             problem.ub,
         )
-        if self._initialised:
+        solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        warm = self._initialised
+        self._solve(args, warm)
+        status = qp.results.info.status
+        iterations = int(qp.results.info.iter)
+        if status != solved and warm:  # a warm start can end in a false infeasibility: cold
+            self._solve(args, warm=False)
+            status = qp.results.info.status
+            iterations += int(qp.results.info.iter)
+        if status == solved:
+            tau = np.clip(qp.results.x, problem.lb, problem.ub)
+            return QPSolution(tau, "solved", False, iterations, problem)
+        self._initialised = False  # do not warm-start from a failed solve
+        tau = np.clip(nle - self.fallback_damping * dq, problem.lb, problem.ub)
+        return QPSolution(tau, str(status).split(".")[-1], True, iterations, problem)
+
+    def _solve(self, args: tuple, warm: bool) -> None:
+        """One ProxQP solve of ``args``: warm-started from the previous result, or cold (init)."""
+        qp = self._qp
+        if warm:
             qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
@@ -192,11 +214,3 @@ class TorqueQPSolver:
             qp.init(*args)
             self._initialised = True
         qp.solve()
-        status = qp.results.info.status
-        iterations = int(qp.results.info.iter)
-        if status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
-            tau = np.clip(qp.results.x, problem.lb, problem.ub)
-            return QPSolution(tau, "solved", False, iterations, problem)
-        self._initialised = False  # do not warm-start from a failed solve
-        tau = np.clip(nle - self.fallback_damping * dq, problem.lb, problem.ub)
-        return QPSolution(tau, str(status).split(".")[-1], True, iterations, problem)

@@ -270,3 +270,36 @@ def _assert_optimal(tau, H, target, rows, bounds, lb, ub, what):
     _, residual = nnls(A[active].T, -gradient)
     size = 1e-6 * (1.0 + np.abs(H).max() * np.abs(tau - target).max())
     assert residual < size, f"{what}: not optimal (KKT residual {residual:.3g})"
+
+
+def test_a_feasible_qp_after_a_warm_start_is_solved_not_given_up(panda):
+    """The case the property above found: after five solved ticks, ProxQP warm-started from
+    the previous solution reported this tick's QP primal infeasible, though a torque 0.28 N·m
+    inside every bound exists; the solver retries cold and solves it."""
+    params = QPImpedanceParams(
+        damping_ratio=1.0,
+        rotational_stiffness=5.0,
+        nullspace_stiffness=1.0,
+        nullspace_damping_ratio=1.0,
+        torque_rate_limit=527.0,
+        damping_refresh_period=0.00390625,
+        damping_refresh_tolerance=0.25,
+        limit_horizon=0.046875,
+        braking_acceleration=2.0,
+        limit_margin=0.0,
+        task_priority=0.0,
+    )
+    controller = QPImpedanceController(params, panda, DT)
+    hand = _Hand(panda, params, np.zeros(7), np.zeros(7))
+    states = list(_states(np.random.default_rng(46668), panda, 6, near_limits=True))
+    _start(controller, hand, panda, states[0][0])
+    for tick, (q, dq, ref, K) in enumerate(states):
+        tau = controller.compute(RobotState(q, dq), ref, K)
+        assert controller.last.qp.status in ("solved", "unconstrained"), tick
+        target, M_inv, n, _ = hand.law(q, dq, ref, K)
+        lb, ub = hand.box()
+        lower, upper = hand.acceleration_bounds(q, dq)
+        rows = np.vstack([M_inv, -M_inv])
+        bounds = np.concatenate([upper + M_inv @ n, -(lower + M_inv @ n)])
+        _assert_optimal(tau, M_inv, target, rows, bounds, lb, ub, f"tick {tick}")
+        hand.tau_previous = tau
