@@ -78,6 +78,15 @@ def limit_flags(tau, tau_previous, tau_max, rate_step) -> tuple[bool, bool]:
     return over_limit, over_rate
 
 
+@njit(cache=True)
+def outside_limits(q, q_min, q_max, tolerance) -> bool:
+    """Some q_i < q_min,i − tolerance or q_i > q_max,i + tolerance [rad]."""
+    for i in range(q.shape[0]):
+        if q[i] < q_min[i] - tolerance or q[i] > q_max[i] + tolerance:
+            return True
+    return False
+
+
 #: Ticks run before the progress bar starts: the first ticks compile the 1 kHz kernels on a
 #: fresh install (≈ 40 s here, once; later runs load them from the cache).
 WARM_UP_TICKS = 2
@@ -414,8 +423,7 @@ class Episode:
     def _count_joint_limits(self, arm: _Arm, q: np.ndarray) -> None:
         """Ticks on which a joint is past its position limit (by more than JOINT_TOLERANCE)."""
         model = arm.model
-        if np.any(q < model.q_min - JOINT_TOLERANCE) or np.any(q > model.q_max + JOINT_TOLERANCE):
-            self.joint_limit_violations += 1
+        self.joint_limit_violations += outside_limits(q, model.q_min, model.q_max, JOINT_TOLERANCE)
 
     def _count_limits(self, arm: _Arm, tau: np.ndarray) -> None:
         """Independent check of what reaches the joints (the safety layer makes both zero)."""
