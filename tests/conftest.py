@@ -59,16 +59,14 @@ def zero_torque_controller(tmp_path_factory, monkeypatch):
     import sys
 
     from framework.core.registry import CONTROLLERS
+    from tests.plugin_distribution import write_distribution
 
     folder = tmp_path_factory.mktemp("plugin")
-    (folder / "stiffcast_zero_torque.py").write_text(ZERO_TORQUE_MODULE)
-    dist = folder / "stiffcast_zero_torque-1.0.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text(
-        "Metadata-Version: 2.1\nName: stiffcast-zero-torque\nVersion: 1.0\n"
-    )
-    (dist / "entry_points.txt").write_text(
-        "[stiffcast.controllers]\ntest-zero-torque = stiffcast_zero_torque:ZeroTorque\n"
+    write_distribution(
+        folder,
+        "stiffcast-zero-torque",
+        {"stiffcast.controllers": {"test-zero-torque": "stiffcast_zero_torque:ZeroTorque"}},
+        {"stiffcast_zero_torque": ZERO_TORQUE_MODULE},
     )
     monkeypatch.syspath_prepend(str(folder))
     CONTROLLERS.refresh()

@@ -121,6 +121,17 @@ class _Hand:
         v_lo = np.clip(-braking(ahead - r.q_min - p.limit_margin), -r.dq_max, r.dq_max)
         return (v_lo - dq) / p.limit_horizon, (v_hi - dq) / p.limit_horizon
 
+    def qp(self, q, dq, M_inv, n, J):
+        """(H, rows, bounds, lb, ub): the metric with the task priority, and the constraints as
+        rows τ ≤ bounds (q̈ = M⁻¹(τ − n) within the acceleration bounds) and the torque box."""
+        A = J @ M_inv
+        priority = getattr(self.p, "task_priority", 0.0)
+        H = M_inv + priority * np.trace(M_inv) / np.trace(A.T @ A) * (A.T @ A)
+        lower, upper = self.acceleration_bounds(q, dq)
+        rows = np.vstack([M_inv, -M_inv])
+        bounds = np.concatenate([upper + M_inv @ n, -(lower + M_inv @ n)])
+        return (H, rows, bounds, *self.box())
+
 
 def _gains(draw, qp: bool):
     common = dict(
@@ -233,13 +244,7 @@ def test_qp_compute_is_the_closest_torque_inside_every_limit(panda, data, seed):
         tau = controller.compute(RobotState(q, dq), ref, K)
         target, M_inv, n, J = hand.law(q, dq, ref, K)
         _close(controller.last.law.tau, target, f"τ* of the law, tick {tick}")
-        lb, ub = hand.box()
-        lower, upper = hand.acceleration_bounds(q, dq)
-        A = J @ M_inv
-        H = M_inv + params.task_priority * np.trace(M_inv) / np.trace(A.T @ A) * (A.T @ A)
-        # the rows: q̈ = M⁻¹(τ − n) within [lower, upper]
-        rows = np.vstack([M_inv, -M_inv])
-        bounds = np.concatenate([upper + M_inv @ n, -(lower + M_inv @ n)])
+        H, rows, bounds, lb, ub = hand.qp(q, dq, M_inv, n, J)
         feasible = linprog(
             np.zeros(7), A_ub=rows, b_ub=bounds, bounds=list(zip(lb, ub, strict=True))
         ).status
@@ -249,11 +254,11 @@ def test_qp_compute_is_the_closest_torque_inside_every_limit(panda, data, seed):
             _close(tau, want, f"fallback torque, tick {tick}")
         else:
             assert not controller.last.infeasible, f"tick {tick}: a feasible QP was given up"
-            _assert_optimal(tau, H, target, rows, bounds, lb, ub, f"QP torque, tick {tick}")
+            _assert_optimal(tau, target, f"QP torque, tick {tick}", H, rows, bounds, lb, ub)
         hand.tau_previous = tau
 
 
-def _assert_optimal(tau, H, target, rows, bounds, lb, ub, what):
+def _assert_optimal(tau, target, what, H, rows, bounds, lb, ub):
     """τ solves min ½(τ−τ*)ᵀH(τ−τ*) s.t. rows τ ≤ bounds, lb ≤ τ ≤ ub: it is feasible and
     the KKT conditions hold — multipliers λ ≥ 0 on the active constraints with
     H(τ−τ*) + Aᵀλ = 0 (found by NNLS; sufficient for this convex QP)."""
@@ -296,10 +301,6 @@ def test_a_feasible_qp_after_a_warm_start_is_solved_not_given_up(panda):
     for tick, (q, dq, ref, K) in enumerate(states):
         tau = controller.compute(RobotState(q, dq), ref, K)
         assert controller.last.qp.status in ("solved", "unconstrained"), tick
-        target, M_inv, n, _ = hand.law(q, dq, ref, K)
-        lb, ub = hand.box()
-        lower, upper = hand.acceleration_bounds(q, dq)
-        rows = np.vstack([M_inv, -M_inv])
-        bounds = np.concatenate([upper + M_inv @ n, -(lower + M_inv @ n)])
-        _assert_optimal(tau, M_inv, target, rows, bounds, lb, ub, f"tick {tick}")
+        target, M_inv, n, J = hand.law(q, dq, ref, K)
+        _assert_optimal(tau, target, f"tick {tick}", *hand.qp(q, dq, M_inv, n, J))
         hand.tau_previous = tau

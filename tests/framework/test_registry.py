@@ -9,6 +9,7 @@ import pytest
 from framework.core.errors import PluginError, UnknownPluginError
 from framework.core.registry import REGISTRIES, STIFFNESS_SOURCES
 from framework.core.stiffness_source import SourceContext
+from tests.plugin_distribution import write_distribution
 
 PLUGIN_MODULE = textwrap.dedent(
     """\
@@ -28,13 +29,13 @@ PLUGIN_MODULE = textwrap.dedent(
 )
 
 
-def _make_distribution(tmp_path, name, entry_points_txt, module_name=None, module_text=None):
-    dist = tmp_path / f"{name.replace('-', '_')}-1.0.dist-info"  # the wheel spec's folder name
-    dist.mkdir()
-    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 1.0\n")
-    (dist / "entry_points.txt").write_text(entry_points_txt)
-    if module_name:
-        (tmp_path / f"{module_name}.py").write_text(module_text)
+def _source_plugins(
+    folder, name: str, plugins: dict[str, str], module: str | None = None, text: str = ""
+) -> None:
+    """Install ``plugins`` (name → "module:Class") as stiffness sources of distribution
+    ``name``, with ``module`` holding ``text``."""
+    modules = {module: text} if module else None
+    write_distribution(folder, name, {"stiffcast.stiffness_sources": plugins}, modules)
 
 
 @pytest.fixture
@@ -60,10 +61,10 @@ def test_unknown_name_lists_available():
 
 
 def test_entry_point_plugin_is_discovered_and_loaded(plugin_path):
-    _make_distribution(
+    _source_plugins(
         plugin_path,
         "stiffcast-test-plugin",
-        "[stiffcast.stiffness_sources]\nisotropic = stiffcast_test_plugin:Isotropic\n",
+        {"isotropic": "stiffcast_test_plugin:Isotropic"},
         "stiffcast_test_plugin",
         PLUGIN_MODULE,
     )
@@ -79,10 +80,10 @@ def test_entry_point_plugin_is_discovered_and_loaded(plugin_path):
 
 
 def test_broken_entry_point_names_the_plugin(plugin_path):
-    _make_distribution(
+    _source_plugins(
         plugin_path,
         "stiffcast-broken-plugin",
-        "[stiffcast.stiffness_sources]\nbroken = stiffcast_broken_plugin:Missing\n",
+        {"broken": "stiffcast_broken_plugin:Missing"},
         "stiffcast_broken_plugin",
         "raise ImportError('needs libfoo')\n",
     )
@@ -93,10 +94,8 @@ def test_broken_entry_point_names_the_plugin(plugin_path):
 
 
 def test_entry_point_duplicating_builtin_is_rejected(plugin_path):
-    _make_distribution(
-        plugin_path,
-        "stiffcast-dup-plugin",
-        "[stiffcast.stiffness_sources]\nconstant = stiffcast_test_plugin:Isotropic\n",
+    _source_plugins(
+        plugin_path, "stiffcast-dup-plugin", {"constant": "stiffcast_test_plugin:Isotropic"}
     )
     STIFFNESS_SOURCES.refresh()
     with pytest.raises(PluginError, match="duplicate stiffness source name 'constant'"):
@@ -116,11 +115,10 @@ NOT_PLUGINS = textwrap.dedent(
 
 
 def test_an_entry_point_that_is_not_a_plugin_is_refused_naming_it(plugin_path):
-    _make_distribution(
+    _source_plugins(
         plugin_path,
         "stiffcast-test-plugin",
-        "[stiffcast.stiffness_sources]\nno-params = stiffcast_test_plugin:NoParams\n"
-        "not-a-class = stiffcast_test_plugin:np\n",
+        {"no-params": "stiffcast_test_plugin:NoParams", "not-a-class": "stiffcast_test_plugin:np"},
         "stiffcast_test_plugin",
         NOT_PLUGINS,
     )

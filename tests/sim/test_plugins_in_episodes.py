@@ -22,6 +22,7 @@ from framework.core.registry import CONTROLLERS, STIFFNESS_SOURCES
 from sim.episode import simulate
 from sim.episode_log import nonfinite_values
 from sim.measured import stroke_means
+from tests.plugin_distribution import write_distribution
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SHORT = ["task.strokes=3", "duration=10.0"]
@@ -112,16 +113,15 @@ PLUGIN_MODULE = textwrap.dedent(
 def plugins(tmp_path_factory):
     """Install the module above as the distribution ``stiffcast-thirdparty`` (entry points)."""
     root = tmp_path_factory.mktemp("site")
-    dist = root / "stiffcast_thirdparty-1.0.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text(
-        "Metadata-Version: 2.1\nName: stiffcast-thirdparty\nVersion: 1.0\n"
+    write_distribution(
+        root,
+        "stiffcast-thirdparty",
+        {
+            "stiffcast.controllers": {"jt-impedance": "stiffcast_thirdparty:JtImpedance"},
+            "stiffcast.stiffness_sources": {"bad": "stiffcast_thirdparty:BadStiffness"},
+        },
+        {"stiffcast_thirdparty": PLUGIN_MODULE},
     )
-    (dist / "entry_points.txt").write_text(
-        "[stiffcast.controllers]\njt-impedance = stiffcast_thirdparty:JtImpedance\n"
-        "[stiffcast.stiffness_sources]\nbad = stiffcast_thirdparty:BadStiffness\n"
-    )
-    (root / "stiffcast_thirdparty.py").write_text(PLUGIN_MODULE)
     sys.path.insert(0, str(root))
     CONTROLLERS.refresh()
     STIFFNESS_SOURCES.refresh()
@@ -299,15 +299,18 @@ def readme_block(marker: str) -> str:
 def install_readme_plugins(tmp_path: Path, monkeypatch, controller: str = "readme-jt") -> None:
     """The README's two plugin modules, copied verbatim, as an installed distribution (the
     controller under the name ``controller``, the source as ``ramp``)."""
-    dist = tmp_path / "readme_plugin-1.0.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: readme-plugin\nVersion: 1.0\n")
-    (dist / "entry_points.txt").write_text(
-        f"[stiffcast.controllers]\n{controller} = readme_controllers:JtImpedance\n"
-        "[stiffcast.stiffness_sources]\nramp = readme_sources:RampStiffness\n"
+    write_distribution(
+        tmp_path,
+        "readme-plugin",
+        {
+            "stiffcast.controllers": {controller: "readme_controllers:JtImpedance"},
+            "stiffcast.stiffness_sources": {"ramp": "readme_sources:RampStiffness"},
+        },
+        {
+            "readme_controllers": readme_block("# mypkg/controllers.py"),
+            "readme_sources": readme_block("# mypkg/sources.py"),
+        },
     )
-    (tmp_path / "readme_controllers.py").write_text(readme_block("# mypkg/controllers.py"))
-    (tmp_path / "readme_sources.py").write_text(readme_block("# mypkg/sources.py"))
     monkeypatch.syspath_prepend(str(tmp_path))
     CONTROLLERS.refresh()
     STIFFNESS_SOURCES.refresh()
