@@ -44,6 +44,7 @@ from framework.core.controller import (
 from framework.core.errors import StiffcastError
 from framework.core.registry import CONTROLLERS, STIFFNESS_SOURCES
 from framework.core.stiffness_source import SourceContext, StiffnessSource
+from sim.backend import ArmSensing, Sensing
 from sim.episode_log import PHASE_INDEX, EpisodeLog
 from sim.measured import add_measured_forces
 from sim.metrics import compute_metrics
@@ -291,17 +292,16 @@ class Episode:
         return warm
 
     def _reset(self) -> None:
+        world = self.world.sense(detail=True)
         for arm in self.arms:
-            q, dq = self.world.joint_state(arm.name)
-            arm.safety.reset(q)
+            arm.safety.reset(world.arms[arm.name].q)
             arm.tau = arm.safety.tau_previous.copy()
-        saw_position, saw_rotation = self.world.saw_pose()
-        self.fsm.start(0.0, saw_position, saw_rotation)
+        self.fsm.start(0.0, world.saw_position, world.saw_rotation)
         for arm in self.arms:
             if arm.setup_fault is not None:
                 self._plugin_fault(0.0, str(arm.setup_fault))
                 continue
-            q, dq = self.world.joint_state(arm.name)
+            q, dq = world.arms[arm.name].q, world.arms[arm.name].dq
             stage = "stiffness source"
             try:
                 arm.source.reset()
@@ -311,22 +311,19 @@ class Episode:
                 self._plugin_fault(0.0, str(arm.fault(stage, exc)))
 
     def tick(self, k: int) -> None:
-        """One control period: the method, step by step."""
+        """One control period: the method, step by step — one read of the world, one write."""
         t = k * self.dt
-        saw_position, tilt = self.world.saw_position_and_tilt()
         row = self.log.next_row() if k % self.log_every == 0 else None
-        if row is None:
-            normal, friction, saw_rotation = self.world.floor_normal_force(), None, None
-        else:  # the friction vector and the saw's rotation only for the log
-            normal, friction = self.world.floor_contact()
-            saw_rotation = self.world.saw_rotation()
-        reference = self.fsm.step(t, self.held_saw, normal, self.world.cut_depth)
+        world = self.world.sense(detail=row is not None)
+        reference = self.fsm.step(t, self.held_saw, world.normal_force, world.cut_depth)
         if reference.phase is Phase.SAW:
             self.strokes_done = max(self.strokes_done, reference.stroke)
         worst_error = 0.0
         held = np.zeros(3)
+        torques = {}
         for arm in self.arms:
-            q_true, dq_true = self.world.joint_state(arm.name)
+            sensed = world.arms[arm.name]
+            q_true, dq_true = sensed.q, sensed.dq
             self._count_joint_limits(arm, q_true)
             q, dq = self._sensed(q_true, dq_true)
             x = arm.model.end_effector_placement(q).translation
@@ -336,22 +333,18 @@ class Episode:
             held += x - arm.handle_offset
             tau, dropped = self._control(arm, t, q, dq, x, hand)
             self._count_limits(arm, tau)
-            self.world.apply_torques(arm.name, tau)
-            arm.tau = tau
+            torques[arm.name] = arm.tau = tau
             if self.noisy_sensing:  # the error the framework judges is the true one
                 x = arm.model.end_effector_placement(q_true).translation
             error = hand.position - x  # measured now, also on a dropped tick
             worst_error = max(worst_error, math.sqrt(error @ error))
             if row is not None:
-                saw = (saw_position, saw_rotation)
-                self._log_arm(row, arm, q_true, dq_true, x, hand, error, dropped, saw)
+                self._log_arm(row, arm, sensed, x, hand, error, dropped, world)
         self.held_saw = held / len(self.arms)
-        self._push_saw(t)
-        self.world.step()
-        self.world.advance_cut(normal, self.world.saw_velocity()[0][1])
+        self.world.apply(torques, [f for t0, t1, f in self.impulses if t0 <= t < t1])
         if row is not None:
-            self._log_world(row, t, reference, saw_position, tilt, normal, friction)
-        self._check(t, saw_position, tilt, worst_error)
+            self._log_world(row, t, reference, world)
+        self._check(t, world.saw_position, world.tilt_deg, worst_error)
 
     # -- the steps ----------------------------------------------------------------------------
     def _start_from_hand(self, arm: _Arm, reference: SawReference, x: np.ndarray) -> None:
@@ -431,11 +424,6 @@ class Episode:
         self.limit_violations += over_limit
         self.rate_violations += over_rate
 
-    def _push_saw(self, t: float) -> None:
-        for t0, t1, force in self.impulses:
-            if t0 <= t < t1:
-                self.world.push_saw(force)
-
     def _check(self, t: float, saw_position: np.ndarray, tilt: float, worst_error: float) -> None:
         safety = self.config.safety
         if not np.isfinite(saw_position).all():
@@ -470,17 +458,16 @@ class Episode:
         self,
         row: int,
         arm: _Arm,
-        q,
-        dq,
-        x,
+        sensed: ArmSensing,
+        x: np.ndarray,
         hand: CartesianReference,
-        error,
-        dropped,
-        saw: tuple[np.ndarray, np.ndarray],
+        error: np.ndarray,
+        dropped: bool,
+        world: Sensing,
     ) -> None:
         """One log row of ``arm``: what the world measured and the framework commanded, and
-        beside it what the controller reports (its last diagnostics, also on a dropped tick).
-        ``saw``: the simulator's saw position [m] and rotation this tick."""
+        beside it what the controller reports (its last diagnostics, also on a dropped tick)."""
+        q, dq = sensed.q, sensed.dq
         columns, diag = arm.columns, arm.diagnostics
         columns["q"][row] = q
         columns["dq"][row] = dq
@@ -490,12 +477,11 @@ class Episode:
         columns["error"][row] = error
         columns["dropped"][row] = dropped
         columns["tau"][row] = arm.tau
-        wrench = self.world.grasp_wrench(arm.name)
+        wrench = sensed.grasp_wrench
         columns["grasp_force"][row] = wrench[:3]
         columns["grasp_moment"][row] = wrench[3:]
-        saw_position, saw_rotation = saw
-        handle = saw_rotation @ arm.handle[0] + saw_position
-        slip = self.world.tcp_position(arm.name) - handle
+        handle = world.saw_rotation @ arm.handle[0] + world.saw_position
+        slip = sensed.tcp_position - handle
         columns["grasp_slip"][row] = math.sqrt(slip @ slip)
         columns["stiffness_commanded"][row] = arm.stiffness_commanded
         if diag.reactive_force is not None:
@@ -508,18 +494,17 @@ class Episode:
             columns["qp_solved"][row] = diag.qp_solved
         columns["safety_stop"][row] = arm.safety.safe_stop
 
-    def _log_world(
-        self, row: int, t, reference: SawReference, saw_position, tilt, normal, friction
-    ) -> None:
+    def _log_world(self, row: int, t: float, reference: SawReference, world: Sensing) -> None:
+        """The row's common columns: time, FSM state, saw and wood (the cut after the step)."""
         columns = self.log.common
         columns["t"][row] = t
         columns["phase"][row] = PHASE_INDEX[reference.phase]
         columns["stroke"][row] = reference.stroke
         columns["direction"][row] = reference.direction
-        columns["saw_position"][row] = saw_position
-        columns["tilt_deg"][row] = tilt
-        columns["normal_force"][row] = normal
-        columns["friction_force"][row] = friction
+        columns["saw_position"][row] = world.saw_position
+        columns["tilt_deg"][row] = world.tilt_deg
+        columns["normal_force"][row] = world.normal_force
+        columns["friction_force"][row] = world.friction_force
         columns["cut_depth"][row] = self.world.cut_depth
 
     def _results(self, wall: float) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -36,6 +36,7 @@ import pinocchio as pin
 from controllers.robot_model import locked_panda_urdf
 from framework.core.config.schema import ExperimentConfig
 from sim._pybullet import p, xyzw
+from sim.backend import ArmSensing, Sensing
 from sim.grasp import build_grasp
 
 ARM_JOINTS = list(range(7))
@@ -76,7 +77,8 @@ class SawGeometry:
 
 
 class SawingWorld:
-    """Builds and steps the PyBullet scene of one experiment."""
+    """Builds and steps the PyBullet scene of one experiment: the episode's
+    :class:`~sim.backend.RobotBackend` in simulation."""
 
     def __init__(
         self, config: ExperimentConfig, saw_position: np.ndarray, initial_q: dict[str, np.ndarray]
@@ -110,6 +112,7 @@ class SawingWorld:
         self._build_saw(saw_position, config.disturbances.payload_mass_error)
         self._build_wood()
         self.cut_depth = 0.0
+        self._normal_force = 0.0  # the kerf floor's force as last sensed [N]
         self._floor_depth = 0.0  # the cut depth the floor body is at
         self._floor_top = world.wood.position[2] - world.wood.initial_kerf_depth
 
@@ -154,6 +157,23 @@ class SawingWorld:
             )
 
     # -- sensing --------------------------------------------------------------------------
+    def sense(self, detail: bool) -> Sensing:
+        """The world at the start of a tick (:class:`~sim.backend.Sensing`)."""
+        saw_position, tilt = self.saw_position_and_tilt()
+        if detail:
+            normal, friction = self.floor_contact()
+            rotation = self.saw_rotation()
+        else:
+            normal, friction, rotation = self.floor_normal_force(), None, None
+        self._normal_force = normal  # the cut advances by this tick's force (apply)
+        arms = {}
+        for name in ROBOT_NAMES:
+            q, dq = self.joint_state(name)
+            wrench = self.grasp_wrench(name) if detail else None
+            tcp = self.tcp_position(name) if detail else None
+            arms[name] = ArmSensing(q, dq, wrench, tcp)
+        return Sensing(arms, saw_position, tilt, rotation, normal, friction, self.cut_depth)
+
     def joint_state(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(q [rad], q̇ [rad/s]) of the arm's 7 joints."""
         states = self._pb.getJointStates(self.robots[name], ARM_JOINTS)
@@ -207,6 +227,16 @@ class SawingWorld:
         return np.array(state[4])
 
     # -- acting ---------------------------------------------------------------------------
+    def apply(self, torques: dict[str, np.ndarray], saw_forces: list[np.ndarray]) -> None:
+        """Every arm's torque [N·m] and the external forces [N] on the saw, one physics step,
+        then the cut advances by the normal force :meth:`sense` read and the saw's speed."""
+        for name, tau in torques.items():
+            self.apply_torques(name, tau)
+        for force in saw_forces:
+            self.push_saw(force)
+        self.step()
+        self.advance_cut(self._normal_force, self.saw_velocity()[0][1])
+
     def apply_torques(self, name: str, tau: np.ndarray) -> None:
         self._pb.setJointMotorControlArray(
             self.robots[name], ARM_JOINTS, p.TORQUE_CONTROL, forces=tau.tolist()
