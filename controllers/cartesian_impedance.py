@@ -2,7 +2,9 @@
 
 Both evaluate the law of :mod:`controllers.impedance_law` (one compiled tick,
 :mod:`controllers.impedance_tick`); they differ in how they keep the Panda's limits. ``impedance`` clips the torque to the torque limits and the torque-rate
-limit (simple, per joint, may distort the Cartesian behaviour when it bites).
+limit (simple, per joint, may distort the Cartesian behaviour when it bites). The torque rate
+is limited on the command a Franka receives, τ − g(q) (libfranka adds gravity itself):
+τ ∈ τ_prev + (g(q) − g(q_prev)) ± τ̇_max Δt.
 ``qp-impedance`` solves :mod:`controllers.torque_qp` for the torque closest to the law's in the
 M⁻¹ metric that also respects the joint position and velocity limits. Both may route the
 commanded stiffness through an energy tank (:mod:`controllers.energy_tank`).
@@ -14,6 +16,7 @@ import math
 from typing import Literal, NamedTuple
 
 import numpy as np
+import pinocchio as pin
 import pydantic
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
@@ -150,6 +153,9 @@ class _ImpedanceBase(Controller):
             buffers.view(n) for n in ("H", "g", "C", "l", "u", "lb", "ub", "tau")
         )
         self.tau_previous = np.zeros(7)
+        self.gravity_previous = np.zeros(7)  # g(q) of the last tick [N·m]
+        self._gravity = np.zeros(7)
+        self._gravity_data = robot.model.createData()
         self.tank: EnergyTank | None = None
         self.last: ImpedanceTickRecord | None = None
         self._reactive_force = buffers.view("reactive_force")
@@ -160,6 +166,7 @@ class _ImpedanceBase(Controller):
         self._joints[0] = q if p.posture == "initial" else np.array(p.posture)
         dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
         self.tau_previous = np.clip(dyn.gravity, -self.robot.tau_max, self.robot.tau_max)
+        self.gravity_previous = dyn.gravity.copy()
         self._buffers.reset()
         tank = p.energy_tank
         self.tank = (
@@ -184,6 +191,9 @@ class _ImpedanceBase(Controller):
         q = _floats(state.q)
         dq = _floats(state.dq)
         J, oMf = pinocchio_pass(self.robot, q, dq)
+        # the rate limit is on the robot's command τ − g(q) (libfranka's convention)
+        self._gravity[:] = pin.computeGeneralizedGravity(self.robot.model, self._gravity_data, q)
+        rate_reference = self.tau_previous + (self._gravity - self.gravity_previous)
         tank = buffers.tank
         if self.tank is not None:
             t = self.tank
@@ -202,7 +212,7 @@ class _ImpedanceBase(Controller):
             _floats(reference.angular_velocity),
             _floats(reference.wrench),
             stiffness,
-            self.tau_previous,
+            rate_reference,
             self._settings,
             self._joints,
             tank,
@@ -220,6 +230,7 @@ class _ImpedanceBase(Controller):
         tank_level = self.tank.level if self.tank is not None else math.nan
         self.last = ImpedanceTickRecord(law, stiffness, applied, tank_level, tau, qp)
         self.tau_previous = tau
+        self.gravity_previous = self._gravity.copy()
         return tau
 
     def damping_ratio(self) -> float:

@@ -6,14 +6,22 @@ stiffness sources, the FSM, the safety layer or the metrics knows which one runs
 the world once (:meth:`RobotBackend.sense`: every arm's joint state and, on logged ticks, what
 the log records of the hands; the saw's pose and the kerf floor's force where the backend has
 them) and writes it once (:meth:`RobotBackend.apply`: every arm's torque, then the world
-advances one control period).
+advances one control period). Two backends: PyBullet (:class:`sim.world.SawingWorld`) and two
+Franka arms through libfranka (:class:`sim.franka.FrankaBackend`); :func:`open_backend` picks
+the one ``backend.kind`` names.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
+
+from framework.core.config.schema import ExperimentConfig
+from sim.saw_estimate import HeldSaw
+
+if TYPE_CHECKING:
+    from sim.setup import Scene
 
 
 class ArmSensing(NamedTuple):
@@ -37,11 +45,19 @@ class Sensing(NamedTuple):
     cut_depth: float  # [m]
 
 
+class RobotFault(Exception):
+    """An arm of the backend faulted (an error, a late tick, a lost connection); the backend
+    has already stopped every arm. The message says which and why."""
+
+
 class RobotBackend(Protocol):
     """The world an episode runs in (module docstring)."""
 
     dt: float  # control period [s]
     cut_depth: float  # the cut made so far [m], after the last :meth:`apply`
+    #: True: any fault of the episode ends control of every arm at once (:meth:`stop`); False
+    #: (simulation): the safety layer holds the arms for a while, to show what it does.
+    stop_on_fault: bool
 
     def sense(self, detail: bool) -> Sensing:
         """The world now; ``detail`` also reads what the log records (hands, friction)."""
@@ -52,4 +68,42 @@ class RobotBackend(Protocol):
         saw: disturbances), and advance the world one control period."""
         ...
 
-    def close(self) -> None: ...
+    def stop(self, reason: str) -> None:
+        """End every arm's control now (zero torque); later ticks are not run."""
+        ...
+
+    def summary(self) -> dict:
+        """What ``metrics.json`` records of the backend: ``{"backend": {...}, ...}``."""
+        ...
+
+    def close(self) -> None:
+        """Release the world (and stop every arm that is still controlled)."""
+        ...
+
+
+def open_backend(config: ExperimentConfig, scene: Scene, connect=None) -> RobotBackend:
+    """The backend ``config.backend`` asks for, at the scene's start (``connect``: how the
+    Franka backend opens a robot from its address, for tests; default libfranka's)."""
+    from sim.world import SawingWorld
+
+    held = None
+    if config.backend.kind == "franka" or config.backend.saw_sensing == "hands":
+        held = held_saw(config, scene)
+    if config.backend.kind == "franka":
+        from sim.franka import FrankaBackend
+
+        return FrankaBackend(config, scene.models, scene.initial_q, held, connect)
+    return SawingWorld(config, scene.saw_start, scene.initial_q, held)
+
+
+def held_saw(config: ExperimentConfig, scene: Scene) -> HeldSaw:
+    """The saw estimate from the hands (:mod:`sim.saw_estimate`) of this scene."""
+    world = config.world
+    return HeldSaw(
+        scene.models,
+        scene.handles,
+        mass=world.saw.mass,
+        gravity=np.asarray(world.gravity),
+        floor_top=world.wood.position[2] - world.wood.initial_kerf_depth,
+        edge_below_centre=0.5 * world.saw.blade_height,
+    )

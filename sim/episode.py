@@ -1,4 +1,5 @@
-"""The experiment driver behind ``stiffcast run``: one sawing episode in PyBullet.
+"""The experiment driver behind ``stiffcast run``: one sawing episode, in PyBullet or on two
+Franka arms (:mod:`sim.backend`).
 
 Each tick (1 kHz) reads like the method (:meth:`Episode.tick`):
 sense → reference (FSM) → stiffness (source, then the safety layer's projection) → control
@@ -14,10 +15,12 @@ Outcome of an episode (``metrics.json``):
 * ``fault`` — why the episode stopped early (``None`` for a clean run): the instability, an
   engage timeout, a controller's QP infeasible too long, an empty energy tank, or a plugin
   that raised or returned a non-finite value (named, with its message); ``fault_kind`` its
-  class (:data:`FAULT_KINDS`). After a fault the
+  class (:data:`FAULT_KINDS`). In simulation, after a fault the
   FSM holds the saw where it is; a plugin fault also takes the plugin out of the loop (both
   arms get the safety layer's safe-stop torque) and ends the episode ``PLUGIN_FAULT_STOP``
-  seconds later.
+  seconds later. On real robots (a backend with ``stop_on_fault``) any fault ends the control
+  of both arms in the tick it is found (zero torque), and the episode ends there; so does
+  Ctrl-C.
 """
 
 from __future__ import annotations
@@ -44,13 +47,13 @@ from framework.core.controller import (
 from framework.core.errors import StiffcastError
 from framework.core.registry import CONTROLLERS, STIFFNESS_SOURCES
 from framework.core.stiffness_source import SourceContext, StiffnessSource
-from sim.backend import ArmSensing, Sensing
+from sim.backend import ArmSensing, RobotFault, Sensing, open_backend
 from sim.episode_log import PHASE_INDEX, EpisodeLog
 from sim.measured import add_measured_forces
 from sim.metrics import compute_metrics
 from sim.safety import SafetyLayer
 from sim.setup import Scene, build_scene
-from sim.world import ROBOT_NAMES, SawingWorld
+from sim.world import ROBOT_NAMES
 
 #: Torque and rate checks allow for float rounding only.
 LIMIT_TOLERANCE = 1e-9
@@ -66,6 +69,7 @@ FAULT_KINDS = {
     "plugin": "a controller or stiffness source raised or returned a non-finite value",
     "controller": "a controller reported a QP infeasible too long or an empty energy tank",
     "task": "the task could not be done (engage timeout, duration too short)",
+    "robot": "a real arm faulted (a libfranka error or reflex, a late tick, a lost connection)",
 }
 
 
@@ -118,6 +122,7 @@ class _Arm:
         "controller_name",
         "diagnostics",
         "goal_offset",
+        "gravity",
         "handle",
         "handle_offset",
         "infeasible_run",
@@ -151,6 +156,7 @@ class _Arm:
     start_offset: np.ndarray | None
     offset: np.ndarray | None  # goal + start offsets, what the reference gets [m]
     tau: np.ndarray  # the torque applied on the last tick [N·m]
+    gravity: np.ndarray  # g(q) [N·m] on that tick (a Franka's command is τ − g)
     diagnostics: ControllerDiagnostics  # the controller's last report
     stiffness_commanded: np.ndarray  # K passed to the controller [N/m]; 0 before the first
     infeasible_run: int  # consecutive ticks the controller reported its QP infeasible
@@ -189,6 +195,7 @@ class _Arm:
         self.goal_offset = self.offset = goal if goal.any() else None
         self.start_offset = None
         self.tau = np.zeros(7)
+        self.gravity = np.zeros(7)
         self.diagnostics = _NO_DIAGNOSTICS
         self.stiffness_commanded = np.zeros((3, 3))
         self.infeasible_run = 0
@@ -221,11 +228,12 @@ def _as_torque(command, arm: _Arm) -> np.ndarray:
 class Episode:
     """One episode of an experiment config: build with the config, then :meth:`run`."""
 
-    def __init__(self, loaded: LoadedConfig):
+    def __init__(self, loaded: LoadedConfig, connect=None):
+        """``connect``: how the Franka backend opens a robot (tests; default libfranka's)."""
         cfg = self.config = loaded.config
         self.dt = cfg.world.time_step
         self.scene = build_scene(cfg)
-        self.world = SawingWorld(cfg, self.scene.saw_start, self.scene.initial_q)
+        self.world = open_backend(cfg, self.scene, connect)
         self.rng = np.random.default_rng(cfg.seed)
         #: Where the robots measure the saw [m]: the mean over the hands of TCP − handle offset
         #: (the plan's orientation), from the last tick's joint readings — what the planner reads
@@ -253,6 +261,7 @@ class Episode:
         self._timed_from = 0  # the first tick the real-time factor counts
 
     def close(self) -> None:
+        """Release the world (a real robot's control ends with zero torque)."""
         self.world.close()
 
     # -- the loop -----------------------------------------------------------------------------
@@ -260,6 +269,14 @@ class Episode:
         """Run every tick (or until ``PLUGIN_FAULT_STOP`` after a plugin fault); (log, metrics)."""
         warm = self.start()
         start = time.perf_counter()
+        try:
+            self._loop(warm, progress)
+        except KeyboardInterrupt:
+            self.world.stop("interrupted (Ctrl-C)")
+            raise
+        return self._results(time.perf_counter() - start)
+
+    def _loop(self, warm: int, progress: bool) -> None:
         for k in tqdm(
             range(warm, self.n_ticks),
             desc=self.config.name,
@@ -271,31 +288,33 @@ class Episode:
             initial=warm,
             total=self.n_ticks,
         ):
-            self.tick(k)
+            if not self.tick(k):
+                break
             self.ticks_run = k + 1
             if self.plugin_fault_at is not None and k * self.dt >= (
                 self.plugin_fault_at + PLUGIN_FAULT_STOP
             ):
                 break
-        return self._results(time.perf_counter() - start)
 
     def start(self) -> int:
         """Reset, then run the first :data:`WARM_UP_TICKS` ticks (where a fresh install compiles
         the kernels, said by :func:`compile_notice`); returns how many ran. The real-time factor
         counts the ticks after them."""
-        self._reset()
         warm = min(WARM_UP_TICKS, self.n_ticks)
         with compile_notice():
             for k in range(warm):
-                self.tick(k)
+                if not self.tick(k):
+                    warm = k
+                    break
         self.ticks_run = self._timed_from = warm
         return warm
 
-    def _reset(self) -> None:
-        world = self.world.sense(detail=True)
+    def _reset(self, world: Sensing) -> None:
+        """At tick 0, from its reading of the world: the safety layers, the FSM, the plugins."""
         for arm in self.arms:
             arm.safety.reset(world.arms[arm.name].q)
             arm.tau = arm.safety.tau_previous.copy()
+            arm.gravity = arm.safety.gravity_previous
         self.fsm.start(0.0, world.saw_position, world.saw_rotation)
         for arm in self.arms:
             if arm.setup_fault is not None:
@@ -310,11 +329,19 @@ class Episode:
             except Exception as exc:  # a plugin's failure is a fault
                 self._plugin_fault(0.0, str(arm.fault(stage, exc)))
 
-    def tick(self, k: int) -> None:
-        """One control period: the method, step by step — one read of the world, one write."""
+    def tick(self, k: int) -> bool:
+        """One control period: the method, step by step — one read of the world, one write.
+        False: the world stopped (a real arm faulted, or a fault stopped them), no more ticks."""
         t = k * self.dt
-        row = self.log.next_row() if k % self.log_every == 0 else None
-        world = self.world.sense(detail=row is not None)
+        logged = k % self.log_every == 0
+        try:
+            world = self.world.sense(detail=logged)
+        except RobotFault as exc:
+            self._set_fault(str(exc), "robot")
+            return False
+        if k == 0:
+            self._reset(world)
+        row = self.log.next_row() if logged else None
         reference = self.fsm.step(t, self.held_saw, world.normal_force, world.cut_depth)
         if reference.phase is Phase.SAW:
             self.strokes_done = max(self.strokes_done, reference.stroke)
@@ -341,10 +368,20 @@ class Episode:
             if row is not None:
                 self._log_arm(row, arm, sensed, x, hand, error, dropped, world)
         self.held_saw = held / len(self.arms)
-        self.world.apply(torques, [f for t0, t1, f in self.impulses if t0 <= t < t1])
+        self._check(t, world.saw_position, world.tilt_deg, worst_error)
+        if self.fault is not None and self.world.stop_on_fault:
+            self.world.stop(self.fault)
+            stopped = True
+        else:
+            try:
+                self.world.apply(torques, [f for t0, t1, f in self.impulses if t0 <= t < t1])
+                stopped = False
+            except RobotFault as exc:
+                self._set_fault(str(exc), "robot")
+                stopped = True
         if row is not None:
             self._log_world(row, t, reference, world)
-        self._check(t, world.saw_position, world.tilt_deg, worst_error)
+        return not stopped
 
     # -- the steps ----------------------------------------------------------------------------
     def _start_from_hand(self, arm: _Arm, reference: SawReference, x: np.ndarray) -> None:
@@ -419,8 +456,12 @@ class Episode:
         self.joint_limit_violations += outside_limits(q, model.q_min, model.q_max, JOINT_TOLERANCE)
 
     def _count_limits(self, arm: _Arm, tau: np.ndarray) -> None:
-        """Independent check of what reaches the joints (the safety layer makes both zero)."""
-        over_limit, over_rate = limit_flags(tau, arm.tau, arm.model.tau_max, self.rate_step)
+        """Independent check of what reaches the joints (the safety layer makes both zero):
+        |τ| ≤ τ_max, and the rate of the command c = τ − g(q) (:mod:`sim.safety`)."""
+        gravity = arm.safety.gravity_previous  # g(q) of this tick
+        reference = arm.tau + (gravity - arm.gravity)
+        arm.gravity = gravity
+        over_limit, over_rate = limit_flags(tau, reference, arm.model.tau_max, self.rate_step)
         self.limit_violations += over_limit
         self.rate_violations += over_rate
 
@@ -551,7 +592,7 @@ class Episode:
                 "fault": self.fault,
                 "fault_kind": self.fault_kind,
                 "safety": safety,
-                "grasp": self.world.grasp.summary(),
+                **self.world.summary(),
                 "goal_offsets": {n: o.tolist() for n, o in self.scene.goal_offsets.items()},
                 "final_phase": self.fsm.phase.value,
                 "transitions": transitions,

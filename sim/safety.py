@@ -10,9 +10,12 @@ tick, for each arm, in this order:
    or faster than its velocity limit, gets the braking torque :math:`g_i(q) - d\,\dot q_i`
    instead of the command (a controller that keeps its joints clear never meets it).
 3. **Saturation** at the Panda's torque limits (87, 87, 87, 87, 12, 12, 12 N·m).
-4. **Rate limiting** at τ̇_max = 1000 N·m/s: :math:`|\tau - \tau_{prev}| \le \dot\tau_{max}\Delta t`.
-   The box of 3 ∩ 4 is never empty (τ_prev is inside the limits), so after the layer no torque
-   or rate limit is ever exceeded, whatever a plugin returns.
+4. **Rate limiting** at τ̇_max = 1000 N·m/s of the command a Franka receives, c = τ − g(q)
+   (libfranka adds gravity itself and limits the rate of c):
+   :math:`|c - c_{prev}| \le \dot\tau_{max}\Delta t`, i.e. τ within
+   τ_prev + (g(q) − g(q_prev)) ± τ̇_max Δt. The box of 3 ∩ 4 is not empty while
+   |g(q) − g(q_prev)| ≤ τ̇_max Δt (1 N·m a tick; a Panda's gravity changes by ≲ 0.1 N·m a tick
+   at its velocity limits); where it is, the torque limit wins.
 
 Each intervention is counted (:class:`SafetyCounts`, ``metrics.json["safety"]``).
 
@@ -154,20 +157,23 @@ class SafetyLayer:
         self.counts = SafetyCounts()
         self.safe_stop = False
         self.tau_previous = np.zeros(7)
+        self.gravity_previous = np.zeros(7)  # g(q) of the last tick [N·m]
         self._data = robot.model.createData()
 
     def reset(self, q: np.ndarray) -> None:
         """Start from the gravity torque at ``q`` (what the arm holds before the first tick)."""
-        self.tau_previous = np.clip(self.gravity(q), -self.robot.tau_max, self.robot.tau_max)
+        self.gravity_previous = self.gravity(q)
+        self.tau_previous = np.clip(self.gravity_previous, -self.robot.tau_max, self.robot.tau_max)
         self.safe_stop = False
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g(q) [N·m] (7,) from the arm's own Pinocchio model."""
         return pin.computeGeneralizedGravity(self.robot.model, self._data, q).copy()
 
-    def safe_stop_torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def safe_stop_torque(gravity: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """g(q) − d q̇ [N·m], before saturation and rate limiting."""
-        return self.gravity(q) - SAFE_STOP_DAMPING * dq
+        return gravity - SAFE_STOP_DAMPING * dq
 
     def filter(
         self, tau: np.ndarray | None, q: np.ndarray, dq: np.ndarray
@@ -176,13 +182,15 @@ class SafetyLayer:
         returns (τ [N·m] (7,), True when ``tau`` was non-finite — a fault)."""
         robot, counts = self.robot, self.counts
         nonfinite = False
+        gravity = self.gravity(q)
+        reference = self.tau_previous + (gravity - self.gravity_previous)  # c_prev + g(q)
         if tau is None or self.safe_stop:
             counts.safe_stop_ticks += 1
-            applied, code = self._limit(self.safe_stop_torque(q, dq))
+            applied, code = self._limit(self.safe_stop_torque(gravity, dq), reference)
         else:
             applied, code, guard = filter_torque(
                 tau,
-                self.tau_previous,
+                reference,
                 q,
                 dq,
                 robot.tau_max,
@@ -195,19 +203,20 @@ class SafetyLayer:
             if code & NONFINITE:
                 counts.nonfinite_ticks += 1
                 nonfinite = self.safe_stop = True
-                applied, code = self._limit(self.safe_stop_torque(q, dq))
+                applied, code = self._limit(self.safe_stop_torque(gravity, dq), reference)
             elif code & GUARDED:
                 counts.guard_ticks += 1
-                applied, code = self._limit(np.where(guard, self.safe_stop_torque(q, dq), tau))
+                braking = np.where(guard, self.safe_stop_torque(gravity, dq), tau)
+                applied, code = self._limit(braking, reference)
         if code & SATURATED:
             counts.saturated_ticks += 1
         if code & RATE_LIMITED:
             counts.rate_limited_ticks += 1
-        self.tau_previous = applied
+        self.tau_previous, self.gravity_previous = applied, gravity
         return applied, nonfinite
 
-    def _limit(self, command: np.ndarray) -> tuple[np.ndarray, int]:
-        return limit_torque(command, self.tau_previous, self.robot.tau_max, self.rate_step)
+    def _limit(self, command: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, int]:
+        return limit_torque(command, reference, self.robot.tau_max, self.rate_step)
 
     def stiffness(self, K: np.ndarray) -> tuple[np.ndarray, bool]:
         """(K projected into the admissible set, True when K was non-finite — a fault)."""

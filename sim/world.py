@@ -38,6 +38,7 @@ from framework.core.config.schema import ExperimentConfig
 from sim._pybullet import p, xyzw
 from sim.backend import ArmSensing, Sensing
 from sim.grasp import build_grasp
+from sim.saw_estimate import HeldSaw
 
 ARM_JOINTS = list(range(7))
 TCP_LINK = 9  # panda_hand_tcp in the locked URDF (joint order of the file)
@@ -80,11 +81,21 @@ class SawingWorld:
     """Builds and steps the PyBullet scene of one experiment: the episode's
     :class:`~sim.backend.RobotBackend` in simulation."""
 
+    #: The simulated arms are held by the safety layer after a fault (to show what it does).
+    stop_on_fault = False
+
     def __init__(
-        self, config: ExperimentConfig, saw_position: np.ndarray, initial_q: dict[str, np.ndarray]
+        self,
+        config: ExperimentConfig,
+        saw_position: np.ndarray,
+        initial_q: dict[str, np.ndarray],
+        held_saw: HeldSaw | None = None,
     ):
+        """``held_saw``: sense the saw as the hands measure it (``backend.saw_sensing:
+        hands``) instead of reading PyBullet's saw body and kerf contact."""
         world = config.world
         self.config = config
+        self.held_saw = held_saw
         self.dt = world.time_step
         self.client = p.connect(p.GUI if world.gui else p.DIRECT)
         pb = self._pb = _Client(self.client)
@@ -159,6 +170,8 @@ class SawingWorld:
     # -- sensing --------------------------------------------------------------------------
     def sense(self, detail: bool) -> Sensing:
         """The world at the start of a tick (:class:`~sim.backend.Sensing`)."""
+        if self.held_saw is not None:
+            return self._sense_with_hands()
         saw_position, tilt = self.saw_position_and_tilt()
         if detail:
             normal, friction = self.floor_contact()
@@ -173,6 +186,25 @@ class SawingWorld:
             tcp = self.tcp_position(name) if detail else None
             arms[name] = ArmSensing(q, dq, wrench, tcp)
         return Sensing(arms, saw_position, tilt, rotation, normal, friction, self.cut_depth)
+
+    def _sense_with_hands(self) -> Sensing:
+        """The saw from the arms' joints and the hands' wrenches (:mod:`sim.saw_estimate`)."""
+        arms = {}
+        for name in ROBOT_NAMES:
+            q, dq = self.joint_state(name)
+            arms[name] = ArmSensing(q, dq, self.grasp_wrench(name), self.tcp_position(name))
+        external = -sum(arm.grasp_wrench[:3] for arm in arms.values())  # F_ext = −(hand on saw)
+        saw = self.held_saw.estimate({n: a.q for n, a in arms.items()}, external)
+        self._normal_force = self.floor_normal_force()  # the simulated cut advances by it
+        return Sensing(
+            arms,
+            saw.position,
+            saw.tilt_deg,
+            saw.rotation,
+            saw.normal_force,
+            saw.friction_force,
+            saw.cut_depth,
+        )
 
     def joint_state(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(q [rad], q̇ [rad/s]) of the arm's 7 joints."""
@@ -269,6 +301,19 @@ class SawingWorld:
     def step(self) -> None:
         self.grasp.before_step()
         self._pb.stepSimulation()
+
+    def stop(self, reason: str) -> None:
+        """Zero torque on every arm (the episode runs no further tick)."""
+        for name in self.robots:
+            self.apply_torques(name, np.zeros(7))
+
+    def summary(self) -> dict:
+        """``metrics.json``'s ``backend`` and ``grasp`` (each hand's slip)."""
+        sensing = "hands" if self.held_saw is not None else "simulator"
+        return {
+            "backend": {"kind": "pybullet", "saw_sensing": sensing},
+            "grasp": self.grasp.summary(),
+        }
 
     def close(self) -> None:
         if p.isConnected(self.client):

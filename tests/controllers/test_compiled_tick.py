@@ -50,6 +50,7 @@ class _Hand:
     p: ImpedanceParams
     posture: np.ndarray
     tau_previous: np.ndarray
+    gravity_previous: np.ndarray  # g(q) where tau_previous was applied
     damping: tuple[np.ndarray, np.ndarray] | None = None
     designed_for: np.ndarray | None = None
     age: float = np.inf
@@ -104,9 +105,19 @@ class _Hand:
         projector = np.eye(7) - J.T @ np.linalg.inv(mobility) @ J @ M_inv
         return J.T @ wrench + projector @ tau_ns + n, M_inv, n, J
 
-    def box(self):
+    def gravity(self, q):
+        model = self.panda.model
+        return pin.computeGeneralizedGravity(model, model.createData(), q).copy()
+
+    def applied(self, tau, q):
+        """``tau`` was applied at ``q``: the next tick's rate box is about it."""
+        self.tau_previous, self.gravity_previous = tau, self.gravity(q)
+
+    def box(self, q):
+        """The torque box: ±τ_max ∩ the rate box of the command τ − g(q) about the last."""
         tau_max = self.panda.tau_max
-        previous = np.clip(self.tau_previous, -tau_max, tau_max)
+        previous = self.tau_previous + self.gravity(q) - self.gravity_previous
+        previous = np.clip(previous, -tau_max, tau_max)
         step = self.p.torque_rate_limit * DT
         return np.maximum(-tau_max, previous - step), np.minimum(tau_max, previous + step)
 
@@ -130,7 +141,7 @@ class _Hand:
         lower, upper = self.acceleration_bounds(q, dq)
         rows = np.vstack([M_inv, -M_inv])
         bounds = np.concatenate([upper + M_inv @ n, -(lower + M_inv @ n)])
-        return (H, rows, bounds, *self.box())
+        return (H, rows, bounds, *self.box(q))
 
 
 def _gains(draw, qp: bool):
@@ -211,7 +222,7 @@ def _start(controller, hand, panda, q0):
     controller.reset(RobotState(q0, np.zeros(7)))
     model = panda.model
     hand.posture = q0
-    hand.tau_previous = pin.computeGeneralizedGravity(model, model.createData(), q0)
+    hand.applied(pin.computeGeneralizedGravity(model, model.createData(), q0), q0)
 
 
 @settings(max_examples=25, deadline=None)
@@ -220,15 +231,15 @@ def test_impedance_compute_is_the_law_clipped_to_the_torque_box(panda, data, see
     params = _gains(data.draw, qp=False)
     rng = np.random.default_rng(seed)
     controller = CartesianImpedanceController(params, panda, DT)
-    hand = _Hand(panda, params, np.zeros(7), np.zeros(7))
+    hand = _Hand(panda, params, np.zeros(7), np.zeros(7), np.zeros(7))
     states = list(_states(rng, panda, 8, near_limits=False))
     _start(controller, hand, panda, rng.uniform(panda.q_min + 0.3, panda.q_max - 0.3))
     for tick, (q, dq, ref, K) in enumerate(states):
         tau = controller.compute(RobotState(q, dq), ref, K)
         want, *_ = hand.law(q, dq, ref, K)
         _close(controller.last.law.tau, want, f"τ* of the law, tick {tick}")
-        _close(tau, np.clip(want, *hand.box()), f"τ clipped to the box, tick {tick}")
-        hand.tau_previous = tau
+        _close(tau, np.clip(want, *hand.box(q)), f"τ clipped to the box, tick {tick}")
+        hand.applied(tau, q)
 
 
 @settings(max_examples=25, deadline=None)
@@ -237,7 +248,7 @@ def test_qp_compute_is_the_closest_torque_inside_every_limit(panda, data, seed):
     params = _gains(data.draw, qp=True)
     rng = np.random.default_rng(seed)
     controller = QPImpedanceController(params, panda, DT)
-    hand = _Hand(panda, params, np.zeros(7), np.zeros(7))
+    hand = _Hand(panda, params, np.zeros(7), np.zeros(7), np.zeros(7))
     states = list(_states(rng, panda, 6, near_limits=True))
     _start(controller, hand, panda, states[0][0])
     for tick, (q, dq, ref, K) in enumerate(states):
@@ -255,7 +266,7 @@ def test_qp_compute_is_the_closest_torque_inside_every_limit(panda, data, seed):
         else:
             assert not controller.last.infeasible, f"tick {tick}: a feasible QP was given up"
             _assert_optimal(tau, target, f"QP torque, tick {tick}", H, rows, bounds, lb, ub)
-        hand.tau_previous = tau
+        hand.applied(tau, q)
 
 
 def _assert_optimal(tau, target, what, H, rows, bounds, lb, ub):
@@ -295,7 +306,7 @@ def test_a_feasible_qp_after_a_warm_start_is_solved_not_given_up(panda):
         task_priority=0.0,
     )
     controller = QPImpedanceController(params, panda, DT)
-    hand = _Hand(panda, params, np.zeros(7), np.zeros(7))
+    hand = _Hand(panda, params, np.zeros(7), np.zeros(7), np.zeros(7))
     states = list(_states(np.random.default_rng(46668), panda, 6, near_limits=True))
     _start(controller, hand, panda, states[0][0])
     for tick, (q, dq, ref, K) in enumerate(states):
@@ -303,4 +314,4 @@ def test_a_feasible_qp_after_a_warm_start_is_solved_not_given_up(panda):
         assert controller.last.qp.status in ("solved", "unconstrained"), tick
         target, M_inv, n, J = hand.law(q, dq, ref, K)
         _assert_optimal(tau, target, f"tick {tick}", *hand.qp(q, dq, M_inv, n, J))
-        hand.tau_previous = tau
+        hand.applied(tau, q)

@@ -21,6 +21,7 @@ class _CountingBackend:
     def __init__(self, world):
         self._world = world
         self.dt = world.dt
+        self.stop_on_fault = world.stop_on_fault
         self.calls: Counter[str] = Counter()
 
     @property

@@ -32,19 +32,23 @@ torques = st.lists(
 @settings(max_examples=200, deadline=None)
 @given(st.lists(torques, min_size=1, max_size=20), st.integers(0, 2**32 - 1))
 def test_what_leaves_the_layer_never_breaks_a_limit(commands, seed):
+    """|τ| ≤ τ_max, and the command a Franka receives, c = τ − g(q), changes by at most
+    τ̇_max Δt a tick, along an arm moving at up to 1.2× its velocity limits."""
     rng = np.random.default_rng(seed)
     safety = layer()
-    previous = safety.tau_previous.copy()
+    q = rng.uniform(PANDA.q_min, PANDA.q_max)
+    previous = safety.tau_previous - safety.gravity(NEUTRAL_Q)
     for command in commands:
-        q = rng.uniform(PANDA.q_min, PANDA.q_max)
         dq = rng.uniform(-1.2, 1.2) * PANDA.dq_max
+        q = np.clip(q + dq * DT, PANDA.q_min, PANDA.q_max)
         stopped = safety.safe_stop
         tau, nonfinite = safety.filter(np.array(command), q, dq)
         assert nonfinite == (not stopped and not np.isfinite(command).all())
         assert np.isfinite(tau).all()
         assert np.all(np.abs(tau) <= PANDA_TORQUE_LIMITS + 1e-12)
-        assert np.all(np.abs(tau - previous) <= RATE_STEP + 1e-12)
-        previous = tau
+        robot_command = tau - safety.gravity(q)
+        assert np.all(np.abs(robot_command - previous) <= RATE_STEP + 1e-9)
+        previous = robot_command
 
 
 def test_inside_the_limits_the_command_passes_unchanged():

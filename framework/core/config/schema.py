@@ -163,6 +163,58 @@ class RobotsConfig(Strict):
     B: RobotConfig
 
 
+class FrankaRobotConfig(Strict):
+    """One Franka arm (Panda or FR3) reached through its Franka Control Interface."""
+
+    ip: Annotated[str, Field(min_length=1, max_length=253, pattern=r"^[A-Za-z0-9.:_-]+$")]
+
+
+class FrankaRobotsConfig(Strict):
+    """The two arms by role (robot A at the saw's −y end, B at +y, as in ``robots``)."""
+
+    A: FrankaRobotConfig
+    B: FrankaRobotConfig
+
+
+#: libfranka's example collision thresholds (``setDefaultBehavior``): joint torques [N·m] and
+#: Cartesian forces/moments [N, N·m] beyond which the robot stops with a reflex.
+FRANKA_TORQUE_THRESHOLDS = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
+FRANKA_FORCE_THRESHOLDS = (20.0, 20.0, 20.0, 25.0, 25.0, 25.0)
+PositiveJointVector = tuple[(PositiveFloat,) * 7]
+PositiveWrench = tuple[(PositiveFloat,) * 6]
+
+
+class CollisionConfig(Strict):
+    """libfranka's collision behaviour (``Robot.set_collision_behavior``), the same for both
+    contact and collision levels: a measured external torque or force beyond it stops the arm."""
+
+    torque: PositiveJointVector = FRANKA_TORQUE_THRESHOLDS  # [N·m] per joint
+    force: PositiveWrench = FRANKA_FORCE_THRESHOLDS  # [N, N·m] x y z, about x y z
+
+
+class BackendConfig(Strict):
+    """What the episode runs on (``sim/backend.py``): PyBullet, or two Franka arms.
+
+    ``saw_sensing`` — where the planner's saw pose, kerf force and cut depth come from:
+    ``simulator`` (PyBullet's own bodies and contacts) or ``hands`` (estimated from the two
+    arms' joint readings and measured wrenches, as real robots must: ``sim/saw_estimate.py``).
+    The Franka backend always senses with the hands.
+    """
+
+    kind: Literal["pybullet", "franka"] = "pybullet"
+    saw_sensing: Literal["simulator", "hands"] = "simulator"
+    robots: FrankaRobotsConfig | None = None  # the Franka backend's arms
+    collision: CollisionConfig = CollisionConfig()
+    # a Franka tick whose period exceeds this many control periods is late: both arms stop
+    max_period_ticks: Annotated[float, Field(ge=1.0, le=20.0)] = 2.5
+    # the two arms' clocks (time since their first tick) may differ by this much [s]
+    max_clock_skew: Annotated[float, Field(gt=0.0, le=0.1)] = 0.003
+    # the arms must start this close to the scene's start pose [rad] (largest joint error)
+    start_tolerance: Annotated[float, Field(gt=0.0, le=0.5)] = 0.05
+    # refuse to start unless libfranka can run with a real-time kernel
+    require_realtime: bool = True
+
+
 class PluginSpec(Strict):
     """A plugin by registered name, with the parameters its own schema validates."""
 
@@ -336,6 +388,7 @@ class ExperimentConfig(Strict):
     task: TaskConfig = TaskConfig()
     safety: SafetyConfig = SafetyConfig()
     disturbances: DisturbanceConfig = DisturbanceConfig()
+    backend: BackendConfig = BackendConfig()
     logging: LoggingConfig = LoggingConfig()
     outputs: OutputsConfig = OutputsConfig()
     # Each item is one sweep axis: its key paths take their values together (zipped); the
@@ -350,6 +403,34 @@ class ExperimentConfig(Strict):
             raise ValueError(
                 f"duration / world.time_step = {ticks:.3g} control ticks, more than the "
                 f"{MAX_TICKS:,} an episode may have (an hour at 1 kHz)"
+            )
+        return self
+
+    @pydantic.model_validator(mode="after")
+    def _real_robots_are_not_disturbed(self) -> ExperimentConfig:
+        if self.backend.kind != "franka":
+            return self
+        dist = self.disturbances
+        simulated = [
+            key
+            for key, value in (
+                ("disturbances.impulses", dist.impulses),
+                ("disturbances.joint_position_noise", dist.joint_position_noise),
+                ("disturbances.joint_velocity_noise", dist.joint_velocity_noise),
+                ("disturbances.dropped_tick_probability", dist.dropped_tick_probability),
+                ("disturbances.payload_mass_error", dist.payload_mass_error),
+            )
+            if value
+        ]
+        if simulated:
+            raise ValueError(
+                f"backend.kind franka runs real robots: {', '.join(simulated)} can only be "
+                f"simulated (set them to 0 or use backend.kind pybullet)"
+            )
+        if tuple(self.world.gravity) != (0.0, 0.0, -9.81):
+            raise ValueError(
+                "backend.kind franka: world.gravity must be (0, 0, -9.81), the Earth's "
+                "(the robots compensate the real one)"
             )
         return self
 
