@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from controllers.inverse_kinematics import solve_pose
+from controllers.inverse_kinematics import InverseKinematicsError, solve_pose
 from controllers.robot_model import PandaModel, base_placement
 from controllers.sawing_fsm import SawingPlan, planned_strokes, sample_strokes
 from framework.core.config.schema import ExperimentConfig
@@ -63,7 +63,15 @@ def build_scene(config: ExperimentConfig) -> Scene:
         model = PandaModel.load(base_placement(rc.base_position, rc.base_yaw_deg))
         handle = geometry.handle_in_saw(name, rc.base_yaw_deg)
         hand = pin.SE3(np.eye(3), saw_start) * handle
-        initial_q[name] = solve_pose(model, hand.translation, hand.rotation, np.array(rc.initial_q))
+        try:
+            initial_q[name] = solve_pose(
+                model, hand.translation, hand.rotation, np.array(rc.initial_q)
+            )
+        except InverseKinematicsError as exc:
+            raise InverseKinematicsError(
+                f"robots.{name}: its hand cannot reach its saw handle from "
+                f"base_position {list(rc.base_position)}: {exc}"
+            ) from exc
         models[name], handles[name] = model, handle
     plan = SawingPlan(
         hover_position=hover,

@@ -29,11 +29,23 @@ def _checked(args: argparse.Namespace):
     return loaded, checks
 
 
+def _simulated(loaded, command: str) -> None:
+    """Sweeps and campaigns run many episodes at once: in simulation only."""
+    from framework.core.errors import StiffcastError
+
+    if loaded.config.backend.kind == "franka":
+        raise StiffcastError(
+            f"backend.kind franka: real robots run one episode at a time (stiffcast run), "
+            f"not a {command}"
+        )
+
+
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from framework.app.campaign import run_campaign
     from framework.app.executor import make_executor
 
     loaded, _ = _checked(args)
+    _simulated(loaded, "campaign")
     executor = make_executor(args.executor, args.workers, args.address)
     result = run_campaign(loaded, progress=not args.quiet, root=args.root, executor=executor)
     print(result.report)
@@ -85,8 +97,19 @@ def _cmd_transfer_check(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from framework.app.report import table
     from framework.app.runner import run_experiment
+    from framework.core.errors import StiffcastError
 
+    if args.backend is not None:
+        args.set = [*args.set, f"backend.kind={args.backend}"]
+    if _on_robots(args):  # one episode: the blocks of many simulated ones do not apply
+        args.set = [*args.set, "sweep=null", "campaign=null"]
     loaded, _ = _checked(args)
+    if loaded.config.backend.kind == "franka":
+        refused = _prepare_robots(args, loaded)
+        if refused is not None:
+            return refused
+    elif args.dry_run:
+        raise StiffcastError("--dry-run prepares a run on real robots: add --backend franka")
     result = run_experiment(loaded, progress=not args.quiet, root=args.root)
     print(table([(result.path.name, result.metrics)]))
     print(f"run written to {result.path}")
@@ -100,12 +123,66 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _on_robots(args: argparse.Namespace) -> bool:
+    """The run's config asks for real robots (read without the blocks run ignores)."""
+    from framework.core.config import load_config
+
+    probe = load_config(args.file, [*args.set, "sweep=null", "campaign=null"])
+    return probe.config.backend.kind == "franka"
+
+
+def _prepare_robots(args: argparse.Namespace, loaded) -> int | None:
+    """Before two real arms move: the plan and the limits in force, the stability check, the
+    kernels compiled in simulation (a first tick must not wait for the compiler), then the
+    user's confirmation. An exit code when the run must not start (or a dry run is done)."""
+    from framework.app.robot_plan import robot_plan
+    from framework.app.stability_check import format_rows, stability_along_stroke
+    from framework.core.config import load_config
+    from framework.core.errors import StiffcastError
+    from sim.episode import warm_up
+
+    plan = robot_plan(loaded)
+    print("\n".join(plan.lines))
+    for line in plan.warnings:
+        print(f"warning: {line}", file=sys.stderr)
+    rows, info = stability_along_stroke(loaded)
+    print(format_rows(rows, info))
+    stable = all(row.report.stable for row in rows)
+    warm_up(load_config(args.file, [*args.set, "backend.kind=pybullet"]))
+    if args.dry_run:
+        verdict = "stable" if stable else "NOT stable: a run would be refused"
+        print(f"dry run: nothing was connected; the sawing axis is {verdict}")
+        return 0 if stable else 1
+    if not stable:
+        print(
+            "stiffcast: error: the stability check fails: the robots are not started",
+            file=sys.stderr,
+        )
+        return 1
+    robots = loaded.config.backend.robots
+    if robots is None:
+        raise StiffcastError("backend.robots: name each arm's address (backend.robots.A.ip, …)")
+    if args.yes:
+        return None
+    if not sys.stdin.isatty():
+        raise StiffcastError(
+            "refusing to move real robots without a confirmation: run it in a terminal, "
+            "or pass --yes"
+        )
+    answer = input(f"move robot A ({robots.A.ip}) and robot B ({robots.B.ip}) now? [yes/no] ")
+    if answer.strip().lower() != "yes":
+        print("not started", file=sys.stderr)
+        return 1
+    return None
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from framework.app.executor import make_executor
     from framework.app.report import collect_rows, table
     from framework.app.runner import run_sweep
 
     loaded, _ = _checked(args)
+    _simulated(loaded, "sweep")
     executor = make_executor(args.executor, args.workers, args.address)
     resume = Path(args.resume) if args.resume is not None else None
     result = run_sweep(
@@ -248,7 +325,9 @@ def _register_runners(sub: argparse._SubParsersAction) -> None:
             help="run store folder (default: the config's outputs.root)",
         )
         p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-        if name != "run":
+        if name == "run":
+            _robot_arguments(p)
+        else:
             p.add_argument(
                 "--workers",
                 type=positive_int,
@@ -272,6 +351,25 @@ def _register_runners(sub: argparse._SubParsersAction) -> None:
                 help="complete an interrupted sweep folder: only missing points run",
             )
         p.set_defaults(func=func)
+
+
+def _robot_arguments(p: argparse.ArgumentParser) -> None:
+    """``run``'s options for real robots (``backend.kind: franka``)."""
+    p.add_argument(
+        "--backend",
+        choices=["pybullet", "franka"],
+        default=None,
+        help="what to run on (default: the config's backend.kind)",
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="with --backend franka: everything but connecting (the plan, the limits "
+        "in force, the stability check, the kernels compiled)",
+    )
+    p.add_argument(
+        "--yes", action="store_true", help="move real robots without asking for confirmation"
+    )
 
 
 def _register_analyses(sub: argparse._SubParsersAction) -> None:
