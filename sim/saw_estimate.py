@@ -5,8 +5,9 @@ Real arms have no sensor on the saw or in the wood. What they have is each joint
 external wrench on each hand, F_ext,i [N, N·m] (``O_F_ext_hat_K``, here in W). With the
 grasps in the saw frame ˢT_h,i known:
 
-* **pose** — each hand gives ⁰T_s,i = ⁰T_h,i (ˢT_h,i)⁻¹; the estimate is their mean (the
-  rotations' chordal mean: the rotation nearest, in Frobenius norm, to R_A + R_B, by SVD);
+* **pose** — each hand gives ⁰T_s,i = ⁰T_h,i (ˢT_h,i)⁻¹; the estimate is their mean: the
+  positions' mean and the rotations' geodesic midpoint R_A exp(½ log(R_Aᵀ R_B)) (for two
+  rotations also their chordal mean, the rotation nearest R_A + R_B in Frobenius norm);
 * **wood's force** — the saw is held still against its weight and the wood, so
   F_hands + F_wood + m g = m a ≈ 0 and, each hand's force on the saw being −F_ext,i,
 
@@ -41,18 +42,16 @@ class SawEstimate(NamedTuple):
     cut_depth: float  # [m]
 
 
-def chordal_mean(rotations: list[np.ndarray]) -> np.ndarray:
-    """The rotation nearest (Frobenius) to the sum of ``rotations``: U diag(1, 1, det) Vᵀ."""
-    u, _, vt = np.linalg.svd(np.sum(rotations, axis=0))
-    d = np.sign(np.linalg.det(u @ vt))
-    return u @ np.diag([1.0, 1.0, d]) @ vt
+def rotation_midpoint(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation halfway from ``a`` to ``b`` along the geodesic: a exp(½ log(aᵀ b))."""
+    return a @ pin.exp3(0.5 * pin.log3(a.T @ b))
 
 
 class HeldSaw:
     """Estimates the saw from the arms holding it (module docstring).
 
     Args:
-        models: each arm's Pinocchio model (base placed in W).
+        models: the two arms' Pinocchio models (base placed in W).
         handles: each hand's placement in the saw frame.
         mass: the saw's mass [kg]; ``gravity``: W's gravity [m/s²] (3,).
         floor_top: the kerf floor's top at the start [m] (W's z).
@@ -78,12 +77,12 @@ class HeldSaw:
     def estimate(self, q: dict[str, np.ndarray], external_force: np.ndarray) -> SawEstimate:
         """The saw from every arm's joint angles [rad] and the sum of the hands' measured
         external forces Σ F_ext,i [N] (3,) in W; advances the cut."""
-        placements = [
+        a, b = (
             self.models[name].end_effector_placement(q[name]) * grasp
             for name, grasp in self.grasps.items()
-        ]
-        rotation = chordal_mean([m.rotation for m in placements])
-        position = np.mean([m.translation for m in placements], axis=0)
+        )
+        rotation = rotation_midpoint(a.rotation, b.rotation)
+        position = 0.5 * (a.translation + b.translation)
         tilt = math.degrees(math.acos(min(max(rotation[2, 2], -1.0), 1.0)))
         edge_z = position[2] - self.edge * rotation[2, 2]
         self.cut_depth = max(self.cut_depth, self.floor_top - edge_z, 0.0)
