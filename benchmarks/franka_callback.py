@@ -19,8 +19,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-
 from calibration import compute_all_terms_us
+
 from controllers.robot_model import base_placement
 from framework.core.config import load_config
 from sim.episode import Episode, simulate
