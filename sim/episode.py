@@ -543,6 +543,7 @@ class Episode:
         columns["stroke"][row] = reference.stroke
         columns["direction"][row] = reference.direction
         columns["saw_position"][row] = world.saw_position
+        columns["saw_rotation"][row] = world.saw_rotation
         columns["tilt_deg"][row] = world.tilt_deg
         columns["normal_force"][row] = world.normal_force
         columns["friction_force"][row] = world.friction_force

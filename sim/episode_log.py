@@ -9,6 +9,7 @@ t                           (T,)       time [s]
 phase                       (T,)       FSM phase index into ``phase_names``
 stroke, direction           (T,)       stroke index (−1 outside), −1 A pulls / +1 B pulls
 saw_position                (T, 3)     saw centre [m]
+saw_rotation                (T, 3, 3)  saw frame orientation in W (the saw sensed as the backend does)
 tilt_deg                    (T,)       angle between the saw's z axis and W's z [deg]
 normal_force                (T,)       kerf floor on blade [N]
 friction_force              (T, 3)     friction on the blade [N]
@@ -52,6 +53,7 @@ _COMMON = {
     "stroke": (),
     "direction": (),
     "saw_position": (3,),
+    "saw_rotation": (3, 3),
     "tilt_deg": (),
     "normal_force": (),
     "friction_force": (3,),

@@ -291,9 +291,13 @@ class SawingWorld:
         self.cut_depth += rate * self.dt
         if self.cut_depth - self._floor_depth < self.FLOOR_STEP:
             return
-        self._floor_depth = self.cut_depth
+        self.move_floor(self.cut_depth)
+
+    def move_floor(self, cut_depth: float) -> None:
+        """Put the kerf floor ``cut_depth`` [m] below where it started."""
+        self._floor_depth = cut_depth
         wood = self.config.world.wood
-        top = self._floor_top - self.cut_depth
+        top = self._floor_top - cut_depth
         self._pb.resetBasePositionAndOrientation(
             self.floor, [wood.position[0], wood.position[1], top - 0.5 * wood.size[2]], [0, 0, 0, 1]
         )

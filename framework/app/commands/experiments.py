@@ -10,6 +10,7 @@ from framework.app.arguments import (
     check_output_dir,
     output_dir_argument,
     output_file_argument,
+    positive_float,
     positive_int,
 )
 
@@ -113,6 +114,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = run_experiment(loaded, progress=not args.quiet, root=args.root)
     print(table([(result.path.name, result.metrics)]))
     print(f"run written to {result.path}")
+    if args.video:
+        from sim.replay_video import render_replay
+
+        video = result.path / "figures" / "replay.mp4"
+        render_replay(result.path, video, progress=not args.quiet)
+        print(f"video: {video}")
     if result.metrics.get("fault") is not None:
         kind = result.metrics.get("fault_kind")
         print(
@@ -209,6 +216,26 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from sim.replay_video import ReplayCamera, ReplaySettings, render_replay
+
+    def given(**values):  # the options given; the rest keep sim.replay_video's defaults
+        return {key: value for key, value in values.items() if value is not None}
+
+    width, height = args.size
+    camera = ReplayCamera(
+        width=width,
+        height=height,
+        **given(
+            distance=args.camera_distance, yaw_deg=args.camera_yaw, pitch_deg=args.camera_pitch
+        ),
+    )
+    settings = ReplaySettings(**given(fps=args.fps, speed=args.speed))
+    frames = render_replay(Path(args.run), Path(args.output), camera, settings, not args.quiet)
+    print(f"{frames} frames written to {args.output}")
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from framework.app.report import collect_rows, table
 
@@ -285,6 +312,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_runners(sub)
     _register_analyses(sub)
     _register_reports(sub)
+    _register_replay(sub)
 
 
 def _experiment_parser(
@@ -327,6 +355,11 @@ def _register_runners(sub: argparse._SubParsersAction) -> None:
         p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
         if name == "run":
             _robot_arguments(p)
+            p.add_argument(
+                "--video",
+                action="store_true",
+                help="also render the episode to figures/replay.mp4 (stiffcast replay)",
+            )
         else:
             p.add_argument(
                 "--workers",
@@ -393,6 +426,41 @@ def _register_analyses(sub: argparse._SubParsersAction) -> None:
         help="folder of transfer_check.png (default .)",
     )
     p.set_defaults(func=_cmd_transfer_check)
+
+
+def _register_replay(sub: argparse._SubParsersAction) -> None:
+    """replay: an episode rendered from its log."""
+    p = sub.add_parser(
+        "replay",
+        help="render a run's episode to a video from its log",
+        description="render a run's episode to a video from its log (no re-simulation)",
+    )
+    p.add_argument("run", type=_run_folder, help="a run folder of stiffcast run")
+    p.add_argument("-o", "--output", required=True, type=output_file_argument, help="video (.mp4)")
+    p.add_argument("--fps", type=positive_float, help="frames per second (default 30)")
+    p.add_argument("--speed", type=positive_float, help="playback speed (default 1, real time)")
+    p.add_argument("--size", type=_size, default=(640, 480), metavar="WxH", help="frame size")
+    p.add_argument("--camera-distance", type=positive_float, help="[m] from the wood (2.5)")
+    p.add_argument("--camera-yaw", type=float, help="[deg] about W's z (80: from the side)")
+    p.add_argument("--camera-pitch", type=float, help="[deg] (−18: from above)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_replay)
+
+
+def _run_folder(text: str) -> str:
+    if not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: not a folder")
+    return text
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: not WxH (e.g. 640x480)") from None
+    if not (16 <= width <= 3840 and 16 <= height <= 2160 and width % 2 == 0 and height % 2 == 0):
+        raise argparse.ArgumentTypeError(f"{text}: even sizes from 16x16 to 3840x2160")
+    return width, height
 
 
 def _register_reports(sub: argparse._SubParsersAction) -> None:
