@@ -22,7 +22,7 @@ $(VENV)/.stamp-base: pyproject.toml | $(BIN)/python
 	@touch $@
 
 $(VENV)/.stamp-dev: pyproject.toml | $(BIN)/python
-	$(PIP) install --quiet -e '.[test,lint,pose,ray,docs,franka,video]'
+	$(PIP) install --quiet -e '.[test,lint,pose,ray,docs,franka,video,view]'
 	$(PIP) install --quiet --no-deps $(MEDIAPIPE)
 	@touch $@ $(VENV)/.stamp-base
 

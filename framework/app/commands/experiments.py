@@ -236,6 +236,19 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    from framework.app.timeline import write_timeline
+    from framework.core.errors import StiffcastError
+
+    if args.output is None and not args.spawn:
+        raise StiffcastError("view: give -o out.rrd, --spawn, or both")
+    tracks = Path(args.tracks) if args.tracks is not None else None
+    output = Path(args.output) if args.output is not None else None
+    steps = write_timeline(Path(args.source), output, tracks, args.spawn, args.stride)
+    print(f"{steps} time steps logged" + (f" to {output}" if output is not None else ""))
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from framework.app.report import collect_rows, table
 
@@ -313,6 +326,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_analyses(sub)
     _register_reports(sub)
     _register_replay(sub)
+    _register_view(sub)
 
 
 def _experiment_parser(
@@ -445,6 +459,25 @@ def _register_replay(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--camera-pitch", type=float, help="[deg] (−18: from above)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_replay)
+
+
+def _register_view(sub: argparse._SubParsersAction) -> None:
+    """view: a recording or a run on a Rerun timeline."""
+    p = sub.add_parser(
+        "view",
+        help="a recording or a run as a 3D timeline (Rerun)",
+        description="log a recording folder (its depth, with --tracks the subjects' joints and "
+        "CDS) or a run folder (robots, targets, forces, stiffness, saw, leader) to a Rerun "
+        "timeline; pip install 'stiffcast[view]'",
+    )
+    p.add_argument("source", type=_run_folder, help="a run folder or a recording folder")
+    p.add_argument("-o", "--output", type=output_file_argument, help="Rerun file (.rrd)")
+    p.add_argument("--tracks", help="a tracks file of the recording (stiffcast extract)")
+    p.add_argument("--spawn", action="store_true", help="also open a Rerun viewer")
+    p.add_argument(
+        "--stride", type=positive_int, default=4, help="every Nth depth pixel in the cloud"
+    )
+    p.set_defaults(func=_cmd_view)
 
 
 def _run_folder(text: str) -> str:
