@@ -1,4 +1,4 @@
-"""Perception commands: synth-demo, extract, detect, plot-tracks."""
+"""Perception commands: synth-demo, extract, overlay, detect, plot-tracks."""
 
 from __future__ import annotations
 
@@ -80,6 +80,35 @@ def _cmd_extract(args: argparse.Namespace) -> int:
         )
     save_tracks(tracks, args.output)
     print(f"keypoint tracks written to {args.output}")
+    if args.overlay is not None:
+        from perception.overlay import write_overlay
+
+        write_overlay(
+            Path(args.recording),
+            tracks,
+            Path(args.overlay),
+            progress=not args.quiet,
+            video=args.video,
+            camera_pose=args.camera_pose,
+        )
+        print(f"overlay video written to {args.overlay}")
+    return 0
+
+
+def _cmd_overlay(args: argparse.Namespace) -> int:
+    from framework.core.keypoint_tracks import load_tracks
+    from perception.overlay import write_overlay
+
+    frames = write_overlay(
+        Path(args.recording),
+        load_tracks(args.tracks),
+        Path(args.output),
+        fps=args.fps,
+        progress=not args.quiet,
+        video=args.video,
+        camera_pose=args.camera_pose,
+    )
+    print(f"{frames} frames written to {args.output}")
     return 0
 
 
@@ -119,6 +148,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_synth_demo(sub)
     _register_extract(sub)
     _register_detect_and_plot(sub)
+    _register_overlay(sub)
 
 
 def _register_synth_demo(sub: argparse._SubParsersAction) -> None:
@@ -183,8 +213,29 @@ def _register_extract(sub: argparse._SubParsersAction) -> None:
         help="fewest valid frames per subject, as a fraction (default 0.5): below it "
         "nothing is written and the exit code is 1",
     )
+    p.add_argument(
+        "--overlay",
+        type=output_file_argument,
+        metavar="VIDEO",
+        help="also write the overlay video (stiffcast overlay) of the tracks on the recording",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_extract)
+
+
+def _register_overlay(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "overlay",
+        help="a recording with its 2D keypoints and the fitted 3D joints reprojected (.mp4)",
+    )
+    p.add_argument("recording", help="recording folder")
+    p.add_argument("tracks", help="keypoint tracks (.npz) of that recording")
+    p.add_argument("-o", "--output", type=output_file_argument, required=True, help="video (.mp4)")
+    p.add_argument("--fps", type=positive_float, help="frame rate (default: the recording's)")
+    p.add_argument("--video", help="colour frames from this video instead of color/")
+    p.add_argument("--camera-pose", help="camera_pose.yaml (default: the recording's own)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_overlay)
 
 
 def _register_detect_and_plot(sub: argparse._SubParsersAction) -> None:
