@@ -747,8 +747,6 @@ def solve_bordered_banded(A: scipy.sparse.csc_matrix, g: np.ndarray, T: int):
     unknowns) is banded (:data:`BANDWIDTH`), the constants border it. By the Schur
     complement S = A_cc − A_cj A_jj⁻¹ A_jc, with banded Cholesky solves. Returns (x, S⁻¹):
     S⁻¹ is the constants' block of A⁻¹ (their covariance when A is JᵀJ)."""
-    import scipy.linalg
-
     n = 9 * T
     coo = A.tocoo()
     inner = (coo.row < n) & (coo.col < n) & (coo.row <= coo.col)
@@ -758,12 +756,52 @@ def solve_bordered_banded(A: scipy.sparse.csc_matrix, g: np.ndarray, T: int):
     Ajc = A[:n, n:].toarray()
     Acc = A[n:, n:].toarray()
     rhs = np.column_stack([g[:n], Ajc])
-    solved = scipy.linalg.solveh_banded(band, rhs, lower=False, check_finite=False)
+    solved = solve_banded_spd(band, rhs)
     y, Z = solved[:, 0], solved[:, 1:]
     schur = Acc - Ajc.T @ Z
     cov = np.linalg.inv(schur)
     dc = cov @ (g[n:] - Ajc.T @ y)
     return np.concatenate([y - Z @ dc, dc]), cov
+
+
+@njit(cache=True)
+def solve_banded_spd(upper: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """x with A x = rhs for a symmetric positive definite banded A, given in LAPACK's upper
+    form (``upper[kd + i − j, j] = A[i, j]``, i ≤ j ≤ i + kd): the banded Cholesky
+    factorisation A = L Lᵀ (n·kd²/2 multiply-adds, L's rows stored contiguously), then two
+    triangular solves per column of ``rhs`` (n, m). LAPACK's unblocked ``pbtrf`` took 2–6×
+    longer at this band width. Raises ``np.linalg.LinAlgError`` when A is not positive
+    definite."""
+    kd, n = upper.shape[0] - 1, upper.shape[1]
+    rows = np.zeros((n, kd + 1))  # rows[i, kd − (i − k)] = L[i, k], k = i − kd … i
+    for i in range(n):
+        for k in range(max(0, i - kd), i + 1):
+            rows[i, kd - i + k] = upper[kd + k - i, i]  # A[k, i], k ≤ i
+    for i in range(n):
+        for j in range(max(0, i - kd), i + 1):
+            s = rows[i, kd - i + j]
+            lo = max(0, i - kd)
+            for k in range(lo, j):
+                s -= rows[i, kd - i + k] * rows[j, kd - j + k]
+            if j < i:
+                rows[i, kd - i + j] = s / rows[j, kd]
+            elif s > 0.0:
+                rows[i, kd] = np.sqrt(s)
+            else:
+                raise np.linalg.LinAlgError("the banded matrix is not positive definite")
+    x = rhs.copy()
+    for c in range(x.shape[1]):
+        for i in range(n):  # L y = b
+            s = x[i, c]
+            for k in range(max(0, i - kd), i):
+                s -= rows[i, kd - i + k] * x[k, c]
+            x[i, c] = s / rows[i, kd]
+        for i in range(n - 1, -1, -1):  # Lᵀ x = y
+            s = x[i, c]
+            for k in range(i + 1, min(n, i + kd + 1)):
+                s -= rows[k, kd - k + i] * x[k, c]
+            x[i, c] = s / rows[i, kd]
+    return x
 
 
 def _constant_std(result, T: int, held: list[bool]) -> np.ndarray:

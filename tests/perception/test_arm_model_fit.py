@@ -17,6 +17,7 @@ from perception.arm_model import (
     _Problem,
     entry_depth,
     sample_depths,
+    solve_banded_spd,
 )
 from perception.synthetic_recording import _capsule_depth
 
@@ -243,3 +244,35 @@ def test_a_subject_without_any_depth_is_refused_by_name(recording, tmp_path):
         extract_recording(
             folder, progress=False, settings=ExtractionSettings(estimator="arm-model")
         )
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    n=st.integers(1, 80),
+    kd=st.integers(0, 30),
+    columns=st.integers(1, 7),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_the_banded_solver_is_lapacks(n, kd, columns, seed):
+    """The normal equations' banded Cholesky against LAPACK's on random SPD band matrices."""
+    import scipy.linalg
+
+    rng = np.random.default_rng(seed)
+    kd = min(kd, n - 1)
+    B = np.triu(np.tril(rng.normal(size=(n, n)), kd), -kd)
+    A = B @ B.T + n * np.eye(n)  # SPD, band 2·kd: keep the upper kd diagonals of its band
+    A = np.triu(np.tril(A, kd), -kd) + n * kd * np.eye(n)  # diagonally dominant: still SPD
+    upper = np.zeros((kd + 1, n))
+    for d in range(kd + 1):
+        upper[kd - d, d:] = np.diagonal(A, d)
+    rhs = rng.normal(size=(n, columns))
+    want = scipy.linalg.solveh_banded(upper, rhs, lower=False)
+    got = solve_banded_spd(upper, rhs)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+    np.testing.assert_allclose(A @ got, rhs, rtol=1e-8, atol=1e-9 * np.abs(rhs).max())
+
+
+def test_the_banded_solver_refuses_a_matrix_that_is_not_positive_definite():
+    upper = np.array([[0.0, 2.0], [1.0, 1.0]])  # [[1, 2], [2, 1]]: eigenvalues 3, −1
+    with pytest.raises(np.linalg.LinAlgError):
+        solve_banded_spd(upper, np.ones((2, 1)))
