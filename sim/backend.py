@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 import numpy as np
 
 from framework.core.config.schema import ExperimentConfig
-from sim.saw_estimate import HeldSaw
+from sim.saw_estimate import HeldSaw, SawEstimate
 
 if TYPE_CHECKING:
     from sim.setup import Scene
@@ -43,6 +43,20 @@ class Sensing(NamedTuple):
     normal_force: float  # of the kerf floor on the blade [N]
     friction_force: np.ndarray | None  # of the wood on the blade [N] (3,)
     cut_depth: float  # [m]
+
+
+def sensed_by_hands(arms: dict[str, ArmSensing], saw: SawEstimate) -> Sensing:
+    """The world as the arms sense it: their joints and wrenches, and the saw estimated from
+    them (:mod:`sim.saw_estimate`)."""
+    return Sensing(
+        arms,
+        saw.position,
+        saw.tilt_deg,
+        saw.rotation,
+        saw.normal_force,
+        saw.friction_force,
+        saw.cut_depth,
+    )
 
 
 class RobotFault(Exception):

@@ -44,7 +44,7 @@ import pinocchio as pin
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel, base_placement
 from framework.core.config.schema import ExperimentConfig
 from framework.core.errors import StiffcastError
-from sim.backend import ArmSensing, RobotFault, Sensing
+from sim.backend import ArmSensing, RobotFault, Sensing, sensed_by_hands
 from sim.saw_estimate import HeldSaw
 
 #: How to get the backend's dependency.
@@ -195,15 +195,7 @@ class FrankaBackend:
         self._check_clocks()
         saw = self.held_saw.estimate({n: a.q for n, a in arms.items()}, external)
         self.cut_depth = saw.cut_depth
-        return Sensing(
-            arms,
-            saw.position,
-            saw.tilt_deg,
-            saw.rotation,
-            saw.normal_force,
-            saw.friction_force,
-            saw.cut_depth,
-        )
+        return sensed_by_hands(arms, saw)
 
     def _read(self, arm: _Arm):
         """One arm's state of this cycle, checked for libfranka's errors and a late tick."""

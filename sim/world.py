@@ -36,7 +36,7 @@ import pinocchio as pin
 from controllers.robot_model import locked_panda_urdf
 from framework.core.config.schema import ExperimentConfig
 from sim._pybullet import p, xyzw
-from sim.backend import ArmSensing, Sensing
+from sim.backend import ArmSensing, Sensing, sensed_by_hands
 from sim.grasp import build_grasp
 from sim.saw_estimate import HeldSaw
 
@@ -196,15 +196,7 @@ class SawingWorld:
         external = -sum(arm.grasp_wrench[:3] for arm in arms.values())  # F_ext = −(hand on saw)
         saw = self.held_saw.estimate({n: a.q for n, a in arms.items()}, external)
         self._normal_force = self.floor_normal_force()  # the simulated cut advances by it
-        return Sensing(
-            arms,
-            saw.position,
-            saw.tilt_deg,
-            saw.rotation,
-            saw.normal_force,
-            saw.friction_force,
-            saw.cut_depth,
-        )
+        return sensed_by_hands(arms, saw)
 
     def joint_state(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(q [rad], q̇ [rad/s]) of the arm's 7 joints."""

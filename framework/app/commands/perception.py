@@ -81,7 +81,7 @@ def _cmd_extract(args: argparse.Namespace) -> int:
     save_tracks(tracks, args.output)
     print(f"keypoint tracks written to {args.output}")
     if args.overlay is not None:
-        from perception.overlay import write_overlay
+        from framework.app.overlay import write_overlay
 
         write_overlay(
             Path(args.recording),
@@ -96,8 +96,8 @@ def _cmd_extract(args: argparse.Namespace) -> int:
 
 
 def _cmd_overlay(args: argparse.Namespace) -> int:
+    from framework.app.overlay import write_overlay
     from framework.core.keypoint_tracks import load_tracks
-    from perception.overlay import write_overlay
 
     frames = write_overlay(
         Path(args.recording),

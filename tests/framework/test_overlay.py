@@ -11,9 +11,9 @@ import pytest
 av = pytest.importorskip("av")
 
 from framework.app.cli import main  # noqa: E402
+from framework.app.overlay import COLOURS, _draw_subject, _projected, arm_plane, write_overlay  # noqa: E402
 from framework.core.errors import StiffcastError  # noqa: E402
 from framework.core.keypoint_tracks import KeypointTracks, save_tracks  # noqa: E402
-from perception.overlay import COLOURS, _draw_subject, _projected, arm_plane, write_overlay  # noqa: E402
 from perception.recording import RecordingFolder  # noqa: E402
 from perception.synthetic_recording import RenderSpec, write_synthetic_recording  # noqa: E402
 
@@ -125,7 +125,7 @@ def _no_cds(n: int):
 def test_without_colour_the_depth_is_shown_coloured_with_its_holes_black():
     from types import SimpleNamespace
 
-    from perception.overlay import _background
+    from framework.app.overlay import _background
 
     depth = np.linspace(0.8, 3.0, 48 * 64).reshape(48, 64)
     depth[10:20, 10:20] = np.nan
