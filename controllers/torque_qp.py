@@ -71,10 +71,16 @@ def _satisfies(tau, lb, ub, C, l, u, tol) -> bool:
 def torque_box(
     tau_max: np.ndarray, tau_previous: np.ndarray, rate_limit: float, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Intersection of ±τ_max with τ_prev ± τ̇_max Δt [N·m]; never empty (τ_prev is clipped first)."""
-    prev = np.minimum(np.maximum(tau_previous, -tau_max), tau_max)
+    """Intersection of ±τ_max with the rate box ``tau_previous`` ± τ̇_max Δt [N·m]
+    (``tau_previous``: the rate's reference, which may lie a little outside the limits — the
+    last torque moved by the change of gravity). Where the rate box lies wholly outside the
+    limits, the limit nearest it (the box is never empty)."""
     step = rate_limit * dt
-    return np.maximum(-tau_max, prev - step), np.minimum(tau_max, prev + step)
+    lower = np.maximum(-tau_max, tau_previous - step)
+    upper = np.minimum(tau_max, tau_previous + step)
+    nearest = np.where(tau_previous > 0.0, tau_max, -tau_max)
+    empty = lower > upper
+    return np.where(empty, nearest, lower), np.where(empty, nearest, upper)
 
 
 def build_torque_qp(

@@ -61,26 +61,26 @@ class SafetyCounts:
 
 @njit(cache=True)
 def limit_torque(tau, tau_previous, tau_max, rate_step):
-    """Steps 3–4: (τ clipped to ±τ_max ∩ τ_prev ± rate_step, code of SATURATED | RATE_LIMITED)."""
+    """Steps 3–4: (τ clipped to ±τ_max ∩ ``tau_previous`` ± rate_step, code of SATURATED |
+    RATE_LIMITED). ``tau_previous`` is the rate's reference (the last torque moved by the
+    change of gravity: it may lie a little outside the limits); where the rate box lies
+    wholly outside them, the limit nearest it. SATURATED: the command was beyond a limit;
+    RATE_LIMITED: the rate box moved it further than the limits did."""
     n = tau.shape[0]
     out = np.empty(n)
     code = 0
     for i in range(n):
-        value = tau[i]
-        if value > tau_max[i]:
-            value = tau_max[i]
+        value, limit, reference = tau[i], tau_max[i], tau_previous[i]
+        if value > limit or value < -limit:
             code |= SATURATED
-        elif value < -tau_max[i]:
-            value = -tau_max[i]
-            code |= SATURATED
-        prev = min(max(tau_previous[i], -tau_max[i]), tau_max[i])
-        if value > prev + rate_step:
-            value = prev + rate_step
+        saturated = min(max(value, -limit), limit)
+        lower = max(-limit, reference - rate_step)
+        upper = min(limit, reference + rate_step)
+        if lower > upper:  # the rate box outside the limits
+            lower = upper = limit if reference > 0.0 else -limit
+        out[i] = min(max(value, lower), upper)
+        if out[i] != saturated:
             code |= RATE_LIMITED
-        elif value < prev - rate_step:
-            value = prev - rate_step
-            code |= RATE_LIMITED
-        out[i] = value
     return out, code
 
 

@@ -116,10 +116,13 @@ class _Hand:
     def box(self, q):
         """The torque box: ±τ_max ∩ the rate box of the command τ − g(q) about the last."""
         tau_max = self.panda.tau_max
-        previous = self.tau_previous + self.gravity(q) - self.gravity_previous
-        previous = np.clip(previous, -tau_max, tau_max)
+        reference = self.tau_previous + self.gravity(q) - self.gravity_previous
         step = self.p.torque_rate_limit * DT
-        return np.maximum(-tau_max, previous - step), np.minimum(tau_max, previous + step)
+        lower = np.maximum(-tau_max, reference - step)
+        upper = np.minimum(tau_max, reference + step)
+        outside = lower > upper  # the rate box beyond a limit: the limit
+        nearest = np.where(reference > 0, tau_max, -tau_max)
+        return np.where(outside, nearest, lower), np.where(outside, nearest, upper)
 
     def acceleration_bounds(self, q, dq):
         p, r = self.p, self.panda

@@ -148,8 +148,18 @@ def test_torque_rate_ramps_from_previous_torque():
     lb, ub = torque_box(PANDA.tau_max, np.full(7, 86.5), 1000.0, DT)
     np.testing.assert_allclose(lb[:4], 85.5)
     np.testing.assert_allclose(ub[:4], 87.0)
-    np.testing.assert_allclose(ub[4:], 12.0)  # previous torque clipped into the limits first
-    np.testing.assert_allclose(lb[4:], 11.0)
+    # the wrist's rate box (85.5–87.5 N·m) lies wholly beyond its 12 N·m: the limit itself
+    np.testing.assert_allclose(ub[4:], 12.0)
+    np.testing.assert_allclose(lb[4:], 12.0)
+
+
+def test_a_rate_reference_just_past_a_limit_keeps_the_rate_box():
+    """The last torque at a limit, moved past it by gravity's change: the box is the part of
+    the rate box inside the limits, not a box about the limit (that would allow a larger
+    step of the command τ − g)."""
+    lb, ub = torque_box(PANDA.tau_max, np.full(7, 12.25), 1000.0, DT)
+    np.testing.assert_allclose(lb[4:], 11.25)
+    np.testing.assert_allclose(ub[4:], 12.0)
 
 
 def test_task_priority_keeps_the_end_effector_acceleration_when_limits_bite():
