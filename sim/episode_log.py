@@ -40,9 +40,13 @@ S_safety_stop               (T,)       the safety layer drives the arm (safe-sto
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from controllers.sawing_fsm import Phase
+from framework.core.errors import StiffcastError
+from framework.core.npz_io import read_npz
 
 PHASE_NAMES = [ph.value for ph in Phase]
 PHASE_INDEX = {ph: i for i, ph in enumerate(Phase)}
@@ -127,3 +131,41 @@ class EpisodeLog:
             out.update({f"{robot}_{k}": v[: self.rows] for k, v in columns.items()})
         out["phase_names"] = np.array(PHASE_NAMES)
         return out
+
+
+#: The log keys that show an episode again (``stiffcast replay``, ``stiffcast view``): time and
+#: task state, the saw's pose and the cut, each robot's joints, hand, target, error, measured
+#: force and commanded stiffness.
+REPLAY_KEYS = (
+    "t",
+    "stroke",
+    "phase",
+    "saw_position",
+    "saw_rotation",
+    "cut_depth",
+    *(
+        f"{robot}_{key}"
+        for robot in ("A", "B")
+        for key in ("q", "position", "desired", "error", "reactive_force", "stiffness_commanded")
+    ),
+)
+
+
+def read_run(folder: Path, keys: tuple[str, ...] = REPLAY_KEYS):
+    """(log arrays, config) of a run folder of ``stiffcast run``: its ``log.npz`` (through
+    :func:`~framework.core.npz_io.read_npz`) holding ``keys``, and its ``config.resolved.yaml``."""
+    from framework.core.config import load_config
+
+    log_path, config_path = folder / "log.npz", folder / "config.resolved.yaml"
+    for path in (log_path, config_path):
+        if not path.is_file():
+            raise StiffcastError(f"{path}: missing (not a run folder of stiffcast run?)")
+    log = read_npz(log_path)
+    missing = [k for k in keys if k not in log]
+    if missing:
+        raise StiffcastError(
+            f"{log_path}: lacks {', '.join(missing)} (logged by an older version?)"
+        )
+    if len(log["t"]) == 0:
+        raise StiffcastError(f"{log_path}: the log has no rows")
+    return log, load_config(config_path, []).config

@@ -44,24 +44,17 @@ import pinocchio as pin
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel, base_placement
 from framework.core.config.schema import ExperimentConfig
 from framework.core.errors import StiffcastError
+from framework.core.extras import import_extra
 from sim.backend import ArmSensing, RobotFault, Sensing, sensed_by_hands
 from sim.saw_estimate import HeldSaw
 
-#: How to get the backend's dependency.
-FRANKA_EXTRA = "pip install 'stiffcast[franka]'"
 #: libfranka's control rate [s].
 FRANKA_PERIOD = 0.001
 
 
 def import_pylibfranka():
     """The ``pylibfranka`` module, or a one-line error naming the extra that installs it."""
-    try:
-        import pylibfranka
-    except ImportError as exc:
-        raise StiffcastError(
-            f"backend.kind franka needs pylibfranka, which is not installed: {FRANKA_EXTRA}"
-        ) from exc
-    return pylibfranka
+    return import_extra("pylibfranka", "franka", "backend.kind franka")
 
 
 class _Arm:

@@ -17,26 +17,27 @@ projection matrices, x_clip = P V [p, 1]):
   z tracking error.
 
 Frames are encoded by PyAV (FFmpeg inside its wheel; H.264) into a temporary file renamed
-into place when complete, so a failed replay leaves no half-written video.
+into place when complete (:func:`framework.core.npz_io.atomic_path`), so a failed replay leaves
+no half-written video.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from framework.core.errors import StiffcastError
+from framework.core.extras import import_extra
+from framework.core.npz_io import atomic_path
 from sim._pybullet import p, xyzw
+from sim.episode_log import read_run
 
 LEADER_COLOUR = (220, 40, 40)  # RGB
 FOLLOWER_COLOUR = (40, 90, 220)
 NEUTRAL_COLOUR = (90, 90, 90)
-VIDEO_EXTRA = "pip install 'stiffcast[video]'"
 
 
 @dataclass(frozen=True)
@@ -60,14 +61,6 @@ class ReplaySettings:
     speed: float = 1.0
     force_scale: float = 0.01  # [m/N] arrow length per newton
     stiffness_scale: float = 0.004  # [m/√(N/m)] ellipsoid semi-axis per √(N/m)
-
-
-def _import_av():
-    try:
-        import av
-    except ImportError as exc:
-        raise StiffcastError(f"replay needs PyAV, which is not installed: {VIDEO_EXTRA}") from exc
-    return av
 
 
 class _Projector:
@@ -106,8 +99,8 @@ def render_replay(
     """Render the episode of run folder ``run`` to ``output`` (.mp4); returns the frame count."""
     from tqdm import tqdm
 
-    av = _import_av()
-    log, config = _read_run(run)
+    av = import_extra("av", "video", "replay", "PyAV")
+    log, config = read_run(run)
     frames = _frame_rows(log["t"], settings)
     from sim.metrics import stroke_leaders
     from sim.setup import build_scene
@@ -116,55 +109,26 @@ def render_replay(
     scene = build_scene(config)
     world = SawingWorld(config, scene.saw_start, scene.initial_q)
     leaders = dict(enumerate(stroke_leaders(log)))
-    tmp = output.with_name(f".{output.name}.part")
     try:
         view, projection = _camera_matrices(config, camera)
         project = _Projector(view, projection, camera.width, camera.height)
-        container = av.open(str(tmp), mode="w", format="mp4")
-        stream = container.add_stream("libx264", rate=round(settings.fps))
-        stream.width, stream.height, stream.pix_fmt = camera.width, camera.height, "yuv420p"
-        for row in tqdm(frames, desc="replay", unit="frame", disable=not progress, leave=False):
-            image = _render_row(world, log, row, view, projection, camera)
-            _draw_overlays(image, log, row, project, leaders, settings)
-            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
+        with atomic_path(output) as tmp, av.open(str(tmp), mode="w", format="mp4") as container:
+            stream = container.add_stream("libx264", rate=round(settings.fps))
+            stream.width, stream.height, stream.pix_fmt = camera.width, camera.height, "yuv420p"
+            for row in tqdm(frames, desc="replay", unit="frame", disable=not progress, leave=False):
+                image = _render_row(world, log, row, view, projection, camera)
+                _draw_overlays(image, log, row, project, leaders, settings)
+                for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
+                    container.mux(packet)
+            for packet in stream.encode():
                 container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
-        container.close()
-        os.replace(tmp, output)
     finally:
         world.close()
-        tmp.unlink(missing_ok=True)
     return len(frames)
-
-
-def _read_run(run: Path):
-    from framework.core.config import load_config
-
-    log_path, config_path = run / "log.npz", run / "config.resolved.yaml"
-    for path in (log_path, config_path):
-        if not path.is_file():
-            raise StiffcastError(f"{path}: missing (not a run folder of stiffcast run?)")
-    try:
-        with np.load(log_path) as data:
-            log = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as exc:
-        raise StiffcastError(f"{log_path}: not a readable log ({exc})") from exc
-    needed = ["t", "stroke", "phase", "saw_position", "saw_rotation", "cut_depth"]
-    per_robot = ("q", "position", "desired", "error", "reactive_force", "stiffness_commanded")
-    needed += [f"{r}_{k}" for r in "AB" for k in per_robot]
-    missing = [k for k in needed if k not in log]
-    if missing:
-        raise StiffcastError(
-            f"{log_path}: lacks {', '.join(missing)} (logged by an older version?)"
-        )
-    return log, load_config(config_path, []).config
 
 
 def _frame_rows(t: np.ndarray, settings: ReplaySettings) -> np.ndarray:
     """The log row nearest each frame's time, t_f = t_0 + f · speed / fps."""
-    if len(t) == 0:
-        raise StiffcastError("the run's log has no rows")
     times = np.arange(t[0], t[-1] + 1e-9, settings.speed / settings.fps)
     return np.clip(np.searchsorted(t, times), 0, len(t) - 1)
 

@@ -20,28 +20,19 @@ Encoded by PyAV (H.264) into a temporary file renamed into place when complete.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from framework.core.errors import StiffcastError
+from framework.core.extras import import_extra
 from framework.core.keypoint_tracks import KeypointTracks, SubjectTrack
+from framework.core.npz_io import atomic_path
 
 COLOURS = {"A": (40, 40, 220), "B": (220, 120, 30)}  # BGR
 OTHER = (60, 200, 60)
 INSET = 150  # [px] side of a subject's inset
-
-
-def _import_av():
-    try:
-        import av
-    except ImportError as exc:
-        raise StiffcastError(
-            "overlay needs PyAV, which is not installed: pip install 'stiffcast[video]'"
-        ) from exc
-    return av
 
 
 def write_overlay(
@@ -62,7 +53,7 @@ def write_overlay(
     from perception.camera import load_camera_pose
     from perception.recording import RecordingFolder
 
-    av = _import_av()
+    av = import_extra("av", "video", "overlay", "PyAV")
     recording = RecordingFolder(recording_path, video=video)
     if camera_pose is not None:
         recording.camera_pose = load_camera_pose(Path(camera_pose))
@@ -74,10 +65,8 @@ def write_overlay(
     cds = {n: cds_stiffness(s.shoulder, s.elbow, s.wrist) for n, s in tracks.subjects.items()}
     t_any = next(iter(tracks.subjects.values())).t
     rate = fps or (1.0 / float(np.median(np.diff(t_any))) if len(t_any) > 1 else 30.0)
-    tmp = output.with_name(f".{output.name}.part")
     frames = 0
-    try:
-        container = av.open(str(tmp), mode="w", format="mp4")
+    with atomic_path(output) as tmp, av.open(str(tmp), mode="w", format="mp4") as container:
         stream = container.add_stream("libx264", rate=round(rate))
         stream.width, stream.height = intr.width - intr.width % 2, intr.height - intr.height % 2
         stream.pix_fmt = "yuv420p"
@@ -100,10 +89,6 @@ def write_overlay(
             frames += 1
         for packet in stream.encode():
             container.mux(packet)
-        container.close()
-        os.replace(tmp, output)
-    finally:
-        tmp.unlink(missing_ok=True)
     return frames
 
 

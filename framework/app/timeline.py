@@ -20,22 +20,16 @@ Everything is logged in W (the task frame: z up, y along the saw) on the timelin
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import numpy as np
 
 from framework.core.errors import StiffcastError
+from framework.core.extras import import_extra
+from framework.core.npz_io import atomic_path
 
-VIEW_EXTRA = "pip install 'stiffcast[view]'"
 LEADER, FOLLOWER, NEUTRAL = (220, 40, 40), (40, 90, 220), (120, 120, 120)
-
-
-def _import_rerun():
-    try:
-        import rerun
-    except ImportError as exc:
-        raise StiffcastError(f"view needs rerun-sdk, which is not installed: {VIEW_EXTRA}") from exc
-    return rerun
 
 
 def stiffness_ellipsoid(K: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -60,46 +54,38 @@ def write_timeline(
     """Log ``source`` (a run folder or a recording folder) to ``output`` (.rrd) and/or a spawned
     viewer; returns the number of time steps logged. Written to a temporary file renamed into
     place, so a failure leaves no half-written recording."""
-    rr = _import_rerun()
+    rr = import_extra("rerun", "view", "view", "rerun-sdk")
+    is_run = (source / "log.npz").is_file()
+    if not is_run and not (source / "intrinsics.yaml").is_file():
+        raise StiffcastError(
+            f"{source}: neither a run folder (log.npz) nor a recording folder (intrinsics.yaml)"
+        )
     stream = rr.RecordingStream("stiffcast")
-    tmp = output.with_name(f".{output.name}.part") if output is not None else None
     if spawn:
         rr.spawn(connect=False)  # the viewer, listening for the stream below
-    sinks = ([rr.FileSink(str(tmp))] if tmp is not None else []) + (
-        [rr.GrpcSink()] if spawn else []
-    )
-    try:
+    with contextlib.ExitStack() as stack:
+        sinks = [rr.GrpcSink()] if spawn else []
+        if output is not None:
+            sinks.append(rr.FileSink(str(stack.enter_context(atomic_path(output)))))
         stream.set_sinks(*sinks)
-        if (source / "log.npz").is_file():
-            steps = _log_run(rr, stream, source, stiffness_scale)
-        elif (source / "intrinsics.yaml").is_file():
-            steps = _log_recording(rr, stream, source, tracks, cloud_stride, stiffness_scale)
-        else:
-            raise StiffcastError(
-                f"{source}: neither a run folder (log.npz) nor a recording folder (intrinsics.yaml)"
-            )
-        stream.flush()
-        stream.disconnect()
-        if tmp is not None:
-            tmp.replace(output)
-    finally:
-        if tmp is not None:
-            tmp.unlink(missing_ok=True)
+        try:
+            if is_run:
+                steps = _log_run(rr, stream, source, stiffness_scale)
+            else:
+                steps = _log_recording(rr, stream, source, tracks, cloud_stride, stiffness_scale)
+        finally:
+            stream.flush()
+            stream.disconnect()
     return steps
 
 
 # -- a run ------------------------------------------------------------------------------------
 def _log_run(rr, stream, run: Path, scale: float) -> int:
-    from framework.core.config import load_config
+    from sim.episode_log import read_run
     from sim.metrics import stroke_leaders
     from sim.setup import build_scene
 
-    try:
-        with np.load(run / "log.npz") as data:
-            log = {k: data[k] for k in data.files}
-        config = load_config(run / "config.resolved.yaml", []).config
-    except (OSError, ValueError) as exc:
-        raise StiffcastError(f"{run}: not a readable run folder ({exc})") from exc
+    log, config = read_run(run)
     scene = build_scene(config)
     leaders = dict(enumerate(stroke_leaders(log)))
     saw = config.world.saw

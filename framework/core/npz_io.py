@@ -2,9 +2,9 @@
 
 Every data file stiffcast reads (keypoint tracks, model files, queries) goes through
 :func:`read_npz` / :func:`read_npy`: ``allow_pickle=False`` always, and each failure becomes one
-:class:`DataFileError` naming the file. Every file it writes goes through :func:`write_atomic`:
-a temporary file in the target folder, renamed when complete, so a crash never leaves a
-half-written file.
+:class:`DataFileError` naming the file. Every file it writes goes through :func:`write_atomic`
+(or :func:`atomic_path`, for writers that need a file name): a temporary file in the target
+folder, renamed when complete, so a crash never leaves a half-written file.
 """
 
 from __future__ import annotations
@@ -91,20 +91,28 @@ def read_npy(path: str | Path) -> np.ndarray:
         return np.load(path, allow_pickle=False)
 
 
-def write_atomic(path: str | Path, write: Callable[[BinaryIO], None], mode: int = 0o644) -> Path:
-    """Call ``write(file)`` on a temporary file beside ``path``, then rename it to ``path``."""
+@contextlib.contextmanager
+def atomic_path(path: str | Path, mode: int = 0o644) -> Iterator[Path]:
+    """A temporary path beside ``path`` for a writer that needs a file name (a video encoder,
+    a Rerun sink): renamed to ``path`` when the block ends, removed when it raises."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
+        yield Path(tmp)
         os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return path
+
+
+def write_atomic(path: str | Path, write: Callable[[BinaryIO], None], mode: int = 0o644) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it to ``path``."""
+    with atomic_path(path, mode) as tmp, open(tmp, "wb") as f:
+        write(f)
+    return Path(path)
 
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray], compressed: bool = True) -> Path:

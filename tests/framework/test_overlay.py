@@ -37,7 +37,7 @@ def test_the_video_has_every_frame_of_the_recording(recording, tmp_path):
     recording_ = RecordingFolder(folder)
     assert len(frames) == len(recording_) == len(truth.subjects["A"].t)
     assert frames[0].shape == (recording_.intrinsics.height, recording_.intrinsics.width, 3)
-    assert not list(tmp_path.glob(".*.part"))
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 def test_the_fitted_joints_are_drawn_where_they_project_and_not_on_invalid_frames(recording):

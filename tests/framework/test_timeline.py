@@ -58,7 +58,7 @@ def test_a_run_logs_every_row_of_robots_saw_forces_and_stiffness(run, tmp_path):
             assert logged[f"/world/robot_{robot}/{part}"] == rows, (robot, part)
         assert logged[f"/plots/K_yy/{robot}"] == rows
     assert logged["/world/saw"] == rows and logged["/world/wood"] == 1
-    assert not list(tmp_path.glob(".*.part"))
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 def test_a_recording_logs_its_depth_the_subjects_and_their_cds(tmp_path):

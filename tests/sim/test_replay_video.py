@@ -48,7 +48,7 @@ def test_the_video_has_a_frame_per_period_at_the_asked_speed(run, tmp_path):
     frames = _frames(out)
     assert n == len(frames) == math.floor(2.99 / 0.2) + 1  # 0 … 2.99 s every 0.2 s
     assert frames[0].shape == (240, 320, 3)
-    assert not list(tmp_path.glob(".*.part"))
+    assert not list(tmp_path.glob(".*.tmp"))
     # the arms move during the approach: the first and last frames differ where they are
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).max() > 100
 
@@ -106,7 +106,7 @@ def test_a_corrupt_log_is_an_error_and_writes_nothing(run, tmp_path):
     (broken / "log.npz").write_bytes(b"not a zip file")
     code = main(["replay", str(broken), "-o", str(tmp_path / "out.mp4"), "-q"])
     assert code == 2
-    assert not any(p.suffix == ".mp4" or p.name.endswith(".part") for p in tmp_path.iterdir())
+    assert not any(p.suffix == ".mp4" or p.name.endswith(".tmp") for p in tmp_path.iterdir())
 
 
 def test_run_with_video_writes_it_beside_the_figures(tmp_path):
