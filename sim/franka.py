@@ -20,9 +20,10 @@ does differently from PyBullet, and why:
 * **clocks**: each arm's ``RobotState.time`` counts from its own first tick; the two may
   differ by ``backend.max_clock_skew``, a tick's period by ``backend.max_period_ticks`` control
   periods (libfranka's communication constraints; a late tick means a lost command).
-* **limits**: every command is the safety layer's (torque limit, the 1000 N·m/s torque rate,
-  joint-limit braking), as in simulation; after removing g(q) the rate is checked again on the
-  command the robot receives (Δg between ticks can add ≲ 10⁻³ N·m) and clipped, counted.
+* **limits**: every command is the safety layer's (torque limit, the 1000 N·m/s torque rate of
+  τ − g(q), joint-limit braking), as in simulation; the rate of what is written is checked
+  once more and clipped, counted in ``rate_clips`` (0 when the backend's g(q) and the safety
+  layer's agree, as they do with the same model).
 * **faults stop both arms**: a libfranka error or reflex on either arm, a late tick, a clock
   skew, a lost connection, a non-finite command, any fault of the episode, Ctrl-C — the next
   command of every arm is zero torque with ``motion_finished`` (within one tick), then
@@ -42,14 +43,11 @@ import numpy as np
 import pinocchio as pin
 
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel, base_placement
-from framework.core.config.schema import ExperimentConfig
+from framework.core.config.schema import FRANKA_PERIOD, ExperimentConfig
 from framework.core.errors import StiffcastError
 from framework.core.extras import import_extra
 from sim.backend import ArmSensing, RobotFault, Sensing, sensed_by_hands
 from sim.saw_estimate import HeldSaw
-
-#: libfranka's control rate [s].
-FRANKA_PERIOD = 0.001
 
 
 def import_pylibfranka():
@@ -109,11 +107,6 @@ class FrankaBackend:
     ):
         self._franka = import_pylibfranka()
         settings = config.backend
-        if abs(config.world.time_step - FRANKA_PERIOD) > 1e-12:
-            raise StiffcastError(
-                f"world.time_step: libfranka controls at 1 kHz; the Franka backend needs "
-                f"{FRANKA_PERIOD} s, not {config.world.time_step} s"
-            )
         if settings.robots is None:
             raise StiffcastError(
                 "backend.robots: the Franka backend needs each arm's address "

@@ -26,7 +26,6 @@ import numpy as np
 import pinocchio as pin
 
 from framework.core.config.loader import LoadedConfig
-from framework.core.errors import StiffcastError
 
 ROBOTS = ("A", "B")
 
@@ -40,17 +39,12 @@ class RobotPlan:
 
 
 def robot_plan(loaded: LoadedConfig) -> RobotPlan:
-    """The plan of the module docstring; raises a ``StiffcastError`` for a control period
-    libfranka does not run or a handle an arm cannot reach."""
+    """The plan of the module docstring (the config validated for ``backend.kind: franka``);
+    raises a ``StiffcastError`` for a handle an arm cannot reach."""
     from framework.app.transfer_check import stiffness_along_plan
-    from sim.franka import FRANKA_PERIOD
     from sim.setup import build_scene
 
     cfg = loaded.config
-    if abs(cfg.world.time_step - FRANKA_PERIOD) > 1e-12:
-        raise StiffcastError(
-            f"world.time_step: libfranka controls at 1 kHz; real robots need {FRANKA_PERIOD} s"
-        )
     scene = build_scene(cfg)
     lines, warnings = _arm_lines(cfg, scene)
     lines += _task_lines(cfg)

@@ -242,6 +242,7 @@ def test_what_only_a_simulation_can_do_is_refused_on_real_robots(override, key):
 
 
 def test_the_franka_backend_runs_at_libfrankas_rate():
-    loaded = _franka("paper_e2_learned.yaml", ["world.time_step=0.002"])
     with pytest.raises(StiffcastError, match=r"world.time_step: libfranka controls at 1 kHz"):
-        Episode(loaded, connect=lambda ip: None)
+        Episode(
+            _franka("paper_e2_learned.yaml", ["world.time_step=0.002"]), connect=lambda ip: None
+        )

@@ -449,7 +449,7 @@ def _register_replay(sub: argparse._SubParsersAction) -> None:
         help="render a run's episode to a video from its log",
         description="render a run's episode to a video from its log (no re-simulation)",
     )
-    p.add_argument("run", type=_run_folder, help="a run folder of stiffcast run")
+    p.add_argument("run", type=_existing_folder, help="a run folder of stiffcast run")
     p.add_argument("-o", "--output", required=True, type=output_file_argument, help="video (.mp4)")
     p.add_argument("--fps", type=positive_float, help="frames per second (default 30)")
     p.add_argument("--speed", type=positive_float, help="playback speed (default 1, real time)")
@@ -470,7 +470,7 @@ def _register_view(sub: argparse._SubParsersAction) -> None:
         "CDS) or a run folder (robots, targets, forces, stiffness, saw, leader) to a Rerun "
         "timeline; pip install 'stiffcast[view]'",
     )
-    p.add_argument("source", type=_run_folder, help="a run folder or a recording folder")
+    p.add_argument("source", type=_existing_folder, help="a run folder or a recording folder")
     p.add_argument("-o", "--output", type=output_file_argument, help="Rerun file (.rrd)")
     p.add_argument("--tracks", help="a tracks file of the recording (stiffcast extract)")
     p.add_argument("--spawn", action="store_true", help="also open a Rerun viewer")
@@ -480,7 +480,7 @@ def _register_view(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_view)
 
 
-def _run_folder(text: str) -> str:
+def _existing_folder(text: str) -> str:
     if not Path(text).is_dir():
         raise argparse.ArgumentTypeError(f"{text}: not a folder")
     return text

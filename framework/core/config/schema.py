@@ -176,6 +176,8 @@ class FrankaRobotsConfig(Strict):
     B: FrankaRobotConfig
 
 
+#: libfranka's control period [s]: a Franka backend's ``world.time_step``.
+FRANKA_PERIOD = 0.001
 #: libfranka's example collision thresholds (``setDefaultBehavior``): joint torques [N·m] and
 #: Cartesian forces/moments [N, N·m] beyond which the robot stops with a reflex.
 FRANKA_TORQUE_THRESHOLDS = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
@@ -426,6 +428,11 @@ class ExperimentConfig(Strict):
             raise ValueError(
                 f"backend.kind franka runs real robots: {', '.join(simulated)} can only be "
                 f"simulated (set them to 0 or use backend.kind pybullet)"
+            )
+        if abs(self.world.time_step - FRANKA_PERIOD) > 1e-12:
+            raise ValueError(
+                f"world.time_step: libfranka controls at 1 kHz; the Franka backend needs "
+                f"{FRANKA_PERIOD} s, not {self.world.time_step} s"
             )
         if tuple(self.world.gravity) != (0.0, 0.0, -9.81):
             raise ValueError(
