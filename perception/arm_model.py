@@ -8,7 +8,7 @@ All of them are estimated together, over every frame, by minimising
 
 .. math::
 
-    \sum ρ\Big(\frac{z_i − \hat z_i(θ)}{σ_z(z_i)}\Big)
+    \sum w_i\, ρ\Big(\frac{z_i − \hat z_i(θ)}{σ_z(z_i)}\Big)
     + \sum c_{tj} \Big\|\frac{π(J_{tj}) − k_{tj}}{σ_{px}}\Big\|^2
     + \sum \Big(\frac{|E_t − S_t| − L_u}{σ_L}\Big)^2 + \Big(\frac{|W_t − E_t| − L_f}{σ_L}\Big)^2
     + \sum \Big\|\frac{J_{t+1} − 2J_t + J_{t−1}}{σ_a Δt^2}\Big\|^2 + \text{priors}
@@ -20,7 +20,12 @@ All of them are estimated together, over every frame, by minimising
   ρ is Cauchy's robust loss: a reading the model cannot explain — the forearm in front of its
   own wrist, a torso in front of an elbow, the other person, the background beside a thin limb
   — costs a bounded amount instead of pulling the joint (occlusion is what the residuals say,
-  not a rule). σ_z grows with depth squared (structured-light and stereo sensors).
+  not a rule). σ_z grows with depth squared (structured-light and stereo sensors). w_i is
+  how likely the reading is of the limb at all, from its silhouette
+  (:func:`silhouette_weight`): a limb stands in front of what is behind it, so a reading
+  continuous with the surface beside the limb is of something wider — the torso the arm
+  is hidden behind — and counts little, where Cauchy's loss alone would still pull the limb
+  onto it.
 * **2D** — each joint projects onto its detected keypoint (σ_px, weighted by the detector's
   confidence c); a missing keypoint has no term.
 * **bones** — the segment lengths are constants of the person (σ_L: the looseness of a
@@ -63,6 +68,14 @@ class ArmFitSettings:
     along: tuple[float, ...] = (0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85)  # sample fractions
     across_radii: tuple[float, ...] = (-0.6, 0.0, 0.6)  # sample offsets across, in radii
     shoulder_samples_px: float = 2.0  # half-size of the shoulder's sample square [px]
+    # the limb's surroundings are read at these radii from its axis, either side, the
+    # nearest to the limb that has a reading (the silhouette contrast: :func:`silhouette_weight`)
+    context_radii: tuple[float, ...] = (2.0, 3.0, 4.0, 6.0)
+    # the weight of a reading continuous with its surroundings (:func:`silhouette_weight`).
+    # Measured: 0 keeps the drawn sawing's limbs hidden behind their own torso off it
+    # (seeds 1–5: wrist p95 1.9–7 cm, 3–24 at 0.25) but takes the depth from a real Kinect's
+    # arms hanging beside the chest (wrists 4–9 cm, 2.2–5.6 at 0.1)
+    continuous_weight: float = 0.1
     inlier_sigmas: float = 3.0  # a sample the model explains is within this many σ_z
     # constants held at their prior's value instead of estimated (see radius_prior)
     held: tuple[str, ...] = ("upper_arm_radius", "forearm_radius", "shoulder_depth")
@@ -115,12 +128,43 @@ class DepthSamples:
         frame, part: (N,) frame index and part (0 upper arm, 1 forearm, 2 shoulder sphere).
         ray: (N, 3) the pixel's ray (x/z, y/z, 1) in the optical frame.
         depth: (N,) measured z [m].
+        weight: (N,) how likely the reading is of the limb's own surface, from its
+            silhouette (:func:`silhouette_weight`; 1 for the shoulder's).
     """
 
     frame: np.ndarray
     part: np.ndarray
     ray: np.ndarray
     depth: np.ndarray
+    weight: np.ndarray
+
+    FIELDS = ("frame", "part", "ray", "depth", "weight")
+
+    @classmethod
+    def concatenate(cls, parts: list[DepthSamples], offsets: list[int]) -> DepthSamples:
+        """The samples of several frames as one set, frame indices shifted by ``offsets``."""
+        if not parts:
+            return cls(*(np.zeros(0, int),) * 2, np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+        fields = {f: np.concatenate([getattr(p, f) for p in parts]) for f in cls.FIELDS}
+        fields["frame"] = np.concatenate([p.frame + o for p, o in zip(parts, offsets, strict=True)])
+        return cls(**fields)
+
+
+def silhouette_weight(
+    depth: np.ndarray, context: np.ndarray, radius: np.ndarray, floor: float
+) -> np.ndarray:
+    r"""How likely a reading z on a limb is of the limb itself, from what surrounds it:
+    w = f + (1 − f) clip((min(z_left, z_right) − z) / r, 0, 1), z_left/right (``context``
+    (N, 2)) the nearest readings outside the limb on either side (NaN: none found — nothing
+    within the sensor's reach, as deep as a reading can be), r the limb's radius [m], f the
+    ``floor``. A limb is a solid in front of what is behind it: its silhouette is a step
+    back on both sides. A reading continuous with a side's surroundings is of a surface wider
+    than the limb — a torso, the saw, the other person in front of it — and says little of
+    where the limb is behind it: only ``floor``, the chance that it is the limb's own
+    after all (an arm hanging beside the chest at its depth, a step under the sensor's
+    resolution)."""
+    step = np.min(np.where(np.isfinite(context), context, np.inf), axis=1) - depth
+    return floor + (1.0 - floor) * np.clip(step / radius, 0.0, 1.0)
 
 
 def sample_depths(
@@ -134,46 +178,71 @@ def sample_depths(
     radius_px: np.ndarray,
 ) -> DepthSamples:
     """Pixels along and across each detected segment, and around the shoulder, with their
-    depth (NaN and 0 readings dropped). ``keypoints`` (T, 3, 3) u, v, c (NaN: missing);
-    ``depths[t]`` the frame's depth image [m] (NaN: no reading); ``radius_px`` (T, 2) each
-    segment's radius in pixels, for the across offsets."""
+    depth (NaN and 0 readings dropped) and silhouette weight. ``keypoints`` (T, 3, 3) u, v, c
+    (NaN: missing); ``depths[t]`` the frame's depth image [m] (NaN or 0: no reading);
+    ``radius_px`` (T, 2) each segment's radius in pixels, for the across offsets."""
     along, across = np.asarray(settings.along), np.asarray(settings.across_radii)
-    frames, parts, us, vs = [], [], [], []
+    out = []
     for t in range(len(keypoints)):
-        part, u, v = _frame_pixels(
-            keypoints[t, :, :2], radius_px[t], along, across, settings.shoulder_samples_px
+        part, pixels, context = _frame_pixels(
+            keypoints[t, :, :2],
+            radius_px[t],
+            along,
+            across,
+            settings.shoulder_samples_px,
+            settings.context_radii,
         )
-        frames.append(np.full(len(u), t))
-        parts.append(part)
-        us.append(u)
-        vs.append(v)
-    frame = np.concatenate(frames).astype(int) if frames else np.zeros(0, int)
-    if len(frame) == 0:
-        empty = np.zeros(0)
-        return DepthSamples(empty.astype(int), empty.astype(int), np.zeros((0, 3)), empty)
-    part, u, v = np.concatenate(parts), np.concatenate(us), np.concatenate(vs)
-    z = np.full(len(u), np.nan)
-    for t in np.unique(frame):
-        sel = frame == t
-        image = depths[t]
-        h, w = image.shape
-        ui, vi = np.rint(u[sel]).astype(int), np.rint(v[sel]).astype(int)
-        inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
-        values = np.full(sel.sum(), np.nan)
-        values[inside] = image[vi[inside], ui[inside]]
-        z[sel] = values
-    keep = np.isfinite(z) & (z > 0)
-    ray = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=-1)
-    return DepthSamples(frame[keep], part[keep], ray[keep], z[keep])
+        z = _read(depths[t], pixels)
+        zc = _first_reading(_read(depths[t], context.reshape(-1, 2)).reshape(context.shape[:3]))
+        keep = np.isfinite(z)
+        radius_m = np.append(radius_px[t], np.nan)[part] * z / fx
+        weight = np.where(
+            part == 2, 1.0, silhouette_weight(z, zc, radius_m, settings.continuous_weight)
+        )
+        ray = np.column_stack(
+            [(pixels[:, 0] - cx) / fx, (pixels[:, 1] - cy) / fy, np.ones(len(part))]
+        )
+        out.append(
+            DepthSamples(np.full(keep.sum(), t), part[keep], ray[keep], z[keep], weight[keep])
+        )
+    return DepthSamples.concatenate(out, [0] * len(out))
+
+
+def _first_reading(z: np.ndarray) -> np.ndarray:
+    """(N, 2) the first finite reading along the last axis of ``z`` (N, 2, K) (NaN: none)."""
+    first = np.argmax(np.isfinite(z), axis=-1)
+    out = np.take_along_axis(z, first[..., None], axis=-1)[..., 0]
+    return np.where(np.isfinite(z).any(axis=-1), out, np.nan)
+
+
+def _read(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """The depth [m] at each pixel (N, 2) u, v (nearest), NaN outside the image, at NaN
+    pixels and where there is no reading (NaN or ≤ 0)."""
+    h, w = image.shape
+    z = np.full(len(pixels), np.nan)
+    finite = np.isfinite(pixels).all(axis=1)
+    ui = np.rint(np.where(finite, pixels[:, 0], -1)).astype(int)
+    vi = np.rint(np.where(finite, pixels[:, 1], -1)).astype(int)
+    inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+    z[inside] = image[vi[inside], ui[inside]]
+    return np.where(z > 0, z, np.nan)
 
 
 def _frame_pixels(
-    uv: np.ndarray, radius_px: np.ndarray, along: np.ndarray, across: np.ndarray, half: float
+    uv: np.ndarray,
+    radius_px: np.ndarray,
+    along: np.ndarray,
+    across: np.ndarray,
+    half: float,
+    context: tuple[float, ...],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One frame's sample pixels (part, u, v): along each detected segment (parts 0, 1) at
-    ``along`` fractions and ``across`` radii (``radius_px`` (2,) [px]) either side, and a 3×3
-    grid of spacing ``half`` [px] around the shoulder (part 2)."""
-    parts, us, vs = [], [], []
+    """One frame's sample pixels: (part (N,), pixels (N, 2), context (N, 2, K, 2)) — along
+    each detected segment (parts 0, 1) at ``along`` fractions and ``across`` radii
+    (``radius_px`` (2,) [px]) either side, with their surroundings at the K ``context`` radii
+    either side of the axis; and a 3×3 grid of spacing ``half`` [px] around the shoulder
+    (part 2, no surroundings: NaN)."""
+    out = np.asarray(context)[None, :, None]  # (1, K, 1)
+    parts, pixels, contexts = [], [], []
     for part, (a, b) in enumerate(((0, 1), (1, 2))):
         if not np.isfinite(uv[[a, b]]).all():
             continue
@@ -181,21 +250,21 @@ def _frame_pixels(
         n = np.linalg.norm(d)
         if n < 1.0:
             continue
-        normal = np.array([-d[1], d[0]]) / n
-        pts = (
-            uv[a] + along[:, None, None] * d + (across[None, :, None] * radius_px[part]) * normal
-        ).reshape(-1, 2)
+        normal = np.array([-d[1], d[0]]) / n * radius_px[part]
+        axis = uv[a] + along[:, None] * d  # (m, 2)
+        pts = (axis[:, None] + across[None, :, None] * normal).reshape(-1, 2)
+        sides = np.stack([axis[:, None] - out * normal, axis[:, None] + out * normal], 1)
         parts.append(np.full(len(pts), part))
-        us.append(pts[:, 0])
-        vs.append(pts[:, 1])
+        pixels.append(pts)
+        contexts.append(np.repeat(sides, len(across), axis=0))
     if np.isfinite(uv[0]).all():
         grid = np.array([(du, dv) for du in (-half, 0, half) for dv in (-half, 0, half)])
         parts.append(np.full(len(grid), 2))
-        us.append(uv[0, 0] + grid[:, 0])
-        vs.append(uv[0, 1] + grid[:, 1])
+        pixels.append(uv[0] + grid)
+        contexts.append(np.full((len(grid), 2, len(context), 2), np.nan))
     if not parts:
-        return np.zeros(0, int), np.zeros(0), np.zeros(0)
-    return np.concatenate(parts), np.concatenate(us), np.concatenate(vs)
+        return np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2, len(context), 2))
+    return np.concatenate(parts), np.concatenate(pixels), np.concatenate(contexts)
 
 
 @njit(cache=True)
@@ -527,7 +596,6 @@ class ArmRecording:
         """Frame ``len(self)``: ``keypoints`` (3, 3) u, v, c as detected (NaN: missing), its
         depth image [m] (NaN: no reading), and where to sample it (``sample_at``, e.g. the
         keypoints smoothed over time; default the detections)."""
-        t = len(self.keypoints)
         c0 = self._c0
         at = np.asarray(keypoints if sample_at is None else sample_at, float)
         self.keypoints.append(np.asarray(keypoints, float))
@@ -543,7 +611,7 @@ class ArmRecording:
             ]
         )
         one = sample_depths(at[None], [depth], *self.intr, self.settings, radius_px)
-        self._samples.append(DepthSamples(one.frame + t, one.part, one.ray, one.depth))
+        self._samples.append(one)
 
     def __len__(self) -> int:
         return len(self.keypoints)
@@ -573,12 +641,7 @@ class ArmRecording:
                 if not ok.any():
                     raise ValueError("no frame has a keypoint with a depth reading")
                 J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
-        samples = DepthSamples(
-            *(
-                np.concatenate([getattr(p, f) for p in self._samples])
-                for f in ("frame", "part", "ray", "depth")
-            )
-        )
+        samples = DepthSamples.concatenate(self._samples, list(range(len(self._samples))))
         problem = _Problem(keypoints, samples, self.intr, dt, settings, prior)
         J0 = search_along_rays(problem, J0, c0)
         x0 = np.concatenate([J0.ravel(), c0])
@@ -651,7 +714,7 @@ def search_along_rays(
                     np.full(len(sel) * K, c[ci]),
                 ).reshape(len(sel), K)
                 r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
-                np.add.at(cost, f, np.log1p(r**2))
+                np.add.at(cost, f, s.weight[sel, None] * np.log1p(r**2))
             if j == 0:
                 sel = np.flatnonzero(s.part == 2)
                 f = s.frame[sel]
@@ -659,7 +722,7 @@ def search_along_rays(
                     np.repeat(s.ray[sel], K, 0), cand[f].reshape(-1, 3), np.full(len(sel) * K, c[4])
                 ).reshape(len(sel), K)
                 r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
-                np.add.at(cost, f, np.log1p(r**2))
+                np.add.at(cost, f, s.weight[sel, None] * np.log1p(r**2))
             best = cand[np.arange(T), np.argmin(cost, axis=1)]
             J[:, j] = np.where(seen[:, j, None], best, J[:, j])
     return J
@@ -689,24 +752,26 @@ class _Solution:
     nfev: int
 
 
-def robust_cost(r: np.ndarray, n: int) -> float:
-    """½ [Σ log(1 + r_i²) over the first ``n`` (depth) + Σ r_i² over the rest]."""
-    return 0.5 * float(np.sum(np.log1p(r[:n] ** 2)) + np.sum(r[n:] ** 2))
+def robust_cost(r: np.ndarray, weight: np.ndarray) -> float:
+    """½ [Σ w_i log(1 + r_i²) over the depth residuals (the first ``len(weight)``, w their
+    silhouette weights) + Σ r_i² over the rest]."""
+    n = len(weight)
+    return 0.5 * float(np.sum(weight * np.log1p(r[:n] ** 2)) + np.sum(r[n:] ** 2))
 
 
 def solve_irls(problem: _Problem, x0, lower, upper, max_iter: int = 60, tol: float = 1e-7):
     """Levenberg–Marquardt on iteratively reweighted least squares: each step weighs the depth
-    residuals by Cauchy's 1 / (1 + r²) and solves the damped normal equations
+    residuals by w_i / (1 + r²) (Cauchy's, times the silhouette weight) and solves the damped normal equations
     (:func:`solve_bordered_banded`)."""
-    n = problem.n_depth
+    n, v = problem.n_depth, problem.s.weight
     x = np.clip(x0, lower, upper)
     r = problem.residuals(x)
-    cost = robust_cost(r, n)
+    cost = robust_cost(r, v)
     lam, nfev = 1e-3, 1
     jac = problem.jacobian(x)
     for _ in range(max_iter):
         w = np.ones(len(r))
-        w[:n] = 1.0 / (1.0 + r[:n] ** 2)
+        w[:n] = v / (1.0 + r[:n] ** 2)
         sw = scipy.sparse.diags(np.sqrt(w))
         Jw = sw @ jac
         A = (Jw.T @ Jw).tocsc()
@@ -719,7 +784,7 @@ def solve_irls(problem: _Problem, x0, lower, upper, max_iter: int = 60, tol: flo
             x_new = np.clip(x + step, lower, upper)
             r_new = problem.residuals(x_new)
             nfev += 1
-            cost_new = robust_cost(r_new, n)
+            cost_new = robust_cost(r_new, v)
             if cost_new < cost:
                 improved = True
                 break
@@ -733,7 +798,7 @@ def solve_irls(problem: _Problem, x0, lower, upper, max_iter: int = 60, tol: flo
         if decrease < tol:
             break
     w = np.ones(len(r))
-    w[:n] = 1.0 / (1.0 + r[:n] ** 2)
+    w[:n] = v / (1.0 + r[:n] ** 2)
     return _Solution(x, r, scipy.sparse.diags(np.sqrt(w)) @ jac, cost, nfev)
 
 

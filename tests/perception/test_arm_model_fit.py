@@ -17,6 +17,7 @@ from perception.arm_model import (
     _Problem,
     entry_depth,
     sample_depths,
+    silhouette_weight,
     solve_banded_spd,
 )
 from perception.synthetic_recording import _capsule_depth
@@ -157,6 +158,62 @@ def test_an_occluder_in_front_of_the_elbow_costs_a_bounded_amount():
     assert np.nanmedian(fit.inlier_fraction[occluded]) < np.nanmedian(
         fit.inlier_fraction[~occluded]
     )
+
+
+def test_the_silhouette_weight_is_the_step_back_to_the_nearer_side():
+    """A reading r or more in front of both surroundings is the limb's (1); one continuous
+    with either side has the floor; no reading beside it is as deep as can be."""
+    r, floor = np.full(5, 0.04), 0.1
+    z = np.full(5, 2.0)
+    context = np.array(
+        [[2.5, 2.3], [2.0, 3.0], [np.nan, np.nan], [np.nan, 2.02], [2.02, 2.5]], float
+    )
+    got = silhouette_weight(z, context, r, floor)
+    np.testing.assert_allclose(got, [1.0, floor, 1.0, floor + (1 - floor) * 0.5, 0.55])
+
+
+def board_depth(joints, radii, rng, board: bool) -> np.ndarray:
+    """:func:`sensor_depth` of the arm in front of a wall, with (``board``) a board 40 cm
+    wide 12 cm in front of the forearm's middle, hiding it — a torso the arm is behind."""
+    depth = sensor_depth(joints, radii, rng, False)
+    if board:
+        mid = 0.5 * (joints[1] + joints[2])
+        z = mid[2] - 0.12
+        inside = (np.abs(RAYS[..., :2] * z - mid[:2]) < 0.2).all(-1)
+        depth[inside] = z + rng.normal(size=inside.sum()) * 1.4e-3 * z**2
+    return depth
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_a_forearm_behind_a_wide_surface_is_not_pulled_onto_it(seed):
+    """The forearm hidden behind a board wider than itself for a third of the frames: its
+    samples lose their weight (they are continuous with the board beside the limb) and the
+    elbow and wrist stay near where the visible frames, the bones and smooth motion put them
+    — within 7 cm median through a second hidden, not on the board 12 cm in front (Cauchy's
+    loss alone, every sample weighted 1, put the elbows there: 19–23 cm on seeds 0–3;
+    with the weights 2.9–6.5 cm) — and the visible frames' joints within 1.5 cm median, as
+    without the board."""
+    rng = np.random.default_rng(seed)
+    T, dt = 90, 1 / 30
+    joints, (_, _, r_u, r_f) = drawn_arm(rng, T, dt)
+    prior = {"upper_arm_radius": (r_u, 0.003), "forearm_radius": (r_f, 0.003)}
+    recording = ArmRecording(
+        INTR, ArmFitSettings(radius_prior={**prior, "shoulder_depth": (r_u, 0.005)})
+    )
+    keypoints = project(joints, 2.0, rng)
+    hidden = (np.arange(T) >= 30) & (np.arange(T) < 60)
+    for k in range(T):
+        recording.add(keypoints[k], board_depth(joints[k], (r_u, r_f), rng, hidden[k]))
+    samples = recording._samples
+    fore = lambda frames: np.concatenate(  # noqa: E731
+        [samples[k].weight[samples[k].part == 1] for k in np.flatnonzero(frames)]
+    )
+    assert np.median(fore(hidden)) <= 0.2 < np.median(fore(~hidden))
+    fit = recording.fit(dt)
+    err = np.linalg.norm(fit.joints - joints, axis=2)
+    assert (np.median(err[hidden], axis=0) < 0.07).all(), np.median(err[hidden], axis=0)
+    assert np.median(err[~hidden]) < 0.015, np.median(err[~hidden], axis=0)
 
 
 @settings(max_examples=10, deadline=None)
