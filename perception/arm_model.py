@@ -77,6 +77,11 @@ class ArmFitSettings:
     # arms hanging beside the chest (wrists 4–9 cm, 2.2–5.6 at 0.1)
     continuous_weight: float = 0.1
     inlier_sigmas: float = 3.0  # a sample the model explains is within this many σ_z
+    # [m] the fit has converged when a step moves no joint coordinate by more than this.
+    # Measured on real Kinect recordings: 0.2 mm stops within 1 mm of the fit run to a
+    # 1e-10 relative cost change, in a third of its iterations; 1 mm left shoulders 2–3 mm
+    # short of it (a slow slide along the rays)
+    joint_step_tolerance: float = 0.0002
     # constants held at their prior's value instead of estimated (see radius_prior)
     held: tuple[str, ...] = ("upper_arm_radius", "forearm_radius", "shoulder_depth")
     length_prior: dict[str, tuple[float, float]] = field(
@@ -653,7 +658,7 @@ class ArmRecording:
         for i, name in enumerate(CONSTANTS):
             if name in settings.held:
                 lower[9 * T + i] = upper[9 * T + i] = c0[i]
-        result = solve_irls(problem, x0, lower, upper)
+        result = solve_irls(problem, x0, lower, upper, step_tol=settings.joint_step_tolerance)
         J, c = problem.unpack(result.x)
         rz = result.fun[: problem.n_depth]
         inlier = np.abs(rz) < settings.inlier_sigmas
@@ -759,15 +764,27 @@ def robust_cost(r: np.ndarray, weight: np.ndarray) -> float:
     return 0.5 * float(np.sum(weight * np.log1p(r[:n] ** 2)) + np.sum(r[n:] ** 2))
 
 
-def solve_irls(problem: _Problem, x0, lower, upper, max_iter: int = 60, tol: float = 1e-7):
+def solve_irls(
+    problem: _Problem,
+    x0,
+    lower,
+    upper,
+    max_iter: int = 60,
+    tol: float = 1e-7,
+    step_tol: float = 0.0,
+):
     """Levenberg–Marquardt on iteratively reweighted least squares: each step weighs the depth
-    residuals by w_i / (1 + r²) (Cauchy's, times the silhouette weight) and solves the damped normal equations
-    (:func:`solve_bordered_banded`)."""
+    residuals by w_i / (1 + r²) (Cauchy's, times the silhouette weight) and solves the
+    damped normal equations (A + λ diag A) δ = −g (:func:`solve_bordered_banded`); λ follows
+    the gain ratio ϱ of the cost's actual to its predicted decrease (Nielsen's rule:
+    λ ← λ max(1/3, 1 − (2ϱ − 1)³) on success, λ ← νλ, ν ← 2ν on failure). Stops when a step
+    lowers the cost by less than ``tol`` (relative) or moves no joint coordinate by more
+    than ``step_tol`` [m]."""
     n, v = problem.n_depth, problem.s.weight
     x = np.clip(x0, lower, upper)
     r = problem.residuals(x)
     cost = robust_cost(r, v)
-    lam, nfev = 1e-3, 1
+    lam, nu, nfev = 1e-3, 2.0, 1
     jac = problem.jacobian(x)
     for _ in range(max_iter):
         w = np.ones(len(r))
@@ -779,7 +796,8 @@ def solve_irls(problem: _Problem, x0, lower, upper, max_iter: int = 60, tol: flo
         diag = A.diagonal()
         improved = False
         for _ in range(8):
-            damped = A + scipy.sparse.diags(lam * np.maximum(diag, 1e-9))
+            scale = lam * np.maximum(diag, 1e-9)
+            damped = A + scipy.sparse.diags(scale)
             step, _ = solve_bordered_banded(damped.tocsc(), -g, problem.T)
             x_new = np.clip(x + step, lower, upper)
             r_new = problem.residuals(x_new)
@@ -788,14 +806,18 @@ def solve_irls(problem: _Problem, x0, lower, upper, max_iter: int = 60, tol: flo
             if cost_new < cost:
                 improved = True
                 break
-            lam *= 10.0
+            lam *= nu
+            nu *= 2.0
         if not improved:
             break
         decrease = (cost - cost_new) / max(cost, 1e-12)
+        moved = float(np.abs(x_new - x)[: 9 * problem.T].max(initial=0.0))
+        predicted = 0.5 * float(step @ (scale * step - g))
+        gain = (cost - cost_new) / max(predicted, 1e-300)
         x, r, cost = x_new, r_new, cost_new
-        lam = max(lam / 3.0, 1e-9)
+        lam, nu = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-9), 2.0
         jac = problem.jacobian(x)
-        if decrease < tol:
+        if decrease < tol or moved <= step_tol:
             break
     w = np.ones(len(r))
     w[:n] = v / (1.0 + r[:n] ** 2)
