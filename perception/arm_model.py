@@ -155,6 +155,13 @@ class DepthSamples:
         return cls(**fields)
 
 
+@njit(cache=True)
+def _silhouette(z: float, near: float, radius: float, floor: float) -> float:
+    """:func:`silhouette_weight` of one reading z [m], ``near`` the nearer surroundings."""
+    return floor + (1.0 - floor) * min(max((near - z) / radius, 0.0), 1.0)
+
+
+@njit(cache=True)
 def silhouette_weight(
     depth: np.ndarray, context: np.ndarray, radius: np.ndarray, floor: float
 ) -> np.ndarray:
@@ -168,8 +175,14 @@ def silhouette_weight(
     where the limb is behind it: only ``floor``, the chance that it is the limb's own
     after all (an arm hanging beside the chest at its depth, a step under the sensor's
     resolution)."""
-    step = np.min(np.where(np.isfinite(context), context, np.inf), axis=1) - depth
-    return floor + (1.0 - floor) * np.clip(step / radius, 0.0, 1.0)
+    out = np.empty(len(depth))
+    for i in range(len(depth)):
+        near = np.inf
+        for side in range(context.shape[1]):
+            if np.isfinite(context[i, side]):
+                near = min(near, context[i, side])
+        out[i] = _silhouette(depth[i], near, radius[i], floor)
+    return out
 
 
 def sample_depths(
@@ -186,90 +199,85 @@ def sample_depths(
     depth (NaN and 0 readings dropped) and silhouette weight. ``keypoints`` (T, 3, 3) u, v, c
     (NaN: missing); ``depths[t]`` the frame's depth image [m] (NaN or 0: no reading);
     ``radius_px`` (T, 2) each segment's radius in pixels, for the across offsets."""
-    along, across = np.asarray(settings.along), np.asarray(settings.across_radii)
     out = []
     for t in range(len(keypoints)):
-        part, pixels, context = _frame_pixels(
-            keypoints[t, :, :2],
-            radius_px[t],
-            along,
-            across,
-            settings.shoulder_samples_px,
-            settings.context_radii,
-        )
-        z = _read(depths[t], pixels)
-        zc = _first_reading(_read(depths[t], context.reshape(-1, 2)).reshape(context.shape[:3]))
-        keep = np.isfinite(z)
-        radius_m = np.append(radius_px[t], np.nan)[part] * z / fx
-        weight = np.where(
-            part == 2, 1.0, silhouette_weight(z, zc, radius_m, settings.continuous_weight)
+        part, pixels, z, weight = _frame_samples(
+            np.ascontiguousarray(keypoints[t, :, :2], dtype=float),
+            np.asarray(radius_px[t], float),
+            np.asarray(settings.along, float),
+            np.asarray(settings.across_radii, float),
+            float(settings.shoulder_samples_px),
+            np.asarray(settings.context_radii, float),
+            depths[t],
+            fx,
+            settings.continuous_weight,
         )
         ray = np.column_stack(
             [(pixels[:, 0] - cx) / fx, (pixels[:, 1] - cy) / fy, np.ones(len(part))]
         )
-        out.append(
-            DepthSamples(np.full(keep.sum(), t), part[keep], ray[keep], z[keep], weight[keep])
-        )
+        out.append(DepthSamples(np.full(len(part), t), part, ray, z, weight))
     return DepthSamples.concatenate(out, [0] * len(out))
 
 
-def _first_reading(z: np.ndarray) -> np.ndarray:
-    """(N, 2) the first finite reading along the last axis of ``z`` (N, 2, K) (NaN: none)."""
-    first = np.argmax(np.isfinite(z), axis=-1)
-    out = np.take_along_axis(z, first[..., None], axis=-1)[..., 0]
-    return np.where(np.isfinite(z).any(axis=-1), out, np.nan)
+@njit(cache=True)
+def _depth_at(image: np.ndarray, u: float, v: float) -> float:
+    """The reading [m] at the pixel nearest (u, v); NaN outside the image, at a NaN pixel and
+    where there is no reading (NaN or ≤ 0)."""
+    if not (abs(u) < 1e9 and abs(v) < 1e9):  # also NaN
+        return np.nan
+    ui, vi = int(np.rint(u)), int(np.rint(v))
+    if ui < 0 or vi < 0 or vi >= image.shape[0] or ui >= image.shape[1]:
+        return np.nan
+    z = float(image[vi, ui])
+    return z if z > 0.0 else np.nan
 
 
-def _read(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """The depth [m] at each pixel (N, 2) u, v (nearest), NaN outside the image, at NaN
-    pixels and where there is no reading (NaN or ≤ 0)."""
-    h, w = image.shape
-    z = np.full(len(pixels), np.nan)
-    finite = np.isfinite(pixels).all(axis=1)
-    ui = np.rint(np.where(finite, pixels[:, 0], -1)).astype(int)
-    vi = np.rint(np.where(finite, pixels[:, 1], -1)).astype(int)
-    inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
-    z[inside] = image[vi[inside], ui[inside]]
-    return np.where(z > 0, z, np.nan)
-
-
-def _frame_pixels(
-    uv: np.ndarray,
-    radius_px: np.ndarray,
-    along: np.ndarray,
-    across: np.ndarray,
-    half: float,
-    context: tuple[float, ...],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One frame's sample pixels: (part (N,), pixels (N, 2), context (N, 2, K, 2)) — along
-    each detected segment (parts 0, 1) at ``along`` fractions and ``across`` radii
-    (``radius_px`` (2,) [px]) either side, with their surroundings at the K ``context`` radii
-    either side of the axis; and a 3×3 grid of spacing ``half`` [px] around the shoulder
-    (part 2, no surroundings: NaN)."""
-    out = np.asarray(context)[None, :, None]  # (1, K, 1)
-    parts, pixels, contexts = [], [], []
-    for part, (a, b) in enumerate(((0, 1), (1, 2))):
-        if not np.isfinite(uv[[a, b]]).all():
+@njit(cache=True)
+def _frame_samples(uv, radius_px, along, across, half, context, image, fx, floor):
+    """One frame's samples (part (N,), pixels (N, 2), z (N,), weight (N,)), readings only:
+    along each detected segment (parts 0, 1) at ``along`` fractions and ``across`` radii
+    (``radius_px`` (2,) [px]) either side, weighted by their surroundings (the first reading
+    at the ``context`` radii either side of the axis, :func:`silhouette_weight`); and a 3×3
+    grid of spacing ``half`` [px] around the shoulder (part 2, weight 1)."""
+    n_max = 2 * len(along) * len(across) + 9
+    part = np.empty(n_max, np.int64)
+    pixels = np.empty((n_max, 2))
+    z = np.empty(n_max)
+    weight = np.empty(n_max)
+    n = 0
+    for p in range(2):
+        if not (np.isfinite(uv[p]).all() and np.isfinite(uv[p + 1]).all()):
             continue
-        d = uv[b] - uv[a]
-        n = np.linalg.norm(d)
-        if n < 1.0:
+        dx, dy = uv[p + 1, 0] - uv[p, 0], uv[p + 1, 1] - uv[p, 1]
+        length = np.sqrt(dx * dx + dy * dy)
+        if length < 1.0:
             continue
-        normal = np.array([-d[1], d[0]]) / n * radius_px[part]
-        axis = uv[a] + along[:, None] * d  # (m, 2)
-        pts = (axis[:, None] + across[None, :, None] * normal).reshape(-1, 2)
-        sides = np.stack([axis[:, None] - out * normal, axis[:, None] + out * normal], 1)
-        parts.append(np.full(len(pts), part))
-        pixels.append(pts)
-        contexts.append(np.repeat(sides, len(across), axis=0))
+        nx, ny = -dy / length * radius_px[p], dx / length * radius_px[p]
+        for i in range(len(along)):
+            ax, ay = uv[p, 0] + along[i] * dx, uv[p, 1] + along[i] * dy
+            near = np.inf  # the nearer of the two sides' first readings outward
+            for side in (-1.0, 1.0):
+                for k in range(len(context)):
+                    c = _depth_at(image, ax + side * context[k] * nx, ay + side * context[k] * ny)
+                    if np.isfinite(c):
+                        near = min(near, c)
+                        break
+            for j in range(len(across)):
+                u, v = ax + across[j] * nx, ay + across[j] * ny
+                zz = _depth_at(image, u, v)
+                if np.isfinite(zz):
+                    part[n], pixels[n, 0], pixels[n, 1], z[n] = p, u, v, zz
+                    weight[n] = _silhouette(zz, near, radius_px[p] * zz / fx, floor)
+                    n += 1
     if np.isfinite(uv[0]).all():
-        grid = np.array([(du, dv) for du in (-half, 0, half) for dv in (-half, 0, half)])
-        parts.append(np.full(len(grid), 2))
-        pixels.append(uv[0] + grid)
-        contexts.append(np.full((len(grid), 2, len(context), 2), np.nan))
-    if not parts:
-        return np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2, len(context), 2))
-    return np.concatenate(parts), np.concatenate(pixels), np.concatenate(contexts)
+        for du in (-half, 0.0, half):
+            for dv in (-half, 0.0, half):
+                zz = _depth_at(image, uv[0, 0] + du, uv[0, 1] + dv)
+                if np.isfinite(zz):
+                    part[n], pixels[n, 0], pixels[n, 1], z[n] = 2, uv[0, 0] + du, uv[0, 1] + dv, zz
+                    weight[n] = 1.0
+                    n += 1
+    return part[:n], pixels[:n], z[:n], weight[:n]
 
 
 @njit(cache=True)
@@ -554,24 +562,25 @@ class _Problem:
         return len(self.s.depth)
 
 
+@njit(cache=True)
 def surface_lift(keypoints: np.ndarray, depth: np.ndarray, intr, offsets: np.ndarray) -> np.ndarray:
     """A first lift of one frame: the median valid depth of a 5×5 window at each keypoint plus
     the joint's offset behind the surface, back-projected (NaN where there is no reading)."""
     fx, fy, cx, cy = intr
     J = np.full((3, 3), np.nan)
-    h, w = depth.shape
+    window = np.empty(25)
     for j in range(3):
-        u, v = keypoints[j, :2]
-        if not np.isfinite([u, v]).all():
-            continue
-        ui, vi = round(u), round(v)
-        win = depth[
-            max(vi - 2, 0) : max(min(vi + 3, h), 0), max(ui - 2, 0) : max(min(ui + 3, w), 0)
-        ]
-        win = win[np.isfinite(win) & (win > 0)]
-        if len(win):
-            z = float(np.median(win)) + offsets[j]
-            J[j] = [(u - cx) * z / fx, (v - cy) * z / fy, z]
+        u, v = keypoints[j, 0], keypoints[j, 1]
+        n = 0
+        for dv in range(-2, 3):
+            for du in range(-2, 3):
+                z = _depth_at(depth, np.rint(u) + du, np.rint(v) + dv)
+                if np.isfinite(z):
+                    window[n] = z
+                    n += 1
+        if n:
+            z = np.median(window[:n]) + offsets[j]
+            J[j, 0], J[j, 1], J[j, 2] = (u - cx) * z / fx, (v - cy) * z / fy, z
     return J
 
 
