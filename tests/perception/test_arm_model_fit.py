@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 
 from perception.arm_model import (
     ArmFitSettings,
+    ArmProblem,
     ArmRecording,
     DepthSamples,
-    _Problem,
     entry_depth,
     sample_depths,
     silhouette_weight,
@@ -227,7 +227,7 @@ def test_the_jacobian_is_the_residuals_derivative(seed):
     s = ArmFitSettings()
     radius_px = np.full((T, 2), 4.0)
     samples = sample_depths(keypoints, depths, *INTR, s, radius_px)
-    problem = _Problem(keypoints, samples, INTR, 1 / 30, s, {**s.length_prior, **s.radius_prior})
+    problem = ArmProblem(keypoints, samples, INTR, 1 / 30, s, {**s.length_prior, **s.radius_prior})
     x = np.concatenate([joints.ravel(), [L_u, L_f, r_u, r_f, 0.05]]) + rng.normal(
         0, 0.003, 9 * T + 5
     )

@@ -1,0 +1,208 @@
+"""One subject's arm over a recording, frame by frame, and its fit: the start found along
+the rays, the solve, the fitted constants and per-frame confidence."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from perception.arm_model.geometry import entry_depth, sphere_entry_depth
+from perception.arm_model.problem import ArmProblem
+from perception.arm_model.samples import DepthSamples, sample_depths, surface_lift
+from perception.arm_model.settings import CONSTANTS, ArmFitSettings
+from perception.arm_model.solver import constant_std, solve_irls
+
+
+@dataclass(frozen=True)
+class ArmFit:
+    """The fitted arm of one subject.
+
+    Attributes:
+        joints: (T, 3, 3) shoulder, elbow, wrist [m] in the optical frame (NaN: no frame data).
+        constants: name → (value, std) [m] (:data:`CONSTANTS`).
+        inlier_fraction: (T,) fraction of the frame's depth samples within
+            ``inlier_sigmas`` σ_z of the model (NaN: no samples).
+        samples: (T,) depth samples per frame.
+        cost: final cost; ``iterations``: function evaluations.
+    """
+
+    joints: np.ndarray
+    constants: dict[str, tuple[float, float]]
+    inlier_fraction: np.ndarray
+    samples: np.ndarray
+    cost: float
+    iterations: int
+
+
+class ArmRecording:
+    """One subject's arm over a recording, frame by frame, for :meth:`fit`: the detected 2D
+    keypoints, a first lift and the depth samples (the depth images themselves are not kept).
+
+    Args:
+        intr: (fx, fy, cx, cy) [px].
+        settings: noise and prior scales.
+    """
+
+    def __init__(
+        self, intr: tuple[float, float, float, float], settings: ArmFitSettings | None = None
+    ):
+        self.intr = intr
+        self.settings = settings or ArmFitSettings()
+        prior = {**self.settings.length_prior, **self.settings.radius_prior}
+        self._c0 = np.array([prior[n][0] for n in CONSTANTS])
+        self.keypoints: list[np.ndarray] = []
+        self.lifts: list[np.ndarray] = []
+        self._samples: list[DepthSamples] = []
+
+    def add(
+        self, keypoints: np.ndarray, depth: np.ndarray, sample_at: np.ndarray | None = None
+    ) -> None:
+        """Frame ``len(self)``: ``keypoints`` (3, 3) u, v, c as detected (NaN: missing), its
+        depth image [m] (NaN: no reading), and where to sample it (``sample_at``, e.g. the
+        keypoints smoothed over time; default the detections)."""
+        c0 = self._c0
+        at = np.asarray(keypoints if sample_at is None else sample_at, float)
+        self.keypoints.append(np.asarray(keypoints, float))
+        lift = surface_lift(at, depth, self.intr, np.array([c0[4], c0[2], c0[3]]))
+        self.lifts.append(lift)
+        z = lift[:, 2]
+        radius_px = np.array(
+            [
+                [
+                    self.intr[0] * c0[2] / np.nanmean(z[:2]) if np.isfinite(z[:2]).any() else 4.0,
+                    self.intr[0] * c0[3] / np.nanmean(z[1:]) if np.isfinite(z[1:]).any() else 3.0,
+                ]
+            ]
+        )
+        one = sample_depths(at[None], [depth], *self.intr, self.settings, radius_px)
+        self._samples.append(one)
+
+    def __len__(self) -> int:
+        return len(self.keypoints)
+
+    def fit(
+        self,
+        dt: float,
+        length_prior: dict[str, tuple[float, float]] | None = None,
+        radius_prior: dict[str, tuple[float, float]] | None = None,
+    ) -> ArmFit:
+        """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
+        [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
+        defaults (from a given body height), ``radius_prior`` the radii and shoulder depth
+        (e.g. measured from the silhouettes) replacing the settings'."""
+        settings = self.settings
+        prior = {
+            **(length_prior or settings.length_prior),
+            **(radius_prior or settings.radius_prior),
+        }
+        c0 = np.array([prior[n][0] for n in CONSTANTS])
+        keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
+        J0 = np.array(self.lifts).reshape(-1, 3, 3)
+        T = len(J0)
+        for j in range(3):
+            for k in range(3):
+                ok = np.isfinite(J0[:, j, k])
+                if not ok.any():
+                    raise ValueError("no frame has a keypoint with a depth reading")
+                J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
+        samples = DepthSamples.concatenate(self._samples, list(range(len(self._samples))))
+        problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior)
+        J0 = search_along_rays(problem, J0, c0)
+        x0 = np.concatenate([J0.ravel(), c0])
+        lower = np.full(len(x0), -np.inf)
+        lower[2 : 9 * T : 3] = 0.1  # every joint in front of the camera
+        lower[9 * T :] = [0.1, 0.1, 0.01, 0.01, 0.0]
+        upper = np.full(len(x0), np.inf)
+        upper[9 * T :] = [0.6, 0.5, 0.12, 0.1, 0.2]
+        for i, name in enumerate(CONSTANTS):
+            if name in settings.held:
+                lower[9 * T + i] = upper[9 * T + i] = c0[i]
+        result = solve_irls(problem, x0, lower, upper, step_tol=settings.joint_step_tolerance)
+        J, c = problem.unpack(result.x)
+        rz = result.fun[: problem.n_depth]
+        inlier = np.abs(rz) < settings.inlier_sigmas
+        counts = np.bincount(samples.frame, minlength=T)
+        fraction = np.bincount(samples.frame, weights=inlier, minlength=T) / np.maximum(counts, 1)
+        fraction[counts == 0] = np.nan
+        std = constant_std(result, T, [n in settings.held for n in CONSTANTS])
+        constants = {n: (float(c[i]), float(std[i])) for i, n in enumerate(CONSTANTS)}
+        return ArmFit(J.copy(), constants, fraction, counts, float(result.cost), int(result.nfev))
+
+
+#: Depths tried along a joint's ray by :func:`search_along_rays`, relative to its first lift [m]:
+#: an occluder only brings a reading forward, so the search reaches further behind it.
+RAY_SEARCH = np.arange(-0.10, 0.40001, 0.01)
+
+
+def search_along_rays(
+    problem: ArmProblem, J0: np.ndarray, c: np.ndarray, passes: int = 2
+) -> np.ndarray:
+    """A start for the fit that the nearest local minimum cannot trap: in every frame at once,
+    each joint in turn is put at the depth along its keypoint's ray (:data:`RAY_SEARCH` around
+    its first lift) that minimises the frame's own robust cost — the depth samples of the
+    segments it ends (and the shoulder's sphere), the bone lengths to its neighbours — with
+    the other joints held. An elbow read on the torso in front of it, a wrist read on its own
+    forearm, start where the arm's surfaces and bones agree instead of on the occluder."""
+    s, T, K = problem.s, problem.T, len(RAY_SEARCH)
+    J = J0.copy()
+    kp = problem.k
+    rays = np.stack(
+        [
+            (kp[..., 0] - problem.cx) / problem.fx,
+            (kp[..., 1] - problem.cy) / problem.fy,
+            np.ones(kp.shape[:2]),
+        ],
+        -1,
+    )  # (T, 3, 3)
+    seen = np.isfinite(rays).all(-1)
+    sigma_b = problem.settings.bone_sigma
+    segments = ((0, 1, 2, 0, 0), (1, 2, 3, 1, 1))  # joints a, b, radius, length, sample part
+    for _ in range(passes):
+        for j in range(3):
+            z = np.maximum(J[:, j, 2][:, None] + RAY_SEARCH[None], 0.1)  # (T, K)
+            cand = z[..., None] * np.nan_to_num(rays[:, j])[:, None, :]  # (T, K, 3)
+            cost = np.zeros((T, K))
+            for a, b, ci, li, part in segments:
+                if j not in (a, b):
+                    continue
+                other = J[:, b if j == a else a]  # (T, 3)
+                cost += ((np.linalg.norm(cand - other[:, None], axis=-1) - c[li]) / sigma_b) ** 2
+                sel = np.flatnonzero(s.part == part)
+                f = s.frame[sel]
+                pa = cand[f] if j == a else np.broadcast_to(other[f][:, None], (len(sel), K, 3))
+                pb = cand[f] if j == b else np.broadcast_to(other[f][:, None], (len(sel), K, 3))
+                zhat = entry_depth(
+                    np.repeat(s.ray[sel], K, 0),
+                    pa.reshape(-1, 3),
+                    pb.reshape(-1, 3),
+                    np.full(len(sel) * K, c[ci]),
+                ).reshape(len(sel), K)
+                r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
+                np.add.at(cost, f, s.weight[sel, None] * np.log1p(r**2))
+            if j == 0:
+                sel = np.flatnonzero(s.part == 2)
+                f = s.frame[sel]
+                zhat = sphere_entry_depth(
+                    np.repeat(s.ray[sel], K, 0), cand[f].reshape(-1, 3), np.full(len(sel) * K, c[4])
+                ).reshape(len(sel), K)
+                r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
+                np.add.at(cost, f, s.weight[sel, None] * np.log1p(r**2))
+            best = cand[np.arange(T), np.argmin(cost, axis=1)]
+            J[:, j] = np.where(seen[:, j, None], best, J[:, j])
+    return J
+
+
+def fit_arm(
+    keypoints: np.ndarray,
+    depths,
+    intr: tuple[float, float, float, float],
+    dt: float,
+    settings: ArmFitSettings | None = None,
+    length_prior: dict[str, tuple[float, float]] | None = None,
+) -> ArmFit:
+    """:class:`ArmRecording` of ``keypoints`` (T, 3, 3) and ``depths`` (T images), fitted."""
+    recording = ArmRecording(intr, settings)
+    for kp, depth in zip(keypoints, depths, strict=True):
+        recording.add(kp, depth)
+    return recording.fit(dt, length_prior)

@@ -1,0 +1,189 @@
+"""The depth readings the arm model is fitted to: pixels along and across each detected
+segment and around the shoulder, their depth, and how likely each is of the limb at all (its
+silhouette); a first lift of each frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from perception.arm_model.settings import ArmFitSettings
+
+
+@dataclass(frozen=True)
+class DepthSamples:
+    """The depth readings of every frame's arm, fixed before the fit.
+
+    Attributes:
+        frame, part: (N,) frame index and part (0 upper arm, 1 forearm, 2 shoulder sphere).
+        ray: (N, 3) the pixel's ray (x/z, y/z, 1) in the optical frame.
+        depth: (N,) measured z [m].
+        weight: (N,) how likely the reading is of the limb's own surface, from its
+            silhouette (:func:`silhouette_weight`; 1 for the shoulder's).
+    """
+
+    frame: np.ndarray
+    part: np.ndarray
+    ray: np.ndarray
+    depth: np.ndarray
+    weight: np.ndarray
+
+    FIELDS = ("frame", "part", "ray", "depth", "weight")
+
+    @classmethod
+    def concatenate(cls, parts: list[DepthSamples], offsets: list[int]) -> DepthSamples:
+        """The samples of several frames as one set, frame indices shifted by ``offsets``."""
+        if not parts:
+            return cls(*(np.zeros(0, int),) * 2, np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+        fields = {f: np.concatenate([getattr(p, f) for p in parts]) for f in cls.FIELDS}
+        fields["frame"] = np.concatenate([p.frame + o for p, o in zip(parts, offsets, strict=True)])
+        return cls(**fields)
+
+
+@njit(cache=True)
+def _silhouette(z: float, near: float, radius: float, floor: float) -> float:
+    """:func:`silhouette_weight` of one reading z [m], ``near`` the nearer surroundings."""
+    return floor + (1.0 - floor) * min(max((near - z) / radius, 0.0), 1.0)
+
+
+@njit(cache=True)
+def silhouette_weight(
+    depth: np.ndarray, context: np.ndarray, radius: np.ndarray, floor: float
+) -> np.ndarray:
+    r"""How likely a reading z on a limb is of the limb itself, from what surrounds it:
+    w = f + (1 − f) clip((min(z_left, z_right) − z) / r, 0, 1), z_left/right (``context``
+    (N, 2)) the nearest readings outside the limb on either side (NaN: none found — nothing
+    within the sensor's reach, as deep as a reading can be), r the limb's radius [m], f the
+    ``floor``. A limb is a solid in front of what is behind it: its silhouette is a step
+    back on both sides. A reading continuous with a side's surroundings is of a surface wider
+    than the limb — a torso, the saw, the other person in front of it — and says little of
+    where the limb is behind it: only ``floor``, the chance that it is the limb's own
+    after all (an arm hanging beside the chest at its depth, a step under the sensor's
+    resolution)."""
+    out = np.empty(len(depth))
+    for i in range(len(depth)):
+        near = np.inf
+        for side in range(context.shape[1]):
+            if np.isfinite(context[i, side]):
+                near = min(near, context[i, side])
+        out[i] = _silhouette(depth[i], near, radius[i], floor)
+    return out
+
+
+def sample_depths(
+    keypoints: np.ndarray,
+    depths,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    settings: ArmFitSettings,
+    radius_px: np.ndarray,
+) -> DepthSamples:
+    """Pixels along and across each detected segment, and around the shoulder, with their
+    depth (NaN and 0 readings dropped) and silhouette weight. ``keypoints`` (T, 3, 3) u, v, c
+    (NaN: missing); ``depths[t]`` the frame's depth image [m] (NaN or 0: no reading);
+    ``radius_px`` (T, 2) each segment's radius in pixels, for the across offsets."""
+    out = []
+    for t in range(len(keypoints)):
+        part, pixels, z, weight = _frame_samples(
+            np.ascontiguousarray(keypoints[t, :, :2], dtype=float),
+            np.asarray(radius_px[t], float),
+            np.asarray(settings.along, float),
+            np.asarray(settings.across_radii, float),
+            float(settings.shoulder_samples_px),
+            np.asarray(settings.context_radii, float),
+            depths[t],
+            fx,
+            settings.continuous_weight,
+        )
+        ray = np.column_stack(
+            [(pixels[:, 0] - cx) / fx, (pixels[:, 1] - cy) / fy, np.ones(len(part))]
+        )
+        out.append(DepthSamples(np.full(len(part), t), part, ray, z, weight))
+    return DepthSamples.concatenate(out, [0] * len(out))
+
+
+@njit(cache=True)
+def _depth_at(image: np.ndarray, u: float, v: float) -> float:
+    """The reading [m] at the pixel nearest (u, v); NaN outside the image, at a NaN pixel and
+    where there is no reading (NaN or ≤ 0)."""
+    if not (abs(u) < 1e9 and abs(v) < 1e9):  # also NaN
+        return np.nan
+    ui, vi = int(np.rint(u)), int(np.rint(v))
+    if ui < 0 or vi < 0 or vi >= image.shape[0] or ui >= image.shape[1]:
+        return np.nan
+    z = float(image[vi, ui])
+    return z if z > 0.0 else np.nan
+
+
+@njit(cache=True)
+def _frame_samples(uv, radius_px, along, across, half, context, image, fx, floor):
+    """One frame's samples (part (N,), pixels (N, 2), z (N,), weight (N,)), readings only:
+    along each detected segment (parts 0, 1) at ``along`` fractions and ``across`` radii
+    (``radius_px`` (2,) [px]) either side, weighted by their surroundings (the first reading
+    at the ``context`` radii either side of the axis, :func:`silhouette_weight`); and a 3×3
+    grid of spacing ``half`` [px] around the shoulder (part 2, weight 1)."""
+    n_max = 2 * len(along) * len(across) + 9
+    part = np.empty(n_max, np.int64)
+    pixels = np.empty((n_max, 2))
+    z = np.empty(n_max)
+    weight = np.empty(n_max)
+    n = 0
+    for p in range(2):
+        if not (np.isfinite(uv[p]).all() and np.isfinite(uv[p + 1]).all()):
+            continue
+        dx, dy = uv[p + 1, 0] - uv[p, 0], uv[p + 1, 1] - uv[p, 1]
+        length = np.sqrt(dx * dx + dy * dy)
+        if length < 1.0:
+            continue
+        nx, ny = -dy / length * radius_px[p], dx / length * radius_px[p]
+        for i in range(len(along)):
+            ax, ay = uv[p, 0] + along[i] * dx, uv[p, 1] + along[i] * dy
+            near = np.inf  # the nearer of the two sides' first readings outward
+            for side in (-1.0, 1.0):
+                for k in range(len(context)):
+                    c = _depth_at(image, ax + side * context[k] * nx, ay + side * context[k] * ny)
+                    if np.isfinite(c):
+                        near = min(near, c)
+                        break
+            for j in range(len(across)):
+                u, v = ax + across[j] * nx, ay + across[j] * ny
+                zz = _depth_at(image, u, v)
+                if np.isfinite(zz):
+                    part[n], pixels[n, 0], pixels[n, 1], z[n] = p, u, v, zz
+                    weight[n] = _silhouette(zz, near, radius_px[p] * zz / fx, floor)
+                    n += 1
+    if np.isfinite(uv[0]).all():
+        for du in (-half, 0.0, half):
+            for dv in (-half, 0.0, half):
+                zz = _depth_at(image, uv[0, 0] + du, uv[0, 1] + dv)
+                if np.isfinite(zz):
+                    part[n], pixels[n, 0], pixels[n, 1], z[n] = 2, uv[0, 0] + du, uv[0, 1] + dv, zz
+                    weight[n] = 1.0
+                    n += 1
+    return part[:n], pixels[:n], z[:n], weight[:n]
+
+
+@njit(cache=True)
+def surface_lift(keypoints: np.ndarray, depth: np.ndarray, intr, offsets: np.ndarray) -> np.ndarray:
+    """A first lift of one frame: the median valid depth of a 5×5 window at each keypoint plus
+    the joint's offset behind the surface, back-projected (NaN where there is no reading)."""
+    fx, fy, cx, cy = intr
+    J = np.full((3, 3), np.nan)
+    window = np.empty(25)
+    for j in range(3):
+        u, v = keypoints[j, 0], keypoints[j, 1]
+        n = 0
+        for dv in range(-2, 3):
+            for du in range(-2, 3):
+                z = _depth_at(depth, np.rint(u) + du, np.rint(v) + dv)
+                if np.isfinite(z):
+                    window[n] = z
+                    n += 1
+        if n:
+            z = np.median(window[:n]) + offsets[j]
+            J[j, 0], J[j, 1], J[j, 2] = (u - cx) * z / fx, (v - cy) * z / fy, z
+    return J
