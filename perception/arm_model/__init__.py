@@ -28,8 +28,8 @@ All of them are estimated together, over every frame, by minimising
   onto it.
 * **2D** — each joint projects onto its detected keypoint (σ_px, weighted by the detector's
   confidence c); a missing keypoint has no term.
-* **bones** — the segment lengths are constants of the person (σ_L: the looseness of a
-  keypoint's definition along the bone).
+* **bones** — the segment lengths are constants of the person (σ_L: how much a joint
+  centre's distance to the next can change, the shoulder's carried by the girdle).
 * **smooth motion** — second differences of every joint (σ_a [m/s²], Δt the frame period),
   which also carries a joint through frames where it was not seen.
 * **priors** — the anthropometric segment lengths (from a given height, else an adult's), and

@@ -15,7 +15,12 @@ class ArmFitSettings:
     pixel_sigma: float = 2.0  # σ_px [px]: the detector's keypoint noise
     depth_sigma_near: float = 0.005  # σ_z = near + per_m2 · z² [m]
     depth_sigma_per_m2: float = 0.003  # [1/m]
-    bone_sigma: float = 0.015  # σ_L [m]
+    # σ_L [m]: bones are rigid; their joint centres' distance varies only as the girdle
+    # carries the shoulder's centre (shrugs, ~1 cm). Measured: 1.5 cm let drawn wrists hidden
+    # behind their forearm take the near root (p95 up to 16 cm; 1 cm: ≤ 9.3 cm) and real
+    # Kinect forearms vary 1.6× the Kinect skeleton's own spread (1 cm: ≤ 1.5×); 5 mm gave
+    # the same on the Kinect, a little better on drawn bodies whose bones are exactly rigid
+    bone_sigma: float = 0.01
     acceleration_sigma: float = 15.0  # σ_a [m/s²]
     along: tuple[float, ...] = (0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85)  # sample fractions
     across_radii: tuple[float, ...] = (-0.6, 0.0, 0.6)  # sample offsets across, in radii
