@@ -7,10 +7,13 @@ whether the code got faster; its ratio to a calibration measured in the same pro
   more: the library's own cost of one dynamics pass), median [µs]; the controller tick's unit.
 * :func:`png_decode_fps` — decoding a recording's depth PNGs (OpenCV, one thread) [frames/s];
   the extraction's unit.
+* :func:`gaussian_density_s` — the log-densities of N points under K full-covariance
+  Gaussians in plain numpy (a Cholesky solve per component) [s]; GMR's unit: a query is
+  those densities plus the conditional means.
 * Bare PyBullet stepping of the same world, the episode's unit, is measured by
   ``sim_rtf.py`` itself (it needs the world).
 
-Run as a script it prints both calibrations and one JSON line.
+Run as a script it prints the three calibrations and one JSON line.
 """
 
 from __future__ import annotations
@@ -41,6 +44,26 @@ def compute_all_terms_us(calls: int = 3000, seed: int = 0) -> float:
     return float(np.median(times[calls // 10 :]) * 1e6)  # the first calls warm the caches
 
 
+def gaussian_density_s(
+    points: int, components: int = 8, dim: int = 2, repeats: int = 5, seed: int = 0
+) -> float:
+    """Best-of-``repeats`` wall time [s] of log N(x; μ_k, Σ_k) for ``points`` random x under
+    ``components`` random SPD Gaussians of dimension ``dim``, in plain numpy."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(points, dim))
+    mu = rng.normal(size=(components, dim))
+    a = rng.normal(size=(components, dim, dim))
+    chol = np.linalg.cholesky(a @ a.transpose(0, 2, 1) + dim * np.eye(dim))
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for k in range(components):
+            z = np.linalg.solve(chol[k], (x - mu[k]).T)
+            _ = -0.5 * np.einsum("ij,ij->j", z, z) - np.log(np.diag(chol[k])).sum()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
 def png_decode_fps(folder: Path, limit: int | None = None) -> float:
     """Depth PNGs of ``folder`` decoded per second (``cv2.IMREAD_UNCHANGED``, one thread)."""
     paths = sorted(folder.glob("*.png"))[:limit]
@@ -58,7 +81,10 @@ def main() -> None:
 
     from perception.synthetic_recording import RenderSpec, write_synthetic_recording
 
-    figures = {"compute_all_terms_us": compute_all_terms_us()}
+    figures = {
+        "compute_all_terms_us": compute_all_terms_us(),
+        "gaussian_density_100k_s": gaussian_density_s(100_000),
+    }
     with tempfile.TemporaryDirectory() as tmp:
         base = RenderSpec()
         spec = dataclasses.replace(base, motion=dataclasses.replace(base.motion, duration=3.0))
@@ -66,6 +92,10 @@ def main() -> None:
         figures["png_decode_fps"] = png_decode_fps(Path(tmp) / "rec" / "depth")
     print(f"pinocchio computeAllTerms (Panda): median {figures['compute_all_terms_us']:.2f} µs")
     print(f"depth PNG decoding at 640×480: {figures['png_decode_fps']:.0f} frames/s")
+    print(
+        "numpy log-densities, 100 000 points × 8 Gaussians (2-D): "
+        f"{figures['gaussian_density_100k_s'] * 1e3:.1f} ms"
+    )
     print(json.dumps(figures))
 
 
