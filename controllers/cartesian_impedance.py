@@ -132,7 +132,7 @@ class _ImpedanceBase(Controller):
             braking_acceleration=float(braking),
             limit_margin=float(margin),
             task_priority=float(self._task_priority),
-        )
+        ).record()
         self._joints = np.zeros((5, 7))
         self._joints[1:] = robot.tau_max, robot.q_min, robot.q_max, robot.dq_max
         self._buffers = buffers = TickBuffers()

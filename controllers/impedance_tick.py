@@ -14,7 +14,7 @@ of a dozen keeps the Python and dispatch overhead of a 1 kHz, two-arm loop to on
 
 Arguments built once per controller:
 
-* ``settings``: a :class:`TickSettings` (the gains and limits, by name, SI units).
+* ``settings``: :meth:`TickSettings.record` (the gains and limits, by name, SI units).
 * ``joints`` (5, 7): q_ns (posture target) [rad], τ_max [N·m], q_min, q_max [rad], q̇_max [rad/s].
 * ``tank`` (5,): enabled (0/1), level, floor, ceiling [J], dissipation fraction σ [-].
 * ``damping`` (3, 3, 3): D_t, D_r and the K they were designed for; ``damping_age`` [s] its age.
@@ -88,8 +88,9 @@ class TickBuffers:
 
 
 class TickSettings(NamedTuple):
-    """The constant arguments of :func:`impedance_tick`, by name (SI units; all floats, so
-    Numba types the record as one homogeneous tuple)."""
+    """The constant arguments of :func:`impedance_tick`, by name (SI units, all floats). The
+    kernel takes them as :meth:`record`: Numba's dispatcher types a tuple argument anew at
+    every call (≈ 5 µs of a ≈ 30 µs tick), an array by its dtype alone."""
 
     damping_ratio: float  # ζ of the damping designs [-]
     rotational_stiffness: float  # k_r [N·m/rad]
@@ -103,6 +104,11 @@ class TickSettings(NamedTuple):
     braking_acceleration: float  # a_b assumed available to stop a joint [rad/s²]
     limit_margin: float  # kept clear of each position limit [rad]
     task_priority: float  # p of the QP metric [-] (0: M⁻¹ alone)
+
+    def record(self) -> np.ndarray:
+        """These settings as a (1,) structured array with the same field names."""
+        dtype = np.dtype([(name, np.float64) for name in self._fields])
+        return np.array([tuple(float(v) for v in self)], dtype=dtype)
 
 
 @njit(cache=True)
@@ -130,6 +136,7 @@ def impedance_tick(
 ) -> bool:
     """One tick (module docstring): writes ``out`` (:data:`OUTPUT_LAYOUT`), updates the state
     arrays in place, and returns whether τ* already satisfies every QP constraint."""
+    settings = settings[0]  # the record (TickSettings.record)
     zeta, k_r, dt = settings.damping_ratio, settings.rotational_stiffness, settings.dt
     position, rotation = oMf[:3, 3].copy(), oMf[:3, :3].copy()
     _, M_inv, mobility, chol, twist = task_space_terms(M_upper, J, dq)
