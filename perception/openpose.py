@@ -42,14 +42,30 @@ def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray
     return out
 
 
+def person_id(person: dict) -> int | None:
+    """The entry's ``person_id`` (OpenPose writes ``[-1]`` for none; a bare integer is read
+    too); None where there is none or it is −1."""
+    value = person.get("person_id", -1)
+    if isinstance(value, list) and len(value) == 1:
+        value = value[0]
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise PerceptionError(f"person_id must be an integer or a one-integer list, got {value!r}")
+    return None if value < 0 else value
+
+
 def people_arms(frame_json: dict, threshold: float = 0.1) -> list[dict[str, np.ndarray]]:
-    """Both arms of every detected person: ``[{"right": (3, 3), "left": (3, 3)}, …]``."""
+    """Both arms of every detected person: ``[{"right": (3, 3), "left": (3, 3)}, …]``, and
+    ``"id"`` where the entry has a ``person_id`` (e.g. ``stiffcast track``'s output)."""
     if not isinstance(frame_json, dict) or not isinstance(frame_json.get("people"), list):
         raise PerceptionError("an OpenPose frame must be an object with a 'people' list")
-    return [
-        {side: arm_keypoints(p, side, threshold) for side in BODY25_ARM}
-        for p in frame_json["people"]
-    ]
+    people = []
+    for p in frame_json["people"]:
+        arms: dict = {side: arm_keypoints(p, side, threshold) for side in BODY25_ARM}
+        key = person_id(p)
+        if key is not None:
+            arms["id"] = key
+        people.append(arms)
+    return people
 
 
 def body_json(body: np.ndarray, person_id: int, decimals: int) -> dict:

@@ -262,7 +262,7 @@ class MediaPipeBackend(PoseBackend):
         import cv2
 
         people = self.tracker.step(frame.t, cv2.cvtColor(frame.color, cv2.COLOR_BGR2RGB))
-        return [arms_of(body) for body in people.values()]
+        return [{**arms_of(body), "id": int(key)} for key, body in people.items()]
 
     def close(self) -> None:
         self.finder.close()

@@ -125,9 +125,9 @@ def _draw_detections(image, frame, tracks: KeypointTracks, pose, intr) -> None:
     """Every 2D arm of the frame's OpenPose JSON; a subject's nearest one in its colour."""
     if frame.openpose is None:
         return
-    from perception.openpose import people_arms
+    from perception.openpose import BODY25_ARM, people_arms
 
-    arms = [arm for person in people_arms(frame.openpose) for arm in person.values()]
+    arms = [person[side] for person in people_arms(frame.openpose) for side in BODY25_ARM]
     arms = [a for a in arms if np.isfinite(a[:, :2]).all()]
     for arm in arms:
         _arm(image, arm[:, :2], (170, 170, 170), 1, radius=2)

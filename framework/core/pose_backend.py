@@ -2,7 +2,9 @@
 
 A backend returns, for one :class:`Frame`, every person's two arms as
 ``{"right": (3, 3), "left": (3, 3)}``: rows shoulder, elbow, wrist of (u [px], v [px],
-confidence), NaN u, v where missing.
+confidence), NaN u, v where missing. A person may also carry ``"id"``: an int ≥ 0, the
+backend's own identity of that person from frame to frame (OpenPose JSON's ``person_id``, a
+tracker's id); without it the extractor keeps the subjects apart by continuity alone.
 """
 
 from __future__ import annotations

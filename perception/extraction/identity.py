@@ -1,4 +1,5 @@
-"""Who is who: subjects A and B followed from frame to frame by continuity."""
+"""Who is who: subjects A and B followed from frame to frame by continuity, and by the pose
+backend's own identities where it has them."""
 
 from __future__ import annotations
 
@@ -60,13 +61,21 @@ class IdentityTracker:
     does not move the comparison to another point of the body (with no keypoint in common, the
     centres are compared); detections further than ``max_jump`` [px] are not that subject (the
     gate). The seed (``seed_pixel``, the shoulder in the first frame) is compared with the
-    shoulder. The assignment minimises the summed distance over all subjects jointly."""
+    shoulder. The assignment minimises the summed distance over all subjects jointly.
+
+    Where the backend gives its people ids (``"id"``: OpenPose JSON's ``person_id``, e.g. from
+    ``stiffcast track``, or the MediaPipe tracker's), a subject keeps the id it was last given:
+    while a person of that id is in the frame, that person is the subject's (at no cost, past
+    the gate too — after a gap the prediction may have drifted) and no other subject's; the
+    other subjects, and every subject whose id is not in the frame (the backend lost the
+    person and gave them a new id), are assigned by continuity."""
 
     def __init__(self, seeds: dict[str, SubjectSeed], max_jump: float):
         self.seeds = seeds
         self.filters = {n: [JointFilter() for _ in range(3)] for n in seeds}
         self.seeded = {n: np.array(seed.seed_pixel, dtype=float) for n, seed in seeds.items()}
         self.max_jump = max_jump
+        self.ids: dict[str, int] = {}  # the backend's id each subject was last given
 
     def _predicted(self, name: str) -> np.ndarray:
         """(3, 2) predicted keypoints [px]; before the first sighting, the seed as the shoulder."""
@@ -99,6 +108,15 @@ class IdentityTracker:
     def assign(self, people: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray | None]:
         names = list(self.seeds)
         distance = [[self._distance(n, p[self.seeds[n].side]) for n in names] for p in people]
+        ids = [p.get("id") for p in people]
+        for k, n in enumerate(names):
+            if n in self.ids and self.ids[n] in ids:
+                own = ids.index(self.ids[n])
+                for j in range(len(people)):
+                    distance[j][k] = 0.0 if j == own else np.inf
+                for m in range(len(names)):
+                    if m != k:
+                        distance[own][m] = np.inf
         best, best_cost = {}, np.inf
         for perm in _assignments(len(names), len(people)):
             cost, chosen = 0.0, {}
@@ -116,6 +134,8 @@ class IdentityTracker:
         for n in names:
             j = best.get(n)
             out[n] = None if j is None else people[j][self.seeds[n].side]
+            if j is not None and ids[j] is not None:
+                self.ids[n] = ids[j]
             for k, joint in enumerate(self.filters[n]):
                 seen = out[n] is not None and np.isfinite(out[n][k, 0])
                 joint.step(out[n][k, :2].astype(float) if seen else None)

@@ -248,6 +248,41 @@ def test_identity_kept_through_a_crossing():
         assert out["A"][0, 0] == pytest.approx(ua) and out["B"][0, 0] == pytest.approx(ub)
 
 
+@settings(max_examples=20, deadline=None)
+@given(
+    gap=st.integers(3, 30),
+    jump=st.floats(150.0, 400.0),
+    ids=st.tuples(st.integers(0, 99), st.integers(0, 99)).filter(lambda p: p[0] != p[1]),
+)
+def test_the_backends_ids_keep_the_subjects_through_a_swap_continuity_cannot_see(gap, jump, ids):
+    """A and B hidden for ``gap`` frames and back at each other's places (they crossed
+    behind something): by continuity alone each would take the other's person; with the
+    backend's ids (OpenPose ``person_id``, ``stiffcast track``) each keeps its own — also
+    when the backend hands a person a new id, continuity then decides."""
+    seeds = {"A": SubjectSeed("right", (100.0, 200.0)), "B": SubjectSeed("right", (500.0, 200.0))}
+    with_ids, without = IdentityTracker(seeds, jump), IdentityTracker(seeds, jump)
+
+    def frame(ua, ub, id_a, id_b):
+        a, b = _right_arm_at(ua), _right_arm_at(ub)
+        return [{**b, "id": id_b}, {**a, "id": id_a}]
+
+    for k in range(10):
+        people = frame(100.0 + k, 500.0 - k, *ids)
+        with_ids.assign(people)
+        without.assign([{s: p[s] for s in ("right", "left")} for p in people])
+    for _ in range(gap):
+        with_ids.assign([])
+        without.assign([])
+    swapped = frame(500.0, 100.0, *ids)  # A now where B was
+    out = with_ids.assign(swapped)
+    assert out["A"][0, 0] == pytest.approx(500.0) and out["B"][0, 0] == pytest.approx(100.0)
+    plain = without.assign([{s: p[s] for s in ("right", "left")} for p in swapped])
+    assert plain["A"] is None or plain["A"][0, 0] == pytest.approx(100.0)  # continuity: wrong
+    renamed = frame(500.0, 101.0, ids[0], 100)  # B's person under a new id: continuity
+    out = with_ids.assign(renamed)
+    assert out["A"][0, 0] == pytest.approx(500.0) and out["B"][0, 0] == pytest.approx(101.0)
+
+
 @pytest.mark.parametrize("missing", [(1, 2), (2,), (1,)])
 def test_identity_kept_when_one_person_loses_keypoints_next_to_the_other(missing):
     """A and B 80 px apart (arms hanging, A to the left); A's elbow and/or wrist drop out in

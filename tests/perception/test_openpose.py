@@ -44,3 +44,23 @@ def test_body25_and_legacy_coco18_files_give_the_same_arms(key, count):
 def test_malformed_frames_raise_a_perception_error(frame):
     with pytest.raises(PerceptionError):
         people_arms(frame)
+
+
+@pytest.mark.parametrize(
+    ("person_id", "expected"), [([7], 7), (7, 7), ([-1], None), (-1, None), (None, None)]
+)
+def test_a_person_id_is_carried_as_the_persons_id(person_id, expected):
+    """OpenPose writes ``"person_id": [-1]`` (no id); ``stiffcast track`` writes the track's
+    id: it becomes the person's ``"id"``, absent where there is none."""
+    person = {"pose_keypoints_2d": _flat({2: (10, 20, 0.9)}, 25)}
+    if person_id is not None:
+        person["person_id"] = person_id
+    (arms,) = people_arms({"people": [person]})
+    assert arms.get("id") == expected
+
+
+@pytest.mark.parametrize("person_id", ["7", [1, 2], 1.5, True, {"id": 1}])
+def test_a_malformed_person_id_is_an_error_naming_it(person_id):
+    person = {"pose_keypoints_2d": _flat({2: (10, 20, 0.9)}, 25), "person_id": person_id}
+    with pytest.raises(PerceptionError, match="person_id"):
+        people_arms({"people": [person]})
