@@ -11,7 +11,7 @@ from perception.arm_model.geometry import entry_depth, sphere_entry_depth
 from perception.arm_model.problem import ArmProblem
 from perception.arm_model.samples import DepthSamples, sample_depths, surface_lift
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
-from perception.arm_model.solver import constant_std, solve_irls
+from perception.arm_model.solver import constant_std, depth_cost, solve_irls
 
 
 @dataclass(frozen=True)
@@ -179,7 +179,7 @@ def search_along_rays(
                     np.full(len(sel) * K, c[ci]),
                 ).reshape(len(sel), K)
                 r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
-                np.add.at(cost, f, s.weight[sel, None] * np.log1p(r**2))
+                np.add.at(cost, f, depth_cost(r, s.weight[sel, None]))
             if j == 0:
                 sel = np.flatnonzero(s.part == 2)
                 f = s.frame[sel]
@@ -187,7 +187,7 @@ def search_along_rays(
                     np.repeat(s.ray[sel], K, 0), cand[f].reshape(-1, 3), np.full(len(sel) * K, c[4])
                 ).reshape(len(sel), K)
                 r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
-                np.add.at(cost, f, s.weight[sel, None] * np.log1p(r**2))
+                np.add.at(cost, f, depth_cost(r, s.weight[sel, None]))
             best = cand[np.arange(T), np.argmin(cost, axis=1)]
             J[:, j] = np.where(seen[:, j, None], best, J[:, j])
     return J

@@ -43,12 +43,6 @@ class DepthSamples:
 
 
 @njit(cache=True)
-def _silhouette(z: float, near: float, radius: float, floor: float) -> float:
-    """:func:`silhouette_weight` of one reading z [m], ``near`` the nearer surroundings."""
-    return floor + (1.0 - floor) * min(max((near - z) / radius, 0.0), 1.0)
-
-
-@njit(cache=True)
 def silhouette_weight(
     depth: np.ndarray, context: np.ndarray, radius: np.ndarray, floor: float
 ) -> np.ndarray:
@@ -68,7 +62,7 @@ def silhouette_weight(
         for side in range(context.shape[1]):
             if np.isfinite(context[i, side]):
                 near = min(near, context[i, side])
-        out[i] = _silhouette(depth[i], near, radius[i], floor)
+        out[i] = floor + (1.0 - floor) * min(max((near - depth[i]) / radius[i], 0.0), 1.0)
     return out
 
 
@@ -125,12 +119,13 @@ def _frame_samples(uv, radius_px, along, across, half, context, image, fx, floor
     along each detected segment (parts 0, 1) at ``along`` fractions and ``across`` radii
     (``radius_px`` (2,) [px]) either side, weighted by their surroundings (the first reading
     at the ``context`` radii either side of the axis, :func:`silhouette_weight`); and a 3×3
-    grid of spacing ``half`` [px] around the shoulder (part 2, weight 1)."""
+    grid of spacing ``half`` [px] around the shoulder (part 2: no surroundings, weight 1)."""
     n_max = 2 * len(along) * len(across) + 9
     part = np.empty(n_max, np.int64)
     pixels = np.empty((n_max, 2))
     z = np.empty(n_max)
-    weight = np.empty(n_max)
+    sides = np.full((n_max, 2), np.nan)  # each sample's surroundings, left and right [m]
+    radius = np.empty(n_max)  # its limb's radius at its depth [m]
     n = 0
     for p in range(2):
         if not (np.isfinite(uv[p]).all() and np.isfinite(uv[p + 1]).all()):
@@ -142,19 +137,20 @@ def _frame_samples(uv, radius_px, along, across, half, context, image, fx, floor
         nx, ny = -dy / length * radius_px[p], dx / length * radius_px[p]
         for i in range(len(along)):
             ax, ay = uv[p, 0] + along[i] * dx, uv[p, 1] + along[i] * dy
-            near = np.inf  # the nearer of the two sides' first readings outward
-            for side in (-1.0, 1.0):
+            first = np.full(2, np.nan)  # each side's first reading outward
+            for s, side in enumerate((-1.0, 1.0)):
                 for k in range(len(context)):
                     c = _depth_at(image, ax + side * context[k] * nx, ay + side * context[k] * ny)
                     if np.isfinite(c):
-                        near = min(near, c)
+                        first[s] = c
                         break
             for j in range(len(across)):
                 u, v = ax + across[j] * nx, ay + across[j] * ny
                 zz = _depth_at(image, u, v)
                 if np.isfinite(zz):
                     part[n], pixels[n, 0], pixels[n, 1], z[n] = p, u, v, zz
-                    weight[n] = _silhouette(zz, near, radius_px[p] * zz / fx, floor)
+                    sides[n] = first
+                    radius[n] = radius_px[p] * zz / fx
                     n += 1
     if np.isfinite(uv[0]).all():
         for du in (-half, 0.0, half):
@@ -162,9 +158,10 @@ def _frame_samples(uv, radius_px, along, across, half, context, image, fx, floor
                 zz = _depth_at(image, uv[0, 0] + du, uv[0, 1] + dv)
                 if np.isfinite(zz):
                     part[n], pixels[n, 0], pixels[n, 1], z[n] = 2, uv[0, 0] + du, uv[0, 1] + dv, zz
-                    weight[n] = 1.0
+                    radius[n] = 1.0  # no surroundings: weight 1 whatever the radius
                     n += 1
-    return part[:n], pixels[:n], z[:n], weight[:n]
+    weight = silhouette_weight(z[:n], sides[:n], radius[:n], floor)
+    return part[:n], pixels[:n], z[:n], weight
 
 
 @njit(cache=True)

@@ -21,11 +21,17 @@ class Solution:
     nfev: int
 
 
+def depth_cost(r: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Each depth residual's robust cost w log(1 + r²) (Cauchy's, times its silhouette weight);
+    its IRLS weight is w / (1 + r²)."""
+    return weight * np.log1p(r**2)
+
+
 def robust_cost(r: np.ndarray, weight: np.ndarray) -> float:
-    """½ [Σ w_i log(1 + r_i²) over the depth residuals (the first ``len(weight)``, w their
+    """½ [Σ :func:`depth_cost` over the depth residuals (the first ``len(weight)``, w their
     silhouette weights) + Σ r_i² over the rest]."""
     n = len(weight)
-    return 0.5 * float(np.sum(weight * np.log1p(r[:n] ** 2)) + np.sum(r[n:] ** 2))
+    return 0.5 * float(np.sum(depth_cost(r[:n], weight)) + np.sum(r[n:] ** 2))
 
 
 def solve_irls(
