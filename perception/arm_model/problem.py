@@ -15,6 +15,14 @@ from perception.arm_model.geometry import (
 from perception.arm_model.samples import DepthSamples
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 
+_Block = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""A piece of a sparse Jacobian: its rows, columns and values (COO)."""
+
+
+def _columns(frames: np.ndarray, joint: int) -> np.ndarray:
+    """The x, y, z columns of ``joint`` (0 shoulder, 1 elbow, 2 wrist) in ``frames``: (m, 3)."""
+    return 9 * frames[:, None] + 3 * joint + np.arange(3)[None]
+
 
 class ArmProblem:
     """Residuals of the arm model and their Jacobian, for :func:`solve_irls`; ``priors`` the
@@ -77,84 +85,89 @@ class ArmProblem:
         return np.concatenate([rz, r2d, rb, ra, rp])
 
     def jacobian(self, x: np.ndarray) -> scipy.sparse.csr_matrix:
-        """The residuals' Jacobian, assembled block by block (depth by local central
-        differences of the entry depth, the rest exactly)."""
+        """The residuals' Jacobian, assembled block by block in the residuals' order (depth by
+        local central differences of the entry depth, the rest exactly)."""
         J, c = self.unpack(x)
-        T, s = self.T, self.s
-        rows, cols, vals = [], [], []
-        col = lambda t, j: 9 * t[:, None] + 3 * j + np.arange(3)[None]  # noqa: E731
-        # depth
-        n = len(s.depth)
-        f = s.frame
+        T = self.T
+        blocks = self._depth_jacobian(J, c)
+        r0 = len(self.s.depth)
+        blocks += self._pixel_jacobian(J, r0)
+        r0 += 6 * T
+        blocks += self._bone_jacobian(J, r0)
+        r0 += 2 * T
+        if T > 2:
+            blocks += self._smoothness_jacobian(r0)
+            r0 += 9 * (T - 2)
+        blocks.append((r0 + np.arange(5), 9 * T + np.arange(5), 1.0 / self.prior[:, 1]))
+        r0 += 5
+        rows, cols, vals = (np.concatenate(part) for part in zip(*blocks, strict=True))
+        return scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r0, 9 * T + 5))
+
+    def _depth_jacobian(self, J: np.ndarray, c: np.ndarray) -> list[_Block]:
+        """d(depth residual)/d(joints, radius): the capsules' (7 columns per sample: both
+        joints and the segment's radius) and the hand sphere's (4: wrist and radius)."""
+        s, T, f = self.s, self.T, self.s.frame
+        blocks = []
         for part, (ja, jb, ci) in enumerate(((0, 1, 2), (1, 2, 3))):
             sel = np.flatnonzero(s.part == part)
             if not len(sel):
                 continue
             a, b = J[f[sel], ja], J[f[sel], jb]
-            r = np.full(len(sel), c[ci])
-            _, g = entry_depth_gradient(s.ray[sel], a, b, r)
-            g = g / self.sigma_z[sel, None]  # (m, 7)
+            _, g = entry_depth_gradient(s.ray[sel], a, b, np.full(len(sel), c[ci]))
             cc = np.concatenate(
-                [col(f[sel], ja), col(f[sel], jb), np.full((len(sel), 1), 9 * T + ci)], 1
+                [_columns(f[sel], ja), _columns(f[sel], jb), np.full((len(sel), 1), 9 * T + ci)],
+                1,
             )
-            rows.append(np.repeat(sel, 7))
-            cols.append(cc.ravel())
-            vals.append(g.ravel())
+            blocks.append((np.repeat(sel, 7), cc.ravel(), (g / self.sigma_z[sel, None]).ravel()))
         sel = np.flatnonzero(s.part == 2)
         if len(sel):
             _, g = sphere_entry_gradient(s.ray[sel], J[f[sel], 0], np.full(len(sel), c[4]))
-            g = g / self.sigma_z[sel, None]
-            cc = np.concatenate([col(f[sel], 0), np.full((len(sel), 1), 9 * T + 4)], 1)
-            rows.append(np.repeat(sel, 4))
-            cols.append(cc.ravel())
-            vals.append(g.ravel())
-        r0 = n
-        # 2D: u = cx + fx X/Z, v = cy + fy Y/Z
+            cc = np.concatenate([_columns(f[sel], 0), np.full((len(sel), 1), 9 * T + 4)], 1)
+            blocks.append((np.repeat(sel, 4), cc.ravel(), (g / self.sigma_z[sel, None]).ravel()))
+        return blocks
+
+    def _pixel_jacobian(self, J: np.ndarray, r0: int) -> list[_Block]:
+        """d(2D residual)/d(joint) of u = cx + fx X/Z, v = cy + fy Y/Z, weighted by the
+        keypoint's confidence / ``pixel_sigma``; rows from ``r0``."""
+        T = self.T
         X, Y, Z = J[..., 0], J[..., 1], J[..., 2]
         w = self.weight / self.settings.pixel_sigma  # (T, 3)
         t_idx, j_idx = np.meshgrid(np.arange(T), np.arange(3), indexing="ij")
         base = 9 * t_idx + 3 * j_idx  # (T, 3)
         ru = r0 + 2 * (3 * t_idx + j_idx)
-        for rr, cc, vv in (
-            (ru, base, w * self.fx / Z),
-            (ru, base + 2, -w * self.fx * X / Z**2),
-            (ru + 1, base + 1, w * self.fy / Z),
-            (ru + 1, base + 2, -w * self.fy * Y / Z**2),
-        ):
-            rows.append(rr.ravel())
-            cols.append(cc.ravel())
-            vals.append(vv.ravel())
-        r0 += 6 * T
-        # bones
+        return [
+            (rr.ravel(), cc.ravel(), vv.ravel())
+            for rr, cc, vv in (
+                (ru, base, w * self.fx / Z),
+                (ru, base + 2, -w * self.fx * X / Z**2),
+                (ru + 1, base + 1, w * self.fy / Z),
+                (ru + 1, base + 2, -w * self.fy * Y / Z**2),
+            )
+        ]
+
+    def _bone_jacobian(self, J: np.ndarray, r0: int) -> list[_Block]:
+        """d((|j_b − j_a| − L)/σ_L)/d(joints, L) for the upper arm and the forearm."""
+        T, sigma = self.T, self.settings.bone_sigma
         tt = np.arange(T)
+        blocks = []
         for k, (ja, jb, ci) in enumerate(((0, 1, 0), (1, 2, 1))):
             d = J[:, jb] - J[:, ja]
-            u = (
-                d
-                / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-                / self.settings.bone_sigma
-            )
+            u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9) / sigma
             rr = r0 + k * T + tt
-            rows += [np.repeat(rr, 3), np.repeat(rr, 3), rr]
-            cols += [col(tt, jb).ravel(), col(tt, ja).ravel(), np.full(T, 9 * T + ci)]
-            vals += [u.ravel(), -u.ravel(), np.full(T, -1.0 / self.settings.bone_sigma)]
-        r0 += 2 * T
-        # smoothness
-        if T > 2:
-            m = 9 * (T - 2)
-            rr = r0 + np.arange(m)
-            base = np.repeat(np.arange(T - 2), 9) * 9 + np.tile(np.arange(9), T - 2)
-            for offset, coef in ((0, 1.0), (9, -2.0), (18, 1.0)):
-                rows.append(rr)
-                cols.append(base + offset)
-                vals.append(np.full(m, coef / self.acc))
-            r0 += m
-        rows.append(r0 + np.arange(5))
-        cols.append(9 * T + np.arange(5))
-        vals.append(1.0 / self.prior[:, 1])
-        r0 += 5
-        rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-        return scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r0, 9 * T + 5))
+            blocks.append((np.repeat(rr, 3), _columns(tt, jb).ravel(), u.ravel()))
+            blocks.append((np.repeat(rr, 3), _columns(tt, ja).ravel(), -u.ravel()))
+            blocks.append((rr, np.full(T, 9 * T + ci), np.full(T, -1.0 / sigma)))
+        return blocks
+
+    def _smoothness_jacobian(self, r0: int) -> list[_Block]:
+        """d((x_{t} − 2 x_{t+1} + x_{t+2})/(σ_a Δt²))/dx: the constant second-difference band."""
+        m = 9 * (self.T - 2)
+        rr = r0 + np.arange(m)
+        base = np.repeat(np.arange(self.T - 2), 9) * 9 + np.tile(np.arange(9), self.T - 2)
+        return [
+            (rr, base + offset, np.full(m, coef / self.acc))
+            for offset, coef in ((0, 1.0), (9, -2.0), (18, 1.0))
+        ]
 
     @property
     def n_depth(self) -> int:

@@ -156,38 +156,16 @@ class PeopleTracker:
 
     def step(self, t: float, image: np.ndarray) -> dict[int, np.ndarray]:
         """The people of the RGB ``image`` at time ``t`` [s]: id → (25, 3) keypoints."""
-        s = self.settings
         active = self.active
         predicted = [k.predicted(t) for k in active]
         windows = [self.window(body) for body in predicted]
-        followed, just_missed = [], False
-        for track, window in zip(active, windows, strict=True):
-            found = self.finder.find_in(image, track.id, window, [])
-            if found is not None and seen(found).sum() >= s.min_keypoints:
-                followed.append(found)
-            else:  # seen last frame, missed now: most likely the detector's slip
-                just_missed |= track.t_seen >= self._t_last
-        searched = []
-        since = self._frame - self._last_search
-        recently_lost = any(k.lost and t - k.t_seen < RECENTLY_LOST for k in self.tracks)
-        missing = (len(followed) < len(active) or recently_lost) and since >= MISSING_SEARCH_EVERY
-        self._t_last = t
-        if self._last_search < 0 or since >= s.redetect_every or missing or just_missed:
-            new = self.finder.find_all(image, followed)
-            searched = [c for c in new if seen(c).sum() >= s.min_keypoints]
-            self._last_search = self._frame
-        self._frame += 1
+        followed, just_missed = self._follow(image, active, windows)
+        searched = self._search(t, image, followed, len(active), just_missed)
         candidates = self._merged(followed + searched)
         # only a whole-image search may bring someone new: a window's find that fits no one
         # is another person's limb or a drift of the window
         may_be_new = [any(c is n for n in searched) for c in candidates]
-        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV) if candidates else None
-        looks = [torso_descriptor(hsv, c) for c in candidates]
-        # a torso that overlaps someone else's holds their colours too: not a look to use
-        boxes = [bounding_box(c) for c in candidates]
-        for j in range(len(candidates)):
-            if any(_overlap(boxes[j], boxes[i]) > CROWDED for i in range(len(boxes)) if i != j):
-                looks[j] = None
+        looks = self._looks(image, candidates)
         only_for: list[int | None] = [None] * len(candidates)
         assigned = self._assign(active, predicted, candidates, looks, only_for)
         if self._second_look(image, active, windows, candidates, looks, only_for, assigned):
@@ -198,7 +176,7 @@ class PeopleTracker:
         # a person through the paint over them), not a newcomer
         taken = [candidates[j] for j in assigned.values()]
         for j in range(len(candidates)):
-            if near_any(candidates[j], taken, s.duplicate):
+            if near_any(candidates[j], taken, self.settings.duplicate):
                 may_be_new[j] = False
         left = [j for j in range(len(candidates)) if j not in assigned.values() and may_be_new[j]]
         assigned.update(self._reidentified(t, left, candidates, looks))
@@ -211,6 +189,57 @@ class PeopleTracker:
         by_id = {k.id: k for k in self.tracks}
         for tid, j in assigned.items():
             self._update(by_id[tid], t, candidates[j], looks[j])
+        self._retire(t, active, assigned)
+        return {tid: candidates[j] for tid, j in sorted(assigned.items())}
+
+    def _follow(
+        self, image: np.ndarray, active: list[Track], windows: list
+    ) -> tuple[list[np.ndarray], bool]:
+        """Each active track's find in its predicted window; whether one seen last frame was
+        missed now (most likely the detector's slip: worth a whole-image search)."""
+        followed, just_missed = [], False
+        for track, window in zip(active, windows, strict=True):
+            found = self.finder.find_in(image, track.id, window, [])
+            if found is not None and seen(found).sum() >= self.settings.min_keypoints:
+                followed.append(found)
+            else:
+                just_missed |= track.t_seen >= self._t_last
+        return followed, just_missed
+
+    def _search(
+        self, t: float, image: np.ndarray, followed: list, n_active: int, just_missed: bool
+    ) -> list[np.ndarray]:
+        """The whole-image search's finds, when one is due: first frame, every
+        ``redetect_every`` frames, someone missing or recently lost, or a slip just now."""
+        s = self.settings
+        searched = []
+        since = self._frame - self._last_search
+        recently_lost = any(k.lost and t - k.t_seen < RECENTLY_LOST for k in self.tracks)
+        missing = (len(followed) < n_active or recently_lost) and since >= MISSING_SEARCH_EVERY
+        self._t_last = t
+        if self._last_search < 0 or since >= s.redetect_every or missing or just_missed:
+            new = self.finder.find_all(image, followed)
+            searched = [c for c in new if seen(c).sum() >= s.min_keypoints]
+            self._last_search = self._frame
+        self._frame += 1
+        return searched
+
+    @staticmethod
+    def _looks(image: np.ndarray, candidates: list[np.ndarray]) -> list:
+        """Each candidate's torso descriptor; None where its box overlaps another's by more
+        than ``CROWDED`` (that torso holds the other's colours too: not a look to use)."""
+        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV) if candidates else None
+        looks = [torso_descriptor(hsv, c) for c in candidates]
+        boxes = [bounding_box(c) for c in candidates]
+        for j in range(len(candidates)):
+            if any(_overlap(boxes[j], boxes[i]) > CROWDED for i in range(len(boxes)) if i != j):
+                looks[j] = None
+        return looks
+
+    def _retire(self, t: float, active: list[Track], assigned: dict[int, int]) -> None:
+        """Lose the tracks unseen for ``coast_time``, promote the young, and keep at most
+        ``max_followed`` (the most persistent) followed; ``assigned`` loses the dropped."""
+        s = self.settings
         for track in active:
             if track.id not in assigned and t - track.t_seen > s.coast_time:
                 self._lose(track)
@@ -220,7 +249,6 @@ class PeopleTracker:
             for track in ranked[s.max_followed :]:
                 self._lose(track)
                 assigned.pop(track.id, None)
-        return {tid: candidates[j] for tid, j in sorted(assigned.items())}
 
     def _look_behind(self, image, key, window, others, too_close) -> np.ndarray | None:
         """The find in ``window`` for ``key`` with the people of ``others`` overlapping it
