@@ -20,12 +20,15 @@ All of them are estimated together, over every frame, by minimising
   ρ is Cauchy's robust loss: a reading the model cannot explain — the forearm in front of its
   own wrist, a torso in front of an elbow, the other person, the background beside a thin limb
   — costs a bounded amount instead of pulling the joint (occlusion is what the residuals say,
-  not a rule). σ_z grows with depth squared (structured-light and stereo sensors). w_i is
-  how likely the reading is of the limb at all, from its silhouette
-  (:func:`silhouette_weight`): a limb stands in front of what is behind it, so a reading
-  continuous with the surface beside the limb is of something wider — the torso the arm
-  is hidden behind — and counts little, where Cauchy's loss alone would still pull the limb
-  onto it.
+  not a rule). σ_z grows with depth squared (structured-light and stereo sensors). For a
+  reading in front of the model's surface, w_i is how likely it is of the limb at all, from
+  its silhouette (:func:`silhouette_weight`): a limb stands in front of what is behind it,
+  so a reading on a surface with no edge a limb's width apart (:func:`surroundings`), or
+  continuous with what is past its edge, is of something wider — the torso the arm is
+  hidden behind — and counts little, where Cauchy's loss alone would still pull the limb
+  onto it. A reading *behind* the model's surface counts fully (w_i = 1,
+  :func:`depth_weight`): the ray went on through where the model puts the limb, which no
+  occluder explains — what keeps an arm hidden behind its own torso behind it.
 * **2D** — each joint projects onto its detected keypoint (σ_px, weighted by the detector's
   confidence c); a missing keypoint has no term.
 * **bones** — the segment lengths are constants of the person (σ_L: how much a joint
@@ -57,10 +60,12 @@ from perception.arm_model.samples import (
     sample_depths,
     silhouette_weight,
     surface_lift,
+    surroundings,
 )
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.solver import (
     BANDWIDTH,
+    depth_weight,
     robust_cost,
     solve_banded_spd,
     solve_bordered_banded,
@@ -76,6 +81,7 @@ __all__ = [
     "ArmProblem",
     "ArmRecording",
     "DepthSamples",
+    "depth_weight",
     "entry_depth",
     "entry_depth_gradient",
     "fit_arm",
@@ -89,4 +95,5 @@ __all__ = [
     "sphere_entry_depth",
     "sphere_entry_gradient",
     "surface_lift",
+    "surroundings",
 ]

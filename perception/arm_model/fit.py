@@ -138,12 +138,14 @@ RAY_SEARCH = np.arange(-0.10, 0.40001, 0.01)
 def search_along_rays(
     problem: ArmProblem, J0: np.ndarray, c: np.ndarray, passes: int = 2
 ) -> np.ndarray:
-    """A start for the fit that the nearest local minimum cannot trap: in every frame at once,
-    each joint in turn is put at the depth along its keypoint's ray (:data:`RAY_SEARCH` around
-    its first lift) that minimises the frame's own robust cost — the depth samples of the
-    segments it ends (and the shoulder's sphere), the bone lengths to its neighbours — with
-    the other joints held. An elbow read on the torso in front of it, a wrist read on its own
-    forearm, start where the arm's surfaces and bones agree instead of on the occluder."""
+    """A start for the fit that the nearest local minimum cannot trap: each joint in turn is
+    put, in every frame, at a depth along its keypoint's ray (:data:`RAY_SEARCH` around its
+    first lift) — the path through the frames (:func:`smoothest_path`) that minimises each
+    frame's own robust cost (the depth samples of the segments the joint ends, and the
+    shoulder's sphere; the bone lengths to its neighbours; the other joints held) plus its
+    moves between frames. An elbow read on the torso in front of it, a wrist read on its own
+    forearm, start where the arm's surfaces and bones agree instead of on the occluder, and
+    a joint whose two roots cost about the same does not flip between them."""
     s, T, K = problem.s, problem.T, len(RAY_SEARCH)
     J = J0.copy()
     kp = problem.k
@@ -188,9 +190,31 @@ def search_along_rays(
                 ).reshape(len(sel), K)
                 r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
                 np.add.at(cost, f, depth_cost(r, s.weight[sel, None]))
-            best = cand[np.arange(T), np.argmin(cost, axis=1)]
+            path = smoothest_path(cost, cand, problem.settings.search_speed_sigma * problem.dt)
+            best = cand[np.arange(T), path]
             J[:, j] = np.where(seen[:, j, None], best, J[:, j])
     return J
+
+
+def smoothest_path(cost: np.ndarray, candidates: np.ndarray, step_sigma: float) -> np.ndarray:
+    """The candidate of every frame (T,) that minimises Σ_t cost[t, k_t] + Σ_t (|p_{t+1} −
+    p_t| / σ)², p_t = ``candidates``[t, k_t] (T, K, 3) [m], σ = ``step_sigma`` [m] the
+    expected move between frames — by dynamic programming (Viterbi) over the K candidates: a
+    frame's own best depth that would make the joint jump and jump back is not taken."""
+    T, K = cost.shape
+    back = np.zeros((T, K), dtype=np.int64)
+    total = cost[0].copy()
+    columns = np.arange(K)
+    for t in range(1, T):
+        step = np.linalg.norm(candidates[t - 1][:, None] - candidates[t][None], axis=-1)
+        through = total[:, None] + (step / step_sigma) ** 2  # (from, to)
+        back[t] = np.argmin(through, axis=0)
+        total = through[back[t], columns] + cost[t]
+    path = np.empty(T, dtype=np.int64)
+    path[-1] = int(np.argmin(total))
+    for t in range(T - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return path
 
 
 def fit_arm(

@@ -46,6 +46,7 @@ class ArmProblem:
         seen = np.isfinite(keypoints[:, :, :2]).all(-1)  # (T, 3)
         self.seen = seen
         self.weight = np.sqrt(np.where(seen, np.clip(np.nan_to_num(keypoints[:, :, 2]), 0, 1), 0))
+        self.dt = dt
         self.acc = settings.acceleration_sigma * dt**2
         self.prior = np.array([priors[n] for n in CONSTANTS])  # (5, 2)
 

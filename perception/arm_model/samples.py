@@ -48,9 +48,9 @@ def silhouette_weight(
 ) -> np.ndarray:
     r"""How likely a reading z on a limb is of the limb itself, from what surrounds it:
     w = f + (1 − f) clip((min(z_left, z_right) − z) / r, 0, 1), z_left/right (``context``
-    (N, 2)) the nearest readings outside the limb on either side (NaN: none found — nothing
-    within the sensor's reach, as deep as a reading can be), r the limb's radius [m], f the
-    ``floor``. A limb is a solid in front of what is behind it: its silhouette is a step
+    (N, 2)) the readings past the limb's edges on either side (:func:`surroundings`; NaN:
+    none — nothing within the sensor's reach, as deep as a reading can be), r the limb's
+    radius [m], f the ``floor``. A limb is a solid in front of what is behind it: its silhouette is a step
     back on both sides. A reading continuous with a side's surroundings is of a surface wider
     than the limb — a torso, the saw, the other person in front of it — and says little of
     where the limb is behind it: only ``floor``, the chance that it is the limb's own
@@ -88,7 +88,8 @@ def sample_depths(
             np.asarray(settings.along, float),
             np.asarray(settings.across_radii, float),
             float(settings.shoulder_samples_px),
-            np.asarray(settings.context_radii, float),
+            float(settings.edge_step),
+            float(settings.limb_width),
             depths[t],
             fx,
             settings.continuous_weight,
@@ -114,12 +115,66 @@ def _depth_at(image: np.ndarray, u: float, v: float) -> float:
 
 
 @njit(cache=True)
-def _frame_samples(uv, radius_px, along, across, half, context, image, fx, floor):
+def surroundings(
+    image: np.ndarray,
+    u: float,
+    v: float,
+    nx: float,
+    ny: float,
+    radius_px: float,
+    fx: float,
+    edge_step: float,
+    limb_width: float,
+) -> np.ndarray:
+    """What a limb seen at pixel (u, v) stands in front of, either side (2,) [m]: the
+    surface the pixel's reading z₀ is on ends, walking out pixel by pixel along ∓(nx, ny)
+    (the normal, ``radius_px`` long), at the first reading more than ``edge_step`` radii
+    behind z₀ (r = radius_px z₀ / fx; holes are walked over); past it, the deepest reading
+    within a radius. A side whose walk leaves the image's readings for good is NaN (as deep
+    as can be). Where that surface is wider than ``limb_width`` radii edge to edge, or a side
+    has no edge within that width, the surface is wider than a limb — a torso, the other
+    person — and both sides are z₀ (continuous). Found from the depth alone, the edges do not
+    depend on where across the limb the detector put its keypoints."""
+    out = np.full(2, np.nan)
+    z0 = _depth_at(image, u, v)
+    if not np.isfinite(z0):
+        return out
+    ux, uy = nx / radius_px, ny / radius_px
+    step = edge_step * radius_px * z0 / fx
+    reach = int(np.ceil(limb_width * radius_px))
+    edge = np.zeros(2)
+    for s in range(2):
+        side = -1.0 if s == 0 else 1.0
+        hole_from = 0
+        for k in range(1, reach + 1):
+            z = _depth_at(image, u + side * k * ux, v + side * k * uy)
+            if not np.isfinite(z):
+                hole_from = k if hole_from == 0 else hole_from
+                continue
+            hole_from = 0
+            if z - z0 > step:
+                edge[s] = k
+                for kk in range(k + 1, k + int(np.ceil(radius_px)) + 1):
+                    zz = _depth_at(image, u + side * kk * ux, v + side * kk * uy)
+                    if np.isfinite(zz) and zz > z:
+                        z = zz
+                out[s] = z
+                break
+        if edge[s] == 0 and hole_from > 0:
+            edge[s] = hole_from  # no reading from there on: as deep as can be (NaN)
+    if edge[0] == 0 or edge[1] == 0 or edge[0] + edge[1] > limb_width * radius_px:
+        out[:] = z0
+    return out
+
+
+@njit(cache=True)
+def _frame_samples(uv, radius_px, along, across, half, edge_step, limb_width, image, fx, floor):
     """One frame's samples (part (N,), pixels (N, 2), z (N,), weight (N,)), readings only:
     along each detected segment (parts 0, 1) at ``along`` fractions and ``across`` radii
-    (``radius_px`` (2,) [px]) either side, weighted by their surroundings (the first reading
-    at the ``context`` radii either side of the axis, :func:`silhouette_weight`); and a 3×3
-    grid of spacing ``half`` [px] around the shoulder (part 2: no surroundings, weight 1)."""
+    (``radius_px`` (2,) [px]) either side, weighted by their surroundings (past the edges of
+    the surface the axis point is on, :func:`surroundings`, :func:`silhouette_weight`); and
+    a 3×3 grid of spacing ``half`` [px] around the shoulder (part 2: no surroundings,
+    weight 1)."""
     n_max = 2 * len(along) * len(across) + 9
     part = np.empty(n_max, np.int64)
     pixels = np.empty((n_max, 2))
@@ -137,19 +192,14 @@ def _frame_samples(uv, radius_px, along, across, half, context, image, fx, floor
         nx, ny = -dy / length * radius_px[p], dx / length * radius_px[p]
         for i in range(len(along)):
             ax, ay = uv[p, 0] + along[i] * dx, uv[p, 1] + along[i] * dy
-            first = np.full(2, np.nan)  # each side's first reading outward
-            for s, side in enumerate((-1.0, 1.0)):
-                for k in range(len(context)):
-                    c = _depth_at(image, ax + side * context[k] * nx, ay + side * context[k] * ny)
-                    if np.isfinite(c):
-                        first[s] = c
-                        break
             for j in range(len(across)):
                 u, v = ax + across[j] * nx, ay + across[j] * ny
                 zz = _depth_at(image, u, v)
                 if np.isfinite(zz):
                     part[n], pixels[n, 0], pixels[n, 1], z[n] = p, u, v, zz
-                    sides[n] = first
+                    sides[n] = surroundings(
+                        image, u, v, nx, ny, radius_px[p], fx, edge_step, limb_width
+                    )
                     radius[n] = radius_px[p] * zz / fx
                     n += 1
     if np.isfinite(uv[0]).all():

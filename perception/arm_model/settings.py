@@ -22,16 +22,33 @@ class ArmFitSettings:
     # the same on the Kinect, a little better on drawn bodies whose bones are exactly rigid
     bone_sigma: float = 0.01
     acceleration_sigma: float = 15.0  # σ_a [m/s²]
+    # σ_v [m/s]: how fast a joint is expected to move from frame to frame in the search for
+    # the fit's start (:func:`perception.arm_model.fit.smoothest_path`; a fast arm: 2 m/s)
+    # (measured: 1, 2 and 4 m/s the same to 0.3 cm on the drawn and real recordings; each
+    # frame on its own, a real Kinect push's start jumped between the forearm's two roots
+    # and left one frame's forearm 8 cm long, its length sd 2.2 cm against the Kinect's 1.4)
+    search_speed_sigma: float = 2.0
     along: tuple[float, ...] = (0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85)  # sample fractions
     across_radii: tuple[float, ...] = (-0.6, 0.0, 0.6)  # sample offsets across, in radii
     shoulder_samples_px: float = 2.0  # half-size of the shoulder's sample square [px]
-    # the limb's surroundings are read at these radii from its axis, either side, the
-    # nearest to the limb that has a reading (the silhouette contrast: :func:`silhouette_weight`)
-    context_radii: tuple[float, ...] = (2.0, 3.0, 4.0, 6.0)
+    # the limb's surroundings (:func:`perception.arm_model.samples.surroundings`): walking
+    # out across the limb from a sample either side, the first reading more than
+    # ``edge_step`` radii behind the sample's is past the edge of the surface it is on (a
+    # limb's silhouette steps back by at least its radius); a surface wider than
+    # ``limb_width`` radii between its edges is not a limb (2 diameters: a hand, a sleeve;
+    # a torso is 6–9). Measured on the
+    # drawn sawing (seeds 1–5), median elbow error: edge_step 0.5 up to 2.6 cm (1.0: ≤ 1.3);
+    # limb_width 6 lets torsos count as limbs (up to 2.7 cm), 3 is as 4 on the drawn bodies
+    # but takes a real Kinect wrist (a raised hand wider than 3 forearm radii) from 4.6 to
+    # 6.4 cm; the other Kinect recordings move by ≤ 0.6 cm across all of these
+    edge_step: float = 1.0
+    limb_width: float = 4.0
     # the weight of a reading continuous with its surroundings (:func:`silhouette_weight`).
-    # Measured: 0 keeps the drawn sawing's limbs hidden behind their own torso off it
-    # (seeds 1–5: wrist p95 1.9–7 cm, 3–24 at 0.25) but takes the depth from a real Kinect's
-    # arms hanging beside the chest (wrists 4–9 cm, 2.2–5.6 at 0.1)
+    # Measured (drawn sawing seeds 1–5; the 12 real Kinect recordings, median per recording):
+    # 0.1 — drawn elbows 0.5–1.3 cm median, p95 ≤ 2.6, wrists p95 1.8–7.4, Kinect wrists
+    # 2.3–5.9 cm; 0 — drawn elbows 0.7–1.5 but wrists p95 up to 16 cm, Kinect wrists up to
+    # 8.7 (arms hanging beside the chest lose their depth); 0.25 — drawn elbows up to 2.3 cm
+    # (torso readings pull them), Kinect wrists 2.3–5.9
     continuous_weight: float = 0.1
     inlier_sigmas: float = 3.0  # a sample the model explains is within this many σ_z
     # [m] the fit has converged when a step moves no joint coordinate by more than this.

@@ -21,10 +21,28 @@ class Solution:
     nfev: int
 
 
+def depth_weight(r: np.ndarray, silhouette: np.ndarray) -> np.ndarray:
+    """How much a depth residual r = (ẑ − z)/σ_z counts: a reading in front of the model's
+    surface (r > 0) may be of something between the camera and the limb — it counts its
+    silhouette weight (:func:`perception.arm_model.samples.silhouette_weight`); a reading
+    behind it (r < 0) says the ray went on through where the model puts the limb, which no
+    occluder explains — it counts fully. (Measured on the drawn sawing, seeds 1–5: the
+    silhouette weight both ways left the elbows of arms half behind their own torso 1.8–2.9 cm
+    off, pulled onto it, and wrists hidden behind it on the near root, p95 up to 9.3 cm;
+    counting readings behind fully, 1.0–1.6 and 2.2–9.1 cm; half, 1.2–2.2 cm elbows.)"""
+    return np.where(r < 0.0, 1.0, silhouette)
+
+
 def depth_cost(r: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """Each depth residual's robust cost w log(1 + r²) (Cauchy's, times its silhouette weight);
-    its IRLS weight is w / (1 + r²)."""
-    return weight * np.log1p(r**2)
+    """Each depth residual's robust cost w log(1 + r²) (Cauchy's, times its
+    :func:`depth_weight` w from the silhouette weight ``weight``); its IRLS weight is
+    w / (1 + r²)."""
+    return depth_weight(r, weight) * np.log1p(r**2)
+
+
+def irls_weight(r: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """The IRLS weight of each depth residual under :func:`depth_cost`: w / (1 + r²)."""
+    return depth_weight(r, weight) / (1.0 + r**2)
 
 
 def robust_cost(r: np.ndarray, weight: np.ndarray) -> float:
@@ -44,7 +62,7 @@ def solve_irls(
     step_tol: float = 0.0,
 ):
     """Levenberg–Marquardt on iteratively reweighted least squares: each step weighs the depth
-    residuals by w_i / (1 + r²) (Cauchy's, times the silhouette weight) and solves the
+    residuals by :func:`irls_weight` (Cauchy's, times :func:`depth_weight`) and solves the
     damped normal equations (A + λ diag A) δ = −g (:func:`solve_bordered_banded`); λ follows
     the gain ratio ϱ of the cost's actual to its predicted decrease (Nielsen's rule:
     λ ← λ max(1/3, 1 − (2ϱ − 1)³) on success, λ ← νλ, ν ← 2ν on failure). Stops when a step
@@ -58,7 +76,7 @@ def solve_irls(
     jac = problem.jacobian(x)
     for _ in range(max_iter):
         w = np.ones(len(r))
-        w[:n] = v / (1.0 + r[:n] ** 2)
+        w[:n] = irls_weight(r[:n], v)
         sw = scipy.sparse.diags(np.sqrt(w))
         Jw = sw @ jac
         A = (Jw.T @ Jw).tocsc()
@@ -90,7 +108,7 @@ def solve_irls(
         if decrease < tol or moved <= step_tol:
             break
     w = np.ones(len(r))
-    w[:n] = v / (1.0 + r[:n] ** 2)
+    w[:n] = irls_weight(r[:n], v)
     return Solution(x, r, scipy.sparse.diags(np.sqrt(w)) @ jac, cost, nfev)
 
 

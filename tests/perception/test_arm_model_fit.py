@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from perception.arm_model import (
@@ -16,10 +16,14 @@ from perception.arm_model import (
     ArmRecording,
     DepthSamples,
     entry_depth,
+    depth_weight,
     sample_depths,
     silhouette_weight,
     solve_banded_spd,
+    surroundings,
 )
+from perception.arm_model.fit import smoothest_path
+from perception.arm_model.solver import depth_cost, irls_weight
 from perception.synthetic_recording import _capsule_depth
 
 INTR = (300.0, 300.0, 160.0, 120.0)  # a 320×240 depth camera (Kinect v1 class)
@@ -172,6 +176,126 @@ def test_the_silhouette_weight_is_the_step_back_to_the_nearer_side():
     np.testing.assert_allclose(got, [1.0, floor, 1.0, floor + (1 - floor) * 0.5, 0.55])
 
 
+def strip_scene(rng, radius_px: float, width_radii: float, behind: float | None, fx: float):
+    """A depth image of a straight surface ``width_radii`` radii wide (a limb: 2) at 1.5–3.5 m
+    across the image in a drawn direction, in front of a plane ``behind`` radii deeper (None:
+    no reading there, as a sensor with the background removed); returns the image, a pixel on
+    the surface's axis, the unit normal across it and the surface's depth."""
+    size = (240, 320)
+    z = rng.uniform(1.5, 3.5)
+    behind = None if behind is None else behind * radius_px * z / fx
+    angle = rng.uniform(0, np.pi)
+    normal = np.array([-np.sin(angle), np.cos(angle)])
+    centre = np.array([rng.uniform(120, 200), rng.uniform(90, 150)])
+    v, u = np.mgrid[0 : size[0], 0 : size[1]].astype(float)
+    across = (u - centre[0]) * normal[0] + (v - centre[1]) * normal[1]
+    image = np.full(size, np.nan if behind is None else z + behind)
+    on = np.abs(across) <= 0.5 * width_radii * radius_px
+    image[on] = z + 0.002 * rng.normal(size=on.sum())
+    return image, centre, normal, z
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    radius_px=st.floats(3.0, 12.0),
+    offset=st.floats(-0.9, 0.9),
+    behind=st.one_of(st.none(), st.floats(1.2, 30.0)),
+)
+def test_the_surroundings_of_a_limb_are_past_its_edges_wherever_the_sample_is(
+    seed, radius_px, offset, behind
+):
+    """A limb 2 radii wide in front of a plane by more than its radius (a limb touching a
+    surface is a diameter in front of it) or of nothing: from any sample across it —
+    a keypoint off the limb's axis by up to 0.9 radii — both sides are what is past its edges
+    (the plane, NaN for no reading), and its silhouette weight is 1; a surface 8 radii wide
+    (a torso) under the same sample is continuous (weight the floor)."""
+    assume(abs(offset) * radius_px + 0.75 <= radius_px)  # the sample's pixel is on the limb
+    rng = np.random.default_rng(seed)
+    fx, floor = 300.0, 0.1
+    image, centre, normal, z = strip_scene(rng, radius_px, 2.0, behind, fx)
+    nx, ny = radius_px * normal
+    u, v = centre + offset * radius_px * normal
+    sides = surroundings(image, u, v, nx, ny, radius_px, fx, 1.0, 4.0)
+    if behind is None:
+        assert np.isnan(sides).all()
+    else:
+        np.testing.assert_allclose(sides, z + behind * radius_px * z / fx, rtol=1e-9)
+    r = radius_px * z / fx
+    reading = image[int(np.rint(v)), int(np.rint(u))]
+    assert silhouette_weight(np.array([reading]), sides[None], np.array([r]), floor)[0] == 1.0
+    wide, centre, normal, z = strip_scene(rng, radius_px, 8.0, behind, fx)
+    u, v = centre + offset * radius_px * normal
+    sides = surroundings(wide, u, v, *(radius_px * normal), radius_px, fx, 1.0, 4.0)
+    reading = wide[int(np.rint(v)), int(np.rint(u))]
+    assert sides[0] == sides[1] == reading
+    assert silhouette_weight(np.array([reading]), sides[None], np.array([r]), floor)[0] == floor
+
+
+def test_a_curved_surface_without_an_edge_is_not_a_limb():
+    """A torso-like cylinder of radius R seen face on (no step anywhere across it, only its
+    curvature): a sample on it, where a limb of radius r ≤ R/3 hidden behind it would be, is
+    continuous with it even where its curvature carries it r deeper within 2 limb radii."""
+    fx, z, R = 300.0, 2.5, 0.16
+    v, u = np.mgrid[0:240, 0:320].astype(float)
+    x = (u - 160.0) * z / fx
+    image = np.where(np.abs(x) < R, z + R - np.sqrt(np.maximum(R**2 - x**2, 0.0)), np.nan)
+    for r in (0.03, 0.045, 0.053):
+        radius_px = r * fx / z
+        for offset in (-0.1, 0.0, 0.05, 0.1):  # metres from the cylinder's front line
+            u0 = 160.0 + offset * fx / z
+            sides = surroundings(image, u0, 120.0, radius_px, 0.0, radius_px, fx, 1.0, 4.0)
+            reading = image[120, int(np.rint(u0))]
+            w = silhouette_weight(np.array([reading]), sides[None], np.array([r]), 0.1)[0]
+            assert w == pytest.approx(0.1), (r, offset, sides, reading)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    r=st.lists(st.floats(-30.0, 30.0), min_size=1, max_size=20),
+    weight=st.floats(0.0, 1.0),
+)
+def test_a_reading_behind_the_model_counts_fully_one_in_front_its_silhouette_weight(r, weight):
+    """r = (ẑ − z)/σ: a reading in front of the model's surface (r > 0) may be an occluder's
+    and counts the silhouette weight; one behind it (r < 0) contradicts the limb being there
+    and counts fully — in the cost and in the IRLS weights alike (their ratio is Cauchy's
+    ψ(r)/r = 2/(1 + r²) times ½ the cost's derivative)."""
+    r = np.array(r)
+    w = np.full(len(r), weight)
+    expected = np.where(r < 0, 1.0, weight)
+    np.testing.assert_array_equal(depth_weight(r, w), expected)
+    np.testing.assert_allclose(depth_cost(r, w), expected * np.log1p(r**2), rtol=1e-12)
+    np.testing.assert_allclose(irls_weight(r, w), expected / (1 + r**2), rtol=1e-12)
+    h = 1e-7 * np.maximum(np.abs(r), 1.0)  # central differences, on r's side of 0 unless r ≈ 0
+    slope = (depth_cost(r + h, w) - depth_cost(r - h, w)) / (2 * h)
+    np.testing.assert_allclose(0.5 * slope, irls_weight(r, w) * r, rtol=1e-5, atol=1e-7)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    T=st.integers(1, 5),
+    K=st.integers(1, 4),
+    sigma=st.floats(0.01, 1.0),
+)
+def test_the_smoothest_path_is_the_best_of_all_paths(seed, T, K, sigma):
+    """Viterbi's path costs what the cheapest of all K^T paths does, checked exhaustively."""
+    import itertools
+
+    rng = np.random.default_rng(seed)
+    cost = rng.uniform(0, 5, (T, K))
+    candidates = rng.normal(size=(T, K, 3)) * 0.3
+
+    def total(path) -> float:
+        points = candidates[np.arange(T), list(path)]
+        steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        return float(cost[np.arange(T), list(path)].sum() + np.sum((steps / sigma) ** 2))
+
+    best = min(total(p) for p in itertools.product(range(K), repeat=T))
+    path = smoothest_path(cost, candidates, sigma)
+    assert total(path) == pytest.approx(best, rel=1e-12, abs=1e-12)
+
+
 def board_depth(joints, radii, rng, board: bool) -> np.ndarray:
     """:func:`sensor_depth` of the arm in front of a wall, with (``board``) a board 40 cm
     wide 12 cm in front of the forearm's middle, hiding it — a torso the arm is behind."""
@@ -188,12 +312,13 @@ def board_depth(joints, radii, rng, board: bool) -> np.ndarray:
 @given(seed=st.integers(0, 2**31 - 1))
 def test_a_forearm_behind_a_wide_surface_is_not_pulled_onto_it(seed):
     """The forearm hidden behind a board wider than itself for a third of the frames: its
-    samples lose their weight (they are continuous with the board beside the limb) and the
-    elbow and wrist stay near where the visible frames, the bones and smooth motion put them
-    — within 10 cm median through a second hidden, short of the board 12 cm in front
-    (measured on 27 draws: elbows 1.4–8.4 cm; Cauchy's loss alone, every sample weighted 1,
-    put them 15–22 cm off) — and the visible frames' joints within 1.5 cm median, as
-    without the board."""
+    samples lose their weight (the board has no edge a limb's width apart) and the elbow and
+    wrist stay near where the visible frames, the bones and smooth motion put them — within
+    6 cm median through a second hidden, short of the board 12 cm in front (measured on 20
+    draws: elbows 1.4–4.0 cm, wrists 1.4–4.7; with the surroundings read at fixed radii from
+    the keypoints and readings behind the model weighted as those in front, 27 draws: up to
+    8.4 cm; Cauchy's loss alone, every sample weighted 1: 15–22 cm) — and the visible frames'
+    joints within 1.5 cm median, as without the board."""
     rng = np.random.default_rng(seed)
     T, dt = 90, 1 / 30
     joints, (_, _, r_u, r_f) = drawn_arm(rng, T, dt)
@@ -212,7 +337,7 @@ def test_a_forearm_behind_a_wide_surface_is_not_pulled_onto_it(seed):
     assert np.median(fore(hidden)) <= 0.2 < np.median(fore(~hidden))
     fit = recording.fit(dt)
     err = np.linalg.norm(fit.joints - joints, axis=2)
-    assert (np.median(err[hidden], axis=0) < 0.10).all(), np.median(err[hidden], axis=0)
+    assert (np.median(err[hidden], axis=0) < 0.06).all(), np.median(err[hidden], axis=0)
     assert np.median(err[~hidden]) < 0.015, np.median(err[~hidden], axis=0)
 
 
