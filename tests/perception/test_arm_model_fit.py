@@ -15,8 +15,8 @@ from perception.arm_model import (
     ArmProblem,
     ArmRecording,
     DepthSamples,
-    entry_depth,
     depth_weight,
+    entry_depth,
     sample_depths,
     silhouette_weight,
     solve_banded_spd,
@@ -237,7 +237,7 @@ def test_a_curved_surface_without_an_edge_is_not_a_limb():
     curvature): a sample on it, where a limb of radius r ≤ R/3 hidden behind it would be, is
     continuous with it even where its curvature carries it r deeper within 2 limb radii."""
     fx, z, R = 300.0, 2.5, 0.16
-    v, u = np.mgrid[0:240, 0:320].astype(float)
+    u = np.broadcast_to(np.arange(320.0), (240, 320))
     x = (u - 160.0) * z / fx
     image = np.where(np.abs(x) < R, z + R - np.sqrt(np.maximum(R**2 - x**2, 0.0)), np.nan)
     for r in (0.03, 0.045, 0.053):
