@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from perception.arm_model.geometry import entry_depth, sphere_entry_depth
 from perception.arm_model.problem import ArmProblem
@@ -196,6 +197,7 @@ def search_along_rays(
     return J
 
 
+@njit(cache=True)
 def smoothest_path(cost: np.ndarray, candidates: np.ndarray, step_sigma: float) -> np.ndarray:
     """The candidate of every frame (T,) that minimises Σ_t cost[t, k_t] + Σ_t (|p_{t+1} −
     p_t| / σ)², p_t = ``candidates``[t, k_t] (T, K, 3) [m], σ = ``step_sigma`` [m] the
@@ -204,12 +206,18 @@ def smoothest_path(cost: np.ndarray, candidates: np.ndarray, step_sigma: float) 
     T, K = cost.shape
     back = np.zeros((T, K), dtype=np.int64)
     total = cost[0].copy()
-    columns = np.arange(K)
     for t in range(1, T):
-        step = np.linalg.norm(candidates[t - 1][:, None] - candidates[t][None], axis=-1)
-        through = total[:, None] + (step / step_sigma) ** 2  # (from, to)
-        back[t] = np.argmin(through, axis=0)
-        total = through[back[t], columns] + cost[t]
+        new = np.empty(K)
+        for b in range(K):
+            best, arg = np.inf, 0
+            for a in range(K):
+                d = candidates[t - 1, a] - candidates[t, b]
+                c = total[a] + (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / step_sigma**2
+                if c < best:
+                    best, arg = c, a
+            back[t, b] = arg
+            new[b] = best + cost[t, b]
+        total = new
     path = np.empty(T, dtype=np.int64)
     path[-1] = int(np.argmin(total))
     for t in range(T - 1, 0, -1):
