@@ -206,13 +206,17 @@ def smoothest_path(cost: np.ndarray, candidates: np.ndarray, step_sigma: float) 
     T, K = cost.shape
     back = np.zeros((T, K), dtype=np.int64)
     total = cost[0].copy()
+    inverse = 1.0 / step_sigma**2
     for t in range(1, T):
         new = np.empty(K)
         for b in range(K):
             best, arg = np.inf, 0
+            bx, by, bz = candidates[t, b, 0], candidates[t, b, 1], candidates[t, b, 2]
             for a in range(K):
-                d = candidates[t - 1, a] - candidates[t, b]
-                c = total[a] + (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / step_sigma**2
+                dx = candidates[t - 1, a, 0] - bx
+                dy = candidates[t - 1, a, 1] - by
+                dz = candidates[t - 1, a, 2] - bz
+                c = total[a] + (dx * dx + dy * dy + dz * dz) * inverse
                 if c < best:
                     best, arg = c, a
             back[t, b] = arg
