@@ -460,12 +460,18 @@ def test_task_frame_estimated_from_the_saw_line_without_camera_pose(recording, t
     tracks, report = extract_recording(copy, progress=False)
     assert report.frame == "estimated" and "saw line" in report.summary()
     reference, _, _ = extracted
-    # same geometry up to the frame: segment lengths agree, y runs from A to B
+    # same geometry up to the frame: segment lengths agree, y runs from A to B — to 1 mm: a
+    # wrist hidden in its frame is put on its saw plane, whose normal is horizontal, and
+    # without a camera pose the optical −y is taken for up (this camera is pitched 4.8°;
+    # measured: B's hidden wrists 0.24 mm apart, every other joint to 1e-9)
     for name in ("A", "B"):
         a, b = tracks.subjects[name], reference.subjects[name]
         la = np.linalg.norm(a.wrist - a.shoulder, axis=1)
         lb = np.linalg.norm(b.wrist - b.shoulder, axis=1)
-        np.testing.assert_allclose(la, lb, atol=1e-9)
+        np.testing.assert_allclose(la, lb, atol=1e-3)
+        upper_a = np.linalg.norm(a.elbow - a.shoulder, axis=1)
+        upper_b = np.linalg.norm(b.elbow - b.shoulder, axis=1)
+        np.testing.assert_allclose(upper_a, upper_b, atol=1e-9)
     assert tracks.subjects["B"].wrist[:, 1].mean() > tracks.subjects["A"].wrist[:, 1].mean() + 0.5
     # the saw line is along W's y in the truth, so y motion is reproduced, centred at 0
     np.testing.assert_allclose(
