@@ -6,7 +6,6 @@ import pytest
 
 from perception.synthetic_recording import RenderSpec, draw_render_spec, write_synthetic_recording
 
-
 #: The draw of the shared recording's bodies: upper arms 4.5 / 3.6 cm, forearms 3.7 / 2.7 cm,
 #: girdles 6.5 / 4.1 cm, torsos 19 / 17 cm (the extractor assumes 5 / 4 cm radii where it cannot
 #: measure them).
