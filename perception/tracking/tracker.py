@@ -5,7 +5,9 @@ Each frame:
 
 1. every tracked person's keypoints are *predicted* forward at their velocity;
 2. the :class:`PersonFinder` looks for each of them in a window about the prediction
-   (:meth:`PersonFinder.find_in`), and, every ``redetect_every`` frames, at once when someone
+   (:meth:`PersonFinder.find_in`), and, every ``redetect_every`` frames (every frame of the
+   first ``redetect_every``: nobody is known yet, and a detector's slip on the first frame
+   would hide a person until the next search), at once when someone
    seen in the previous frame is missed (a detector's slip), and every
    :data:`MISSING_SEARCH_EVERY` while a person is missing or was lost less than
    :data:`RECENTLY_LOST` ago, for newcomers in the whole image, the people found painted out
@@ -209,15 +211,17 @@ class PeopleTracker:
     def _search(
         self, t: float, image: np.ndarray, followed: list, n_active: int, just_missed: bool
     ) -> list[np.ndarray]:
-        """The whole-image search's finds, when one is due: first frame, every
-        ``redetect_every`` frames, someone missing or recently lost, or a slip just now."""
+        """The whole-image search's finds, when one is due: each of the first
+        ``redetect_every`` frames, then every ``redetect_every`` frames, someone missing or
+        recently lost, or a slip just now."""
         s = self.settings
         searched = []
         since = self._frame - self._last_search
         recently_lost = any(k.lost and t - k.t_seen < RECENTLY_LOST for k in self.tracks)
         missing = (len(followed) < n_active or recently_lost) and since >= MISSING_SEARCH_EVERY
         self._t_last = t
-        if self._last_search < 0 or since >= s.redetect_every or missing or just_missed:
+        starting = self._frame < s.redetect_every
+        if starting or since >= s.redetect_every or missing or just_missed:
             new = self.finder.find_all(image, followed)
             searched = [c for c in new if seen(c).sum() >= s.min_keypoints]
             self._last_search = self._frame
