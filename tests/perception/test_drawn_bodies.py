@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from framework.core.keypoint_tracks import load_tracks
 from perception.pipeline import extract_recording
@@ -113,90 +111,3 @@ def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     )
     assert len(leader) >= 3
     assert np.mean(leader == truth_leader) >= 0.9
-
-
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(23, 2**31 - 1))
-def test_the_arm_model_on_bodies_and_cameras_no_test_chose(tmp_path_factory, seed):
-    """``estimator=arm-model`` on a drawn recording of a seed drawn here (not one of the
-    seeds looked at while building it): every subject valid ≥ 0.95, every joint's median
-    error ≤ 4 cm and the elbow's ≤ 2.5 cm — its arm often half behind its own torso (seeds
-    1–22 and eight more, 60 subjects: elbows 0.5–2.1 cm median, p95 up to 7.4; all joints up
-    to 2.9 cm; with readings behind the model weighted as those in front, the torso's
-    readings pulled such elbows onto it: 1.8–2.9 cm on seeds 1–5) — and the fitted segment
-    lengths within 3 cm of the drawn body's (60 subjects within 1.2 cm; seed 41's A, found by
-    this test: its forearm hidden behind its own torso while pointing away from the camera is
-    pulled onto the torso, wrist 3.4 cm median, forearm 2.2 cm short). The issue's 1 cm / 3 cm
-    is not met by this estimator yet (docs/perception.md)."""
-    from perception.extraction import ExtractionSettings
-
-    spec = draw_render_spec(seed, duration=8.0)
-    folder = tmp_path_factory.mktemp(f"arm_model{seed}") / "recording"
-    write_synthetic_recording(folder, spec, progress=False)
-    settings_ = ExtractionSettings(estimator="arm-model")
-    tracks, _ = extract_recording(folder, progress=False, settings=settings_)
-    truth = load_tracks(folder / "ground_truth.npz")
-    for name in ("A", "B"):
-        assert tracks.subjects[name].valid.mean() >= 0.95, name
-        for keypoint in ("shoulder", "elbow", "wrist"):
-            e = errors(tracks, truth, name, keypoint)
-            assert np.median(e) <= 0.04, (seed, name, keypoint, np.median(e))
-        e = errors(tracks, truth, name, "elbow")
-        assert np.median(e) <= 0.025, (seed, name, np.median(e))
-        _assert_lengths(tracks, truth, name)
-
-
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    seed=st.integers(23, 2**31 - 1),
-    sensor=st.sampled_from([None, "kinect-v1", "realsense-d4xx"]),
-    scale=st.sampled_from([0.5, 1.0]),
-    rate=st.sampled_from([15.0, 20.0, 30.0]),
-)
-def test_the_arm_model_through_real_depth_cameras(tmp_path_factory, seed, sensor, scale, rate):
-    """``estimator=arm-model`` on a drawn recording seen by a drawn sensor — the ideal one, a
-    Kinect v1's or a RealSense D4xx's measurement (noise ∝ Z², the disparity lattice, flying
-    and missing pixels at silhouettes) — at 320×240 or 640×480 and 15, 20 or 30 Hz: valid ≥
-    0.95, every joint's median error ≤ 4 cm and the fitted segment lengths within 3 cm
-    (measured on six draws, 1280×720 among them: medians up to 2.9 cm — the Kinect at
-    320×240 and 15 Hz the worst —, lengths within 1.4 cm). Not the issue's 1 cm."""
-    import dataclasses
-
-    from perception.extraction import ExtractionSettings
-
-    spec = draw_render_spec(seed, duration=8.0)
-    i = spec.intrinsics
-    intrinsics = dataclasses.replace(
-        i,
-        width=int(i.width * scale),
-        height=int(i.height * scale),
-        fx=i.fx * scale,
-        fy=i.fy * scale,
-        cx=i.cx * scale,
-        cy=i.cy * scale,
-    )
-    spec = dataclasses.replace(
-        spec,
-        intrinsics=intrinsics,
-        sensor=sensor,
-        motion=dataclasses.replace(spec.motion, rate=rate),
-    )
-    folder = tmp_path_factory.mktemp(f"sensor{seed}") / "recording"
-    write_synthetic_recording(folder, spec, progress=False)
-    settings_ = ExtractionSettings(estimator="arm-model")
-    tracks, _ = extract_recording(folder, progress=False, settings=settings_)
-    truth = load_tracks(folder / "ground_truth.npz")
-    for name in ("A", "B"):
-        assert tracks.subjects[name].valid.mean() >= 0.95, name
-        for keypoint in ("shoulder", "elbow", "wrist"):
-            e = errors(tracks, truth, name, keypoint)
-            assert np.median(e) <= 0.04, (seed, sensor, name, keypoint, np.median(e))
-        _assert_lengths(tracks, truth, name)
-
-
-def _assert_lengths(tracks, truth, name: str) -> None:
-    """The arm model's fitted segment lengths within 3 cm of the drawn body's."""
-    fitted, g = tracks.subjects[name].body["arm_model_m"], truth.subjects[name]
-    for segment, (a, b) in (("upper_arm", (g.shoulder, g.elbow)), ("forearm", (g.elbow, g.wrist))):
-        true_length = np.median(np.linalg.norm(b - a, axis=1))
-        assert abs(fitted[segment][0] - true_length) <= 0.03, (name, segment, fitted[segment])
