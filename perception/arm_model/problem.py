@@ -106,7 +106,8 @@ class ArmProblem:
 
     def _depth_jacobian(self, J: np.ndarray, c: np.ndarray) -> list[_Block]:
         """d(depth residual)/d(joints, radius): the capsules' (7 columns per sample: both
-        joints and the segment's radius) and the hand sphere's (4: wrist and radius)."""
+        joints and the segment's radius) and the shoulder sphere's (4: the shoulder and its
+        depth behind the surface)."""
         s, T, f = self.s, self.T, self.s.frame
         blocks = []
         for part, (ja, jb, ci) in enumerate(((0, 1, 2), (1, 2, 3))):

@@ -50,8 +50,8 @@ def silhouette_weight(
     w = f + (1 − f) clip((min(z_left, z_right) − z) / r, 0, 1), z_left/right (``context``
     (N, 2)) the readings past the limb's edges on either side (:func:`surroundings`; NaN:
     none — nothing within the sensor's reach, as deep as a reading can be), r the limb's
-    radius [m], f the ``floor``. A limb is a solid in front of what is behind it: its silhouette is a step
-    back on both sides. A reading continuous with a side's surroundings is of a surface wider
+    radius [m], f the ``floor``. A limb is a solid in front of what is behind it: its
+    silhouette is a step back on both sides. A reading continuous with a side's surroundings is of a surface wider
     than the limb — a torso, the saw, the other person in front of it — and says little of
     where the limb is behind it: only ``floor``, the chance that it is the limb's own
     after all (an arm hanging beside the chest at its depth, a step under the sensor's
@@ -172,8 +172,8 @@ def _frame_samples(uv, radius_px, along, across, half, edge_step, limb_width, im
     """One frame's samples (part (N,), pixels (N, 2), z (N,), weight (N,)), readings only:
     along each detected segment (parts 0, 1) at ``along`` fractions and ``across`` radii
     (``radius_px`` (2,) [px]) either side, weighted by their surroundings (past the edges of
-    the surface the axis point is on, :func:`surroundings`, :func:`silhouette_weight`); and
-    a 3×3 grid of spacing ``half`` [px] around the shoulder (part 2: no surroundings,
+    the surface each sample's reading is on, :func:`surroundings`, :func:`silhouette_weight`);
+    and a 3×3 grid of spacing ``half`` [px] around the shoulder (part 2: no surroundings,
     weight 1)."""
     n_max = 2 * len(along) * len(across) + 9
     part = np.empty(n_max, np.int64)

@@ -26,10 +26,11 @@ def depth_weight(r: np.ndarray, silhouette: np.ndarray) -> np.ndarray:
     surface (r > 0) may be of something between the camera and the limb — it counts its
     silhouette weight (:func:`perception.arm_model.samples.silhouette_weight`); a reading
     behind it (r < 0) says the ray went on through where the model puts the limb, which no
-    occluder explains — it counts fully. (Measured on the drawn sawing, seeds 1–5: the
-    silhouette weight both ways left the elbows of arms half behind their own torso 1.8–2.9 cm
-    off, pulled onto it, and wrists hidden behind it on the near root, p95 up to 9.3 cm;
-    counting readings behind fully, 1.0–1.6 and 2.2–9.1 cm; half, 1.2–2.2 cm elbows.)"""
+    occluder explains — it counts fully. (Measured on the drawn sawing, seeds 1–5, with the
+    surroundings then read at fixed radii: the silhouette weight both ways left the elbows of
+    B's arms, half behind their own torso, 1.8–2.9 cm off, pulled onto it, and the wrists p95
+    up to 9.3 cm; counting readings behind fully, 0.9–1.7 cm and up to 7.6 cm; half,
+    elbows 1.2–2.2 cm.)"""
     return np.where(r < 0.0, 1.0, silhouette)
 
 
