@@ -1,7 +1,8 @@
 """Everything a Cartesian controller needs about one arm at one tick, computed once.
 
-Three Pinocchio passes (:func:`pinocchio_pass`: CRBA for M, RNEA for the nonlinear effects,
-the end-effector frame Jacobian) give what the tick needs; the Jacobian is read in
+One Pinocchio pass (:func:`pinocchio_pass`: ``computeAllTerms`` — M, the nonlinear effects,
+g(q), the joint Jacobians and placements — then the end-effector frame's placement and
+Jacobian read from it) gives what the tick needs; the Jacobian is read in
 ``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
 velocity, both expressed in W), so every Cartesian quantity here is in W. The task-space
 inertia Λ = (J M⁻¹ Jᵀ)⁻¹ is kept factorised (Cholesky of the mobility J M⁻¹ Jᵀ) and only
@@ -19,7 +20,13 @@ import pinocchio as pin
 from numba import njit
 
 from controllers.robot_model import PandaModel
-from controllers.spd_linalg import spd_inverse, symmetric_from_upper
+from controllers.spd_linalg import (
+    cholesky_upper,
+    congruence,
+    matvec,
+    spd_inverse,
+    symmetric_from_upper,
+)
 
 
 class ArmDynamics(NamedTuple):
@@ -73,20 +80,19 @@ def task_space_terms(M_upper: np.ndarray, J: np.ndarray, dq: np.ndarray):
     """
     M = symmetric_from_upper(M_upper)
     M_inv = spd_inverse(M)
-    mobility = J @ M_inv @ J.T
-    upper = np.ascontiguousarray(np.linalg.cholesky(mobility).T)
-    return M, M_inv, mobility, upper, J @ dq
+    mobility = congruence(J, M_inv)
+    return M, M_inv, mobility, cholesky_upper(mobility), matvec(J, dq)
 
 
 def pinocchio_pass(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
-    """What the controllers need from Pinocchio at (q, q̇), in three passes: M (CRBA, in
-    ``robot.data.M``), n(q, q̇) (RNEA, ``robot.data.nle``), and the end-effector Jacobian in
-    ``LOCAL_WORLD_ALIGNED`` with the frame's placement; returns (J (6, 7), oMf)."""
-    model, data = robot.model, robot.data
-    pin.crba(model, data, q)
-    pin.nonLinearEffects(model, data, q, dq)
-    J = pin.computeFrameJacobian(model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-    return J, data.oMf[robot.ee_frame_id]
+    """What the controllers need from Pinocchio at (q, q̇), in one pass (``computeAllTerms``):
+    M (upper triangle, ``robot.data.M``), n(q, q̇) (``robot.data.nle``), g(q)
+    (``robot.data.g``), then the end-effector frame's placement and its Jacobian in
+    ``LOCAL_WORLD_ALIGNED``; returns (J (6, 7), oMf)."""
+    model, data, frame = robot.model, robot.data, robot.ee_frame_id
+    pin.computeAllTerms(model, data, q, dq)
+    placement = pin.updateFramePlacement(model, data, frame)
+    return pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED), placement
 
 
 def compute_arm_dynamics(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> ArmDynamics:
@@ -96,7 +102,7 @@ def compute_arm_dynamics(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> Ar
     dq = np.asarray(dq, dtype=float)
     J, oMf = pinocchio_pass(robot, q, dq)
     M, M_inv, mobility, mobility_chol, twist = task_space_terms(data.M, J, dq)
-    gravity = pin.computeGeneralizedGravity(robot.model, data, q).copy()
+    gravity = data.g.copy()
     return ArmDynamics(
         q,
         dq,

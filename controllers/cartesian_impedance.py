@@ -16,14 +16,24 @@ import math
 from typing import Literal, NamedTuple
 
 import numpy as np
-import pinocchio as pin
 import pydantic
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
 from controllers.arm_dynamics import compute_arm_dynamics, pinocchio_pass
 from controllers.energy_tank import EnergyTank
 from controllers.impedance_law import ImpedanceOutput
-from controllers.impedance_tick import TickBuffers, TickSettings, impedance_tick
+from controllers.impedance_tick import (
+    CALLER_SOLVES,
+    FALLBACK,
+    LIMITED,
+    SATURATE,
+    SOLVE,
+    SOLVED,
+    UNCONSTRAINED,
+    TickBuffers,
+    TickSettings,
+    impedance_tick,
+)
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
 from controllers.torque_qp import QPSolution, TorqueQP, TorqueQPSolver
 from framework.core.controller import (
@@ -71,6 +81,9 @@ class QPImpedanceParams(ImpedanceParams):
     limit_margin: NonNegativeFloat = 0.02  # [rad] kept clear of each position limit
     fallback_damping: NonNegativeFloat = 5.0  # [N·m·s/rad] used when the QP is infeasible
     task_priority: NonNegativeFloat = 0.0  # [-] soft priority of the Cartesian task (0 = off)
+    # the QP's solver: Goldfarb–Idnani's exact dual active-set method inside the compiled tick
+    # (controllers.dual_active_set), or ProxQP (proxsuite) called from Python after it
+    solver: Literal["dual-active-set", "proxqp"] = "dual-active-set"
 
 
 class ImpedanceTickRecord(NamedTuple):
@@ -112,6 +125,8 @@ class _ImpedanceBase(Controller):
     params: ImpedanceParams
     _task_priority = 0.0
     _limit_settings = (0.02, 10.0, 0.02)  # look-ahead, braking, margin (unused by ``impedance``)
+    _limits = SATURATE  # how the tick keeps the limits (controllers.impedance_tick)
+    _fallback_damping = 0.0
 
     def __init__(self, params: ImpedanceParams, robot: PandaModel, dt: float):
         super().__init__(params, robot, dt)
@@ -132,6 +147,8 @@ class _ImpedanceBase(Controller):
             braking_acceleration=float(braking),
             limit_margin=float(margin),
             task_priority=float(self._task_priority),
+            limits=float(self._limits),
+            fallback_damping=float(self._fallback_damping),
         ).record()
         self._joints = np.zeros((5, 7))
         self._joints[1:] = robot.tau_max, robot.q_min, robot.q_max, robot.dq_max
@@ -152,21 +169,28 @@ class _ImpedanceBase(Controller):
         self._qp_views = tuple(
             buffers.view(n) for n in ("H", "g", "C", "l", "u", "lb", "ub", "tau")
         )
-        self.tau_previous = np.zeros(7)
-        self.gravity_previous = np.zeros(7)  # g(q) of the last tick [N·m]
-        self._gravity = np.zeros(7)
-        self._gravity_data = robot.model.createData()
+        self._rate = np.zeros((2, 7))  # τ_prev, g(q_prev) [N·m] (impedance_tick's ``rate``)
         self.tank: EnergyTank | None = None
-        self.last: ImpedanceTickRecord | None = None
         self._reactive_force = buffers.view("reactive_force")
+        self._command = buffers.view("command")
+        # Pinocchio's results as views into robot.data (they share its memory): M (upper
+        # triangle), n(q, q̇), g(q); reading them from data each tick cost 0.35 µs apiece
+        data = robot.data
+        self._M, self._nle, self._gravity = data.M, data.nle, data.g
+        # the last tick: K as given, the torque returned, what the kernel did (SOLVED, …),
+        # ProxQP's solution when it solved (``solver: proxqp``)
+        self._stiffness = np.zeros((3, 3))
+        self._tau: np.ndarray | None = None
+        self._status = UNCONSTRAINED
+        self._solution: QPSolution | None = None
 
     def reset(self, state: RobotState) -> None:
         p = self.params
         q = np.array(state.q, dtype=float)
         self._joints[0] = q if p.posture == "initial" else np.array(p.posture)
         dyn = compute_arm_dynamics(self.robot, state.q, state.dq)
-        self.tau_previous = np.clip(dyn.gravity, -self.robot.tau_max, self.robot.tau_max)
-        self.gravity_previous = dyn.gravity.copy()
+        self._rate[0] = np.clip(dyn.gravity, -self.robot.tau_max, self.robot.tau_max)
+        self._rate[1] = dyn.gravity
         self._buffers.reset()
         tank = p.energy_tank
         self.tank = (
@@ -174,7 +198,31 @@ class _ImpedanceBase(Controller):
             if tank.enabled
             else None
         )
-        self.last = None
+        self._tau = self._solution = None
+
+    @property
+    def last(self) -> ImpedanceTickRecord | None:
+        """What the last :meth:`compute` did (None before the first); its arrays are valid
+        until the next tick."""
+        if self._tau is None:
+            return None
+        tank_level = self.tank.level if self.tank is not None else math.nan
+        applied = self._buffers.stiffness_previous
+        return ImpedanceTickRecord(
+            self._law, self._stiffness, applied, tank_level, self._tau, self._qp_solution()
+        )
+
+    def _qp_solution(self) -> QPSolution | None:
+        return None
+
+    @property
+    def tau_previous(self) -> np.ndarray:
+        """The last torque returned [N·m] (7,): the torque-rate limit's reference."""
+        return self._rate[0]
+
+    @tau_previous.setter
+    def tau_previous(self, tau: np.ndarray) -> None:
+        self._rate[0] = tau
 
     @property
     def posture(self) -> np.ndarray:
@@ -182,55 +230,56 @@ class _ImpedanceBase(Controller):
         return self._joints[0]
 
     def _tick(self, state: RobotState, reference: CartesianReference, stiffness: np.ndarray):
-        """Pinocchio's pass, then the compiled tick: (law, K, K applied, QP problem, n, q̇).
-
-        The law's and the problem's arrays are views into this controller's buffers, valid
-        until the next tick.
-        """
-        buffers, data = self._buffers, self.robot.data
-        q = _floats(state.q)
-        dq = _floats(state.dq)
+        """Pinocchio's pass, then the compiled tick; returns (what it did — UNCONSTRAINED,
+        SOLVED, FALLBACK or LIMITED —, q̇). Its results are in this controller's buffers
+        (views valid until the next tick)."""
+        buffers = self._buffers
+        q, dq, stiffness, position, rotation, velocity, angular_velocity, wrench = _floats(
+            state.q,
+            state.dq,
+            stiffness,
+            reference.position,
+            reference.rotation,
+            reference.linear_velocity,
+            reference.angular_velocity,
+            reference.wrench,
+        )
         J, oMf = pinocchio_pass(self.robot, q, dq)
-        # the rate limit is on the robot's command τ − g(q) (libfranka's convention)
-        self._gravity[:] = pin.computeGeneralizedGravity(self.robot.model, self._gravity_data, q)
-        rate_reference = self.tau_previous + (self._gravity - self.gravity_previous)
         tank = buffers.tank
         if self.tank is not None:
             t = self.tank
             tank[:] = 1.0, t.level, t.floor, t.ceiling, t.dissipation_fraction
-        stiffness = _floats(stiffness)
-        feasible = impedance_tick(
-            data.M,
+        self._stiffness = stiffness
+        status = impedance_tick(
+            self._M,
             J,
-            data.nle,
+            self._nle,
+            self._gravity,
             q,
             dq,
             oMf.homogeneous,
-            _floats(reference.position),
-            _floats(reference.rotation),
-            _floats(reference.linear_velocity),
-            _floats(reference.angular_velocity),
-            _floats(reference.wrench),
+            position,
+            rotation,
+            velocity,
+            angular_velocity,
+            wrench,
             stiffness,
-            rate_reference,
             self._settings,
             self._joints,
             tank,
             buffers.damping,
             buffers.stiffness_previous,
             buffers.clock,
+            self._rate,
             buffers.out,
         )
         if self.tank is not None:
             self.tank.level = float(tank[1])
-        problem = TorqueQP(*self._qp_views, feasible)
-        return self._law, stiffness, buffers.stiffness_previous, problem, data.nle, dq
+        return status, dq
 
-    def _finish(self, tau, law, stiffness, applied, qp) -> np.ndarray:
-        tank_level = self.tank.level if self.tank is not None else math.nan
-        self.last = ImpedanceTickRecord(law, stiffness, applied, tank_level, tau, qp)
-        self.tau_previous = tau
-        self.gravity_previous = self._gravity.copy()
+    def _finish(self, tau: np.ndarray, status: int, solution: QPSolution | None) -> np.ndarray:
+        self._tau, self._status, self._solution = tau, status, solution
+        self._rate[0] = tau
         return tau
 
     def damping_ratio(self) -> float:
@@ -238,22 +287,33 @@ class _ImpedanceBase(Controller):
         return float(self.params.damping_ratio)
 
     def diagnostics(self) -> ControllerDiagnostics | None:
-        last = self.last
-        if last is None:
+        if self._tau is None:
             return None
-        return ControllerDiagnostics(
-            reactive_force=self._reactive_force,
-            stiffness_applied=last.stiffness_applied,
-            tank_level=None if self.tank is None else last.tank_level,
-            qp_solved=last.qp is not None and last.qp.status == "solved",
-            qp_infeasible=last.infeasible,
-            tank_empty=None if self.tank is None else self.tank.level <= self.tank.floor,
+        status, solution, tank = self._status, self._solution, self.tank
+        if solution is not None:  # ProxQP's
+            solved, infeasible = solution.status == "solved", solution.infeasible
+        else:
+            solved, infeasible = status == SOLVED, status == FALLBACK
+        return ControllerDiagnostics(  # positional: a NamedTuple's keywords cost 1 µs a tick
+            self._reactive_force,  # reactive_force
+            self._buffers.stiffness_previous,  # stiffness_applied
+            None if tank is None else tank.level,  # tank_level
+            solved,  # qp_solved
+            infeasible,  # qp_infeasible
+            None if tank is None else tank.level <= tank.floor,  # tank_empty
         )
 
 
-def _floats(a) -> np.ndarray:
-    """``a`` as a float64 array (no copy when it is one): the compiled kernel's argument type."""
-    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _floats(*arrays) -> tuple[np.ndarray, ...]:
+    """``arrays`` as float64 arrays (none copied when all are): the compiled kernel's argument
+    types. One pass over them (a call per array cost ≈ 0.25 µs each, 8 per tick)."""
+    for a in arrays:
+        if type(a) is not np.ndarray or a.dtype is not _FLOAT64:
+            return tuple(np.asarray(a, dtype=float) for a in arrays)
+    return arrays
 
 
 class CartesianImpedanceController(_ImpedanceBase):
@@ -262,9 +322,8 @@ class CartesianImpedanceController(_ImpedanceBase):
     Params = ImpedanceParams
 
     def compute(self, state, reference, stiffness):
-        law, stiffness, applied, problem, _, _ = self._tick(state, reference, stiffness)
-        tau = np.minimum(np.maximum(law.tau, problem.lb), problem.ub)
-        return self._finish(tau, law, stiffness, applied, None)
+        status, _ = self._tick(state, reference, stiffness)
+        return self._finish(self._command.copy(), status, None)
 
 
 class QPImpedanceController(_ImpedanceBase):
@@ -280,6 +339,8 @@ class QPImpedanceController(_ImpedanceBase):
             params.limit_margin,
         )
         self._task_priority = params.task_priority
+        self._limits = SOLVE if params.solver == "dual-active-set" else CALLER_SOLVES
+        self._fallback_damping = params.fallback_damping
         super().__init__(params, robot, dt)
         self.solver = TorqueQPSolver(fallback_damping=params.fallback_damping)
 
@@ -288,6 +349,17 @@ class QPImpedanceController(_ImpedanceBase):
         self.solver.reset()
 
     def compute(self, state, reference, stiffness):
-        law, stiffness, applied, problem, nle, dq = self._tick(state, reference, stiffness)
-        solution = self.solver.solve(problem, nle, dq)
-        return self._finish(solution.tau, law, stiffness, applied, solution)
+        status, dq = self._tick(state, reference, stiffness)
+        if status != LIMITED:  # τ* met every limit, or the kernel solved the QP
+            return self._finish(self._command.copy(), status, None)
+        solution = self.solver.solve(TorqueQP(*self._qp_views, False), self._nle, dq)
+        return self._finish(solution.tau, status, solution)
+
+    def _qp_solution(self) -> QPSolution | None:
+        if self._solution is not None:
+            return self._solution
+        status = self._status
+        problem = TorqueQP(*self._qp_views, status == UNCONSTRAINED)
+        name = {UNCONSTRAINED: "unconstrained", SOLVED: "solved", FALLBACK: "infeasible"}[status]
+        iterations = int(self._buffers.view("qp_iterations")[0])
+        return QPSolution(self._tau, name, status == FALLBACK, iterations, problem)

@@ -34,6 +34,9 @@ from controllers.so3 import orientation_error
 from controllers.spd_linalg import (
     cholesky_solve,
     cholesky_upper,
+    congruence,
+    matvec,
+    matvec_transposed,
     spd_inverse,
     spd_power,
     spd_sqrt,
@@ -61,8 +64,9 @@ def damping_from_mobility(stiffness: np.ndarray, mobility: np.ndarray, zeta: flo
     :math:`D = 2ζ L (L^{-1} K L^{-T})^{½} L^T = 2ζ U^{-1} (U K U^T)^{½} U^{-T}`.
     """
     upper = cholesky_upper(mobility)
-    upper_inv = triangular_inverse(upper)
-    return 2.0 * zeta * upper_inv @ spd_sqrt(upper @ stiffness @ upper.T) @ upper_inv.T
+    return (
+        2.0 * zeta * congruence(triangular_inverse(upper), spd_sqrt(congruence(upper, stiffness)))
+    )
 
 
 @dataclass(frozen=True)
@@ -164,11 +168,12 @@ def impedance_wrench_and_torque(
     e_v = velocity_desired - twist[:3]
     e_w = angular_velocity_desired - twist[3:]
     wrench = np.empty(6)
-    wrench[:3] = stiffness @ e_p + d_t @ e_v + wrench_ff[:3]
-    wrench[3:] = k_r * e_r + d_r @ e_w + wrench_ff[3:]
+    wrench[:3] = matvec(stiffness, e_p) + matvec(d_t, e_v) + wrench_ff[:3]
+    wrench[3:] = k_r * e_r + matvec(d_r, e_w) + wrench_ff[3:]
     tau_ns = k_ns * (posture - q) - d_ns * dq
-    tau_ns = tau_ns - J.T @ cholesky_solve(mobility_chol, J @ (M_inv @ tau_ns))
-    return J.T @ wrench + tau_ns + nle, wrench, e_p, e_v
+    projected = cholesky_solve(mobility_chol, matvec(J, matvec(M_inv, tau_ns)))
+    tau_ns = tau_ns - matvec_transposed(J, projected)
+    return matvec_transposed(J, wrench) + tau_ns + nle, wrench, e_p, e_v
 
 
 def impedance_torque(

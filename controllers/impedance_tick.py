@@ -12,6 +12,9 @@ damping design (:func:`controllers.impedance_law.damping_kernel`), the law
 (:func:`controllers.torque_qp.qp_vectors`). It computes nothing of its own: one call instead
 of a dozen keeps the Python and dispatch overhead of a 1 kHz, two-arm loop to one call per arm.
 
+``M_upper`` is Pinocchio's ``data.M`` (only its upper triangle, which CRBA fills, is read),
+``gravity`` g(q) [N·m].
+
 Arguments built once per controller:
 
 * ``settings``: :meth:`TickSettings.record` (the gains and limits, by name, SI units).
@@ -19,6 +22,10 @@ Arguments built once per controller:
 * ``tank`` (5,): enabled (0/1), level, floor, ceiling [J], dissipation fraction σ [-].
 * ``damping`` (3, 3, 3): D_t, D_r and the K they were designed for; ``damping_age`` [s] its age.
   Both are updated in place when the design is refreshed.
+* ``rate`` (2, 7): the last torque τ_prev and the gravity g(q_prev) it was applied at [N·m].
+  The torque-rate limit is on the robot's command τ − g(q) (libfranka's convention), so the
+  rate box is centred on τ_prev + g(q) − g(q_prev); the kernel then stores this tick's g(q)
+  in ``rate[1]``, and the caller the torque it applies in ``rate[0]``.
 """
 
 from __future__ import annotations
@@ -29,6 +36,8 @@ import numpy as np
 from numba import njit
 
 from controllers.arm_dynamics import task_space_terms
+from controllers.dual_active_set import SOLVED as QP_SOLVED
+from controllers.dual_active_set import solve_qp
 from controllers.energy_tank import tank_admit
 from controllers.impedance_law import damping_kernel, impedance_wrench_and_torque, stiffness_moved
 from controllers.joint_limits import acceleration_bounds
@@ -53,14 +62,43 @@ _FIELDS = (
     ("u", (7,)),
     ("lb", (7,)),  # torque box [N·m]
     ("ub", (7,)),
+    ("command", (7,)),  # the torque to apply [N·m] (see :data:`SATURATE`, :data:`SOLVE`, …)
+    ("qp_iterations", (1,)),  # dual active-set steps of the in-kernel solve (0: none)
 )
 _OFFSETS = np.cumsum([0] + [int(np.prod(shape)) for _, shape in _FIELDS])
 OUTPUT_LAYOUT = {name: (int(o), shape) for (name, shape), o in zip(_FIELDS, _OFFSETS, strict=False)}
 OUTPUT_SIZE = int(_OFFSETS[-1])
 # offsets as plain module constants: Numba freezes them into the kernel
-_TAU, _WRENCH, _REACTIVE, _E_P, _E_V, _E_R, _K, _D_T, _H, _G, _C, _L, _U, _LB, _UB = (
-    OUTPUT_LAYOUT[name][0] for name, _ in _FIELDS
-)
+(
+    _TAU,
+    _WRENCH,
+    _REACTIVE,
+    _E_P,
+    _E_V,
+    _E_R,
+    _K,
+    _D_T,
+    _H,
+    _G,
+    _C,
+    _L,
+    _U,
+    _LB,
+    _UB,
+    _COMMAND,
+    _ITERATIONS,
+) = (OUTPUT_LAYOUT[name][0] for name, _ in _FIELDS)
+
+
+#: How the kernel keeps the limits (``TickSettings.limits``): clip τ* into the torque box
+#: (the ``impedance`` controller); solve the torque QP in the kernel
+#: (:func:`controllers.dual_active_set.solve_qp`); or leave a QP to the caller (ProxQP).
+SATURATE, SOLVE, CALLER_SOLVES = 0, 1, 2
+#: What a tick did (its return value): τ* met every limit; the QP was solved; it was
+#: infeasible or not solved, and the fallback τ = clip(n − d q̇, lb, ub) is the command; τ*
+#: violates a limit and the caller is to solve the QP (``CALLER_SOLVES``) or has been clipped
+#: (``SATURATE``).
+UNCONSTRAINED, SOLVED, FALLBACK, LIMITED = 0, 1, 2, 3
 
 
 class TickBuffers:
@@ -104,6 +142,8 @@ class TickSettings(NamedTuple):
     braking_acceleration: float  # a_b assumed available to stop a joint [rad/s²]
     limit_margin: float  # kept clear of each position limit [rad]
     task_priority: float  # p of the QP metric [-] (0: M⁻¹ alone)
+    limits: float  # SATURATE, SOLVE or CALLER_SOLVES
+    fallback_damping: float  # d of the fallback torque [N·m·s/rad]
 
     def record(self) -> np.ndarray:
         """These settings as a (1,) structured array with the same field names."""
@@ -116,6 +156,7 @@ def impedance_tick(
     M_upper,
     J,
     nle,
+    gravity,
     q,
     dq,
     oMf,
@@ -125,17 +166,18 @@ def impedance_tick(
     angular_velocity_desired,
     wrench_ff,
     stiffness,
-    tau_previous,
     settings,
     joints,
     tank,
     damping,
     stiffness_previous,
     clock,
+    rate,
     out,
 ) -> bool:
     """One tick (module docstring): writes ``out`` (:data:`OUTPUT_LAYOUT`), updates the state
-    arrays in place, and returns whether τ* already satisfies every QP constraint."""
+    arrays in place, and returns what it did (:data:`UNCONSTRAINED`, :data:`SOLVED`,
+    :data:`FALLBACK` or :data:`LIMITED`)."""
     settings = settings[0]  # the record (TickSettings.record)
     zeta, k_r, dt = settings.damping_ratio, settings.rotational_stiffness, settings.dt
     position, rotation = oMf[:3, 3].copy(), oMf[:3, :3].copy()
@@ -190,7 +232,9 @@ def impedance_tick(
         settings.nullspace_damping,
         joints[0],
     )
-    lb, ub = torque_box(joints[1], tau_previous, settings.torque_rate_limit, dt)
+    rate_reference = rate[0] + (gravity - rate[1])
+    rate[1] = gravity
+    lb, ub = torque_box(joints[1], rate_reference, settings.torque_rate_limit, dt)
     accel_lower, accel_upper = acceleration_bounds(
         q,
         dq,
@@ -218,7 +262,29 @@ def impedance_tick(
     _put_matrix(out, _D_T, damping[0])
     _put_matrix(out, _H, H)
     _put_matrix(out, _C, M_inv)
-    return feasible
+    return _command(out, feasible, settings, tau, H, g, M_inv, lower, upper, lb, ub, nle, dq)
+
+
+@njit(cache=True)
+def _command(out, feasible, settings, tau, H, g, M_inv, lower, upper, lb, ub, nle, dq) -> int:
+    """Write the torque to apply into ``out`` and return what the tick did (:data:`SOLVED`, …)."""
+    out[_ITERATIONS] = 0.0
+    mode = int(settings.limits)
+    if feasible or mode == CALLER_SOLVES:
+        out[_COMMAND : _COMMAND + 7] = tau
+        return UNCONSTRAINED if feasible else LIMITED
+    status = LIMITED
+    command = tau
+    if mode == SOLVE:
+        x, result, iterations = solve_qp(H, g, M_inv, lower, upper, lb, ub)
+        out[_ITERATIONS] = iterations
+        if result == QP_SOLVED:
+            command, status = x, SOLVED
+        else:
+            command, status = nle - settings.fallback_damping * dq, FALLBACK
+    for i in range(7):  # inside the torque box (the solve's rounding; the fallback; τ*)
+        out[_COMMAND + i] = min(max(command[i], lb[i]), ub[i])
+    return status
 
 
 @njit(cache=True)

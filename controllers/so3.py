@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
+from controllers.spd_linalg import matmul
+
 #: Below this angle [rad] the series of θ / (2 sin θ) is used (its error is O(θ⁴) ≈ 1e-16).
 _SMALL_ANGLE = 1e-4
 #: Within this distance of π [rad] the axis comes from the symmetric part of R.
@@ -28,7 +30,8 @@ def log3(rotation: np.ndarray) -> np.ndarray:
     R = rotation
     vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     cos = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
-    theta = math.atan2(0.5 * math.sqrt(vee @ vee), cos)  # well conditioned at 0 and π
+    norm = math.sqrt(vee[0] ** 2 + vee[1] ** 2 + vee[2] ** 2)
+    theta = math.atan2(0.5 * norm, cos)  # well conditioned at 0 and π
     if theta < _SMALL_ANGLE:
         return 0.5 * (1.0 + theta * theta / 6.0) * vee
     if theta < math.pi - _NEAR_PI:
@@ -41,7 +44,7 @@ def log3(rotation: np.ndarray) -> np.ndarray:
     for i in range(3):
         column[i] = 0.5 * (R[i, k] + R[k, i]) - (cos if i == k else 0.0)
     axis = column / math.sqrt(column[k] * (1.0 - cos))
-    if axis @ vee < 0.0:
+    if axis[0] * vee[0] + axis[1] * vee[1] + axis[2] * vee[2] < 0.0:
         axis = -axis
     return theta * axis
 
@@ -49,7 +52,7 @@ def log3(rotation: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def orientation_error(rotation_desired: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """e_R = log₃(R_d Rᵀ) [rad] (3,) in W: the rotation vector taking R to R_d."""
-    return log3(rotation_desired @ rotation.T)
+    return log3(matmul(rotation_desired, rotation.T))
 
 
 @njit(cache=True)

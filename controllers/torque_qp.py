@@ -12,8 +12,9 @@ The M⁻¹ metric makes the objective the kinetic-energy norm of the acceleratio
 it disturbs the motion least. The box :math:`[\underline\tau, \overline\tau]` intersects the
 Panda's torque limits with the torque-rate limit :math:`|\tau - \tau_{prev}| \le \dot\tau_{max}
 \Delta t`; the general rows are the joint position/velocity limits as acceleration bounds
-(:mod:`controllers.joint_limits`). :func:`build_torque_qp` builds the problem, :class:`TorqueQPSolver`
-solves it (ProxQP, dense, warm-started); the matrices stay inspectable in between.
+(:mod:`controllers.joint_limits`). :func:`build_torque_qp` builds the problem; the compiled
+tick solves it exactly in the same kernel (:mod:`controllers.dual_active_set`, the default),
+or :class:`TorqueQPSolver` with ProxQP (dense, warm-started); the matrices stay inspectable.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from numba import njit
 
 from controllers.arm_dynamics import ArmDynamics
 from controllers.joint_limits import AccelerationBounds
+from controllers.spd_linalg import matvec
 
 #: ProxQP's default eps_abs = 1e-3 would allow 1 mN·m errors; torques here are N·m-scale and
 #: must sit inside hard limits, so we ask for 1e-9 and clip the result into the box.
@@ -60,7 +62,7 @@ def _satisfies(tau, lb, ub, C, l, u, tol) -> bool:
     for i in range(tau.shape[0]):
         if tau[i] < lb[i] - tol or tau[i] > ub[i] + tol:
             return False
-    rows = C @ tau
+    rows = matvec(C, tau)
     for i in range(rows.shape[0]):
         if rows[i] < l[i] - tol or rows[i] > u[i] + tol:
             return False
@@ -76,11 +78,15 @@ def torque_box(
     last torque moved by the change of gravity). Where the rate box lies wholly outside the
     limits, the limit nearest it (the box is never empty)."""
     step = rate_limit * dt
-    lower = np.maximum(-tau_max, tau_previous - step)
-    upper = np.minimum(tau_max, tau_previous + step)
-    nearest = np.where(tau_previous > 0.0, tau_max, -tau_max)
-    empty = lower > upper
-    return np.where(empty, nearest, lower), np.where(empty, nearest, upper)
+    n = tau_max.shape[0]
+    lower, upper = np.empty(n), np.empty(n)
+    for i in range(n):
+        lo = max(-tau_max[i], tau_previous[i] - step)
+        hi = min(tau_max[i], tau_previous[i] + step)
+        if lo > hi:
+            lo = hi = tau_max[i] if tau_previous[i] > 0.0 else -tau_max[i]
+        lower[i], upper[i] = lo, hi
+    return lower, upper
 
 
 def build_torque_qp(
@@ -120,10 +126,10 @@ def qp_metric(M_inv: np.ndarray, J: np.ndarray, task_priority: float) -> np.ndar
 def qp_vectors(H, tau_target, M_inv, nle, accel_lower, accel_upper, lb, ub):
     """g = −Hτ*, the acceleration bounds shifted by the drift M⁻¹n (q̈ = M⁻¹τ − M⁻¹n), and
     whether τ* is feasible."""
-    drift = M_inv @ nle
+    drift = matvec(M_inv, nle)
     lower, upper = accel_lower + drift, accel_upper + drift
     feasible = _satisfies(tau_target, lb, ub, M_inv, lower, upper, 0.0)
-    return -(H @ tau_target), lower, upper, feasible
+    return -matvec(H, tau_target), lower, upper, feasible
 
 
 class QPSolution(NamedTuple):
@@ -131,10 +137,10 @@ class QPSolution(NamedTuple):
 
     Attributes:
         tau: The torque to apply [N·m] (7,), always inside the torque box.
-        status: "unconstrained" (τ* was feasible, no solve needed), "solved", or the ProxQP
-            status name when it failed.
+        status: "unconstrained" (τ* was feasible, no solve needed), "solved", "infeasible"
+            (the in-kernel solve found no torque), or the ProxQP status name when it failed.
         infeasible: True when the fallback torque was used.
-        iterations: ProxQP iterations (0 when no solve was needed).
+        iterations: ProxQP iterations, or the dual active-set's steps (0: no solve needed).
         problem: The QP that was solved, to inspect its matrices.
     """
 

@@ -3,8 +3,8 @@ independent computation of the impedance law and of the torque QP.
 
 The hand computation uses Pinocchio's RNEA (the tick uses ``nonLinearEffects``), dense
 inverses, SciPy's matrix square roots for the damping designs, the joint-limit formulas of
-the documentation, and SciPy's SLSQP / linprog for the QP (the project solves it with
-ProxQP). Gains, limits and states are drawn, so exchanging any two of the tick's settings
+the documentation, and SciPy's linprog / NNLS for the QP's feasibility and optimality (the
+project solves it with its compiled dual active-set method, or ProxQP; both are drawn). Gains, limits and states are drawn, so exchanging any two of the tick's settings
 changes a result.
 """
 
@@ -165,6 +165,8 @@ def _gains(draw, qp: bool):
         braking_acceleration=draw(st.floats(2.0, 30.0)),
         limit_margin=draw(st.floats(0.0, 0.1)),
         task_priority=draw(st.floats(0.0, 5.0)),
+        fallback_damping=draw(st.floats(0.5, 20.0)),
+        solver=draw(st.sampled_from(["dual-active-set", "proxqp"])),
     )
 
 
@@ -307,6 +309,7 @@ def test_a_feasible_qp_after_a_warm_start_is_solved_not_given_up(panda):
         braking_acceleration=2.0,
         limit_margin=0.0,
         task_priority=0.0,
+        solver="proxqp",
     )
     controller = QPImpedanceController(params, panda, DT)
     hand = _Hand(panda, params, np.zeros(7), np.zeros(7), np.zeros(7))
