@@ -61,7 +61,7 @@ def _violation(x, C, l, u, lb, ub) -> float:
 @given(st.integers(0, 2**32 - 1), st.booleans())
 def test_feasible_problems_are_solved_to_proxqps_optimum(seed, equal_rows):
     H, g, C, l, u, lb, ub = _problem(seed, equal_rows)
-    x, status, iterations = solve_qp(H, g, C, l, u, lb, ub)
+    x, status, _ = solve_qp(H, g, C, l, u, lb, ub)
     assert status == SOLVED
     scale = 1.0 + np.abs(x).max()
     assert _violation(x, C, l, u, lb, ub) <= 1e-9 * scale
@@ -116,7 +116,7 @@ def test_inconsistent_constraints_are_reported(seed):
 
 
 def test_an_unconstrained_optimum_inside_the_limits_takes_no_step():
-    H, g, C, l, u, lb, ub = _problem(7, equal_rows=False)
+    H, g, C, *_ = _problem(7, equal_rows=False)
     target = -np.linalg.solve(H, g)
     inf = np.full(N, np.inf)
     x, status, iterations = solve_qp(H, g, C, -inf, inf, target - 1.0, target + 1.0)
