@@ -311,7 +311,8 @@ def _floats(*arrays) -> tuple[np.ndarray, ...]:
     """``arrays`` as float64 arrays (none copied when all are): the compiled kernel's argument
     types. One pass over them (a call per array cost ≈ 0.25 µs each, 8 per tick)."""
     for a in arrays:
-        if type(a) is not np.ndarray or a.dtype is not _FLOAT64:
+        # (==, not is: arrays from Numba's cached kernels carry unpickled dtype instances)
+        if type(a) is not np.ndarray or a.dtype != _FLOAT64:
             return tuple(np.asarray(a, dtype=float) for a in arrays)
     return arrays
 
