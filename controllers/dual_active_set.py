@@ -30,7 +30,14 @@ import math
 import numpy as np
 from numba import njit
 
-from controllers.spd_linalg import cholesky_solve, cholesky_upper, matvec, spd_inverse
+from controllers.spd_linalg import (
+    cholesky_solve,
+    cholesky_upper,
+    matmul,
+    matvec,
+    matvec_transposed,
+    spd_inverse,
+)
 
 SOLVED = 0
 INFEASIBLE = 1
@@ -93,31 +100,12 @@ def _directions(H_inv, normals, q, n_p) -> tuple[np.ndarray, np.ndarray]:
     """(z, r): primal z = H⁻¹n_p − H⁻¹N r and dual r = (NᵀH⁻¹N)⁻¹ NᵀH⁻¹n_p over the q active
     normals (columns of ``normals``)."""
     h_np = matvec(H_inv, n_p)
-    z = h_np.copy()
-    r = np.zeros(q)
     if q == 0:
-        return z, r
-    n = n_p.shape[0]
-    h_N = np.empty((n, q))  # H⁻¹N
-    for j in range(q):
-        h_N[:, j] = matvec(H_inv, normals[:, j])
-    S = np.empty((q, q))
-    rhs = np.empty(q)
-    for i in range(q):
-        s = 0.0
-        for k in range(n):
-            s += normals[k, i] * h_np[k]
-        rhs[i] = s
-        for j in range(i, q):
-            s = 0.0
-            for k in range(n):
-                s += normals[k, i] * h_N[k, j]
-            S[i, j] = S[j, i] = s
-    r = cholesky_solve(cholesky_upper(S), rhs)
-    for j in range(q):
-        for k in range(n):
-            z[k] -= h_N[k, j] * r[j]
-    return z, r
+        return h_np, np.zeros(0)
+    N = normals[:, :q]
+    h_N = matmul(H_inv, N)  # H⁻¹N
+    r = cholesky_solve(cholesky_upper(matmul(N.T, h_N)), matvec_transposed(N, h_np))
+    return h_np - matvec(h_N, r), r
 
 
 @njit(cache=True)
@@ -142,16 +130,16 @@ def solve_qp(H, g, C, l, u, lb, ub, max_iterations: int = 100) -> tuple[np.ndarr
         n_p = _normal(p, n, C)
         b_p = _bound(p, n, lb, ub, l, u)
         u_p = 0.0
+        h_np = matvec(H_inv, n_p)
+        h_pp = 0.0  # n_pᵀH⁻¹n_p: the scale of the dependence test
+        for k in range(n):
+            h_pp += n_p[k] * h_np[k]
         while iterations < max_iterations:  # steps until p is active
             iterations += 1
             z, r = _directions(H_inv, normals, q, n_p)
             curvature = 0.0
             for k in range(n):
                 curvature += z[k] * n_p[k]
-            h_pp = 0.0
-            h_np = matvec(H_inv, n_p)
-            for k in range(n):
-                h_pp += n_p[k] * h_np[k]
             # n active normals span the space: p depends on them, whatever rounding says
             independent = q < n and curvature > DEPENDENCE_TOLERANCE * h_pp
             full = -slack / curvature if independent else np.inf
