@@ -1,8 +1,8 @@
 """Everything a Cartesian controller needs about one arm at one tick, computed once.
 
 One Pinocchio pass (:func:`pinocchio_pass`: ``computeAllTerms`` — M, the nonlinear effects,
-g(q), the joint Jacobians and placements — then the end-effector frame's placement and
-Jacobian read from it) gives what the tick needs; the Jacobian is read in
+the joint Jacobians and placements —, g(q) by RNEA, then the end-effector frame's placement
+and Jacobian read from it) gives what the tick needs; the Jacobian is read in
 ``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
 velocity, both expressed in W), so every Cartesian quantity here is in W. The task-space
 inertia Λ = (J M⁻¹ Jᵀ)⁻¹ is kept factorised (Cholesky of the mobility J M⁻¹ Jᵀ) and only
@@ -85,12 +85,17 @@ def task_space_terms(M_upper: np.ndarray, J: np.ndarray, dq: np.ndarray):
 
 
 def pinocchio_pass(robot: PandaModel, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
-    """What the controllers need from Pinocchio at (q, q̇), in one pass (``computeAllTerms``):
-    M (upper triangle, ``robot.data.M``), n(q, q̇) (``robot.data.nle``), g(q)
-    (``robot.data.g``), then the end-effector frame's placement and its Jacobian in
+    """What the controllers need from Pinocchio at (q, q̇): ``computeAllTerms`` — M (upper
+    triangle, ``robot.data.M``), n(q, q̇) (``robot.data.nle``) —, g(q) (``robot.data.g``,
+    by RNEA), then the end-effector frame's placement and its Jacobian in
     ``LOCAL_WORLD_ALIGNED``; returns (J (6, 7), oMf)."""
     model, data, frame = robot.model, robot.data, robot.ee_frame_id
     pin.computeAllTerms(model, data, q, dq)
+    # g(q) by RNEA, as the framework's safety layer computes it (sim/safety.py), bit for bit:
+    # computeAllTerms' own g differs by ~1e-14 N·m, and a command on the edge of the rate box
+    # (τ_prev + g(q) − g(q_prev) ± τ̇_max Δt) was then outside the safety layer's by as much
+    # (15 ticks "rate limited" in a short E2a)
+    pin.computeGeneralizedGravity(model, data, q)
     placement = pin.updateFramePlacement(model, data, frame)
     return pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED), placement
 

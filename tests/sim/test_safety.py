@@ -9,6 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers.robot_model import NEUTRAL_Q, PANDA_TORQUE_LIMITS, PandaModel
+from framework.core.controller import CartesianReference, RobotState
+from framework.core.registry import CONTROLLERS
 from sim.safety import SAFE_STOP_DAMPING, SafetyLayer
 
 DT = 1e-3
@@ -137,3 +139,37 @@ def test_an_admissible_stiffness_passes_untouched(K):
 def test_a_non_finite_or_misshaped_stiffness_is_a_fault(K):
     _, fault = layer().stiffness(K)
     assert fault
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["impedance", "qp-impedance"]))
+def test_the_built_in_controllers_are_never_corrected(seed, name):
+    """A built-in controller keeps the limits itself, with the same g(q) as the layer: its
+    torque leaves the layer bit for bit unchanged and uncounted — also from rest toward a
+    far target, where the torque-rate limit binds (computeAllTerms' own g(q), 1e-14 N·m off
+    the layer's RNEA, once put 15 ticks of a short E2a 5e-14 N·m outside its rate box)."""
+    rng = np.random.default_rng(seed)
+    cls = CONTROLLERS.get(name)
+    controller = cls(cls.Params(), PANDA, DT)
+    safety = SafetyLayer(PANDA, DT, 0.0, 5000.0)
+    q = rng.uniform(PANDA.q_min + 0.4, PANDA.q_max - 0.4)
+    dq = np.zeros(7)
+    controller.reset(RobotState(q, dq))
+    safety.reset(q)
+    x = PANDA.end_effector_placement(q)
+    target = CartesianReference(x.translation + rng.normal(scale=0.1, size=3), x.rotation)
+    stiffness = np.diag(rng.uniform(500.0, 3000.0, 3))
+    previous = safety.tau_previous - safety.gravity(q)
+    binding = 0
+    for _ in range(40):
+        tau = controller.compute(RobotState(q, dq), target, stiffness)
+        applied, nonfinite = safety.filter(tau, q, dq)
+        assert not nonfinite
+        np.testing.assert_array_equal(applied, tau)
+        command = tau - safety.gravity(q)
+        binding += bool(np.any(np.abs(command - previous) > RATE_STEP * (1 - 1e-9)))
+        previous = command
+        dq = dq + DT * rng.normal(scale=0.5, size=7)
+        q = q + DT * dq
+    assert safety.counts.as_dict() == dict.fromkeys(safety.counts.as_dict(), 0)
+    assert binding > 0  # the rate limit bound on some ticks: the edge of the box was tested
