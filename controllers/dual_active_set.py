@@ -19,8 +19,9 @@ independent, so :math:`N^T H^{-1} N` is positive definite; with at most 7 of the
 formed and factorised anew at each step (a few hundred flops) instead of updated.
 
 ProxQP (``proxsuite``), an augmented-Lagrangian solver to a tolerance, solves the same
-problems; this one is exact and runs inside the compiled tick: 2–5 µs per solve against
-ProxQP's 40–80 µs through Python, measured (``benchmarks/controller_tick.py``).
+problems; this one is exact and runs inside the compiled tick: a tick that solves costs
+≈ 3.5 µs (median) more than one that does not, with ProxQP through Python 70–90 µs more,
+measured (``benchmarks/controller_tick.py``).
 """
 
 from __future__ import annotations

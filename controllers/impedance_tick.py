@@ -1,16 +1,19 @@
 r"""One control tick of the Cartesian impedance controllers as a single compiled call.
 
-After Pinocchio's pass (:func:`controllers.arm_dynamics.pinocchio_pass`: M, n(q, q̇), the
-end-effector Jacobian and placement oMf as a 4×4 homogeneous matrix),
+After Pinocchio's pass (:func:`controllers.arm_dynamics.pinocchio_pass`: M, n(q, q̇), g(q),
+the end-effector Jacobian and placement oMf as a 4×4 homogeneous matrix),
 :func:`impedance_tick` composes the kernels that the Python API exposes one by one —
 task-space terms (:func:`controllers.arm_dynamics.task_space_terms`), orientation error
 (:func:`controllers.so3.orientation_error`), energy tank (:func:`controllers.energy_tank.tank_admit`),
 damping design (:func:`controllers.impedance_law.damping_kernel`), the law
 (:func:`controllers.impedance_law.impedance_wrench_and_torque`), torque box
 (:func:`controllers.torque_qp.torque_box`), joint-limit acceleration bounds
-(:func:`controllers.joint_limits.acceleration_bounds`) and the QP vectors
-(:func:`controllers.torque_qp.qp_vectors`). It computes nothing of its own: one call instead
-of a dozen keeps the Python and dispatch overhead of a 1 kHz, two-arm loop to one call per arm.
+(:func:`controllers.joint_limits.acceleration_bounds`), the QP vectors
+(:func:`controllers.torque_qp.qp_vectors`) and, when τ* breaks a limit, the QP's solve
+(:func:`controllers.dual_active_set.solve_qp`) or the clip into the torque box
+(:data:`SATURATE`, :data:`SOLVE`, :data:`CALLER_SOLVES`). It computes nothing of its own: one
+call instead of a dozen keeps the Python and dispatch overhead of a 1 kHz, two-arm loop to one
+call per arm.
 
 ``M_upper`` is Pinocchio's ``data.M`` (only its upper triangle, which CRBA fills, is read),
 ``gravity`` g(q) [N·m].
