@@ -73,33 +73,76 @@ def entry_depth(ray: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarra
 
 
 @njit(cache=True)
+def _entry_derivative(rx, ry, rz, z, cx, cy, cz, radius):
+    """(e = z u − c, 1 / (u·e)) at the entry point z u of a surface at ``radius`` from c (a
+    point, or its foot on an axis); 1/(u·e) is NaN where the ray grazes the surface (u·e ≈ 0:
+    the derivative is unbounded)."""
+    ex, ey, ez = z * rx - cx, z * ry - cy, z * rz - cz
+    ue = rx * ex + ry * ey + rz * ez
+    if not ue < -1e-6 * radius:  # entering: the distance to the core decreases along u
+        return ex, ey, ez, np.nan
+    return ex, ey, ez, 1.0 / ue
+
+
+@njit(cache=True)
+def _capsule_central_differences(rx, ry, rz, p, g, h):
+    """∂z/∂(a, b, r) of :func:`_capsule_z` at ``p`` (7,) into ``g`` (7,), central
+    differences of step ``h`` [m] (``p`` is restored)."""
+    for k in range(7):
+        p[k] += h
+        up = _capsule_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+        p[k] -= 2 * h
+        down = _capsule_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+        p[k] += h
+        g[k] = (up - down) / (2 * h)
+
+
+@njit(cache=True)
 def entry_depth_gradient(ray, a, b, radius) -> tuple[np.ndarray, np.ndarray]:
-    """(z, ∂z/∂(a, b, r)) (N,), (N, 7) of :func:`entry_depth`, by central differences of the
-    exact intersection (h = 1 µm)."""
+    r"""(z, ∂z/∂(a, b, r)) (N,), (N, 7) of :func:`entry_depth`.
+
+    Where the ray enters through the side, z solves :math:`|P(zu - a)|^2 = r^2` (P the
+    projector across the axis w = (b − a)/L); with e = P(zu − a) and s the entry's fraction
+    along the axis, implicit differentiation gives :math:`∂z/∂a = (1 - s)\,e/(u·e)`,
+    :math:`∂z/∂b = s\,e/(u·e)`, :math:`∂z/∂r = r/(u·e)`; through an end sphere about c,
+    :math:`∂z/∂c = e/(u·e)` with e = zu − c. Where the ray misses or grazes the capsule,
+    central differences of the exact intersection (h = 1 µm)."""
     n = len(ray)
     z = np.empty(n)
-    g = np.empty((n, 7))
-    h = 1e-6
+    g = np.zeros((n, 7))
     p = np.empty(7)
+    row = np.empty(7)
     for i in range(n):
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6] = (
-            a[i, 0],
-            a[i, 1],
-            a[i, 2],
-            b[i, 0],
-            b[i, 1],
-            b[i, 2],
-            radius[i],
-        )
         rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
-        z[i] = _capsule_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
-        for k in range(7):
-            p[k] += h
-            up = _capsule_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
-            p[k] -= 2 * h
-            down = _capsule_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
-            p[k] += h
-            g[i, k] = (up - down) / (2 * h)
+        ax, ay, az, bx, by, bz = a[i, 0], a[i, 1], a[i, 2], b[i, 0], b[i, 1], b[i, 2]
+        r = radius[i]
+        z[i] = zi = _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, r)
+        inv = np.nan
+        if zi == _sphere_z(rx, ry, rz, ax, ay, az, r, np.inf):  # the end sphere at a
+            ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, ax, ay, az, r)
+            g[i, 0], g[i, 1], g[i, 2] = ex * inv, ey * inv, ez * inv
+        elif zi == _sphere_z(rx, ry, rz, bx, by, bz, r, np.inf):  # the end sphere at b
+            ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, bx, by, bz, r)
+            g[i, 3], g[i, 4], g[i, 5] = ex * inv, ey * inv, ez * inv
+        else:  # the side, or a miss (the closest approach to the axis)
+            dx, dy, dz = bx - ax, by - ay, bz - az
+            length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+            wx, wy, wz = dx / length, dy / length, dz / length
+            ex, ey, ez = zi * rx - ax, zi * ry - ay, zi * rz - az
+            along = ex * wx + ey * wy + ez * wz
+            fx, fy, fz = ax + along * wx, ay + along * wy, az + along * wz  # foot on the axis
+            ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, fx, fy, fz, r)
+            if abs(ex * ex + ey * ey + ez * ez - r * r) > 1e-9 * r * r:
+                inv = np.nan  # not on the side's surface: a miss
+            s = along / length
+            g[i, 0], g[i, 1], g[i, 2] = ex * (1 - s) * inv, ey * (1 - s) * inv, ez * (1 - s) * inv
+            g[i, 3], g[i, 4], g[i, 5] = ex * s * inv, ey * s * inv, ez * s * inv
+        if np.isnan(inv):
+            p[0], p[1], p[2], p[3], p[4], p[5], p[6] = ax, ay, az, bx, by, bz, r
+            _capsule_central_differences(rx, ry, rz, p, row, 1e-6)
+            g[i] = row
+        else:
+            g[i, 6] = r * inv
     return z, g
 
 
@@ -124,21 +167,20 @@ def sphere_entry_depth(ray: np.ndarray, centre: np.ndarray, radius: np.ndarray) 
 
 @njit(cache=True)
 def sphere_entry_gradient(ray, centre, radius) -> tuple[np.ndarray, np.ndarray]:
-    """(z, ∂z/∂(centre, r)) (N,), (N, 4) of :func:`sphere_entry_depth` (central differences)."""
+    r"""(z, ∂z/∂(centre, r)) (N,), (N, 4) of :func:`sphere_entry_depth`: with e = zu − c,
+    :math:`∂z/∂c = e/(u·e)`, :math:`∂z/∂r = r/(u·e)` (implicit differentiation of
+    :math:`|zu - c|^2 = r^2`); where the ray misses, z = u·c / u·u: ∂z/∂c = u / u·u, ∂z/∂r = 0."""
     n = len(ray)
     z = np.empty(n)
-    g = np.empty((n, 4))
-    h = 1e-6
-    p = np.empty(4)
+    g = np.zeros((n, 4))
     for i in range(n):
-        p[0], p[1], p[2], p[3] = centre[i, 0], centre[i, 1], centre[i, 2], radius[i]
         rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
-        z[i] = _sphere_z(rx, ry, rz, p[0], p[1], p[2], p[3], np.nan)
-        for k in range(4):
-            p[k] += h
-            up = _sphere_z(rx, ry, rz, p[0], p[1], p[2], p[3], np.nan)
-            p[k] -= 2 * h
-            down = _sphere_z(rx, ry, rz, p[0], p[1], p[2], p[3], np.nan)
-            p[k] += h
-            g[i, k] = (up - down) / (2 * h)
+        cx, cy, cz, r = centre[i, 0], centre[i, 1], centre[i, 2], radius[i]
+        z[i] = zi = _sphere_z(rx, ry, rz, cx, cy, cz, r, np.nan)
+        ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, cx, cy, cz, r)
+        if np.isnan(inv):  # a miss (or a grazing ray): the closest approach
+            uu = rx * rx + ry * ry + rz * rz
+            g[i, 0], g[i, 1], g[i, 2] = rx / uu, ry / uu, rz / uu
+        else:
+            g[i, 0], g[i, 1], g[i, 2], g[i, 3] = ex * inv, ey * inv, ez * inv, r * inv
     return z, g

@@ -17,9 +17,12 @@ from perception.arm_model import (
     DepthSamples,
     depth_weight,
     entry_depth,
+    entry_depth_gradient,
     sample_depths,
     silhouette_weight,
     solve_banded_spd,
+    sphere_entry_depth,
+    sphere_entry_gradient,
     surroundings,
 )
 from perception.arm_model.fit import smoothest_path
@@ -57,6 +60,52 @@ def test_the_entry_depth_is_where_an_independent_tracer_meets_the_capsule(seed):
     np.testing.assert_allclose(got[hit], truth[hit], atol=1e-9 * max(a[2], b[2]))
     # a ray that misses gets the depth of its closest approach to the axis: finite, no NaN
     assert np.isfinite(got).all()
+
+
+def _differences(f, ray, params, h=1e-7):
+    """Central differences of f(ray, *params) in every coordinate of every parameter array."""
+    columns = []
+    for k, p in enumerate(params):
+        for j in range(p.shape[1] if p.ndim == 2 else 1):
+            up = [q.copy() for q in params]
+            down = [q.copy() for q in params]
+            if p.ndim == 2:
+                up[k][:, j] += h
+                down[k][:, j] -= h
+            else:
+                up[k] += h
+                down[k] -= h
+            columns.append((f(ray, *up) - f(ray, *down)) / (2 * h))
+    return np.stack(columns, 1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_the_entry_depth_gradients_are_the_depths_derivatives(seed):
+    """The analytic ∂z/∂(a, b, r) and ∂z/∂(c, r) (implicit differentiation of the surface
+    equations) against central differences of the depth itself, on rays that hit, graze
+    and miss: equal to 1e-5 relative except within a difference step of a branch change
+    (a ray grazing the surface, where the derivative is unbounded)."""
+    rng = np.random.default_rng(seed)
+    n = 400
+    a = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(1.5, 3.5)])
+    b = a + rng.normal(size=3) * rng.uniform(0.1, 0.3)
+    r = rng.uniform(0.02, 0.06)
+    points = a + rng.uniform(-0.2, 1.2, (n, 1)) * (b - a) + rng.normal(scale=1.5 * r, size=(n, 3))
+    ray = points / points[:, 2:3]
+    A, B, R = np.tile(a, (n, 1)), np.tile(b, (n, 1)), np.full(n, r)
+    z, g = entry_depth_gradient(ray, A, B, R)
+    np.testing.assert_array_equal(z, entry_depth(ray, A, B, R))
+    numeric = _differences(entry_depth, ray, [A, B, R])
+    scale = 1.0 + np.abs(numeric).max(axis=1, keepdims=True)
+    close = np.all(np.abs(g - numeric) <= 1e-5 * scale, axis=1)
+    assert close.mean() > 0.99, close.mean()
+    z, g = sphere_entry_gradient(ray, A, R)
+    np.testing.assert_array_equal(z, sphere_entry_depth(ray, A, R))
+    numeric = _differences(sphere_entry_depth, ray, [A, R])
+    scale = 1.0 + np.abs(numeric).max(axis=1, keepdims=True)
+    close = np.all(np.abs(g - numeric) <= 1e-5 * scale, axis=1)
+    assert close.mean() > 0.99, close.mean()
 
 
 def drawn_arm(rng: np.random.Generator, T: int, dt: float):
