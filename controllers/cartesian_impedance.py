@@ -21,7 +21,7 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat
 
 from controllers.arm_dynamics import compute_arm_dynamics, pinocchio_pass
 from controllers.energy_tank import EnergyTank
-from controllers.impedance_law import ImpedanceOutput
+from controllers.impedance_law import ImpedanceOutput, float_arrays
 from controllers.impedance_tick import (
     CALLER_SOLVES,
     FALLBACK,
@@ -234,7 +234,7 @@ class _ImpedanceBase(Controller):
         SOLVED, FALLBACK or LIMITED —, q̇). Its results are in this controller's buffers
         (views valid until the next tick)."""
         buffers = self._buffers
-        q, dq, stiffness, position, rotation, velocity, angular_velocity, wrench = _floats(
+        q, dq, stiffness, position, rotation, velocity, angular_velocity, wrench = float_arrays(
             state.q,
             state.dq,
             stiffness,
@@ -302,19 +302,6 @@ class _ImpedanceBase(Controller):
             infeasible,  # qp_infeasible
             None if tank is None else tank.level <= tank.floor,  # tank_empty
         )
-
-
-_FLOAT64 = np.dtype(np.float64)
-
-
-def _floats(*arrays) -> tuple[np.ndarray, ...]:
-    """``arrays`` as float64 arrays (none copied when all are): the compiled kernel's argument
-    types. One pass over them (a call per array cost ≈ 0.25 µs each, 8 per tick)."""
-    for a in arrays:
-        # (==, not is: arrays from Numba's cached kernels carry unpickled dtype instances)
-        if type(a) is not np.ndarray or a.dtype != _FLOAT64:
-            return tuple(np.asarray(a, dtype=float) for a in arrays)
-    return arrays
 
 
 class CartesianImpedanceController(_ImpedanceBase):

@@ -113,9 +113,10 @@ class Damping(NamedTuple):
 
 def damping_design(dyn: ArmDynamics, stiffness: np.ndarray, gains: ImpedanceGains) -> Damping:
     """D_t for K_t and Λ_t by the factorisation design; D_r = 2ζ √k_r Λ_r^½ for K_r = k_r I."""
+    (stiffness,) = float_arrays(stiffness)
     return Damping(
         *damping_kernel(
-            _floats(stiffness),
+            stiffness,
             dyn.mobility,
             float(gains.damping_ratio),
             float(gains.rotational_stiffness),
@@ -198,6 +199,14 @@ def impedance_torque(
     d_t, d_r = damping if damping is not None else damping_design(dyn, stiffness, gains)
     e_r = orientation_error(reference.rotation, dyn.rotation)
     k_ns = gains.nullspace_stiffness
+    position, velocity, angular_velocity, wrench_ff, stiffness, posture = float_arrays(
+        reference.position,
+        reference.linear_velocity,
+        reference.angular_velocity,
+        reference.wrench,
+        stiffness,
+        posture,
+    )
     tau, wrench, e_p, e_v = impedance_wrench_and_torque(
         dyn.J,
         dyn.M_inv,
@@ -207,22 +216,30 @@ def impedance_torque(
         dyn.dq,
         dyn.position,
         dyn.twist,
-        _floats(reference.position),
-        _floats(reference.linear_velocity),
-        _floats(reference.angular_velocity),
-        _floats(reference.wrench),
-        _floats(stiffness),
+        position,
+        velocity,
+        angular_velocity,
+        wrench_ff,
+        stiffness,
         d_t,
         d_r,
         float(gains.rotational_stiffness),
         e_r,
         float(k_ns),
         float(2.0 * gains.nullspace_damping_ratio * np.sqrt(k_ns)),
-        _floats(posture),
+        posture,
     )
     return ImpedanceOutput(tau, wrench, e_p, e_v, e_r, d_t)
 
 
-def _floats(a) -> np.ndarray:
-    """``a`` as a float64 array (no copy when it is one): the compiled kernel's argument type."""
-    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float)
+_FLOAT64 = np.dtype(np.float64)
+
+
+def float_arrays(*arrays) -> tuple[np.ndarray, ...]:
+    """``arrays`` as float64 arrays (none copied when all are): the compiled kernels' argument
+    types. One pass over them (a call per array cost ≈ 0.25 µs each, 8 per controller tick)."""
+    for a in arrays:
+        # (==, not is: arrays from Numba's cached kernels carry unpickled dtype instances)
+        if type(a) is not np.ndarray or a.dtype != _FLOAT64:
+            return tuple(np.asarray(a, dtype=float) for a in arrays)
+    return arrays

@@ -177,7 +177,7 @@ def impedance_tick(
     clock,
     rate,
     out,
-) -> bool:
+) -> int:
     """One tick (module docstring): writes ``out`` (:data:`OUTPUT_LAYOUT`), updates the state
     arrays in place, and returns what it did (:data:`UNCONSTRAINED`, :data:`SOLVED`,
     :data:`FALLBACK` or :data:`LIMITED`)."""
@@ -237,7 +237,7 @@ def impedance_tick(
     )
     rate_reference = rate[0] + (gravity - rate[1])
     rate[1] = gravity
-    lb, ub = torque_box(joints[1], rate_reference, settings.torque_rate_limit, dt)
+    lb, ub = torque_box(joints[1], rate_reference, settings.torque_rate_limit * dt)
     accel_lower, accel_upper = acceleration_bounds(
         q,
         dq,

@@ -71,13 +71,13 @@ def _satisfies(tau, lb, ub, C, l, u, tol) -> bool:
 
 @njit(cache=True)
 def torque_box(
-    tau_max: np.ndarray, tau_previous: np.ndarray, rate_limit: float, dt: float
+    tau_max: np.ndarray, tau_previous: np.ndarray, step: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Intersection of ±τ_max with the rate box ``tau_previous`` ± τ̇_max Δt [N·m]
-    (``tau_previous``: the rate's reference, which may lie a little outside the limits — the
-    last torque moved by the change of gravity). Where the rate box lies wholly outside the
-    limits, the limit nearest it (the box is never empty)."""
-    step = rate_limit * dt
+    """Intersection of ±τ_max with the rate box ``tau_previous`` ± ``step`` [N·m] (step =
+    τ̇_max Δt; ``tau_previous``: the rate's reference, which may lie a little outside the
+    limits — the last torque moved by the change of gravity). Where the rate box lies wholly
+    outside the limits, the limit nearest it (the box is never empty). The controllers' box
+    and the safety layer's (:func:`sim.safety.limit_torque`) alike."""
     n = tau_max.shape[0]
     lower, upper = np.empty(n), np.empty(n)
     for i in range(n):

@@ -34,6 +34,7 @@ import pinocchio as pin
 from numba import njit
 
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT, PandaModel
+from controllers.torque_qp import torque_box
 
 #: Joint damping of the safe-stop and braking torques [N·m·s/rad].
 SAFE_STOP_DAMPING = 5.0
@@ -69,16 +70,13 @@ def limit_torque(tau, tau_previous, tau_max, rate_step):
     n = tau.shape[0]
     out = np.empty(n)
     code = 0
+    lower, upper = torque_box(tau_max, tau_previous, rate_step)
     for i in range(n):
-        value, limit, reference = tau[i], tau_max[i], tau_previous[i]
+        value, limit = tau[i], tau_max[i]
         if value > limit or value < -limit:
             code |= SATURATED
         saturated = min(max(value, -limit), limit)
-        lower = max(-limit, reference - rate_step)
-        upper = min(limit, reference + rate_step)
-        if lower > upper:  # the rate box outside the limits
-            lower = upper = limit if reference > 0.0 else -limit
-        out[i] = min(max(value, lower), upper)
+        out[i] = min(max(value, lower[i]), upper[i])
         if out[i] != saturated:
             code |= RATE_LIMITED
     return out, code

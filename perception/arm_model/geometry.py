@@ -111,7 +111,6 @@ def entry_depth_gradient(ray, a, b, radius) -> tuple[np.ndarray, np.ndarray]:
     z = np.empty(n)
     g = np.zeros((n, 7))
     p = np.empty(7)
-    row = np.empty(7)
     for i in range(n):
         rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
         ax, ay, az, bx, by, bz = a[i, 0], a[i, 1], a[i, 2], b[i, 0], b[i, 1], b[i, 2]
@@ -139,8 +138,7 @@ def entry_depth_gradient(ray, a, b, radius) -> tuple[np.ndarray, np.ndarray]:
             g[i, 3], g[i, 4], g[i, 5] = ex * s * inv, ey * s * inv, ez * s * inv
         if np.isnan(inv):
             p[0], p[1], p[2], p[3], p[4], p[5], p[6] = ax, ay, az, bx, by, bz, r
-            _capsule_central_differences(rx, ry, rz, p, row, 1e-6)
-            g[i] = row
+            _capsule_central_differences(rx, ry, rz, p, g[i], 1e-6)
         else:
             g[i, 6] = r * inv
     return z, g

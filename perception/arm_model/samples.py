@@ -51,11 +51,11 @@ def silhouette_weight(
     (N, 2)) the readings past the limb's edges on either side (:func:`surroundings`; NaN:
     none — nothing within the sensor's reach, as deep as a reading can be), r the limb's
     radius [m], f the ``floor``. A limb is a solid in front of what is behind it: its
-    silhouette is a step back on both sides. A reading continuous with a side's surroundings is of a surface wider
-    than the limb — a torso, the saw, the other person in front of it — and says little of
-    where the limb is behind it: only ``floor``, the chance that it is the limb's own
-    after all (an arm hanging beside the chest at its depth, a step under the sensor's
-    resolution)."""
+    silhouette is a step back on both sides. A reading continuous with a side's surroundings
+    is of a surface wider than the limb — a torso, the saw, the other person in front of it —
+    and says little of where the limb is behind it: only ``floor``, the chance that it is the
+    limb's own after all (an arm hanging beside the chest at its depth, a step under the
+    sensor's resolution)."""
     out = np.empty(len(depth))
     for i in range(len(depth)):
         near = np.inf

@@ -104,7 +104,7 @@ def test_solution_is_the_m_inverse_projection():
     q = rng.uniform(PANDA.q_min + 0.3, PANDA.q_max - 0.3)
     dyn = compute_arm_dynamics(PANDA, q, np.zeros(7))
     target = dyn.nle + rng.normal(scale=5.0, size=7)
-    box = torque_box(PANDA.tau_max, dyn.nle, 1000.0, DT)
+    box = torque_box(PANDA.tau_max, dyn.nle, 1000.0 * DT)
     accel = joint_acceleration_bounds(
         q, np.zeros(7), PANDA.q_min, PANDA.q_max, PANDA.dq_max, 0.02, 10.0, 0.02
     )
@@ -132,7 +132,7 @@ def test_infeasible_qp_falls_back_and_says_so():
     q = PANDA.q_max - 0.001
     dq = 0.99 * PANDA.dq_max  # racing into every upper limit: the box cannot brake in time
     dyn = compute_arm_dynamics(PANDA, q, dq)
-    box = torque_box(PANDA.tau_max, dyn.nle, 1000.0, DT)
+    box = torque_box(PANDA.tau_max, dyn.nle, 1000.0 * DT)
     accel = joint_acceleration_bounds(
         q, dq, PANDA.q_min, PANDA.q_max, PANDA.dq_max, 0.02, 10.0, 0.02
     )
@@ -145,7 +145,7 @@ def test_infeasible_qp_falls_back_and_says_so():
 
 
 def test_torque_rate_ramps_from_previous_torque():
-    lb, ub = torque_box(PANDA.tau_max, np.full(7, 86.5), 1000.0, DT)
+    lb, ub = torque_box(PANDA.tau_max, np.full(7, 86.5), 1000.0 * DT)
     np.testing.assert_allclose(lb[:4], 85.5)
     np.testing.assert_allclose(ub[:4], 87.0)
     # the wrist's rate box (85.5–87.5 N·m) lies wholly beyond its 12 N·m: the limit itself
@@ -157,7 +157,7 @@ def test_a_rate_reference_just_past_a_limit_keeps_the_rate_box():
     """The last torque at a limit, moved past it by gravity's change: the box is the part of
     the rate box inside the limits, not a box about the limit (that would allow a larger
     step of the command τ − g)."""
-    lb, ub = torque_box(PANDA.tau_max, np.full(7, 12.25), 1000.0, DT)
+    lb, ub = torque_box(PANDA.tau_max, np.full(7, 12.25), 1000.0 * DT)
     np.testing.assert_allclose(lb[4:], 11.25)
     np.testing.assert_allclose(ub[4:], 12.0)
 
