@@ -8,11 +8,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from perception.arm_model.geometry import entry_depth, sphere_entry_depth
 from perception.arm_model.problem import ArmProblem
 from perception.arm_model.samples import DepthSamples, sample_depths, surface_lift
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
-from perception.arm_model.solver import constant_std, depth_cost, solve_irls
+from perception.arm_model.solver import constant_std, solve_irls
+from perception.arm_model.surface import ray_search_cost
 
 
 @dataclass(frozen=True)
@@ -147,7 +147,7 @@ def search_along_rays(
     moves between frames. An elbow read on the torso in front of it, a wrist read on its own
     forearm, start where the arm's surfaces and bones agree instead of on the occluder, and
     a joint whose two roots cost about the same does not flip between them."""
-    s, T, K = problem.s, problem.T, len(RAY_SEARCH)
+    s, T = problem.s, problem.T
     J = J0.copy()
     kp = problem.k
     rays = np.stack(
@@ -160,37 +160,21 @@ def search_along_rays(
     )  # (T, 3, 3)
     seen = np.isfinite(rays).all(-1)
     sigma_b = problem.settings.bone_sigma
-    segments = ((0, 1, 2, 0, 0), (1, 2, 3, 1, 1))  # joints a, b, radius, length, sample part
+    bones = ((0, 1, 0), (1, 2, 1))  # joints a, b, length
+    radii = np.ascontiguousarray(c[2:5], dtype=float)
     for _ in range(passes):
         for j in range(3):
             z = np.maximum(J[:, j, 2][:, None] + RAY_SEARCH[None], 0.1)  # (T, K)
             cand = z[..., None] * np.nan_to_num(rays[:, j])[:, None, :]  # (T, K, 3)
-            cost = np.zeros((T, K))
-            for a, b, ci, li, part in segments:
-                if j not in (a, b):
-                    continue
-                other = J[:, b if j == a else a]  # (T, 3)
-                cost += ((np.linalg.norm(cand - other[:, None], axis=-1) - c[li]) / sigma_b) ** 2
-                sel = np.flatnonzero(s.part == part)
-                f = s.frame[sel]
-                pa = cand[f] if j == a else np.broadcast_to(other[f][:, None], (len(sel), K, 3))
-                pb = cand[f] if j == b else np.broadcast_to(other[f][:, None], (len(sel), K, 3))
-                zhat = entry_depth(
-                    np.repeat(s.ray[sel], K, 0),
-                    pa.reshape(-1, 3),
-                    pb.reshape(-1, 3),
-                    np.full(len(sel) * K, c[ci]),
-                ).reshape(len(sel), K)
-                r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
-                np.add.at(cost, f, depth_cost(r, s.weight[sel, None]))
-            if j == 0:
-                sel = np.flatnonzero(s.part == 2)
-                f = s.frame[sel]
-                zhat = sphere_entry_depth(
-                    np.repeat(s.ray[sel], K, 0), cand[f].reshape(-1, 3), np.full(len(sel) * K, c[4])
-                ).reshape(len(sel), K)
-                r = (zhat - s.depth[sel, None]) / problem.sigma_z[sel, None]
-                np.add.at(cost, f, depth_cost(r, s.weight[sel, None]))
+            cost = ray_search_cost(
+                s.ray, s.part, s.frame, s.depth, problem.sigma_z, s.weight, J, j, cand, radii
+            )
+            for a, b, li in bones:
+                if j in (a, b):
+                    other = J[:, b if j == a else a]  # (T, 3)
+                    cost += (
+                        (np.linalg.norm(cand - other[:, None], axis=-1) - c[li]) / sigma_b
+                    ) ** 2
             path = smoothest_path(cost, cand, problem.settings.search_speed_sigma * problem.dt)
             best = cand[np.arange(T), path]
             J[:, j] = np.where(seen[:, j, None], best, J[:, j])

@@ -20,10 +20,10 @@ def _sphere_z(rx, ry, rz, cx, cy, cz, radius, miss):
 
 
 @njit(cache=True)
-def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius):
+def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
     """z where the ray (z = 1) enters the capsule a–b of ``radius``: the nearer of its side
-    within the segment and its end spheres; where it misses, the z of the ray's closest
-    approach to the segment's line (continuous at the tangent)."""
+    within the segment and its end spheres; where it misses, ``miss`` (NaN: the z of the
+    ray's closest approach to the segment's line, continuous at the tangent)."""
     dx, dy, dz = bx - ax, by - ay, bz - az
     length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
     wx, wy, wz = dx / length, dy / length, dz / length
@@ -45,7 +45,9 @@ def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius):
         _sphere_z(rx, ry, rz, ax, ay, az, radius, np.inf),
         _sphere_z(rx, ry, rz, bx, by, bz, radius, np.inf),
     )
-    return hit if np.isfinite(hit) else side
+    if np.isfinite(hit):
+        return hit
+    return side if np.isnan(miss) else miss
 
 
 @njit(cache=True)
@@ -98,6 +100,40 @@ def _capsule_central_differences(rx, ry, rz, p, g, h):
 
 
 @njit(cache=True)
+def _capsule_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, g, p):
+    """z of :func:`_capsule_z` and its derivative ∂z/∂(a, b, r) into ``g`` (7,) (``p`` (7,)
+    scratch): analytic where the ray enters, central differences where it misses or grazes."""
+    zi = _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, r)
+    g[:] = 0.0
+    inv = np.nan
+    if zi == _sphere_z(rx, ry, rz, ax, ay, az, r, np.inf):  # the end sphere at a
+        ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, ax, ay, az, r)
+        g[0], g[1], g[2] = ex * inv, ey * inv, ez * inv
+    elif zi == _sphere_z(rx, ry, rz, bx, by, bz, r, np.inf):  # the end sphere at b
+        ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, bx, by, bz, r)
+        g[3], g[4], g[5] = ex * inv, ey * inv, ez * inv
+    else:  # the side, or a miss (the closest approach to the axis)
+        dx, dy, dz = bx - ax, by - ay, bz - az
+        length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+        wx, wy, wz = dx / length, dy / length, dz / length
+        ex, ey, ez = zi * rx - ax, zi * ry - ay, zi * rz - az
+        along = ex * wx + ey * wy + ez * wz
+        fx, fy, fz = ax + along * wx, ay + along * wy, az + along * wz  # foot on the axis
+        ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, fx, fy, fz, r)
+        if abs(ex * ex + ey * ey + ez * ez - r * r) > 1e-9 * r * r:
+            inv = np.nan  # not on the side's surface: a miss
+        s = along / length
+        g[0], g[1], g[2] = ex * (1 - s) * inv, ey * (1 - s) * inv, ez * (1 - s) * inv
+        g[3], g[4], g[5] = ex * s * inv, ey * s * inv, ez * s * inv
+    if np.isnan(inv):
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6] = ax, ay, az, bx, by, bz, r
+        _capsule_central_differences(rx, ry, rz, p, g, 1e-6)
+    else:
+        g[6] = r * inv
+    return zi
+
+
+@njit(cache=True)
 def entry_depth_gradient(ray, a, b, radius) -> tuple[np.ndarray, np.ndarray]:
     r"""(z, ∂z/∂(a, b, r)) (N,), (N, 7) of :func:`entry_depth`.
 
@@ -112,35 +148,20 @@ def entry_depth_gradient(ray, a, b, radius) -> tuple[np.ndarray, np.ndarray]:
     g = np.zeros((n, 7))
     p = np.empty(7)
     for i in range(n):
-        rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
-        ax, ay, az, bx, by, bz = a[i, 0], a[i, 1], a[i, 2], b[i, 0], b[i, 1], b[i, 2]
-        r = radius[i]
-        z[i] = zi = _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, r)
-        inv = np.nan
-        if zi == _sphere_z(rx, ry, rz, ax, ay, az, r, np.inf):  # the end sphere at a
-            ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, ax, ay, az, r)
-            g[i, 0], g[i, 1], g[i, 2] = ex * inv, ey * inv, ez * inv
-        elif zi == _sphere_z(rx, ry, rz, bx, by, bz, r, np.inf):  # the end sphere at b
-            ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, bx, by, bz, r)
-            g[i, 3], g[i, 4], g[i, 5] = ex * inv, ey * inv, ez * inv
-        else:  # the side, or a miss (the closest approach to the axis)
-            dx, dy, dz = bx - ax, by - ay, bz - az
-            length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
-            wx, wy, wz = dx / length, dy / length, dz / length
-            ex, ey, ez = zi * rx - ax, zi * ry - ay, zi * rz - az
-            along = ex * wx + ey * wy + ez * wz
-            fx, fy, fz = ax + along * wx, ay + along * wy, az + along * wz  # foot on the axis
-            ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, fx, fy, fz, r)
-            if abs(ex * ex + ey * ey + ez * ez - r * r) > 1e-9 * r * r:
-                inv = np.nan  # not on the side's surface: a miss
-            s = along / length
-            g[i, 0], g[i, 1], g[i, 2] = ex * (1 - s) * inv, ey * (1 - s) * inv, ez * (1 - s) * inv
-            g[i, 3], g[i, 4], g[i, 5] = ex * s * inv, ey * s * inv, ez * s * inv
-        if np.isnan(inv):
-            p[0], p[1], p[2], p[3], p[4], p[5], p[6] = ax, ay, az, bx, by, bz, r
-            _capsule_central_differences(rx, ry, rz, p, g[i], 1e-6)
-        else:
-            g[i, 6] = r * inv
+        z[i] = _capsule_gradient(
+            ray[i, 0],
+            ray[i, 1],
+            ray[i, 2],
+            a[i, 0],
+            a[i, 1],
+            a[i, 2],
+            b[i, 0],
+            b[i, 1],
+            b[i, 2],
+            radius[i],
+            g[i],
+            p,
+        )
     return z, g
 
 
@@ -164,6 +185,20 @@ def sphere_entry_depth(ray: np.ndarray, centre: np.ndarray, radius: np.ndarray) 
 
 
 @njit(cache=True)
+def _sphere_gradient(rx, ry, rz, cx, cy, cz, r, g):
+    """z of the sphere's entry (the closest approach where the ray misses) and ∂z/∂(c, r)
+    into ``g`` (4,)."""
+    zi = _sphere_z(rx, ry, rz, cx, cy, cz, r, np.nan)
+    ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, cx, cy, cz, r)
+    if np.isnan(inv):  # a miss (or a grazing ray): the closest approach
+        uu = rx * rx + ry * ry + rz * rz
+        g[0], g[1], g[2], g[3] = rx / uu, ry / uu, rz / uu, 0.0
+    else:
+        g[0], g[1], g[2], g[3] = ex * inv, ey * inv, ez * inv, r * inv
+    return zi
+
+
+@njit(cache=True)
 def sphere_entry_gradient(ray, centre, radius) -> tuple[np.ndarray, np.ndarray]:
     r"""(z, ∂z/∂(centre, r)) (N,), (N, 4) of :func:`sphere_entry_depth`: with e = zu − c,
     :math:`∂z/∂c = e/(u·e)`, :math:`∂z/∂r = r/(u·e)` (implicit differentiation of
@@ -172,13 +207,14 @@ def sphere_entry_gradient(ray, centre, radius) -> tuple[np.ndarray, np.ndarray]:
     z = np.empty(n)
     g = np.zeros((n, 4))
     for i in range(n):
-        rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
-        cx, cy, cz, r = centre[i, 0], centre[i, 1], centre[i, 2], radius[i]
-        z[i] = zi = _sphere_z(rx, ry, rz, cx, cy, cz, r, np.nan)
-        ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, cx, cy, cz, r)
-        if np.isnan(inv):  # a miss (or a grazing ray): the closest approach
-            uu = rx * rx + ry * ry + rz * rz
-            g[i, 0], g[i, 1], g[i, 2] = rx / uu, ry / uu, rz / uu
-        else:
-            g[i, 0], g[i, 1], g[i, 2], g[i, 3] = ex * inv, ey * inv, ez * inv, r * inv
+        z[i] = _sphere_gradient(
+            ray[i, 0],
+            ray[i, 1],
+            ray[i, 2],
+            centre[i, 0],
+            centre[i, 1],
+            centre[i, 2],
+            radius[i],
+            g[i],
+        )
     return z, g

@@ -6,14 +6,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse
 
-from perception.arm_model.geometry import (
-    entry_depth,
-    entry_depth_gradient,
-    sphere_entry_depth,
-    sphere_entry_gradient,
-)
 from perception.arm_model.samples import DepthSamples
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
+from perception.arm_model.surface import surface_depth, surface_gradient
 
 _Block = tuple[np.ndarray, np.ndarray, np.ndarray]
 """A piece of a sparse Jacobian: its rows, columns and values (COO)."""
@@ -64,17 +59,7 @@ class ArmProblem:
         r2d = (uv - np.nan_to_num(self.k[:, :, :2])) / self.settings.pixel_sigma
         r2d = (r2d * self.weight[..., None]).ravel()
         # depth
-        upper, fore = s.part == 0, s.part == 1
-        zhat = np.empty(len(s.depth))
-        f = s.frame
-        zhat[upper] = entry_depth(
-            s.ray[upper], J[f[upper], 0], J[f[upper], 1], np.full(upper.sum(), c[2])
-        )
-        zhat[fore] = entry_depth(
-            s.ray[fore], J[f[fore], 1], J[f[fore], 2], np.full(fore.sum(), c[3])
-        )
-        sh = s.part == 2
-        zhat[sh] = sphere_entry_depth(s.ray[sh], J[f[sh], 0], np.full(sh.sum(), c[4]))
+        zhat, _ = surface_depth(s.ray, s.part, s.frame, J, c[2:5])
         rz = (zhat - s.depth) / self.sigma_z
         # bones
         lu = np.linalg.norm(J[:, 1] - J[:, 0], axis=-1) - c[0]
@@ -105,28 +90,23 @@ class ArmProblem:
         return scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r0, 9 * T + 5))
 
     def _depth_jacobian(self, J: np.ndarray, c: np.ndarray) -> list[_Block]:
-        """d(depth residual)/d(joints, radius): the capsules' (7 columns per sample: both
-        joints and the segment's radius) and the shoulder sphere's (4: the shoulder and its
-        depth behind the surface)."""
+        """d(depth residual)/d(joints, constant) of the shape each sample's ray sees
+        (:func:`surface_gradient`): a capsule's two joints and radius (7 columns), or the
+        shoulder's sphere: the shoulder and its depth behind the surface (4, padded with 0)."""
         s, T, f = self.s, self.T, self.s.frame
-        blocks = []
-        for part, (ja, jb, ci) in enumerate(((0, 1, 2), (1, 2, 3))):
-            sel = np.flatnonzero(s.part == part)
-            if not len(sel):
-                continue
-            a, b = J[f[sel], ja], J[f[sel], jb]
-            _, g = entry_depth_gradient(s.ray[sel], a, b, np.full(len(sel), c[ci]))
-            cc = np.concatenate(
-                [_columns(f[sel], ja), _columns(f[sel], jb), np.full((len(sel), 1), 9 * T + ci)],
-                1,
-            )
-            blocks.append((np.repeat(sel, 7), cc.ravel(), (g / self.sigma_z[sel, None]).ravel()))
-        sel = np.flatnonzero(s.part == 2)
-        if len(sel):
-            _, g = sphere_entry_gradient(s.ray[sel], J[f[sel], 0], np.full(len(sel), c[4]))
-            cc = np.concatenate([_columns(f[sel], 0), np.full((len(sel), 1), 9 * T + 4)], 1)
-            blocks.append((np.repeat(sel, 4), cc.ravel(), (g / self.sigma_z[sel, None]).ravel()))
-        return blocks
+        _, shape, g = surface_gradient(s.ray, s.part, f, J, c[2:5])
+        first = np.array([0, 1, 0])[shape]
+        second = np.array([1, 2, 0])[shape]
+        cc = np.concatenate(
+            [
+                _columns(f, 0) + 3 * first[:, None],
+                _columns(f, 0) + 3 * second[:, None],
+                np.repeat((9 * T + 2 + shape)[:, None], 1, 1),
+            ],
+            1,
+        )
+        n = len(f)
+        return [(np.repeat(np.arange(n), 7), cc.ravel(), (g / self.sigma_z[:, None]).ravel())]
 
     def _pixel_jacobian(self, J: np.ndarray, r0: int) -> list[_Block]:
         """d(2D residual)/d(joint) of u = cx + fx X/Z, v = cy + fy Y/Z, weighted by the

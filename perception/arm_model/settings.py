@@ -57,22 +57,26 @@ class ArmFitSettings:
     # short of it (a slow slide along the rays)
     joint_step_tolerance: float = 0.0002
     # constants held at their prior's value instead of estimated (see radius_prior)
-    held: tuple[str, ...] = ("upper_arm_radius", "forearm_radius", "shoulder_depth")
+    held: tuple[str, ...] = ("upper_arm_radius", "forearm_radius")
     length_prior: dict[str, tuple[float, float]] = field(
         default_factory=lambda: {"upper_arm": (0.31, 0.05), "forearm": (0.255, 0.045)}
     )
-    # The radii and the shoulder's depth are nearly unobservable in the depth itself: a ray
-    # meets the surface at axis − r, so r trades against the axis's depth, and a limb a few
-    # pixels wide on a sensor that smooths over ~9 px (Kinect v1 at 3 m) shows no curvature
-    # across it. Left free (σ 1.5 cm) they drifted to the 1 cm bound on every real Kinect
-    # recording, the joints 3 cm too shallow, and a 3 mm prior did not hold them either (the
-    # thousands of samples' small misfits outweigh it); so they are held (``held``) at what
-    # was measured (the limbs' silhouette widths, :mod:`perception.extraction`) or at an
-    # adult's values.
+    # The radii are nearly unobservable in the depth itself: a ray meets the surface at
+    # axis − r, so r trades against the axis's depth, and a limb a few pixels wide on a sensor
+    # that smooths over ~9 px (Kinect v1 at 3 m) shows no curvature across it. Left free
+    # (σ 1.5 cm) they drifted to the 1 cm bound on every real Kinect recording, the joints
+    # 3 cm too shallow, and a 3 mm prior did not hold them either (the thousands of samples'
+    # small misfits outweigh it); so they are held (``held``) at what was measured (the
+    # limbs' silhouette widths, :mod:`perception.extraction`) or at an adult's values.
+    # The shoulder's depth behind its surface is estimated: its sphere is part of the arm's
+    # surface (:mod:`perception.arm_model.surface`), so the deltoid over the upper arm's first
+    # centimetres and the shoulder's own readings fix it once the upper arm's radius is
+    # held. Measured on drawn sawing (seeds 1–15, girdles 4–8 cm): held at 6 cm, 18 of 30
+    # shoulders above 1 cm median; estimated, 3 of 30.
     radius_prior: dict[str, tuple[float, float]] = field(
         default_factory=lambda: {
             "upper_arm_radius": (0.045, 0.003),
             "forearm_radius": (0.037, 0.003),
-            "shoulder_depth": (0.06, 0.005),
+            "shoulder_depth": (0.06, 0.015),
         }
     )

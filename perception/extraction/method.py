@@ -187,8 +187,9 @@ def _fit_arm_models(
     """Each subject's arm model fitted to the recording: its joints (T, 3, 3) in the optical
     frame, NaN in the frames it does not hold valid (keypoints missing, or fewer than
     ``min_inlier_fraction`` of the depth samples explained). The radii measured from the
-    limbs' silhouettes, where they were, and the height's segment priors, where one was
-    given, replace the adult priors."""
+    limbs' silhouettes (an upper arm merged with the torso: the forearm's by the girth ratio,
+    :func:`measured_settings`) and the height's segment priors, where one was given, replace
+    the adult priors."""
     dt = 1.0 / frame_rate(np.array(times))
     out = {}
     for name, recording in models.items():
@@ -200,8 +201,7 @@ def _fit_arm_models(
                 widths[name], subject_quality.unmeasured_radii
             )
             for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
-                if part not in subject_quality.unmeasured_radii:
-                    prior[key] = (radii[part], prior[key][1])
+                prior[key] = (radii[part], prior[key][1])
         try:
             fit = recording.fit(dt, subject_quality.length_priors, prior)
         except ValueError as exc:  # no depth under any of its keypoints

@@ -127,19 +127,24 @@ def drawn_arm(rng: np.random.Generator, T: int, dt: float):
     return np.stack([S, E, W], 1), (L_u, L_f, r_u, r_f)
 
 
-def sensor_depth(joints: np.ndarray, radii, rng: np.random.Generator, occluder: bool) -> np.ndarray:
+def sensor_depth(
+    joints: np.ndarray, radii, rng: np.random.Generator, occluder: bool, girdle: float = 0.0
+) -> np.ndarray:
     """The depth a structured-light sensor would give of the arm (and the torso behind its
     shoulder): σ = 1.4e-3 Z² noise, quantised in disparity (1/8 px at a 7.5 cm baseline),
     flying pixels at the silhouette, 5 % holes; an occluding box in front of the elbow when
-    ``occluder``."""
+    ``occluder``; the shoulder's sphere (the deltoid) of radius ``girdle`` when > 0."""
     S, E, W = joints
     r_u, r_f = radii
     depth = np.full(SIZE, np.inf)
     for a, b, r in (
         (S, E, r_u),
         (E, W, r_f),
+        (S, S, girdle),
         (S + np.array([0.12, 0.1, 0.15]), S + np.array([0.12, 0.6, 0.15]), 0.16),
     ):
+        if r <= 0:
+            continue
         depth = np.fmin(depth, np.nan_to_num(_capsule_depth(RAYS, a, b, r), nan=np.inf))
     if occluder:
         box = np.abs(RAYS[..., :2] * (E[2] - 0.25) - E[:2]) < 0.07
@@ -166,7 +171,11 @@ def project(joints: np.ndarray, noise: float, rng) -> np.ndarray:
     return np.concatenate([uv, np.ones((*uv.shape[:-1], 1))], -1)
 
 
-def fit_drawn(seed: int, occluded_frames: slice = slice(0, 0), T: int = 90):
+def fit_drawn(
+    seed: int, occluded_frames: slice = slice(0, 0), T: int = 90, girdle: float | None = None
+):
+    """The drawn arm fitted; the shoulder's depth prior at the upper arm's radius (the sphere
+    the capsule ends in) or, with a drawn deltoid of radius ``girdle``, an adult's 6 ± 0.5 cm."""
     rng = np.random.default_rng(seed)
     dt = 1 / 30
     joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, dt)
@@ -174,7 +183,7 @@ def fit_drawn(seed: int, occluded_frames: slice = slice(0, 0), T: int = 90):
         radius_prior={
             "upper_arm_radius": (r_u, 0.003),
             "forearm_radius": (r_f, 0.003),
-            "shoulder_depth": (r_u, 0.005),
+            "shoulder_depth": (r_u, 0.005) if girdle is None else (0.06, 0.015),
         }
     )
     recording = ArmRecording(INTR, settings_)
@@ -182,7 +191,9 @@ def fit_drawn(seed: int, occluded_frames: slice = slice(0, 0), T: int = 90):
     occluded = np.zeros(T, bool)
     occluded[occluded_frames] = True
     for k in range(T):
-        recording.add(keypoints[k], sensor_depth(joints[k], (r_u, r_f), rng, occluded[k]))
+        recording.add(
+            keypoints[k], sensor_depth(joints[k], (r_u, r_f), rng, occluded[k], girdle or 0.0)
+        )
     fit = recording.fit(dt)
     return joints, fit, (L_u, L_f), occluded
 
@@ -199,6 +210,21 @@ def test_a_drawn_arm_is_recovered_through_a_real_sensors_noise(seed):
     assert fit.constants["forearm"][0] == pytest.approx(L_f, abs=0.015)
     assert 0 < fit.constants["upper_arm"][1] < 0.01  # its uncertainty is stated, and small
     assert np.nanmin(fit.inlier_fraction) > 0.5
+
+
+@pytest.mark.parametrize("seed", [31, 32, 33, 34])
+def test_the_shoulders_depth_behind_its_deltoid_is_measured(seed):
+    """A deltoid 5.6–8.5 cm (drawn) about the shoulder joint, the prior an adult's 6 ± 1.5 cm: the
+    fitted depth is the drawn one within 1.2 cm and the shoulder within 1.6 cm median (over 24
+    seeds: ≤ 1.1 cm, typically 0.1–0.6 short; shoulders ≤ 1.5 cm; held at 6 cm the 8 cm
+    deltoids would be 2 cm off). (Each
+    sample's ray sees the nearest of the arm's shapes, so the deltoid over the upper arm's
+    first centimetres tells its size; read as the upper arm's capsule it cannot.)"""
+    girdle = np.random.default_rng(seed + 1000).uniform(0.056, 0.085)  # past any r_u drawn
+    joints, fit, _, _ = fit_drawn(seed, girdle=girdle)
+    assert fit.constants["shoulder_depth"][0] == pytest.approx(girdle, abs=0.012)
+    err = np.linalg.norm(fit.joints[:, 0] - joints[:, 0], axis=1)
+    assert np.median(err) < 0.016, np.median(err)
 
 
 def test_an_occluder_in_front_of_the_elbow_costs_a_bounded_amount():

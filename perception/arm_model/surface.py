@@ -1,0 +1,111 @@
+r"""The arm's visible surface: the union of its three shapes — the shoulder's sphere (radius
+ρ_s about S), the upper arm's capsule (r_u about S–E) and the forearm's (r_f about E–W). A
+pixel's ray sees the nearest of them, so a reading sampled on one segment's 2D line can be of
+another: the deltoid bulging over the upper arm's first centimetres, an upper arm in front of
+the forearm folded behind it, a forearm across the shoulder.
+
+:math:`\hat z(u) = \min_k z_k(u)` over the shapes the ray enters; where it enters none, the
+sample's own shape's closest approach (continuous at the tangent, so a limb the ray just
+misses is still pulled onto it). The derivative is the nearest shape's."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from perception.arm_model.geometry import _capsule_gradient, _capsule_z, _sphere_gradient, _sphere_z
+
+#: The shapes, in the order of a sample's ``part``: (first joint, second joint or −1, constant).
+SHAPES = ((0, 1, 2), (1, 2, 3), (0, -1, 4))
+
+
+@njit(cache=True)
+def _shape_z(k, rx, ry, rz, joints, radii, miss):
+    """z where the ray enters shape ``k`` of the arm ``joints`` (3, 3) (``miss`` where it
+    does not; NaN: its closest approach)."""
+    if k == 2:
+        c = joints[0]
+        return _sphere_z(rx, ry, rz, c[0], c[1], c[2], radii[2], miss)
+    a, b = joints[k], joints[k + 1]
+    return _capsule_z(rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], miss)
+
+
+@njit(cache=True)
+def _nearest_shape(part, rx, ry, rz, joints, radii):
+    """(z, shape) the ray sees first: the nearest shape it enters, else its own ``part``'s
+    closest approach."""
+    z, shape = _shape_z(part, rx, ry, rz, joints, radii, np.inf), part
+    for k in range(3):
+        if k != part:
+            zk = _shape_z(k, rx, ry, rz, joints, radii, np.inf)
+            if zk < z:
+                z, shape = zk, k
+    if not np.isfinite(z):
+        z = _shape_z(part, rx, ry, rz, joints, radii, np.nan)
+    return z, shape
+
+
+@njit(cache=True)
+def surface_depth(ray, part, frame, joints, radii) -> tuple[np.ndarray, np.ndarray]:
+    """(ẑ, shape) (N,) of every sample: ``ray`` (N, 3) (z = 1), ``part`` (N,) its own shape
+    (0 upper arm, 1 forearm, 2 shoulder sphere), ``frame`` (N,) into ``joints`` (T, 3, 3)
+    [m]; ``radii`` (r_u, r_f, ρ_s) [m]."""
+    n = len(ray)
+    z = np.empty(n)
+    shape = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        z[i], shape[i] = _nearest_shape(
+            part[i], ray[i, 0], ray[i, 1], ray[i, 2], joints[frame[i]], radii
+        )
+    return z, shape
+
+
+@njit(cache=True)
+def surface_gradient(ray, part, frame, joints, radii):
+    """(ẑ, shape, ∂ẑ/∂θ) of :func:`surface_depth`: the derivative (N, 7) with respect to the
+    seen shape's own parameters — a capsule's two joints and radius, or the sphere's centre
+    (columns 0–2) and radius (column 6; 3–5 are 0)."""
+    n = len(ray)
+    z = np.empty(n)
+    shape = np.empty(n, dtype=np.int64)
+    g = np.zeros((n, 7))
+    p = np.empty(7)
+    for i in range(n):
+        rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
+        J = joints[frame[i]]
+        _, k = _nearest_shape(part[i], rx, ry, rz, J, radii)
+        shape[i] = k
+        if k == 2:
+            z[i] = _sphere_gradient(rx, ry, rz, J[0, 0], J[0, 1], J[0, 2], radii[2], g[i, :4])
+            g[i, 6], g[i, 3] = g[i, 3], 0.0  # the radius last, as a capsule's
+        else:
+            a, b = J[k], J[k + 1]
+            z[i] = _capsule_gradient(
+                rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], g[i], p
+            )
+    return z, shape, g
+
+
+@njit(cache=True)
+def ray_search_cost(
+    ray, part, frame, depth, sigma_z, weight, joints, joint, candidates, radii
+) -> np.ndarray:
+    """cost (T, K): Σ over each frame's samples of the robust depth cost w log(1 + r²),
+    r = (ẑ − z)/σ_z (w = 1 for a reading behind the surface, else its silhouette ``weight``),
+    with ``joint`` of that frame's arm ``joints`` (T, 3, 3) put at each of its ``candidates``
+    (T, K, 3) [m] and the others held."""
+    T, K = candidates.shape[0], candidates.shape[1]
+    cost = np.zeros((T, K))
+    J = np.empty((3, 3))
+    for i in range(len(ray)):
+        t = frame[i]
+        J[:] = joints[t]
+        for k in range(K):
+            J[joint, 0] = candidates[t, k, 0]
+            J[joint, 1] = candidates[t, k, 1]
+            J[joint, 2] = candidates[t, k, 2]
+            zhat, _ = _nearest_shape(part[i], ray[i, 0], ray[i, 1], ray[i, 2], J, radii)
+            r = (zhat - depth[i]) / sigma_z[i]
+            w = 1.0 if r < 0.0 else weight[i]
+            cost[t, k] += w * np.log1p(r * r)
+    return cost
