@@ -87,11 +87,13 @@ class ArmRecording:
         dt: float,
         length_prior: dict[str, tuple[float, float]] | None = None,
         radius_prior: dict[str, tuple[float, float]] | None = None,
+        plane: tuple[np.ndarray, float] | None = None,
     ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
         defaults (from a given body height), ``radius_prior`` the radii and shoulder depth
-        (e.g. measured from the silhouettes) replacing the settings'."""
+        (e.g. measured from the silhouettes) replacing the settings', ``plane`` (n, c) the
+        plane n·p = c the wrist moves in (:class:`ArmProblem`)."""
         settings = self.settings
         prior = {
             **(length_prior or settings.length_prior),
@@ -108,7 +110,7 @@ class ArmRecording:
                     raise ValueError("no frame has a keypoint with a depth reading")
                 J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
         samples = DepthSamples.concatenate(self._samples, list(range(len(self._samples))))
-        problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior)
+        problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior, plane)
         J0 = search_along_rays(problem, J0, c0)
         x0 = np.concatenate([J0.ravel(), c0])
         lower = np.full(len(x0), -np.inf)
@@ -143,8 +145,8 @@ def search_along_rays(
     put, in every frame, at a depth along its keypoint's ray (:data:`RAY_SEARCH` around its
     first lift) — the path through the frames (:func:`smoothest_path`) that minimises each
     frame's own robust cost (the depth samples of the segments the joint ends, and the
-    shoulder's sphere; the bone lengths to its neighbours; the other joints held) plus its
-    moves between frames. An elbow read on the torso in front of it, a wrist read on its own
+    shoulder's sphere; the bone lengths to its neighbours; the wrist's plane, if any; the
+    other joints held) plus its moves between frames. An elbow read on the torso in front of it, a wrist read on its own
     forearm, start where the arm's surfaces and bones agree instead of on the occluder, and
     a joint whose two roots cost about the same does not flip between them."""
     s, T = problem.s, problem.T
@@ -175,6 +177,9 @@ def search_along_rays(
                     cost += (
                         (np.linalg.norm(cand - other[:, None], axis=-1) - c[li]) / sigma_b
                     ) ** 2
+            if j == 2 and problem.plane is not None:
+                normal, offset = problem.plane
+                cost += ((cand @ normal - offset) / problem.settings.plane_sigma) ** 2
             path = smoothest_path(cost, cand, problem.settings.search_speed_sigma * problem.dt)
             best = cand[np.arange(T), path]
             J[:, j] = np.where(seen[:, j, None], best, J[:, j])

@@ -21,7 +21,9 @@ def _columns(frames: np.ndarray, joint: int) -> np.ndarray:
 
 class ArmProblem:
     """Residuals of the arm model and their Jacobian, for :func:`solve_irls`; ``priors`` the
-    (value, std) [m] of every constant of :data:`CONSTANTS`."""
+    (value, std) [m] of every constant of :data:`CONSTANTS`; ``plane`` (n, c), when given, the
+    plane n·p = c (n unit, optical frame) the wrist moves in — a hand on a saw runs in the
+    saw's kerf — with the residual (n·w_t − c)/σ_plane in every frame."""
 
     def __init__(
         self,
@@ -31,6 +33,7 @@ class ArmProblem:
         dt: float,
         settings: ArmFitSettings,
         priors: dict[str, tuple[float, float]],
+        plane: tuple[np.ndarray, float] | None = None,
     ):
         self.T = len(keypoints)
         self.k = keypoints
@@ -44,6 +47,7 @@ class ArmProblem:
         self.dt = dt
         self.acc = settings.acceleration_sigma * dt**2
         self.prior = np.array([priors[n] for n in CONSTANTS])  # (5, 2)
+        self.plane = plane
 
     def unpack(self, x):
         return x[: 9 * self.T].reshape(self.T, 3, 3), x[9 * self.T :]
@@ -68,7 +72,14 @@ class ArmProblem:
         # smoothness
         ra = ((J[2:] - 2 * J[1:-1] + J[:-2]) / self.acc).ravel()
         rp = (c - self.prior[:, 0]) / self.prior[:, 1]
-        return np.concatenate([rz, r2d, rb, ra, rp])
+        return np.concatenate([rz, r2d, rb, ra, rp, self.plane_residuals(J)])
+
+    def plane_residuals(self, J: np.ndarray) -> np.ndarray:
+        """(n·w_t − c)/σ_plane of every frame's wrist (T,); none without a plane."""
+        if self.plane is None:
+            return np.zeros(0)
+        normal, offset = self.plane
+        return (J[:, 2] @ normal - offset) / self.settings.plane_sigma
 
     def jacobian(self, x: np.ndarray) -> scipy.sparse.csr_matrix:
         """The residuals' Jacobian, assembled block by block in the residuals' order (depth by
@@ -86,6 +97,11 @@ class ArmProblem:
             r0 += 9 * (T - 2)
         blocks.append((r0 + np.arange(5), 9 * T + np.arange(5), 1.0 / self.prior[:, 1]))
         r0 += 5
+        if self.plane is not None:
+            tt = np.arange(T)
+            n = self.plane[0] / self.settings.plane_sigma
+            blocks.append((np.repeat(r0 + tt, 3), _columns(tt, 2).ravel(), np.tile(n, T)))
+            r0 += T
         rows, cols, vals = (np.concatenate(part) for part in zip(*blocks, strict=True))
         return scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r0, 9 * T + 5))
 

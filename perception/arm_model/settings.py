@@ -22,6 +22,9 @@ class ArmFitSettings:
     # the same on the Kinect, a little better on drawn bodies whose bones are exactly rigid
     bone_sigma: float = 0.01
     acceleration_sigma: float = 15.0  # σ_a [m/s²]
+    # σ_plane [m]: how far a wrist on a saw strays from the plane it moves in (the kerf's,
+    # :func:`perception.extraction.saw_plane.saw_planes`), where the extraction gives one
+    plane_sigma: float = 0.01
     # σ_v [m/s]: how fast a joint is expected to move from frame to frame in the search for
     # the fit's start (:func:`perception.arm_model.fit.smoothest_path`; a fast arm: 2 m/s)
     # (measured: 1, 2 and 4 m/s the same to 0.3 cm on the drawn and real recordings; each

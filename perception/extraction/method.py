@@ -9,9 +9,9 @@ from tqdm import tqdm
 
 from framework.core.keypoint_tracks import KeypointTracks, SubjectTrack
 from perception.anthropometry import segment_length_priors
-from perception.arm_model import ArmRecording
 from perception.camera import CameraPose, Intrinsics
 from perception.errors import PerceptionError
+from perception.extraction.arm_models import fit_arm_models
 from perception.extraction.bones import (
     elbows_from_bone_lengths,
     fill_gaps_with_bones,
@@ -64,16 +64,16 @@ def extract_tracks(
     if not reader.times:
         raise PerceptionError("the recording has no usable frames")
     used, body = _subject_bodies(reader, seeds, settings)
+    up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
     if reader.models:
-        points = _fit_arm_models(
-            reader.models, body, reader.widths, reader.quality, reader.times, settings
+        points = fit_arm_models(
+            reader.models, body, reader.widths, reader.quality, reader.times, settings, up
         )
         return _tracks(reader, points, camera_pose, seeds, settings, source, smooth=False)
     first = _first_lift(reader, used)
     used = _shoulders_behind_their_surface(first, used, reader.quality)
     planes = {}
     if settings.saw_plane:
-        up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
         wrists = {
             n: np.array([np.full(3, np.nan) if f is None else f.points[2] for f in first[n]])
             for n in seeds
@@ -174,50 +174,6 @@ def _lift_subject(
     )
     subject_quality.elbows_from_bones = int(moved.sum())
     return np.array(points)
-
-
-def _fit_arm_models(
-    models: dict[str, ArmRecording],
-    body: dict,
-    widths: dict,
-    quality: dict,
-    times: list[float],
-    settings: ExtractionSettings,
-) -> dict[str, np.ndarray]:
-    """Each subject's arm model fitted to the recording: its joints (T, 3, 3) in the optical
-    frame, NaN in the frames it does not hold valid (keypoints missing, or fewer than
-    ``min_inlier_fraction`` of the depth samples explained). The radii measured from the
-    limbs' silhouettes (an upper arm merged with the torso: the forearm's by the girth ratio,
-    :func:`measured_settings`) and the height's segment priors, where one was given, replace
-    the adult priors."""
-    dt = 1.0 / frame_rate(np.array(times))
-    out = {}
-    for name, recording in models.items():
-        subject_quality, radii = quality[name], body[name]
-        prior = dict(recording.settings.radius_prior)
-        if radii is not None:
-            subject_quality.limb_radii = radii
-            subject_quality.limb_radii_spread = limb_radius_spread(
-                widths[name], subject_quality.unmeasured_radii
-            )
-            for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
-                prior[key] = (radii[part], prior[key][1])
-        try:
-            fit = recording.fit(dt, subject_quality.length_priors, prior)
-        except ValueError as exc:  # no depth under any of its keypoints
-            raise PerceptionError(
-                f"subject {name}: {exc}; the arm model has nothing to fit"
-            ) from None
-        subject_quality.model_constants = fit.constants
-        subject_quality.model_confidence = float(np.nanmean(fit.inlier_fraction))
-        kp = np.array(recording.keypoints)
-        keep = np.isfinite(kp[:, :, :2]).all(axis=(1, 2)) & (
-            np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
-        )
-        joints = fit.joints.copy()
-        joints[~keep] = np.nan
-        out[name] = joints
-    return out
 
 
 def _tracks(

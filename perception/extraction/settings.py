@@ -73,7 +73,8 @@ class ExtractionSettings(pydantic.BaseModel):
     occlusion_check: bool = True
     occlusion_margin: NonNegativeFloat = 0.01  # [m] how far behind its depth estimate, to move
     # a wrist with no depth, or in front of the plane its subject's wrist moves in (the saw's
-    # kerf), is placed on that plane (:func:`saw_planes`)
+    # kerf), is placed on that plane (:func:`saw_planes`); with the arm model, each wrist is
+    # held to that plane in the fit (:func:`perception.extraction.arm_models.fit_arm_models`)
     saw_plane: bool = True
     # an elbow goes where the subject's bone lengths (medians over the recording) put it, when
     # that is more than bone_margin / √(Σ cos²) from its estimate and not in front of its
@@ -130,7 +131,8 @@ class ExtractionSettings(pydantic.BaseModel):
     )
     # "rules": the per-frame lifting above with its recording-level corrections; "arm-model":
     # one model of each arm fitted to the whole recording by robust least squares
-    # (:mod:`perception.arm_model`); the settings above that it does not use are ignored
+    # (:mod:`perception.arm_model`; of the settings above it uses ``saw_plane``, the others
+    # are ignored)
     estimator: Literal["rules", "arm-model"] = "rules"
     # arm-model: a frame is valid when its three keypoints were detected and at least this
     # fraction of its depth samples is explained by the model (within 3 σ)

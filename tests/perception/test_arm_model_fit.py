@@ -416,6 +416,51 @@ def test_a_forearm_behind_a_wide_surface_is_not_pulled_onto_it(seed):
     assert np.median(err[~hidden]) < 0.015, np.median(err[~hidden], axis=0)
 
 
+def sawing_arm(rng: np.random.Generator, T: int, dt: float):
+    """An arm whose wrist runs on a saw: in the plane z = Z_w (the kerf seen face-on), back
+    and forth along x (±12 cm, ~0.5 Hz) with a small dip; the forearm going away from the
+    camera toward it (its direction's z 0.3–0.5, swinging with the stroke), the upper arm
+    rising from the elbow to the shoulder (drawn lengths)."""
+    L_u, L_f = rng.uniform(0.27, 0.33), rng.uniform(0.23, 0.28)
+    r_u, r_f = rng.uniform(0.035, 0.055), rng.uniform(0.03, 0.045)
+    z_w = rng.uniform(2.4, 3.2)
+    t = np.arange(T) * dt
+    phase = 2 * np.pi * rng.uniform(0.4, 0.6) * t
+    W = np.stack([0.12 * np.sin(phase), 0.1 + 0.01 * np.cos(2 * phase), np.full(T, z_w)], 1)
+    fore = np.stack(
+        [0.5 + 0.3 * np.sin(phase), np.full(T, 0.6), np.full(T, rng.uniform(0.35, 0.6))], 1
+    )
+    E = W - L_f * fore / np.linalg.norm(fore, axis=1, keepdims=True)
+    up = np.array([0.3, -0.9, 0.2]) + rng.normal(scale=0.05, size=3)
+    S = E + L_u * up / np.linalg.norm(up)
+    return np.stack([S, E, W], 1), (L_u, L_f, r_u, r_f), z_w
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_a_hidden_wrist_stays_on_its_saws_plane(seed):
+    """The forearm and wrist behind a board for a third of the frames, going away from the
+    camera: with the plane its wrist runs in, the hidden wrists stay on it — within 2.5 cm
+    median of the drawn ones (30 draws: 0.7–1.7 cm; without the plane 3–18 cm, on the near
+    root the board's readings pull toward) — and the visible ones within 1.5 cm (≤ 1.1)."""
+    rng = np.random.default_rng(seed)
+    T, dt = 90, 1 / 30
+    joints, (_, _, r_u, r_f), z_w = sawing_arm(rng, T, dt)
+    prior = {"upper_arm_radius": (r_u, 0.003), "forearm_radius": (r_f, 0.003)}
+    recording = ArmRecording(
+        INTR, ArmFitSettings(radius_prior={**prior, "shoulder_depth": (r_u, 0.005)})
+    )
+    keypoints = project(joints, 2.0, rng)
+    hidden = (np.arange(T) >= 30) & (np.arange(T) < 60)
+    for k in range(T):
+        recording.add(keypoints[k], board_depth(joints[k], (r_u, r_f), rng, hidden[k]))
+    normal = np.array([0.0, 0.0, 1.0])
+    on_plane = recording.fit(dt, plane=(normal, z_w))
+    err = np.linalg.norm(on_plane.joints[:, 2] - joints[:, 2], axis=1)
+    assert np.median(err[hidden]) < 0.025, np.median(err[hidden])
+    assert np.median(err[~hidden]) < 0.015, np.median(err[~hidden])
+
+
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_the_jacobian_is_the_residuals_derivative(seed):
@@ -427,7 +472,12 @@ def test_the_jacobian_is_the_residuals_derivative(seed):
     s = ArmFitSettings()
     radius_px = np.full((T, 2), 4.0)
     samples = sample_depths(keypoints, depths, *INTR, s, radius_px)
-    problem = ArmProblem(keypoints, samples, INTR, 1 / 30, s, {**s.length_prior, **s.radius_prior})
+    normal = rng.normal(size=3)
+    normal /= np.linalg.norm(normal)
+    plane = (normal, float(np.mean(joints[:, 2] @ normal)))  # the wrist near a drawn plane
+    problem = ArmProblem(
+        keypoints, samples, INTR, 1 / 30, s, {**s.length_prior, **s.radius_prior}, plane
+    )
     x = np.concatenate([joints.ravel(), [L_u, L_f, r_u, r_f, 0.05]]) + rng.normal(
         0, 0.003, 9 * T + 5
     )

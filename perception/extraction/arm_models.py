@@ -1,0 +1,86 @@
+"""Step 2b with ``estimator=arm-model``: each subject's arm model fitted to the recording,
+then, with both subjects on one saw, refitted with their wrists in the saw's plane."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.arm_model import ArmFit, ArmRecording
+from perception.errors import PerceptionError
+from perception.extraction.limb_widths import limb_radius_spread
+from perception.extraction.report import SubjectQuality
+from perception.extraction.saw_plane import saw_planes
+from perception.extraction.settings import ExtractionSettings
+from perception.extraction.smoothing import frame_rate
+
+
+def fit_arm_models(
+    models: dict[str, ArmRecording],
+    body: dict,
+    widths: dict,
+    quality: dict[str, SubjectQuality],
+    times: list[float],
+    settings: ExtractionSettings,
+    up: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """Each subject's arm model fitted to the recording: its joints (T, 3, 3) in the optical
+    frame, NaN in the frames it does not hold valid (keypoints missing, or fewer than
+    ``min_inlier_fraction`` of the depth samples explained). The radii measured from the
+    limbs' silhouettes (an upper arm merged with the torso: the forearm's by the girth ratio,
+    :func:`measured_settings`) and the height's segment priors, where one was given, replace
+    the adult priors.
+
+    With ``saw_plane`` and both subjects A and B, the two hold one saw, which runs in its
+    kerf: each subject's wrist plane is found from the first fits' wrists (:func:`saw_planes`:
+    normal horizontal — ``up`` the vertical in the optical frame — and across the saw line,
+    the offset the deepest mode, as an occluder only brings a wrist forward), and each arm is
+    fitted again with its wrist held to it (σ ``plane_sigma``): a wrist hidden behind its own
+    torso or forearm, where the depth says nothing of it, takes the root on its saw."""
+    dt = 1.0 / frame_rate(np.array(times))
+    priors = {
+        name: _radius_prior(name, recording, body, widths, quality)
+        for name, recording in models.items()
+    }
+    fits = {
+        name: _fit(name, recording, dt, quality[name], priors[name])
+        for name, recording in models.items()
+    }
+    if settings.saw_plane:
+        planes = saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
+        for name, plane in planes.items():
+            fits[name] = _fit(
+                name, models[name], dt, quality[name], priors[name], (plane.normal, plane.offset)
+            )
+    out = {}
+    for name, fit in fits.items():
+        quality[name].model_constants = fit.constants
+        quality[name].model_confidence = float(np.nanmean(fit.inlier_fraction))
+        kp = np.array(models[name].keypoints)
+        keep = np.isfinite(kp[:, :, :2]).all(axis=(1, 2)) & (
+            np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
+        )
+        joints = fit.joints.copy()
+        joints[~keep] = np.nan
+        out[name] = joints
+    return out
+
+
+def _radius_prior(name, recording, body, widths, quality) -> dict[str, tuple[float, float]]:
+    """The subject's radius priors: the silhouette-measured radii where there are any."""
+    subject_quality, radii = quality[name], body[name]
+    prior = dict(recording.settings.radius_prior)
+    if radii is not None:
+        subject_quality.limb_radii = radii
+        subject_quality.limb_radii_spread = limb_radius_spread(
+            widths[name], subject_quality.unmeasured_radii
+        )
+        for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
+            prior[key] = (radii[part], prior[key][1])
+    return prior
+
+
+def _fit(name, recording, dt, subject_quality, prior, plane=None) -> ArmFit:
+    try:
+        return recording.fit(dt, subject_quality.length_priors, prior, plane)
+    except ValueError as exc:  # no depth under any of its keypoints
+        raise PerceptionError(f"subject {name}: {exc}; the arm model has nothing to fit") from None
