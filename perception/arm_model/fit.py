@@ -88,12 +88,15 @@ class ArmRecording:
         length_prior: dict[str, tuple[float, float]] | None = None,
         radius_prior: dict[str, tuple[float, float]] | None = None,
         plane: tuple[np.ndarray, float] | None = None,
+        start: ArmFit | None = None,
     ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
         defaults (from a given body height), ``radius_prior`` the radii and shoulder depth
         (e.g. measured from the silhouettes) replacing the settings', ``plane`` (n, c) the
-        plane n·p = c the wrist moves in (:class:`ArmProblem`)."""
+        plane n·p = c the wrist moves in (:class:`ArmProblem`); ``start`` a fit of the same
+        frames to start from (its joints and the fitted constants; only the wrist is searched
+        for again along its ray, as the plane may move it to its other root)."""
         settings = self.settings
         prior = {
             **(length_prior or settings.length_prior),
@@ -111,7 +114,12 @@ class ArmRecording:
                 J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
         samples = DepthSamples.concatenate(self._samples, list(range(len(self._samples))))
         problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior, plane)
-        J0 = search_along_rays(problem, J0, c0)
+        if start is None:
+            J0 = search_along_rays(problem, J0, c0)
+        else:
+            fitted = np.array([start.constants[n][0] for n in CONSTANTS])
+            c0 = np.where([n in settings.held for n in CONSTANTS], c0, fitted)
+            J0 = search_along_rays(problem, start.joints, c0, passes=1, joints=(2,))
         x0 = np.concatenate([J0.ravel(), c0])
         lower = np.full(len(x0), -np.inf)
         lower[2 : 9 * T : 3] = 0.1  # every joint in front of the camera
@@ -135,22 +143,27 @@ class ArmRecording:
 
 #: Depths tried along a joint's ray by :func:`search_along_rays`, relative to its first lift [m]:
 #: an occluder only brings a reading forward, so the search reaches further behind it.
+#: (Coarse to fine — every 2nd or 4th, then ±2–3 cm at 1 cm about the path found — gave the
+#: drawn recordings within 0.03 cm and a fit 0.6 s faster per 60 s subject, but a real Kinect
+#: push's wrist 6.2 → 6.5 cm, 1.2 cm past the naive lift's.)
 RAY_SEARCH = np.arange(-0.10, 0.40001, 0.01)
 
 
 def search_along_rays(
-    problem: ArmProblem, J0: np.ndarray, c: np.ndarray, passes: int = 2
+    problem: ArmProblem,
+    J0: np.ndarray,
+    c: np.ndarray,
+    passes: int = 2,
+    joints: tuple[int, ...] = (0, 1, 2),
 ) -> np.ndarray:
     """A start for the fit that the nearest local minimum cannot trap: each joint in turn is
     put, in every frame, at a depth along its keypoint's ray (:data:`RAY_SEARCH` around its
-    first lift) — the path through the frames (:func:`smoothest_path`) that minimises each
-    frame's own robust cost (the depth samples of the segments the joint ends, and the
-    shoulder's sphere; the bone lengths to its neighbours; the wrist's plane, if any; the
-    other joints held) plus its moves between frames. An elbow read on the torso in front of it, a wrist read on its own
-    forearm, start where the arm's surfaces and bones agree instead of on the occluder, and
-    a joint whose two roots cost about the same does not flip between them."""
-    s, T = problem.s, problem.T
-    J = J0.copy()
+    first lift) — the path through the frames (:func:`smoothest_path`) that
+    minimises each frame's own robust cost (the depth samples, the bone lengths to its
+    neighbours, the wrist's plane if any; the other joints held) plus its moves between
+    frames. An elbow read on the torso in front of it, a wrist read on its own forearm, start
+    where the arm's surfaces and bones agree instead of on the occluder, and a joint whose
+    two roots cost about the same does not flip between them."""
     kp = problem.k
     rays = np.stack(
         [
@@ -161,29 +174,38 @@ def search_along_rays(
         -1,
     )  # (T, 3, 3)
     seen = np.isfinite(rays).all(-1)
-    sigma_b = problem.settings.bone_sigma
-    bones = ((0, 1, 0), (1, 2, 1))  # joints a, b, length
-    radii = np.ascontiguousarray(c[2:5], dtype=float)
+    J = J0.copy()
     for _ in range(passes):
-        for j in range(3):
-            z = np.maximum(J[:, j, 2][:, None] + RAY_SEARCH[None], 0.1)  # (T, K)
-            cand = z[..., None] * np.nan_to_num(rays[:, j])[:, None, :]  # (T, K, 3)
-            cost = ray_search_cost(
-                s.ray, s.part, s.frame, s.depth, problem.sigma_z, s.weight, J, j, cand, radii
-            )
-            for a, b, li in bones:
-                if j in (a, b):
-                    other = J[:, b if j == a else a]  # (T, 3)
-                    cost += (
-                        (np.linalg.norm(cand - other[:, None], axis=-1) - c[li]) / sigma_b
-                    ) ** 2
-            if j == 2 and problem.plane is not None:
-                normal, offset = problem.plane
-                cost += ((cand @ normal - offset) / problem.settings.plane_sigma) ** 2
-            path = smoothest_path(cost, cand, problem.settings.search_speed_sigma * problem.dt)
-            best = cand[np.arange(T), path]
+        for j in joints:
+            ray = np.nan_to_num(rays[:, j])
+            best = _best_on_ray(problem, J, c, j, ray, J[:, j, 2][:, None] + RAY_SEARCH[None])
             J[:, j] = np.where(seen[:, j, None], best, J[:, j])
     return J
+
+
+def _best_on_ray(
+    problem: ArmProblem, J: np.ndarray, c: np.ndarray, j: int, ray: np.ndarray, z: np.ndarray
+) -> np.ndarray:
+    """Joint ``j``'s smoothest path (T, 3) over the candidates at depths ``z`` (T, K) [m] along
+    its ``ray`` (T, 3) (z = 1), the rest of the arm ``J`` and the constants ``c`` held."""
+    s, T = problem.s, problem.T
+    cand = np.maximum(z, 0.1)[..., None] * ray[:, None, :]  # (T, K, 3)
+    radii = np.ascontiguousarray(c[2:5], dtype=float)
+    cost = ray_search_cost(
+        s.ray, s.part, s.frame, s.depth, problem.sigma_z, s.weight, J, j, cand, radii
+    )
+    for a, b, li in ((0, 1, 0), (1, 2, 1)):  # the bones: joints a, b, length
+        if j in (a, b):
+            other = J[:, b if j == a else a]  # (T, 3)
+            cost += (
+                (np.linalg.norm(cand - other[:, None], axis=-1) - c[li])
+                / problem.settings.bone_sigma
+            ) ** 2
+    if j == 2 and problem.plane is not None:
+        normal, offset = problem.plane
+        cost += ((cand @ normal - offset) / problem.settings.plane_sigma) ** 2
+    path = smoothest_path(cost, cand, problem.settings.search_speed_sigma * problem.dt)
+    return cand[np.arange(T), path]
 
 
 @njit(cache=True)

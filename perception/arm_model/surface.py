@@ -11,7 +11,7 @@ misses is still pulled onto it). The derivative is the nearest shape's."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from perception.arm_model.geometry import _capsule_gradient, _capsule_z, _sphere_gradient, _sphere_z
 
@@ -86,26 +86,52 @@ def surface_gradient(ray, part, frame, joints, radii):
     return z, shape, g
 
 
-@njit(cache=True)
+#: For each joint, whether each shape (in :data:`SHAPES` order) has it.
+_HAS_JOINT = np.array([[k in (a, b) for a, b, _ in SHAPES] for k in range(3)])
+
+
+@njit(cache=True, parallel=True)
 def ray_search_cost(
     ray, part, frame, depth, sigma_z, weight, joints, joint, candidates, radii
 ) -> np.ndarray:
     """cost (T, K): Σ over each frame's samples of the robust depth cost w log(1 + r²),
     r = (ẑ − z)/σ_z (w = 1 for a reading behind the surface, else its silhouette ``weight``),
     with ``joint`` of that frame's arm ``joints`` (T, 3, 3) put at each of its ``candidates``
-    (T, K, 3) [m] and the others held."""
+    (T, K, 3) [m] and the others held. The shapes without the joint are traced once per
+    sample, those with it once per candidate; frames in parallel."""
     T, K = candidates.shape[0], candidates.shape[1]
+    moved = _HAS_JOINT[joint]
+    order = np.argsort(frame, kind="mergesort")
+    start = np.zeros(T + 1, dtype=np.int64)
+    for i in range(len(frame)):
+        start[frame[i] + 1] += 1
+    start = np.cumsum(start)
     cost = np.zeros((T, K))
-    J = np.empty((3, 3))
-    for i in range(len(ray)):
-        t = frame[i]
-        J[:] = joints[t]
-        for k in range(K):
-            J[joint, 0] = candidates[t, k, 0]
-            J[joint, 1] = candidates[t, k, 1]
-            J[joint, 2] = candidates[t, k, 2]
-            zhat, _ = _nearest_shape(part[i], ray[i, 0], ray[i, 1], ray[i, 2], J, radii)
-            r = (zhat - depth[i]) / sigma_z[i]
-            w = 1.0 if r < 0.0 else weight[i]
-            cost[t, k] += w * np.log1p(r * r)
+    for t in prange(T):
+        J = joints[t].copy()
+        for n in range(start[t], start[t + 1]):
+            i = order[n]
+            rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
+            J[joint] = joints[t, joint]
+            fixed = np.inf  # the nearest entry into a shape the candidates do not move
+            for k in range(3):
+                if not moved[k]:
+                    fixed = min(fixed, _shape_z(k, rx, ry, rz, J, radii, np.inf))
+            own = part[i]
+            own_fixed = np.nan if moved[own] else _shape_z(own, rx, ry, rz, J, radii, np.nan)
+            for c in range(K):
+                J[joint, 0] = candidates[t, c, 0]
+                J[joint, 1] = candidates[t, c, 1]
+                J[joint, 2] = candidates[t, c, 2]
+                zhat = fixed
+                for k in range(3):
+                    if moved[k]:
+                        zhat = min(zhat, _shape_z(k, rx, ry, rz, J, radii, np.inf))
+                if not np.isfinite(zhat):  # no shape entered: the sample's own closest approach
+                    zhat = (
+                        own_fixed if not moved[own] else _shape_z(own, rx, ry, rz, J, radii, np.nan)
+                    )
+                r = (zhat - depth[i]) / sigma_z[i]
+                w = 1.0 if r < 0.0 else weight[i]
+                cost[t, c] += w * np.log1p(r * r)
     return cost

@@ -49,7 +49,13 @@ def fit_arm_models(
         planes = saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
         for name, plane in planes.items():
             fits[name] = _fit(
-                name, models[name], dt, quality[name], priors[name], (plane.normal, plane.offset)
+                name,
+                models[name],
+                dt,
+                quality[name],
+                priors[name],
+                (plane.normal, plane.offset),
+                fits[name],
             )
     out = {}
     for name, fit in fits.items():
@@ -79,8 +85,8 @@ def _radius_prior(name, recording, body, widths, quality) -> dict[str, tuple[flo
     return prior
 
 
-def _fit(name, recording, dt, subject_quality, prior, plane=None) -> ArmFit:
+def _fit(name, recording, dt, subject_quality, prior, plane=None, start=None) -> ArmFit:
     try:
-        return recording.fit(dt, subject_quality.length_priors, prior, plane)
+        return recording.fit(dt, subject_quality.length_priors, prior, plane, start)
     except ValueError as exc:  # no depth under any of its keypoints
         raise PerceptionError(f"subject {name}: {exc}; the arm model has nothing to fit") from None
