@@ -383,6 +383,22 @@ def board_depth(joints, radii, rng, board: bool) -> np.ndarray:
     return depth
 
 
+def board_recording(joints: np.ndarray, radii, rng: np.random.Generator):
+    """The arm ``joints`` (T, 3, 3) of limb ``radii`` seen through :func:`board_depth` with
+    the board in the middle third of the frames (those ``hidden``), 2 px keypoint noise."""
+    r_u, r_f = radii
+    prior = {"upper_arm_radius": (r_u, 0.003), "forearm_radius": (r_f, 0.003)}
+    recording = ArmRecording(
+        INTR, ArmFitSettings(radius_prior={**prior, "shoulder_depth": (r_u, 0.005)})
+    )
+    T = len(joints)
+    keypoints = project(joints, 2.0, rng)
+    hidden = (np.arange(T) >= T // 3) & (np.arange(T) < 2 * T // 3)
+    for k in range(T):
+        recording.add(keypoints[k], board_depth(joints[k], radii, rng, hidden[k]))
+    return recording, hidden
+
+
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_a_forearm_behind_a_wide_surface_is_not_pulled_onto_it(seed):
@@ -397,14 +413,7 @@ def test_a_forearm_behind_a_wide_surface_is_not_pulled_onto_it(seed):
     rng = np.random.default_rng(seed)
     T, dt = 90, 1 / 30
     joints, (_, _, r_u, r_f) = drawn_arm(rng, T, dt)
-    prior = {"upper_arm_radius": (r_u, 0.003), "forearm_radius": (r_f, 0.003)}
-    recording = ArmRecording(
-        INTR, ArmFitSettings(radius_prior={**prior, "shoulder_depth": (r_u, 0.005)})
-    )
-    keypoints = project(joints, 2.0, rng)
-    hidden = (np.arange(T) >= 30) & (np.arange(T) < 60)
-    for k in range(T):
-        recording.add(keypoints[k], board_depth(joints[k], (r_u, r_f), rng, hidden[k]))
+    recording, hidden = board_recording(joints, (r_u, r_f), rng)
     samples = recording._samples
     fore = lambda frames: np.concatenate(  # noqa: E731
         [samples[k].weight[samples[k].part == 1] for k in np.flatnonzero(frames)]
@@ -446,14 +455,7 @@ def test_a_hidden_wrist_stays_on_its_saws_plane(seed):
     rng = np.random.default_rng(seed)
     T, dt = 90, 1 / 30
     joints, (_, _, r_u, r_f), z_w = sawing_arm(rng, T, dt)
-    prior = {"upper_arm_radius": (r_u, 0.003), "forearm_radius": (r_f, 0.003)}
-    recording = ArmRecording(
-        INTR, ArmFitSettings(radius_prior={**prior, "shoulder_depth": (r_u, 0.005)})
-    )
-    keypoints = project(joints, 2.0, rng)
-    hidden = (np.arange(T) >= 30) & (np.arange(T) < 60)
-    for k in range(T):
-        recording.add(keypoints[k], board_depth(joints[k], (r_u, r_f), rng, hidden[k]))
+    recording, hidden = board_recording(joints, (r_u, r_f), rng)
     normal = np.array([0.0, 0.0, 1.0])
     on_plane = recording.fit(dt, plane=(normal, z_w))
     err = np.linalg.norm(on_plane.joints[:, 2] - joints[:, 2], axis=1)
