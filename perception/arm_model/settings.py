@@ -74,8 +74,8 @@ class ArmFitSettings:
     # The shoulder's depth behind its surface is estimated: its sphere is part of the arm's
     # surface (:mod:`perception.arm_model.surface`), so the deltoid over the upper arm's first
     # centimetres and the shoulder's own readings fix it once the upper arm's radius is
-    # held. Measured on drawn sawing (seeds 1–15, girdles 4–8 cm): held at 6 cm, 18 of 30
-    # shoulders above 1 cm median; estimated, 3 of 30.
+    # held. Measured on drawn sawing (seeds 1–15, girdles 4–8 cm): held at 6 cm, 17 of 30
+    # shoulders above 1 cm median; estimated (σ 1.5 cm), 4 of 30.
     radius_prior: dict[str, tuple[float, float]] = field(
         default_factory=lambda: {
             "upper_arm_radius": (0.045, 0.003),
