@@ -158,12 +158,12 @@ def search_along_rays(
 ) -> np.ndarray:
     """A start for the fit that the nearest local minimum cannot trap: each joint in turn is
     put, in every frame, at a depth along its keypoint's ray (:data:`RAY_SEARCH` around its
-    first lift) — the path through the frames (:func:`smoothest_path`) that
-    minimises each frame's own robust cost (the depth samples, the bone lengths to its
-    neighbours, the wrist's plane if any; the other joints held) plus its moves between
-    frames. An elbow read on the torso in front of it, a wrist read on its own forearm, start
-    where the arm's surfaces and bones agree instead of on the occluder, and a joint whose
-    two roots cost about the same does not flip between them."""
+    first lift) — the path through the frames (:func:`smoothest_path`) that minimises each
+    frame's own robust cost (the depth samples, the bone lengths to its neighbours, the
+    wrist's plane if any; the other joints held) plus its moves between frames. An elbow read
+    on the torso in front of it, a wrist read on its own forearm, start where the arm's
+    surfaces and bones agree instead of on the occluder, and a joint whose two roots cost
+    about the same does not flip between them."""
     kp = problem.k
     rays = np.stack(
         [

@@ -8,10 +8,17 @@ import scipy.sparse
 
 from perception.arm_model.samples import DepthSamples
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
-from perception.arm_model.surface import surface_depth, surface_gradient
+from perception.arm_model.surface import SHAPES, surface_depth, surface_gradient
 
 _Block = tuple[np.ndarray, np.ndarray, np.ndarray]
 """A piece of a sparse Jacobian: its rows, columns and values (COO)."""
+
+#: Per shape of :data:`SHAPES`: its first joint, its second (the sphere: the first again, its
+#: gradient's columns 3–5 are 0) and its constant's index in :data:`CONSTANTS`.
+_SHAPE_FIRST, _SHAPE_SECOND, _SHAPE_CONSTANT = (
+    np.array(column)
+    for column in zip(*((a, a if b < 0 else b, k) for a, b, k in SHAPES), strict=True)
+)
 
 
 def _columns(frames: np.ndarray, joint: int) -> np.ndarray:
@@ -111,13 +118,11 @@ class ArmProblem:
         shoulder's sphere: the shoulder and its depth behind the surface (4, padded with 0)."""
         s, T, f = self.s, self.T, self.s.frame
         _, shape, g = surface_gradient(s.ray, s.part, f, J, c[2:5])
-        first = np.array([0, 1, 0])[shape]
-        second = np.array([1, 2, 0])[shape]
         cc = np.concatenate(
             [
-                _columns(f, 0) + 3 * first[:, None],
-                _columns(f, 0) + 3 * second[:, None],
-                np.repeat((9 * T + 2 + shape)[:, None], 1, 1),
+                _columns(f, 0) + 3 * _SHAPE_FIRST[shape, None],
+                _columns(f, 0) + 3 * _SHAPE_SECOND[shape, None],
+                (9 * T + _SHAPE_CONSTANT[shape])[:, None],
             ],
             1,
         )

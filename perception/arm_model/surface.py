@@ -112,7 +112,6 @@ def ray_search_cost(
         for n in range(start[t], start[t + 1]):
             i = order[n]
             rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
-            J[joint] = joints[t, joint]
             fixed = np.inf  # the nearest entry into a shape the candidates do not move
             for k in range(3):
                 if not moved[k]:
