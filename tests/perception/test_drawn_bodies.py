@@ -116,29 +116,42 @@ def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     assert np.mean(leader == truth_leader) >= 0.9
 
 
+#: Bounds of each estimator on a freshly drawn recording, (median, p95) [m] per joint: about
+#: 1.3× the worst subject measured on seeds 16–45 (60 subjects drawn after the methods were
+#: written; 31–45 at 6 s). The rules: shoulders up to 2.8 / 3.1 cm (a girdle the silhouette
+#: misjudges), elbows 2.1 / 7.1 cm (hidden behind their own torso), wrists 1.6 / 3.3 cm. The
+#: arm model: shoulders 1.9, elbows 4.4 / 6.7 cm (pulled onto the torso they are hidden
+#: behind: docs/perception.md), wrists 2.6 / 3.0 cm (held to their saw plane; without it
+#: p95 up to 11 cm). Not the issue's 1 / 3 cm, which seeds 1–4 meet above.
+FRESH_BOUNDS = {
+    "rules": {"shoulder": (0.035, 0.045), "elbow": (0.03, 0.09), "wrist": (0.025, 0.045)},
+    "arm-model": {"shoulder": (0.025, 0.04), "elbow": (0.05, 0.08), "wrist": (0.03, 0.04)},
+}
+
+
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(100, 2**31 - 1))
-def test_the_arm_model_on_drawn_bodies_and_cameras(seed, tmp_path_factory):
-    """``estimator=arm-model`` on a freshly drawn recording (body, camera, holes): every frame
-    valid, the wrists within 3 cm median and 4 cm p95 of the drawn ones, the shoulders 2.5 cm,
-    the elbows 5 / 8 cm. Not the issue's 1 / 3 cm: measured on seeds 1–45 (90 subjects) the
-    wrists are 0.5–2.6 cm median, ≤ 3.0 p95 (each subject's wrist held to its saw plane; without
-    it p95 up to 11 cm on 17 of 30), shoulders 0.4–1.9, and elbows hidden behind their own torso
-    up to 4.4 / 6.8 cm (pulled onto it: docs/perception.md)."""
+def test_both_estimators_on_freshly_drawn_bodies_and_cameras(seed, tmp_path_factory):
+    """Each estimator on a recording drawn afresh (body, camera, holes — seeds no one
+    measured): at least 90 % of the frames valid, every joint within :data:`FRESH_BOUNDS`, no
+    identity swap."""
     spec = draw_render_spec(seed, duration=6.0)
-    folder = tmp_path_factory.mktemp("arm_model") / "recording"
+    folder = tmp_path_factory.mktemp("fresh") / "recording"
     write_synthetic_recording(folder, spec, progress=False)
-    tracks, _ = extract_recording(
-        folder, progress=False, settings=ExtractionSettings(estimator="arm-model")
-    )
     truth = load_tracks(folder / "ground_truth.npz")
-    for name in ("A", "B"):
-        assert tracks.subjects[name].valid.mean() >= 0.9
-        for keypoint, median, p95 in (
-            ("shoulder", 0.025, 0.04),
-            ("elbow", 0.05, 0.08),
-            ("wrist", 0.03, 0.04),
-        ):
-            e = errors(tracks, truth, name, keypoint)
-            assert np.median(e) <= median, (name, keypoint, np.median(e))
-            assert np.percentile(e, 95) <= p95, (name, keypoint, np.percentile(e, 95))
+    for estimator, bounds in FRESH_BOUNDS.items():
+        tracks, _ = extract_recording(
+            folder, progress=False, settings=ExtractionSettings(estimator=estimator)
+        )
+        for name in ("A", "B"):
+            assert tracks.subjects[name].valid.mean() >= 0.9, (estimator, name)
+            for keypoint, (median, p95) in bounds.items():
+                e = errors(tracks, truth, name, keypoint)
+                assert np.median(e) <= median, (estimator, name, keypoint, np.median(e))
+                assert np.percentile(e, 95) <= p95, (
+                    estimator,
+                    name,
+                    keypoint,
+                    np.percentile(e, 95),
+                )
+            assert errors(tracks, truth, name, "wrist").max() < 0.15, (estimator, name)
