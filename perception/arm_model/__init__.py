@@ -35,6 +35,10 @@ All of them are estimated together, over every frame, by minimising
   centre's distance to the next can change, the shoulder's carried by the girdle).
 * **smooth motion** — second differences of every joint (σ_a [m/s²], Δt the frame period),
   which also carries a joint through frames where it was not seen.
+* **the torso** — an arm hidden behind its own torso reads the torso in front of it; fitted
+  once the arm is (:mod:`perception.arm_model.torso`: a vertical capsule beside the
+  shoulder), the torso joins the union of the arm's shapes as an occluder in a second fit,
+  so its readings are its own and no longer pull the hidden elbow onto it.
 * **priors** — the anthropometric segment lengths (from a given height, else an adult's), and
   adult limb radii and shoulder depth, each a Gaussian.
 
@@ -71,6 +75,7 @@ from perception.arm_model.solver import (
     solve_bordered_banded,
     solve_irls,
 )
+from perception.arm_model.torso import Torso, fit_torso, torso_depth
 
 __all__ = [
     "BANDWIDTH",
@@ -81,10 +86,12 @@ __all__ = [
     "ArmProblem",
     "ArmRecording",
     "DepthSamples",
+    "Torso",
     "depth_weight",
     "entry_depth",
     "entry_depth_gradient",
     "fit_arm",
+    "fit_torso",
     "robust_cost",
     "sample_depths",
     "search_along_rays",
@@ -96,4 +103,5 @@ __all__ = [
     "sphere_entry_gradient",
     "surface_lift",
     "surroundings",
+    "torso_depth",
 ]

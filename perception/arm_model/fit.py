@@ -9,10 +9,16 @@ import numpy as np
 from numba import njit
 
 from perception.arm_model.problem import ArmProblem
-from perception.arm_model.samples import DepthSamples, sample_depths, surface_lift
+from perception.arm_model.samples import (
+    DepthSamples,
+    around_shoulder,
+    sample_depths,
+    surface_lift,
+)
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.solver import constant_std, solve_irls
 from perception.arm_model.surface import ray_search_cost
+from perception.arm_model.torso import Torso, fit_torso, torso_depth
 
 
 @dataclass(frozen=True)
@@ -55,6 +61,7 @@ class ArmRecording:
         self.keypoints: list[np.ndarray] = []
         self.lifts: list[np.ndarray] = []
         self._samples: list[DepthSamples] = []
+        self._around: list[tuple[np.ndarray, np.ndarray]] = []  # per frame: rays, readings
 
     def add(
         self, keypoints: np.ndarray, depth: np.ndarray, sample_at: np.ndarray | None = None
@@ -78,9 +85,31 @@ class ArmRecording:
         )
         one = sample_depths(at[None], [depth], *self.intr, self.settings, radius_px)
         self._samples.append(one)
+        self._around.append(around_shoulder(at[0, :2], lift[0, 2], depth, self.intr))
 
     def __len__(self) -> int:
         return len(self.keypoints)
+
+    def torso(self, fit: ArmFit, up: np.ndarray, frames: int = 120) -> Torso:
+        """The subject's torso (:func:`fit_torso`) given its arm ``fit``, from the depth samples
+        of at most ``frames`` frames spread over the recording; ``up`` the vertical in the
+        optical frame."""
+        chosen = np.unique(np.linspace(0, len(self) - 1, min(frames, len(self))).astype(int))
+        rays, frame, depth = [], [], []
+        for k, t in enumerate(chosen):
+            s = self._samples[t]
+            around_ray, around_depth = self._around[t]
+            rays += [s.ray, around_ray]
+            depth += [s.depth, around_depth]
+            frame.append(np.full(len(s.depth) + len(around_depth), k))
+        ray, depth, frame = np.concatenate(rays), np.concatenate(depth), np.concatenate(frame)
+        st = self.settings
+        sigma = st.depth_sigma_near + st.depth_sigma_per_m2 * depth**2
+        c = fit.constants
+        radii = np.array(
+            [c[n][0] for n in ("upper_arm_radius", "forearm_radius", "shoulder_depth")]
+        )
+        return fit_torso(ray, frame, depth, sigma, fit.joints[chosen], radii, c["upper_arm"][0], up)
 
     def fit(
         self,
@@ -89,6 +118,7 @@ class ArmRecording:
         radius_prior: dict[str, tuple[float, float]] | None = None,
         plane: tuple[np.ndarray, float] | None = None,
         start: ArmFit | None = None,
+        torso: Torso | None = None,
     ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
@@ -96,7 +126,9 @@ class ArmRecording:
         (e.g. measured from the silhouettes) replacing the settings', ``plane`` (n, c) the
         plane n·p = c the wrist moves in (:class:`ArmProblem`); ``start`` a fit of the same
         frames to start from (its joints and the fitted constants; only the wrist is searched
-        for again along its ray, as the plane may move it to its other root)."""
+        for again along its ray, as the plane may move it to its other root); ``torso``, with
+        ``start``, the subject's torso (:meth:`torso`) placed at the start's shoulders, an
+        occluder in front of the arm's shapes wherever it is nearer."""
         settings = self.settings
         prior = {
             **(length_prior or settings.length_prior),
@@ -113,7 +145,12 @@ class ArmRecording:
                     raise ValueError("no frame has a keypoint with a depth reading")
                 J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
         samples = DepthSamples.concatenate(self._samples, list(range(len(self._samples))))
-        problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior, plane)
+        occluder = (
+            None
+            if torso is None or start is None
+            else torso_depth(torso, samples.ray, samples.frame, start.joints[:, 0])
+        )
+        problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior, plane, occluder)
         if start is None:
             J0 = search_along_rays(problem, J0, c0)
         else:
@@ -192,7 +229,17 @@ def _best_on_ray(
     cand = np.maximum(z, 0.1)[..., None] * ray[:, None, :]  # (T, K, 3)
     radii = np.ascontiguousarray(c[2:5], dtype=float)
     cost = ray_search_cost(
-        s.ray, s.part, s.frame, s.depth, problem.sigma_z, s.weight, J, j, cand, radii
+        s.ray,
+        s.part,
+        s.frame,
+        s.depth,
+        problem.sigma_z,
+        s.weight,
+        J,
+        j,
+        cand,
+        radii,
+        problem.occluder,
     )
     for a, b, li in ((0, 1, 0), (1, 2, 1)):  # the bones: joints a, b, length
         if j in (a, b):

@@ -41,6 +41,7 @@ class ArmProblem:
         settings: ArmFitSettings,
         priors: dict[str, tuple[float, float]],
         plane: tuple[np.ndarray, float] | None = None,
+        occluder: np.ndarray | None = None,
     ):
         self.T = len(keypoints)
         self.k = keypoints
@@ -55,6 +56,7 @@ class ArmProblem:
         self.acc = settings.acceleration_sigma * dt**2
         self.prior = np.array([priors[n] for n in CONSTANTS])  # (5, 2)
         self.plane = plane
+        self.occluder = np.full(len(samples.depth), np.inf) if occluder is None else occluder
 
     def unpack(self, x):
         return x[: 9 * self.T].reshape(self.T, 3, 3), x[9 * self.T :]
@@ -70,7 +72,7 @@ class ArmProblem:
         r2d = (uv - np.nan_to_num(self.k[:, :, :2])) / self.settings.pixel_sigma
         r2d = (r2d * self.weight[..., None]).ravel()
         # depth
-        zhat, _ = surface_depth(s.ray, s.part, s.frame, J, c[2:5])
+        zhat, _ = surface_depth(s.ray, s.part, s.frame, J, c[2:5], self.occluder)
         rz = (zhat - s.depth) / self.sigma_z
         # bones
         lu = np.linalg.norm(J[:, 1] - J[:, 0], axis=-1) - c[0]
@@ -117,7 +119,7 @@ class ArmProblem:
         (:func:`surface_gradient`): a capsule's two joints and radius (7 columns), or the
         shoulder's sphere: the shoulder and its depth behind the surface (4, padded with 0)."""
         s, T, f = self.s, self.T, self.s.frame
-        _, shape, g = surface_gradient(s.ray, s.part, f, J, c[2:5])
+        _, shape, g = surface_gradient(s.ray, s.part, f, J, c[2:5], self.occluder)
         cc = np.concatenate(
             [
                 _columns(f, 0) + 3 * _SHAPE_FIRST[shape, None],

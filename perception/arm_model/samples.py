@@ -234,3 +234,30 @@ def surface_lift(keypoints: np.ndarray, depth: np.ndarray, intr, offsets: np.nda
             z = np.median(window[:n]) + offsets[j]
             J[j, 0], J[j, 1], J[j, 2] = (u - cx) * z / fx, (v - cy) * z / fy, z
     return J
+
+
+#: The grid of pixels around the shoulder keypoint sampled for the torso, in units of 30 cm
+#: at the shoulder's depth: across, and down the image.
+_AROUND_ACROSS = np.linspace(-1.0, 1.0, 7)
+_AROUND_DOWN = np.linspace(-1.0 / 3.0, 4.0 / 3.0, 6)
+
+
+def around_shoulder(uv: np.ndarray, z: float, depth: np.ndarray, intr) -> tuple:
+    """The readings the torso is fitted to (:mod:`perception.arm_model.torso`): (rays (n, 3)
+    (z = 1), readings (n,) [m]) of a grid of pixels around the shoulder keypoint ``uv`` [px]
+    seen at depth ``z`` [m] — 60 cm across, 10 cm above to 40 cm below it at that depth
+    (:data:`_AROUND_ACROSS`, :data:`_AROUND_DOWN`) —, pixels without a reading dropped; none
+    where the keypoint or its depth is missing. ``intr`` (fx, fy, cx, cy) [px]."""
+    fx, fy, cx, cy = intr
+    if not (np.isfinite(uv).all() and np.isfinite(z)):
+        return np.zeros((0, 3)), np.zeros(0)
+    step = 0.3 * fx / z
+    du, dv = np.meshgrid(_AROUND_ACROSS * step, _AROUND_DOWN * step)
+    u, v = uv[0] + du.ravel(), uv[1] + dv.ravel()
+    iu, iv = np.rint(u).astype(int), np.rint(v).astype(int)
+    inside = (iu >= 0) & (iv >= 0) & (iu < depth.shape[1]) & (iv < depth.shape[0])
+    reading = np.full(len(u), np.nan)
+    reading[inside] = depth[iv[inside], iu[inside]]
+    keep = np.isfinite(reading) & (reading > 0)
+    u, v, reading = u[keep], v[keep], reading[keep]
+    return np.column_stack([(u - cx) / fx, (v - cy) / fy, np.ones(len(u))]), reading

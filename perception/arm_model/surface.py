@@ -31,40 +31,45 @@ def _shape_z(k, rx, ry, rz, joints, radii, miss):
 
 
 @njit(cache=True)
-def _nearest_shape(part, rx, ry, rz, joints, radii):
-    """(z, shape) the ray sees first: the nearest shape it enters, else its own ``part``'s
-    closest approach."""
+def _nearest_shape(part, rx, ry, rz, joints, radii, occluder):
+    """(z, shape) the ray sees first: the nearest of the shapes it enters and the
+    ``occluder`` (shape −1), else its own ``part``'s closest approach."""
     z, shape = _shape_z(part, rx, ry, rz, joints, radii, np.inf), part
     for k in range(3):
         if k != part:
             zk = _shape_z(k, rx, ry, rz, joints, radii, np.inf)
             if zk < z:
                 z, shape = zk, k
+    if occluder < z:
+        return occluder, -1
     if not np.isfinite(z):
         z = _shape_z(part, rx, ry, rz, joints, radii, np.nan)
     return z, shape
 
 
 @njit(cache=True)
-def surface_depth(ray, part, frame, joints, radii) -> tuple[np.ndarray, np.ndarray]:
+def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray, np.ndarray]:
     """(ẑ, shape) (N,) of every sample: ``ray`` (N, 3) (z = 1), ``part`` (N,) its own shape
     (0 upper arm, 1 forearm, 2 shoulder sphere), ``frame`` (N,) into ``joints`` (T, 3, 3)
-    [m]; ``radii`` (r_u, r_f, ρ_s) [m]."""
+    [m]; ``radii`` (r_u, r_f, ρ_s) [m]; ``occluder`` (N,) the z [m] where the ray enters a
+    surface the arm's parameters do not move (the torso; inf: none) — nearer, it is seen
+    (shape −1)."""
     n = len(ray)
     z = np.empty(n)
     shape = np.empty(n, dtype=np.int64)
     for i in range(n):
         z[i], shape[i] = _nearest_shape(
-            part[i], ray[i, 0], ray[i, 1], ray[i, 2], joints[frame[i]], radii
+            part[i], ray[i, 0], ray[i, 1], ray[i, 2], joints[frame[i]], radii, occluder[i]
         )
     return z, shape
 
 
 @njit(cache=True)
-def surface_gradient(ray, part, frame, joints, radii):
+def surface_gradient(ray, part, frame, joints, radii, occluder):
     """(ẑ, shape, ∂ẑ/∂θ) of :func:`surface_depth`: the derivative (N, 7) with respect to the
     seen shape's own parameters — a capsule's two joints and radius, or the sphere's centre
-    (columns 0–2) and radius (column 6; 3–5 are 0)."""
+    (columns 0–2) and radius (column 6; 3–5 are 0); 0 where the occluder is seen (its shape
+    reported as the sample's own ``part``, so its columns stay the arm's)."""
     n = len(ray)
     z = np.empty(n)
     shape = np.empty(n, dtype=np.int64)
@@ -73,9 +78,11 @@ def surface_gradient(ray, part, frame, joints, radii):
     for i in range(n):
         rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
         J = joints[frame[i]]
-        _, k = _nearest_shape(part[i], rx, ry, rz, J, radii)
+        _, k = _nearest_shape(part[i], rx, ry, rz, J, radii, occluder[i])
         shape[i] = k
-        if k == 2:
+        if k == -1:  # the occluder: nothing of the arm moves it (its columns the sample's own)
+            z[i], shape[i] = occluder[i], part[i]
+        elif k == 2:
             z[i] = _sphere_gradient(rx, ry, rz, J[0, 0], J[0, 1], J[0, 2], radii[2], g[i, :4])
             g[i, 6], g[i, 3] = g[i, 3], 0.0  # the radius last, as a capsule's
         else:
@@ -92,12 +99,12 @@ _HAS_JOINT = np.array([[k in (a, b) for a, b, _ in SHAPES] for k in range(3)])
 
 @njit(cache=True, parallel=True)
 def ray_search_cost(
-    ray, part, frame, depth, sigma_z, weight, joints, joint, candidates, radii
+    ray, part, frame, depth, sigma_z, weight, joints, joint, candidates, radii, occluder
 ) -> np.ndarray:
     """cost (T, K): Σ over each frame's samples of the robust depth cost w log(1 + r²),
     r = (ẑ − z)/σ_z (w = 1 for a reading behind the surface, else its silhouette ``weight``),
     with ``joint`` of that frame's arm ``joints`` (T, 3, 3) put at each of its ``candidates``
-    (T, K, 3) [m] and the others held. The shapes without the joint are traced once per
+    (T, K, 3) [m] and the others held; ``occluder`` as in :func:`surface_depth`. The shapes without the joint are traced once per
     sample, those with it once per candidate; frames in parallel."""
     T, K = candidates.shape[0], candidates.shape[1]
     moved = _HAS_JOINT[joint]
@@ -112,7 +119,7 @@ def ray_search_cost(
         for n in range(start[t], start[t + 1]):
             i = order[n]
             rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
-            fixed = np.inf  # the nearest entry into a shape the candidates do not move
+            fixed = occluder[i]  # the nearest entry into a surface the candidates do not move
             for k in range(3):
                 if not moved[k]:
                     fixed = min(fixed, _shape_z(k, rx, ry, rz, J, radii, np.inf))

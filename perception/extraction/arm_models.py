@@ -1,5 +1,6 @@
 """Step 2b with ``estimator=arm-model``: each subject's arm model fitted to the recording,
-then, with both subjects on one saw, refitted with their wrists in the saw's plane."""
+then its torso fitted beside it, and the arm fitted again with the torso in front of what it
+hides (and, with both subjects on one saw, their wrists in the saw's plane)."""
 
 from __future__ import annotations
 
@@ -30,12 +31,16 @@ def fit_arm_models(
     :func:`measured_settings`) and the height's segment priors, where one was given, replace
     the adult priors.
 
-    With ``saw_plane`` and both subjects A and B, the two hold one saw, which runs in its
-    kerf: each subject's wrist plane is found from the first fits' wrists (:func:`saw_planes`:
-    normal horizontal — ``up`` the vertical in the optical frame — and across the saw line,
-    the offset the deepest mode, as an occluder only brings a wrist forward), and each arm is
-    fitted again with its wrist held to it (σ ``plane_sigma``): a wrist hidden behind its own
-    torso or forearm, where the depth says nothing of it, takes the root on its saw."""
+    From the first fit, each subject's torso (:meth:`ArmRecording.torso`: a vertical capsule
+    beside its shoulder, ``up`` the vertical in the optical frame) is fitted to the readings
+    around the shoulder and along the arm, and each arm is fitted again with it as an
+    occluder: the torso's readings in front of an elbow hidden behind it are the torso's, and
+    no longer pull the elbow onto it. With ``saw_plane`` and both subjects A and B, the two
+    hold one saw, which runs in its kerf: each subject's wrist plane is found from the first
+    fits' wrists (:func:`saw_planes`: normal horizontal and across the saw line, the offset
+    the deepest mode, as an occluder only brings a wrist forward), and the second fit holds
+    the wrist to it (σ ``plane_sigma``): a wrist hidden behind its own torso or forearm,
+    where the depth says nothing of it, takes the root on its saw."""
     dt = 1.0 / frame_rate(np.array(times))
     priors = {
         name: _radius_prior(name, recording, body, widths, quality)
@@ -45,22 +50,30 @@ def fit_arm_models(
         name: _fit(name, recording, dt, quality[name], priors[name])
         for name, recording in models.items()
     }
-    if settings.saw_plane:
-        planes = saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
-        for name, plane in planes.items():
-            fits[name] = _fit(
-                name,
-                models[name],
-                dt,
-                quality[name],
-                priors[name],
-                (plane.normal, plane.offset),
-                fits[name],
-            )
+    planes = (
+        saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
+        if settings.saw_plane
+        else {}
+    )
+    torsos = {name: models[name].torso(fit, up) for name, fit in fits.items()}
+    for name in fits:
+        plane = planes.get(name)
+        fits[name] = _fit(
+            name,
+            models[name],
+            dt,
+            quality[name],
+            priors[name],
+            None if plane is None else (plane.normal, plane.offset),
+            fits[name],
+            torsos[name],
+        )
     out = {}
     for name, fit in fits.items():
         quality[name].model_constants = fit.constants
         quality[name].model_confidence = float(np.nanmean(fit.inlier_fraction))
+        torso = torsos[name]
+        quality[name].torso = {"radius": torso.radius, "axis_offset": torso.offset.tolist()}
         kp = np.array(models[name].keypoints)
         keep = np.isfinite(kp[:, :, :2]).all(axis=(1, 2)) & (
             np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
@@ -85,8 +98,8 @@ def _radius_prior(name, recording, body, widths, quality) -> dict[str, tuple[flo
     return prior
 
 
-def _fit(name, recording, dt, subject_quality, prior, plane=None, start=None) -> ArmFit:
+def _fit(name, recording, dt, subject_quality, prior, plane=None, start=None, torso=None) -> ArmFit:
     try:
-        return recording.fit(dt, subject_quality.length_priors, prior, plane, start)
+        return recording.fit(dt, subject_quality.length_priors, prior, plane, start, torso)
     except ValueError as exc:  # no depth under any of its keypoints
         raise PerceptionError(f"subject {name}: {exc}; the arm model has nothing to fit") from None

@@ -32,6 +32,9 @@ class SubjectQuality:
     # the arm model's fitted constants [m] (value, std) and mean per-frame inlier fraction
     model_constants: dict[str, tuple[float, float]] | None = None
     model_confidence: float | None = None
+    # the arm model's torso [m]: its radius and its axis's offset from the shoulder joint
+    # (optical frame, :class:`perception.arm_model.torso.Torso`)
+    torso: dict[str, float | list[float]] | None = None
 
     def _fused(self) -> dict[str, tuple[float, float]] | None:
         if self.segment_lengths is None or self.length_priors is None:
@@ -68,6 +71,8 @@ class SubjectQuality:
         if self.model_constants is not None:
             body["arm_model_m"] = {k: list(v) for k, v in self.model_constants.items()}
             body["arm_model_inlier_fraction"] = self.model_confidence
+        if self.torso is not None:
+            body["arm_model_torso_m"] = self.torso
         return body
 
     def prior_conflicts(self) -> list[str]:
@@ -128,6 +133,8 @@ class SubjectQuality:
         if self.model_constants is not None:
             text += "; arm model " + _centimetres(self.model_constants)
             text += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"
+        if self.torso is not None:
+            text += f"; torso radius {100 * self.torso['radius']:.1f} cm"
         return text
 
     def _height_text(self) -> str:

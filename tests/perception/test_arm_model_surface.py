@@ -13,6 +13,11 @@ from perception.arm_model.surface import ray_search_cost, surface_depth, surface
 from perception.synthetic_recording import _capsule_depth
 
 
+def none(ray: np.ndarray) -> np.ndarray:
+    """No occluder on any of the rays."""
+    return np.full(len(ray), np.inf)
+
+
 def drawn_arm(rng: np.random.Generator):
     """An arm 1.5–3.5 m away in any pose (the forearm folded in front of or behind the upper
     arm at times), limb radii 3–6 cm, the deltoid 0–9 cm."""
@@ -53,7 +58,9 @@ def test_each_ray_sees_the_nearest_of_the_arms_shapes(seed):
     rng = np.random.default_rng(seed)
     joints, radii = drawn_arm(rng)
     ray, part = rays_at(joints, radii, rng, 500)
-    z, shape = surface_depth(ray, part, np.zeros(len(ray), np.int64), joints[None], radii)
+    z, shape = surface_depth(
+        ray, part, np.zeros(len(ray), np.int64), joints[None], radii, none(ray)
+    )
     shapes = zbuffer(ray, joints, radii)
     truth, nearest, second = shapes.min(1), shapes.argmin(1), np.sort(shapes, 1)[:, 1]
     hit = np.isfinite(truth)
@@ -69,7 +76,9 @@ def test_a_ray_that_misses_the_arm_is_pulled_onto_its_own_segment():
     joints = np.array([[0.0, 0.0, 2.0], [0.3, 0.0, 2.0], [0.55, 0.0, 2.0]])
     radii = np.array([0.05, 0.04, 0.07])
     ray = np.array([[0.075, 0.2 / 2.0, 1.0], [0.2, 0.2 / 2.0, 1.0]])  # above each segment
-    z, shape = surface_depth(ray, np.array([0, 1]), np.zeros(2, np.int64), joints[None], radii)
+    z, shape = surface_depth(
+        ray, np.array([0, 1]), np.zeros(2, np.int64), joints[None], radii, none(ray)
+    )
     # the ray (x, 0.1, 1)z nearest the axis (y = 0, z = 2): min (0.1 z)² + (z − 2)²
     np.testing.assert_allclose(z, [2.0 / 1.01, 2.0 / 1.01], rtol=1e-9)
     np.testing.assert_array_equal(shape, [0, 1])
@@ -82,7 +91,9 @@ def test_a_forearm_folded_behind_the_upper_arm_is_hidden_by_it():
     W = np.array([0.1, 0.0, 2.2])  # behind the upper arm
     joints, radii = np.stack([S, E, W]), np.array([0.05, 0.04, 0.07])
     ray = np.array([[0.15 / 2.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
-    z, shape = surface_depth(ray, np.array([1, 0]), np.zeros(2, np.int64), joints[None], radii)
+    z, shape = surface_depth(
+        ray, np.array([1, 0]), np.zeros(2, np.int64), joints[None], radii, none(ray)
+    )
     np.testing.assert_allclose(z, [2.0 - 0.05, 2.0 - 0.07], rtol=1e-9)
     np.testing.assert_array_equal(shape, [0, 2])
 
@@ -99,8 +110,10 @@ def test_the_surfaces_derivative_is_its_depths(seed):
     radii[2] = max(radii[2], 1e-3)
     ray, part = rays_at(joints, radii, rng, 300)
     frame = np.zeros(len(ray), np.int64)
-    z, shape, g = surface_gradient(ray, part, frame, joints[None], radii)
-    np.testing.assert_array_equal(z, surface_depth(ray, part, frame, joints[None], radii)[0])
+    z, shape, g = surface_gradient(ray, part, frame, joints[None], radii, none(ray))
+    np.testing.assert_array_equal(
+        z, surface_depth(ray, part, frame, joints[None], radii, none(ray))[0]
+    )
     h = 1e-6
     close, used = np.zeros(len(ray), bool), np.zeros(len(ray), bool)
     for i in range(len(ray)):
@@ -119,7 +132,9 @@ def test_the_surfaces_derivative_is_its_depths(seed):
                     J[what[1], what[2]] += sign * h
                 else:
                     R[what[1]] += sign * h
-                zz, ss = surface_depth(ray[i : i + 1], part[i : i + 1], frame[:1], J[None], R)
+                zz, ss = surface_depth(
+                    ray[i : i + 1], part[i : i + 1], frame[:1], J[None], R, none(ray[:1])
+                )
                 same &= ss[0] == k
                 values.append(zz[0])
             numeric[slot] = (values[0] - values[1]) / (2 * h)
@@ -153,11 +168,40 @@ def test_the_ray_searchs_cost_is_the_residuals_cost_at_each_candidate(seed):
     weight = rng.uniform(0.0, 1.0, n)
     joint = int(rng.integers(0, 3))
     cand = joints[:, joint][:, None] + rng.normal(scale=0.05, size=(T, K, 3))
-    cost = ray_search_cost(ray, part, frame, depth, sigma, weight, joints, joint, cand, radii)
+    # a surface the arm does not move (the torso) in front of the arm on some rays
+    occluder = np.where(rng.uniform(size=n) < 0.3, rng.uniform(1.0, 3.0, n), np.inf)
+    cost = ray_search_cost(
+        ray, part, frame, depth, sigma, weight, joints, joint, cand, radii, occluder
+    )
     expected = np.zeros((T, K))
     for k in range(K):
         J = joints.copy()
         J[:, joint] = cand[:, k]
-        z, _ = surface_depth(ray, part, frame, J, radii)
+        z, _ = surface_depth(ray, part, frame, J, radii, occluder)
         np.add.at(expected[:, k], frame, depth_cost((z - depth) / sigma, weight))
     np.testing.assert_allclose(cost, expected, rtol=1e-9, atol=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_an_occluder_in_front_of_the_arm_is_seen_and_moves_nothing(seed):
+    """Where a surface the arm's parameters do not move (the torso) is nearer than every
+    shape of the arm the ray enters — or the ray enters none — the ray sees it: ẑ is its
+    depth and ∂ẑ/∂θ is 0; behind the arm it changes nothing."""
+    rng = np.random.default_rng(seed)
+    joints, radii = drawn_arm(rng)
+    ray, part = rays_at(joints, radii, rng, 200)
+    frame = np.zeros(len(ray), np.int64)
+    bare, _, g_bare = surface_gradient(ray, part, frame, joints[None], radii, none(ray))
+    entered = zbuffer(ray, joints, radii).min(axis=1)  # the renderer's: inf where all missed
+    occluder = bare + rng.uniform(-0.5, 0.5, len(ray))
+    z, shape, g = surface_gradient(ray, part, frame, joints[None], radii, occluder)
+    front = occluder < entered
+    assert front.any() and (~front).any()
+    np.testing.assert_array_equal(z[front], occluder[front])
+    np.testing.assert_array_equal(g[front], 0.0)
+    np.testing.assert_array_equal(z[~front], bare[~front])
+    np.testing.assert_array_equal(g[~front], g_bare[~front])
+    depth, shape = surface_depth(ray, part, frame, joints[None], radii, occluder)
+    np.testing.assert_array_equal(depth, z)
+    assert (shape[front] == -1).all() and (shape[~front] >= 0).all()

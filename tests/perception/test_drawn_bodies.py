@@ -120,12 +120,13 @@ def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
 #: 1.3× the worst subject measured on seeds 16–45 (60 subjects drawn after the methods were
 #: written; 31–45 at 6 s). The rules: shoulders up to 2.8 / 3.1 cm (a girdle the silhouette
 #: misjudges), elbows 2.1 / 7.1 cm (hidden behind their own torso), wrists 1.6 / 3.3 cm. The
-#: arm model: shoulders 1.9, elbows 4.4 / 6.7 cm (pulled onto the torso they are hidden
-#: behind: docs/perception.md), wrists 2.6 / 3.0 cm (held to their saw plane; without it
-#: p95 up to 11 cm). Not the issue's 1 / 3 cm, which seeds 1–4 meet above.
+#: arm model: shoulders 1.7 / 2.1 cm, elbows 1.5 / 2.6 cm (with its torso; without it, pulled
+#: onto the torso they are hidden behind, 4.4 / 6.7 cm: docs/perception.md), wrists 2.6 /
+#: 3.1 cm (held to their saw plane; without it p95 up to 11 cm). Not the issue's 1 / 3 cm,
+#: which seeds 1–4 meet above.
 FRESH_BOUNDS = {
     "rules": {"shoulder": (0.035, 0.045), "elbow": (0.03, 0.09), "wrist": (0.025, 0.045)},
-    "arm-model": {"shoulder": (0.025, 0.04), "elbow": (0.05, 0.08), "wrist": (0.03, 0.04)},
+    "arm-model": {"shoulder": (0.025, 0.035), "elbow": (0.02, 0.035), "wrist": (0.035, 0.04)},
 }
 
 
