@@ -158,14 +158,7 @@ class ArmRecording:
             c0 = np.where([n in settings.held for n in CONSTANTS], c0, fitted)
             J0 = search_along_rays(problem, start.joints, c0, passes=1, joints=(2,))
         x0 = np.concatenate([J0.ravel(), c0])
-        lower = np.full(len(x0), -np.inf)
-        lower[2 : 9 * T : 3] = 0.1  # every joint in front of the camera
-        lower[9 * T :] = [0.1, 0.1, 0.01, 0.01, 0.0]
-        upper = np.full(len(x0), np.inf)
-        upper[9 * T :] = [0.6, 0.5, 0.12, 0.1, 0.2]
-        for i, name in enumerate(CONSTANTS):
-            if name in settings.held:
-                lower[9 * T + i] = upper[9 * T + i] = c0[i]
+        lower, upper = _bounds(T, c0, settings.held)
         result = solve_irls(problem, x0, lower, upper, step_tol=settings.joint_step_tolerance)
         J, c = problem.unpack(result.x)
         rz = result.fun[: problem.n_depth]
@@ -176,6 +169,21 @@ class ArmRecording:
         std = constant_std(result, T, [n in settings.held for n in CONSTANTS])
         constants = {n: (float(c[i]), float(std[i])) for i, n in enumerate(CONSTANTS)}
         return ArmFit(J.copy(), constants, fraction, counts, float(result.cost), int(result.nfev))
+
+
+def _bounds(T: int, c0: np.ndarray, held: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of the parameters (9T joint coordinates, then :data:`CONSTANTS`) [m]:
+    every joint in front of the camera, the constants within an adult's range, the ``held``
+    ones fixed at their value in ``c0``."""
+    lower = np.full(9 * T + len(CONSTANTS), -np.inf)
+    lower[2 : 9 * T : 3] = 0.1
+    lower[9 * T :] = [0.1, 0.1, 0.01, 0.01, 0.0]
+    upper = np.full(len(lower), np.inf)
+    upper[9 * T :] = [0.6, 0.5, 0.12, 0.1, 0.2]
+    for i, name in enumerate(CONSTANTS):
+        if name in held:
+            lower[9 * T + i] = upper[9 * T + i] = c0[i]
+    return lower, upper
 
 
 #: Depths tried along a joint's ray by :func:`search_along_rays`, relative to its first lift [m]:

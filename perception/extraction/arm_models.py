@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 
 from perception.arm_model import ArmFit, ArmRecording
-from perception.errors import PerceptionError
 from perception.extraction.limb_widths import limb_radius_spread
 from perception.extraction.report import SubjectQuality
 from perception.extraction.saw_plane import saw_planes
@@ -47,41 +46,44 @@ def fit_arm_models(
         for name, recording in models.items()
     }
     fits = {
-        name: _fit(name, recording, dt, quality[name], priors[name])
+        name: fit
         for name, recording in models.items()
+        if (fit := _fit(recording, dt, quality[name], priors[name])) is not None
     }
     planes = (
         saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
         if settings.saw_plane
         else {}
     )
-    torsos = {name: models[name].torso(fit, up) for name, fit in fits.items()}
-    for name in fits:
+    for name, first in fits.items():
+        torso = models[name].torso(first, up)
         plane = planes.get(name)
-        fits[name] = _fit(
-            name,
-            models[name],
-            dt,
-            quality[name],
-            priors[name],
-            None if plane is None else (plane.normal, plane.offset),
-            fits[name],
-            torsos[name],
-        )
-    out = {}
-    for name, fit in fits.items():
-        quality[name].model_constants = fit.constants
-        quality[name].model_confidence = float(np.nanmean(fit.inlier_fraction))
-        torso = torsos[name]
+        plane = None if plane is None else (plane.normal, plane.offset)
+        fits[name] = _fit(models[name], dt, quality[name], priors[name], plane, first, torso)
         quality[name].torso = {"radius": torso.radius, "axis_offset": torso.offset.tolist()}
-        kp = np.array(models[name].keypoints)
-        keep = np.isfinite(kp[:, :, :2]).all(axis=(1, 2)) & (
-            np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
-        )
-        joints = fit.joints.copy()
-        joints[~keep] = np.nan
-        out[name] = joints
-    return out
+    return {
+        name: _valid_joints(fits.get(name), models[name], quality[name], settings)
+        for name in models
+    }
+
+
+def _valid_joints(
+    fit: ArmFit | None, recording: ArmRecording, quality: SubjectQuality, settings
+) -> np.ndarray:
+    """The fitted joints (T, 3, 3), NaN in the frames not valid: keypoints missing, or fewer
+    than ``min_inlier_fraction`` of the depth samples explained; every frame without a fit
+    (no keypoint with a depth reading in the whole recording: nothing to fit)."""
+    if fit is None:
+        return np.full((len(recording), 3, 3), np.nan)
+    quality.model_constants = fit.constants
+    quality.model_confidence = float(np.nanmean(fit.inlier_fraction))
+    kp = np.array(recording.keypoints)
+    keep = np.isfinite(kp[:, :, :2]).all(axis=(1, 2)) & (
+        np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
+    )
+    joints = fit.joints.copy()
+    joints[~keep] = np.nan
+    return joints
 
 
 def _radius_prior(name, recording, body, widths, quality) -> dict[str, tuple[float, float]]:
@@ -98,8 +100,10 @@ def _radius_prior(name, recording, body, widths, quality) -> dict[str, tuple[flo
     return prior
 
 
-def _fit(name, recording, dt, subject_quality, prior, plane=None, start=None, torso=None) -> ArmFit:
-    try:
-        return recording.fit(dt, subject_quality.length_priors, prior, plane, start, torso)
-    except ValueError as exc:  # no depth under any of its keypoints
-        raise PerceptionError(f"subject {name}: {exc}; the arm model has nothing to fit") from None
+def _fit(recording, dt, subject_quality, prior, plane=None, start=None, torso=None):
+    """:meth:`ArmRecording.fit` with the subject's priors; None when one of its joints has a
+    depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
+    lifts = np.array(recording.lifts).reshape(-1, 3, 3)
+    if not np.isfinite(lifts).any(axis=0).all():  # a joint never seen with a depth reading
+        return None
+    return recording.fit(dt, subject_quality.length_priors, prior, plane, start, torso)

@@ -66,6 +66,8 @@ def extract_tracks(
     used, body = _subject_bodies(reader, seeds, settings)
     up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
     if reader.models:
+        for name, seed in seeds.items():
+            reader.quality[name].given_radii = seed.body
         points = fit_arm_models(
             reader.models, body, reader.widths, reader.quality, reader.times, settings, up
         )

@@ -27,7 +27,7 @@ class FrameReader:
         self.intr, self.seeds, self.settings = intr, seeds, settings
         self.tracker = IdentityTracker(seeds, settings.max_jump)
         self.times: list[float] = []
-        self.quality = {n: SubjectQuality() for n in seeds}
+        self.quality = {n: SubjectQuality(estimator=settings.estimator) for n in seeds}
         self.arms: dict[str, list] = {n: [] for n in seeds}  # per frame: 2D arm (3, 3), NaN: none
         self.readings: dict[str, list] = {n: [] for n in seeds}  # per frame: (arm, depths) or None
         self.widths: dict[str, list] = {n: [] for n in seeds}  # per frame: measured limb radii

@@ -23,6 +23,7 @@ class SubjectQuality:
     elbows_from_bones: int = 0  # moved to where the bone lengths put them
     limb_radii: dict[str, float] | None = None  # measured [m], None: the settings' were used
     limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
+    estimator: str = "rules"  # ExtractionSettings.estimator: the rules' counts are theirs only
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
     unmeasured_radii: list[str] = field(default_factory=list)  # not measurable (see line())
     segment_lengths: dict[str, tuple[float, float]] | None = None  # [m] (median, robust std)
@@ -87,17 +88,21 @@ class SubjectQuality:
         ]
 
     def line(self, name: str) -> str:
-        """The summary's line of subject ``name``: frames, fills, the rules' counts, the body."""
+        """The summary's line of subject ``name``: frames, fills, the rules' counts (with the
+        rules), the body."""
         f = max(self.frames, 1)
         body = self._radii_text() + self._lengths_text() + self._height_text()
-        return (
-            f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
-            f"detected in {self.detected}, {self.filled} filled by interpolation, "
+        rules = (
             f"{self.model_filled} by the arm model, "
             f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
             f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
-            f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths; "
-            f"{body}"
+            f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths"
+            if self.estimator == "rules"
+            else f"longest gap {self.longest_gap} frames"
+        )
+        return (
+            f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
+            f"detected in {self.detected}, {self.filled} filled by interpolation, {rules}; {body}"
         )
 
     def _radii_text(self) -> str:
@@ -124,9 +129,14 @@ class SubjectQuality:
 
     def _lengths_text(self) -> str:
         text = ""
-        if self.segment_lengths:
+        if (
+            self.segment_lengths
+            and np.isfinite([v[0] for v in self.segment_lengths.values()]).all()
+        ):
             text += "; segments " + _centimetres(self.segment_lengths)
             text += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
+        elif self.segment_lengths:
+            text += "; segments not measured (no frame with both joints of a segment)"
         if self.shoulder_depth is not None:
             m, sd = self.shoulder_depth
             text += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"

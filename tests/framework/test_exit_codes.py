@@ -141,8 +141,12 @@ def test_a_full_disk_mid_run_is_one_line_and_nothing_half_written(
     assert not any(tmp_path.iterdir())
 
 
-def test_too_few_valid_frames_is_an_outcome_not_an_input_error(tmp_path, capsys, monkeypatch):
-    """extract ran, and a subject was valid in fewer frames than asked: exit 1, nothing written."""
+@pytest.mark.parametrize("estimator", ["rules", "arm-model"])
+def test_too_few_valid_frames_is_an_outcome_not_an_input_error(
+    estimator, tmp_path, capsys, monkeypatch
+):
+    """extract ran, and a subject was valid in fewer frames than asked (here in none: every
+    keypoint below the threshold): exit 1, nothing written — with either estimator."""
     import dataclasses
 
     from perception.synthetic_recording import RenderSpec, write_synthetic_recording
@@ -162,6 +166,8 @@ def test_too_few_valid_frames_is_an_outcome_not_an_input_error(tmp_path, capsys,
         "1.0",
         "--param",
         "threshold=0.99",
+        "--setting",
+        f"estimator={estimator}",
         "-q",
     )
     assert got == 1, err

@@ -533,13 +533,14 @@ def test_the_extractor_runs_the_arm_model_on_a_recording(recording):
         assert "arm model" in report.subjects[name].line(name)
 
 
-def test_a_subject_without_any_depth_is_refused_by_name(recording, tmp_path):
-    """A recording whose depth images hold no reading: one error naming the subject."""
+def test_a_subject_without_any_depth_has_no_valid_frame(recording, tmp_path):
+    """A recording whose depth images hold no reading: nothing to fit, every frame of every
+    subject invalid — an outcome the summary states (as the rules do; ``extract --min-valid``
+    then exits 1), not a crash; the summary prints no NaN lengths."""
     import shutil
 
     import cv2
 
-    from perception.errors import PerceptionError
     from perception.extraction import ExtractionSettings
     from perception.pipeline import extract_recording
 
@@ -547,12 +548,13 @@ def test_a_subject_without_any_depth_is_refused_by_name(recording, tmp_path):
     shutil.copytree(recording[0], folder)
     for png in (folder / "depth").glob("*.png"):
         cv2.imwrite(str(png), 0 * cv2.imread(str(png), cv2.IMREAD_UNCHANGED))
-    with pytest.raises(
-        PerceptionError, match="subject A: no frame has a keypoint with a depth reading"
-    ):
-        extract_recording(
-            folder, progress=False, settings=ExtractionSettings(estimator="arm-model")
-        )
+    tracks, report = extract_recording(
+        folder, progress=False, settings=ExtractionSettings(estimator="arm-model")
+    )
+    for name in ("A", "B"):
+        assert not tracks.subjects[name].valid.any()
+        assert report.subjects[name].valid == 0 < report.subjects[name].frames
+    assert "nan" not in report.summary().lower()
 
 
 @settings(max_examples=30, deadline=None)

@@ -571,6 +571,32 @@ def test_extract_refuses_a_subject_valid_in_too_few_frames(
         assert out.is_file()
 
 
+def test_the_arm_models_summary_says_what_it_did(recording, tmp_path):
+    """With ``estimator=arm-model`` the summary gives the radii taken from subjects.yaml, the
+    fitted torso (also in ``S_body``), and none of the rules' counts (the model places no
+    elbow on a line and moves none by its bones: those zeros would be claims)."""
+    import yaml
+
+    from perception.extraction import ExtractionSettings
+
+    folder, _ = recording
+    copy = tmp_path / "rec"
+    shutil.copytree(folder, copy)
+    subjects = yaml.safe_load((copy / "subjects.yaml").read_text())
+    subjects["A"]["body"] = {"forearm": 0.035}
+    (copy / "subjects.yaml").write_text(yaml.safe_dump(subjects))
+    tracks, report = extract_recording(
+        copy, progress=False, settings=ExtractionSettings(estimator="arm-model")
+    )
+    summary = report.summary()
+    assert "forearm from subjects.yaml" in summary
+    assert "elbows occluded" not in summary and "moved by the bone lengths" not in summary
+    for name in ("A", "B"):
+        torso = tracks.subjects[name].body["arm_model_torso_m"]
+        assert 0.05 <= torso["radius"] <= 0.3 and len(torso["axis_offset"]) == 3
+        assert f"torso radius {100 * torso['radius']:.1f} cm" in summary
+
+
 def test_subjects_yaml_body_radii_replace_the_measured_ones(recording, tmp_path):
     """A subject's ``body`` in subjects.yaml replaces its measured radius (and moves its wrists
     by the difference); a wrong key or value is an error naming the file and the key."""
