@@ -6,8 +6,9 @@ joint's height, at a constant horizontal offset o from it: its axis runs from
 S_t + o − ρ_t û to there − L û, û the vertical (up) in the optical frame, L the trunk
 (shoulder to hip joint, 0.288 H, Winter) from the fitted upper arm (0.186 H). Its three
 constants (o in the horizontal plane, ρ_t) are estimated once the arm is fitted, from the
-arm's depth samples and a grid around the shoulder (:func:`~perception.arm_model.samples.
-around_shoulder`), by the cost of what the union of the arm and the torso predicts:
+arm's depth samples and a grid around the shoulder
+(:func:`~perception.arm_model.samples.around_shoulder`), by the cost of what the union of
+the arm and the torso predicts:
 
 .. math::
 
@@ -46,8 +47,8 @@ _RADII = (0.08, 0.11, 0.14, 0.17, 0.20, 0.23)
 
 @dataclass(frozen=True)
 class Torso:
-    """A fitted torso: offset [m] of its axis's top from the shoulder joint (optical frame,
-    horizontal), radius [m], length [m], the vertical ``up``, and the cost it reached."""
+    """A fitted torso: its axis's horizontal offset o [m] from the shoulder joint (optical
+    frame), radius [m], length [m], the vertical ``up``, and the cost it reached."""
 
     offset: np.ndarray
     radius: float
