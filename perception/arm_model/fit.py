@@ -90,6 +90,11 @@ class ArmRecording:
     def __len__(self) -> int:
         return len(self.keypoints)
 
+    @property
+    def fittable(self) -> bool:
+        """Whether every joint has a depth reading in some frame (:meth:`fit` needs it)."""
+        return bool(np.isfinite(np.array(self.lifts).reshape(-1, 3, 3)).any(axis=0).all())
+
     def torso(self, fit: ArmFit, up: np.ndarray, frames: int = 120) -> Torso:
         """The subject's torso (:func:`fit_torso`) given its arm ``fit``, from the depth samples
         of at most ``frames`` frames spread over the recording; ``up`` the vertical in the
@@ -103,8 +108,7 @@ class ArmRecording:
             depth += [s.depth, around_depth]
             frame.append(np.full(len(s.depth) + len(around_depth), k))
         ray, depth, frame = np.concatenate(rays), np.concatenate(depth), np.concatenate(frame)
-        st = self.settings
-        sigma = st.depth_sigma_near + st.depth_sigma_per_m2 * depth**2
+        sigma = self.settings.depth_sigma(depth)
         c = fit.constants
         radii = np.array(
             [c[n][0] for n in ("upper_arm_radius", "forearm_radius", "shoulder_depth")]
@@ -138,11 +142,11 @@ class ArmRecording:
         keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
         J0 = np.array(self.lifts).reshape(-1, 3, 3)
         T = len(J0)
+        if not self.fittable:
+            raise ValueError("no frame has a keypoint with a depth reading")
         for j in range(3):
             for k in range(3):
                 ok = np.isfinite(J0[:, j, k])
-                if not ok.any():
-                    raise ValueError("no frame has a keypoint with a depth reading")
                 J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
         samples = DepthSamples.concatenate(self._samples, list(range(len(self._samples))))
         occluder = (

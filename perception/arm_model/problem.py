@@ -48,7 +48,7 @@ class ArmProblem:
         self.s = samples
         self.fx, self.fy, self.cx, self.cy = intr
         self.settings = settings
-        self.sigma_z = settings.depth_sigma_near + settings.depth_sigma_per_m2 * samples.depth**2
+        self.sigma_z = settings.depth_sigma(samples.depth)
         seen = np.isfinite(keypoints[:, :, :2]).all(-1)  # (T, 3)
         self.seen = seen
         self.weight = np.sqrt(np.where(seen, np.clip(np.nan_to_num(keypoints[:, :, 2]), 0, 1), 0))

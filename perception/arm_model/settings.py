@@ -83,3 +83,8 @@ class ArmFitSettings:
             "shoulder_depth": (0.06, 0.015),
         }
     )
+
+    def depth_sigma(self, depth):
+        """σ_z = near + per_m2 · z² [m] of readings at ``depth`` [m] (structured-light and stereo
+        sensors' error grows with depth squared)."""
+        return self.depth_sigma_near + self.depth_sigma_per_m2 * depth**2

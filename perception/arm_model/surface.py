@@ -104,8 +104,9 @@ def ray_search_cost(
     """cost (T, K): Σ over each frame's samples of the robust depth cost w log(1 + r²),
     r = (ẑ − z)/σ_z (w = 1 for a reading behind the surface, else its silhouette ``weight``),
     with ``joint`` of that frame's arm ``joints`` (T, 3, 3) put at each of its ``candidates``
-    (T, K, 3) [m] and the others held; ``occluder`` as in :func:`surface_depth`. The shapes without the joint are traced once per
-    sample, those with it once per candidate; frames in parallel."""
+    (T, K, 3) [m] and the others held; ``occluder`` as in :func:`surface_depth`. The shapes
+    without the joint are traced once per sample, those with it once per candidate; frames in
+    parallel."""
     T, K = candidates.shape[0], candidates.shape[1]
     moved = _HAS_JOINT[joint]
     order = np.argsort(frame, kind="mergesort")

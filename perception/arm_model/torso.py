@@ -133,7 +133,6 @@ def fit_torso(
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(up, e1)
     length = TRUNK_PER_UPPER_ARM * upper_arm
-    shoulders = np.nan_to_num(joints[:, 0], nan=-1e3)
     z_arm = _arm_z(ray, frame, np.nan_to_num(joints, nan=-1e3), radii)
 
     def torso(p) -> Torso:
@@ -142,9 +141,7 @@ def fit_torso(
     def cost(p) -> float:
         if not 0.05 <= p[2] <= 0.3 or p[0] ** 2 + p[1] ** 2 > 0.35**2:
             return np.inf
-        t = torso(p)
-        top, bottom = t.axis(shoulders)
-        return _cost(z_arm, _torso_z(ray, frame, top, bottom, t.radius), depth, sigma)
+        return _cost(z_arm, torso_depth(torso(p), ray, frame, joints[:, 0]), depth, sigma)
 
     best = min(
         (

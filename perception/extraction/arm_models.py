@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 
 from perception.arm_model import ArmFit, ArmRecording
-from perception.extraction.limb_widths import limb_radius_spread
 from perception.extraction.report import SubjectQuality
 from perception.extraction.saw_plane import saw_planes
 from perception.extraction.settings import ExtractionSettings
@@ -17,7 +16,6 @@ from perception.extraction.smoothing import frame_rate
 def fit_arm_models(
     models: dict[str, ArmRecording],
     body: dict,
-    widths: dict,
     quality: dict[str, SubjectQuality],
     times: list[float],
     settings: ExtractionSettings,
@@ -41,10 +39,7 @@ def fit_arm_models(
     the wrist to it (σ ``plane_sigma``): a wrist hidden behind its own torso or forearm,
     where the depth says nothing of it, takes the root on its saw."""
     dt = 1.0 / frame_rate(np.array(times))
-    priors = {
-        name: _radius_prior(name, recording, body, widths, quality)
-        for name, recording in models.items()
-    }
+    priors = {name: _radius_prior(recording, body[name]) for name, recording in models.items()}
     fits = {
         name: fit
         for name, recording in models.items()
@@ -86,15 +81,10 @@ def _valid_joints(
     return joints
 
 
-def _radius_prior(name, recording, body, widths, quality) -> dict[str, tuple[float, float]]:
-    """The subject's radius priors: the silhouette-measured radii where there are any."""
-    subject_quality, radii = quality[name], body[name]
+def _radius_prior(recording: ArmRecording, radii: dict | None) -> dict[str, tuple[float, float]]:
+    """The subject's radius priors: the silhouette-measured ``radii`` where there are any."""
     prior = dict(recording.settings.radius_prior)
     if radii is not None:
-        subject_quality.limb_radii = radii
-        subject_quality.limb_radii_spread = limb_radius_spread(
-            widths[name], subject_quality.unmeasured_radii
-        )
         for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
             prior[key] = (radii[part], prior[key][1])
     return prior
@@ -103,7 +93,6 @@ def _radius_prior(name, recording, body, widths, quality) -> dict[str, tuple[flo
 def _fit(recording, dt, subject_quality, prior, plane=None, start=None, torso=None):
     """:meth:`ArmRecording.fit` with the subject's priors; None when one of its joints has a
     depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
-    lifts = np.array(recording.lifts).reshape(-1, 3, 3)
-    if not np.isfinite(lifts).any(axis=0).all():  # a joint never seen with a depth reading
+    if not recording.fittable:
         return None
     return recording.fit(dt, subject_quality.length_priors, prior, plane, start, torso)

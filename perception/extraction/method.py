@@ -66,11 +66,7 @@ def extract_tracks(
     used, body = _subject_bodies(reader, seeds, settings)
     up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
     if reader.models:
-        for name, seed in seeds.items():
-            reader.quality[name].given_radii = seed.body
-        points = fit_arm_models(
-            reader.models, body, reader.widths, reader.quality, reader.times, settings, up
-        )
+        points = fit_arm_models(reader.models, body, reader.quality, reader.times, settings, up)
         return _tracks(reader, points, camera_pose, seeds, settings, source, smooth=False)
     first = _first_lift(reader, used)
     used = _shoulders_behind_their_surface(first, used, reader.quality)
@@ -84,12 +80,6 @@ def extract_tracks(
     points = {}
     for name in seeds:
         points[name] = _lift_subject(reader, name, used[name], planes.get(name), settings)
-        subject_quality = reader.quality[name]
-        subject_quality.limb_radii, subject_quality.given_radii = body[name], seeds[name].body
-        if body[name] is not None:
-            subject_quality.limb_radii_spread = limb_radius_spread(
-                reader.widths[name], subject_quality.unmeasured_radii
-            )
     return _tracks(reader, points, camera_pose, seeds, settings, source)
 
 
@@ -97,7 +87,8 @@ def _subject_bodies(
     reader: FrameReader, seeds: dict[str, SubjectSeed], settings: ExtractionSettings
 ) -> tuple[dict[str, ExtractionSettings], dict[str, dict | None]]:
     """Step 2: each subject's body — measured from its limbs' widths, or as configured — as the
-    settings its lift uses, and the radii measured (None: not measured)."""
+    settings its lift uses, and the radii measured (None: not measured), both recorded in the
+    subject's quality with the radii given in subjects.yaml."""
     used, body = {}, {}
     for name, seed in seeds.items():
         subject_quality = reader.quality[name]
@@ -109,6 +100,11 @@ def _subject_bodies(
             if settings.body_model == "measured" or seed.body
             else (settings, None, [])
         )
+        subject_quality.limb_radii, subject_quality.given_radii = body[name], seed.body
+        if body[name] is not None:
+            subject_quality.limb_radii_spread = limb_radius_spread(
+                reader.widths[name], subject_quality.unmeasured_radii
+            )
     return used, body
 
 
