@@ -161,7 +161,7 @@ class ArmRecording:
             fitted = np.array([start.constants[n][0] for n in CONSTANTS])
             c0 = np.where([n in settings.held for n in CONSTANTS], c0, fitted)
             J0 = search_along_rays(problem, start.joints, c0, passes=1, joints=(2,))
-        x0 = np.concatenate([J0.ravel(), c0])
+        x0 = problem.pack(J0, c0)
         lower, upper = _bounds(T, c0, settings.held)
         result = solve_irls(problem, x0, lower, upper, step_tol=settings.joint_step_tolerance)
         J, c = problem.unpack(result.x)
@@ -176,12 +176,13 @@ class ArmRecording:
 
 
 def _bounds(T: int, c0: np.ndarray, held: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) of the parameters (9T joint coordinates, then :data:`CONSTANTS`) [m]:
-    every joint in front of the camera, the constants within an adult's range, the ``held``
+    """(lower, upper) of the parameters (9T joint coordinates — the shoulder's as the front of
+    its sphere, :class:`ArmProblem` — then :data:`CONSTANTS`) [m]: every joint in front of the
+    camera, the constants within an adult's range, the ``held``
     ones fixed at their value in ``c0``."""
     lower = np.full(9 * T + len(CONSTANTS), -np.inf)
     lower[2 : 9 * T : 3] = 0.1
-    lower[9 * T :] = [0.1, 0.1, 0.01, 0.01, 0.0]
+    lower[9 * T :] = [0.1, 0.1, 0.01, 0.01, c0[CONSTANTS.index("upper_arm_radius")]]
     upper = np.full(len(lower), np.inf)
     upper[9 * T :] = [0.6, 0.5, 0.12, 0.1, 0.2]
     for i, name in enumerate(CONSTANTS):

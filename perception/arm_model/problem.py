@@ -30,7 +30,16 @@ class ArmProblem:
     """Residuals of the arm model and their Jacobian, for :func:`solve_irls`; ``priors`` the
     (value, std) [m] of every constant of :data:`CONSTANTS`; ``plane`` (n, c), when given, the
     plane n·p = c (n unit, optical frame) the wrist moves in — a hand on a saw runs in the
-    saw's kerf — with the residual (n·w_t − c)/σ_plane in every frame."""
+    saw's kerf — with the residual (n·w_t − c)/σ_plane in every frame.
+
+    The parameter vector x (:meth:`pack`, :meth:`unpack`) holds each frame's shoulder as the
+    point P_t = S_t − ρ_s û_t, the shoulder sphere's front along its keypoint's ray û_t (unit,
+    fixed), then elbow, wrist and the constants: S_t = P_t + ρ_s û_t. The readings at the
+    shoulder fix P_t; ρ_s then slides every shoulder along its ray at once. In the joints
+    themselves that is a valley — ρ_s and all T shoulders must move together — along which
+    Levenberg–Marquardt's damped steps crawl: on drawn thin girdles (4.2–4.8 cm) it stopped
+    within 0.2 cm of the 6 cm prior it started from, the shoulders 1.1–1.7 cm too deep,
+    where the cost is lower at the drawn depth."""
 
     def __init__(
         self,
@@ -57,9 +66,42 @@ class ArmProblem:
         self.prior = np.array([priors[n] for n in CONSTANTS])  # (5, 2)
         self.plane = plane
         self.occluder = np.full(len(samples.depth), np.inf) if occluder is None else occluder
+        ray = np.stack(
+            [
+                (keypoints[:, 0, 0] - self.cx) / self.fx,
+                (keypoints[:, 0, 1] - self.cy) / self.fy,
+                np.ones(self.T),
+            ],
+            -1,
+        )
+        ray[~np.isfinite(ray).all(-1)] = (0.0, 0.0, 1.0)  # no keypoint: any fixed direction
+        self.shoulder_ray = ray / np.linalg.norm(ray, axis=1, keepdims=True)  # û_t (T, 3)
+        # ∂S/∂x: the identity, and û_t in the shoulder's rows of ρ_s's column
+        n = 9 * self.T + len(CONSTANTS)
+        rho = 9 * self.T + CONSTANTS.index("shoulder_depth")
+        self._chain = scipy.sparse.csr_matrix(
+            (
+                np.concatenate([np.ones(n), self.shoulder_ray.ravel()]),
+                (
+                    np.concatenate([np.arange(n), _columns(np.arange(self.T), 0).ravel()]),
+                    np.concatenate([np.arange(n), np.full(3 * self.T, rho)]),
+                ),
+            ),
+            shape=(n, n),
+        )
 
-    def unpack(self, x):
-        return x[: 9 * self.T].reshape(self.T, 3, 3), x[9 * self.T :]
+    def pack(self, J: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """The parameter vector of joints ``J`` (T, 3, 3) and constants ``c`` (class docstring)."""
+        P = np.array(J, float)
+        P[:, 0] -= c[CONSTANTS.index("shoulder_depth")] * self.shoulder_ray
+        return np.concatenate([P.ravel(), c])
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(joints (T, 3, 3), constants) of the parameter vector ``x`` (:meth:`pack`)."""
+        J = x[: 9 * self.T].reshape(self.T, 3, 3).copy()
+        c = x[9 * self.T :]
+        J[:, 0] += c[CONSTANTS.index("shoulder_depth")] * self.shoulder_ray
+        return J, c
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         J, c = self.unpack(x)
@@ -92,7 +134,8 @@ class ArmProblem:
 
     def jacobian(self, x: np.ndarray) -> scipy.sparse.csr_matrix:
         """The residuals' Jacobian, assembled block by block in the residuals' order (depth by
-        local central differences of the entry depth, the rest exactly)."""
+        local central differences of the entry depth, the rest exactly) with respect to the
+        joints, then chained to the parameters (class docstring)."""
         J, c = self.unpack(x)
         T = self.T
         blocks = self._depth_jacobian(J, c)
@@ -112,7 +155,8 @@ class ArmProblem:
             blocks.append((np.repeat(r0 + tt, 3), _columns(tt, 2).ravel(), np.tile(n, T)))
             r0 += T
         rows, cols, vals = (np.concatenate(part) for part in zip(*blocks, strict=True))
-        return scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r0, 9 * T + 5))
+        jac = scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r0, 9 * T + 5))
+        return jac @ self._chain
 
     def _depth_jacobian(self, J: np.ndarray, c: np.ndarray) -> list[_Block]:
         """d(depth residual)/d(joints, constant) of the shape each sample's ray sees

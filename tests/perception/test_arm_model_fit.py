@@ -212,15 +212,17 @@ def test_a_drawn_arm_is_recovered_through_a_real_sensors_noise(seed):
     assert np.nanmin(fit.inlier_fraction) > 0.5
 
 
-@pytest.mark.parametrize("seed", [31, 32, 33, 34])
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
 def test_the_shoulders_depth_behind_its_deltoid_is_measured(seed):
-    """A deltoid 5.6–8.5 cm (drawn) about the shoulder joint, the prior an adult's 6 ± 1.5 cm: the
-    fitted depth is the drawn one within 1.2 cm and the shoulder within 1.6 cm median (over 24
-    seeds: ≤ 1.1 cm, typically 0.1–0.6 short; shoulders ≤ 1.5 cm; held at 6 cm the 8 cm
-    deltoids would be 2 cm off). (Each
-    sample's ray sees the nearest of the arm's shapes, so the deltoid over the upper arm's
-    first centimetres tells its size; read as the upper arm's capsule it cannot.)"""
-    girdle = np.random.default_rng(seed + 1000).uniform(0.056, 0.085)  # past any r_u drawn
+    """A deltoid 4–8.5 cm (drawn; at least 5 mm past the upper arm's radius) about the shoulder
+    joint, the prior an adult's 6 ± 1.5 cm: the fitted depth is the drawn one within 1.2 cm
+    and the shoulder within 1.6 cm median (over 20 seeds: ≤ 0.65 cm, shoulders ≤ 1.34 cm;
+    held at 6 cm the 8 cm deltoids would be 2 cm off). (Each sample's ray sees the nearest
+    of the arm's shapes, so the deltoid over the upper arm's first centimetres tells its
+    size; read as the upper arm's capsule it cannot.)"""
+    r_u = drawn_arm(np.random.default_rng(seed), 90, 1 / 30)[1][2]
+    girdle = max(np.random.default_rng(seed + 1000).uniform(0.04, 0.085), r_u + 0.005)
     joints, fit, _, _ = fit_drawn(seed, girdle=girdle)
     assert fit.constants["shoulder_depth"][0] == pytest.approx(girdle, abs=0.012)
     err = np.linalg.norm(fit.joints[:, 0] - joints[:, 0], axis=1)
