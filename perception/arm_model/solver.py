@@ -68,13 +68,21 @@ def solve_irls(
     the gain ratio ϱ of the cost's actual to its predicted decrease (Nielsen's rule:
     λ ← λ max(1/3, 1 − (2ϱ − 1)³) on success, λ ← νλ, ν ← 2ν on failure). Stops when a step
     lowers the cost by less than ``tol`` (relative) or moves no joint coordinate by more
-    than ``step_tol`` [m]."""
+    than ``step_tol`` [m].
+
+    A parameter whose bounds are equal (a held constant) is out of the step: its column of
+    the Jacobian is dropped and its step is 0. (Solved for with the others and clipped back
+    after, it made every step the minimiser of a model the clipped step was not: the cost fell
+    by a fifth of its prediction on the drawn sawing, λ grew, and the fit crept to a stop
+    short of its minimum — a 4.1 cm girdle fitted at 5.1 cm, its shoulders 1 cm deep.)"""
     n, v = problem.n_depth, problem.s.weight
     x = np.clip(x0, lower, upper)
     r = problem.residuals(x)
     cost = robust_cost(r, v)
     lam, nu, nfev = 1e-3, 2.0, 1
-    jac = problem.jacobian(x)
+    held = (lower >= upper).astype(float)
+    keep = scipy.sparse.diags(1.0 - held)
+    jac = problem.jacobian(x) @ keep
     for _ in range(max_iter):
         w = np.ones(len(r))
         w[:n] = irls_weight(r[:n], v)
@@ -86,7 +94,7 @@ def solve_irls(
         improved = False
         for _ in range(8):
             scale = lam * np.maximum(diag, 1e-9)
-            damped = A + scipy.sparse.diags(scale)
+            damped = A + scipy.sparse.diags(scale + held)  # held: a row δ = 0
             step, _ = solve_bordered_banded(damped.tocsc(), -g, problem.T)
             x_new = np.clip(x + step, lower, upper)
             r_new = problem.residuals(x_new)
@@ -105,7 +113,7 @@ def solve_irls(
         gain = (cost - cost_new) / max(predicted, 1e-300)
         x, r, cost = x_new, r_new, cost_new
         lam, nu = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-9), 2.0
-        jac = problem.jacobian(x)
+        jac = problem.jacobian(x) @ keep
         if decrease < tol or moved <= step_tol:
             break
     w = np.ones(len(r))

@@ -1,8 +1,11 @@
 """Step 2b with ``estimator=arm-model``: each subject's arm model fitted to the recording,
 then its torso fitted beside it, and the arm fitted again with the torso in front of what it
-hides (and, with both subjects on one saw, their wrists in the saw's plane)."""
+hides (and, with both subjects on one saw, a third time with their wrists in the saw's
+plane)."""
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 
@@ -20,10 +23,10 @@ def fit_arm_models(
     times: list[float],
     settings: ExtractionSettings,
     up: np.ndarray,
-) -> dict[str, np.ndarray]:
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Each subject's arm model fitted to the recording: its joints (T, 3, 3) in the optical
-    frame, NaN in the frames it does not hold valid (keypoints missing, or fewer than
-    ``min_inlier_fraction`` of the depth samples explained). The radii measured from the
+    frame, NaN in the frames it does not hold valid, and the frames the model filled (T,)
+    (:func:`_valid_joints`). The radii measured from the
     limbs' silhouettes (an upper arm merged with the torso: the forearm's by the girth ratio,
     :func:`measured_settings`) and the height's segment priors, where one was given, replace
     the adult priors.
@@ -33,11 +36,16 @@ def fit_arm_models(
     around the shoulder and along the arm, and each arm is fitted again with it as an
     occluder: the torso's readings in front of an elbow hidden behind it are the torso's, and
     no longer pull the elbow onto it. With ``saw_plane`` and both subjects A and B, the two
-    hold one saw, which runs in its kerf: each subject's wrist plane is found from the first
+    hold one saw, which runs in its kerf: each subject's wrist plane is found from these
     fits' wrists (:func:`saw_planes`: normal horizontal and across the saw line, the offset
-    the deepest mode, as an occluder only brings a wrist forward), and the second fit holds
-    the wrist to it (σ ``plane_sigma``): a wrist hidden behind its own torso or forearm,
-    where the depth says nothing of it, takes the root on its saw."""
+    their median), and a third fit holds the wrist to it (σ ``plane_sigma``): a wrist hidden
+    behind its own torso or forearm, where the depth says nothing of it, takes the root on
+    its saw. (The plane from the first fits' wrists, before the torso, was off by the
+    torso's pull on them: drawn seed 41's A, a forearm pointing away behind its own torso,
+    3.7 cm, its wrists 3.9 cm median; from the torso's fits 1.6 cm — drawn seeds 1–45,
+    wrists above 1 cm median 11 → 4 of 90. Their deepest mode, as for wrists read per
+    frame, took the deepest wrists of MediaPipe's misplaced keypoints on the shaded renders:
+    A's wrists 5.8 cm median, the median 4.7.)"""
     dt = 1.0 / frame_rate(np.array(times))
     priors = {name: _radius_prior(recording, body[name]) for name, recording in models.items()}
     fits = {
@@ -45,17 +53,30 @@ def fit_arm_models(
         for name, recording in models.items()
         if (fit := _fit(recording, dt, quality[name], priors[name])) is not None
     }
+    torsos = {name: models[name].torso(first, up) for name, first in fits.items()}
+    for name, first in fits.items():
+        fits[name] = _fit(models[name], dt, quality[name], priors[name], None, first, torsos[name])
+        quality[name].torso = {
+            "radius": torsos[name].radius,
+            "axis_offset": torsos[name].offset.tolist(),
+        }
     planes = (
-        saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
+        saw_planes(
+            {name: fit.joints[:, 2] for name, fit in fits.items()}, up, brought_forward=False
+        )
         if settings.saw_plane
         else {}
     )
-    for name, first in fits.items():
-        torso = models[name].torso(first, up)
-        plane = planes.get(name)
-        plane = None if plane is None else (plane.normal, plane.offset)
-        fits[name] = _fit(models[name], dt, quality[name], priors[name], plane, first, torso)
-        quality[name].torso = {"radius": torso.radius, "axis_offset": torso.offset.tolist()}
+    for name, plane in planes.items():
+        fits[name] = _fit(
+            models[name],
+            dt,
+            quality[name],
+            priors[name],
+            (plane.normal, plane.offset),
+            fits[name],
+            torsos[name],
+        )
     return {
         name: _valid_joints(fits.get(name), models[name], quality[name], settings)
         for name in models
@@ -64,21 +85,31 @@ def fit_arm_models(
 
 def _valid_joints(
     fit: ArmFit | None, recording: ArmRecording, quality: SubjectQuality, settings
-) -> np.ndarray:
-    """The fitted joints (T, 3, 3), NaN in the frames not valid: keypoints missing, or fewer
-    than ``min_inlier_fraction`` of the depth samples explained; every frame without a fit
-    (no keypoint with a depth reading in the whole recording: nothing to fit)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """The fitted joints (T, 3, 3), NaN in the frames not valid, and which valid frames the
+    model filled (T,). A frame is measured when its keypoints were detected and at least
+    ``min_inlier_fraction`` of its depth samples are explained; a run of at most
+    ``max_model_gap`` frames without keypoints between measured frames is filled by the fit
+    itself — its smooth motion and constant bones carry the joints through — and marked;
+    longer runs, and unexplained frames, are invalid. Every frame is invalid without a fit (no
+    keypoint with a depth reading in the whole recording: nothing to fit)."""
+    T = len(recording)
     if fit is None:
-        return np.full((len(recording), 3, 3), np.nan)
+        return np.full((T, 3, 3), np.nan), np.zeros(T, bool)
     quality.model_constants = fit.constants
     quality.model_confidence = float(np.nanmean(fit.inlier_fraction))
-    kp = np.array(recording.keypoints)
-    keep = np.isfinite(kp[:, :, :2]).all(axis=(1, 2)) & (
-        np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
-    )
+    quality.shoulder_depth = fit.constants["shoulder_depth"]
+    detected = np.isfinite(np.array(recording.keypoints)[:, :, :2]).all(axis=(1, 2))
+    explained = np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction
+    measured = detected & explained
+    filled = np.zeros(T, bool)
+    idx = np.flatnonzero(measured)
+    for a, b in itertools.pairwise(idx):
+        if 1 < b - a <= settings.max_model_gap + 1 and not detected[a + 1 : b].any():
+            filled[a + 1 : b] = True
     joints = fit.joints.copy()
-    joints[~keep] = np.nan
-    return joints
+    joints[~(measured | filled)] = np.nan
+    return joints, filled
 
 
 def _radius_prior(recording: ArmRecording, radii: dict | None) -> dict[str, tuple[float, float]]:

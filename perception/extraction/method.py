@@ -66,8 +66,10 @@ def extract_tracks(
     used, body = _subject_bodies(reader, seeds, settings)
     up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
     if reader.models:
-        points = fit_arm_models(reader.models, body, reader.quality, reader.times, settings, up)
-        return _tracks(reader, points, camera_pose, seeds, settings, source, smooth=False)
+        fitted = fit_arm_models(reader.models, body, reader.quality, reader.times, settings, up)
+        points = {name: joints for name, (joints, _) in fitted.items()}
+        filled = {name: mask for name, (_, mask) in fitted.items()}
+        return _tracks(reader, points, camera_pose, seeds, settings, source, filled)
     first = _first_lift(reader, used)
     used = _shoulders_behind_their_surface(first, used, reader.quality)
     planes = {}
@@ -181,11 +183,12 @@ def _tracks(
     seeds: dict[str, SubjectSeed],
     settings: ExtractionSettings,
     source: str,
-    smooth: bool = True,
+    model_filled: dict[str, np.ndarray] | None = None,
 ) -> tuple[KeypointTracks, ExtractionReport]:
-    """Step 6: each subject's lifted joints (T, 3, 3, optical frame, NaN where not measured) →
-    the tracks in W: gaps filled (interpolation, the arm model's bones), runs smoothed
-    (``smooth``), invalid frames zeroed, and the report."""
+    """Step 6: each subject's lifted joints (T, 3, 3, optical frame, NaN where not valid) →
+    the tracks in W, invalid frames zeroed, and the report. The arm model's joints are smooth
+    and its gaps filled already (``model_filled``, the frames it filled); the rules' gaps are
+    filled here (interpolation, the bones) and their runs smoothed."""
     intr, quality = reader.intr, reader.quality
     t = np.array(reader.times)
     camera_pose, frame_name = _world_frame(points, seeds, camera_pose)
@@ -195,26 +198,29 @@ def _tracks(
         p = points[name]  # (T, 3, 3) optical frame
         if camera_pose is not None:
             p = camera_pose.to_world(p.reshape(-1, 3)).reshape(p.shape)
-        measured = np.isfinite(p).all(axis=(1, 2))
+        valid = np.isfinite(p).all(axis=(1, 2))
+        measured = valid & ~model_filled[name] if model_filled is not None else valid
         subject_quality = quality[name]
         subject_quality.segment_lengths = segment_lengths(p, measured)
-        bones = subject_quality.bone_lengths()
-        p, valid, filled = fill_gaps(p, measured, settings.max_gap)
-        p, valid, model_filled = fill_gaps_with_bones(
-            p,
-            valid,
-            settings.max_gap + 1,
-            settings.max_model_gap,
-            (bones["upper_arm"][0], bones["forearm"][0]),
-            settings.max_fill_correction,
-        )
-        if smooth:  # the arm model is smooth already: its acceleration term
+        if model_filled is not None:
+            filled, n_model_filled = 0, int(model_filled[name].sum())
+        else:
+            bones = subject_quality.bone_lengths()
+            p, valid, filled = fill_gaps(p, measured, settings.max_gap)
+            p, valid, n_model_filled = fill_gaps_with_bones(
+                p,
+                valid,
+                settings.max_gap + 1,
+                settings.max_model_gap,
+                (bones["upper_arm"][0], bones["forearm"][0]),
+                settings.max_fill_correction,
+            )
             p = smooth_runs(p, valid, window)
         p[~valid] = 0.0  # invalid frames carry no NaN into the file (contract: valid mask)
         subject_quality.valid, subject_quality.filled, subject_quality.model_filled = (
             int(valid.sum()),
             filled,
-            model_filled,
+            n_model_filled,
         )
         subject_quality.longest_gap = longest_run(~valid)
         subjects[name] = SubjectTrack(

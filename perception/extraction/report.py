@@ -98,7 +98,7 @@ class SubjectQuality:
             f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
             f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths"
             if self.estimator == "rules"
-            else f"longest gap {self.longest_gap} frames"
+            else f"{self.model_filled} filled by the arm model, longest gap {self.longest_gap} frames"
         )
         return (
             f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
@@ -137,7 +137,7 @@ class SubjectQuality:
             text += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
         elif self.segment_lengths:
             text += "; segments not measured (no frame with both joints of a segment)"
-        if self.shoulder_depth is not None:
+        if self.shoulder_depth is not None and self.model_constants is None:
             m, sd = self.shoulder_depth
             text += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"
         if self.model_constants is not None:

@@ -78,13 +78,18 @@ def shallowest_mode(values: np.ndarray, bandwidth: float) -> float:
 
 
 def saw_planes(
-    wrists: dict[str, np.ndarray], up: np.ndarray, bandwidth: float = 0.01
+    wrists: dict[str, np.ndarray],
+    up: np.ndarray,
+    bandwidth: float = 0.01,
+    brought_forward: bool = True,
 ) -> dict[str, SawPlane]:
     """Each subject's wrist plane (:class:`SawPlane`) from its wrists over the recording
     (``wrists``: (T, 3) optical-frame points, NaN where not measured, of subjects A and B):
     the normal is horizontal (``up``: the vertical in the optical frame) and across the saw
-    line (the median wrist A → wrist B), the offset the deepest mode of n·w over the frames
-    (:func:`deepest_mode`, ``bandwidth`` [m]). Empty without both subjects or a saw line."""
+    line (the median wrist A → wrist B), the offset of n·w over the frames: with
+    ``brought_forward`` (wrists read per frame, which an occluder only brings forward) its
+    deepest mode (:func:`deepest_mode`, ``bandwidth`` [m]), else (the arm model's fitted
+    wrists, occlusion in the model) its median. Empty without both subjects or a saw line."""
     if not {"A", "B"} <= set(wrists):
         return {}
     both = np.isfinite(wrists["A"]).all(axis=1) & np.isfinite(wrists["B"]).all(axis=1)
@@ -100,5 +105,6 @@ def saw_planes(
     for name, w in wrists.items():
         offsets = w[np.isfinite(w).all(axis=1)] @ normal
         if len(offsets) >= MIN_MODEL_FRAMES:
-            planes[name] = SawPlane(normal, deepest_mode(offsets, bandwidth))
+            offset = deepest_mode(offsets, bandwidth) if brought_forward else np.median(offsets)
+            planes[name] = SawPlane(normal, float(offset))
     return planes

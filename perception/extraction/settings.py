@@ -133,7 +133,7 @@ class ExtractionSettings(pydantic.BaseModel):
     # one model of each arm fitted to the whole recording by robust least squares
     # (:mod:`perception.arm_model`; of the settings above it uses ``saw_plane``, the others
     # are ignored)
-    estimator: Literal["rules", "arm-model"] = "rules"
+    estimator: Literal["rules", "arm-model"] = "arm-model"
     # arm-model: a frame is valid when its three keypoints were detected and at least this
     # fraction of its depth samples is explained by the model (within 3 σ)
     min_inlier_fraction: pydantic.confloat(ge=0.0, le=1.0) = 0.5

@@ -89,7 +89,9 @@ def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     """What the robots get: the CDS of the extracted tracks against the CDS of the truth (median
     relative Frobenius error ≤ 5 %, the issue's target; seeds 1–8 measure 1.1–2.5 %, README),
     and which subject's K_yy is larger over each stroke's first half — equal to the truth's in
-    at least 90 % of the strokes."""
+    at least 90 % of the strokes the truth decides: where the two subjects' K_yy differ by
+    more than that 5 % (seed 4's fifth stroke differs by 1.9 %: a tie within the error the
+    stiffness is held to); on the others the extracted difference is within 5 % too."""
     from learning.cds import cds_stiffness, subject_parameters
 
     _, tracks, _, truth = drawn
@@ -108,12 +110,13 @@ def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     t, y = truth.subjects["A"].t, truth.subjects["A"].wrist[:, 1]
     both = k_yy["A"][2] & k_yy["B"][2]
     every = np.ones(len(t), bool)
-    leader = _first_half_kyy(k_yy["A"][0], both, t, y) > _first_half_kyy(k_yy["B"][0], both, t, y)
-    truth_leader = _first_half_kyy(k_yy["A"][1], every, t, y) > _first_half_kyy(
-        k_yy["B"][1], every, t, y
-    )
-    assert len(leader) >= 3
-    assert np.mean(leader == truth_leader) >= 0.9
+    a, b = _first_half_kyy(k_yy["A"][0], both, t, y), _first_half_kyy(k_yy["B"][0], both, t, y)
+    true_a, true_b = (_first_half_kyy(k_yy[n][1], every, t, y) for n in ("A", "B"))
+    scale = 0.5 * (true_a + true_b)
+    decided = np.abs(true_a - true_b) > 0.05 * scale
+    assert decided.sum() >= 3
+    assert np.mean((a > b)[decided] == (true_a > true_b)[decided]) >= 0.9
+    assert np.all(np.abs(a - b)[~decided] < 0.05 * scale[~decided])
 
 
 #: Bounds of each estimator on a freshly drawn recording, (median, p95) [m] per joint: about

@@ -41,12 +41,36 @@ def test_extracted_3d_within_1cm_median_3cm_p95(extracted, kp):
         assert np.median(e) < 0.01 and np.percentile(e, 95) < 0.03
 
 
-def test_occluded_elbows_are_found_and_counted(extracted):
-    _, report, _ = extracted
+def test_elbows_behind_the_torso_are_where_the_arm_puts_them(recording, extracted):
+    """The frames where the depth at the true elbow's pixel reads something more than 3 cm
+    (3 σ of the sensor's noise) in front of the elbow's own surface — the torso it is drawn
+    back behind, measured from the recording and its truth, not from what the extractor
+    says: B's, in 30 % of the frames — have their elbows within 1.5 cm median and 3 cm p95
+    of the truth (measured 0.7 / 1.4 cm)."""
+    from perception.recording import RecordingFolder
+    from perception.synthetic_recording import draw_render_spec
+    from tests.perception.conftest import BODY_SEED
+
+    folder, truth = recording
+    tracks, _, _ = extracted
+    rec = RecordingFolder(folder)
+    depths = [frame.depth for frame in rec.frames(color=False)]
+    bodies = draw_render_spec(BODY_SEED).bodies
+    hidden_somewhere = 0
     for name in ("A", "B"):
-        q = report.subjects[name]
-        assert 0.1 * q.detected < q.occluded_elbows < 0.6 * q.detected
-    assert "elbows occluded" in report.summary()
+        elbow = rec.camera_pose.to_camera(truth.subjects[name].elbow)
+        uv = np.rint(rec.intrinsics.project(elbow)).astype(int)
+        reading = np.array([d[v, u] for d, (u, v) in zip(depths, uv, strict=True)])
+        hidden = reading < elbow[:, 2] - bodies[name].upper_arm - 0.03
+        if hidden.mean() < 0.1:
+            continue
+        hidden_somewhere += 1
+        s, g = tracks.subjects[name], truth.subjects[name]
+        assert s.valid[hidden].mean() >= 0.9
+        seen = hidden & s.valid
+        e = np.linalg.norm(s.elbow[seen] - g.elbow[seen], axis=1)
+        assert np.median(e) < 0.015 and np.percentile(e, 95) < 0.03, (name, np.median(e))
+    assert hidden_somewhere  # the recording has elbows behind a torso
 
 
 #: The shoulder, elbow and wrist [m] of a bent arm 2.4 m in front of the camera (optical frame),
@@ -354,9 +378,9 @@ def test_one_person_missing_gives_invalid_frames_without_nan(recording, tmp_path
 
 
 def test_a_gap_of_several_frames_is_filled_by_the_arm_model_and_marked(recording, tmp_path):
-    """An 8-frame gap (more than linear interpolation's 3): filled by the bone-length model,
-    marked in ``filled``, counted, within 3 cm of the truth, the bones kept; the file keeps the
-    marks and the body estimates."""
+    """An 8-frame gap without B's keypoints: filled by the arm model's fit (its smooth motion
+    and constant bones carry the joints through), marked in ``filled``, counted, within 3 cm
+    of the truth, the bones kept; the file keeps the marks and the body estimates."""
     folder, truth = recording
     gap = range(20, 28)
     tracks, report = extract_recording(_without_b(folder, tmp_path, gap), progress=False)
@@ -460,18 +484,15 @@ def test_task_frame_estimated_from_the_saw_line_without_camera_pose(recording, t
     tracks, report = extract_recording(copy, progress=False)
     assert report.frame == "estimated" and "saw line" in report.summary()
     reference, _, _ = extracted
-    # same geometry up to the frame: segment lengths agree, y runs from A to B — to 1 mm: a
-    # wrist hidden in its frame is put on its saw plane, whose normal is horizontal, and
-    # without a camera pose the optical −y is taken for up (this camera is pitched 4.8°;
-    # measured: B's hidden wrists 0.24 mm apart, every other joint to 1e-9)
+    # same geometry up to the frame: segment lengths agree, y runs from A to B — to 2 mm: the
+    # wrists' saw plane and the torso are vertical, and without a camera pose the optical −y
+    # is taken for up (this camera is pitched 4.8°; measured: 0.8 mm at most)
     for name in ("A", "B"):
         a, b = tracks.subjects[name], reference.subjects[name]
-        la = np.linalg.norm(a.wrist - a.shoulder, axis=1)
-        lb = np.linalg.norm(b.wrist - b.shoulder, axis=1)
-        np.testing.assert_allclose(la, lb, atol=1e-3)
-        upper_a = np.linalg.norm(a.elbow - a.shoulder, axis=1)
-        upper_b = np.linalg.norm(b.elbow - b.shoulder, axis=1)
-        np.testing.assert_allclose(upper_a, upper_b, atol=1e-9)
+        for ja, jb in (("shoulder", "wrist"), ("shoulder", "elbow"), ("elbow", "wrist")):
+            la = np.linalg.norm(getattr(a, jb) - getattr(a, ja), axis=1)
+            lb = np.linalg.norm(getattr(b, jb) - getattr(b, ja), axis=1)
+            np.testing.assert_allclose(la, lb, atol=2e-3)
     assert tracks.subjects["B"].wrist[:, 1].mean() > tracks.subjects["A"].wrist[:, 1].mean() + 0.5
     # the saw line is along W's y in the truth, so y motion is reproduced, centred at 0
     np.testing.assert_allclose(
@@ -520,10 +541,10 @@ def test_extract_cli_takes_extraction_settings_and_refuses_bad_ones(recording, t
         str(tmp_path / "t.npz"),
         "-q",
         "--setting",
-        "occlusion_check=false",
+        "max_model_gap=0",
     )
     assert out.returncode == 0, out.stderr
-    assert "0 elbows occluded" in out.stdout
+    assert "0 filled by the arm model" in out.stdout  # the keypoints' dropouts are left out
     bad = stiffcast(
         "extract",
         str(folder),
