@@ -5,11 +5,9 @@
    compiled kernels). ``openpose`` reads the recording's OpenPose JSON (2D detection itself
    runs elsewhere) and so decodes only the depth PNGs; ``mediapipe`` runs BlazePose in one
    region per person per frame on the colour images.
-2. A 60 s, 30 Hz recording (1800 frames) → keypoint tracks (``openpose``) → the GMR models of
-   both subjects: the time a user waits from a recording to the models (the rendering of the
-   synthetic recording itself is not counted).
-3. The same 60 s recording with the arm model (``--setting estimator=arm-model``): the
-   extraction, and the fit of both subjects' models within it.
+2. A 60 s, 30 Hz recording (1800 frames) → keypoint tracks (``openpose``; each subject's arm
+   model fitted to it) → the GMR models of both subjects: the time a user waits from a
+   recording to the models (the rendering of the synthetic recording itself is not counted).
 
 Each speed is also given as a ratio to decoding the same recording's depth PNGs alone (one
 thread, measured in the same run, ``calibration.py``), and the recording-to-models time in
@@ -28,7 +26,6 @@ from calibration import png_decode_fps
 
 from framework.core.keypoint_tracks import save_tracks
 from learning.learn import learn_subject
-from perception.extraction import ExtractionSettings
 from perception.pipeline import extract_recording
 from perception.synthetic_recording import RenderSpec, write_synthetic_recording
 
@@ -86,15 +83,6 @@ def main() -> None:
             f"60 s recording ({report.subjects['A'].frames} frames) → tracks → models of A, B: "
             f"{total:.1f} s (extraction {extracted:.1f} s, learning {total - extracted:.1f} s; "
             f"{total / decode_long:.1f}× the time its PNGs take to decode)"
-        )
-        model = ExtractionSettings(estimator="arm-model")
-        extract_recording(warm, "openpose", progress=False, settings=model)
-        start = time.perf_counter()
-        extract_recording(long, "openpose", progress=False, settings=model)
-        figures["recording_extraction_arm_model_s"] = time.perf_counter() - start
-        print(
-            f"the same with the arm model fitted to each subject: "
-            f"{figures['recording_extraction_arm_model_s']:.1f} s"
         )
     print(json.dumps(figures))
 

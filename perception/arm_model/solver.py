@@ -70,26 +70,21 @@ def solve_irls(
     lowers the cost by less than ``tol`` (relative) or moves no joint coordinate by more
     than ``step_tol`` [m].
 
-    A parameter whose bounds are equal (a held constant) is out of the step: its column of
-    the Jacobian is dropped and its step is 0. (Solved for with the others and clipped back
-    after, it made every step the minimiser of a model the clipped step was not: the cost fell
-    by a fifth of its prediction on the drawn sawing, λ grew, and the fit crept to a stop
-    short of its minimum — a 4.1 cm girdle fitted at 5.1 cm, its shoulders 1 cm deep.)"""
+    A held parameter (equal bounds) is out of the step: its Jacobian column dropped, its step
+    0. (Solved for and clipped back, each step minimised a model the clipped step was not: the
+    cost fell by a fifth of the prediction, λ grew, the fit stopped short of its minimum.)"""
     n, v = problem.n_depth, problem.s.weight
     x = np.clip(x0, lower, upper)
     r = problem.residuals(x)
     cost = robust_cost(r, v)
     lam, nu, nfev = 1e-3, 2.0, 1
     held = (lower >= upper).astype(float)
-    keep = scipy.sparse.diags(1.0 - held)
+    keep = scipy.sparse.diags(1.0 - held)  # the held parameters' columns dropped
     jac = problem.jacobian(x) @ keep
     for _ in range(max_iter):
-        w = np.ones(len(r))
-        w[:n] = irls_weight(r[:n], v)
-        sw = scipy.sparse.diags(np.sqrt(w))
-        Jw = sw @ jac
+        Jw, rw = _reweighted(r, jac, n, v)
         A = (Jw.T @ Jw).tocsc()
-        g = Jw.T @ (np.sqrt(w) * r)
+        g = Jw.T @ rw
         diag = A.diagonal()
         improved = False
         for _ in range(8):
@@ -116,9 +111,15 @@ def solve_irls(
         jac = problem.jacobian(x) @ keep
         if decrease < tol or moved <= step_tol:
             break
+    return Solution(x, r, _reweighted(r, jac, n, v)[0], cost, nfev)
+
+
+def _reweighted(r: np.ndarray, jac, n: int, silhouette: np.ndarray):
+    """(√W J, √W r): the Jacobian and residuals weighted by the IRLS weights W (the first
+    ``n``, the depth residuals, by :func:`irls_weight`; the rest 1)."""
     w = np.ones(len(r))
-    w[:n] = irls_weight(r[:n], v)
-    return Solution(x, r, scipy.sparse.diags(np.sqrt(w)) @ jac, cost, nfev)
+    w[:n] = irls_weight(r[:n], silhouette)
+    return scipy.sparse.diags(np.sqrt(w)) @ jac, np.sqrt(w) * r
 
 
 #: Half-bandwidth of the joints' block of the normal equations: a second difference couples a

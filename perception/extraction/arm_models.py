@@ -1,5 +1,5 @@
-"""Step 2b with ``estimator=arm-model``: each subject's arm model fitted to the recording,
-then its torso fitted beside it, and the arm fitted again with the torso in front of what it
+"""Step 2 of the extraction: each subject's arm model fitted to the recording, then its torso
+fitted beside it, and the arm fitted again with the torso in front of what it
 hides (and, with both subjects on one saw, a third time with their wrists in the saw's
 plane)."""
 
@@ -61,22 +61,13 @@ def fit_arm_models(
             "axis_offset": torsos[name].offset.tolist(),
         }
     planes = (
-        saw_planes(
-            {name: fit.joints[:, 2] for name, fit in fits.items()}, up, brought_forward=False
-        )
+        saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
         if settings.saw_plane
         else {}
     )
-    for name, plane in planes.items():
-        fits[name] = _fit(
-            models[name],
-            dt,
-            quality[name],
-            priors[name],
-            (plane.normal, plane.offset),
-            fits[name],
-            torsos[name],
-        )
+    for name, p in planes.items():
+        args = (dt, quality[name], priors[name], (p.normal, p.offset), fits[name], torsos[name])
+        fits[name] = _fit(models[name], *args)
     return {
         name: _valid_joints(fits.get(name), models[name], quality[name], settings)
         for name in models

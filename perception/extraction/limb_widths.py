@@ -8,7 +8,6 @@ from numba import njit
 from perception.camera import Intrinsics
 from perception.extraction.bones import median_and_spread
 from perception.extraction.depth_sampling import window_depths
-from perception.extraction.settings import ExtractionSettings
 
 
 @njit(cache=True)
@@ -88,7 +87,7 @@ MAX_SIDE_RATIO = 1.5
 EDGE_JUMP = 0.025
 
 
-#: Fewest width measurements for a subject's measured body; with fewer the settings are used.
+#: Fewest width measurements for a subject's measured body; with fewer an adult's radii are used.
 MIN_WIDTHS = 8
 
 
@@ -166,16 +165,12 @@ def measured_radius(values: np.ndarray) -> float | None:
     return median if spread <= MAX_RADIUS_SPREAD * median else None
 
 
-def measured_settings(
-    settings: ExtractionSettings,
-    widths: list[dict[str, float]],
-    given: dict[str, float] | None = None,
-) -> tuple[ExtractionSettings, dict[str, float] | None, list[str]]:
-    """``settings`` with one subject's surface offsets and segment radii from the medians of its
-    per-frame limb radii (elbow: the thicker of upper arm and forearm, wrist: of forearm and
-    hand; the shoulder keeps its setting: its surface is the deltoid, not measurable here), the
-    radii, and the sites not measurable (:func:`measured_radius`), which take the other site's
-    radius; with neither measurable nor given, ``settings`` itself and None.
+def measured_radii(
+    widths: list[dict[str, float]], given: dict[str, float] | None = None
+) -> tuple[dict[str, float] | None, list[str]]:
+    """One subject's limb radii [m] (``upper_arm``, ``forearm``, ``hand``), the medians of its
+    per-frame radii, and the sites not measurable (:func:`measured_radius`), which take the
+    other site's radius; (None, sites) with neither forearm nor hand measurable nor given.
 
     The upper arm hangs beside the torso, whose depth is often within an edge step of it, so
     its silhouette merges with the torso's or is cut short by it: measured where enough frames
@@ -190,9 +185,9 @@ def measured_settings(
     }
     unmeasured = [name for name, radius in measured.items() if radius is None]
     if len(unmeasured) == len(_WIDTH_SITES):
-        return settings, None, unmeasured
+        return None, unmeasured
     # one site not measurable: the distal arm's other site stands in for it, the nearest
-    # thickness of the same subject (the configured one is an average adult's)
+    # thickness of the same subject (an adult's average is further)
     known = next(radius for radius in measured.values() if radius is not None)
     radii = {name: known if radius is None else radius for name, radius in measured.items()}
     upper = given.get("upper_arm", measured_radius(plausible_site_radii(widths, "upper_arm")))
@@ -200,25 +195,13 @@ def measured_settings(
         upper = radii["forearm"] / FOREARM_TO_UPPER_ARM
         unmeasured.append("upper_arm")
     radii["upper_arm"] = upper
-    offsets = dict(settings.surface_offset)
-    offsets["elbow"] = max(radii["upper_arm"], radii["forearm"])
-    offsets["wrist"] = max(radii["forearm"], radii["hand"])
-    return (
-        settings.model_copy(
-            update={
-                "surface_offset": offsets,
-                "segment_radius": {"upper_arm": radii["upper_arm"], "forearm": radii["forearm"]},
-            }
-        ),
-        radii,
-        unmeasured,
-    )
+    return radii, unmeasured
 
 
 def limb_radius_spread(widths: list[dict[str, float]], unmeasured: list[str]) -> dict[str, float]:
     """Robust standard deviation (:func:`median_and_spread`) [m] of one subject's per-frame limb
     radii, per site (the upper arm's scaled from the forearm's when its radius is: ``upper_arm``
-    in ``unmeasured``, :func:`measured_settings`)."""
+    in ``unmeasured``, :func:`measured_radii`)."""
     spread = {
         name: median_and_spread(plausible_site_radii(widths, name))[1]
         for name in (*_WIDTH_SITES, "upper_arm")

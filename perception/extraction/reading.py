@@ -1,5 +1,5 @@
-"""Step 1 of the extraction, frame by frame: who is who, and each subject's depth read at its
-keypoints smoothed over time."""
+"""Step 1 of the extraction, frame by frame: who is who, and each subject's frames — its
+detected keypoints, the depth sampled at them smoothed over time — added to its arm model."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import numpy as np
 
 from perception.arm_model import ArmRecording
 from perception.camera import Intrinsics
-from perception.extraction.depth_sampling import arm_depths
 from perception.extraction.identity import IdentityTracker
 from perception.extraction.limb_widths import limb_radii
 from perception.extraction.report import SubjectQuality
@@ -17,9 +16,9 @@ from perception.extraction.smoothing import RATE_FRAMES, keypoint_half_window, s
 
 class FrameReader:
     """Step 1, frame by frame: the people detected, who is who (:class:`IdentityTracker`), and
-    each subject's depth read at its keypoints smoothed over time — half a smoothing window
-    later, once the frames after it are in (a delay line of depth images). With the arm model,
-    the frames go to each subject's :class:`ArmRecording` instead."""
+    each subject's frame added to its :class:`ArmRecording` — the detections, and the depth
+    sampled at the keypoints smoothed over time, half a smoothing window later, once the
+    frames after it are in (a delay line of depth images) — and its limbs' widths."""
 
     def __init__(
         self, intr: Intrinsics, seeds: dict[str, SubjectSeed], settings: ExtractionSettings
@@ -27,15 +26,10 @@ class FrameReader:
         self.intr, self.seeds, self.settings = intr, seeds, settings
         self.tracker = IdentityTracker(seeds, settings.max_jump)
         self.times: list[float] = []
-        self.quality = {n: SubjectQuality(estimator=settings.estimator) for n in seeds}
+        self.quality = {n: SubjectQuality() for n in seeds}
         self.arms: dict[str, list] = {n: [] for n in seeds}  # per frame: 2D arm (3, 3), NaN: none
-        self.readings: dict[str, list] = {n: [] for n in seeds}  # per frame: (arm, depths) or None
         self.widths: dict[str, list] = {n: [] for n in seeds}  # per frame: measured limb radii
-        self.models = (
-            {n: ArmRecording((intr.fx, intr.fy, intr.cx, intr.cy)) for n in seeds}
-            if settings.estimator == "arm-model"
-            else {}
-        )
+        self.models = {n: ArmRecording((intr.fx, intr.fy, intr.cx, intr.cy)) for n in seeds}
         self._unread: dict[int, np.ndarray] = {}  # depth images not read yet
         self._half: int | None = None  # half the keypoint-smoothing window, once the rate is known
 
@@ -64,14 +58,13 @@ class FrameReader:
             self._read(min(self._unread))
 
     def _read(self, k: int) -> None:
-        """Read frame k's depth at each subject's (smoothed) keypoints."""
+        """Add frame k to each subject's arm model, its depth sampled at the (smoothed)
+        keypoints; measure its limbs' widths there."""
         depth, half, settings = self._unread.pop(k), self._half, self.settings
         for name in self.seeds:
             arms = self.arms[name]
             if not np.isfinite(arms[k][:, :2]).any():
-                self.readings[name].append(None)
-                if self.models:
-                    self.models[name].add(arms[k], depth)
+                self.models[name].add(arms[k], depth)
                 continue
             arm = arms[k]
             if half:
@@ -79,10 +72,7 @@ class FrameReader:
                 window = np.full((2 * half + 1, 3, 3), np.nan)
                 window[lo - k + half : hi - k + half] = arms[lo:hi]
                 arm = smoothed_keypoints(window)
-            if self.models:  # the model's 2D terms take the detections, its depth the smoothed
-                self.models[name].add(arms[k], depth, sample_at=arm)
-                self.readings[name].append((arm,))
-            else:
-                self.readings[name].append((arm, *arm_depths(arm, depth, settings)))
+            # the model's 2D terms take the detections, its depth samples the smoothed keypoints
+            self.models[name].add(arms[k], depth, sample_at=arm)
             if settings.body_model == "measured":
                 self.widths[name].append(limb_radii(arm, depth, self.intr))

@@ -15,20 +15,15 @@ class SubjectQuality:
     frames: int = 0
     detected: int = 0
     valid: int = 0
-    filled: int = 0
-    model_filled: int = 0
+    model_filled: int = 0  # frames without keypoints carried by the arm model's fit
     longest_gap: int = 0
-    occluded_elbows: int = 0
-    wrists_on_plane: int = 0  # placed on the saw's plane (depth missing or in front of it)
-    elbows_from_bones: int = 0  # moved to where the bone lengths put them
-    limb_radii: dict[str, float] | None = None  # measured [m], None: the settings' were used
+    limb_radii: dict[str, float] | None = None  # measured [m], None: an adult's were used
     limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
-    estimator: str = "rules"  # ExtractionSettings.estimator: the rules' counts are theirs only
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
     unmeasured_radii: list[str] = field(default_factory=list)  # not measurable (see line())
     segment_lengths: dict[str, tuple[float, float]] | None = None  # [m] (median, robust std)
     height: float | None = None  # [m] given in subjects.yaml
-    shoulder_depth: tuple[float, float] | None = None  # [m] joint behind surface (mode, std)
+    shoulder_depth: tuple[float, float] | None = None  # [m] joint behind surface (value, std)
     length_priors: dict[str, tuple[float, float]] | None = None  # [m] from the height
     # the arm model's fitted constants [m] (value, std) and mean per-frame inlier fraction
     model_constants: dict[str, tuple[float, float]] | None = None
@@ -41,11 +36,6 @@ class SubjectQuality:
         if self.segment_lengths is None or self.length_priors is None:
             return None
         return {k: fuse(self.segment_lengths[k], self.length_priors[k]) for k in self.length_priors}
-
-    def bone_lengths(self) -> dict[str, tuple[float, float]] | None:
-        """The lengths the arm model keeps [m] (value, std): measured, fused with the height's
-        priors when a height is given."""
-        return self._fused() or self.segment_lengths
 
     def body_estimates(self) -> dict:
         """What the extraction estimated of this subject's body (the tracks file's ``S_body``):
@@ -88,26 +78,18 @@ class SubjectQuality:
         ]
 
     def line(self, name: str) -> str:
-        """The summary's line of subject ``name``: frames, fills, the rules' counts (with the
-        rules), the body."""
+        """The summary's line of subject ``name``: frames, gaps, the body and its arm model."""
         f = max(self.frames, 1)
         body = self._radii_text() + self._lengths_text() + self._height_text()
-        rules = (
-            f"{self.model_filled} by the arm model, "
-            f"longest gap {self.longest_gap} frames, {self.occluded_elbows} elbows occluded "
-            f"(placed on the upper arm's line), {self.wrists_on_plane} wrists placed on "
-            f"the saw's plane, {self.elbows_from_bones} elbows moved by the bone lengths"
-            if self.estimator == "rules"
-            else f"{self.model_filled} filled by the arm model, longest gap {self.longest_gap} frames"
-        )
         return (
             f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
-            f"detected in {self.detected}, {self.filled} filled by interpolation, {rules}; {body}"
+            f"detected in {self.detected}, {self.model_filled} filled by the arm model, "
+            f"longest gap {self.longest_gap} frames; {body}"
         )
 
     def _radii_text(self) -> str:
         if self.limb_radii is None:
-            return "configured body"
+            return "an adult's limb radii (none measured)"
         given = (
             f" ({', '.join(sorted(self.given_radii))} from subjects.yaml)"
             if self.given_radii
@@ -137,9 +119,6 @@ class SubjectQuality:
             text += f" (as a body height: {implied_height(self.segment_lengths):.2f} m)"
         elif self.segment_lengths:
             text += "; segments not measured (no frame with both joints of a segment)"
-        if self.shoulder_depth is not None and self.model_constants is None:
-            m, sd = self.shoulder_depth
-            text += f"; shoulder joint {100 * m:.1f} ± {100 * sd:.1f} cm behind its surface"
         if self.model_constants is not None:
             text += "; arm model " + _centimetres(self.model_constants)
             text += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"

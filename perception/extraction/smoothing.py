@@ -1,33 +1,12 @@
-"""Smoothing over time: keypoint windows, gap filling and the Savitzky–Golay runs."""
+"""Smoothing over time: each subject's keypoints by a quadratic Savitzky–Golay filter, its
+window from the frame rate; runs of frames."""
 
 from __future__ import annotations
-
-import itertools
 
 import numpy as np
 from numba import njit
 
 from perception.extraction.settings import ExtractionSettings
-
-
-def fill_gaps(
-    points: np.ndarray, valid: np.ndarray, max_gap: int
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """Interpolate runs of ≤ max_gap invalid frames between valid ones; returns (points, valid, filled)."""
-    points, valid = points.copy(), valid.copy()
-    idx = np.flatnonzero(valid)
-    filled = 0
-    for a, b in itertools.pairwise(idx):
-        gap = b - a - 1
-        if 0 < gap <= max_gap:
-            w = (np.arange(a + 1, b) - a) / (b - a)
-            points[a + 1 : b] = (
-                points[a][None] * (1 - w)[:, None, None] + points[b][None] * w[:, None, None]
-            )
-            valid[a + 1 : b] = True
-            filled += gap
-    return points, valid, filled
-
 
 #: Longest smoothing window [frames] considered (a 2 Hz cutoff needs 31 at 60 Hz).
 MAX_SMOOTHING_WINDOW = 61
@@ -108,20 +87,6 @@ def smoothed_keypoints(window: np.ndarray) -> np.ndarray:
                         changed = True
             if not changed:
                 break
-    return out
-
-
-def smooth_runs(points: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
-    """Savitzky–Golay (order 2) along time over each run of valid frames at least ``window`` long."""
-    from scipy.signal import savgol_filter
-
-    out = points.copy()
-    if window < 3:
-        return out
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], valid.astype(int), [0]])))
-    for start, stop in zip(edges[::2], edges[1::2], strict=True):
-        if stop - start >= window:
-            out[start:stop] = savgol_filter(points[start:stop], window, 2, axis=0)
     return out
 
 

@@ -141,12 +141,9 @@ def test_a_full_disk_mid_run_is_one_line_and_nothing_half_written(
     assert not any(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("estimator", ["rules", "arm-model"])
-def test_too_few_valid_frames_is_an_outcome_not_an_input_error(
-    estimator, tmp_path, capsys, monkeypatch
-):
+def test_too_few_valid_frames_is_an_outcome_not_an_input_error(tmp_path, capsys, monkeypatch):
     """extract ran, and a subject was valid in fewer frames than asked (here in none: every
-    keypoint below the threshold): exit 1, nothing written — with either estimator."""
+    keypoint below the threshold): exit 1, nothing written."""
     import dataclasses
 
     from perception.synthetic_recording import RenderSpec, write_synthetic_recording
@@ -166,8 +163,6 @@ def test_too_few_valid_frames_is_an_outcome_not_an_input_error(
         "1.0",
         "--param",
         "threshold=0.99",
-        "--setting",
-        f"estimator={estimator}",
         "-q",
     )
     assert got == 1, err

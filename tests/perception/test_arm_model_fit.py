@@ -514,16 +514,12 @@ def test_samples_skip_holes_and_pixels_outside_the_image():
 
 
 def test_the_extractor_runs_the_arm_model_on_a_recording(recording):
-    """``--setting estimator=arm-model`` end to end: every frame valid, the fitted constants in
-    ``S_body``, and the joints where the rules put them to a few cm (on drawn sawing the model
-    is not yet as close as the rules: README "What is left")."""
-    from perception.extraction import ExtractionSettings
+    """``extract`` end to end: every frame valid, the fitted constants in ``S_body``, the joints
+    within 4 cm of the truth in median (the accuracy itself: test_extraction.py)."""
     from perception.pipeline import extract_recording
 
     folder, truth = recording
-    tracks, report = extract_recording(
-        folder, progress=False, settings=ExtractionSettings(estimator="arm-model")
-    )
+    tracks, report = extract_recording(folder, progress=False)
     for name in ("A", "B"):
         s, g = tracks.subjects[name], truth.subjects[name]
         assert s.valid.mean() >= 0.9
@@ -537,22 +533,19 @@ def test_the_extractor_runs_the_arm_model_on_a_recording(recording):
 
 def test_a_subject_without_any_depth_has_no_valid_frame(recording, tmp_path):
     """A recording whose depth images hold no reading: nothing to fit, every frame of every
-    subject invalid — an outcome the summary states (as the rules do; ``extract --min-valid``
+    subject invalid — an outcome the summary states (``extract --min-valid``
     then exits 1), not a crash; the summary prints no NaN lengths."""
     import shutil
 
     import cv2
 
-    from perception.extraction import ExtractionSettings
     from perception.pipeline import extract_recording
 
     folder = tmp_path / "no-depth"
     shutil.copytree(recording[0], folder)
     for png in (folder / "depth").glob("*.png"):
         cv2.imwrite(str(png), 0 * cv2.imread(str(png), cv2.IMREAD_UNCHANGED))
-    tracks, report = extract_recording(
-        folder, progress=False, settings=ExtractionSettings(estimator="arm-model")
-    )
+    tracks, report = extract_recording(folder, progress=False)
     for name in ("A", "B"):
         assert not tracks.subjects[name].valid.any()
         assert report.subjects[name].valid == 0 < report.subjects[name].frames

@@ -16,7 +16,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from framework.core.keypoint_tracks import load_tracks
-from perception.extraction import ExtractionSettings
 from perception.pipeline import extract_recording
 from perception.synthetic_recording import draw_render_spec, write_synthetic_recording
 
@@ -119,43 +118,28 @@ def test_the_stiffness_of_the_extracted_arms_and_its_leader_phase(drawn):
     assert np.all(np.abs(a - b)[~decided] < 0.05 * scale[~decided])
 
 
-#: Bounds of each estimator on a freshly drawn recording, (median, p95) [m] per joint: about
-#: 1.3× the worst subject measured on seeds 16–45 (60 subjects drawn after the methods were
-#: written; 31–45 at 6 s). The rules: shoulders up to 2.8 / 3.1 cm (a girdle the silhouette
-#: misjudges), elbows 2.1 / 7.1 cm (hidden behind their own torso), wrists 1.6 / 3.3 cm. The
-#: arm model: shoulders 1.7 / 2.1 cm, elbows 1.5 / 2.6 cm (with its torso; without it, pulled
-#: onto the torso they are hidden behind, 4.4 / 6.7 cm: docs/perception.md), wrists 2.6 /
-#: 3.1 cm (held to their saw plane; without it p95 up to 11 cm). Not the issue's 1 / 3 cm,
-#: which seeds 1–4 meet above.
-FRESH_BOUNDS = {
-    "rules": {"shoulder": (0.035, 0.045), "elbow": (0.03, 0.09), "wrist": (0.025, 0.045)},
-    "arm-model": {"shoulder": (0.025, 0.035), "elbow": (0.02, 0.035), "wrist": (0.035, 0.04)},
-}
+#: Bounds on a freshly drawn recording, (median, p95) [m] per joint: about 1.3× the worst
+#: subject measured on seeds 16–45 (60 subjects drawn after the method was written; 31–45 at
+#: 6 s): shoulders 1.55 / 2.18 cm (girdles over upper arms merged with the torso), elbows
+#: 1.62 / 2.79 cm (hidden behind their own torso in a side view), wrists 1.60 / 2.13 cm
+#: (docs/perception.md). Not the issue's 1 / 3 cm, which seeds 1–4 meet above.
+FRESH_BOUNDS = {"shoulder": (0.02, 0.03), "elbow": (0.021, 0.036), "wrist": (0.021, 0.028)}
 
 
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(100, 2**31 - 1))
-def test_both_estimators_on_freshly_drawn_bodies_and_cameras(seed, tmp_path_factory):
-    """Each estimator on a recording drawn afresh (body, camera, holes — seeds no one
-    measured): at least 90 % of the frames valid, every joint within :data:`FRESH_BOUNDS`, no
-    identity swap."""
+def test_freshly_drawn_bodies_and_cameras(seed, tmp_path_factory):
+    """A recording drawn afresh (body, camera, holes — seeds no one measured): at least 90 %
+    of the frames valid, every joint within :data:`FRESH_BOUNDS`, no identity swap."""
     spec = draw_render_spec(seed, duration=6.0)
     folder = tmp_path_factory.mktemp("fresh") / "recording"
     write_synthetic_recording(folder, spec, progress=False)
     truth = load_tracks(folder / "ground_truth.npz")
-    for estimator, bounds in FRESH_BOUNDS.items():
-        tracks, _ = extract_recording(
-            folder, progress=False, settings=ExtractionSettings(estimator=estimator)
-        )
-        for name in ("A", "B"):
-            assert tracks.subjects[name].valid.mean() >= 0.9, (estimator, name)
-            for keypoint, (median, p95) in bounds.items():
-                e = errors(tracks, truth, name, keypoint)
-                assert np.median(e) <= median, (estimator, name, keypoint, np.median(e))
-                assert np.percentile(e, 95) <= p95, (
-                    estimator,
-                    name,
-                    keypoint,
-                    np.percentile(e, 95),
-                )
-            assert errors(tracks, truth, name, "wrist").max() < 0.15, (estimator, name)
+    tracks, _ = extract_recording(folder, progress=False)
+    for name in ("A", "B"):
+        assert tracks.subjects[name].valid.mean() >= 0.9, name
+        for keypoint, (median, p95) in FRESH_BOUNDS.items():
+            e = errors(tracks, truth, name, keypoint)
+            assert np.median(e) <= median, (name, keypoint, np.median(e))
+            assert np.percentile(e, 95) <= p95, (name, keypoint, np.percentile(e, 95))
+        assert errors(tracks, truth, name, "wrist").max() < 0.15, name

@@ -13,7 +13,6 @@ from perception.errors import PerceptionError
 from perception.extraction import SubjectSeed
 from perception.extraction.depth_sampling import window_depths
 from perception.extraction.identity import IdentityTracker
-from perception.extraction.smoothing import fill_gaps
 from perception.pipeline import extract_recording
 from perception.recording import RecordingFolder
 
@@ -93,108 +92,12 @@ def _scene(parts):
     return np.column_stack([intr.project(np.stack([S, E, W])), np.ones(3)]), depth
 
 
-def _arm_scene(
-    occluded: bool,
-    upper_arm_visible: bool = True,
-    radii: tuple[float, float, float] = (0.05, 0.04, 0.045),
-    occluder: tuple[float, float] = (0.12, 0.06),
-):
-    """The bent arm (upper arm, forearm, hand ``radii`` [m]), optionally a torso-like vertical
-    cylinder (its axis ``occluder[0]`` in front of the elbow, radius ``occluder[1]``)."""
-    from perception.camera import TYPICAL_INTRINSICS as intr
-
-    upper, fore, hand = radii
-    parts = [(S, E, upper), (E, W, fore), (W, W, hand)]
-    if not upper_arm_visible:  # only the joints themselves: a shoulder and an elbow blob
-        parts = [(S, S, upper), (E, E, upper), (E, W, fore), (W, W, hand)]
-    if occluded:
-        front, radius = occluder
-        axis = E + np.array([0.0, 0.0, -front])
-        parts.append((axis + np.array([0.0, -0.3, 0.0]), axis + np.array([0.0, 0.3, 0.0]), radius))
-    arm, depth = _scene(parts)
-    return arm, depth, intr, E
-
-
 def _radii(draw) -> tuple[float, float, float]:
     """An arm's radii [m] as people differ: upper arm 3–6 cm, forearm 70–90 % of it, the hand
     95–125 % of the forearm."""
     upper = draw(st.floats(0.03, 0.06))
     fore = upper * draw(st.floats(0.7, 0.9))
     return upper, fore, fore * draw(st.floats(0.95, 1.25))
-
-
-@settings(max_examples=10, deadline=None)
-@given(data=st.data(), occluded=st.booleans())
-def test_an_elbow_behind_an_occluder_goes_back_to_its_upper_arm(data, occluded):
-    """Drawn radii (given to the extraction as a subjects.yaml ``body``) and a drawn occluder in
-    front of the elbow: the elbow comes out within 1 cm, moved exactly when occluded, where the
-    depth alone puts it on the occluder. (A thicker one, covering both segments near the
-    elbow, defeats the rules: the next test.)"""
-    from perception.extraction import ExtractionSettings
-    from perception.extraction.depth_sampling import lift_arm
-    from perception.extraction.limb_widths import measured_settings
-
-    radii = _radii(data.draw)
-    radius = data.draw(st.floats(0.04, 0.065))  # the torso's, its surface 2–6 cm before the arm's
-    occluder = (radius + radii[0] + data.draw(st.floats(0.02, 0.06)), radius)
-    arm, depth, intr, elbow = _arm_scene(occluded, radii=radii, occluder=occluder)
-    body = dict(zip(("upper_arm", "forearm", "hand"), radii, strict=True))
-    policy, _, _ = measured_settings(ExtractionSettings(), [], body)
-    points, moved = lift_arm(arm, depth, intr, policy)
-    assert moved == occluded
-    assert np.linalg.norm(points[1] - elbow) < 0.01
-    if occluded:  # the depth alone would put it on the occluder, in front
-        plain, _ = lift_arm(arm, depth, intr, policy.model_copy(update={"occlusion_check": False}))
-        assert np.linalg.norm(plain[1] - elbow) > 0.03
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue #22: a torso of 8–9 cm radius 5–8 cm in front of the elbow hides both "
-    "segments near it; the rules leave the elbow on it (≈ 21–26 cm off)",
-)
-@pytest.mark.parametrize(("radius", "gap"), [(0.08, 0.06), (0.09, 0.05)])
-def test_an_elbow_behind_a_thick_torso_close_in_front(radius, gap):
-    from perception.extraction import ExtractionSettings
-    from perception.extraction.depth_sampling import lift_arm
-    from perception.extraction.limb_widths import measured_settings
-
-    radii = (0.04, 0.032, 0.035)
-    arm, depth, intr, elbow = _arm_scene(True, radii=radii, occluder=(radius + 0.04 + gap, radius))
-    body = dict(zip(("upper_arm", "forearm", "hand"), radii, strict=True))
-    policy, _, _ = measured_settings(ExtractionSettings(), [], body)
-    points, _ = lift_arm(arm, depth, intr, policy)
-    assert np.linalg.norm(points[1] - elbow) < 0.01
-
-
-def test_a_hidden_elbow_between_two_lines_that_agree(monkeypatch):
-    """An occluder 9 cm in front of the elbow only; the forearm's radius taken 5 mm too large
-    (a width measurement's error) puts the forearm's line ≈ 1 cm too deep at the elbow, the upper
-    arm's is right: the two agree within LINES_AGREE, so the elbow goes to their mean — half the
-    error the deeper line alone (the rule for lines that disagree) leaves."""
-    from perception.camera import TYPICAL_INTRINSICS as intr
-    from perception.extraction import ExtractionSettings, depth_sampling
-
-    occluder = E + np.array([0.0, 0.0, -0.09])
-    arm, depth = _scene([*ARM_PARTS, (occluder, occluder, 0.04)])
-    policy = ExtractionSettings(
-        segment_radius={"upper_arm": 0.05, "forearm": 0.045},
-        surface_offset={"shoulder": 0.05, "elbow": 0.05, "wrist": 0.045},
-    )
-    ray = E / np.linalg.norm(E)
-
-    def elbow_error() -> float:
-        lifted = depth_sampling.lift_from_depths(
-            arm, *depth_sampling.arm_depths(arm, depth, policy), intr, policy
-        )
-        assert lifted.elbow_reading < ray @ E - 0.05  # the reading is on the occluder
-        return float(np.linalg.norm(lifted.points[1]) - ray @ E)
-
-    mean = elbow_error()
-    monkeypatch.setattr(depth_sampling, "LINES_AGREE", 0.0)
-    deeper = elbow_error()
-    assert 0.005 < deeper < 0.02  # the forearm's line, ≈ 1 cm deep
-    assert abs(mean) < 0.6 * deeper
 
 
 @settings(max_examples=8, deadline=None)
@@ -224,27 +127,6 @@ def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso(data):
     for radius in plausible_site_radii([radii], "upper_arm"):  # none, or the arm's: not the torso's
         assert radius == pytest.approx(upper, rel=0.05, abs=pixel)
     assert radii["forearm"] == pytest.approx(fore, rel=0.05, abs=pixel)
-
-
-def test_a_thick_shoulder_does_not_tilt_the_upper_arms_line():
-    """A 9 cm deltoid sphere over a 5 cm upper arm covers the arm's first samples, 1–4 cm in
-    front of its cylinder: left out of the line (the one-sided consensus), the shoulder joint
-    and the elbow come out within 3 mm; with a tolerance (``line_trim``) of 1 m every sample
-    agrees with every line and both are ≈ 2 cm off."""
-    from perception.camera import TYPICAL_INTRINSICS as intr
-    from perception.extraction import ExtractionSettings
-    from perception.extraction.depth_sampling import arm_depths, lift_from_depths
-
-    arm, depth = _scene([*ARM_PARTS, (S, S, 0.09)])
-    for trim, within in ((0.007, 0.003), (1.0, None)):
-        policy = ExtractionSettings(line_trim=trim)
-        lifted = lift_from_depths(arm, *arm_depths(arm, depth, policy), intr, policy)
-        errors_ = [np.linalg.norm(lifted.points[k] - p) for k, p in ((0, S), (1, E))]
-        if within is not None:
-            assert max(errors_) < within
-            assert lifted.shoulder_depth == pytest.approx(0.09, abs=0.005)
-        else:
-            assert min(errors_) > 0.015
 
 
 def test_identities_follow_continuity_not_detection_order(extracted):
@@ -331,7 +213,7 @@ def test_identity_kept_when_one_person_loses_keypoints_next_to_the_other(missing
         assert out["A"][0, 0] == pytest.approx(ua) and out["B"][0, 0] == pytest.approx(ub), k
 
 
-def test_depth_window_skips_holes_and_gaps_are_bounded():
+def test_depth_window_skips_holes():
     depth = np.full((10, 10), np.nan)
     depth[4, 4], depth[5, 6] = 2.0, 2.2
 
@@ -341,11 +223,6 @@ def test_depth_window_skips_holes_and_gaps_are_bounded():
     assert keypoint_depth(depth, 5.0, 5.0, 2) == pytest.approx(2.1)
     assert np.isnan(keypoint_depth(np.full((10, 10), np.nan), 5, 5, 2))
     assert np.isnan(keypoint_depth(depth, 50, 5, 2))
-    pts = np.arange(10, dtype=float)[:, None, None] * np.ones((10, 3, 3))
-    valid = np.array([1, 0, 0, 1, 0, 0, 0, 0, 1, 1], bool)
-    out, ok, filled = fill_gaps(pts, valid, 3)
-    assert filled == 2 and ok[:4].all() and not ok[4:8].any()
-    np.testing.assert_allclose(out[1:3, 0, 0], [1.0, 2.0])
 
 
 def _without_b(folder, tmp_path, frames):
@@ -500,22 +377,6 @@ def test_task_frame_estimated_from_the_saw_line_without_camera_pose(recording, t
     )
 
 
-def test_upper_arm_samples_off_the_person_are_not_used():
-    """With the upper arm out of view (its pixels see a wall 0.5 m behind the person), nothing
-    moves the elbow: samples beyond ``outlier_depth`` are not the arm, and a shift beyond
-    ``max_occlusion_shift`` is refused (without both, the wall would push the elbow back)."""
-    from perception.extraction import ExtractionSettings
-    from perception.extraction.depth_sampling import lift_arm
-
-    arm, depth, intr, _ = _arm_scene(occluded=False, upper_arm_visible=False)
-    depth[depth == 4.0] = 2.9
-    assert not lift_arm(arm, depth, intr, ExtractionSettings())[1]
-    assert not lift_arm(arm, depth, intr, ExtractionSettings(outlier_depth=10.0))[1]
-    assert lift_arm(
-        arm, depth, intr, ExtractionSettings(outlier_depth=10.0, max_occlusion_shift=2.0)
-    )[1]
-
-
 def test_extract_cli_passes_backend_parameters_and_names_a_bad_one(recording, tmp_path):
     from tests.framework.test_cli import stiffcast
 
@@ -551,12 +412,12 @@ def test_extract_cli_takes_extraction_settings_and_refuses_bad_ones(recording, t
         "-o",
         str(tmp_path / "no.npz"),
         "--setting",
-        "window=-1",
+        "max_model_gap=-1",
         "--setting",
-        "surface_offset={elbow: 0.06}",
+        "min_inlier_fraction=2",
     )
     assert bad.returncode == 2
-    assert "settings.window" in bad.stderr and "settings.surface_offset" in bad.stderr
+    assert "settings.max_model_gap" in bad.stderr and "settings.min_inlier_fraction" in bad.stderr
     assert not (tmp_path / "no.npz").exists()
 
 
@@ -593,12 +454,10 @@ def test_extract_refuses_a_subject_valid_in_too_few_frames(
 
 
 def test_the_arm_models_summary_says_what_it_did(recording, tmp_path):
-    """With ``estimator=arm-model`` the summary gives the radii taken from subjects.yaml, the
-    fitted torso (also in ``S_body``), and none of the rules' counts (the model places no
-    elbow on a line and moves none by its bones: those zeros would be claims)."""
+    """The summary gives the radii taken from subjects.yaml, the fitted torso (also in
+    ``S_body``), and no counts of rules the model does not have (elbows placed on a line or
+    moved by the bones: those zeros would be claims)."""
     import yaml
-
-    from perception.extraction import ExtractionSettings
 
     folder, _ = recording
     copy = tmp_path / "rec"
@@ -606,9 +465,7 @@ def test_the_arm_models_summary_says_what_it_did(recording, tmp_path):
     subjects = yaml.safe_load((copy / "subjects.yaml").read_text())
     subjects["A"]["body"] = {"forearm": 0.035}
     (copy / "subjects.yaml").write_text(yaml.safe_dump(subjects))
-    tracks, report = extract_recording(
-        copy, progress=False, settings=ExtractionSettings(estimator="arm-model")
-    )
+    tracks, report = extract_recording(copy, progress=False)
     summary = report.summary()
     assert "forearm from subjects.yaml" in summary
     assert "elbows occluded" not in summary and "moved by the bone lengths" not in summary
@@ -708,27 +565,35 @@ def test_identity_kept_through_a_noisy_crossing_with_dropouts(seed):
 
 @pytest.mark.parametrize("frame_rate", [15.0, 20.0, 30.0, 60.0])
 def test_smoothing_passes_the_arms_motion_and_stops_the_keypoint_noise(frame_rate):
-    """The smoothing window follows the frame rate: a 2 Hz sinusoid (faster than any sawing
-    stroke's arm motion) keeps ≥ 70 % of its amplitude, a 7 Hz one (keypoint jitter) ≤ 60 %
-    where the frame rate can show it; white noise loses more than 40 % of its standard deviation."""
-    from perception.extraction.smoothing import smooth_runs, smoothing_window
+    """The keypoints' smoothing window follows the frame rate: a 2 Hz sinusoid (faster than any
+    sawing stroke's arm motion) keeps ≥ 70 % of its amplitude, a 7 Hz one (keypoint jitter)
+    ≤ 60 % where the frame rate can show it; white noise loses more than 40 % of its standard
+    deviation."""
+    from perception.extraction.smoothing import smoothed_keypoints, smoothing_window
 
     window = smoothing_window(2.0, frame_rate)
     assert window >= 5
+    half = window // 2
     t = np.arange(0.0, 6.0, 1.0 / frame_rate)
-    valid = np.ones(len(t), bool)
-    inner = slice(window, len(t) - window)
 
-    def gain(frequency: float) -> float:
-        wave = np.sin(2 * np.pi * frequency * t)
-        points = np.repeat(wave[:, None, None], 3, axis=1).repeat(3, axis=2)
-        return float(np.abs(smooth_runs(points, valid, window)[inner, 0, 0]).max())
+    def inner(n: int) -> range:
+        return range(half, n - half)
+
+    def smoothed(u: np.ndarray) -> np.ndarray:
+        arms = np.zeros((len(u), 3, 3))
+        arms[:, :, 0], arms[:, :, 2] = u[:, None], 1.0
+        return np.array(
+            [smoothed_keypoints(arms[k - half : k + half + 1])[0, 0] for k in inner(len(u))]
+        )
+
+    def gain(frequency: float) -> float:  # a 5 px wave: within the fit's 8 px outlier test
+        return float(np.abs(smoothed(5.0 * np.sin(2 * np.pi * frequency * t))).max()) / 5.0
 
     assert gain(2.0) >= 0.7
     if frame_rate >= 20.0:
         assert gain(7.0) <= 0.6
-    noise = np.random.default_rng(0).normal(size=(len(t), 3, 3))
-    assert smooth_runs(noise, valid, window)[inner].std() < 0.6 * noise[inner].std()
+    noise = np.random.default_rng(0).normal(size=2000)
+    assert smoothed(noise).std() < 0.6 * noise[half:-half].std()
     assert smoothing_window(0.0, frame_rate) == 0  # off
 
 
