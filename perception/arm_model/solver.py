@@ -79,8 +79,7 @@ def solve_irls(
     cost = robust_cost(r, v)
     lam, nu, nfev = 1e-3, 2.0, 1
     held = (lower >= upper).astype(float)
-    keep = scipy.sparse.diags(1.0 - held)  # the held parameters' columns dropped
-    jac = problem.jacobian(x) @ keep
+    jac = _drop_columns(problem.jacobian(x), held)
     for _ in range(max_iter):
         Jw, rw = _reweighted(r, jac, n, v)
         A = (Jw.T @ Jw).tocsc()
@@ -108,10 +107,16 @@ def solve_irls(
         gain = (cost - cost_new) / max(predicted, 1e-300)
         x, r, cost = x_new, r_new, cost_new
         lam, nu = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-9), 2.0
-        jac = problem.jacobian(x) @ keep
+        jac = _drop_columns(problem.jacobian(x), held)
         if decrease < tol or moved <= step_tol:
             break
     return Solution(x, r, _reweighted(r, jac, n, v)[0], cost, nfev)
+
+
+def _drop_columns(jac: scipy.sparse.csr_matrix, held: np.ndarray) -> scipy.sparse.csr_matrix:
+    """``jac`` with the columns where ``held`` is 1 zeroed (in place, on its stored values)."""
+    jac.data *= (1.0 - held)[jac.indices]
+    return jac
 
 
 def _reweighted(r: np.ndarray, jac, n: int, silhouette: np.ndarray):
