@@ -143,3 +143,58 @@ def test_freshly_drawn_bodies_and_cameras(seed, tmp_path_factory):
             assert np.median(e) <= median, (name, keypoint, np.median(e))
             assert np.percentile(e, 95) <= p95, (name, keypoint, np.percentile(e, 95))
         assert errors(tracks, truth, name, "wrist").max() < 0.15, name
+
+
+#: Bounds through a real depth camera's measurement model (:data:`perception.depth_sensor.SENSORS`:
+#: noise ∝ Z², disparity quantisation, flying and missing pixels at silhouettes), (median, p95)
+#: [m] per joint: 1.3× the worst subject of 18 draws each (seeds 1–10, 201–208, 6 s):
+#: a Kinect v1 at 320×240 and 15 Hz — shoulders 2.54 / 3.38 cm, elbows 2.31 / 4.82, wrists
+#: 2.64 / 4.17 (a pixel is ≈ 1 cm at 2.5 m) —; a RealSense D4xx at 640×480 and 15 Hz —
+#: 1.80 / 2.26, 2.09 / 2.85, 1.45 / 2.21 (docs/perception.md).
+SENSOR_BOUNDS = {
+    "kinect-v1": (
+        0.5,
+        {"shoulder": (0.033, 0.044), "elbow": (0.03, 0.063), "wrist": (0.034, 0.054)},
+    ),
+    "realsense-d4xx": (
+        1.0,
+        {"shoulder": (0.023, 0.029), "elbow": (0.027, 0.037), "wrist": (0.019, 0.029)},
+    ),
+}
+
+
+@settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(300, 2**31 - 1), sensor=st.sampled_from(sorted(SENSOR_BOUNDS)))
+def test_freshly_drawn_bodies_through_real_depth_sensors(seed, sensor, tmp_path_factory):
+    """A recording drawn afresh and seen through a real sensor's depth at its resolution and
+    15 Hz: at least 90 % of the frames valid, every joint within :data:`SENSOR_BOUNDS`, no
+    identity swap."""
+    import dataclasses
+
+    from perception.camera import Intrinsics
+
+    scale, bounds = SENSOR_BOUNDS[sensor]
+    spec = draw_render_spec(seed, duration=6.0)
+    i = spec.intrinsics
+    intr = Intrinsics(
+        i.fx * scale,
+        i.fy * scale,
+        i.cx * scale,
+        i.cy * scale,
+        int(i.width * scale),
+        int(i.height * scale),
+        i.depth_scale,
+    )
+    motion = dataclasses.replace(spec.motion, rate=15.0)
+    spec = dataclasses.replace(spec, intrinsics=intr, sensor=sensor, motion=motion)
+    folder = tmp_path_factory.mktemp("sensor") / "recording"
+    write_synthetic_recording(folder, spec, progress=False)
+    truth = load_tracks(folder / "ground_truth.npz")
+    tracks, _ = extract_recording(folder, progress=False)
+    for name in ("A", "B"):
+        assert tracks.subjects[name].valid.mean() >= 0.9, name
+        for keypoint, (median, p95) in bounds.items():
+            e = errors(tracks, truth, name, keypoint)
+            assert np.median(e) <= median, (sensor, name, keypoint, np.median(e))
+            assert np.percentile(e, 95) <= p95, (sensor, name, keypoint, np.percentile(e, 95))
+        assert errors(tracks, truth, name, "wrist").max() < 0.15, name
