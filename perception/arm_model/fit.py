@@ -214,15 +214,7 @@ def search_along_rays(
     on the torso in front of it, a wrist read on its own forearm, start where the arm's
     surfaces and bones agree instead of on the occluder, and a joint whose two roots cost
     about the same does not flip between them."""
-    kp = problem.k
-    rays = np.stack(
-        [
-            (kp[..., 0] - problem.cx) / problem.fx,
-            (kp[..., 1] - problem.cy) / problem.fy,
-            np.ones(kp.shape[:2]),
-        ],
-        -1,
-    )  # (T, 3, 3)
+    rays = problem.keypoint_rays  # (T, 3, 3)
     seen = np.isfinite(rays).all(-1)
     J = J0.copy()
     for _ in range(passes):

@@ -66,14 +66,16 @@ class ArmProblem:
         self.prior = np.array([priors[n] for n in CONSTANTS])  # (5, 2)
         self.plane = plane
         self.occluder = np.full(len(samples.depth), np.inf) if occluder is None else occluder
-        ray = np.stack(
+        # each keypoint's ray (x/z, y/z, 1) (T, 3, 3), NaN where it was not detected
+        self.keypoint_rays = np.stack(
             [
-                (keypoints[:, 0, 0] - self.cx) / self.fx,
-                (keypoints[:, 0, 1] - self.cy) / self.fy,
-                np.ones(self.T),
+                (keypoints[..., 0] - self.cx) / self.fx,
+                (keypoints[..., 1] - self.cy) / self.fy,
+                np.ones(keypoints.shape[:2]),
             ],
             -1,
         )
+        ray = self.keypoint_rays[:, 0].copy()
         ray[~np.isfinite(ray).all(-1)] = (0.0, 0.0, 1.0)  # no keypoint: any fixed direction
         self.shoulder_ray = ray / np.linalg.norm(ray, axis=1, keepdims=True)  # û_t (T, 3)
         # ∂S/∂x: the identity, and û_t in the shoulder's rows of ρ_s's column
