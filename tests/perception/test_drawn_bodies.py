@@ -42,15 +42,22 @@ def errors(tracks, truth, name, keypoint):
     )
 
 
+def assert_within(tracks, truth, bounds: dict[str, tuple[float, float]], label: str = "") -> None:
+    """Both subjects valid in at least 90 % of the frames (blob holes: gaps filled by the arm
+    model), every joint's error within its ``bounds`` (median, p95) [m], no identity swap (a
+    wrist never 15 cm off: the other subject's is ≈ 0.9 m away)."""
+    for name in ("A", "B"):
+        assert tracks.subjects[name].valid.mean() >= 0.9, (label, name)
+        for keypoint, (median, p95) in bounds.items():
+            e = errors(tracks, truth, name, keypoint)
+            assert np.median(e) <= median, (label, name, keypoint, np.median(e))
+            assert np.percentile(e, 95) <= p95, (label, name, keypoint, np.percentile(e, 95))
+        assert errors(tracks, truth, name, "wrist").max() < 0.15, (label, name)
+
+
 def test_keypoints_on_drawn_bodies_and_cameras(drawn):
     _, tracks, _, truth = drawn
-    for name in ("A", "B"):
-        assert tracks.subjects[name].valid.mean() >= 0.9  # blob holes: gaps filled by the arm model
-        for keypoint in ("shoulder", "elbow", "wrist"):
-            e = errors(tracks, truth, name, keypoint)
-            assert np.median(e) <= 0.01, (name, keypoint, np.median(e))
-            assert np.percentile(e, 95) <= 0.03, (name, keypoint, np.percentile(e, 95))
-        assert errors(tracks, truth, name, "wrist").max() < 0.15  # no identity swap (≈ 0.9 m)
+    assert_within(tracks, truth, dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03)))
 
 
 def test_the_limb_radii_are_measured_not_assumed(drawn):
@@ -136,13 +143,7 @@ def test_freshly_drawn_bodies_and_cameras(seed, tmp_path_factory):
     write_synthetic_recording(folder, spec, progress=False)
     truth = load_tracks(folder / "ground_truth.npz")
     tracks, _ = extract_recording(folder, progress=False)
-    for name in ("A", "B"):
-        assert tracks.subjects[name].valid.mean() >= 0.9, name
-        for keypoint, (median, p95) in FRESH_BOUNDS.items():
-            e = errors(tracks, truth, name, keypoint)
-            assert np.median(e) <= median, (name, keypoint, np.median(e))
-            assert np.percentile(e, 95) <= p95, (name, keypoint, np.percentile(e, 95))
-        assert errors(tracks, truth, name, "wrist").max() < 0.15, name
+    assert_within(tracks, truth, FRESH_BOUNDS, f"seed {seed}")
 
 
 #: Bounds through a real depth camera's measurement model (:data:`perception.depth_sensor.SENSORS`:
@@ -191,10 +192,4 @@ def test_freshly_drawn_bodies_through_real_depth_sensors(seed, sensor, tmp_path_
     write_synthetic_recording(folder, spec, progress=False)
     truth = load_tracks(folder / "ground_truth.npz")
     tracks, _ = extract_recording(folder, progress=False)
-    for name in ("A", "B"):
-        assert tracks.subjects[name].valid.mean() >= 0.9, name
-        for keypoint, (median, p95) in bounds.items():
-            e = errors(tracks, truth, name, keypoint)
-            assert np.median(e) <= median, (sensor, name, keypoint, np.median(e))
-            assert np.percentile(e, 95) <= p95, (sensor, name, keypoint, np.percentile(e, 95))
-        assert errors(tracks, truth, name, "wrist").max() < 0.15, name
+    assert_within(tracks, truth, bounds, f"{sensor}, seed {seed}")
