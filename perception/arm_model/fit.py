@@ -170,7 +170,7 @@ class ArmRecording:
         counts = np.bincount(samples.frame, minlength=T)
         fraction = np.bincount(samples.frame, weights=inlier, minlength=T) / np.maximum(counts, 1)
         fraction[counts == 0] = np.nan
-        std = constant_std(result, T, [n in settings.held for n in CONSTANTS])
+        std = constant_std(result, [n in settings.held for n in CONSTANTS])
         constants = {n: (float(c[i]), float(std[i])) for i, n in enumerate(CONSTANTS)}
         return ArmFit(J.copy(), constants, fraction, counts, float(result.cost), int(result.nfev))
 

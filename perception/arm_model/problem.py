@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse
+from numba import njit
 
 from perception.arm_model.samples import DepthSamples
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.surface import SHAPES, surface_depth, surface_gradient
 
-_Block = tuple[np.ndarray, np.ndarray, np.ndarray]
-"""A piece of a sparse Jacobian: its rows, columns and values (COO)."""
+RowBlock = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Rows of a sparse Jacobian with k entries each: their indices (m,), columns (m, k) and
+values (m, k) (a column may repeat within a row: its entries add)."""
 
 #: Per shape of :data:`SHAPES`: its first joint, its second (the sphere: the first again, its
 #: gradient's columns 3–5 are 0) and its constant's index in :data:`CONSTANTS`.
@@ -19,6 +21,20 @@ _SHAPE_FIRST, _SHAPE_SECOND, _SHAPE_CONSTANT = (
     np.array(column)
     for column in zip(*((a, a if b < 0 else b, k) for a, b, k in SHAPES), strict=True)
 )
+
+
+@njit(cache=True)
+def _shape_columns(frame: np.ndarray, shape: np.ndarray, T: int) -> np.ndarray:
+    """The parameter columns (N, 7) of each sample's seen ``shape`` in its ``frame``: its
+    first joint's x, y, z, its second's, its constant (:data:`_SHAPE_FIRST` …)."""
+    out = np.empty((len(frame), 7), dtype=np.int64)
+    for i in range(len(frame)):
+        k = shape[i]
+        a, b = 9 * frame[i] + 3 * _SHAPE_FIRST[k], 9 * frame[i] + 3 * _SHAPE_SECOND[k]
+        for d in range(3):
+            out[i, d], out[i, 3 + d] = a + d, b + d
+        out[i, 6] = 9 * T + _SHAPE_CONSTANT[k]
+    return out
 
 
 def _columns(frames: np.ndarray, joint: int) -> np.ndarray:
@@ -78,19 +94,10 @@ class ArmProblem:
         ray = self.keypoint_rays[:, 0].copy()
         ray[~np.isfinite(ray).all(-1)] = (0.0, 0.0, 1.0)  # no keypoint: any fixed direction
         self.shoulder_ray = ray / np.linalg.norm(ray, axis=1, keepdims=True)  # û_t (T, 3)
-        # ∂S/∂x: the identity, and û_t in the shoulder's rows of ρ_s's column
-        n = 9 * self.T + len(CONSTANTS)
-        rho = 9 * self.T + CONSTANTS.index("shoulder_depth")
-        self._chain = scipy.sparse.csr_matrix(
-            (
-                np.concatenate([np.ones(n), self.shoulder_ray.ravel()]),
-                (
-                    np.concatenate([np.arange(n), _columns(np.arange(self.T), 0).ravel()]),
-                    np.concatenate([np.arange(n), np.full(3 * self.T, rho)]),
-                ),
-            ),
-            shape=(n, n),
-        )
+        #: ∂S_t/∂ρ_s = û_t: per parameter, what a joint's Jacobian entry there adds to ρ_s's
+        #: column, times the entry (û_t's component at S_t's coordinates, else 0)
+        self.chain = np.zeros(9 * self.T + len(CONSTANTS))
+        self.chain[_columns(np.arange(self.T), 0).ravel()] = self.shoulder_ray.ravel()
 
     def pack(self, J: np.ndarray, c: np.ndarray) -> np.ndarray:
         """The parameter vector of joints ``J`` (T, 3, 3) and constants ``c`` (class docstring)."""
@@ -134,69 +141,73 @@ class ArmProblem:
         normal, offset = self.plane
         return (J[:, 2] @ normal - offset) / self.settings.plane_sigma
 
-    def jacobian(self, x: np.ndarray) -> scipy.sparse.csr_matrix:
-        """The residuals' Jacobian, assembled block by block in the residuals' order (depth by
-        local central differences of the entry depth, the rest exactly) with respect to the
-        joints, then chained to the parameters (class docstring)."""
+    def jacobian_rows(self, x: np.ndarray) -> list[RowBlock]:
+        """The residuals' Jacobian block by block in the residuals' order (depth by local
+        central differences of the entry depth, the rest exactly), with respect to the joints
+        S, E, W and the constants; :attr:`chain` takes it to the parameters (class
+        docstring)."""
         J, c = self.unpack(x)
         T = self.T
-        blocks = self._depth_jacobian(J, c)
+        blocks = [self._depth_jacobian(J, c)]
         r0 = len(self.s.depth)
         blocks += self._pixel_jacobian(J, r0)
         r0 += 6 * T
         blocks += self._bone_jacobian(J, r0)
         r0 += 2 * T
         if T > 2:
-            blocks += self._smoothness_jacobian(r0)
+            blocks.append(self._smoothness_jacobian(r0))
             r0 += 9 * (T - 2)
-        blocks.append((r0 + np.arange(5), 9 * T + np.arange(5), 1.0 / self.prior[:, 1]))
+        blocks.append((r0 + np.arange(5), 9 * T + np.arange(5)[:, None], 1.0 / self.prior[:, 1:]))
         r0 += 5
         if self.plane is not None:
-            tt = np.arange(T)
             n = self.plane[0] / self.settings.plane_sigma
-            blocks.append((np.repeat(r0 + tt, 3), _columns(tt, 2).ravel(), np.tile(n, T)))
-            r0 += T
-        rows, cols, vals = (np.concatenate(part) for part in zip(*blocks, strict=True))
-        jac = scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r0, 9 * T + 5))
-        return jac @ self._chain
+            blocks.append((r0 + np.arange(T), _columns(np.arange(T), 2), np.tile(n, (T, 1))))
+        return blocks
 
-    def _depth_jacobian(self, J: np.ndarray, c: np.ndarray) -> list[_Block]:
+    def jacobian(self, x: np.ndarray) -> scipy.sparse.csr_matrix:
+        """The residuals' Jacobian with respect to the parameters, one sparse matrix:
+        :meth:`jacobian_rows` chained — a shoulder coordinate's entry enters ρ_s's column
+        too, times :attr:`chain` (∂S_t/∂ρ_s = û_t)."""
+        rho = 9 * self.T + CONSTANTS.index("shoulder_depth")
+        rows, cols, vals = [], [], []
+        for r, cc, v in self.jacobian_rows(x):
+            rows += [np.repeat(r, cc.shape[1]), r]
+            cols += [cc.ravel(), np.full(len(r), rho)]
+            vals += [np.ravel(v), (v * self.chain[cc]).sum(1)]
+        rows, cols, vals = (np.concatenate(part) for part in (rows, cols, vals))
+        shape = (int(rows.max()) + 1, 9 * self.T + len(CONSTANTS))
+        return scipy.sparse.csr_matrix((vals, (rows, cols)), shape=shape)
+
+    def _depth_jacobian(self, J: np.ndarray, c: np.ndarray) -> RowBlock:
         """d(depth residual)/d(joints, constant) of the shape each sample's ray sees
         (:func:`surface_gradient`): a capsule's two joints and radius (7 columns), or the
         shoulder's sphere: the shoulder and its depth behind the surface (4, padded with 0)."""
         s, T, f = self.s, self.T, self.s.frame
         _, shape, g = surface_gradient(s.ray, s.part, f, J, c[2:5], self.occluder)
-        cc = np.concatenate(
-            [
-                _columns(f, 0) + 3 * _SHAPE_FIRST[shape, None],
-                _columns(f, 0) + 3 * _SHAPE_SECOND[shape, None],
-                (9 * T + _SHAPE_CONSTANT[shape])[:, None],
-            ],
-            1,
-        )
-        n = len(f)
-        return [(np.repeat(np.arange(n), 7), cc.ravel(), (g / self.sigma_z[:, None]).ravel())]
+        cc = _shape_columns(f, shape, T)
+        return np.arange(len(f)), cc, g / self.sigma_z[:, None]
 
-    def _pixel_jacobian(self, J: np.ndarray, r0: int) -> list[_Block]:
+    def _pixel_jacobian(self, J: np.ndarray, r0: int) -> list[RowBlock]:
         """d(2D residual)/d(joint) of u = cx + fx X/Z, v = cy + fy Y/Z, weighted by the
         keypoint's confidence / ``pixel_sigma``; rows from ``r0``."""
-        T = self.T
-        X, Y, Z = J[..., 0], J[..., 1], J[..., 2]
-        w = self.weight / self.settings.pixel_sigma  # (T, 3)
-        t_idx, j_idx = np.meshgrid(np.arange(T), np.arange(3), indexing="ij")
-        base = 9 * t_idx + 3 * j_idx  # (T, 3)
-        ru = r0 + 2 * (3 * t_idx + j_idx)
+        X, Y, Z = (J[..., k].ravel() for k in range(3))
+        w = (self.weight / self.settings.pixel_sigma).ravel()  # (3T,)
+        base = 3 * np.arange(3 * self.T)  # each frame's joint's x column
+        ru = r0 + 2 * np.arange(3 * self.T)
         return [
-            (rr.ravel(), cc.ravel(), vv.ravel())
-            for rr, cc, vv in (
-                (ru, base, w * self.fx / Z),
-                (ru, base + 2, -w * self.fx * X / Z**2),
-                (ru + 1, base + 1, w * self.fy / Z),
-                (ru + 1, base + 2, -w * self.fy * Y / Z**2),
-            )
+            (
+                ru,
+                np.column_stack([base, base + 2]),
+                np.column_stack([w * self.fx / Z, -w * self.fx * X / Z**2]),
+            ),
+            (
+                ru + 1,
+                np.column_stack([base + 1, base + 2]),
+                np.column_stack([w * self.fy / Z, -w * self.fy * Y / Z**2]),
+            ),
         ]
 
-    def _bone_jacobian(self, J: np.ndarray, r0: int) -> list[_Block]:
+    def _bone_jacobian(self, J: np.ndarray, r0: int) -> list[RowBlock]:
         """d((|j_b − j_a| − L)/σ_L)/d(joints, L) for the upper arm and the forearm."""
         T, sigma = self.T, self.settings.bone_sigma
         tt = np.arange(T)
@@ -204,21 +215,17 @@ class ArmProblem:
         for k, (ja, jb, ci) in enumerate(((0, 1, 0), (1, 2, 1))):
             d = J[:, jb] - J[:, ja]
             u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9) / sigma
-            rr = r0 + k * T + tt
-            blocks.append((np.repeat(rr, 3), _columns(tt, jb).ravel(), u.ravel()))
-            blocks.append((np.repeat(rr, 3), _columns(tt, ja).ravel(), -u.ravel()))
-            blocks.append((rr, np.full(T, 9 * T + ci), np.full(T, -1.0 / sigma)))
+            cols = np.column_stack([_columns(tt, jb), _columns(tt, ja), np.full(T, 9 * T + ci)])
+            vals = np.column_stack([u, -u, np.full(T, -1.0 / sigma)])
+            blocks.append((r0 + k * T + tt, cols, vals))
         return blocks
 
-    def _smoothness_jacobian(self, r0: int) -> list[_Block]:
+    def _smoothness_jacobian(self, r0: int) -> RowBlock:
         """d((x_{t} − 2 x_{t+1} + x_{t+2})/(σ_a Δt²))/dx: the constant second-difference band."""
-        m = 9 * (self.T - 2)
-        rr = r0 + np.arange(m)
-        base = np.repeat(np.arange(self.T - 2), 9) * 9 + np.tile(np.arange(9), self.T - 2)
-        return [
-            (rr, base + offset, np.full(m, coef / self.acc))
-            for offset, coef in ((0, 1.0), (9, -2.0), (18, 1.0))
-        ]
+        base = np.arange(9 * (self.T - 2))  # frame t's coordinates come first in 9t … 9t + 8
+        cols = np.column_stack([base, base + 9, base + 18])
+        vals = np.broadcast_to(np.array([1.0, -2.0, 1.0]) / self.acc, cols.shape)
+        return r0 + base, cols, vals
 
     @property
     def n_depth(self) -> int:

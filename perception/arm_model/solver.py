@@ -6,19 +6,50 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
 from numba import njit
 
 from perception.arm_model.problem import ArmProblem
+from perception.arm_model.settings import CONSTANTS
+
+#: Half-bandwidth of the joints' block of the normal equations: a second difference couples a
+#: frame's 9 coordinates with those two frames away.
+BANDWIDTH = 26
 
 
 @dataclass
 class Solution:
+    """The solve's result: parameters ``x``, residuals ``fun``, the reweighted normal
+    equations at ``x`` (:class:`NormalEquations`), the robust cost and evaluations."""
+
     x: np.ndarray
     fun: np.ndarray
-    jac: scipy.sparse.csr_matrix
+    normal: NormalEquations
     cost: float
     nfev: int
+
+
+@dataclass
+class NormalEquations:
+    """JᵀWJ and JᵀWr of the arm model, W the IRLS weights, in the shape
+    :func:`solve_bordered_banded` solves: the joints' block banded (LAPACK's upper form,
+    ``band[BANDWIDTH + i − j, j]`` = A[i, j], i ≤ j), the joints × constants border, the
+    constants' corner; held parameters' rows and columns 0."""
+
+    band: np.ndarray
+    border: np.ndarray
+    corner: np.ndarray
+    gradient: np.ndarray
+
+    def damped(self, lam: float, held: np.ndarray) -> NormalEquations:
+        """A + diag(λ max(diag A, 1e-9)) (+ 1 on a held parameter's diagonal: its step 0)."""
+        n = self.band.shape[1]
+        band, corner = self.band.copy(), self.corner.copy()
+        band[BANDWIDTH] += lam * np.maximum(band[BANDWIDTH], 1e-9)
+        corner[np.diag_indices_from(corner)] += lam * np.maximum(np.diag(corner), 1e-9) + held[n:]
+        return NormalEquations(band, self.border, corner, self.gradient)
+
+    def diagonal(self) -> np.ndarray:
+        return np.concatenate([self.band[BANDWIDTH], np.diag(self.corner)])
 
 
 def depth_weight(r: np.ndarray, silhouette: np.ndarray) -> np.ndarray:
@@ -73,23 +104,19 @@ def solve_irls(
     A held parameter (equal bounds) is out of the step: its Jacobian column dropped, its step
     0. (Solved for and clipped back, each step minimised a model the clipped step was not: the
     cost fell by a fifth of the prediction, λ grew, the fit stopped short of its minimum.)"""
-    n, v = problem.n_depth, problem.s.weight
+    v = problem.s.weight
     x = np.clip(x0, lower, upper)
     r = problem.residuals(x)
     cost = robust_cost(r, v)
     lam, nu, nfev = 1e-3, 2.0, 1
     held = (lower >= upper).astype(float)
-    jac = _drop_columns(problem.jacobian(x), held)
+    normal = normal_equations(problem, x, r, held)
     for _ in range(max_iter):
-        Jw, rw = _reweighted(r, jac, n, v)
-        A = (Jw.T @ Jw).tocsc()
-        g = Jw.T @ rw
-        diag = A.diagonal()
+        g = normal.gradient
         improved = False
         for _ in range(8):
-            scale = lam * np.maximum(diag, 1e-9)
-            damped = A + scipy.sparse.diags(scale + held)  # held: a row δ = 0
-            step, _ = solve_bordered_banded(damped.tocsc(), -g, problem.T)
+            damped = normal.damped(lam, held)
+            step, _ = solve_bordered_banded(damped, -g)
             x_new = np.clip(x + step, lower, upper)
             r_new = problem.residuals(x_new)
             nfev += 1
@@ -103,54 +130,100 @@ def solve_irls(
             break
         decrease = (cost - cost_new) / max(cost, 1e-12)
         moved = float(np.abs(x_new - x)[: 9 * problem.T].max(initial=0.0))
+        scale = lam * np.maximum(normal.diagonal(), 1e-9)
         predicted = 0.5 * float(step @ (scale * step - g))
         gain = (cost - cost_new) / max(predicted, 1e-300)
         x, r, cost = x_new, r_new, cost_new
         lam, nu = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-9), 2.0
-        jac = _drop_columns(problem.jacobian(x), held)
+        normal = normal_equations(problem, x, r, held)
         if decrease < tol or moved <= step_tol:
             break
-    return Solution(x, r, _reweighted(r, jac, n, v)[0], cost, nfev)
+    return Solution(x, r, normal, cost, nfev)
 
 
-def _drop_columns(jac: scipy.sparse.csr_matrix, held: np.ndarray) -> scipy.sparse.csr_matrix:
-    """``jac`` with the columns where ``held`` is 1 zeroed (in place, on its stored values)."""
-    jac.data *= (1.0 - held)[jac.indices]
-    return jac
-
-
-def _reweighted(r: np.ndarray, jac, n: int, silhouette: np.ndarray):
-    """(√W J, √W r): the Jacobian and residuals weighted by the IRLS weights W (the first
-    ``n``, the depth residuals, by :func:`irls_weight`; the rest 1)."""
+def normal_equations(
+    problem: ArmProblem, x: np.ndarray, r: np.ndarray, held: np.ndarray
+) -> NormalEquations:
+    """JᵀWJ and JᵀWr at ``x`` (residuals ``r``), W the IRLS weights (the depth residuals'
+    :func:`irls_weight`, the rest 1), accumulated row by row from the Jacobian's blocks
+    (:meth:`ArmProblem.jacobian_rows`) straight into the banded form; the ``held`` (1)
+    parameters' columns left out."""
+    n, T = problem.n_depth, problem.T
     w = np.ones(len(r))
-    w[:n] = irls_weight(r[:n], silhouette)
-    return scipy.sparse.diags(np.sqrt(w)) @ jac, np.sqrt(w) * r
+    w[:n] = irls_weight(r[:n], problem.s.weight)
+    m = 9 * T
+    k = len(held) - m
+    out = NormalEquations(
+        np.zeros((BANDWIDTH + 1, m)), np.zeros((m, k)), np.zeros((k, k)), np.zeros(m + k)
+    )
+    skip = held.astype(np.bool_)
+    rho = m + CONSTANTS.index("shoulder_depth")
+    for rows, cols, vals in problem.jacobian_rows(x):
+        _accumulate(
+            np.ascontiguousarray(rows),
+            np.ascontiguousarray(cols),
+            np.ascontiguousarray(vals, dtype=float),
+            problem.chain,
+            rho,
+            w,
+            r,
+            skip,
+            out.band,
+            out.border,
+            out.corner,
+            out.gradient,
+        )
+    return out
 
 
-#: Half-bandwidth of the joints' block of the normal equations: a second difference couples a
-#: frame's 9 coordinates with those two frames away.
-BANDWIDTH = 26
+@njit(cache=True)
+def _accumulate(rows, cols, vals, chain, rho, w, r, held, band, border, corner, gradient):
+    """Add the rows' w J_iᵀJ_i to (``band``, ``border``, ``corner``) and w J_iᵀ r_i to
+    ``gradient`` (:class:`NormalEquations`), the rows ``vals`` at ``cols`` given with respect
+    to the joints and chained here to the parameters (an entry v at column c adds
+    v ``chain``[c] at column ``rho``, :attr:`ArmProblem.chain`); columns where ``held``
+    skipped."""
+    kd, m = band.shape[0] - 1, band.shape[1]
+    k = cols.shape[1]
+    ci = np.empty(k + 1, np.int64)
+    vi = np.empty(k + 1)
+    for i in range(len(rows)):
+        ci[k], vi[k] = rho, 0.0
+        for a in range(k):
+            ci[a], vi[a] = cols[i, a], vals[i, a]
+            vi[k] += vals[i, a] * chain[cols[i, a]]
+        wi = w[rows[i]]
+        for a in range(k + 1):
+            ca, va = ci[a], vi[a]
+            if held[ca] or va == 0.0:
+                continue
+            wv = wi * va
+            gradient[ca] += wv * r[rows[i]]
+            for b in range(k + 1):
+                cb = ci[b]
+                if held[cb]:
+                    continue
+                if ca < m and cb < m:
+                    if ca <= cb:
+                        if cb - ca > kd:
+                            raise ValueError("a Jacobian row reaches past the band")
+                        band[kd + ca - cb, cb] += wv * vi[b]
+                elif ca < m:
+                    border[ca, cb - m] += wv * vi[b]
+                elif cb >= m:
+                    corner[ca - m, cb - m] += wv * vi[b]
 
 
-def solve_bordered_banded(A: scipy.sparse.csc_matrix, g: np.ndarray, T: int):
-    """Solve A x = g for the normal equations of the arm model: the joints' block A_jj (9T
-    unknowns) is banded (:data:`BANDWIDTH`), the constants border it. By the Schur
+def solve_bordered_banded(A: NormalEquations, g: np.ndarray):
+    """Solve A x = g for the normal equations of the arm model (:class:`NormalEquations`): the
+    joints' block A_jj is banded (:data:`BANDWIDTH`), the constants border it. By the Schur
     complement S = A_cc − A_cj A_jj⁻¹ A_jc, with banded Cholesky solves. Returns (x, S⁻¹):
     S⁻¹ is the constants' block of A⁻¹ (their covariance when A is JᵀJ)."""
-    n = 9 * T
-    coo = A.tocoo()
-    inner = (coo.row < n) & (coo.col < n) & (coo.row <= coo.col)
-    band = np.zeros((BANDWIDTH + 1, n))
-    i, j = coo.row[inner], coo.col[inner]
-    band[BANDWIDTH + i - j, j] = coo.data[inner]
-    Ajc = A[:n, n:].toarray()
-    Acc = A[n:, n:].toarray()
-    rhs = np.column_stack([g[:n], Ajc])
-    solved = solve_banded_spd(band, rhs)
+    n = A.band.shape[1]
+    solved = solve_banded_spd(A.band, np.column_stack([g[:n], A.border]))
     y, Z = solved[:, 0], solved[:, 1:]
-    schur = Acc - Ajc.T @ Z
-    cov = np.linalg.inv(schur)
-    dc = cov @ (g[n:] - Ajc.T @ y)
+    cov = np.linalg.inv(A.corner - A.border.T @ Z)
+    dc = cov @ (g[n:] - A.border.T @ y)
     return np.concatenate([y - Z @ dc, dc]), cov
 
 
@@ -179,35 +252,39 @@ def solve_banded_spd(upper: np.ndarray, rhs: np.ndarray) -> np.ndarray:
                 rows[i, kd] = np.sqrt(s)
             else:
                 raise np.linalg.LinAlgError("the banded matrix is not positive definite")
+    m = rhs.shape[1]
     x = rhs.copy()
-    for c in range(x.shape[1]):
-        for i in range(n):  # L y = b
-            s = x[i, c]
-            for k in range(max(0, i - kd), i):
-                s -= rows[i, kd - i + k] * x[k, c]
-            x[i, c] = s / rows[i, kd]
-        for i in range(n - 1, -1, -1):  # Lᵀ x = y
-            s = x[i, c]
-            for k in range(i + 1, min(n, i + kd + 1)):
-                s -= rows[k, kd - k + i] * x[k, c]
-            x[i, c] = s / rows[i, kd]
+    acc = np.empty(m)  # row i of every column at once: x is row-major
+    for i in range(n):  # L y = b
+        acc[:] = x[i]
+        for k in range(max(0, i - kd), i):
+            lik = rows[i, kd - i + k]
+            for c in range(m):
+                acc[c] -= lik * x[k, c]
+        x[i] = acc / rows[i, kd]
+    for i in range(n - 1, -1, -1):  # Lᵀ x = y
+        acc[:] = x[i]
+        for k in range(i + 1, min(n, i + kd + 1)):
+            lki = rows[k, kd - k + i]
+            for c in range(m):
+                acc[c] -= lki * x[k, c]
+        x[i] = acc / rows[i, kd]
     return x
 
 
-def constant_std(result, T: int, held: list[bool]) -> np.ndarray:
-    """Standard deviations of the constants: the diagonal of their block of (JᵀJ)⁻¹ at the
-    solution (the Gauss–Newton covariance, the depth residuals weighted as in the last step),
-    the held constants' columns removed (their std is 0: they were not estimated)."""
-    jac = scipy.sparse.csc_matrix(result.jac)
-    keep = np.ones(jac.shape[1], bool)
-    keep[9 * T :][np.asarray(held)] = False
-    normal = (jac[:, keep].T @ jac[:, keep]).tocsc()
-    out = np.zeros(5)
-    free = ~np.asarray(held)
+def constant_std(result: Solution, held: list[bool]) -> np.ndarray:
+    """Standard deviations of the constants: the diagonal of their block of (JᵀWJ)⁻¹ at the
+    solution (the Gauss–Newton covariance, the depth residuals weighted as in the last step);
+    a held constant's is 0 (it was not estimated: its row and column are out of the normal
+    equations, a 1 on its diagonal keeps them solvable)."""
+    held = np.asarray(held)
+    n = result.normal.band.shape[1]
+    unit = np.concatenate([np.zeros(n), held.astype(float)])
+    out = np.zeros(len(held))
     try:
-        _, cov = solve_bordered_banded(normal, np.zeros(int(keep.sum())), T)
+        _, cov = solve_bordered_banded(result.normal.damped(0.0, unit), np.zeros(n + len(held)))
     except (np.linalg.LinAlgError, ValueError):
-        out[free] = np.nan
+        out[~held] = np.nan
         return out
-    out[free] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    out[~held] = np.sqrt(np.maximum(np.diag(cov)[~held], 0.0))
     return out

@@ -26,7 +26,7 @@ from perception.arm_model import (
     surroundings,
 )
 from perception.arm_model.fit import smoothest_path
-from perception.arm_model.solver import depth_cost, irls_weight
+from perception.arm_model.solver import BANDWIDTH, depth_cost, irls_weight, normal_equations
 from perception.synthetic_recording import _capsule_depth
 
 INTR = (300.0, 300.0, 160.0, 120.0)  # a 320×240 depth camera (Kinect v1 class)
@@ -465,11 +465,10 @@ def test_a_hidden_wrist_stays_on_its_saws_plane(seed):
     assert np.median(err[~hidden]) < 0.015, np.median(err[~hidden])
 
 
-@settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1))
-def test_the_jacobian_is_the_residuals_derivative(seed):
+def drawn_problem(seed: int, T: int = 6) -> tuple[ArmProblem, np.ndarray]:
+    """An arm problem of ``T`` frames of a drawn arm seen by the sensor, its wrist near a
+    drawn plane, and parameters near the drawn arm."""
     rng = np.random.default_rng(seed)
-    T = 6
     joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, 1 / 30)
     keypoints = project(joints, 1.0, rng)
     depths = [sensor_depth(joints[k], (r_u, r_f), rng, False) for k in range(T)]
@@ -485,6 +484,13 @@ def test_the_jacobian_is_the_residuals_derivative(seed):
     x = np.concatenate([joints.ravel(), [L_u, L_f, r_u, r_f, 0.05]]) + rng.normal(
         0, 0.003, 9 * T + 5
     )
+    return problem, x
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_the_jacobian_is_the_residuals_derivative(seed):
+    problem, x = drawn_problem(seed)
     analytic = problem.jacobian(x).toarray()
     numeric = np.empty_like(analytic)
     for i in range(len(x)):
@@ -495,6 +501,34 @@ def test_the_jacobian_is_the_residuals_derivative(seed):
     # a sample whose ray grazes its capsule changes branch within the difference step
     close = np.isclose(analytic, numeric, rtol=1e-4, atol=1e-6 * scale)
     assert close.mean() > 0.999
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), held=st.sets(st.integers(0, 4), max_size=3))
+def test_the_normal_equations_are_the_jacobians(seed, held):
+    """The normal equations accumulated row by row into the band (chained to ρ_s, the held
+    constants left out) against JᵀWJ and JᵀWr of the sparse Jacobian with the held columns
+    dropped."""
+    problem, x = drawn_problem(seed, T=7)
+    r = problem.residuals(x)
+    mask = np.zeros(len(x))
+    mask[9 * problem.T + np.array(sorted(held), int)] = 1.0
+    got = normal_equations(problem, x, r, mask)
+    w = np.ones(len(r))
+    w[: problem.n_depth] = irls_weight(r[: problem.n_depth], problem.s.weight)
+    jac = problem.jacobian(x).toarray() * (1.0 - mask)
+    A = jac.T @ (w[:, None] * jac)
+    m = 9 * problem.T
+    band = np.zeros_like(got.band)
+    for d in range(BANDWIDTH + 1):
+        band[BANDWIDTH - d, d:] = np.diagonal(A[:m, :m], d)
+    assert np.abs(np.triu(A[:m, :m], BANDWIDTH + 1)).max() == 0.0  # nothing past the band
+    scale = np.abs(A).max()
+    np.testing.assert_allclose(got.band, band, rtol=1e-10, atol=1e-12 * scale)
+    np.testing.assert_allclose(got.border, A[:m, m:], rtol=1e-10, atol=1e-12 * scale)
+    np.testing.assert_allclose(got.corner, A[m:, m:], rtol=1e-10, atol=1e-12 * scale)
+    g = jac.T @ (w * r)
+    np.testing.assert_allclose(got.gradient, g, rtol=1e-10, atol=1e-12 * np.abs(g).max())
 
 
 def test_no_depth_reading_is_an_error_not_nan():
