@@ -412,6 +412,44 @@ def draw_capsules(
         view_colour[closer] = np.asarray(colour_bgr, float) * shade[:, None]
 
 
+def covered_fractions(spec: RenderSpec, every: int = 10) -> dict[str, float]:
+    """How much of each subject the other hides in ``spec``'s recording: per subject, the
+    mean over every ``every``-th frame of the fraction of its silhouette (its body's
+    capsules drawn alone) behind the other subject's."""
+    tracks = synthesize_sawing(spec.motion)
+    intr = spec.intrinsics
+    pose = CameraPose.looking_at(np.array(spec.camera_eye), np.array(spec.camera_target))
+    rays = intr.rays()
+    names = list(tracks.subjects)
+    fractions = {name: [] for name in names}
+    for i in range(0, len(tracks.subjects[names[0]].t), every):
+        depth = {}
+        for name, tr in tracks.subjects.items():
+            facing = 1.0 if name == "A" else -1.0
+            objects = [
+                ((0, 0, 0), a, b, r)
+                for _, a, b, r in _body_capsules(tr, i, spec.bodies[name], False, facing)
+            ]
+            depth[name] = np.full((intr.height, intr.width), np.inf)
+            colour = np.zeros((intr.height, intr.width, 3))
+            draw_capsules(objects, intr, pose, rays, depth[name], colour, None)
+        for name, other in zip(names, names[::-1], strict=True):
+            seen = np.isfinite(depth[name])
+            behind = seen & (depth[other] < depth[name])
+            fractions[name].append(behind.sum() / max(int(seen.sum()), 1))
+    return {name: float(np.mean(f)) for name, f in fractions.items()}
+
+
+def turned_camera(spec: RenderSpec, yaw_deg: float) -> RenderSpec:
+    """``spec`` with its camera turned by ``yaw_deg`` about the vertical through its target
+    (same distance and height)."""
+    eye, target = np.array(spec.camera_eye), np.array(spec.camera_target)
+    c, s = np.cos(np.deg2rad(yaw_deg)), np.sin(np.deg2rad(yaw_deg))
+    d = eye - target
+    turned = target + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]])
+    return dataclasses.replace(spec, camera_eye=tuple(float(x) for x in turned))
+
+
 def render_people_image(
     arms: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     facings: list[float],

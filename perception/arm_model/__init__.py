@@ -45,7 +45,10 @@ All of them are estimated together, over every frame, by minimising
 :meth:`ArmRecording.fit` solves it by Levenberg–Marquardt on iteratively reweighted least
 squares (:func:`solve_irls`) with the Jacobian assembled block by block: each frame's joints
 touch only their frame's residuals and their neighbours' smoothness terms, the five constants
-touch all, so the damped normal equations are banded in time and a sparse LU solves them. The result holds the fitted constants with
+touch all, so the normal equations are banded in time, bordered by the constants; they are
+accumulated row by row straight into that form (:func:`normal_equations`) and solved by a
+banded Cholesky factorisation and the constants' Schur complement
+(:func:`solve_bordered_banded`). The result holds the fitted constants with
 their standard deviation (from the Gauss–Newton covariance at the solution) and, per frame,
 the fraction of its depth samples the model explains (``inlier_fraction``): the frame's
 confidence.
@@ -70,6 +73,7 @@ from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.solver import (
     BANDWIDTH,
     depth_weight,
+    normal_equations,
     robust_cost,
     solve_banded_spd,
     solve_bordered_banded,
@@ -92,6 +96,7 @@ __all__ = [
     "entry_depth_gradient",
     "fit_arm",
     "fit_torso",
+    "normal_equations",
     "robust_cost",
     "sample_depths",
     "search_along_rays",

@@ -129,8 +129,11 @@ class ArmRecording:
         defaults (from a given body height), ``radius_prior`` the radii and shoulder depth
         (e.g. measured from the silhouettes) replacing the settings', ``plane`` (n, c) the
         plane n·p = c the wrist moves in (:class:`ArmProblem`); ``start`` a fit of the same
-        frames to start from (its joints and the fitted constants; only the wrist is searched
-        for again along its ray, as the plane may move it to its other root); ``torso``, with
+        frames to start from — from its joints and its constants, and again with the lengths
+        from their priors (a forearm hidden behind the torso, pulled onto it in a fit without
+        the torso, was shortened), the fit of lower cost kept; only the wrist is searched for
+        again along its ray, as the plane or the torso may move it to its other root;
+        ``torso``, with
         ``start``, the subject's torso (:meth:`torso`) placed at the start's shoulders, an
         occluder in front of the arm's shapes wherever it is nearer."""
         settings = self.settings
@@ -156,14 +159,29 @@ class ArmRecording:
         )
         problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior, plane, occluder)
         if start is None:
-            J0 = search_along_rays(problem, J0, c0)
+            starts = [(search_along_rays(problem, J0, c0), c0)]
         else:
             fitted = np.array([start.constants[n][0] for n in CONSTANTS])
-            c0 = np.where([n in settings.held for n in CONSTANTS], c0, fitted)
-            J0 = search_along_rays(problem, start.joints, c0, passes=1, joints=(2,))
-        x0 = problem.pack(J0, c0)
+            fitted = np.where([n in settings.held for n in CONSTANTS], c0, fitted)
+            lengths_again = np.where([n == "shoulder_depth" for n in CONSTANTS], fitted, c0)
+            starts = [
+                (search_along_rays(problem, start.joints, c, 1, (2,), follow=True), c)
+                for c in (fitted, lengths_again)
+            ]
         lower, upper = _bounds(T, c0, settings.held)
-        result = solve_irls(problem, x0, lower, upper, step_tol=settings.joint_step_tolerance)
+        result = min(
+            (
+                solve_irls(
+                    problem,
+                    problem.pack(J, c),
+                    lower,
+                    upper,
+                    step_tol=settings.joint_step_tolerance,
+                )
+                for J, c in starts
+            ),
+            key=lambda solution: solution.cost,
+        )
         J, c = problem.unpack(result.x)
         rz = result.fun[: problem.n_depth]
         inlier = np.abs(rz) < settings.inlier_sigmas
@@ -205,6 +223,7 @@ def search_along_rays(
     c: np.ndarray,
     passes: int = 2,
     joints: tuple[int, ...] = (0, 1, 2),
+    follow: bool = False,
 ) -> np.ndarray:
     """A start for the fit that the nearest local minimum cannot trap: each joint in turn is
     put, in every frame, at a depth along its keypoint's ray (:data:`RAY_SEARCH` around its
@@ -213,15 +232,27 @@ def search_along_rays(
     wrist's plane if any; the other joints held) plus its moves between frames. An elbow read
     on the torso in front of it, a wrist read on its own forearm, start where the arm's
     surfaces and bones agree instead of on the occluder, and a joint whose two roots cost
-    about the same does not flip between them."""
+    about the same does not flip between them. With ``follow`` (a start from an earlier
+    fit), a frame without the keypoint moves as its neighbours on the ray did: left where
+    the earlier fit had it — on its other root, 40 cm off, a wrist behind its own back —
+    the next fit's smoothness dragged its neighbours back there (wrist 16 cm median). (For
+    the first fit's start, the lifts interpolated between the frames with a keypoint, it
+    took MediaPipe's shaded side view's wrists 4.7 → 5.6 cm.)"""
     rays = problem.keypoint_rays  # (T, 3, 3)
     seen = np.isfinite(rays).all(-1)
     J = J0.copy()
     for _ in range(passes):
         for j in joints:
             ray = np.nan_to_num(rays[:, j])
-            best = _best_on_ray(problem, J, c, j, ray, J[:, j, 2][:, None] + RAY_SEARCH[None])
-            J[:, j] = np.where(seen[:, j, None], best, J[:, j])
+            on = seen[:, j]
+            if not on.any():
+                continue
+            z = J[:, j, 2][:, None] + RAY_SEARCH[None]
+            moved = _best_on_ray(problem, J, c, j, ray, z)[on] - J[on, j]
+            J[on, j] += moved
+            if follow:  # a frame without the keypoint moves as its neighbours did
+                for k in range(3):
+                    J[~on, j, k] += np.interp(np.flatnonzero(~on), np.flatnonzero(on), moved[:, k])
     return J
 
 

@@ -1,5 +1,5 @@
-"""The arm model's residuals (depth, 2D, bones, smooth motion, priors) and their sparse
-Jacobian over a whole recording."""
+"""The arm model's residuals (depth, 2D, bones, smooth motion, priors, the lengths' ratio)
+and their sparse Jacobian over a whole recording."""
 
 from __future__ import annotations
 
@@ -46,7 +46,9 @@ class ArmProblem:
     """Residuals of the arm model and their Jacobian, for :func:`solve_irls`; ``priors`` the
     (value, std) [m] of every constant of :data:`CONSTANTS`; ``plane`` (n, c), when given, the
     plane n·p = c (n unit, optical frame) the wrist moves in — a hand on a saw runs in the
-    saw's kerf — with the residual (n·w_t − c)/σ_plane in every frame.
+    saw's kerf — with the residual (n·w_t − c)/σ_plane in every frame. One residual ties the
+    two lengths: (L_f / (q̄ L_u) − 1)/σ_q (``length_ratio_prior``), the forearm's length
+    where the depth never shows it.
 
     The parameter vector x (:meth:`pack`, :meth:`unpack`) holds each frame's shoulder as the
     point P_t = S_t − ρ_s û_t, the shoulder sphere's front along its keypoint's ray û_t (unit,
@@ -132,7 +134,9 @@ class ArmProblem:
         # smoothness
         ra = ((J[2:] - 2 * J[1:-1] + J[:-2]) / self.acc).ravel()
         rp = (c - self.prior[:, 0]) / self.prior[:, 1]
-        return np.concatenate([rz, r2d, rb, ra, rp, self.plane_residuals(J)])
+        q, spread = self.settings.length_ratio_prior
+        rq = [(c[1] / (q * c[0]) - 1.0) / spread]
+        return np.concatenate([rz, r2d, rb, ra, rp, rq, self.plane_residuals(J)])
 
     def plane_residuals(self, J: np.ndarray) -> np.ndarray:
         """(n·w_t − c)/σ_plane of every frame's wrist (T,); none without a plane."""
@@ -159,6 +163,10 @@ class ArmProblem:
             r0 += 9 * (T - 2)
         blocks.append((r0 + np.arange(5), 9 * T + np.arange(5)[:, None], 1.0 / self.prior[:, 1:]))
         r0 += 5
+        q, spread = self.settings.length_ratio_prior
+        d_ratio = np.array([[-c[1] / c[0], 1.0]]) / (q * spread * c[0])  # ∂/∂(L_u, L_f)
+        blocks.append((np.array([r0]), 9 * T + np.array([[0, 1]]), d_ratio))
+        r0 += 1
         if self.plane is not None:
             n = self.plane[0] / self.settings.plane_sigma
             blocks.append((r0 + np.arange(T), _columns(np.arange(T), 2), np.tile(n, (T, 1))))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from perception.anthropometry import RATIO_SPREAD, SEGMENT_FRACTION
+
 #: Constants of the person, in the order of the parameter vector's tail.
 CONSTANTS = ("upper_arm", "forearm", "upper_arm_radius", "forearm_radius", "shoulder_depth")
 
@@ -63,6 +65,18 @@ class ArmFitSettings:
     held: tuple[str, ...] = ("upper_arm_radius", "forearm_radius")
     length_prior: dict[str, tuple[float, float]] = field(
         default_factory=lambda: {"upper_arm": (0.31, 0.05), "forearm": (0.255, 0.045)}
+    )
+    # (q̄, σ_q/q̄): the forearm is about q̄ = 0.146 / 0.186 of the upper arm (Winter's table,
+    # perception.anthropometry), an individual's ratio within twice either segment's own
+    # spread about its fraction (RATIO_SPREAD): the Kinect skeleton's joints give 0.84–0.96
+    # on the twelve real recordings (its joints are not Winter's), which 5 % would fight.
+    # Where the forearm is never seen — a near person's arm behind their own back, the
+    # camera along the saw — only this says how long it is (drawn, the camera 80° off the
+    # saw's normal, the near person's wrist: without it 3.7 and 5.0 cm median; with it 1.2
+    # and 1.8 cm)
+    length_ratio_prior: tuple[float, float] = (
+        SEGMENT_FRACTION["forearm"] / SEGMENT_FRACTION["upper_arm"],
+        2.0 * RATIO_SPREAD,
     )
     # The radii are nearly unobservable in the depth itself: a ray meets the surface at
     # axis − r, so r trades against the axis's depth, and a limb a few pixels wide on a sensor

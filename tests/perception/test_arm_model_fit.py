@@ -25,7 +25,7 @@ from perception.arm_model import (
     sphere_entry_gradient,
     surroundings,
 )
-from perception.arm_model.fit import smoothest_path
+from perception.arm_model.fit import search_along_rays, smoothest_path
 from perception.arm_model.solver import BANDWIDTH, depth_cost, irls_weight, normal_equations
 from perception.synthetic_recording import _capsule_depth
 
@@ -616,3 +616,30 @@ def test_the_banded_solver_refuses_a_matrix_that_is_not_positive_definite():
     upper = np.array([[0.0, 2.0], [1.0, 1.0]])  # [[1, 2], [2, 1]]: eigenvalues 3, −1
     with pytest.raises(np.linalg.LinAlgError):
         solve_banded_spd(upper, np.ones((2, 1)))
+
+
+def test_a_frame_without_its_keypoint_moves_with_its_neighbours():
+    """A refit's start (``follow``): the wrist of frames 10–20 started 25 cm along the camera
+    axis from where it is (an earlier fit's other root), its keypoint missing in frame 15. The
+    search puts the frames with the keypoint back on the ray where the arm is; frame 15 moves
+    as its neighbours did — without ``follow`` it stays where it was started (left there, a
+    wrist behind its own back slid the next fit to it: 16 cm)."""
+    rng = np.random.default_rng(5)
+    T = 30
+    joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, 1 / 30)
+    keypoints = project(joints, 1.0, rng)
+    keypoints[15, 2, :2] = np.nan  # the wrist not detected in frame 15
+    depths = [sensor_depth(joints[k], (r_u, r_f), rng, False) for k in range(T)]
+    s = ArmFitSettings()
+    samples = sample_depths(keypoints, depths, *INTR, s, np.full((T, 2), 4.0))
+    priors = {**s.length_prior, **s.radius_prior}
+    problem = ArmProblem(keypoints, samples, INTR, 1 / 30, s, priors)
+    start = joints.copy()
+    start[10:21, 2] += (0.0, 0.0, -0.25)
+    c = np.array([L_u, L_f, r_u, r_f, r_u])
+    followed = search_along_rays(problem, start, c, 1, (2,), follow=True)
+    left = search_along_rays(problem, start, c, 1, (2,))
+    seen = np.r_[10:15, 16:21]
+    assert np.median(np.linalg.norm(followed[seen, 2] - joints[seen, 2], axis=1)) < 0.03
+    assert np.linalg.norm(followed[15, 2] - joints[15, 2]) < 0.05
+    assert np.linalg.norm(left[15, 2] - start[15, 2]) == 0.0

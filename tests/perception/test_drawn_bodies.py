@@ -193,3 +193,51 @@ def test_freshly_drawn_bodies_through_real_depth_sensors(seed, sensor, tmp_path_
     truth = load_tracks(folder / "ground_truth.npz")
     tracks, _ = extract_recording(folder, progress=False)
     assert_within(tracks, truth, bounds, f"{sensor}, seed {seed}")
+
+
+def covering_spec(seed: int):
+    """A drawn recording (:func:`draw_render_spec`) with its camera turned towards the saw's
+    line until one subject covers at least 30 % of the other (its silhouette drawn alone,
+    :func:`covered_fractions`) with both subjects' arms in the image: the near person seen
+    from behind, their arm behind their own back; the far one partly behind the near one.
+    None when no turn of 40–90° does."""
+    from perception.camera import CameraPose
+    from perception.synthetic_motion import synthesize_sawing
+    from perception.synthetic_recording import FRAMING_MARGIN_PX, covered_fractions, turned_camera
+
+    spec = draw_render_spec(seed, duration=6.0)
+    truth = synthesize_sawing(spec.motion).subjects.values()
+    joints = np.concatenate([np.concatenate([t.shoulder, t.elbow, t.wrist]) for t in truth])
+    size = np.array([spec.intrinsics.width, spec.intrinsics.height])
+    for yaw in np.arange(40.0, 91.0, 2.5):
+        for sign in (1.0, -1.0):
+            turned = turned_camera(spec, sign * yaw)
+            eye, target = np.array(turned.camera_eye), np.array(turned.camera_target)
+            uv = turned.intrinsics.project(CameraPose.looking_at(eye, target).to_camera(joints))
+            if not ((uv >= FRAMING_MARGIN_PX) & (uv <= size - FRAMING_MARGIN_PX)).all():
+                continue
+            covered = covered_fractions(turned, every=30)
+            if max(covered.values()) >= 0.3:
+                return turned, covered
+    return None
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="#22: with one person covering the other the issue's 1 / 3 cm is not met "
+    "(drawn seeds 1-12: wrists 0.8-6.4 cm median, identities lost on seed 3; docs/perception.md)",
+)
+def test_one_person_covering_the_other(tmp_path_factory):
+    """Drawn seed 7 (the nearest to it of seeds 1–12), the camera turned towards the saw's line
+    until the near person covers 46 % of the far one: every joint within the issue's 1 cm
+    median and 3 cm p95, at least 90 % of the frames valid, no identity swap."""
+    drawn = covering_spec(7)
+    assert drawn is not None
+    spec, covered = drawn
+    assert max(covered.values()) >= 0.3
+    folder = tmp_path_factory.mktemp("covering") / "recording"
+    write_synthetic_recording(folder, spec, progress=False)
+    truth = load_tracks(folder / "ground_truth.npz")
+    tracks, _ = extract_recording(folder, progress=False)
+    bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
+    assert_within(tracks, truth, bounds, f"covered {covered}")

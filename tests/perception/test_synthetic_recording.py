@@ -1,10 +1,17 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from perception.synthetic_recording import _capsule_depth
+from perception.synthetic_recording import (
+    RenderSpec,
+    _capsule_depth,
+    covered_fractions,
+    turned_camera,
+)
 
 
 def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -31,3 +38,17 @@ def test_rendered_depth_is_the_first_point_of_the_capsule_on_each_ray(seed, r, s
     missed = rays[~hit]  # a missed ray stays outside everywhere in front of the camera
     for depth in np.linspace(1.0, 3.5, 60):
         assert (_segment_distance(depth * missed, a, b) > r - 1e-6).all()
+
+
+def test_one_subject_covers_the_other_only_where_the_camera_looks_along_the_saw():
+    """Seen across the saw (the default camera) neither subject hides the other; turned about
+    the vertical until the camera looks along the saw's line, the near one hides most of the
+    far one, and which is near follows the turn's sign."""
+    spec = dataclasses.replace(
+        RenderSpec(), motion=dataclasses.replace(RenderSpec().motion, duration=2.0)
+    )
+    assert max(covered_fractions(spec, every=15).values()) == 0.0
+    behind_b = covered_fractions(turned_camera(spec, 88.0), every=15)
+    behind_a = covered_fractions(turned_camera(spec, -88.0), every=15)
+    assert behind_b["A"] > 0.8 and behind_b["B"] == 0.0
+    assert behind_a["B"] > 0.8 and behind_a["A"] == 0.0
