@@ -18,7 +18,7 @@ from perception.arm_model.samples import (
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.solver import constant_std, solve_irls
 from perception.arm_model.surface import ray_search_cost
-from perception.arm_model.torso import Torso, fit_torso, torso_depth
+from perception.arm_model.torso import Torso, arm_depth, fit_torso, torso_depth
 
 
 @dataclass(frozen=True)
@@ -123,6 +123,7 @@ class ArmRecording:
         plane: tuple[np.ndarray, float] | None = None,
         start: ArmFit | None = None,
         torso: Torso | None = None,
+        others: tuple[tuple[ArmFit, Torso], ...] = (),
     ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
@@ -135,7 +136,9 @@ class ArmRecording:
         again along its ray, as the plane or the torso may move it to its other root;
         ``torso``, with
         ``start``, the subject's torso (:meth:`torso`) placed at the start's shoulders, an
-        occluder in front of the arm's shapes wherever it is nearer."""
+        occluder in front of the arm's shapes wherever it is nearer; ``others``, with
+        ``start``, the other subjects' fits of the same frames and their torsos: occluders too
+        (one person in front of the other, :func:`occluder_depth`)."""
         settings = self.settings
         prior = {
             **(length_prior or settings.length_prior),
@@ -152,36 +155,9 @@ class ArmRecording:
                 ok = np.isfinite(J0[:, j, k])
                 J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
         samples = DepthSamples.concatenate(self._samples, list(range(len(self._samples))))
-        occluder = (
-            None
-            if torso is None or start is None
-            else torso_depth(torso, samples.ray, samples.frame, start.joints[:, 0])
-        )
+        occluder = None if start is None else occluder_depth(samples, start, torso, others)
         problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior, plane, occluder)
-        if start is None:
-            starts = [(search_along_rays(problem, J0, c0), c0)]
-        else:
-            fitted = np.array([start.constants[n][0] for n in CONSTANTS])
-            fitted = np.where([n in settings.held for n in CONSTANTS], c0, fitted)
-            lengths_again = np.where([n == "shoulder_depth" for n in CONSTANTS], fitted, c0)
-            starts = [
-                (search_along_rays(problem, start.joints, c, 1, (2,), follow=True), c)
-                for c in (fitted, lengths_again)
-            ]
-        lower, upper = _bounds(T, c0, settings.held)
-        result = min(
-            (
-                solve_irls(
-                    problem,
-                    problem.pack(J, c),
-                    lower,
-                    upper,
-                    step_tol=settings.joint_step_tolerance,
-                )
-                for J, c in starts
-            ),
-            key=lambda solution: solution.cost,
-        )
+        result = _best_solution(problem, J0, c0, start)
         J, c = problem.unpack(result.x)
         rz = result.fun[: problem.n_depth]
         inlier = np.abs(rz) < settings.inlier_sigmas
@@ -191,6 +167,52 @@ class ArmRecording:
         std = constant_std(result, [n in settings.held for n in CONSTANTS])
         constants = {n: (float(c[i]), float(std[i])) for i, n in enumerate(CONSTANTS)}
         return ArmFit(J.copy(), constants, fraction, counts, float(result.cost), int(result.nfev))
+
+
+def _best_solution(problem: ArmProblem, J0: np.ndarray, c0: np.ndarray, start: ArmFit | None):
+    """:func:`solve_irls` from the start found along the rays (:func:`search_along_rays`)
+    from the first lifts ``J0`` and the priors ``c0``; with ``start``, from its joints (the
+    wrist searched again) and twice — its constants, and the length priors again with its
+    shoulder depth —, the solution of lower cost."""
+    settings = problem.settings
+    if start is None:
+        starts = [(search_along_rays(problem, J0, c0), c0)]
+    else:
+        fitted = np.array([start.constants[n][0] for n in CONSTANTS])
+        fitted = np.where([n in settings.held for n in CONSTANTS], c0, fitted)
+        lengths_again = np.where([n == "shoulder_depth" for n in CONSTANTS], fitted, c0)
+        starts = [
+            (search_along_rays(problem, start.joints, c, 1, (2,), follow=True), c)
+            for c in (fitted, lengths_again)
+        ]
+    lower, upper = _bounds(problem.T, c0, settings.held)
+    tolerance = settings.joint_step_tolerance
+    solutions = [
+        solve_irls(problem, problem.pack(J, c), lower, upper, step_tol=tolerance) for J, c in starts
+    ]
+    return min(solutions, key=lambda solution: solution.cost)
+
+
+def occluder_depth(
+    samples: DepthSamples,
+    start: ArmFit,
+    torso: Torso | None,
+    others: tuple[tuple[ArmFit, Torso], ...],
+) -> np.ndarray:
+    """z [m] per sample where its ray enters something the arm's parameters do not move
+    (inf: nothing): the subject's own ``torso`` at ``start``'s shoulders, and each other
+    subject's fitted arm and torso (``others``, :func:`~perception.arm_model.torso.arm_depth`):
+    a reading of the person in front is theirs, and no longer pulls this arm onto them."""
+    ray, frame = samples.ray, samples.frame
+    z = np.full(len(samples.depth), np.inf)
+    if torso is not None:
+        z = np.minimum(z, torso_depth(torso, ray, frame, start.joints[:, 0]))
+    for fit, body in others:
+        radii = [fit.constants[n][0] for n in ("upper_arm_radius", "forearm_radius")]
+        radii.append(fit.constants["shoulder_depth"][0])
+        z = np.minimum(z, arm_depth(fit.joints, radii, ray, frame))
+        z = np.minimum(z, torso_depth(body, ray, frame, fit.joints[:, 0]))
+    return z
 
 
 def _bounds(T: int, c0: np.ndarray, held: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:

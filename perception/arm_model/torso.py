@@ -97,6 +97,13 @@ def _arm_z(ray, frame, joints, radii) -> np.ndarray:
     return out
 
 
+def arm_depth(joints: np.ndarray, radii, ray: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """z [m] where each ray (N, 3) (z = 1) enters its frame's (N,) arm — the union of the
+    shapes of ``joints`` (T, 3, 3) (NaN: no arm in that frame) with ``radii`` (r_u, r_f,
+    ρ_s) [m]; inf where it enters none."""
+    return _arm_z(ray, frame, np.nan_to_num(joints, nan=-1e3), np.asarray(radii, float))
+
+
 @njit(cache=True)
 def _cost(z_arm, z_torso, depth, sigma) -> float:
     """Σ of the module docstring's c_i over the samples."""
@@ -133,7 +140,7 @@ def fit_torso(
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(up, e1)
     length = TRUNK_PER_UPPER_ARM * upper_arm
-    z_arm = _arm_z(ray, frame, np.nan_to_num(joints, nan=-1e3), radii)
+    z_arm = arm_depth(joints, radii, ray, frame)
 
     def torso(p) -> Torso:
         return Torso(p[0] * e1 + p[1] * e2, float(p[2]), length, up, np.nan)

@@ -35,7 +35,9 @@ def fit_arm_models(
     beside its shoulder, ``up`` the vertical in the optical frame) is fitted to the readings
     around the shoulder and along the arm, and each arm is fitted again with it as an
     occluder: the torso's readings in front of an elbow hidden behind it are the torso's, and
-    no longer pull the elbow onto it. With ``saw_plane`` and both subjects A and B, the two
+    no longer pull the elbow onto it; the other subjects' first fits and torsos are occluders
+    too (one person covering the other: drawn views along the saw, the covered person valid
+    in 0.81–0.83 → 0.99–1.00 of the frames). With ``saw_plane`` and both subjects A and B, the two
     hold one saw, which runs in its kerf: each subject's wrist plane is found from these
     fits' wrists (:func:`saw_planes`: normal horizontal and across the saw line, the offset
     their median), and a third fit holds the wrist to it (σ ``plane_sigma``): a wrist hidden
@@ -54,8 +56,10 @@ def fit_arm_models(
         if (fit := _fit(recording, dt, quality[name], priors[name])) is not None
     }
     torsos = {name: models[name].torso(first, up) for name, first in fits.items()}
-    for name, first in fits.items():
-        fits[name] = _fit(models[name], dt, quality[name], priors[name], None, first, torsos[name])
+    first = dict(fits)
+    for name in first:
+        args = (dt, quality[name], priors[name], None, first[name], torsos[name])
+        fits[name] = _fit(models[name], *args, _others(first, torsos, name))
         quality[name].torso = {
             "radius": torsos[name].radius,
             "axis_offset": torsos[name].offset.tolist(),
@@ -65,9 +69,10 @@ def fit_arm_models(
         if settings.saw_plane
         else {}
     )
+    second = dict(fits)
     for name, p in planes.items():
-        args = (dt, quality[name], priors[name], (p.normal, p.offset), fits[name], torsos[name])
-        fits[name] = _fit(models[name], *args)
+        args = (dt, quality[name], priors[name], (p.normal, p.offset), second[name], torsos[name])
+        fits[name] = _fit(models[name], *args, _others(second, torsos, name))
     return {
         name: _valid_joints(fits.get(name), models[name], quality[name], settings)
         for name in models
@@ -103,6 +108,11 @@ def _valid_joints(
     return joints, filled
 
 
+def _others(fits: dict[str, ArmFit], torsos: dict, name: str) -> tuple:
+    """The other subjects' fits and torsos, occluders of subject ``name``'s arm."""
+    return tuple((fits[o], torsos[o]) for o in fits if o != name)
+
+
 def _radius_prior(recording: ArmRecording, radii: dict | None) -> dict[str, tuple[float, float]]:
     """The subject's radius priors: the silhouette-measured ``radii`` where there are any."""
     prior = dict(recording.settings.radius_prior)
@@ -112,9 +122,9 @@ def _radius_prior(recording: ArmRecording, radii: dict | None) -> dict[str, tupl
     return prior
 
 
-def _fit(recording, dt, subject_quality, prior, plane=None, start=None, torso=None):
+def _fit(recording, dt, subject_quality, prior, plane=None, start=None, torso=None, others=()):
     """:meth:`ArmRecording.fit` with the subject's priors; None when one of its joints has a
     depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
     if not recording.fittable:
         return None
-    return recording.fit(dt, subject_quality.length_priors, prior, plane, start, torso)
+    return recording.fit(dt, subject_quality.length_priors, prior, plane, start, torso, others)

@@ -643,3 +643,32 @@ def test_a_frame_without_its_keypoint_moves_with_its_neighbours():
     assert np.median(np.linalg.norm(followed[seen, 2] - joints[seen, 2], axis=1)) < 0.03
     assert np.linalg.norm(followed[15, 2] - joints[15, 2]) < 0.05
     assert np.linalg.norm(left[15, 2] - start[15, 2]) == 0.0
+
+
+def test_the_other_person_in_front_is_an_occluder():
+    """A sample whose ray meets the other subject's fitted forearm (a horizontal capsule 1 m
+    in front of the camera, radius 4 cm) is occluded at the capsule's front, 0.96 m; a ray
+    that misses the other subject, and the other subject in a frame where it has no joints
+    (NaN), occlude nothing."""
+    from perception.arm_model import ArmFit
+    from perception.arm_model.fit import occluder_depth
+    from perception.arm_model.torso import Torso
+
+    T = 2
+    other = np.full((T, 3, 3), np.nan)
+    other[0] = [(-0.5, -0.3, 1.0), (-0.2, 0.0, 1.0), (0.2, 0.0, 1.0)]  # forearm across the axis
+    constants = {
+        "upper_arm": (0.3, 0.0),
+        "forearm": (0.4, 0.0),
+        "upper_arm_radius": (0.05, 0.0),
+        "forearm_radius": (0.04, 0.0),
+        "shoulder_depth": (0.05, 0.0),
+    }
+    fit = ArmFit(other, constants, np.ones(T), np.ones(T), 0.0, 0)
+    far_torso = Torso(np.array([50.0, 0.0, 0.0]), 0.15, 0.5, np.array([0.0, -1.0, 0.0]), 0.0)
+    rays = np.array([(0.0, 0.0, 1.0), (0.0, 0.5, 1.0), (0.0, 0.0, 1.0)])
+    samples = DepthSamples(np.array([0, 0, 1]), np.zeros(3, int), rays, np.full(3, 2.0), np.ones(3))
+    start = ArmFit(np.full((T, 3, 3), 5.0), constants, np.ones(T), np.ones(T), 0.0, 0)
+    z = occluder_depth(samples, start, None, ((fit, far_torso),))
+    assert z[0] == pytest.approx(0.96, abs=1e-9)
+    assert np.isinf(z[1]) and np.isinf(z[2])
