@@ -213,6 +213,18 @@ def draw_subject(rng: np.random.Generator, end: float, motion: SawingMotionSpec)
 FRAMING_MARGIN_PX = 15.0
 
 
+def frames_both_arms(intr: Intrinsics, eye: np.ndarray, target: np.ndarray, truth) -> bool:
+    """Whether a camera at ``eye`` looking at ``target`` keeps every keypoint of both
+    subjects of ``truth`` (:class:`KeypointTracks`) :data:`FRAMING_MARGIN_PX` inside the image
+    in every frame."""
+    joints = np.concatenate(
+        [np.concatenate([tr.shoulder, tr.elbow, tr.wrist]) for tr in truth.subjects.values()]
+    )
+    uv = intr.project(CameraPose.looking_at(eye, target).to_camera(joints))
+    size = np.array([intr.width, intr.height])
+    return bool(((uv >= FRAMING_MARGIN_PX) & (uv <= size - FRAMING_MARGIN_PX)).all())
+
+
 def _draw_framing_camera(
     rng: np.random.Generator,
     target: np.ndarray,
@@ -224,18 +236,11 @@ def _draw_framing_camera(
     about the vertical — redrawn until every keypoint of both subjects stays
     :data:`FRAMING_MARGIN_PX` inside the image in every frame, as a recordist frames the two
     people (a close camera sees both only when turned so that the saw is foreshortened)."""
-    joints = np.concatenate(
-        [np.concatenate([tr.shoulder, tr.elbow, tr.wrist]) for tr in truth.subjects.values()]
-    )
     for _ in range(tries):
         distance, height = rng.uniform(1.5, 3.0), rng.uniform(0.8, 1.6)
         yaw = np.deg2rad(rng.uniform(-30.0, 30.0))
         eye = target + np.array([distance * np.cos(yaw), distance * np.sin(yaw), height - 1.1])
-        uv = intr.project(CameraPose.looking_at(eye, target).to_camera(joints))
-        inside = (uv >= FRAMING_MARGIN_PX) & (
-            uv <= np.array([intr.width, intr.height]) - FRAMING_MARGIN_PX
-        )
-        if inside.all():
+        if frames_both_arms(intr, eye, target, truth):
             return eye
     raise ValueError(f"no camera in {tries} draws sees both subjects' arms")
 

@@ -41,6 +41,13 @@ class ArmFit:
     cost: float
     iterations: int
 
+    @property
+    def radii(self) -> np.ndarray:
+        """(r_u, r_f, ρ_s) [m]: the fitted arm's shapes' radii (the shoulder's sphere's the
+        shoulder depth), as :func:`~perception.arm_model.torso.arm_depth` takes them."""
+        names = ("upper_arm_radius", "forearm_radius", "shoulder_depth")
+        return np.array([self.constants[n][0] for n in names])
+
 
 class ArmRecording:
     """One subject's arm over a recording, frame by frame, for :meth:`fit`: the detected 2D
@@ -109,11 +116,8 @@ class ArmRecording:
             frame.append(np.full(len(s.depth) + len(around_depth), k))
         ray, depth, frame = np.concatenate(rays), np.concatenate(depth), np.concatenate(frame)
         sigma = self.settings.depth_sigma(depth)
-        c = fit.constants
-        radii = np.array(
-            [c[n][0] for n in ("upper_arm_radius", "forearm_radius", "shoulder_depth")]
-        )
-        return fit_torso(ray, frame, depth, sigma, fit.joints[chosen], radii, c["upper_arm"][0], up)
+        upper_arm = fit.constants["upper_arm"][0]
+        return fit_torso(ray, frame, depth, sigma, fit.joints[chosen], fit.radii, upper_arm, up)
 
     def fit(
         self,
@@ -208,9 +212,7 @@ def occluder_depth(
     if torso is not None:
         z = np.minimum(z, torso_depth(torso, ray, frame, start.joints[:, 0]))
     for fit, body in others:
-        radii = [fit.constants[n][0] for n in ("upper_arm_radius", "forearm_radius")]
-        radii.append(fit.constants["shoulder_depth"][0])
-        z = np.minimum(z, arm_depth(fit.joints, radii, ray, frame))
+        z = np.minimum(z, arm_depth(fit.joints, fit.radii, ray, frame))
         z = np.minimum(z, torso_depth(body, ray, frame, fit.joints[:, 0]))
     return z
 

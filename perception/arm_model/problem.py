@@ -100,6 +100,8 @@ class ArmProblem:
         #: column, times the entry (û_t's component at S_t's coordinates, else 0)
         self.chain = np.zeros(9 * self.T + len(CONSTANTS))
         self.chain[_columns(np.arange(self.T), 0).ravel()] = self.shoulder_ray.ravel()
+        #: ρ_s's column in the parameter vector
+        self.rho_column = 9 * self.T + CONSTANTS.index("shoulder_depth")
 
     def pack(self, J: np.ndarray, c: np.ndarray) -> np.ndarray:
         """The parameter vector of joints ``J`` (T, 3, 3) and constants ``c`` (class docstring)."""
@@ -176,11 +178,10 @@ class ArmProblem:
         """The residuals' Jacobian with respect to the parameters, one sparse matrix:
         :meth:`jacobian_rows` chained — a shoulder coordinate's entry enters ρ_s's column
         too, times :attr:`chain` (∂S_t/∂ρ_s = û_t)."""
-        rho = 9 * self.T + CONSTANTS.index("shoulder_depth")
         rows, cols, vals = [], [], []
         for r, cc, v in self.jacobian_rows(x):
             rows += [np.repeat(r, cc.shape[1]), r]
-            cols += [cc.ravel(), np.full(len(r), rho)]
+            cols += [cc.ravel(), np.full(len(r), self.rho_column)]
             vals += [np.ravel(v), (v * self.chain[cc]).sum(1)]
         rows, cols, vals = (np.concatenate(part) for part in (rows, cols, vals))
         shape = (int(rows.max()) + 1, 9 * self.T + len(CONSTANTS))

@@ -9,7 +9,6 @@ import numpy as np
 from numba import njit
 
 from perception.arm_model.problem import ArmProblem
-from perception.arm_model.settings import CONSTANTS
 
 #: Half-bandwidth of the joints' block of the normal equations: a second difference couples a
 #: frame's 9 coordinates with those two frames away.
@@ -157,14 +156,13 @@ def normal_equations(
         np.zeros((BANDWIDTH + 1, m)), np.zeros((m, k)), np.zeros((k, k)), np.zeros(m + k)
     )
     skip = held.astype(np.bool_)
-    rho = m + CONSTANTS.index("shoulder_depth")
     for rows, cols, vals in problem.jacobian_rows(x):
         _accumulate(
             np.ascontiguousarray(rows),
             np.ascontiguousarray(cols),
             np.ascontiguousarray(vals, dtype=float),
             problem.chain,
-            rho,
+            problem.rho_column,
             w,
             r,
             skip,

@@ -201,20 +201,16 @@ def covering_spec(seed: int):
     :func:`covered_fractions`) with both subjects' arms in the image: the near person seen
     from behind, their arm behind their own back; the far one partly behind the near one.
     None when no turn of 40–90° does."""
-    from perception.camera import CameraPose
     from perception.synthetic_motion import synthesize_sawing
-    from perception.synthetic_recording import FRAMING_MARGIN_PX, covered_fractions, turned_camera
+    from perception.synthetic_recording import covered_fractions, frames_both_arms, turned_camera
 
     spec = draw_render_spec(seed, duration=6.0)
-    truth = synthesize_sawing(spec.motion).subjects.values()
-    joints = np.concatenate([np.concatenate([t.shoulder, t.elbow, t.wrist]) for t in truth])
-    size = np.array([spec.intrinsics.width, spec.intrinsics.height])
+    truth = synthesize_sawing(spec.motion)
     for yaw in np.arange(40.0, 91.0, 2.5):
         for sign in (1.0, -1.0):
             turned = turned_camera(spec, sign * yaw)
             eye, target = np.array(turned.camera_eye), np.array(turned.camera_target)
-            uv = turned.intrinsics.project(CameraPose.looking_at(eye, target).to_camera(joints))
-            if not ((uv >= FRAMING_MARGIN_PX) & (uv <= size - FRAMING_MARGIN_PX)).all():
+            if not frames_both_arms(turned.intrinsics, eye, target, truth):
                 continue
             covered = covered_fractions(turned, every=30)
             if max(covered.values()) >= 0.3:
