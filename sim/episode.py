@@ -74,22 +74,27 @@ FAULT_KINDS = {
 
 
 @njit(cache=True)
-def limit_flags(tau, tau_previous, tau_max, rate_step) -> tuple[bool, bool]:
-    """(|τ| > τ_max on some joint, |τ − τ_prev| > τ̇_max Δt on some joint), to LIMIT_TOLERANCE."""
-    over_limit = over_rate = False
+def check_arm(tau, last, gravity, q, limits, rate_step, hand_position, x):
+    """The framework's own check of what reaches one arm (the safety layer makes the first two
+    false): (|τ| > τ_max on some joint, the rate of the command c = τ − g(q) beyond τ̇_max Δt
+    on some joint — :mod:`sim.safety` —, to LIMIT_TOLERANCE; some joint past its position
+    limit by more than JOINT_TOLERANCE; the hand's tracking error |p_ref − x| [m]).
+
+    ``last`` (2, 7): τ and g(q) of the last tick [N·m], replaced by this tick's; ``limits``
+    (3, 7): τ_max, q_min, q_max.
+    """
+    over_limit = over_rate = outside = False
     for i in range(tau.shape[0]):
-        over_limit |= abs(tau[i]) > tau_max[i] + LIMIT_TOLERANCE
-        over_rate |= abs(tau[i] - tau_previous[i]) > rate_step + LIMIT_TOLERANCE
-    return over_limit, over_rate
-
-
-@njit(cache=True)
-def outside_limits(q, q_min, q_max, tolerance) -> bool:
-    """Some q_i < q_min,i − tolerance or q_i > q_max,i + tolerance [rad]."""
-    for i in range(q.shape[0]):
-        if q[i] < q_min[i] - tolerance or q[i] > q_max[i] + tolerance:
-            return True
-    return False
+        reference = last[0, i] + (gravity[i] - last[1, i])
+        over_limit |= abs(tau[i]) > limits[0, i] + LIMIT_TOLERANCE
+        over_rate |= abs(tau[i] - reference) > rate_step + LIMIT_TOLERANCE
+        outside |= q[i] < limits[1, i] - JOINT_TOLERANCE or q[i] > limits[2, i] + JOINT_TOLERANCE
+        last[0, i] = tau[i]
+        last[1, i] = gravity[i]
+    squared = 0.0
+    for i in range(3):
+        squared += (hand_position[i] - x[i]) ** 2
+    return over_limit, over_rate, outside, math.sqrt(squared)
 
 
 #: Ticks run before the progress bar starts: the first ticks compile the 1 kHz kernels on a
@@ -117,15 +122,16 @@ class _Arm:
     from tick to tick (every attribute declared here; ``__slots__`` refuses others)."""
 
     __slots__ = (
+        "checked",
         "columns",
         "controller",
         "controller_name",
         "diagnostics",
         "goal_offset",
-        "gravity",
         "handle",
         "handle_offset",
         "infeasible_run",
+        "limits",
         "model",
         "name",
         "offset",
@@ -156,7 +162,10 @@ class _Arm:
     start_offset: np.ndarray | None
     offset: np.ndarray | None  # goal + start offsets, what the reference gets [m]
     tau: np.ndarray  # the torque applied on the last tick [N·m]
-    gravity: np.ndarray  # g(q) [N·m] on that tick (a Franka's command is τ − g)
+    #: What the framework's own check (:func:`check_arm`) keeps: τ and g(q) of the last tick
+    #: [N·m] (2, 7) (a Franka's command is τ − g)
+    checked: np.ndarray
+    limits: np.ndarray  # τ_max, q_min, q_max (3, 7), as check_arm reads them
     diagnostics: ControllerDiagnostics  # the controller's last report
     stiffness_commanded: np.ndarray  # K passed to the controller [N/m]; 0 before the first
     infeasible_run: int  # consecutive ticks the controller reported its QP infeasible
@@ -195,7 +204,8 @@ class _Arm:
         self.goal_offset = self.offset = goal if goal.any() else None
         self.start_offset = None
         self.tau = np.zeros(7)
-        self.gravity = np.zeros(7)
+        self.checked = np.zeros((2, 7))
+        self.limits = np.array([self.model.tau_max, self.model.q_min, self.model.q_max])
         self.diagnostics = _NO_DIAGNOSTICS
         self.stiffness_commanded = np.zeros((3, 3))
         self.infeasible_run = 0
@@ -246,7 +256,9 @@ class Episode:
         self.log = EpisodeLog(self.n_ticks // self.log_every + 1, ROBOT_NAMES)
         self.arms = [_Arm(n, loaded, self.scene, self.dt, self.log.robot(n)) for n in ROBOT_NAMES]
         self.each_hand = cfg.task.stroke_start == "each_hand"
-        self.noisy_sensing = bool(cfg.disturbances.joint_position_noise)
+        noise = cfg.disturbances
+        self.noisy_sensing = bool(noise.joint_position_noise)  # x measured at a noisy q
+        self.sensor_noise = self.noisy_sensing or bool(noise.joint_velocity_noise)
         self.impulses = [
             (i.time, i.time + i.duration, np.array(i.force)) for i in cfg.disturbances.impulses
         ]
@@ -313,8 +325,8 @@ class Episode:
         """At tick 0, from its reading of the world: the safety layers, the FSM, the plugins."""
         for arm in self.arms:
             arm.safety.reset(world.arms[arm.name].q)
-            arm.tau = arm.safety.tau_previous.copy()
-            arm.gravity = arm.safety.gravity_previous
+            arm.tau = arm.safety.tau_previous
+            arm.checked[:] = arm.tau, arm.safety.gravity_previous
         self.fsm.start(0.0, world.saw_position, world.saw_rotation)
         for arm in self.arms:
             if arm.setup_fault is not None:
@@ -350,23 +362,35 @@ class Episode:
         torques = {}
         for arm in self.arms:
             sensed = world.arms[arm.name]
-            q_true, dq_true = sensed.q, sensed.dq
-            self._count_joint_limits(arm, q_true)
-            q, dq = self._sensed(q_true, dq_true)
+            q_true = q = sensed.q
+            dq = sensed.dq
+            if self.sensor_noise:
+                q, dq = self._sensed(q, dq)
             x = arm.model.end_effector_placement(q).translation
             if self.each_hand and arm.start_offset is None and reference.phase is Phase.SAW:
                 self._start_from_hand(arm, reference, x)
             hand = reference.hand(*arm.handle, arm.offset)
             held += x - arm.handle_offset
             tau, dropped = self._control(arm, t, q, dq, x, hand)
-            self._count_limits(arm, tau)
             torques[arm.name] = arm.tau = tau
             if self.noisy_sensing:  # the error the framework judges is the true one
                 x = arm.model.end_effector_placement(q_true).translation
-            error = hand.position - x  # measured now, also on a dropped tick
-            worst_error = max(worst_error, math.sqrt(error @ error))
+            over_limit, over_rate, outside, error = check_arm(  # also on a dropped tick
+                tau,
+                arm.checked,
+                arm.safety.last_gravity,
+                q_true,
+                arm.limits,
+                self.rate_step,
+                hand.position,
+                x,
+            )
+            self.limit_violations += over_limit
+            self.rate_violations += over_rate
+            self.joint_limit_violations += outside
+            worst_error = max(worst_error, error)
             if row is not None:
-                self._log_arm(row, arm, sensed, x, hand, error, dropped, world)
+                self._log_arm(row, arm, sensed, x, hand, dropped, world)
         self.held_saw = held / len(self.arms)
         self._check(t, world.saw_position, world.tilt_deg, worst_error)
         if self.fault is not None and self.world.stop_on_fault:
@@ -392,7 +416,8 @@ class Episode:
         arm.offset = arm.start_offset + (0.0 if arm.goal_offset is None else arm.goal_offset)
 
     def _sensed(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(q, q̇) as the controller measures them: the true ones plus the configured noise."""
+        """(q, q̇) as the controller measures them: the true ones plus the configured noise
+        (``sensor_noise``)."""
         dist = self.config.disturbances
         if dist.joint_position_noise:
             q = q + self.rng.normal(scale=dist.joint_position_noise, size=7)
@@ -450,21 +475,6 @@ class Episode:
                 f"robot {arm.name}: energy tank empty ({diag.tank_level:.3g} J)", "controller"
             )
 
-    def _count_joint_limits(self, arm: _Arm, q: np.ndarray) -> None:
-        """Ticks on which a joint is past its position limit (by more than JOINT_TOLERANCE)."""
-        model = arm.model
-        self.joint_limit_violations += outside_limits(q, model.q_min, model.q_max, JOINT_TOLERANCE)
-
-    def _count_limits(self, arm: _Arm, tau: np.ndarray) -> None:
-        """Independent check of what reaches the joints (the safety layer makes both zero):
-        |τ| ≤ τ_max, and the rate of the command c = τ − g(q) (:mod:`sim.safety`)."""
-        gravity = arm.safety.gravity_previous  # g(q) of this tick
-        reference = arm.tau + (gravity - arm.gravity)
-        arm.gravity = gravity
-        over_limit, over_rate = limit_flags(tau, reference, arm.model.tau_max, self.rate_step)
-        self.limit_violations += over_limit
-        self.rate_violations += over_rate
-
     def _check(self, t: float, saw_position: np.ndarray, tilt: float, worst_error: float) -> None:
         safety = self.config.safety
         if not np.isfinite(saw_position).all():
@@ -502,7 +512,6 @@ class Episode:
         sensed: ArmSensing,
         x: np.ndarray,
         hand: CartesianReference,
-        error: np.ndarray,
         dropped: bool,
         world: Sensing,
     ) -> None:
@@ -515,7 +524,7 @@ class Episode:
         columns["feedforward"][row] = hand.wrench[:3]
         columns["position"][row] = x
         columns["desired"][row] = hand.position
-        columns["error"][row] = error
+        columns["error"][row] = hand.position - x
         columns["dropped"][row] = dropped
         columns["tau"][row] = arm.tau
         wrench = sensed.grasp_wrench

@@ -41,8 +41,9 @@ SAFE_STOP_DAMPING = 5.0
 #: Relative asymmetry |K − Kᵀ| / max(1, max|K|) accepted as rounding.
 SYMMETRY_TOLERANCE = 1e-9
 
-# Bits of the code returned by :func:`filter_torque`.
+# Bits of the code returned by :func:`filter_tick`.
 NONFINITE, GUARDED, SATURATED, RATE_LIMITED = 1, 2, 4, 8
+_NO_COMMAND = np.zeros(7)  # filter_tick's τ when the arm is held (not read)
 
 
 @dataclass
@@ -83,27 +84,38 @@ def limit_torque(tau, tau_previous, tau_max, rate_step):
 
 
 @njit(cache=True)
-def filter_torque(tau, tau_previous, q, dq, tau_max, rate_step, q_min, q_max, dq_max, margin):
-    """Steps 1–4 of the module docstring, gravity aside: (τ out, code, guard mask).
+def filter_tick(tau, q, dq, gravity, previous, limits, rate_step, margin, safe_stop):
+    """Steps 1–4 of the module docstring for one tick: (τ to apply [N·m] (7,), code).
 
-    Guarded joints are flagged in the mask (the caller replaces their command by the braking
-    torque and limits again; only then is g(q) computed). A non-finite τ sets
-    ``code & NONFINITE`` (the caller switches to the safe-stop torque).
+    ``previous`` (2, 7): the last applied torque and g(q) of the last tick [N·m], replaced by
+    this tick's; ``limits`` (4, 7): τ_max, q_min, q_max, q̇_max. The rate's reference is
+    τ_prev + (g(q) − g(q_prev)). With ``safe_stop`` (or a non-finite τ, code ``NONFINITE``)
+    the command is the safe-stop torque g(q) − d q̇; a guarded joint (``GUARDED``) gets its
+    braking torque g_i(q) − d q̇_i. Then saturation and rate limiting (:func:`limit_torque`).
     """
     n = tau.shape[0]
-    guard = np.zeros(n, dtype=np.bool_)
+    tau_max, q_min, q_max, dq_max = limits[0], limits[1], limits[2], limits[3]
+    reference = previous[0] + (gravity - previous[1])
+    command = tau.copy()
     code = 0
-    for i in range(n):
-        if not np.isfinite(tau[i]):
-            return tau_previous.copy(), NONFINITE, guard
-    for i in range(n):
-        toward_high = q[i] > q_max[i] - margin and dq[i] > 0.0
-        toward_low = q[i] < q_min[i] + margin and dq[i] < 0.0
-        if toward_high or toward_low or abs(dq[i]) > dq_max[i]:
-            guard[i] = True
-            code |= GUARDED
-    out, limited = limit_torque(tau, tau_previous, tau_max, rate_step)
-    return out, code | limited, guard
+    if not safe_stop:
+        for i in range(n):
+            if not np.isfinite(tau[i]):
+                code = NONFINITE
+    if safe_stop or code:
+        for i in range(n):
+            command[i] = gravity[i] - SAFE_STOP_DAMPING * dq[i]
+    else:
+        for i in range(n):
+            toward_high = q[i] > q_max[i] - margin and dq[i] > 0.0
+            toward_low = q[i] < q_min[i] + margin and dq[i] < 0.0
+            if toward_high or toward_low or abs(dq[i]) > dq_max[i]:
+                command[i] = gravity[i] - SAFE_STOP_DAMPING * dq[i]
+                code |= GUARDED
+    applied, limited = limit_torque(command, reference, tau_max, rate_step)
+    previous[0] = applied
+    previous[1] = gravity
+    return applied, code | limited
 
 
 @njit(cache=True)
@@ -154,67 +166,71 @@ class SafetyLayer:
         self.max_stiffness = max_stiffness
         self.counts = SafetyCounts()
         self.safe_stop = False
-        self.tau_previous = np.zeros(7)
-        self.gravity_previous = np.zeros(7)  # g(q) of the last tick [N·m]
+        self._previous = np.zeros((2, 7))  # the last applied τ, g(q) of the last tick [N·m]
+        self._limits = np.array([robot.tau_max, robot.q_min, robot.q_max, robot.dq_max])
         self._data = robot.model.createData()
+
+    @property
+    def tau_previous(self) -> np.ndarray:
+        """The torque applied on the last tick [N·m] (7,)."""
+        return self._previous[0].copy()
+
+    @property
+    def gravity_previous(self) -> np.ndarray:
+        """g(q) of the last tick [N·m] (7,)."""
+        return self._previous[1].copy()
+
+    @property
+    def last_gravity(self) -> np.ndarray:
+        """g(q) of the last tick [N·m] (7,), a view valid until the next :meth:`filter`."""
+        return self._previous[1]
 
     def reset(self, q: np.ndarray) -> None:
         """Start from the gravity torque at ``q`` (what the arm holds before the first tick)."""
-        self.gravity_previous = self.gravity(q)
-        self.tau_previous = np.clip(self.gravity_previous, -self.robot.tau_max, self.robot.tau_max)
+        gravity = self.gravity(q)
+        self._previous[:] = np.clip(gravity, -self.robot.tau_max, self.robot.tau_max), gravity
         self.safe_stop = False
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g(q) [N·m] (7,) from the arm's own Pinocchio model."""
         return pin.computeGeneralizedGravity(self.robot.model, self._data, q).copy()
 
-    @staticmethod
-    def safe_stop_torque(gravity: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """g(q) − d q̇ [N·m], before saturation and rate limiting."""
-        return gravity - SAFE_STOP_DAMPING * dq
-
     def filter(
         self, tau: np.ndarray | None, q: np.ndarray, dq: np.ndarray
     ) -> tuple[np.ndarray, bool]:
         """The torque to apply for command ``tau`` (7,) (``None``: no command, hold safely);
         returns (τ [N·m] (7,), True when ``tau`` was non-finite — a fault)."""
-        robot, counts = self.robot, self.counts
-        nonfinite = False
-        gravity = self.gravity(q)
-        reference = self.tau_previous + (gravity - self.gravity_previous)  # c_prev + g(q)
-        if tau is None or self.safe_stop:
+        # data.g, not a copy: filter_tick copies it into _previous
+        gravity = pin.computeGeneralizedGravity(self.robot.model, self._data, q)
+        hold = tau is None or self.safe_stop
+        applied, code = filter_tick(
+            _NO_COMMAND if hold else tau,
+            q,
+            dq,
+            gravity,
+            self._previous,
+            self._limits,
+            self.rate_step,
+            self.guard_margin,
+            hold,
+        )
+        if hold or code:
+            self._count(code, hold)
+        return applied, bool(code & NONFINITE)
+
+    def _count(self, code: int, hold: bool) -> None:
+        counts = self.counts
+        if hold:
             counts.safe_stop_ticks += 1
-            applied, code = self._limit(self.safe_stop_torque(gravity, dq), reference)
-        else:
-            applied, code, guard = filter_torque(
-                tau,
-                reference,
-                q,
-                dq,
-                robot.tau_max,
-                self.rate_step,
-                robot.q_min,
-                robot.q_max,
-                robot.dq_max,
-                self.guard_margin,
-            )
-            if code & NONFINITE:
-                counts.nonfinite_ticks += 1
-                nonfinite = self.safe_stop = True
-                applied, code = self._limit(self.safe_stop_torque(gravity, dq), reference)
-            elif code & GUARDED:
-                counts.guard_ticks += 1
-                braking = np.where(guard, self.safe_stop_torque(gravity, dq), tau)
-                applied, code = self._limit(braking, reference)
+        if code & NONFINITE:
+            counts.nonfinite_ticks += 1
+            self.safe_stop = True
+        if code & GUARDED:
+            counts.guard_ticks += 1
         if code & SATURATED:
             counts.saturated_ticks += 1
         if code & RATE_LIMITED:
             counts.rate_limited_ticks += 1
-        self.tau_previous, self.gravity_previous = applied, gravity
-        return applied, nonfinite
-
-    def _limit(self, command: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, int]:
-        return limit_torque(command, reference, self.robot.tau_max, self.rate_step)
 
     def stiffness(self, K: np.ndarray) -> tuple[np.ndarray, bool]:
         """(K projected into the admissible set, True when K was non-finite — a fault)."""
