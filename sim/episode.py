@@ -74,14 +74,16 @@ FAULT_KINDS = {
 
 
 @njit(cache=True)
-def check_arm(tau, last, gravity, q, limits, rate_step, hand_position, x):
+def check_arm(tau, last, gravity, q, limits, rate_step, hand, x, x_measured, offset, held):
     """The framework's own check of what reaches one arm (the safety layer makes the first two
     false): (|τ| > τ_max on some joint, the rate of the command c = τ − g(q) beyond τ̇_max Δt
     on some joint — :mod:`sim.safety` —, to LIMIT_TOLERANCE; some joint past its position
-    limit by more than JOINT_TOLERANCE; the hand's tracking error |p_ref − x| [m]).
+    limit by more than JOINT_TOLERANCE; the tracking error |p_ref − x| [m] of the ``hand``'s
+    reference p_ref, x the true TCP).
 
     ``last`` (2, 7): τ and g(q) of the last tick [N·m], replaced by this tick's; ``limits``
-    (3, 7): τ_max, q_min, q_max.
+    (3, 7): τ_max, q_min, q_max. Adds to ``held`` where this arm measures the saw, the TCP
+    it measured (``x_measured``) − its handle's ``offset`` [m].
     """
     over_limit = over_rate = outside = False
     for i in range(tau.shape[0]):
@@ -93,7 +95,8 @@ def check_arm(tau, last, gravity, q, limits, rate_step, hand_position, x):
         last[1, i] = gravity[i]
     squared = 0.0
     for i in range(3):
-        squared += (hand_position[i] - x[i]) ** 2
+        squared += (hand[i] - x[i]) ** 2
+        held[i] += x_measured[i] - offset[i]
     return over_limit, over_rate, outside, math.sqrt(squared)
 
 
@@ -259,6 +262,8 @@ class Episode:
         noise = cfg.disturbances
         self.noisy_sensing = bool(noise.joint_position_noise)  # x measured at a noisy q
         self.sensor_noise = self.noisy_sensing or bool(noise.joint_velocity_noise)
+        self.p_drop = noise.dropped_tick_probability
+        self.check_tank = cfg.safety.stop_on_empty_tank
         self.impulses = [
             (i.time, i.time + i.duration, np.array(i.force)) for i in cfg.disturbances.impulses
         ]
@@ -358,7 +363,7 @@ class Episode:
         if reference.phase is Phase.SAW:
             self.strokes_done = max(self.strokes_done, reference.stroke)
         worst_error = 0.0
-        held = np.zeros(3)
+        held = np.zeros(3)  # check_arm adds each hand's x − handle offset
         torques = {}
         for arm in self.arms:
             sensed = world.arms[arm.name]
@@ -370,11 +375,11 @@ class Episode:
             if self.each_hand and arm.start_offset is None and reference.phase is Phase.SAW:
                 self._start_from_hand(arm, reference, x)
             hand = reference.hand(*arm.handle, arm.offset)
-            held += x - arm.handle_offset
             tau, dropped = self._control(arm, t, q, dq, x, hand)
             torques[arm.name] = arm.tau = tau
+            x_true = x
             if self.noisy_sensing:  # the error the framework judges is the true one
-                x = arm.model.end_effector_placement(q_true).translation
+                x_true = arm.model.end_effector_placement(q_true).translation
             over_limit, over_rate, outside, error = check_arm(  # also on a dropped tick
                 tau,
                 arm.checked,
@@ -383,14 +388,17 @@ class Episode:
                 arm.limits,
                 self.rate_step,
                 hand.position,
+                x_true,
                 x,
+                arm.handle_offset,
+                held,
             )
             self.limit_violations += over_limit
             self.rate_violations += over_rate
             self.joint_limit_violations += outside
             worst_error = max(worst_error, error)
             if row is not None:
-                self._log_arm(row, arm, sensed, x, hand, dropped, world)
+                self._log_arm(row, arm, sensed, x_true, hand, dropped, world)
         self.held_saw = held / len(self.arms)
         self._check(t, world.saw_position, world.tilt_deg, worst_error)
         if self.fault is not None and self.world.stop_on_fault:
@@ -427,7 +435,7 @@ class Episode:
 
     def _control(self, arm: _Arm, t, q, dq, x, hand: CartesianReference):
         """Stiffness → controller → safety layer: (τ to apply, True when the tick was dropped)."""
-        p_drop = self.config.disturbances.dropped_tick_probability
+        p_drop = self.p_drop
         if p_drop and self.rng.random() < p_drop:
             return arm.tau, True  # the command did not arrive: the arm keeps the last one
         if arm.safety.safe_stop:
@@ -456,7 +464,9 @@ class Episode:
                 f"{arm.controller_name!r} returned a non-finite torque",
             )
         elif command is not None:
-            self._controller_checks(arm)
+            diag = arm.diagnostics
+            if diag.qp_infeasible or arm.infeasible_run or (self.check_tank and diag.tank_empty):
+                self._controller_checks(arm)
         return tau, False
 
     def _controller_checks(self, arm: _Arm) -> None:
@@ -477,7 +487,7 @@ class Episode:
 
     def _check(self, t: float, saw_position: np.ndarray, tilt: float, worst_error: float) -> None:
         safety = self.config.safety
-        if not np.isfinite(saw_position).all():
+        if not math.isfinite(saw_position @ saw_position):  # NaN and inf propagate
             self._set_fault("simulation diverged (non-finite saw pose)", "instability")
         elif tilt > safety.max_tilt_deg:
             self._set_fault(f"saw tilt {tilt:.1f} deg > {safety.max_tilt_deg} deg", "instability")

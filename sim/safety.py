@@ -43,6 +43,7 @@ SYMMETRY_TOLERANCE = 1e-9
 
 # Bits of the code returned by :func:`filter_tick`.
 NONFINITE, GUARDED, SATURATED, RATE_LIMITED = 1, 2, 4, 8
+_FLOAT64 = np.dtype(np.float64)
 _NO_COMMAND = np.zeros(7)  # filter_tick's τ when the arm is held (not read)
 
 
@@ -234,9 +235,10 @@ class SafetyLayer:
 
     def stiffness(self, K: np.ndarray) -> tuple[np.ndarray, bool]:
         """(K projected into the admissible set, True when K was non-finite — a fault)."""
-        K = np.asarray(K, dtype=float)
-        if K.shape != (3, 3):
-            return np.zeros((3, 3)), True
+        if type(K) is not np.ndarray or K.dtype != _FLOAT64 or K.shape != (3, 3):
+            K = np.asarray(K, dtype=float)
+            if K.shape != (3, 3):
+                return np.zeros((3, 3)), True
         projected, code = project_stiffness_kernel(K, self.max_stiffness)
         if code == 1:
             self.counts.stiffness_projected_ticks += 1

@@ -200,8 +200,8 @@ class SawingWorld:
 
     def joint_state(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(q [rad], q̇ [rad/s]) of the arm's 7 joints."""
-        states = self._pb.getJointStates(self.robots[name], ARM_JOINTS)
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        q, dq, _, _ = zip(*self._pb.getJointStates(self.robots[name], ARM_JOINTS), strict=False)
+        return np.array(q), np.array(dq)
 
     def saw_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(position [m], rotation) of the saw frame in W."""
@@ -227,7 +227,10 @@ class SawingWorld:
 
     def floor_normal_force(self) -> float:
         """Normal force [N] of the kerf floor on the blade (the sum over contact points)."""
-        return sum(c[9] for c in self._pb.getContactPoints(self.saw, self.floor))
+        normal = 0.0
+        for contact in self._pb.getContactPoints(self.saw, self.floor):
+            normal += contact[9]
+        return normal
 
     def floor_contact(self) -> tuple[float, np.ndarray]:
         """(normal force [N] of the kerf floor on the blade, friction force on the blade [N] (3,))."""
@@ -259,7 +262,8 @@ class SawingWorld:
         for force in saw_forces:
             self.push_saw(force)
         self.step()
-        self.advance_cut(self._normal_force, self.saw_velocity()[0][1])
+        (_, sliding_speed, _), _ = self._pb.getBaseVelocity(self.saw)
+        self.advance_cut(self._normal_force, sliding_speed)
 
     def apply_torques(self, name: str, tau: np.ndarray) -> None:
         self._pb.setJointMotorControlArray(
