@@ -150,9 +150,9 @@ class _ImpedanceBase(Controller):
             limits=float(self._limits),
             fallback_damping=float(self._fallback_damping),
         ).record()
-        self._joints = np.zeros((5, 7))
-        self._joints[1:] = robot.tau_max, robot.q_min, robot.q_max, robot.dq_max
         self._buffers = buffers = TickBuffers()
+        self._joints = buffers.joints
+        self._joints[1:] = robot.tau_max, robot.q_min, robot.q_max, robot.dq_max
         self._law = ImpedanceOutput(
             *(
                 buffers.view(name)
@@ -169,7 +169,7 @@ class _ImpedanceBase(Controller):
         self._qp_views = tuple(
             buffers.view(n) for n in ("H", "g", "C", "l", "u", "lb", "ub", "tau")
         )
-        self._rate = np.zeros((2, 7))  # τ_prev, g(q_prev) [N·m] (impedance_tick's ``rate``)
+        self._rate = buffers.rate  # τ_prev, g(q_prev) [N·m] (impedance_tick's ``rate``)
         self.tank: EnergyTank | None = None
         self._reactive_force = buffers.view("reactive_force")
         self._command = buffers.view("command")
@@ -265,12 +265,7 @@ class _ImpedanceBase(Controller):
             wrench,
             stiffness,
             self._settings,
-            self._joints,
-            tank,
-            buffers.damping,
-            buffers.stiffness_previous,
-            buffers.clock,
-            self._rate,
+            buffers.state,
             buffers.out,
         )
         if self.tank is not None:
@@ -278,8 +273,11 @@ class _ImpedanceBase(Controller):
         return status, dq
 
     def _finish(self, tau: np.ndarray, status: int, solution: QPSolution | None) -> np.ndarray:
+        """Keep what the tick did; with ProxQP's ``solution`` its torque becomes τ_prev (the
+        kernel stores the commands it decides itself)."""
         self._tau, self._status, self._solution = tau, status, solution
-        self._rate[0] = tau
+        if solution is not None:
+            self._rate[0] = tau
         return tau
 
     def damping_ratio(self) -> float:

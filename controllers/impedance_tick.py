@@ -21,14 +21,22 @@ call per arm.
 Arguments built once per controller:
 
 * ``settings``: :meth:`TickSettings.record` (the gains and limits, by name, SI units).
-* ``joints`` (5, 7): q_ns (posture target) [rad], τ_max [N·m], q_min, q_max [rad], q̇_max [rad/s].
-* ``tank`` (5,): enabled (0/1), level, floor, ceiling [J], dissipation fraction σ [-].
-* ``damping`` (3, 3, 3): D_t, D_r and the K they were designed for; ``damping_age`` [s] its age.
-  Both are updated in place when the design is refreshed.
-* ``rate`` (2, 7): the last torque τ_prev and the gravity g(q_prev) it was applied at [N·m].
-  The torque-rate limit is on the robot's command τ − g(q) (libfranka's convention), so the
-  rate box is centred on τ_prev + g(q) − g(q_prev); the kernel then stores this tick's g(q)
-  in ``rate[1]``, and the caller the torque it applies in ``rate[0]``.
+* ``state``: the controller's state from tick to tick, one array (:data:`STATE_LAYOUT`;
+  :class:`TickBuffers` holds named views into it), updated in place:
+
+  - ``joints`` (5, 7): q_ns (posture target) [rad], τ_max [N·m], q_min, q_max [rad], q̇_max [rad/s];
+  - ``tank`` (5,): enabled (0/1), level, floor, ceiling [J], dissipation fraction σ [-];
+  - ``damping`` (3, 3, 3): D_t, D_r and the K they were designed for, refreshed by the kernel;
+  - ``stiffness_previous`` (3, 3): K applied on the previous tick [N/m];
+  - ``clock`` (2,): the damping design's age [s], 1 once a previous K exists;
+  - ``rate`` (2, 7): the last torque τ_prev and the gravity g(q_prev) it was applied at [N·m].
+    The torque-rate limit is on the robot's command τ − g(q) (libfranka's convention), so the
+    rate box is centred on τ_prev + g(q) − g(q_prev); the kernel then stores this tick's g(q)
+    in ``rate[1]`` and, when it decides the command, the command in ``rate[0]`` (with
+    :data:`CALLER_SOLVES` and τ* outside the limits the caller stores the torque it applies).
+* ``out``: this tick's results (:data:`OUTPUT_LAYOUT`), overwritten every tick.
+
+One state array instead of six keeps the call's arguments (≈ 50 ns each to dispatch) to 16.
 """
 
 from __future__ import annotations
@@ -68,9 +76,30 @@ _FIELDS = (
     ("command", (7,)),  # the torque to apply [N·m] (see :data:`SATURATE`, :data:`SOLVE`, …)
     ("qp_iterations", (1,)),  # dual active-set steps of the in-kernel solve (0: none)
 )
-_OFFSETS = np.cumsum([0] + [int(np.prod(shape)) for _, shape in _FIELDS])
-OUTPUT_LAYOUT = {name: (int(o), shape) for (name, shape), o in zip(_FIELDS, _OFFSETS, strict=False)}
-OUTPUT_SIZE = int(_OFFSETS[-1])
+
+
+def _layout(fields) -> tuple[dict[str, tuple[int, tuple[int, ...]]], int]:
+    """name → (offset, shape) of ``fields`` laid out one after the other; the total size."""
+    offsets = np.cumsum([0] + [int(np.prod(shape)) for _, shape in fields])
+    layout = {name: (int(o), shape) for (name, shape), o in zip(fields, offsets, strict=False)}
+    return layout, int(offsets[-1])
+
+
+OUTPUT_LAYOUT, OUTPUT_SIZE = _layout(_FIELDS)
+#: Layout of the state array ``state`` (float64), as ``OUTPUT_LAYOUT`` (module docstring).
+STATE_LAYOUT, STATE_SIZE = _layout(
+    (
+        ("joints", (5, 7)),
+        ("tank", (5,)),
+        ("damping", (3, 3, 3)),
+        ("stiffness_previous", (3, 3)),
+        ("clock", (2,)),
+        ("rate", (2, 7)),
+    )
+)
+_JOINTS, _TANK, _DAMPING, _STIFFNESS_PREVIOUS, _CLOCK, _RATE = (
+    offset for offset, _ in STATE_LAYOUT.values()
+)
 # offsets as plain module constants: Numba freezes them into the kernel
 (
     _TAU,
@@ -105,19 +134,23 @@ UNCONSTRAINED, SOLVED, FALLBACK, LIMITED = 0, 1, 2, 3
 
 
 class TickBuffers:
-    """The state and output arrays of one controller's :func:`impedance_tick`, preallocated.
-
-    The kernel updates ``damping``, ``stiffness_previous``, ``clock`` and ``tank`` in place
-    and overwrites ``out`` every tick; the named views (e.g. ``buffers.view("tau")``) are
-    valid until the next tick.
-    """
+    """The state and output arrays of one controller's :func:`impedance_tick`, preallocated,
+    with named views into the state (``joints``, ``tank``, ``damping``, ``stiffness_previous``,
+    ``clock``, ``rate``: module docstring) and the output (``buffers.view("tau")``, valid until
+    the next tick)."""
 
     def __init__(self) -> None:
         self.out = np.zeros(OUTPUT_SIZE)
-        self.damping = np.zeros((3, 3, 3))  # D_t, D_r, the K they were designed for
-        self.stiffness_previous = np.zeros((3, 3))  # K applied on the previous tick [N/m]
-        self.clock = np.zeros(2)  # damping design age [s], 1 once a previous K exists
-        self.tank = np.zeros(5)  # enabled, level, floor, ceiling [J], σ
+        self.state = np.zeros(STATE_SIZE)
+        views = {
+            name: _view(self.state, offset, shape) for name, (offset, shape) in STATE_LAYOUT.items()
+        }
+        self.joints = views["joints"]
+        self.tank = views["tank"]
+        self.damping = views["damping"]
+        self.stiffness_previous = views["stiffness_previous"]
+        self.clock = views["clock"]
+        self.rate = views["rate"]
         self.reset()
 
     def reset(self) -> None:
@@ -125,7 +158,11 @@ class TickBuffers:
 
     def view(self, name: str) -> np.ndarray:
         offset, shape = OUTPUT_LAYOUT[name]
-        return self.out[offset : offset + int(np.prod(shape))].reshape(shape)
+        return _view(self.out, offset, shape)
+
+
+def _view(buffer: np.ndarray, offset: int, shape: tuple[int, ...]) -> np.ndarray:
+    return buffer[offset : offset + int(np.prod(shape))].reshape(shape)
 
 
 class TickSettings(NamedTuple):
@@ -170,18 +207,19 @@ def impedance_tick(
     wrench_ff,
     stiffness,
     settings,
-    joints,
-    tank,
-    damping,
-    stiffness_previous,
-    clock,
-    rate,
+    state,
     out,
 ) -> int:
     """One tick (module docstring): writes ``out`` (:data:`OUTPUT_LAYOUT`), updates the state
     arrays in place, and returns what it did (:data:`UNCONSTRAINED`, :data:`SOLVED`,
     :data:`FALLBACK` or :data:`LIMITED`)."""
     settings = settings[0]  # the record (TickSettings.record)
+    joints = state[_JOINTS : _JOINTS + 35].reshape((5, 7))
+    tank = state[_TANK : _TANK + 5]
+    damping = state[_DAMPING : _DAMPING + 27].reshape((3, 3, 3))
+    stiffness_previous = state[_STIFFNESS_PREVIOUS : _STIFFNESS_PREVIOUS + 9].reshape((3, 3))
+    clock = state[_CLOCK : _CLOCK + 2]
+    rate = state[_RATE : _RATE + 14].reshape((2, 7))
     zeta, k_r, dt = settings.damping_ratio, settings.rotational_stiffness, settings.dt
     position, rotation = oMf[:3, 3].copy(), oMf[:3, :3].copy()
     _, M_inv, mobility, chol, twist = task_space_terms(M_upper, J, dq)
@@ -265,7 +303,10 @@ def impedance_tick(
     _put_matrix(out, _D_T, damping[0])
     _put_matrix(out, _H, H)
     _put_matrix(out, _C, M_inv)
-    return _command(out, feasible, settings, tau, H, g, M_inv, lower, upper, lb, ub, nle, dq)
+    status = _command(out, feasible, settings, tau, H, g, M_inv, lower, upper, lb, ub, nle, dq)
+    if not (status == LIMITED and int(settings.limits) == CALLER_SOLVES):
+        rate[0] = out[_COMMAND : _COMMAND + 7]
+    return status
 
 
 @njit(cache=True)
