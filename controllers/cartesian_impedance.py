@@ -19,7 +19,7 @@ import numpy as np
 import pydantic
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
-from controllers.arm_dynamics import compute_arm_dynamics, pinocchio_pass
+from controllers.arm_dynamics import PassViews, compute_arm_dynamics, pinocchio_pass
 from controllers.energy_tank import EnergyTank
 from controllers.impedance_law import ImpedanceOutput, float_arrays
 from controllers.impedance_tick import (
@@ -173,10 +173,8 @@ class _ImpedanceBase(Controller):
         self.tank: EnergyTank | None = None
         self._reactive_force = buffers.view("reactive_force")
         self._command = buffers.view("command")
-        # Pinocchio's results as views into robot.data (they share its memory): M (upper
-        # triangle), n(q, q̇), g(q); reading them from data each tick cost 0.35 µs apiece
-        data = robot.data
-        self._M, self._nle, self._gravity = data.M, data.nle, data.g
+        self._views = PassViews.of(robot)  # Pinocchio's results, views into robot.data
+        buffers.frame[:] = self._views.frame
         # the last tick: K as given, the torque returned, what the kernel did (SOLVED, …),
         # ProxQP's solution when it solved (``solver: proxqp``)
         self._stiffness = np.zeros((3, 3))
@@ -244,20 +242,22 @@ class _ImpedanceBase(Controller):
             reference.angular_velocity,
             reference.wrench,
         )
-        J, oMf = pinocchio_pass(self.robot, q, dq)
+        pinocchio_pass(self.robot, q, dq)
+        views = self._views
         tank = buffers.tank
         if self.tank is not None:
             t = self.tank
             tank[:] = 1.0, t.level, t.floor, t.ceiling, t.dissipation_fraction
         self._stiffness = stiffness
         status = impedance_tick(
-            self._M,
-            J,
-            self._nle,
-            self._gravity,
+            views.M_upper,
+            views.J_world,
+            views.nle,
+            views.gravity,
+            views.parent_rotation,
+            views.parent_translation,
             q,
             dq,
-            oMf.homogeneous,
             position,
             rotation,
             velocity,
@@ -338,7 +338,7 @@ class QPImpedanceController(_ImpedanceBase):
         status, dq = self._tick(state, reference, stiffness)
         if status != LIMITED:  # τ* met every limit, or the kernel solved the QP
             return self._finish(self._command.copy(), status, None)
-        solution = self.solver.solve(TorqueQP(*self._qp_views, False), self._nle, dq)
+        solution = self.solver.solve(TorqueQP(*self._qp_views, False), self._views.nle, dq)
         return self._finish(solution.tau, status, solution)
 
     def _qp_solution(self) -> QPSolution | None:

@@ -1,9 +1,10 @@
 r"""One control tick of the Cartesian impedance controllers as a single compiled call.
 
 After Pinocchio's pass (:func:`controllers.arm_dynamics.pinocchio_pass`: M, n(q, q̇), g(q),
-the end-effector Jacobian and placement oMf as a 4×4 homogeneous matrix),
-:func:`impedance_tick` composes the kernels that the Python API exposes one by one —
-task-space terms (:func:`controllers.arm_dynamics.task_space_terms`), orientation error
+the joint Jacobians in W and the end-effector's parent joint placement, read through
+:class:`~controllers.arm_dynamics.PassViews`), :func:`impedance_tick` composes the kernels
+that the Python API exposes one by one — the end-effector's placement and Jacobian
+(:func:`controllers.arm_dynamics.end_effector_terms`), task-space terms (:func:`controllers.arm_dynamics.task_space_terms`), orientation error
 (:func:`controllers.so3.orientation_error`), energy tank (:func:`controllers.energy_tank.tank_admit`),
 damping design (:func:`controllers.impedance_law.damping_kernel`), the law
 (:func:`controllers.impedance_law.impedance_wrench_and_torque`), torque box
@@ -25,6 +26,7 @@ Arguments built once per controller:
   :class:`TickBuffers` holds named views into it), updated in place:
 
   - ``joints`` (5, 7): q_ns (posture target) [rad], τ_max [N·m], q_min, q_max [rad], q̇_max [rad/s];
+  - ``frame`` (4, 3): the end-effector frame in its parent joint (PassViews.frame);
   - ``tank`` (5,): enabled (0/1), level, floor, ceiling [J], dissipation fraction σ [-];
   - ``damping`` (3, 3, 3): D_t, D_r and the K they were designed for, refreshed by the kernel;
   - ``stiffness_previous`` (3, 3): K applied on the previous tick [N/m];
@@ -36,7 +38,7 @@ Arguments built once per controller:
     :data:`CALLER_SOLVES` and τ* outside the limits the caller stores the torque it applies).
 * ``out``: this tick's results (:data:`OUTPUT_LAYOUT`), overwritten every tick.
 
-One state array instead of six keeps the call's arguments (≈ 50 ns each to dispatch) to 16.
+One state array instead of seven keeps the call's arguments (≈ 50 ns each to dispatch) to 17.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from controllers.arm_dynamics import task_space_terms
+from controllers.arm_dynamics import end_effector_terms, task_space_terms
 from controllers.dual_active_set import SOLVED as QP_SOLVED
 from controllers.dual_active_set import solve_qp
 from controllers.energy_tank import tank_admit
@@ -90,6 +92,7 @@ OUTPUT_LAYOUT, OUTPUT_SIZE = _layout(_FIELDS)
 STATE_LAYOUT, STATE_SIZE = _layout(
     (
         ("joints", (5, 7)),
+        ("frame", (4, 3)),
         ("tank", (5,)),
         ("damping", (3, 3, 3)),
         ("stiffness_previous", (3, 3)),
@@ -97,7 +100,7 @@ STATE_LAYOUT, STATE_SIZE = _layout(
         ("rate", (2, 7)),
     )
 )
-_JOINTS, _TANK, _DAMPING, _STIFFNESS_PREVIOUS, _CLOCK, _RATE = (
+_JOINTS, _FRAME, _TANK, _DAMPING, _STIFFNESS_PREVIOUS, _CLOCK, _RATE = (
     offset for offset, _ in STATE_LAYOUT.values()
 )
 # offsets as plain module constants: Numba freezes them into the kernel
@@ -146,6 +149,7 @@ class TickBuffers:
             name: _view(self.state, offset, shape) for name, (offset, shape) in STATE_LAYOUT.items()
         }
         self.joints = views["joints"]
+        self.frame = views["frame"]
         self.tank = views["tank"]
         self.damping = views["damping"]
         self.stiffness_previous = views["stiffness_previous"]
@@ -194,12 +198,13 @@ class TickSettings(NamedTuple):
 @njit(cache=True)
 def impedance_tick(
     M_upper,
-    J,
+    J_world,
     nle,
     gravity,
+    parent_rotation,
+    parent_translation,
     q,
     dq,
-    oMf,
     position_desired,
     rotation_desired,
     velocity_desired,
@@ -215,13 +220,14 @@ def impedance_tick(
     :data:`FALLBACK` or :data:`LIMITED`)."""
     settings = settings[0]  # the record (TickSettings.record)
     joints = state[_JOINTS : _JOINTS + 35].reshape((5, 7))
+    frame = state[_FRAME : _FRAME + 12].reshape((4, 3))
     tank = state[_TANK : _TANK + 5]
     damping = state[_DAMPING : _DAMPING + 27].reshape((3, 3, 3))
     stiffness_previous = state[_STIFFNESS_PREVIOUS : _STIFFNESS_PREVIOUS + 9].reshape((3, 3))
     clock = state[_CLOCK : _CLOCK + 2]
     rate = state[_RATE : _RATE + 14].reshape((2, 7))
     zeta, k_r, dt = settings.damping_ratio, settings.rotational_stiffness, settings.dt
-    position, rotation = oMf[:3, 3].copy(), oMf[:3, :3].copy()
+    rotation, position, J = end_effector_terms(J_world, parent_rotation, parent_translation, frame)
     _, M_inv, mobility, chol, twist = task_space_terms(M_upper, J, dq)
     applied = stiffness
     if tank[0] > 0.0 and clock[1] > 0.0:

@@ -7,14 +7,19 @@ import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers.arm_dynamics import compute_arm_dynamics
+from controllers.arm_dynamics import (
+    PassViews,
+    compute_arm_dynamics,
+    end_effector_terms,
+    pinocchio_pass,
+)
 from controllers.impedance_law import (
     ImpedanceGains,
     damping_matrix,
     impedance_torque,
     orientation_error,
 )
-from controllers.robot_model import NEUTRAL_Q
+from controllers.robot_model import NEUTRAL_Q, PandaModel, base_placement
 from framework.core.controller import CartesianReference
 from tests.controllers.conftest import random_q
 
@@ -49,6 +54,33 @@ def test_dynamics_match_pinocchio_reference(panda):
             - panda.end_effector_placement(q - dqi).translation
         ) / (2 * eps)
         np.testing.assert_allclose(J[:3, i], dp, atol=1e-7)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.floats(-180.0, 180.0),
+    st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+)
+def test_end_effector_terms_are_pinocchios_bit_for_bit(seed, yaw, base):
+    """The end-effector's placement and LOCAL_WORLD_ALIGNED Jacobian from its parent joint
+    (what the compiled tick uses) equal Pinocchio's updateFramePlacement / getFrameJacobian
+    exactly, on a drawn base placement and arm state."""
+    robot = PandaModel.load(base_placement(base, yaw))
+    rng = np.random.default_rng(seed)
+    q, dq = rng.uniform(robot.q_min, robot.q_max), rng.normal(size=7)
+    views = PassViews.of(robot)  # views: taken before the pass, read after it
+    pinocchio_pass(robot, q, dq)
+    rotation, position, J = end_effector_terms(*views[3:])
+    frame = robot.ee_frame_id
+    placement = pin.updateFramePlacement(robot.model, robot.data, frame)
+    np.testing.assert_array_equal(rotation, placement.rotation)
+    np.testing.assert_array_equal(position, placement.translation)
+    reference = pin.getFrameJacobian(robot.model, robot.data, frame, pin.LOCAL_WORLD_ALIGNED)
+    np.testing.assert_array_equal(J, reference)
+    np.testing.assert_array_equal(
+        views.gravity, pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
+    )
 
 
 @settings(max_examples=50, deadline=None)
