@@ -120,6 +120,21 @@ def smoothstep_weights(d, near, far):
     return out
 
 
+@njit(cache=True)
+def conditional_mean(
+    x, mu_i, chol_ii_inv, log_norm, mu_o, gain, lo, hi, extent_max, near, far, prior_out, blend
+):
+    """The GMR mean (N, O) at queries x (N, I) in one compiled call; with ``blend`` blended
+    toward ``prior_out`` by the far-field weight β (module docstring): β μ̂ + (1 − β) μ̄^O."""
+    mean = conditional_terms(x, mu_i, chol_ii_inv, log_norm, mu_o, gain)[4]
+    if blend:
+        beta = smoothstep_weights(box_distances(x, lo, hi, extent_max), near, far)
+        for q in range(mean.shape[0]):
+            for o in range(mean.shape[1]):
+                mean[q, o] = beta[q] * mean[q, o] + (1.0 - beta[q]) * prior_out[o]
+    return mean
+
+
 FarField = Literal["extrapolate", "prior"]
 
 
@@ -207,6 +222,7 @@ class GMR:
             raise LearningError(f"input box must be finite with hi >= lo, got {lo}, {hi}")
         self.input_lo, self.input_hi = lo, hi
         self.input_extent = np.maximum(hi - lo, 1e-12)  # per input; s_max is its largest
+        self._extent_max = float(self.input_extent.max())
         s_ii = s_ii + (input_floor * float(self.input_extent.max())) ** 2 * np.eye(len(i))[None]
         self._chol_ii = np.linalg.cholesky(s_ii)
         self._chol_ii_inv = np.linalg.inv(self._chol_ii)
@@ -247,6 +263,25 @@ class GMR:
             raise LearningError("queries contain NaN or inf")
         return x
 
+    def mean(self, x: np.ndarray, prior: bool) -> np.ndarray:
+        """The GMR mean (N, O) at queries x (N, I) already validated (finite float64), blended
+        toward the prior far from the data when ``prior`` (:func:`conditional_mean`)."""
+        return conditional_mean(
+            x,
+            self._mu_i,
+            self._chol_ii_inv,
+            self._log_norm,
+            self._mu_o,
+            self._gain,
+            self.input_lo,
+            self.input_hi,
+            self._extent_max,
+            self.near,
+            self.far,
+            self._prior_out,
+            prior,
+        )
+
     def responsibilities(self, x) -> np.ndarray:
         """h_k(x) (N, K), by log-sum-exp (rows sum to 1, never NaN for finite x)."""
         return self._terms(self._as_queries(x))[2]
@@ -254,6 +289,10 @@ class GMR:
     def predict(self, x, return_cov: bool = False, far_field: FarField = "extrapolate"):
         """Conditional mean (N, O) [and covariance (N, O, O)] at queries x (N, I)."""
         x = self._as_queries(x)
+        if far_field not in ("prior", "extrapolate"):
+            raise LearningError(f"far_field must be 'extrapolate' or 'prior', got {far_field!r}")
+        if not return_cov:
+            return self.mean(x, far_field == "prior")
         _, _, h, mu_k, mean = self._terms(x)
         if far_field == "prior":
             distance = box_distances(
@@ -261,10 +300,6 @@ class GMR:
             )
             beta = smoothstep_weights(distance, self.near, self.far)[:, None]
             mean_far = beta * mean + (1 - beta) * self._prior_out
-        elif far_field != "extrapolate":
-            raise LearningError(f"far_field must be 'extrapolate' or 'prior', got {far_field!r}")
-        if not return_cov:
-            return mean_far if far_field == "prior" else mean
         second = np.einsum("nk,koq->noq", h, self._cov_cond) + np.einsum(
             "nk,nko,nkq->noq", h, mu_k, mu_k
         )

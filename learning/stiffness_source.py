@@ -28,6 +28,7 @@ variable-impedance loop; decreases pass unlimited.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Literal
 
@@ -38,6 +39,7 @@ from pydantic import NonNegativeFloat, PositiveFloat
 
 from framework.core.config.loader import ConfigPath
 from framework.core.stiffness_source import SourceContext, StiffnessSource
+from learning.errors import LearningError
 from learning.model_file import load_model
 from learning.spd import decode
 
@@ -148,6 +150,10 @@ class GmrCdsStiffness(StiffnessSource):
         ]
         self.input_scale = np.array([m[0] for m in maps])
         self.input_offset = np.array([m[1] for m in maps])
+        self._far_field_prior = params.far_field == "prior"
+        self._transfer_all = set(params.transfer) == set(AXIS)
+        self._transferred = np.array([axis in params.transfer for axis in AXIS])
+        self._fixed = np.array([params.fixed.get(axis, 0.0) for axis in AXIS], dtype=float)
         # read every tick: plain attributes, not the (slower) pydantic model's
         self._update_period = params.update_period
         self._filter_time_constant = params.filter_time_constant
@@ -215,20 +221,18 @@ class GmrCdsStiffness(StiffnessSource):
 
     def target(self, position: np.ndarray) -> np.ndarray:
         """Steps 1–4 of the module docstring, without the filter: K (3, 3) [N/m]."""
-        p = self.params
-        vec = self.gmr.predict(self.model_input(position)[None], far_field=p.far_field)[0]
+        u = self.model_input(position)[None]
+        if not math.isfinite(u.sum()):
+            raise LearningError(f"the TCP position {position} is not finite")
+        vec = self.gmr.mean(u, self._far_field_prior)[0]
         K = self.cms_gain * decode(vec, self.model.representation)
         K = 0.5 * (K + K.T)
-        if set(p.transfer) == {"x", "y", "z"}:
+        cms = self.params.cms
+        if self._transfer_all:
             w, V = np.linalg.eigh(K)
-            return (V * np.clip(w, p.cms.k_min, p.cms.k_max)) @ V.T
-        out = np.zeros((3, 3))
-        for axis, i in AXIS.items():
-            if axis in p.transfer:
-                out[i, i] = min(max(float(K[i, i]), p.cms.k_min), p.cms.k_max)
-            else:
-                out[i, i] = p.fixed[axis]
-        return out
+            return (V * np.clip(w, cms.k_min, cms.k_max)) @ V.T
+        learned = np.clip(np.diagonal(K), cms.k_min, cms.k_max)
+        return np.diag(np.where(self._transferred, learned, self._fixed))
 
     def stiffness(self, position: np.ndarray, t: float) -> np.ndarray:
         if self._target is None or t - self._last_update >= self._update_period:

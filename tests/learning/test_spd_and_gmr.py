@@ -132,6 +132,26 @@ def test_far_queries_never_nan():
         g.predict(np.zeros((2, 2)))
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**16), st.sampled_from(["extrapolate", "prior"]))
+def test_the_compiled_mean_is_the_mean_beside_the_covariance(seed, far_field):
+    """predict's mean alone (one compiled call) equals the mean predict returns with the
+    covariance (the conditional's terms, then the blend in NumPy), inside the data, in the
+    far-field ramp and far beyond it."""
+    rng = np.random.default_rng(seed)
+    data = rng.normal(size=(400, 4)) @ rng.normal(size=(4, 4))
+    gmm, _ = fit_gmm(data, 3, seed=0)
+    g = GMR(gmm, [0, 1], [2, 3])
+    extent = np.ptp(data[:, :2], axis=0).max()
+    queries = np.concatenate(
+        [data[:50, :2], data[:50, :2] + rng.normal(scale=extent, size=(50, 2))]
+    )
+    mean, _ = g.predict(queries, return_cov=True, far_field=far_field)
+    np.testing.assert_allclose(
+        g.predict(queries, far_field=far_field), mean, rtol=1e-12, atol=1e-12
+    )
+
+
 def test_invalid_gmm_rejected():
     with pytest.raises(LearningError, match="sum to 1"):
         GaussianMixtureModel(np.array([0.5, 0.2]), np.zeros((2, 2)), np.stack([np.eye(2)] * 2))

@@ -8,7 +8,7 @@ import pytest
 
 from framework.core.registry import STIFFNESS_SOURCES
 from framework.core.stiffness_source import SourceContext
-from learning.errors import ModelFileError
+from learning.errors import LearningError, ModelFileError
 from learning.spd import decode
 
 DT = 1e-3
@@ -43,6 +43,13 @@ def test_cms_scaling_axis_selection_and_identity_map(models):
     np.testing.assert_array_equal(off, 0.0)  # partial transfer: diagonal only
     human = decode(model.gmr().predict(data.inputs, far_field="prior"), "cholesky")[:, 1, 1]
     np.testing.assert_allclose(targets[:, 1, 1], np.clip(src.cms_gain * human, 50, 3000), rtol=1e-9)
+
+
+def test_a_non_finite_tcp_is_an_error_naming_it(models):
+    path, *_ = models["A", "cholesky"]
+    src = source(path)
+    with pytest.raises(LearningError, match=r"TCP position .* not finite"):
+        src.target(np.array([0.0, np.nan, 1.0]))
 
 
 def test_full_transfer_is_spd_and_clipped(models):
