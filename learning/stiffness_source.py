@@ -226,12 +226,13 @@ class GmrCdsStiffness(StiffnessSource):
             raise LearningError(f"the TCP position {position} is not finite")
         vec = self.gmr.mean(u, self._far_field_prior)[0]
         K = self.cms_gain * decode(vec, self.model.representation)
-        K = 0.5 * (K + K.T)
         cms = self.params.cms
         if self._transfer_all:
-            w, V = np.linalg.eigh(K)
+            w, V = np.linalg.eigh(0.5 * (K + K.T))
             return (V * np.clip(w, cms.k_min, cms.k_max)) @ V.T
-        learned = np.clip(np.diagonal(K), cms.k_min, cms.k_max)
+        learned = np.clip(
+            np.diagonal(K), cms.k_min, cms.k_max
+        )  # K's diagonal: its symmetric part's
         return np.diag(np.where(self._transferred, learned, self._fixed))
 
     def stiffness(self, position: np.ndarray, t: float) -> np.ndarray:

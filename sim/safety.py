@@ -120,12 +120,14 @@ def filter_tick(tau, q, dq, gravity, previous, limits, rate_step, margin, safe_s
 
 
 @njit(cache=True)
-def project_stiffness_kernel(K, k_max):
-    """(K projected, code): code 0 K unchanged, 1 projected, 2 non-finite (K returned as zeros)."""
+def project_stiffness(K, k_max, out):
+    """Code 0: K is admissible as it is; 1: its projection is written into ``out`` (3, 3);
+    2: K is not finite. (An array is returned only when one is made: boxing one costs more
+    than the check.)"""
     for i in range(3):
         for j in range(3):
             if not np.isfinite(K[i, j]):
-                return np.zeros((3, 3)), 2
+                return 2
     scale = 1.0
     for i in range(3):
         for j in range(3):
@@ -144,7 +146,7 @@ def project_stiffness_kernel(K, k_max):
             if K[i, i] < 0.0 or K[i, i] > k_max:
                 inside = False
         if inside:
-            return K, 0
+            return 0
     S = 0.5 * (K + K.T)
     w, V = np.linalg.eigh(S)
     clipped = np.minimum(np.maximum(w, 0.0), k_max)
@@ -153,8 +155,9 @@ def project_stiffness_kernel(K, k_max):
         if abs(clipped[i] - w[i]) > SYMMETRY_TOLERANCE * scale:
             changed = True
     if not changed:
-        return K, 0
-    return (V * clipped) @ V.T, 1
+        return 0
+    out[:] = (V * clipped) @ V.T
+    return 1
 
 
 class SafetyLayer:
@@ -170,6 +173,7 @@ class SafetyLayer:
         self._previous = np.zeros((2, 7))  # the last applied τ, g(q) of the last tick [N·m]
         self._limits = np.array([robot.tau_max, robot.q_min, robot.q_max, robot.dq_max])
         self._data = robot.model.createData()
+        self._projected = np.zeros((3, 3))  # project_stiffness's output
 
     @property
     def tau_previous(self) -> np.ndarray:
@@ -239,7 +243,10 @@ class SafetyLayer:
             K = np.asarray(K, dtype=float)
             if K.shape != (3, 3):
                 return np.zeros((3, 3)), True
-        projected, code = project_stiffness_kernel(K, self.max_stiffness)
-        if code == 1:
-            self.counts.stiffness_projected_ticks += 1
-        return projected, code == 2
+        code = project_stiffness(K, self.max_stiffness, self._projected)
+        if code == 0:
+            return K, False
+        if code == 2:
+            return np.zeros((3, 3)), True
+        self.counts.stiffness_projected_ticks += 1
+        return self._projected.copy(), False
