@@ -48,7 +48,7 @@ from framework.core.errors import StiffcastError
 from framework.core.registry import CONTROLLERS, STIFFNESS_SOURCES
 from framework.core.stiffness_source import SourceContext, StiffnessSource
 from sim.backend import ArmSensing, RobotFault, Sensing, open_backend
-from sim.episode_log import PHASE_INDEX, EpisodeLog
+from sim.episode_log import PHASE_INDEX, EpisodeLog, write_robot_row
 from sim.measured import add_measured_forces
 from sim.metrics import compute_metrics
 from sim.safety import SafetyLayer
@@ -63,6 +63,7 @@ JOINT_TOLERANCE = 1e-4
 #: Simulated time [s] an episode goes on (arms in safe stop) after a plugin fault.
 PLUGIN_FAULT_STOP = 0.5
 _NO_DIAGNOSTICS = ControllerDiagnostics()
+_NAN_3, _NAN_3X3 = np.full(3, np.nan), np.full((3, 3), np.nan)  # what a controller did not report
 #: ``metrics["fault_kind"]``: what ended the episode early (``None``: nothing did).
 FAULT_KINDS = {
     "instability": "the saw tipped or the simulation diverged (stable is false)",
@@ -126,7 +127,6 @@ class _Arm:
 
     __slots__ = (
         "checked",
-        "columns",
         "controller",
         "controller_name",
         "diagnostics",
@@ -144,6 +144,7 @@ class _Arm:
         "source_name",
         "start_offset",
         "stiffness_commanded",
+        "table",
         "tau",
     )
     name: str
@@ -156,7 +157,7 @@ class _Arm:
     #: the config's fault and stops the run): the arm starts in safe stop.
     setup_fault: PluginFault | None
     safety: SafetyLayer
-    columns: dict[str, np.ndarray]  # this robot's columns of the episode log
+    table: np.ndarray  # this robot's table of the episode log (sim.episode_log)
     handle: tuple[np.ndarray, np.ndarray]  # the grasp in the saw frame: position [m], rotation
     handle_offset: np.ndarray  # [m] in W, the handle from the saw centre with the saw level
     goal_offset: np.ndarray | None  # the planner's goal error [m], None: none
@@ -179,7 +180,7 @@ class _Arm:
         loaded: LoadedConfig,
         scene: Scene,
         dt: float,
-        columns: dict[str, np.ndarray],
+        table: np.ndarray,
     ):
         cfg = loaded.config
         self.name = name
@@ -200,7 +201,7 @@ class _Arm:
         except Exception as exc:  # a plugin's failure is a fault
             self.setup_fault = self.fault(stage, exc)
         self.safety = SafetyLayer(self.model, dt, cfg.safety.guard_margin, cfg.safety.max_stiffness)
-        self.columns = columns
+        self.table = table
         self.handle = (scene.handles[name].translation, scene.handles[name].rotation)
         self.handle_offset = scene.plan.rotation @ self.handle[0]
         goal = scene.goal_offsets[name]
@@ -257,7 +258,7 @@ class Episode:
         self.n_ticks = round(cfg.duration / self.dt)
         self.log_every = max(1, round(1.0 / (cfg.logging.rate_hz * self.dt)))
         self.log = EpisodeLog(self.n_ticks // self.log_every + 1, ROBOT_NAMES)
-        self.arms = [_Arm(n, loaded, self.scene, self.dt, self.log.robot(n)) for n in ROBOT_NAMES]
+        self.arms = [_Arm(n, loaded, self.scene, self.dt, self.log.table(n)) for n in ROBOT_NAMES]
         self.each_hand = cfg.task.stroke_start == "each_hand"
         noise = cfg.disturbances
         self.noisy_sensing = bool(noise.joint_position_noise)  # x measured at a noisy q
@@ -526,33 +527,29 @@ class Episode:
         world: Sensing,
     ) -> None:
         """One log row of ``arm``: what the world measured and the framework commanded, and
-        beside it what the controller reports (its last diagnostics, also on a dropped tick)."""
-        q, dq = sensed.q, sensed.dq
-        columns, diag = arm.columns, arm.diagnostics
-        columns["q"][row] = q
-        columns["dq"][row] = dq
-        columns["feedforward"][row] = hand.wrench[:3]
-        columns["position"][row] = x
-        columns["desired"][row] = hand.position
-        columns["error"][row] = hand.position - x
-        columns["dropped"][row] = dropped
-        columns["tau"][row] = arm.tau
-        wrench = sensed.grasp_wrench
-        columns["grasp_force"][row] = wrench[:3]
-        columns["grasp_moment"][row] = wrench[3:]
-        handle = world.saw_rotation @ arm.handle[0] + world.saw_position
-        slip = sensed.tcp_position - handle
-        columns["grasp_slip"][row] = math.sqrt(slip @ slip)
-        columns["stiffness_commanded"][row] = arm.stiffness_commanded
-        if diag.reactive_force is not None:
-            columns["reactive_force_reported"][row] = diag.reactive_force
-        if diag.stiffness_applied is not None:
-            columns["stiffness_reported"][row] = diag.stiffness_applied
-        if diag.tank_level is not None:
-            columns["tank_level"][row] = diag.tank_level
-        if diag.qp_solved is not None:
-            columns["qp_solved"][row] = diag.qp_solved
-        columns["safety_stop"][row] = arm.safety.safe_stop
+        beside it what the controller reports (its last diagnostics, also on a dropped tick;
+        NaN where it reports nothing)."""
+        diag = arm.diagnostics
+        write_robot_row(
+            arm.table,
+            row,
+            sensed.q,
+            sensed.dq,
+            x,
+            hand.position,
+            hand.wrench,
+            arm.tau,
+            sensed.grasp_wrench,
+            sensed.tcp_position,
+            world.saw_rotation @ arm.handle[0] + world.saw_position,
+            arm.stiffness_commanded,
+            _NAN_3X3 if diag.stiffness_applied is None else diag.stiffness_applied,
+            _NAN_3 if diag.reactive_force is None else diag.reactive_force,
+            math.nan if diag.tank_level is None else diag.tank_level,
+            math.nan if diag.qp_solved is None else diag.qp_solved,
+            dropped,
+            arm.safety.safe_stop,
+        )
 
     def _log_world(self, row: int, t: float, reference: SawReference, world: Sensing) -> None:
         """The row's common columns: time, FSM state, saw and wood (the cut after the step)."""

@@ -43,6 +43,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from controllers.sawing_fsm import Phase
 from framework.core.errors import StiffcastError
@@ -84,6 +85,89 @@ _PER_ROBOT = {
     "safety_stop": (),
 }
 
+
+def _robot_layout() -> tuple[dict[str, tuple[int, tuple[int, ...]]], int]:
+    """Each per-robot key's (first column, shape) in a robot's row of the log table."""
+    layout, column = {}, 0
+    for key, shape in _PER_ROBOT.items():
+        layout[key] = (column, shape)
+        column += int(np.prod(shape))
+    return layout, column
+
+
+ROBOT_LAYOUT, ROBOT_ROW_WIDTH = _robot_layout()
+# first columns as plain module constants: Numba freezes them into write_robot_row
+_Q, _DQ, _POSITION, _DESIRED, _ERROR, _FEEDFORWARD = (
+    ROBOT_LAYOUT[k][0] for k in ("q", "dq", "position", "desired", "error", "feedforward")
+)
+_REACTIVE_REPORTED, _GRASP_FORCE, _GRASP_MOMENT, _GRASP_SLIP = (
+    ROBOT_LAYOUT[k][0]
+    for k in ("reactive_force_reported", "grasp_force", "grasp_moment", "grasp_slip")
+)
+_K_COMMANDED, _K_REPORTED, _TAU, _TANK, _QP_SOLVED, _DROPPED, _SAFETY_STOP = (
+    ROBOT_LAYOUT[k][0]
+    for k in (
+        "stiffness_commanded",
+        "stiffness_reported",
+        "tau",
+        "tank_level",
+        "qp_solved",
+        "dropped",
+        "safety_stop",
+    )
+)
+
+
+@njit(cache=True)
+def write_robot_row(
+    table,
+    row,
+    q,
+    dq,
+    x,
+    desired,
+    wrench_ff,
+    tau,
+    grasp_wrench,
+    tcp,
+    handle,
+    stiffness_commanded,
+    stiffness_reported,
+    reactive_reported,
+    tank_level,
+    qp_solved,
+    dropped,
+    safety_stop,
+):
+    """One robot's row of the log (module docstring) in one call: the error x_d − x, the
+    feed-forward force (``wrench_ff[:3]``), the grasp's wrench and slip |tcp − handle| [m];
+    the controller's reports (reported K, reactive force, tank level, QP solved) NaN where it
+    does not make them."""
+    out = table[row]
+    for i in range(7):
+        out[_Q + i] = q[i]
+        out[_DQ + i] = dq[i]
+        out[_TAU + i] = tau[i]
+    slip = 0.0
+    for i in range(3):
+        out[_POSITION + i] = x[i]
+        out[_DESIRED + i] = desired[i]
+        out[_ERROR + i] = desired[i] - x[i]
+        out[_FEEDFORWARD + i] = wrench_ff[i]
+        out[_REACTIVE_REPORTED + i] = reactive_reported[i]
+        out[_GRASP_FORCE + i] = grasp_wrench[i]
+        out[_GRASP_MOMENT + i] = grasp_wrench[3 + i]
+        slip += (tcp[i] - handle[i]) ** 2
+        for j in range(3):
+            out[_K_COMMANDED + 3 * i + j] = stiffness_commanded[i, j]
+            out[_K_REPORTED + 3 * i + j] = stiffness_reported[i, j]
+    out[_GRASP_SLIP] = np.sqrt(slip)
+    out[_TANK] = tank_level
+    out[_QP_SOLVED] = qp_solved
+    out[_DROPPED] = dropped
+    out[_SAFETY_STOP] = safety_stop
+
+
 #: Per-robot keys that hold a controller's own account (its diagnostics): NaN where it does not
 #: report them. Every other key is measured or commanded by the framework and finite in every
 #: row (rows before the first command hold the documented defaults: K commanded 0).
@@ -104,21 +188,29 @@ def nonfinite_values(log) -> int:
 class EpisodeLog:
     """Fixed-size arrays filled row by row; :meth:`arrays` trims them to the rows written.
 
-    Writers take the columns once (:attr:`common`, :meth:`robot`) and assign
-    ``columns[key][row] = value`` for the row index :meth:`next_row` returned.
+    The common keys are columns written as ``columns[key][row] = value`` (:attr:`common`);
+    each robot's keys are the columns of one table (:meth:`table`, ``ROBOT_LAYOUT``), written
+    a row at a time by :func:`write_robot_row`, and read by key through :meth:`robot`. The
+    row index is the one :meth:`next_row` returned.
     """
 
     def __init__(self, capacity: int, robots: tuple[str, ...]):
         self.common = {key: np.full((capacity, *shape), np.nan) for key, shape in _COMMON.items()}
-        self._robots = {
-            robot: {key: np.full((capacity, *shape), np.nan) for key, shape in _PER_ROBOT.items()}
-            for robot in robots
-        }
+        self._tables = {robot: np.full((capacity, ROBOT_ROW_WIDTH), np.nan) for robot in robots}
         self.rows = 0
 
+    def table(self, name: str) -> np.ndarray:
+        """Robot ``name``'s log table (capacity, ``ROBOT_ROW_WIDTH``)."""
+        return self._tables[name]
+
     def robot(self, name: str) -> dict[str, np.ndarray]:
-        """The per-robot columns of robot ``name``, by key without the ``S_`` prefix."""
-        return self._robots[name]
+        """The per-robot columns of robot ``name`` (views of its table), by key without the
+        ``S_`` prefix."""
+        table = self._tables[name]
+        return {
+            key: table[:, first : first + int(np.prod(shape))].reshape(len(table), *shape)
+            for key, (first, shape) in ROBOT_LAYOUT.items()
+        }
 
     def next_row(self) -> int:
         """Index of the next row to write."""
@@ -127,8 +219,11 @@ class EpisodeLog:
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {k: v[: self.rows] for k, v in self.common.items()}
-        for robot, columns in self._robots.items():
-            out.update({f"{robot}_{k}": v[: self.rows] for k, v in columns.items()})
+        for robot in self._tables:
+            columns = self.robot(robot)
+            out.update(
+                {f"{robot}_{k}": np.ascontiguousarray(v[: self.rows]) for k, v in columns.items()}
+            )
         out["phase_names"] = np.array(PHASE_NAMES)
         return out
 
