@@ -227,23 +227,15 @@ class SawingFSM:
 
     def _reference(self, t: float) -> SawReference:
         """The saw reference of the current phase at time ``t``."""
-        plan = self.plan
-        if self.phase in (Phase.DONE, Phase.SAFE_STOP):
-            return self._still(self._hold, 0.0)
-        if self.phase is Phase.ENGAGE:
-            descent = plan.engage_speed * (t - self._phase_start)
-            p = plan.hover_position - np.array([0.0, 0.0, descent])
-            zero = np.zeros(3)
-            v = np.array([0.0, 0.0, -plan.engage_speed])
-            return SawReference(self.phase, p, plan.rotation, v, zero, plan.desired_force_z)
-        if self.phase is Phase.SAW:
+        plan, phase = self.plan, self.phase
+        if phase is Phase.SAW:
             stroke = self._segment.index_at(t)
             sample = self._segment.segments[stroke].sample(t)
             position = sample.position
             if self._cut_offset:
                 position = position - np.array([0.0, 0.0, self._cut_offset])
             return SawReference(
-                self.phase,
+                phase,
                 position,
                 sample.rotation,
                 sample.velocity,
@@ -252,9 +244,17 @@ class SawingFSM:
                 stroke,
                 -1 if stroke % 2 == 0 else 1,
             )
+        if phase is Phase.DONE or phase is Phase.SAFE_STOP:
+            return self._still(self._hold, 0.0)
+        if phase is Phase.ENGAGE:
+            descent = plan.engage_speed * (t - self._phase_start)
+            p = plan.hover_position - np.array([0.0, 0.0, descent])
+            zero = np.zeros(3)
+            v = np.array([0.0, 0.0, -plan.engage_speed])
+            return SawReference(phase, p, plan.rotation, v, zero, plan.desired_force_z)
         sample = self._segment.sample(t)
         return SawReference(
-            self.phase,
+            phase,
             sample.position,
             sample.rotation,
             sample.velocity,

@@ -77,14 +77,16 @@ class QuinticSegment:
         object.__setattr__(self, "_rotates", bool(np.any(axis_angle != 0.0)))
         object.__setattr__(self, "_p0", np.asarray(self.p0, float))
         object.__setattr__(self, "_delta", np.asarray(self.p1, float) - self._p0)
+        object.__setattr__(self, "_timing", (float(self.duration), float(self.start)))
+        object.__setattr__(self, "_end", self.start + self.duration)
 
     @property
     def end(self) -> float:
-        return self.start + self.duration
+        return self._end
 
     def sample(self, t: float) -> PoseSample:
         position, velocity, acceleration, s, ds = quintic_point(
-            self._p0, self._delta, float(self.duration), float(self.start), float(t)
+            self._p0, self._delta, *self._timing, float(t)
         )
         if self._rotates:
             R = self._R0 @ pin.exp3(s * self._axis_angle)
@@ -105,14 +107,11 @@ class SegmentSequence:
                 raise ControllerError("segments must be contiguous in time and position")
         self.segments = segments
         self._starts = [s.start for s in segments]
+        self.end: float = segments[-1].end  # [s]
 
     @property
     def start(self) -> float:
         return self.segments[0].start
-
-    @property
-    def end(self) -> float:
-        return self.segments[-1].end
 
     def index_at(self, t: float) -> int:
         """Index of the segment active at ``t`` (clamped to the first/last)."""
