@@ -225,8 +225,12 @@ class GmrCdsStiffness(StiffnessSource):
         if not math.isfinite(u.sum()):
             raise LearningError(f"the TCP position {position} is not finite")
         vec = self.gmr.mean(u, self._far_field_prior)[0]
-        K = self.cms_gain * decode(vec, self.model.representation)
         cms = self.params.cms
+        if self.model.representation == "cholesky" and not self._transfer_all:
+            return cholesky_diagonal_target(
+                vec, self.cms_gain, self._transferred, self._fixed, cms.k_min, cms.k_max
+            )
+        K = self.cms_gain * decode(vec, self.model.representation)
         if self._transfer_all:
             w, V = np.linalg.eigh(0.5 * (K + K.T))
             return (V * np.clip(w, cms.k_min, cms.k_max)) @ V.T
@@ -249,6 +253,22 @@ class GmrCdsStiffness(StiffnessSource):
         alpha = 1.0 if tau == 0 else min(1.0, dt / tau)
         self._output = filter_step(self._output, self._target, alpha, self._max_increase_rate * dt)
         return self._output
+
+
+@njit(cache=True)
+def cholesky_diagonal_target(vec, gain, transferred, fixed, k_min, k_max):
+    """Steps 3–4 for a Cholesky-vector GMR output and a partial transfer, in one call: the
+    diagonal K (3, 3) [N/m] with K_ii = clip(c Σ_k L_ik², k_min, k_max) on the transferred
+    axes (K_h = L Lᵀ, ``vec`` = [l11, l21, l22, l31, l32, l33]) and ``fixed`` on the others."""
+    learned = (
+        vec[0] * vec[0],
+        vec[1] * vec[1] + vec[2] * vec[2],
+        vec[3] * vec[3] + vec[4] * vec[4] + vec[5] * vec[5],
+    )
+    out = np.zeros((3, 3))
+    for i in range(3):
+        out[i, i] = min(max(gain * learned[i], k_min), k_max) if transferred[i] else fixed[i]
+    return out
 
 
 @njit(cache=True)
