@@ -25,6 +25,7 @@ Outcome of an episode (``metrics.json``):
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from pathlib import Path
@@ -75,12 +76,15 @@ FAULT_KINDS = {
 
 
 @njit(cache=True)
-def check_arm(tau, last, gravity, q, limits, rate_step, hand, x, x_measured, offset, held):
-    """The framework's own check of what reaches one arm (the safety layer makes the first two
-    false): (|τ| > τ_max on some joint, the rate of the command c = τ − g(q) beyond τ̇_max Δt
-    on some joint — :mod:`sim.safety` —, to LIMIT_TOLERANCE; some joint past its position
-    limit by more than JOINT_TOLERANCE; the tracking error |p_ref − x| [m] of the ``hand``'s
-    reference p_ref, x the true TCP).
+def check_arm(
+    violations, tau, last, gravity, q, limits, rate_step, hand, x, x_measured, offset, held
+):
+    """The framework's own check of what reaches one arm: counts in ``violations`` (3,) the
+    ticks with |τ| > τ_max on some joint, with the rate of the command c = τ − g(q) beyond
+    τ̇_max Δt on some joint (:mod:`sim.safety`; the safety layer keeps both at zero), both to
+    LIMIT_TOLERANCE, and with some joint past its position limit by more than JOINT_TOLERANCE;
+    returns the tracking error |p_ref − x| [m] of the ``hand``'s reference p_ref, x the true
+    TCP.
 
     ``last`` (2, 7): τ and g(q) of the last tick [N·m], replaced by this tick's; ``limits``
     (3, 7): τ_max, q_min, q_max. Adds to ``held`` where this arm measures the saw, the TCP
@@ -94,11 +98,14 @@ def check_arm(tau, last, gravity, q, limits, rate_step, hand, x, x_measured, off
         outside |= q[i] < limits[1, i] - JOINT_TOLERANCE or q[i] > limits[2, i] + JOINT_TOLERANCE
         last[0, i] = tau[i]
         last[1, i] = gravity[i]
+    violations[0] += over_limit
+    violations[1] += over_rate
+    violations[2] += outside
     squared = 0.0
     for i in range(3):
         squared += (hand[i] - x[i]) ** 2
         held[i] += x_measured[i] - offset[i]
-    return over_limit, over_rate, outside, math.sqrt(squared)
+    return math.sqrt(squared)
 
 
 #: Ticks run before the progress bar starts: the first ticks compile the 1 kHz kernels on a
@@ -269,8 +276,9 @@ class Episode:
             (i.time, i.time + i.duration, np.array(i.force)) for i in cfg.disturbances.impulses
         ]
         self.rate_step = PANDA_TORQUE_RATE_LIMIT * self.dt
-        self.limit_violations = self.rate_violations = self.infeasible_ticks = 0
-        self.joint_limit_violations = 0
+        self.infeasible_ticks = 0
+        #: ticks an arm was past its torque limit, its torque-rate limit, a joint limit
+        self.violations = np.zeros(3, dtype=np.int64)
         self.strokes_done = 0
         self.fault: str | None = None
         self.fault_kind: str | None = None
@@ -287,11 +295,16 @@ class Episode:
         """Run every tick (or until ``PLUGIN_FAULT_STOP`` after a plugin fault); (log, metrics)."""
         warm = self.start()
         start = time.perf_counter()
+        # the objects that exist before the loop (modules, models, the log) out of the
+        # collector's scans: a full collection during the loop costs the ticks around it
+        gc.freeze()
         try:
             self._loop(warm, progress)
         except KeyboardInterrupt:
             self.world.stop("interrupted (Ctrl-C)")
             raise
+        finally:
+            gc.unfreeze()
         return self._results(time.perf_counter() - start)
 
     def _loop(self, warm: int, progress: bool) -> None:
@@ -381,7 +394,8 @@ class Episode:
             x_true = x
             if self.noisy_sensing:  # the error the framework judges is the true one
                 x_true = arm.model.end_effector_placement(q_true).translation
-            over_limit, over_rate, outside, error = check_arm(  # also on a dropped tick
+            error = check_arm(  # also on a dropped tick
+                self.violations,
                 tau,
                 arm.checked,
                 arm.safety.last_gravity,
@@ -394,9 +408,6 @@ class Episode:
                 arm.handle_offset,
                 held,
             )
-            self.limit_violations += over_limit
-            self.rate_violations += over_rate
-            self.joint_limit_violations += outside
             worst_error = max(worst_error, error)
             if row is not None:
                 self._log_arm(row, arm, sensed, x_true, hand, dropped, world)
@@ -596,8 +607,8 @@ class Episode:
             stable=self.fault_kind != "instability",
             strokes_done=strokes,
             real_time_factor=timed / wall if wall > 0 else math.inf,
-            torque_limit_violations=self.limit_violations,
-            torque_rate_violations=self.rate_violations,
+            torque_limit_violations=int(self.violations[0]),
+            torque_rate_violations=int(self.violations[1]),
             qp_infeasible_ticks=self.infeasible_ticks,
             extra={
                 "completed": completed,
@@ -605,7 +616,7 @@ class Episode:
                     "controller": self.config.controller.plugin,
                     "stiffness": {a.name: a.source_name for a in self.arms},
                 },
-                "joint_limit_violations": self.joint_limit_violations,
+                "joint_limit_violations": int(self.violations[2]),
                 "fault": self.fault,
                 "fault_kind": self.fault_kind,
                 "safety": safety,
