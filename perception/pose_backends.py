@@ -12,10 +12,16 @@ rows shoulder, elbow, wrist of (u [px], v [px], confidence), NaN u, v where miss
   each person tracked is followed in a window of their own with their own tracking ``Pose``
   (:meth:`MediaPipeFinder.find_in`). Through :class:`~perception.tracking.tracker.PeopleTracker`
   the people keep their identities from frame to frame (``stiffcast track``; ``extract
-  --backend mediapipe``). Confidence is the landmark's visibility.
+  --backend mediapipe``). Confidence is the landmark's visibility. A BlazePose pass runs on
+  one core and releases the GIL, so the people followed are looked for side by side
+  (:meth:`MediaPipeFinder.find_each`) and a search's windows two at a time, on a pool of
+  :data:`WORKERS` threads: each ``Pose`` still sees its own images in order, the results are
+  those of one pass after the other.
 """
 
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pydantic
@@ -127,6 +133,10 @@ def _inside(box: np.ndarray, window: tuple[int, int, int, int]) -> bool:
     return bool(np.all(box[:2] >= window[:2]) and np.all(box[2:] <= window[2:]))
 
 
+#: Threads the finder runs BlazePose passes on (the machine's two cores).
+WORKERS = 2
+
+
 class MediaPipeFinder:
     """BlazePose as the tracker's :class:`~perception.tracking.tracker.PersonFinder`."""
 
@@ -134,7 +144,14 @@ class MediaPipeFinder:
         self.params = params
         self._pose_module = import_mediapipe_pose()
         self._followed: dict[int, tuple[object, tuple[int, int, int, int]]] = {}
-        self._searcher = None  # the static-image Pose of find_all, made once
+        self._searchers: list = []  # the static-image Poses of find_all, made once
+        self._pool: ThreadPoolExecutor | None = None
+
+    def _map(self, fn, *iterables) -> list:
+        """``fn`` over ``iterables`` on the pool, results in order."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="blazepose")
+        return list(self._pool.map(fn, *iterables))
 
     def _pose(self, static: bool):
         return self._pose_module.Pose(
@@ -173,23 +190,45 @@ class MediaPipeFinder:
         width = min(w, int(0.8 * h))
         starts = np.linspace(0, w - width, max(2, round(4 * (w - width) / w) + 2))
         windows = [(0, w)] + [(int(u), int(u) + width) for u in np.unique(starts.astype(int))]
-        if self._searcher is None:
-            self._searcher = self._pose(static=True)
+        if not self._searchers:
+            self._searchers = [self._pose(static=True) for _ in range(WORKERS)]
         people = []
         while len(people) < self.params.max_people:
-            found = None
-            for u0, u1 in windows:
-                crop = np.ascontiguousarray(image[:, u0:u1])
-                result = self._searcher.process(crop)
-                found = blazepose_landmarks(result, (u0, 0), (crop.shape[1], h))
-                if found is not None:
-                    break
+            found = self._first_found(image, windows)
             if found is None:
                 break
             people.append(self._body(found))
             if not paint(np.concatenate([found[:, :2].min(axis=0), found[:, :2].max(axis=0)])):
                 break
         return people
+
+    def _first_found(self, image: np.ndarray, windows: list) -> np.ndarray | None:
+        """The landmarks of the first window (u0, u1) in which BlazePose finds someone, or None:
+        the windows looked at :data:`WORKERS` at a time (a static-image pass has no state, so
+        this is the sequential search's answer)."""
+        h = image.shape[0]
+
+        def look(searcher, window) -> np.ndarray | None:
+            u0, u1 = window
+            crop = np.ascontiguousarray(image[:, u0:u1])
+            return blazepose_landmarks(searcher.process(crop), (u0, 0), (crop.shape[1], h))
+
+        for first in range(0, len(windows), WORKERS):
+            batch = windows[first : first + WORKERS]
+            for found in self._map(look, self._searchers[: len(batch)], batch):
+                if found is not None:
+                    return found
+        return None
+
+    def find_each(
+        self, image: np.ndarray, requests: list[tuple[int, np.ndarray, list[np.ndarray]]]
+    ) -> list[np.ndarray | None]:
+        """:meth:`find_in` for each (key, box, hidden) of ``requests`` (distinct keys), side by
+        side on the pool."""
+        for key, _, _ in requests:  # made here, not in the threads
+            if self._followed.get(key, (None, None))[0] is None:
+                self._followed[key] = (self._pose(static=self.params.static_image_mode), None)
+        return self._map(lambda request: self.find_in(image, *request), requests)
 
     def find_in(
         self, image: np.ndarray, key: int, box: np.ndarray, hidden: list[np.ndarray]
@@ -232,9 +271,12 @@ class MediaPipeFinder:
     def close(self) -> None:
         for key in list(self._followed):
             self.forget(key)
-        if self._searcher is not None:
-            self._searcher.close()
-            self._searcher = None
+        for searcher in self._searchers:
+            searcher.close()
+        self._searchers = []
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
 
 class MediaPipeBackend(PoseBackend):

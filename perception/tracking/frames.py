@@ -2,13 +2,16 @@
 
 A video file (anything FFmpeg reads: .avi, .mp4, .mkv, …) is decoded through OpenCV and dated
 by its own frame rate; a folder's images (``.png``, ``.jpg``, ``.jpeg``, ``.bmp``, sorted by
-name) are dated by ``fps``. A file that cannot be decoded stops the reading with an error
-naming it.
+name) are dated by ``fps``. Frames are decoded :data:`READ_AHEAD` ahead on a thread of their
+own (OpenCV releases the GIL while it decodes: a 1280×720 PNG takes ≈ 11 ms). A file that
+cannot be decoded stops the reading with an error naming it, after the frames before it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +21,8 @@ import numpy as np
 from perception.errors import PerceptionError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+#: Frames decoded ahead of the one being used.
+READ_AHEAD = 3
 
 
 @dataclass(frozen=True)
@@ -63,22 +68,45 @@ class ColourFrames:
 
     def __iter__(self) -> Iterator[VideoFrame]:
         if self.images is not None:
-            for i, path in enumerate(self.images):
+            paths = iter(enumerate(self.images))
+
+            def next_image() -> VideoFrame | None:
+                i, path = next(paths, (None, None))
+                if path is None:
+                    return None
                 bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
                 if bgr is None:
                     raise PerceptionError(f"{path}: not a readable image")
-                yield VideoFrame(i, i / self.fps, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+                return VideoFrame(i, i / self.fps, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+
+            yield from _read_ahead(next_image)
             return
         capture = cv2.VideoCapture(str(self.source))
+        count = 0
+
+        def next_frame() -> VideoFrame | None:
+            nonlocal count
+            ok, bgr = capture.read()
+            if not ok:
+                return None
+            count += 1
+            return VideoFrame(
+                count - 1, (count - 1) / self.fps, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            )
+
         try:
-            i = 0
-            while True:
-                ok, bgr = capture.read()
-                if not ok:
-                    break
-                yield VideoFrame(i, i / self.fps, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-                i += 1
+            yield from _read_ahead(next_frame)
         finally:
             capture.release()
-        if i == 0:
+        if count == 0:
             raise PerceptionError(f"{self.source}: no frame could be decoded")
+
+
+def _read_ahead(read: Callable[[], VideoFrame | None]) -> Iterator[VideoFrame]:
+    """The frames ``read()`` returns until None, each read :data:`READ_AHEAD` frames ahead on
+    one background thread (so in order); a read's error is raised where its frame would be."""
+    with ThreadPoolExecutor(1, thread_name_prefix="frames") as pool:
+        pending = deque(pool.submit(read) for _ in range(READ_AHEAD))
+        while (frame := pending.popleft().result()) is not None:
+            pending.append(pool.submit(read))
+            yield frame

@@ -5,7 +5,8 @@ Each frame:
 
 1. every tracked person's keypoints are *predicted* forward at their velocity;
 2. the :class:`PersonFinder` looks for each of them in a window about the prediction
-   (:meth:`PersonFinder.find_in`), and, every ``redetect_every`` frames (every frame of the
+   (:meth:`PersonFinder.find_in`; all of them side by side where the finder can,
+   :func:`find_each`), and, every ``redetect_every`` frames (every frame of the
    first ``redetect_every``: nobody is known yet, and a detector's slip on the first frame
    would hide a person until the next search), at once when someone
    seen in the previous frame is missed (a detector's slip), and every
@@ -79,6 +80,17 @@ class PersonFinder(Protocol):
 
     def forget(self, key: int) -> None:
         """``key`` is no longer followed (release what :meth:`find_in` kept for it)."""
+
+
+def find_each(
+    finder: PersonFinder, image: np.ndarray, requests: list[tuple[int, np.ndarray, list]]
+) -> list[np.ndarray | None]:
+    """:meth:`PersonFinder.find_in` for each (key, box, hidden) of ``requests``: by the
+    finder's own ``find_each`` where it has one (side by side), else one after the other."""
+    own = getattr(finder, "find_each", None)
+    if own is not None:
+        return own(image, requests)
+    return [finder.find_in(image, *request) for request in requests]
 
 
 class TrackerSettings(pydantic.BaseModel):
@@ -200,8 +212,9 @@ class PeopleTracker:
         """Each active track's find in its predicted window; whether one seen last frame was
         missed now (most likely the detector's slip: worth a whole-image search)."""
         followed, just_missed = [], False
-        for track, window in zip(active, windows, strict=True):
-            found = self.finder.find_in(image, track.id, window, [])
+        requests = [(track.id, window, []) for track, window in zip(active, windows, strict=True)]
+        finds = find_each(self.finder, image, requests)
+        for track, found in zip(active, finds, strict=True):
             if found is not None and seen(found).sum() >= self.settings.min_keypoints:
                 followed.append(found)
             else:

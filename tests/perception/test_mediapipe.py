@@ -87,3 +87,45 @@ def test_landmarks_below_the_visibility_threshold_are_missing():
         backend.close()
     assert np.isfinite(strict["right"][0, :2]).all() and np.isfinite(strict["left"][0, :2]).all()
     assert np.isnan(strict["right"][2, :2]).all() and strict["right"][2, 2] < 0.5
+
+
+def test_people_looked_for_side_by_side_are_found_as_one_after_the_other(monkeypatch):
+    """The finder's passes on its thread pool (followed people side by side, a search's
+    windows two at a time) give what one pass after the other gives: same landmarks, same
+    order, frame after frame (each Pose keeps its own tracking state)."""
+    from perception import pose_backends
+    from perception.pose_backends import MediaPipeFinder, MediaPipeParams
+
+    photo = data.astronaut()
+    rng = np.random.default_rng(3)
+    frames = [
+        np.roll(photo, (int(rng.integers(-9, 9)), int(rng.integers(-9, 9))), (0, 1))
+        for _ in range(4)
+    ]
+    frames = [np.ascontiguousarray(np.concatenate([f, f[:, ::-1]], axis=1)) for f in frames]
+    boxes = [np.array([20.0, 150.0, 480.0, 512.0]), np.array([544.0, 150.0, 1004.0, 512.0])]
+
+    def run(workers: int) -> list:
+        monkeypatch.setattr(pose_backends, "WORKERS", workers)
+        finder = MediaPipeFinder(MediaPipeParams())
+        try:
+            out = []
+            for image in frames:
+                requests = [(key, box, []) for key, box in enumerate(boxes)]
+                if workers == 1:
+                    out.append([finder.find_in(image, *r) for r in requests])
+                else:
+                    out.append(finder.find_each(image, requests))
+                out.append(finder.find_all(image, []))
+            return out
+        finally:
+            finder.close()
+
+    together, apart = run(2), run(1)
+    assert any(f is not None for step in together for f in step)
+    for a, b in zip(together, apart, strict=True):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            assert (x is None) == (y is None)
+            if x is not None:
+                np.testing.assert_array_equal(x, y)

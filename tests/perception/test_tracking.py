@@ -256,6 +256,31 @@ def test_colour_frames_of_a_video_file_and_a_folder(tmp_path):
         list(ColourFrames(tmp_path / "imgs"))
 
 
+def test_frames_read_ahead_come_in_order_and_stop_at_a_broken_one(tmp_path):
+    """Frames decoded ahead on their own thread: every frame before a broken file, in order,
+    then the error naming it; a reader left early does not hang."""
+    import cv2
+
+    from perception.errors import PerceptionError
+    from perception.tracking.frames import READ_AHEAD, ColourFrames
+
+    rng = np.random.default_rng(8)
+    count = READ_AHEAD + 4
+    images = [rng.integers(0, 255, (24, 32, 3), dtype=np.uint8) for _ in range(count)]
+    for i, im in enumerate(images):
+        cv2.imwrite(str(tmp_path / f"{i:03d}.png"), im)
+    broken = READ_AHEAD + 1
+    (tmp_path / f"{broken:03d}.png").write_bytes(b"broken")
+    seen = []
+    with pytest.raises(PerceptionError, match=rf"{broken:03d}\.png: not a readable image"):
+        for frame in ColourFrames(tmp_path):
+            seen.append(frame.index)
+            np.testing.assert_array_equal(frame.rgb, images[frame.index][..., ::-1])
+    assert seen == list(range(broken))
+    first = next(iter(ColourFrames(tmp_path)))  # the rest never read: no hang, no error
+    assert first.index == 0
+
+
 def test_extract_on_a_video_or_a_folder_without_depth_points_to_track(tmp_path):
     from perception.errors import PerceptionError
     from perception.recording import RecordingFolder
