@@ -319,31 +319,36 @@ class PeopleTracker:
     def _recognise_young(self, t: float) -> None:
         """Step 5 again, on better evidence: a person tracked for fewer than
         :data:`YOUNG_FRAMES` frames whose torso (its running mean, steadier than the first
-        sight) now matches someone lost before they appeared is that person — the track
-        takes the old id (:attr:`aliases`) and the old track ends."""
+        sight) now matches someone not seen since before they appeared — lost, or still
+        coasting (a person the search found again before their own track was given up: the
+        two were never seen together) — is that person: the track takes the old id
+        (:attr:`aliases`) and the old track ends."""
         s = self.settings
         for young in [k for k in self.active if k.frames_seen < YOUNG_FRAMES]:
             if young.appearance is None:
                 continue
-            lost = self._remembered(young.t_first)
-            if not lost:
+            gone = self._remembered(young.t_first, coasting=True)
+            if not gone:
                 continue
-            d = [appearance_distance(k.appearance, young.appearance) for k in lost]
+            d = [appearance_distance(k.appearance, young.appearance) for k in gone]
             best = int(np.argmin(d))
             if d[best] < s.reid_threshold:
-                old = lost[best]
+                old = gone[best]
+                if not old.lost:
+                    self._lose(old)
                 self.aliases[young.id] = old.id
                 self.tracks.remove(old)
                 young.frames_seen += old.frames_seen
                 young.t_first = old.t_first
 
-    def _remembered(self, t: float) -> list[Track]:
-        """The people lost before ``t`` [s], within ``reid_time`` of it, whose torso is known:
-        those a person seen at ``t`` may be."""
+    def _remembered(self, t: float, coasting: bool = False) -> list[Track]:
+        """The people lost before ``t`` [s] (with ``coasting``, also those still followed but
+        not seen since before ``t``), within ``reid_time`` of it, whose torso is known: those
+        a person first seen at ``t`` may be."""
         return [
             k
             for k in self.tracks
-            if k.lost
+            if (k.lost or coasting)
             and k.appearance is not None
             and k.t_seen < t
             and t - k.t_seen <= self.settings.reid_time

@@ -142,6 +142,40 @@ def test_person_hidden_for_a_second_gets_the_old_id(seed: int):
     assert_identities(ids_of, 2)
 
 
+@TRIALS
+@given(seed=st.integers(0, 2**31 - 1))
+def test_a_person_found_again_elsewhere_is_at_once_the_same_person(seed: int):
+    """A jumps in the image by more than the motion gate (a stretch of video dropped, the
+    camera shaken): the window where A was finds nothing, the search finds A elsewhere as a
+    new track. A's old track, not seen since, is still coasting; the torsos match, so the new
+    track is A at once — not two tracks of one person until the old one is given up (their
+    windows then compete for A's detections; at a video's end A would stay two people)."""
+    rng = np.random.default_rng(seed)
+    frames, jump_at = 40, 25
+    height = rng.uniform(240, 300)
+    path = np.tile((rng.uniform(140.0, 160.0), 430.0), (frames, 1))
+    path[jump_at:, 0] += rng.uniform(1.3, 1.5) * height
+    other = np.tile((40.0, 300.0), (frames, 1))
+    people = drawn_people(
+        rng, [path, other], [np.full(frames, 2.0), np.full(frames, 2.5)], (height, 0.6 * height)
+    )
+    finder = DrawnFinder(rng)
+    tracker = PeopleTracker(finder)
+    before = after = None
+    for i in range(frames):
+        image, labels, areas = draw_frame(people, i, SIZE, rng)
+        truth = [q.keypoints(i) for q in people]
+        finder.set_frame(truth, labels, areas)
+        found = tracker.step(i / FPS, image)
+        near = [t for t, body in found.items() if keypoint_distance(body, truth[0]) < 0.1 * height]
+        if near and i == jump_at - 1:
+            before = tracker.identity(near[0])
+        if near and jump_at + 3 <= i < jump_at + 10:  # well within the coast time (15 frames)
+            after = tracker.identity(near[0])
+            assert len(tracker.active) == 2, [k.id for k in tracker.active]
+    assert before is not None and after == before
+
+
 def test_torso_descriptor_tells_shirts_apart_and_ignores_size_and_light():
     rng = np.random.default_rng(3)
     people = drawn_people(rng, [[(200, 400)], [(450, 400)]], [[2.0], [2.0]], (250.0, 250.0))
