@@ -23,7 +23,11 @@ class ArmFitSettings:
     # Kinect forearms vary 1.6× the Kinect skeleton's own spread (1 cm: ≤ 1.5×); 5 mm gave
     # the same on the Kinect, a little better on drawn bodies whose bones are exactly rigid
     bone_sigma: float = 0.01
-    acceleration_sigma: float = 15.0  # σ_a [m/s²]
+    # σ_a [m/s²] of the first fit; a refit's follows the motion of the fit it starts from,
+    # ``acceleration_factor`` × the RMS of its joints' accelerations, at most this
+    # (:func:`perception.arm_model.fit.motion_acceleration_sigma`)
+    acceleration_sigma: float = 15.0
+    acceleration_factor: float = 2.0
     # σ_plane [m]: how far a wrist on a saw strays from the plane it moves in (the kerf's,
     # :func:`perception.extraction.saw_plane.saw_planes`), where the extraction gives one
     plane_sigma: float = 0.01
