@@ -35,10 +35,14 @@ class FrameReader:
 
     def add(self, frame, detect) -> None:
         self.times.append(frame.t)
-        assigned = self.tracker.assign(detect(frame, dict(self.tracker.last)))
+        expected = dict(self.tracker.last)
+        assigned = self.tracker.assign(detect(frame, expected))
         for name, arm in assigned.items():
-            self.quality[name].frames += 1
-            self.quality[name].detected += arm is not None
+            quality = self.quality[name]
+            quality.frames += 1
+            quality.detected += arm is not None
+            if arm is None or not np.isfinite(arm[:, :2]).any():
+                quality.missing[self._why_missing(arm, expected[name])] += 1
             self.arms[name].append(np.full((3, 3), np.nan) if arm is None else arm)
         self._unread[len(self.times) - 1] = frame.depth
         if self._half is None and len(self.times) >= RATE_FRAMES:
@@ -49,6 +53,18 @@ class FrameReader:
             and min(self._unread) + self._half < len(self.times)
         ):
             self._read(min(self._unread))
+
+    def _why_missing(self, arm: np.ndarray | None, expected: np.ndarray) -> str:
+        """Why a subject has no keypoint in a frame (:data:`~perception.extraction.report.MISSING`):
+        found but its arm's keypoints all below the backend's confidence threshold; not found
+        where it was expected ([px], the identity tracker's prediction) outside the image;
+        else not found."""
+        if arm is not None:
+            return "low confidence"
+        u, v = expected
+        if not (0.0 <= u < self.intr.width and 0.0 <= v < self.intr.height):
+            return "out of the image"
+        return "not found"
 
     def finish(self) -> None:
         """Read the frames still in the delay line."""

@@ -9,11 +9,18 @@ import numpy as np
 from perception.anthropometry import disagreement, fuse, implied_height
 from perception.extraction.limb_widths import FOREARM_TO_UPPER_ARM
 
+#: Why a subject has no keypoint in a frame (:attr:`SubjectQuality.missing`): the backend
+#: found no one where the subject was expected in the image, it was expected outside the image,
+#: or it was found with all its arm's keypoints below the backend's confidence threshold.
+MISSING = ("not found", "out of the image", "low confidence")
+
 
 @dataclass
 class SubjectQuality:
     frames: int = 0
     detected: int = 0
+    # frames without a keypoint of the subject, by why (:data:`MISSING`)
+    missing: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MISSING, 0))
     valid: int = 0
     model_filled: int = 0  # frames without keypoints carried by the arm model's fit
     longest_gap: int = 0
@@ -83,9 +90,16 @@ class SubjectQuality:
         body = self._radii_text() + self._lengths_text() + self._height_text()
         return (
             f"subject {name}: {self.valid}/{self.frames} frames valid ({100 * self.valid / f:.1f} %), "
-            f"detected in {self.detected}, {self.model_filled} filled by the arm model, "
-            f"longest gap {self.longest_gap} frames; {body}"
+            f"detected in {self.detected}{self._missing_text()}, {self.model_filled} filled by "
+            f"the arm model, longest gap {self.longest_gap} frames; {body}"
         )
+
+    def _missing_text(self) -> str:
+        """`` (no keypoint in 7: 5 not found, 2 low confidence)``, or nothing."""
+        counts = [f"{n} {why}" for why, n in self.missing.items() if n]
+        if not counts:
+            return ""
+        return f" (no keypoint in {sum(self.missing.values())}: {', '.join(counts)})"
 
     def _radii_text(self) -> str:
         if self.limb_radii is None:

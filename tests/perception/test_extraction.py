@@ -647,3 +647,35 @@ def test_the_frame_rate_from_timestamps():
     t = np.arange(40) / 30.0 + np.random.default_rng(0).normal(0, 1e-3, 40)
     assert frame_rate(t) == pytest.approx(30.0, rel=0.02)
     assert np.isnan(frame_rate([0.0])) and np.isnan(frame_rate([1.0, 1.0, 1.0]))
+
+
+def test_the_frames_without_a_subject_are_said_with_why():
+    """Each frame without a keypoint of a subject is counted by why: found (by the backend's
+    id) with every arm keypoint below the confidence threshold, not found where it was
+    expected in the image, or not found while it was expected outside it (walked out); the
+    summary line says so."""
+    from types import SimpleNamespace
+
+    from perception.camera import Intrinsics
+    from perception.extraction.reading import FrameReader
+    from perception.extraction.settings import ExtractionSettings
+
+    intr = Intrinsics(500.0, 500.0, 160.0, 120.0, 320, 240, 0.001)
+    start = np.array([[100.0, 100.0], [110.0, 140.0], [120.0, 175.0]])
+    reader = FrameReader(intr, {"A": SubjectSeed("right", (100.0, 100.0))}, ExtractionSettings())
+    frames = []  # (arm or None) per frame
+    for _ in range(12):  # stands
+        frames.append(np.column_stack([start, np.ones(3)]))
+    frames += [np.full((3, 3), np.nan)] * 2  # found (its id), every keypoint below threshold
+    frames += [None] * 3  # gone where it stood: inside the image
+    for k in range(8):  # walks out over the right edge, 30 px a frame
+        frames.append(np.column_stack([start + np.array([30.0 * k, 0.0]), np.ones(3)]))
+    frames += [None] * 6  # expected beyond u = 320 px: out of the image
+    depth = np.full((240, 320), 2.0)
+    for i, arm in enumerate(frames):
+        person = {"right": arm, "left": np.full((3, 3), np.nan), "id": 3}
+        people = [] if arm is None else [person]
+        reader.add(SimpleNamespace(t=i / 30.0, depth=depth), lambda f, r, p=people: p)
+    quality = reader.quality["A"]
+    assert quality.missing == {"not found": 3, "out of the image": 6, "low confidence": 2}
+    assert "no keypoint in 11: " in quality.line("A") and "low confidence" in quality.line("A")
