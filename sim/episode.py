@@ -394,21 +394,7 @@ class Episode:
             x_true = x
             if self.noisy_sensing:  # the error the framework judges is the true one
                 x_true = arm.model.end_effector_placement(q_true).translation
-            error = check_arm(  # also on a dropped tick
-                self.violations,
-                tau,
-                arm.checked,
-                arm.safety.last_gravity,
-                q_true,
-                arm.limits,
-                self.rate_step,
-                hand.position,
-                x_true,
-                x,
-                arm.handle_offset,
-                held,
-            )
-            worst_error = max(worst_error, error)
+            worst_error = max(worst_error, self._judge(arm, tau, q_true, x_true, x, hand, held))
             if row is not None:
                 self._log_arm(row, arm, sensed, x_true, hand, dropped, world)
         self.held_saw = held / len(self.arms)
@@ -428,6 +414,25 @@ class Episode:
         return not stopped
 
     # -- the steps ----------------------------------------------------------------------------
+    def _judge(self, arm: _Arm, tau, q_true, x_true, x, hand: CartesianReference, held) -> float:
+        """The framework's own check of what reached ``arm`` this tick (:func:`check_arm`, also
+        on a dropped tick): its violation counts, ``held`` += x − handle offset; returns the
+        tracking error [m] of the true TCP ``x_true``."""
+        return check_arm(
+            self.violations,
+            tau,
+            arm.checked,
+            arm.safety.last_gravity,
+            q_true,
+            arm.limits,
+            self.rate_step,
+            hand.position,
+            x_true,
+            x,
+            arm.handle_offset,
+            held,
+        )
+
     def _start_from_hand(self, arm: _Arm, reference: SawReference, x: np.ndarray) -> None:
         """The paper's planner: each robot's strokes start from its own measured TCP (plus its
         goal error), not from its share of the saw's level reference."""
