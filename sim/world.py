@@ -221,10 +221,6 @@ class SawingWorld:
         """Orientation (3, 3) of the saw frame in W."""
         return self.saw_pose()[1]
 
-    def saw_velocity(self) -> tuple[np.ndarray, np.ndarray]:
-        lin, ang = self._pb.getBaseVelocity(self.saw)
-        return np.array(lin), np.array(ang)
-
     def floor_normal_force(self) -> float:
         """Normal force [N] of the kerf floor on the blade (the sum over contact points)."""
         normal = 0.0
