@@ -222,8 +222,8 @@ class GMR:
             raise LearningError(f"input box must be finite with hi >= lo, got {lo}, {hi}")
         self.input_lo, self.input_hi = lo, hi
         self.input_extent = np.maximum(hi - lo, 1e-12)  # per input; s_max is its largest
-        self._extent_max = float(self.input_extent.max())
-        s_ii = s_ii + (input_floor * float(self.input_extent.max())) ** 2 * np.eye(len(i))[None]
+        self._extent_max = float(self.input_extent.max())  # s_max
+        s_ii = s_ii + (input_floor * self._extent_max) ** 2 * np.eye(len(i))[None]
         self._chol_ii = np.linalg.cholesky(s_ii)
         self._chol_ii_inv = np.linalg.inv(self._chol_ii)
         self._gain = s_oi @ np.linalg.inv(s_ii)  # Σ_OI Σ_II⁻¹ (K, O, I)
@@ -246,9 +246,7 @@ class GMR:
     def box_distance(self, x) -> np.ndarray:
         """d(x) (N,): distance from the demonstrated input box in units of its largest extent
         [-] (0 inside)."""
-        return box_distances(
-            self._as_queries(x), self.input_lo, self.input_hi, float(self.input_extent.max())
-        )
+        return box_distances(self._as_queries(x), self.input_lo, self.input_hi, self._extent_max)
 
     def far_field_weight(self, x) -> np.ndarray:
         """β(x) ∈ [0, 1] (N,): 1 up to ``near`` box extents from the data, 0 beyond ``far``."""
@@ -295,9 +293,7 @@ class GMR:
             return self.mean(x, far_field == "prior")
         _, _, h, mu_k, mean = self._terms(x)
         if far_field == "prior":
-            distance = box_distances(
-                x, self.input_lo, self.input_hi, float(self.input_extent.max())
-            )
+            distance = box_distances(x, self.input_lo, self.input_hi, self._extent_max)
             beta = smoothstep_weights(distance, self.near, self.far)[:, None]
             mean_far = beta * mean + (1 - beta) * self._prior_out
         second = np.einsum("nk,koq->noq", h, self._cov_cond) + np.einsum(

@@ -234,9 +234,8 @@ class GmrCdsStiffness(StiffnessSource):
         if self._transfer_all:
             w, V = np.linalg.eigh(0.5 * (K + K.T))
             return (V * np.clip(w, cms.k_min, cms.k_max)) @ V.T
-        learned = np.clip(
-            np.diagonal(K), cms.k_min, cms.k_max
-        )  # K's diagonal: its symmetric part's
+        # K's diagonal is its symmetric part's: no symmetrisation needed
+        learned = np.clip(np.diagonal(K), cms.k_min, cms.k_max)
         return np.diag(np.where(self._transferred, learned, self._fixed))
 
     def stiffness(self, position: np.ndarray, t: float) -> np.ndarray:
