@@ -422,7 +422,7 @@ class Episode:
             self.violations,
             tau,
             arm.checked,
-            arm.safety.last_gravity,
+            arm.safety.gravity_previous,
             q_true,
             arm.limits,
             self.rate_step,

@@ -182,11 +182,6 @@ class SafetyLayer:
 
     @property
     def gravity_previous(self) -> np.ndarray:
-        """g(q) of the last tick [N·m] (7,)."""
-        return self._previous[1].copy()
-
-    @property
-    def last_gravity(self) -> np.ndarray:
         """g(q) of the last tick [N·m] (7,), a view valid until the next :meth:`filter`."""
         return self._previous[1]
 
