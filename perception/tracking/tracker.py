@@ -325,7 +325,7 @@ class PeopleTracker:
         (:attr:`aliases`) and the old track ends."""
         s = self.settings
         for young in [k for k in self.active if k.frames_seen < YOUNG_FRAMES]:
-            if young.appearance is None:
+            if young.lost or young.appearance is None:  # lost: taken over by another just now
                 continue
             gone = self._remembered(young.t_first, coasting=True)
             if not gone:
