@@ -56,6 +56,7 @@ from controllers.impedance_law import damping_kernel, impedance_wrench_and_torqu
 from controllers.joint_limits import acceleration_bounds
 from controllers.so3 import orientation_error
 from controllers.torque_qp import qp_metric, qp_vectors, torque_box
+from framework.core.packed_layout import field_view, packed_layout
 
 #: Layout of the output buffer ``out`` (float64): name → shape, in order. The kernel writes
 #: every entry each tick; :class:`TickBuffers` holds named views into it.
@@ -79,17 +80,9 @@ _FIELDS = (
     ("qp_iterations", (1,)),  # dual active-set steps of the in-kernel solve (0: none)
 )
 
-
-def _layout(fields) -> tuple[dict[str, tuple[int, tuple[int, ...]]], int]:
-    """name → (offset, shape) of ``fields`` laid out one after the other; the total size."""
-    offsets = np.cumsum([0] + [int(np.prod(shape)) for _, shape in fields])
-    layout = {name: (int(o), shape) for (name, shape), o in zip(fields, offsets, strict=False)}
-    return layout, int(offsets[-1])
-
-
-OUTPUT_LAYOUT, OUTPUT_SIZE = _layout(_FIELDS)
+OUTPUT_LAYOUT, OUTPUT_SIZE = packed_layout(_FIELDS)
 #: Layout of the state array ``state`` (float64), as ``OUTPUT_LAYOUT`` (module docstring).
-STATE_LAYOUT, STATE_SIZE = _layout(
+STATE_LAYOUT, STATE_SIZE = packed_layout(
     (
         ("joints", (5, 7)),
         ("frame", (4, 3)),
@@ -146,7 +139,8 @@ class TickBuffers:
         self.out = np.zeros(OUTPUT_SIZE)
         self.state = np.zeros(STATE_SIZE)
         views = {
-            name: _view(self.state, offset, shape) for name, (offset, shape) in STATE_LAYOUT.items()
+            name: field_view(self.state, offset, shape)
+            for name, (offset, shape) in STATE_LAYOUT.items()
         }
         self.joints = views["joints"]
         self.frame = views["frame"]
@@ -162,11 +156,7 @@ class TickBuffers:
 
     def view(self, name: str) -> np.ndarray:
         offset, shape = OUTPUT_LAYOUT[name]
-        return _view(self.out, offset, shape)
-
-
-def _view(buffer: np.ndarray, offset: int, shape: tuple[int, ...]) -> np.ndarray:
-    return buffer[offset : offset + int(np.prod(shape))].reshape(shape)
+        return field_view(self.out, offset, shape)
 
 
 class TickSettings(NamedTuple):

@@ -48,6 +48,7 @@ from numba import njit
 from controllers.sawing_fsm import Phase
 from framework.core.errors import StiffcastError
 from framework.core.npz_io import read_npz
+from framework.core.packed_layout import field_view, packed_layout
 
 PHASE_NAMES = [ph.value for ph in Phase]
 PHASE_INDEX = {ph: i for i, ph in enumerate(Phase)}
@@ -85,17 +86,8 @@ _PER_ROBOT = {
     "safety_stop": (),
 }
 
-
-def _robot_layout() -> tuple[dict[str, tuple[int, tuple[int, ...]]], int]:
-    """Each per-robot key's (first column, shape) in a robot's row of the log table."""
-    layout, column = {}, 0
-    for key, shape in _PER_ROBOT.items():
-        layout[key] = (column, shape)
-        column += int(np.prod(shape))
-    return layout, column
-
-
-ROBOT_LAYOUT, ROBOT_ROW_WIDTH = _robot_layout()
+#: Each per-robot key's (first column, shape) in a robot's row of the log table.
+ROBOT_LAYOUT, ROBOT_ROW_WIDTH = packed_layout(_PER_ROBOT.items())
 # first columns as plain module constants: Numba freezes them into write_robot_row
 _Q, _DQ, _POSITION, _DESIRED, _ERROR, _FEEDFORWARD = (
     ROBOT_LAYOUT[k][0] for k in ("q", "dq", "position", "desired", "error", "feedforward")
@@ -207,10 +199,7 @@ class EpisodeLog:
         """The per-robot columns of robot ``name`` (views of its table), by key without the
         ``S_`` prefix."""
         table = self._tables[name]
-        return {
-            key: table[:, first : first + int(np.prod(shape))].reshape(len(table), *shape)
-            for key, (first, shape) in ROBOT_LAYOUT.items()
-        }
+        return {key: field_view(table, *place) for key, place in ROBOT_LAYOUT.items()}
 
     def next_row(self) -> int:
         """Index of the next row to write."""
