@@ -235,8 +235,7 @@ class RecordingFolder:
         self._check_size(i, raw)
         if image is not None:
             self._check_size(i, image)
-        depth = raw * self.intrinsics.depth_scale  # float64 [m]
-        depth[raw == 0] = np.nan
+        depth = self.intrinsics.depth_metres(raw)  # float64 [m], NaN: none
         op = None
         if self.has_openpose:
             op = read_openpose_json(self.path / "openpose" / f"{i:06d}_keypoints.json")

@@ -152,7 +152,5 @@ class RosbagRecording:
     def _depth(self, raw: np.ndarray) -> np.ndarray:
         """A depth image in metres, NaN where the sensor gave none."""
         if raw.dtype == np.uint16:
-            depth = raw.astype(float) * self.intrinsics.depth_scale
-            depth[raw == 0] = np.nan
-            return depth
+            return self.intrinsics.depth_metres(raw)
         return np.where(np.isfinite(raw) & (raw > 0), raw, np.nan)

@@ -343,7 +343,7 @@ def _best_on_ray(
     return cand[np.arange(T), path]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def smoothest_path(cost: np.ndarray, candidates: np.ndarray, step_sigma: float) -> np.ndarray:
     """The candidate of every frame (T,) that minimises Σ_t cost[t, k_t] + Σ_t (|p_{t+1} −
     p_t| / σ)², p_t = ``candidates``[t, k_t] (T, K, 3) [m], σ = ``step_sigma`` [m] the

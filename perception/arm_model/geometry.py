@@ -7,7 +7,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sphere_z(rx, ry, rz, cx, cy, cz, radius, miss):
     """z where the ray (rx, ry, rz = 1) enters the sphere; ``miss`` where it does not (NaN:
     the z of its closest approach to the centre)."""
@@ -19,7 +19,7 @@ def _sphere_z(rx, ry, rz, cx, cy, cz, radius, miss):
     return (uc - np.sqrt(disc)) / uu
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
     """z where the ray (z = 1) enters the capsule a–b of ``radius``: the nearer of its side
     within the segment and its end spheres; where it misses, ``miss`` (NaN: the z of the
@@ -50,7 +50,7 @@ def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
     return side if np.isnan(miss) else miss
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def entry_depth(ray: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """z [m] where each ray (N, 3) (camera at the origin, z = 1) enters the capsule of
     ``radius`` (N,) about the segment a–b (N, 3): the nearer of its side (within the
@@ -74,7 +74,7 @@ def entry_depth(ray: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarra
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _entry_derivative(rx, ry, rz, z, cx, cy, cz, radius):
     """(e = z u − c, 1 / (u·e)) at the entry point z u of a surface at ``radius`` from c (a
     point, or its foot on an axis); 1/(u·e) is NaN where the ray grazes the surface (u·e ≈ 0:
@@ -86,7 +86,7 @@ def _entry_derivative(rx, ry, rz, z, cx, cy, cz, radius):
     return ex, ey, ez, 1.0 / ue
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _capsule_central_differences(rx, ry, rz, p, g, h):
     """∂z/∂(a, b, r) of :func:`_capsule_z` at ``p`` (7,) into ``g`` (7,), central
     differences of step ``h`` [m] (``p`` is restored)."""
@@ -99,7 +99,7 @@ def _capsule_central_differences(rx, ry, rz, p, g, h):
         g[k] = (up - down) / (2 * h)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _capsule_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, g, p):
     """z of :func:`_capsule_z` and its derivative ∂z/∂(a, b, r) into ``g`` (7,) (``p`` (7,)
     scratch): analytic where the ray enters, central differences where it misses or grazes."""
@@ -133,7 +133,7 @@ def _capsule_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, g, p):
     return zi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def entry_depth_gradient(ray, a, b, radius) -> tuple[np.ndarray, np.ndarray]:
     r"""(z, ∂z/∂(a, b, r)) (N,), (N, 7) of :func:`entry_depth`.
 
@@ -165,7 +165,7 @@ def entry_depth_gradient(ray, a, b, radius) -> tuple[np.ndarray, np.ndarray]:
     return z, g
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sphere_entry_depth(ray: np.ndarray, centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """z [m] where each ray (z = 1) enters the sphere; where it misses, the z of its closest
     approach to the centre (continuous at the tangent)."""
@@ -184,7 +184,7 @@ def sphere_entry_depth(ray: np.ndarray, centre: np.ndarray, radius: np.ndarray) 
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sphere_gradient(rx, ry, rz, cx, cy, cz, r, g):
     """z of the sphere's entry (the closest approach where the ray misses) and ∂z/∂(c, r)
     into ``g`` (4,)."""
@@ -198,7 +198,7 @@ def _sphere_gradient(rx, ry, rz, cx, cy, cz, r, g):
     return zi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sphere_entry_gradient(ray, centre, radius) -> tuple[np.ndarray, np.ndarray]:
     r"""(z, ∂z/∂(centre, r)) (N,), (N, 4) of :func:`sphere_entry_depth`: with e = zu − c,
     :math:`∂z/∂c = e/(u·e)`, :math:`∂z/∂r = r/(u·e)` (implicit differentiation of

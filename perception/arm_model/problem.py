@@ -23,7 +23,7 @@ _SHAPE_FIRST, _SHAPE_SECOND, _SHAPE_CONSTANT = (
 )
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shape_columns(frame: np.ndarray, shape: np.ndarray, T: int) -> np.ndarray:
     """The parameter columns (N, 7) of each sample's seen ``shape`` in its ``frame``: its
     first joint's x, y, z, its second's, its constant (:data:`_SHAPE_FIRST` …)."""

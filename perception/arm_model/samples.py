@@ -42,7 +42,7 @@ class DepthSamples:
         return cls(**fields)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def silhouette_weight(
     depth: np.ndarray, context: np.ndarray, radius: np.ndarray, floor: float
 ) -> np.ndarray:
@@ -101,7 +101,7 @@ def sample_depths(
     return DepthSamples.concatenate(out, [0] * len(out))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _depth_at(image: np.ndarray, u: float, v: float) -> float:
     """The reading [m] at the pixel nearest (u, v); NaN outside the image, at a NaN pixel and
     where there is no reading (NaN or ≤ 0)."""
@@ -114,7 +114,7 @@ def _depth_at(image: np.ndarray, u: float, v: float) -> float:
     return z if z > 0.0 else np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def surroundings(
     image: np.ndarray,
     u: float,
@@ -167,7 +167,7 @@ def surroundings(
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _frame_samples(uv, radius_px, along, across, half, edge_step, limb_width, image, fx, floor):
     """One frame's samples (part (N,), pixels (N, 2), z (N,), weight (N,)), readings only:
     along each detected segment (parts 0, 1) at ``along`` fractions and ``across`` radii
@@ -214,7 +214,7 @@ def _frame_samples(uv, radius_px, along, across, half, edge_step, limb_width, im
     return part[:n], pixels[:n], z[:n], weight
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def surface_lift(keypoints: np.ndarray, depth: np.ndarray, intr, offsets: np.ndarray) -> np.ndarray:
     """A first lift of one frame: the median valid depth of a 5×5 window at each keypoint plus
     the joint's offset behind the surface, back-projected (NaN where there is no reading)."""

@@ -174,7 +174,7 @@ def normal_equations(
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _accumulate(rows, cols, vals, chain, rho, w, r, held, band, border, corner, gradient):
     """Add the rows' w J_iᵀJ_i to (``band``, ``border``, ``corner``) and w J_iᵀ r_i to
     ``gradient`` (:class:`NormalEquations`), the rows ``vals`` at ``cols`` given with respect
@@ -225,7 +225,7 @@ def solve_bordered_banded(A: NormalEquations, g: np.ndarray):
     return np.concatenate([y - Z @ dc, dc]), cov
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def solve_banded_spd(upper: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """x with A x = rhs for a symmetric positive definite banded A, given in LAPACK's upper
     form (``upper[kd + i − j, j] = A[i, j]``, i ≤ j ≤ i + kd): the banded Cholesky

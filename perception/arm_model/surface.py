@@ -19,7 +19,7 @@ from perception.arm_model.geometry import _capsule_gradient, _capsule_z, _sphere
 SHAPES = ((0, 1, 2), (1, 2, 3), (0, -1, 4))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shape_z(k, rx, ry, rz, joints, radii, miss):
     """z where the ray enters shape ``k`` of the arm ``joints`` (3, 3) (``miss`` where it
     does not; NaN: its closest approach)."""
@@ -30,7 +30,7 @@ def _shape_z(k, rx, ry, rz, joints, radii, miss):
     return _capsule_z(rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], miss)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _nearest_shape(part, rx, ry, rz, joints, radii, occluder):
     """(z, shape) the ray sees first: the nearest of the shapes it enters and the
     ``occluder`` (shape −1), else its own ``part``'s closest approach."""
@@ -47,7 +47,7 @@ def _nearest_shape(part, rx, ry, rz, joints, radii, occluder):
     return z, shape
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray, np.ndarray]:
     """(ẑ, shape) (N,) of every sample: ``ray`` (N, 3) (z = 1), ``part`` (N,) its own shape
     (0 upper arm, 1 forearm, 2 shoulder sphere), ``frame`` (N,) into ``joints`` (T, 3, 3)
@@ -64,7 +64,7 @@ def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray
     return z, shape
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def surface_gradient(ray, part, frame, joints, radii, occluder):
     """(ẑ, shape, ∂ẑ/∂θ) of :func:`surface_depth`: the derivative (N, 7) with respect to the
     seen shape's own parameters — a capsule's two joints and radius, or the sphere's centre
@@ -97,7 +97,7 @@ def surface_gradient(ray, part, frame, joints, radii, occluder):
 _HAS_JOINT = np.array([[k in (a, b) for a, b, _ in SHAPES] for k in range(3)])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def ray_search_cost(
     ray, part, frame, depth, sigma_z, weight, joints, joint, candidates, radii, occluder
 ) -> np.ndarray:

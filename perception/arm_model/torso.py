@@ -64,7 +64,7 @@ class Torso:
         return top, top - self.length * self.up
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _torso_z(ray, frame, tops, bottoms, radius) -> np.ndarray:
     """z [m] where each ray enters its frame's torso capsule (inf: it misses)."""
     out = np.empty(len(ray))
@@ -83,7 +83,7 @@ def torso_depth(torso: Torso, ray, frame, shoulders) -> np.ndarray:
     return _torso_z(ray, frame, top, bottom, torso.radius)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _arm_z(ray, frame, joints, radii) -> np.ndarray:
     """z [m] where each ray enters the arm's union (inf: none of its shapes)."""
     out = np.empty(len(ray))
@@ -104,7 +104,7 @@ def arm_depth(joints: np.ndarray, radii, ray: np.ndarray, frame: np.ndarray) -> 
     return _arm_z(ray, frame, np.nan_to_num(joints, nan=-1e3), np.asarray(radii, float))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cost(z_arm, z_torso, depth, sigma) -> float:
     """Σ of the module docstring's c_i over the samples."""
     total = 0.0

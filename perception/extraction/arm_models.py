@@ -6,7 +6,10 @@ plane)."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
+import numba
 import numpy as np
 
 from perception.arm_model import ArmFit, ArmRecording
@@ -50,29 +53,33 @@ def fit_arm_models(
     A's wrists 5.8 cm median, the median 4.7.)"""
     dt = 1.0 / frame_rate(np.array(times))
     priors = {name: _radius_prior(recording, body[name]) for name, recording in models.items()}
-    fits = {
-        name: fit
-        for name, recording in models.items()
-        if (fit := _fit(recording, dt, quality[name], priors[name])) is not None
-    }
-    torsos = {name: models[name].torso(first, up) for name, first in fits.items()}
-    first = dict(fits)
-    for name in first:
-        args = (dt, quality[name], priors[name], None, first[name], torsos[name])
-        fits[name] = _fit(models[name], *args, _others(first, torsos, name))
-        quality[name].torso = {
-            "radius": torsos[name].radius,
-            "axis_offset": torsos[name].offset.tolist(),
-        }
-    planes = (
-        saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
-        if settings.saw_plane
-        else {}
-    )
-    second = dict(fits)
-    for name, p in planes.items():
-        args = (dt, quality[name], priors[name], (p.normal, p.offset), second[name], torsos[name])
-        fits[name] = _fit(models[name], *args, _others(second, torsos, name))
+    with ThreadPoolExecutor(max_workers=FIT_WORKERS) as pool:
+        each = _side_by_side(pool)
+        fits = each(lambda name: _fit(models[name], dt, quality[name], priors[name]), models)
+        fits = {name: fit for name, fit in fits.items() if fit is not None}
+        torsos = each(lambda name: models[name].torso(fits[name], up), fits)
+        first = dict(fits)
+
+        def with_torso(name: str) -> ArmFit:
+            args = (dt, quality[name], priors[name], None, first[name], torsos[name])
+            return _fit(models[name], *args, _others(first, torsos, name))
+
+        fits = each(with_torso, first)
+        for name, torso in torsos.items():
+            quality[name].torso = {"radius": torso.radius, "axis_offset": torso.offset.tolist()}
+        planes = (
+            saw_planes({name: fit.joints[:, 2] for name, fit in fits.items()}, up)
+            if settings.saw_plane
+            else {}
+        )
+        second = dict(fits)
+
+        def on_plane(name: str) -> ArmFit:
+            p = planes[name]
+            args = (dt, quality[name], priors[name], (p.normal, p.offset), second[name])
+            return _fit(models[name], *args, torsos[name], _others(second, torsos, name))
+
+        fits.update(each(on_plane, planes))
     return {
         name: _valid_joints(fits.get(name), models[name], quality[name], settings)
         for name in models
@@ -106,6 +113,28 @@ def _valid_joints(
     joints = fit.joints.copy()
     joints[~(measured | filled)] = np.nan
     return joints, filled
+
+
+#: Threads fitting the subjects side by side (the fits' compiled kernels release the GIL).
+FIT_WORKERS = 2
+
+
+def _side_by_side(pool: ThreadPoolExecutor) -> Callable[[Callable, dict], dict]:
+    """``each(f, names)`` → {name: f(name)}, the names' calls side by side on ``pool`` (each
+    subject's fit independent of the others' in one stage; results as one after the other)."""
+
+    def each(f: Callable, names) -> dict:
+        names = list(names)
+        share = max(1, numba.config.NUMBA_NUM_THREADS // max(1, min(len(names), FIT_WORKERS)))
+
+        def run(name):
+            numba.set_num_threads(share)  # this thread's parallel kernels: its share of the cores
+            return f(name)
+
+        futures = {name: pool.submit(run, name) for name in names}
+        return {name: future.result() for name, future in futures.items()}
+
+    return each
 
 
 def _others(fits: dict[str, ArmFit], torsos: dict, name: str) -> tuple:

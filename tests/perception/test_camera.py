@@ -23,6 +23,19 @@ def test_project_inverts_deproject(u, v, z):
     np.testing.assert_allclose(uv, [u, v], atol=1e-9)
 
 
+@given(
+    st.lists(st.integers(0, 65535), min_size=1, max_size=64),
+    st.floats(1e-5, 0.01, allow_subnormal=False),
+)
+def test_a_depth_image_in_metres_is_its_units_times_the_scale_and_nan_where_zero(raw, scale):
+    intr = Intrinsics(600.0, 600.0, 320.0, 240.0, 640, 480, depth_scale=scale)
+    raw = np.array(raw, dtype=np.uint16).reshape(1, -1)
+    z = intr.depth_metres(raw)
+    assert z.dtype == np.float64 and z.shape == raw.shape
+    np.testing.assert_array_equal(np.isnan(z), raw == 0)
+    np.testing.assert_array_equal(z[raw > 0], raw[raw > 0].astype(float) * scale)
+
+
 def test_looking_at_and_frame_changes():
     pose = CameraPose.looking_at(np.array([2.0, 0.0, 1.5]), np.array([0.0, 0.0, 1.5]))
     np.testing.assert_allclose(

@@ -679,3 +679,20 @@ def test_the_frames_without_a_subject_are_said_with_why():
     quality = reader.quality["A"]
     assert quality.missing == {"not found": 3, "out of the image": 6, "low confidence": 2}
     assert "no keypoint in 11: " in quality.line("A") and "low confidence" in quality.line("A")
+
+
+def test_the_subjects_fitted_side_by_side_are_fitted_as_one_after_the_other(
+    recording, extracted, monkeypatch
+):
+    """The arm models of A and B fitted on two threads (their kernels release the GIL) give
+    what fitting them on one gives, to the last bit."""
+    import perception.extraction.arm_models as arm_models
+
+    monkeypatch.setattr(arm_models, "FIT_WORKERS", 1)
+    folder, _ = recording
+    alone, _ = extract_recording(folder, progress=False)
+    side_by_side = extracted[0]
+    for name in ("A", "B"):
+        a, b = alone.subjects[name], side_by_side.subjects[name]
+        for key in ("shoulder", "elbow", "wrist", "valid", "filled"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
