@@ -106,8 +106,8 @@ FOREARM_TO_UPPER_ARM = 0.8
 
 
 def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str, float]:
-    """Each limb's radius [m] from its silhouette in this frame (NaN where not measurable):
-    a cylinder of radius r at distance Z spans 2 r f / Z pixels across its axis. The upper
+    """Each limb's radius [m] from its silhouette in this frame (NaN where not measurable,
+    :func:`radii_across_segment`). The upper
     arm's is the median of its sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable —
     where it is seen against a background, not merged with the torso beside it."""
     out = {
@@ -129,7 +129,11 @@ def radii_across_segment(
     fractions: tuple[float, ...],
 ) -> np.ndarray:
     """The limb's radius [m] across the 2D segment keypoint i → j at each of ``fractions`` (NaN:
-    not measurable in this frame, :func:`limb_width_px`)."""
+    not measurable in this frame, :func:`limb_width_px`): a cylinder of radius r whose front is
+    at depth z spans w = 2 f r / (z + r) pixels — its outline is grazed at its axis' depth —,
+    so r = z h / (1 − h), h = w / 2f. (r = z h, the front's depth for the axis', came out
+    r / (z + r) short: 2 % for an arm at 2.4 m, drawn forearms 0.06–0.1 cm thin; a 5.1 cm
+    forearm before a wall measured 4.7 cm.)"""
     (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
     du, dv = u1 - u0, v1 - v0
     norm = np.hypot(du, dv)
@@ -140,9 +144,9 @@ def radii_across_segment(
     us, vs = u0 + f * du, v0 + f * dv
     zs = window_depths(depth, us, vs, 1)
     for k, (u, v, z) in enumerate(zip(us, vs, zs, strict=True)):
-        width = limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
-        if np.isfinite(width) and np.isfinite(z):
-            out[k] = 0.5 * width * z / intr.fx
+        half = 0.5 * limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120) / intr.fx
+        if np.isfinite(half) and np.isfinite(z):
+            out[k] = z * half / (1.0 - half)  # h = r / (z + r)
     return out
 
 

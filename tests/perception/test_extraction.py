@@ -118,7 +118,9 @@ def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso(data):
     # each silhouette edge is found to a pixel: every radius within 5 % or one pixel at the
     # arm's depth (3.9 mm here), whichever is larger
     pixel = np.mean([S[2], E[2], W[2]]) / intr.fx
-    for name, radius in (("upper_arm", upper), ("forearm", fore), ("hand", hand)):
+    # at the wrist the forearm's capsule ends in its own cap: the silhouette there is the
+    # wider of the forearm and the hand
+    for name, radius in (("upper_arm", upper), ("forearm", fore), ("hand", max(fore, hand))):
         assert radii[name] == pytest.approx(radius, rel=0.05, abs=pixel), name
     torso = data.draw(st.floats(0.14, 0.22))
     behind, along = np.array([0.0, 0.0, torso]), 0.3 * (E - S) / np.linalg.norm(E - S)
