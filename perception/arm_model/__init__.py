@@ -30,7 +30,8 @@ All of them are estimated together, over every frame, by minimising
   :func:`depth_weight`): the ray went on through where the model puts the limb, which no
   occluder explains — what keeps an arm hidden behind its own torso behind it.
 * **2D** — each joint projects onto its detected keypoint (σ_px, weighted by the detector's
-  confidence c); a missing keypoint has no term.
+  confidence c; σ_px measured from the keypoints' jitter, :mod:`.scales`); a missing
+  keypoint has no term.
 * **bones** — the segment lengths are constants of the person (σ_L: how much a joint
   centre's distance to the next can change, the shoulder's carried by the girdle).
 * **smooth motion** — second differences of every joint (σ_a [m/s²], Δt the frame period),

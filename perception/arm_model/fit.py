@@ -15,6 +15,7 @@ from perception.arm_model.samples import (
     sample_depths,
     surface_lift,
 )
+from perception.arm_model.scales import motion_acceleration_sigma
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.solver import constant_std, solve_irls
 from perception.arm_model.surface import ray_search_cost
@@ -32,6 +33,7 @@ class ArmFit:
             ``inlier_sigmas`` σ_z of the model (NaN: no samples).
         samples: (T,) depth samples per frame.
         cost: final cost; ``iterations``: function evaluations.
+        pixel_sigma: σ_px [px] the keypoints were weighed with (:attr:`ArmProblem.pixel_sigma`).
     """
 
     joints: np.ndarray
@@ -40,6 +42,7 @@ class ArmFit:
     samples: np.ndarray
     cost: float
     iterations: int
+    pixel_sigma: float
 
     @property
     def radii(self) -> np.ndarray:
@@ -143,6 +146,7 @@ class ArmRecording:
         occluder in front of the arm's shapes wherever it is nearer; ``others``, with
         ``start``, the other subjects' fits of the same frames and their torsos: occluders too
         (one person in front of the other, :func:`occluder_depth`)."""
+        keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
         settings = self.settings
         if start is not None:
             sigma = motion_acceleration_sigma(start.joints, dt, settings)
@@ -152,7 +156,6 @@ class ArmRecording:
             **(radius_prior or settings.radius_prior),
         }
         c0 = np.array([prior[n][0] for n in CONSTANTS])
-        keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
         J0 = np.array(self.lifts).reshape(-1, 3, 3)
         T = len(J0)
         if not self.fittable:
@@ -173,32 +176,15 @@ class ArmRecording:
         fraction[counts == 0] = np.nan
         std = constant_std(result, [n in settings.held for n in CONSTANTS])
         constants = {n: (float(c[i]), float(std[i])) for i, n in enumerate(CONSTANTS)}
-        return ArmFit(J.copy(), constants, fraction, counts, float(result.cost), int(result.nfev))
-
-
-#: [m/s²] the least σ_a of a refit (an arm at rest: its prior stays finite).
-ACCELERATION_FLOOR = 0.5
-
-
-def motion_acceleration_sigma(joints: np.ndarray, dt: float, settings: ArmFitSettings) -> float:
-    """σ_a [m/s²] of a refit: ``acceleration_factor`` × the RMS of the accelerations of the
-    joints (T, 3, 3) [m] it starts from — second differences over dt², every joint, axis
-    and frame —, between :data:`ACCELERATION_FLOOR` and ``acceleration_sigma``.
-
-    The acceleration prior then has the scale of the recording's own motion: a slow, smooth
-    sawing stroke (first fits 2.5–3.9 m/s² on drawn recordings) is held to it, a fast arm
-    action keeps the first fit's loose prior (real Kinect throws and punches: 7–16 m/s²).
-    One σ_a for all (15 m/s²) measured either too loose for the sawing (drawn elbows up to
-    1.14 cm median at 15 Hz) or too tight for the actions (6 m/s²: the Kinect wrists 3.7 →
-    4.9 cm median)."""
-    a = (joints[2:] - 2.0 * joints[1:-1] + joints[:-2]).reshape(-1) / dt**2
-    a = a[np.isfinite(a)]
-    if len(a) == 0:
-        return settings.acceleration_sigma
-    rms = float(np.sqrt(np.mean(a * a)))
-    return min(
-        max(settings.acceleration_factor * rms, ACCELERATION_FLOOR), settings.acceleration_sigma
-    )
+        return ArmFit(
+            J.copy(),
+            constants,
+            fraction,
+            counts,
+            float(result.cost),
+            int(result.nfev),
+            problem.pixel_sigma,
+        )
 
 
 def _best_solution(problem: ArmProblem, J0: np.ndarray, c0: np.ndarray, start: ArmFit | None):

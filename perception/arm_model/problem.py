@@ -8,6 +8,7 @@ import scipy.sparse
 from numba import njit
 
 from perception.arm_model.samples import DepthSamples
+from perception.arm_model.scales import keypoint_noise
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.surface import SHAPES, surface_depth, surface_gradient
 
@@ -75,6 +76,10 @@ class ArmProblem:
         self.s = samples
         self.fx, self.fy, self.cx, self.cy = intr
         self.settings = settings
+        #: σ_px [px]: the settings', or measured from the keypoints (:func:`keypoint_noise`)
+        self.pixel_sigma = (
+            keypoint_noise(keypoints) if settings.pixel_sigma is None else settings.pixel_sigma
+        )
         self.sigma_z = settings.depth_sigma(samples.depth)
         seen = np.isfinite(keypoints[:, :, :2]).all(-1)  # (T, 3)
         self.seen = seen
@@ -124,7 +129,7 @@ class ArmProblem:
             [self.cx + self.fx * J[..., 0] / J[..., 2], self.cy + self.fy * J[..., 1] / J[..., 2]],
             -1,
         )
-        r2d = (uv - np.nan_to_num(self.k[:, :, :2])) / self.settings.pixel_sigma
+        r2d = (uv - np.nan_to_num(self.k[:, :, :2])) / self.pixel_sigma
         r2d = (r2d * self.weight[..., None]).ravel()
         # depth
         zhat, _ = surface_depth(s.ray, s.part, s.frame, J, c[2:5], self.occluder)
@@ -200,7 +205,7 @@ class ArmProblem:
         """d(2D residual)/d(joint) of u = cx + fx X/Z, v = cy + fy Y/Z, weighted by the
         keypoint's confidence / ``pixel_sigma``; rows from ``r0``."""
         X, Y, Z = (J[..., k].ravel() for k in range(3))
-        w = (self.weight / self.settings.pixel_sigma).ravel()  # (3T,)
+        w = (self.weight / self.pixel_sigma).ravel()  # (3T,)
         base = 3 * np.arange(3 * self.T)  # each frame's joint's x column
         ru = r0 + 2 * np.arange(3 * self.T)
         return [

@@ -14,7 +14,9 @@ CONSTANTS = ("upper_arm", "forearm", "upper_arm_radius", "forearm_radius", "shou
 class ArmFitSettings:
     """Noise and prior scales of the arm model (SI units)."""
 
-    pixel_sigma: float = 2.0  # σ_px [px]: the detector's keypoint noise
+    # σ_px [px]: the detector's keypoint noise at confidence 1; None: measured from the
+    # keypoints' jitter (:func:`perception.arm_model.scales.keypoint_noise`)
+    pixel_sigma: float | None = None
     depth_sigma_near: float = 0.005  # σ_z = near + per_m2 · z² [m]
     depth_sigma_per_m2: float = 0.003  # [1/m]
     # σ_L [m]: bones are rigid; their joint centres' distance varies only as the girdle
@@ -25,7 +27,7 @@ class ArmFitSettings:
     bone_sigma: float = 0.01
     # σ_a [m/s²] of the first fit; a refit's follows the motion of the fit it starts from,
     # ``acceleration_factor`` × the RMS of its joints' accelerations, at most this
-    # (:func:`perception.arm_model.fit.motion_acceleration_sigma`)
+    # (:func:`perception.arm_model.scales.motion_acceleration_sigma`)
     acceleration_sigma: float = 15.0
     acceleration_factor: float = 2.0
     # σ_plane [m]: how far a wrist on a saw strays from the plane it moves in (the kerf's,

@@ -101,6 +101,7 @@ def _valid_joints(
         return np.full((T, 3, 3), np.nan), np.zeros(T, bool)
     quality.model_constants = fit.constants
     quality.model_confidence = float(np.nanmean(fit.inlier_fraction))
+    quality.keypoint_noise = fit.pixel_sigma
     quality.shoulder_depth = fit.constants["shoulder_depth"]
     detected = np.isfinite(np.array(recording.keypoints)[:, :, :2]).all(axis=(1, 2))
     explained = np.nan_to_num(fit.inlier_fraction) >= settings.min_inlier_fraction

@@ -35,6 +35,7 @@ class SubjectQuality:
     # the arm model's fitted constants [m] (value, std) and mean per-frame inlier fraction
     model_constants: dict[str, tuple[float, float]] | None = None
     model_confidence: float | None = None
+    keypoint_noise: float | None = None  # [px] σ_px the arm model weighed the keypoints with
     # the arm model's torso [m]: its radius and its axis's offset from the shoulder joint
     # (optical frame, :class:`perception.arm_model.torso.Torso`)
     torso: dict[str, float | list[float]] | None = None
@@ -69,6 +70,7 @@ class SubjectQuality:
         if self.model_constants is not None:
             body["arm_model_m"] = {k: list(v) for k, v in self.model_constants.items()}
             body["arm_model_inlier_fraction"] = self.model_confidence
+            body["keypoint_noise_px"] = self.keypoint_noise
         if self.torso is not None:
             body["arm_model_torso_m"] = self.torso
         return body
@@ -136,6 +138,7 @@ class SubjectQuality:
         if self.model_constants is not None:
             text += "; arm model " + _centimetres(self.model_constants)
             text += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"
+            text += f", keypoint noise {self.keypoint_noise:.1f} px"
         if self.torso is not None:
             text += f"; torso radius {100 * self.torso['radius']:.1f} cm"
         return text

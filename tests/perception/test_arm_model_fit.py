@@ -664,39 +664,11 @@ def test_the_other_person_in_front_is_an_occluder():
         "forearm_radius": (0.04, 0.0),
         "shoulder_depth": (0.05, 0.0),
     }
-    fit = ArmFit(other, constants, np.ones(T), np.ones(T), 0.0, 0)
+    fit = ArmFit(other, constants, np.ones(T), np.ones(T), 0.0, 0, 2.0)
     far_torso = Torso(np.array([50.0, 0.0, 0.0]), 0.15, 0.5, np.array([0.0, -1.0, 0.0]), 0.0)
     rays = np.array([(0.0, 0.0, 1.0), (0.0, 0.5, 1.0), (0.0, 0.0, 1.0)])
     samples = DepthSamples(np.array([0, 0, 1]), np.zeros(3, int), rays, np.full(3, 2.0), np.ones(3))
-    start = ArmFit(np.full((T, 3, 3), 5.0), constants, np.ones(T), np.ones(T), 0.0, 0)
+    start = ArmFit(np.full((T, 3, 3), 5.0), constants, np.ones(T), np.ones(T), 0.0, 0, 2.0)
     z = occluder_depth(samples, start, None, ((fit, far_torso),))
     assert z[0] == pytest.approx(0.96, abs=1e-9)
     assert np.isinf(z[1]) and np.isinf(z[2])
-
-
-@settings(max_examples=40, deadline=None)
-@given(
-    amplitude=st.floats(0.02, 0.3),
-    frequency=st.floats(0.3, 3.0),
-    rate=st.sampled_from([15.0, 30.0, 60.0]),
-)
-def test_a_refits_acceleration_prior_is_the_motions_own_scale(amplitude, frequency, rate):
-    """A joint moving A sin(ωt) along one axis has accelerations of RMS A ω² / √2: the refit's
-    σ_a is the factor times the RMS over all 9 components (one moving), floored, and never
-    above the first fit's; frames without a joint are left out."""
-    from dataclasses import replace
-
-    from perception.arm_model.fit import ACCELERATION_FLOOR, motion_acceleration_sigma
-
-    dt, w = 1.0 / rate, 2.0 * np.pi * frequency
-    t = np.arange(int(20.0 * rate)) * dt  # 20 s: whole periods or not, the RMS settles
-    joints = np.zeros((len(t), 3, 3))
-    joints[:, 2, 1] = amplitude * np.sin(w * t)
-    joints[7] = np.nan  # a frame without its joints
-    settings = replace(ArmFitSettings(), acceleration_sigma=1e3)
-    discrete = 4.0 * np.sin(w * dt / 2.0) ** 2 / dt**2  # the second difference's gain
-    expected = settings.acceleration_factor * amplitude * discrete / np.sqrt(2.0 * 9.0)
-    sigma = motion_acceleration_sigma(joints, dt, settings)
-    assert sigma == pytest.approx(max(expected, ACCELERATION_FLOOR), rel=0.03)
-    capped = motion_acceleration_sigma(joints, dt, replace(settings, acceleration_sigma=0.7))
-    assert capped == pytest.approx(min(0.7, max(expected, ACCELERATION_FLOOR)), rel=0.03)

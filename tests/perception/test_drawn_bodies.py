@@ -195,6 +195,33 @@ def test_freshly_drawn_bodies_through_real_depth_sensors(seed, sensor, tmp_path_
     assert_within(tracks, truth, bounds, f"{sensor}, seed {seed}")
 
 
+#: Bounds with a noisier pose detector (keypoints 3–5 px, 640×480, 30 Hz), (median, p95) [m]
+#: per joint: 1.3× the worst subject of seeds 1–6 at 5 px (12 subjects, 10 s) — shoulders
+#: 0.98 / 1.48 cm, elbows 1.46 / 2.31, wrists 1.86 / 3.08 —, the keypoints' noise measured
+#: from their jitter (:func:`perception.arm_model.scales.keypoint_noise`; with σ_px fixed at
+#: 2 px the same recordings gave 1.2–2.8 cm median, p95 up to 4.9 cm, a wrist 11 cm off).
+NOISY_KEYPOINT_BOUNDS = {"shoulder": (0.013, 0.019), "elbow": (0.019, 0.03), "wrist": (0.024, 0.04)}
+
+
+@settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(400, 2**31 - 1), noise=st.floats(3.0, 5.0))
+def test_freshly_drawn_bodies_with_a_noisier_pose_detector(seed, noise, tmp_path_factory):
+    """A recording drawn afresh whose keypoints carry ``noise`` px (a pose detector less
+    precise than the 2 px the drawings default to): the noise measured within 15 % (the
+    report), at least 90 % of the frames valid, every joint within
+    :data:`NOISY_KEYPOINT_BOUNDS`, no identity swap."""
+    import dataclasses
+
+    spec = dataclasses.replace(draw_render_spec(seed, duration=6.0), keypoint_noise_px=noise)
+    folder = tmp_path_factory.mktemp("noisy") / "recording"
+    write_synthetic_recording(folder, spec, progress=False)
+    truth = load_tracks(folder / "ground_truth.npz")
+    tracks, report = extract_recording(folder, progress=False)
+    for name in ("A", "B"):
+        assert report.subjects[name].keypoint_noise == pytest.approx(noise, rel=0.15)
+    assert_within(tracks, truth, NOISY_KEYPOINT_BOUNDS, f"{noise:.1f} px, seed {seed}")
+
+
 def covering_spec(seed: int):
     """A drawn recording (:func:`draw_render_spec`) with its camera turned towards the saw's
     line until one subject covers at least 30 % of the other (its silhouette drawn alone,
