@@ -104,6 +104,17 @@ class ArmFitSettings:
         }
     )
 
+    def __post_init__(self) -> None:
+        if self.pixel_sigma is not None and not (
+            isinstance(self.pixel_sigma, int | float)
+            and not isinstance(self.pixel_sigma, bool)
+            and 0.0 < self.pixel_sigma < float("inf")
+        ):
+            raise ValueError(
+                f"ArmFitSettings.pixel_sigma must be None (measured) or a positive number of "
+                f"pixels, got {self.pixel_sigma!r}"
+            )
+
     def depth_sigma(self, depth):
         """σ_z = near + per_m2 · z² [m] of readings at ``depth`` [m] (structured-light and stereo
         sensors' error grows with depth squared)."""

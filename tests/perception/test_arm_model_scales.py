@@ -85,6 +85,12 @@ def test_the_fit_weighs_the_keypoints_with_their_measured_noise_unless_one_is_gi
         assert recording.fit(1 / 30).pixel_sigma == pytest.approx(expected)
 
 
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), "2", True])
+def test_a_given_keypoint_noise_must_be_a_positive_number_of_pixels(bad):
+    with pytest.raises(ValueError, match="pixel_sigma"):
+        ArmFitSettings(pixel_sigma=bad)
+
+
 @settings(max_examples=40, deadline=None)
 @given(
     amplitude=st.floats(0.02, 0.3),
