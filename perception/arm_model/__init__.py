@@ -55,7 +55,7 @@ the fraction of its depth samples the model explains (``inlier_fraction``): the 
 confidence.
 """
 
-from perception.arm_model.fit import RAY_SEARCH, ArmFit, ArmRecording, fit_arm, search_along_rays
+from perception.arm_model.fit import ArmFit, ArmRecording, fit_arm
 from perception.arm_model.geometry import (
     entry_depth,
     entry_depth_gradient,
@@ -80,6 +80,7 @@ from perception.arm_model.solver import (
     solve_bordered_banded,
     solve_irls,
 )
+from perception.arm_model.start import RAY_SEARCH, search_along_rays
 from perception.arm_model.torso import Torso, fit_torso, torso_depth
 
 __all__ = [

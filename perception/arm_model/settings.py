@@ -34,7 +34,7 @@ class ArmFitSettings:
     # :func:`perception.extraction.saw_plane.saw_planes`), where the extraction gives one
     plane_sigma: float = 0.01
     # σ_v [m/s]: how fast a joint is expected to move from frame to frame in the search for
-    # the fit's start (:func:`perception.arm_model.fit.smoothest_path`; a fast arm: 2 m/s)
+    # the fit's start (:func:`perception.arm_model.start.smoothest_path`; a fast arm: 2 m/s)
     # (measured: 1, 2 and 4 m/s the same to 0.3 cm on the drawn and real recordings; each
     # frame on its own, a real Kinect push's start jumped between the forearm's two roots
     # and left one frame's forearm 8 cm long, its length sd 2.2 cm against the Kinect's 1.4)

@@ -25,8 +25,8 @@ from perception.arm_model import (
     sphere_entry_gradient,
     surroundings,
 )
-from perception.arm_model.fit import search_along_rays, smoothest_path
 from perception.arm_model.solver import BANDWIDTH, depth_cost, irls_weight, normal_equations
+from perception.arm_model.start import search_along_rays, smoothest_path
 from perception.synthetic_recording import _capsule_depth
 
 INTR = (300.0, 300.0, 160.0, 120.0)  # a 320×240 depth camera (Kinect v1 class)
