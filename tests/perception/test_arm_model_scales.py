@@ -59,7 +59,7 @@ def test_the_keypoints_noise_is_measured_from_their_jitter(seed, rate, sigma, am
 
 def test_keypoints_jittering_less_than_the_floor_or_too_few_are_given_the_floor():
     """Keypoints smoothed over frames (a tracker's: 0.3 px of jitter) and keypoints seen in
-    too few runs of four frames are weighed with :data:`KEYPOINT_NOISE_FLOOR`."""
+    too few runs of five frames are weighed with :data:`KEYPOINT_NOISE_FLOOR`."""
     rng = np.random.default_rng(3)
     smooth = _keypoints(rng, 30.0, 5.0, 0.3, 20.0, 0.5)
     assert keypoint_noise(smooth) == KEYPOINT_NOISE_FLOOR
