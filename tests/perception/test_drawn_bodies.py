@@ -196,8 +196,8 @@ def test_freshly_drawn_bodies_through_real_depth_sensors(seed, sensor, tmp_path_
 
 
 #: Bounds with a noisier pose detector (keypoints 3–5 px, 640×480, 30 Hz), (median, p95) [m]
-#: per joint: 1.3× the worst subject of seeds 1–6 at 5 px (12 subjects, 10 s) — shoulders
-#: 0.98 / 1.48 cm, elbows 1.46 / 2.31, wrists 1.86 / 3.08 —, the keypoints' noise measured
+#: per joint: 1.25–1.4× the worst subject of seeds 1–6 at 5 px (12 subjects, 10 s) —
+#: shoulders 0.98 / 1.36 cm, elbows 1.47 / 2.22, wrists 1.94 / 3.19 —, the keypoints' noise measured
 #: from their jitter (:func:`perception.arm_model.scales.keypoint_noise`; with σ_px fixed at
 #: 2 px the same recordings gave 1.2–2.8 cm median, p95 up to 4.9 cm, a wrist 11 cm off).
 NOISY_KEYPOINT_BOUNDS = {"shoulder": (0.013, 0.019), "elbow": (0.019, 0.03), "wrist": (0.024, 0.04)}
