@@ -24,13 +24,18 @@ pytestmark = pytest.mark.slow
 SEEDS = (1, 2, 3, 4)  # 4: its A's upper arm is seen against the wall often enough to measure
 
 
+def drawn_and_extracted(spec, tmp_path_factory, name: str):
+    """``spec`` rendered into a fresh folder and extracted: (tracks, report, ground truth)."""
+    folder = tmp_path_factory.mktemp(name) / "recording"
+    write_synthetic_recording(folder, spec, progress=False)
+    tracks, report = extract_recording(folder, progress=False)
+    return tracks, report, load_tracks(folder / "ground_truth.npz")
+
+
 @pytest.fixture(scope="module", params=SEEDS)
 def drawn(request, tmp_path_factory):
     spec = draw_render_spec(request.param, duration=8.0)  # 8 s: at least 5 strokes
-    folder = tmp_path_factory.mktemp(f"drawn{request.param}") / "recording"
-    write_synthetic_recording(folder, spec, progress=False)
-    tracks, report = extract_recording(folder, progress=False)
-    return spec, tracks, report, load_tracks(folder / "ground_truth.npz")
+    return spec, *drawn_and_extracted(spec, tmp_path_factory, f"drawn{request.param}")
 
 
 def errors(tracks, truth, name, keypoint):
@@ -139,10 +144,7 @@ def test_freshly_drawn_bodies_and_cameras(seed, tmp_path_factory):
     """A recording drawn afresh (body, camera, holes — seeds no one measured): at least 90 %
     of the frames valid, every joint within :data:`FRESH_BOUNDS`, no identity swap."""
     spec = draw_render_spec(seed, duration=6.0)
-    folder = tmp_path_factory.mktemp("fresh") / "recording"
-    write_synthetic_recording(folder, spec, progress=False)
-    truth = load_tracks(folder / "ground_truth.npz")
-    tracks, _ = extract_recording(folder, progress=False)
+    tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "fresh")
     assert_within(tracks, truth, FRESH_BOUNDS, f"seed {seed}")
 
 
@@ -188,10 +190,7 @@ def test_freshly_drawn_bodies_through_real_depth_sensors(seed, sensor, tmp_path_
     )
     motion = dataclasses.replace(spec.motion, rate=15.0)
     spec = dataclasses.replace(spec, intrinsics=intr, sensor=sensor, motion=motion)
-    folder = tmp_path_factory.mktemp("sensor") / "recording"
-    write_synthetic_recording(folder, spec, progress=False)
-    truth = load_tracks(folder / "ground_truth.npz")
-    tracks, _ = extract_recording(folder, progress=False)
+    tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "sensor")
     assert_within(tracks, truth, bounds, f"{sensor}, seed {seed}")
 
 
@@ -213,10 +212,7 @@ def test_freshly_drawn_bodies_with_a_noisier_pose_detector(seed, noise, tmp_path
     import dataclasses
 
     spec = dataclasses.replace(draw_render_spec(seed, duration=6.0), keypoint_noise_px=noise)
-    folder = tmp_path_factory.mktemp("noisy") / "recording"
-    write_synthetic_recording(folder, spec, progress=False)
-    truth = load_tracks(folder / "ground_truth.npz")
-    tracks, report = extract_recording(folder, progress=False)
+    tracks, report, truth = drawn_and_extracted(spec, tmp_path_factory, "noisy")
     for name in ("A", "B"):
         assert report.subjects[name].keypoint_noise == pytest.approx(noise, rel=0.15)
     assert_within(tracks, truth, NOISY_KEYPOINT_BOUNDS, f"{noise:.1f} px, seed {seed}")
@@ -258,9 +254,6 @@ def test_one_person_covering_the_other(tmp_path_factory):
     assert drawn is not None
     spec, covered = drawn
     assert max(covered.values()) >= 0.3
-    folder = tmp_path_factory.mktemp("covering") / "recording"
-    write_synthetic_recording(folder, spec, progress=False)
-    truth = load_tracks(folder / "ground_truth.npz")
-    tracks, _ = extract_recording(folder, progress=False)
+    tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "covering")
     bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
     assert_within(tracks, truth, bounds, f"covered {covered}")
