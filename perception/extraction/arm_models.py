@@ -5,6 +5,7 @@ plane)."""
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -54,7 +55,7 @@ def fit_arm_models(
     dt = 1.0 / frame_rate(np.array(times))
     priors = {name: _radius_prior(recording, body[name]) for name, recording in models.items()}
     with ThreadPoolExecutor(max_workers=FIT_WORKERS) as pool:
-        each = _side_by_side(pool)
+        each = functools.partial(_side_by_side, pool)
         fits = each(lambda name: _fit(models[name], dt, quality[name], priors[name]), models)
         fits = {name: fit for name, fit in fits.items() if fit is not None}
         torsos = each(lambda name: models[name].torso(fits[name], up), fits)
@@ -120,22 +121,19 @@ def _valid_joints(
 FIT_WORKERS = 2
 
 
-def _side_by_side(pool: ThreadPoolExecutor) -> Callable[[Callable, dict], dict]:
-    """``each(f, names)`` → {name: f(name)}, the names' calls side by side on ``pool`` (each
-    subject's fit independent of the others' in one stage; results as one after the other)."""
+def _side_by_side(pool: ThreadPoolExecutor, f: Callable, names) -> dict:
+    """{name: f(name)}, the names' calls side by side on ``pool`` (each subject's fit
+    independent of the others' in one stage; results as one after the other), each thread's
+    parallel kernels given its share of the cores."""
+    names = list(names)
+    share = max(1, numba.config.NUMBA_NUM_THREADS // max(1, min(len(names), FIT_WORKERS)))
 
-    def each(f: Callable, names) -> dict:
-        names = list(names)
-        share = max(1, numba.config.NUMBA_NUM_THREADS // max(1, min(len(names), FIT_WORKERS)))
+    def run(name):
+        numba.set_num_threads(share)
+        return f(name)
 
-        def run(name):
-            numba.set_num_threads(share)  # this thread's parallel kernels: its share of the cores
-            return f(name)
-
-        futures = {name: pool.submit(run, name) for name in names}
-        return {name: future.result() for name, future in futures.items()}
-
-    return each
+    futures = {name: pool.submit(run, name) for name in names}
+    return {name: future.result() for name, future in futures.items()}
 
 
 def _others(fits: dict[str, ArmFit], torsos: dict, name: str) -> tuple:
