@@ -18,6 +18,9 @@ import numpy as np
 SEGMENT_FRACTION = {"upper_arm": 0.186, "forearm": 0.146}
 #: Relative standard deviation of an adult's segment length about the table's (assumed).
 RATIO_SPREAD = 0.05
+#: Mid-forearm radius over mid-upper-arm radius of an adult: mid-forearm girth ≈ 25–26 cm
+#: against a relaxed upper-arm girth of ≈ 31–33 cm (ANSUR II anthropometric survey means).
+FOREARM_TO_UPPER_ARM = 0.8
 #: Heights [m] a subjects.yaml ``height`` may give.
 HEIGHT_RANGE = (1.0, 2.3)
 

@@ -130,6 +130,7 @@ class ArmRecording:
         start: ArmFit | None = None,
         torso: Torso | None = None,
         others: tuple[tuple[ArmFit, Torso], ...] = (),
+        held: tuple[str, ...] | None = None,
     ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
@@ -144,9 +145,10 @@ class ArmRecording:
         ``start``, the subject's torso (:meth:`torso`) placed at the start's shoulders, an
         occluder in front of the arm's shapes wherever it is nearer; ``others``, with
         ``start``, the other subjects' fits of the same frames and their torsos: occluders too
-        (one person in front of the other, :func:`occluder_depth`)."""
+        (one person in front of the other, :func:`occluder_depth`); ``held`` the constants held
+        at their prior instead of the settings' (e.g. the radii measured from the silhouettes)."""
         keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
-        settings = self.settings
+        settings = self.settings if held is None else replace(self.settings, held=held)
         if start is not None:
             sigma = motion_acceleration_sigma(start.joints, dt, settings)
             settings = replace(settings, acceleration_sigma=sigma)

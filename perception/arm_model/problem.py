@@ -49,7 +49,9 @@ class ArmProblem:
     plane n·p = c (n unit, optical frame) the wrist moves in — a hand on a saw runs in the
     saw's kerf — with the residual (n·w_t − c)/σ_plane in every frame. One residual ties the
     two lengths: (L_f / (q̄ L_u) − 1)/σ_q (``length_ratio_prior``), the forearm's length
-    where the depth never shows it.
+    where the depth never shows it; one the two radii: (r_f / (ḡ r_u) − 1)/σ_g
+    (``radius_ratio_prior``), an upper arm's thickness where it is seen only beside the
+    torso.
 
     The parameter vector x (:meth:`pack`, :meth:`unpack`) holds each frame's shoulder as the
     point P_t = S_t − ρ_s û_t, the shoulder sphere's front along its keypoint's ray û_t (unit,
@@ -142,7 +144,8 @@ class ArmProblem:
         ra = ((J[2:] - 2 * J[1:-1] + J[:-2]) / self.acc).ravel()
         rp = (c - self.prior[:, 0]) / self.prior[:, 1]
         q, spread = self.settings.length_ratio_prior
-        rq = [(c[1] / (q * c[0]) - 1.0) / spread]
+        g, g_spread = self.settings.radius_ratio_prior
+        rq = [(c[1] / (q * c[0]) - 1.0) / spread, (c[3] / (g * c[2]) - 1.0) / g_spread]
         return np.concatenate([rz, r2d, rb, ra, rp, rq, self.plane_residuals(J)])
 
     def plane_residuals(self, J: np.ndarray) -> np.ndarray:
@@ -170,10 +173,13 @@ class ArmProblem:
             r0 += 9 * (T - 2)
         blocks.append((r0 + np.arange(5), 9 * T + np.arange(5)[:, None], 1.0 / self.prior[:, 1:]))
         r0 += 5
-        q, spread = self.settings.length_ratio_prior
-        d_ratio = np.array([[-c[1] / c[0], 1.0]]) / (q * spread * c[0])  # ∂/∂(L_u, L_f)
-        blocks.append((np.array([r0]), 9 * T + np.array([[0, 1]]), d_ratio))
-        r0 += 1
+        for (q, spread), (a, b) in (
+            (self.settings.length_ratio_prior, (0, 1)),  # ∂/∂(L_u, L_f)
+            (self.settings.radius_ratio_prior, (2, 3)),  # ∂/∂(r_u, r_f)
+        ):
+            d_ratio = np.array([[-c[b] / c[a], 1.0]]) / (q * spread * c[a])
+            blocks.append((np.array([r0]), 9 * T + np.array([[a, b]]), d_ratio))
+            r0 += 1
         if self.plane is not None:
             n = self.plane[0] / self.settings.plane_sigma
             blocks.append((r0 + np.arange(T), _columns(np.arange(T), 2), np.tile(n, (T, 1))))

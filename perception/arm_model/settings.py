@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from perception.anthropometry import RATIO_SPREAD, SEGMENT_FRACTION
+from perception.anthropometry import FOREARM_TO_UPPER_ARM, RATIO_SPREAD, SEGMENT_FRACTION
 
 #: Constants of the person, in the order of the parameter vector's tail.
 CONSTANTS = ("upper_arm", "forearm", "upper_arm_radius", "forearm_radius", "shoulder_depth")
@@ -67,8 +67,8 @@ class ArmFitSettings:
     # 1e-10 relative cost change, in a third of its iterations; 1 mm left shoulders 2–3 mm
     # short of it (a slow slide along the rays)
     joint_step_tolerance: float = 0.0002
-    # constants held at their prior's value instead of estimated (see radius_prior)
-    held: tuple[str, ...] = ("upper_arm_radius", "forearm_radius")
+    # constants held at their prior's value instead of estimated (none: see radius_prior)
+    held: tuple[str, ...] = ()
     length_prior: dict[str, tuple[float, float]] = field(
         default_factory=lambda: {"upper_arm": (0.31, 0.05), "forearm": (0.255, 0.045)}
     )
@@ -84,22 +84,29 @@ class ArmFitSettings:
         SEGMENT_FRACTION["forearm"] / SEGMENT_FRACTION["upper_arm"],
         2.0 * RATIO_SPREAD,
     )
-    # The radii are nearly unobservable in the depth itself: a ray meets the surface at
-    # axis − r, so r trades against the axis's depth, and a limb a few pixels wide on a sensor
-    # that smooths over ~9 px (Kinect v1 at 3 m) shows no curvature across it. Left free
-    # (σ 1.5 cm) they drifted to the 1 cm bound on every real Kinect recording, the joints
-    # 3 cm too shallow, and a 3 mm prior did not hold them either (the thousands of samples'
-    # small misfits outweigh it); so they are held (``held``) at what was measured (the
-    # limbs' silhouette widths, :mod:`perception.extraction`) or at an adult's values.
-    # The shoulder's depth behind its surface is estimated: its sphere is part of the arm's
-    # surface (:mod:`perception.arm_model.surface`), so the deltoid over the upper arm's first
-    # centimetres and the shoulder's own readings fix it once the upper arm's radius is
-    # held. Measured on drawn sawing (seeds 1–15, girdles 4–8 cm): held at 6 cm, 17 of 30
-    # shoulders above 1 cm median; estimated (σ 1.5 cm), 4 of 30.
+    # (ḡ, σ_g/ḡ): the forearm's radius is about ḡ of the upper arm's (adult girths), an
+    # individual's ratio within 10 % (assumed; the drawn bodies' 0.7–0.9). With every radius
+    # estimated, 5 % made one real Kinect wrist 2.1 cm worse than the naive lift, 6 % and
+    # 20 % MediaPipe's side-view wrists 5.8 / 5.2 cm: the data hardly fix the ratio
+    radius_ratio_prior: tuple[float, float] = (FOREARM_TO_UPPER_ARM, 0.1)
+    # The radii are constants like the others: estimated, σ 5 mm about an adult's, with
+    # ``radius_ratio_prior`` between them; the extraction holds those its silhouette widths
+    # measured (:func:`perception.extraction.arm_models._radius_prior`). A ray meets a limb
+    # at its axis − r, so a radius wrong by δ puts the joints δ off in depth: held at an
+    # adult's where no width is measurable (a person seen from behind, 320×240 with
+    # backgrounds out of range) drawn joints were 1–2 cm too near or too deep (upper arms
+    # 3–6 cm). Estimated there and where the upper arm is only the forearm's over the girth
+    # ratio (session 22): drawn seeds 1–45 81 → 84 of 90 within 1 / 3 cm (held out 54 → 56
+    # of 60); drawn Kinect v1 at 320×240, 15 Hz 10 → 16 of 36; one person covering the
+    # other (drawn seeds 1–12, 24 subjects) 0 → 5 within, the worst shoulder / elbow 7.3 /
+    # 15.3 → 1.4 / 3.5 cm median; the twelve real Kinect recordings 2.74 / 2.85 / 3.66 →
+    # 2.73 / 2.73 / 3.79 cm (their upper arms come out 2–4 cm thin: the sensor blurs the
+    # cross-section into the torso beside it). Without the ratio prior the Kinect's upper
+    # arms reached 1.8 cm and one wrist was 1.1 cm worse than the naive lift.
     radius_prior: dict[str, tuple[float, float]] = field(
         default_factory=lambda: {
-            "upper_arm_radius": (0.045, 0.003),
-            "forearm_radius": (0.037, 0.003),
+            "upper_arm_radius": (0.045, 0.005),
+            "forearm_radius": (0.037, 0.005),
             "shoulder_depth": (0.06, 0.015),
         }
     )

@@ -53,7 +53,10 @@ def fit_arm_models(
     frame, took the deepest wrists of MediaPipe's misplaced keypoints on the shaded renders:
     A's wrists 5.8 cm median, the median 4.7.)"""
     dt = 1.0 / frame_rate(np.array(times))
-    priors = {name: _radius_prior(recording, body[name]) for name, recording in models.items()}
+    priors = {
+        name: _radius_prior(recording, body[name], quality[name].unmeasured_radii)
+        for name, recording in models.items()
+    }
     with ThreadPoolExecutor(max_workers=FIT_WORKERS) as pool:
         each = functools.partial(_side_by_side, pool)
         fits = each(lambda name: _fit(models[name], dt, quality[name], priors[name]), models)
@@ -141,13 +144,25 @@ def _others(fits: dict[str, ArmFit], torsos: dict, name: str) -> tuple:
     return tuple((fits[o], torsos[o]) for o in fits if o != name)
 
 
-def _radius_prior(recording: ArmRecording, radii: dict | None) -> dict[str, tuple[float, float]]:
-    """The subject's radius priors: the silhouette-measured ``radii`` where there are any."""
+def _radius_prior(
+    recording: ArmRecording, radii: dict | None, unmeasured: list[str]
+) -> tuple[dict[str, tuple[float, float]], tuple[str, ...]]:
+    """The subject's radius priors and the constants held. Where the silhouettes gave a width
+    (``radii``, :func:`~perception.extraction.limb_widths.measured_radii`), the radii are
+    those: the forearm's held — measured at its own site or the hand's, a width is the better
+    evidence (within 1–3 % at 640×480; the depth's curvature across a limb moves a wrong
+    radius 44–99 % of the way at 3 m, through a 5 cm disparity step) —, the upper arm's held
+    where it was measured and estimated where it is only the forearm's over the girth ratio
+    (in ``unmeasured``); where none was measured, both an adult's, estimated. (The forearm
+    estimated too, MediaPipe's misplaced keypoints on the shaded side view pulled A's from
+    its hand's 4.3 cm to 4.9, the drawn 4.0, and its wrists 5.0 → 5.2 cm median.)"""
     prior = dict(recording.settings.radius_prior)
-    if radii is not None:
-        for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
-            prior[key] = (radii[part], prior[key][1])
-    return prior
+    if radii is None:
+        return prior, recording.settings.held
+    for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
+        prior[key] = (radii[part], prior[key][1])
+    held = {"forearm_radius"} | ({"upper_arm_radius"} if "upper_arm" not in unmeasured else set())
+    return prior, tuple(sorted({*recording.settings.held, *held}))
 
 
 def _fit(recording, dt, subject_quality, prior, plane=None, start=None, torso=None, others=()):
@@ -155,4 +170,7 @@ def _fit(recording, dt, subject_quality, prior, plane=None, start=None, torso=No
     depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
     if not recording.fittable:
         return None
-    return recording.fit(dt, subject_quality.length_priors, prior, plane, start, torso, others)
+    radius_prior, held = prior
+    return recording.fit(
+        dt, subject_quality.length_priors, radius_prior, plane, start, torso, others, held
+    )

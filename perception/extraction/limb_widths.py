@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from perception.anthropometry import FOREARM_TO_UPPER_ARM
 from perception.camera import Intrinsics
 from perception.extraction.bones import median_and_spread
 from perception.extraction.depth_sampling import window_depths
@@ -98,11 +99,6 @@ PLAUSIBLE_RADIUS = (0.015, 0.08)
 #: Most a site's per-frame radii may spread (robust std over median) to be one limb's width
 #: (measured: 1–7 % where the silhouette is the limb's, 19–44 % where it is not).
 MAX_RADIUS_SPREAD = 0.15
-
-
-#: Mid-forearm radius over mid-upper-arm radius of an adult: mid-forearm girth ≈ 25–26 cm
-#: against a relaxed upper-arm girth of ≈ 31–33 cm (ANSUR II anthropometric survey means).
-FOREARM_TO_UPPER_ARM = 0.8
 
 
 def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str, float]:

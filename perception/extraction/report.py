@@ -6,8 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.anthropometry import disagreement, fuse, implied_height
-from perception.extraction.limb_widths import FOREARM_TO_UPPER_ARM
+from perception.anthropometry import FOREARM_TO_UPPER_ARM, disagreement, fuse, implied_height
 
 #: Why a subject has no keypoint in a frame (:attr:`SubjectQuality.missing`): the backend
 #: found no one where the subject was expected in the image, it was expected outside the image,

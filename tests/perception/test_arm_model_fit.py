@@ -113,7 +113,8 @@ def drawn_arm(rng: np.random.Generator, T: int, dt: float):
     elbow and wrist swinging (a sawing-like stroke, ~0.5 Hz) with the forearm at times toward
     the camera."""
     L_u, L_f = rng.uniform(0.26, 0.34), rng.uniform(0.22, 0.29)
-    r_u, r_f = rng.uniform(0.035, 0.055), rng.uniform(0.03, 0.045)
+    r_u = rng.uniform(0.035, 0.055)
+    r_f = r_u * rng.uniform(0.7, 0.9)  # an adult forearm: 70–90 % of the upper arm (girths)
     S0 = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.0), rng.uniform(2.0, 3.5)])
     t = np.arange(T) * dt
     phase = 2 * np.pi * rng.uniform(0.4, 0.6) * t
@@ -172,19 +173,28 @@ def project(joints: np.ndarray, noise: float, rng) -> np.ndarray:
 
 
 def fit_drawn(
-    seed: int, occluded_frames: slice = slice(0, 0), T: int = 90, girdle: float | None = None
+    seed: int,
+    occluded_frames: slice = slice(0, 0),
+    T: int = 90,
+    girdle: float | None = None,
+    radius_error: float = 0.0,
+    held: tuple[str, ...] = (),
 ):
-    """The drawn arm fitted; the shoulder's depth prior at the upper arm's radius (the sphere
-    the capsule ends in) or, with a drawn deltoid of radius ``girdle``, an adult's 6 ± 0.5 cm."""
+    """The drawn arm fitted; the radius priors ``radius_error`` [m] off the drawn radii (σ
+    3 mm when 0, else the default 5 mm), the shoulder's depth prior at the upper arm's prior
+    radius (the sphere the capsule ends in) or, with a drawn deltoid of radius ``girdle``, an
+    adult's 6 ± 1.5 cm; ``held`` the constants held at their prior."""
     rng = np.random.default_rng(seed)
     dt = 1 / 30
     joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, dt)
+    sigma = 0.005 if radius_error else 0.003
     settings_ = ArmFitSettings(
         radius_prior={
-            "upper_arm_radius": (r_u, 0.003),
-            "forearm_radius": (r_f, 0.003),
-            "shoulder_depth": (r_u, 0.005) if girdle is None else (0.06, 0.015),
-        }
+            "upper_arm_radius": (r_u + radius_error, sigma),
+            "forearm_radius": (r_f + radius_error, sigma),
+            "shoulder_depth": (r_u + radius_error, 0.005) if girdle is None else (0.06, 0.015),
+        },
+        held=held,
     )
     recording = ArmRecording(INTR, settings_)
     keypoints = project(joints, 2.0, rng)
@@ -227,6 +237,35 @@ def test_the_shoulders_depth_behind_its_deltoid_is_measured(seed):
     assert fit.constants["shoulder_depth"][0] == pytest.approx(girdle, abs=0.012)
     err = np.linalg.norm(fit.joints[:, 0] - joints[:, 0], axis=1)
     assert np.median(err) < 0.016, np.median(err)
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), error=st.floats(0.01, 0.015))
+def test_radii_thicker_in_the_prior_than_the_limbs_are_corrected_by_the_depth(seed, error):
+    """The limbs' radii are estimated, not held: from priors 1–1.5 cm thicker than the drawn
+    limbs (an adult's, for a thin person whose silhouette widths were not measurable), the
+    readings across each limb move both radii at least a third of the way to the drawn ones,
+    and the elbows and wrists lie on average less than 0.6 of that error deeper than with the
+    drawn radii as the prior (median over the frames, the same recording); held at the prior
+    they lie deeper by more than 0.9 of it — a ray meets the limb at its axis − r. (Drawn
+    seeds 0–11 through this sensor, whose disparity step at 3 m is ≈ 5 cm: radii 44–99 % of
+    the way, the elbows and wrists 0.1–0.7 of the error deeper, held 1.0–2.0. A prior too thin
+    is corrected less: the samples across it then lie inside the limb, where the step hides
+    the curvature.)"""
+    _, (_, _, r_u, r_f) = drawn_arm(np.random.default_rng(seed), 90, 1 / 30)
+    depth = {}
+    for key, (offset, held) in {
+        "drawn": (0.0, ()),
+        "estimated": (error, ()),
+        "held": (error, ("upper_arm_radius", "forearm_radius")),
+    }.items():
+        _, fit, _, _ = fit_drawn(seed, radius_error=offset, held=held)
+        depth[key] = np.median(fit.joints[:, 1:, 2], axis=0)  # elbow, wrist
+        if key == "estimated":
+            for name, drawn in (("upper_arm_radius", r_u), ("forearm_radius", r_f)):
+                assert fit.constants[name][0] - drawn < (2 / 3) * error, name
+    assert np.mean(depth["estimated"] - depth["drawn"]) < 0.6 * error, depth
+    assert np.mean(depth["held"] - depth["drawn"]) > 0.9 * error, depth
 
 
 def test_an_occluder_in_front_of_the_elbow_costs_a_bounded_amount():
@@ -433,7 +472,8 @@ def sawing_arm(rng: np.random.Generator, T: int, dt: float):
     camera toward it (its direction's z 0.3–0.5, swinging with the stroke), the upper arm
     rising from the elbow to the shoulder (drawn lengths)."""
     L_u, L_f = rng.uniform(0.27, 0.33), rng.uniform(0.23, 0.28)
-    r_u, r_f = rng.uniform(0.035, 0.055), rng.uniform(0.03, 0.045)
+    r_u = rng.uniform(0.035, 0.055)
+    r_f = r_u * rng.uniform(0.7, 0.9)  # an adult forearm: 70–90 % of the upper arm (girths)
     z_w = rng.uniform(2.4, 3.2)
     t = np.arange(T) * dt
     phase = 2 * np.pi * rng.uniform(0.4, 0.6) * t

@@ -72,8 +72,8 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
     radius; with neither, none (an adult's); a radius given replaces the measured one. The upper arm, seen against a background
     in a third of the frames (merged with the torso in the others), is measured; never seen so,
     it is the forearm's / 0.8."""
+    from perception.anthropometry import FOREARM_TO_UPPER_ARM
     from perception.extraction.limb_widths import (
-        FOREARM_TO_UPPER_ARM,
         MAX_RADIUS_SPREAD,
         MIN_WIDTHS,
         measured_radii,
@@ -113,3 +113,32 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
     assert none is None and set(unmeasured) == {"forearm", "hand"}
     given, unmeasured = measured_radii([{**w, "hand": np.nan} for w in few], {"forearm": 0.03})
     assert given["forearm"] == given["hand"] == 0.03 and unmeasured == ["hand", "upper_arm"]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_measured_radii_are_held_and_guessed_ones_estimated(seed):
+    """The arm model's radius priors per subject: no width measured — an adult's radii, both
+    estimated; the forearm measured (or its hand) — held at it, the upper arm held where it was
+    measured too and estimated where it is only the forearm's over the girth ratio."""
+    from perception.anthropometry import FOREARM_TO_UPPER_ARM
+    from perception.arm_model import ArmRecording
+    from perception.extraction.arm_models import _radius_prior
+    from perception.extraction.limb_widths import measured_radii
+
+    rng = np.random.default_rng(seed)
+    recording = ArmRecording((525.0, 525.0, 320.0, 240.0))
+    adult = recording.settings.radius_prior
+    prior, held = _radius_prior(recording, None, ["forearm", "hand"])
+    assert prior == adult and held == ()
+    forearm = rng.uniform(0.025, 0.05)
+    widths = [{"forearm": forearm, "hand": forearm * 1.1, "upper_arm": np.nan}] * 20
+    radii, unmeasured = measured_radii(widths)
+    prior, held = _radius_prior(recording, radii, unmeasured)
+    assert held == ("forearm_radius",)
+    assert prior["forearm_radius"][0] == pytest.approx(forearm)
+    assert prior["upper_arm_radius"][0] == pytest.approx(forearm / FOREARM_TO_UPPER_ARM)
+    assert prior["upper_arm_radius"][1] == adult["upper_arm_radius"][1]
+    seen = [{**w, "upper_arm": forearm / 0.85} for w in widths]
+    radii, unmeasured = measured_radii(seen)
+    _, held = _radius_prior(recording, radii, unmeasured)
+    assert held == ("forearm_radius", "upper_arm_radius")
