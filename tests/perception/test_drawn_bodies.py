@@ -244,7 +244,8 @@ def covering_spec(seed: int):
 @pytest.mark.xfail(
     strict=True,
     reason="#22: with one person covering the other the issue's 1 / 3 cm is not met "
-    "(drawn seeds 1-12: wrists 0.8-6.4 cm median, seed 3's near person 15 cm; docs/perception.md)",
+    "(drawn seeds 1-12: 5 of 24 subjects within, wrists up to 3.7 cm median and seed 11's "
+    "near person's on its other root, 10 cm; docs/perception.md)",
 )
 def test_one_person_covering_the_other(tmp_path_factory):
     """Drawn seed 7 (the nearest to it of seeds 1–12), the camera turned towards the saw's line
