@@ -30,10 +30,9 @@ def fit_arm_models(
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Each subject's arm model fitted to the recording: its joints (T, 3, 3) in the optical
     frame, NaN in the frames it does not hold valid, and the frames the model filled (T,)
-    (:func:`_valid_joints`). The radii measured from the
-    limbs' silhouettes (an upper arm merged with the torso: the forearm's by the girth ratio,
-    :func:`measured_settings`) and the height's segment priors, where one was given, replace
-    the adult priors.
+    (:func:`_valid_joints`). The radii measured from the limbs' silhouettes replace the
+    adult priors and are held, the others estimated with the arm (:func:`_radius_prior`);
+    the height's segment priors, where one was given, replace the adult lengths.
 
     From the first fit, each subject's torso (:meth:`ArmRecording.torso`: a vertical capsule
     beside its shoulder, ``up`` the vertical in the optical frame) is fitted to the readings
@@ -53,19 +52,19 @@ def fit_arm_models(
     frame, took the deepest wrists of MediaPipe's misplaced keypoints on the shaded renders:
     A's wrists 5.8 cm median, the median 4.7.)"""
     dt = 1.0 / frame_rate(np.array(times))
-    priors = {
+    radii = {
         name: _radius_prior(recording, body[name], quality[name].unmeasured_radii)
         for name, recording in models.items()
     }
     with ThreadPoolExecutor(max_workers=FIT_WORKERS) as pool:
         each = functools.partial(_side_by_side, pool)
-        fits = each(lambda name: _fit(models[name], dt, quality[name], priors[name]), models)
+        fits = each(lambda name: _fit(models[name], dt, quality[name], radii[name]), models)
         fits = {name: fit for name, fit in fits.items() if fit is not None}
         torsos = each(lambda name: models[name].torso(fits[name], up), fits)
         first = dict(fits)
 
         def with_torso(name: str) -> ArmFit:
-            args = (dt, quality[name], priors[name], None, first[name], torsos[name])
+            args = (dt, quality[name], radii[name], None, first[name], torsos[name])
             return _fit(models[name], *args, _others(first, torsos, name))
 
         fits = each(with_torso, first)
@@ -80,7 +79,7 @@ def fit_arm_models(
 
         def on_plane(name: str) -> ArmFit:
             p = planes[name]
-            args = (dt, quality[name], priors[name], (p.normal, p.offset), second[name])
+            args = (dt, quality[name], radii[name], (p.normal, p.offset), second[name])
             return _fit(models[name], *args, torsos[name], _others(second, torsos, name))
 
         fits.update(each(on_plane, planes))
@@ -165,12 +164,13 @@ def _radius_prior(
     return prior, tuple(sorted({*recording.settings.held, *held}))
 
 
-def _fit(recording, dt, subject_quality, prior, plane=None, start=None, torso=None, others=()):
-    """:meth:`ArmRecording.fit` with the subject's priors; None when one of its joints has a
+def _fit(recording, dt, subject_quality, radii, plane=None, start=None, torso=None, others=()):
+    """:meth:`ArmRecording.fit` with the subject's length priors and ``radii`` — its radius
+    priors and the constants held (:func:`_radius_prior`); None when one of its joints has a
     depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
     if not recording.fittable:
         return None
-    radius_prior, held = prior
+    radius_prior, held = radii
     return recording.fit(
         dt, subject_quality.length_priors, radius_prior, plane, start, torso, others, held
     )
