@@ -1,33 +1,47 @@
-"""Real-time factor of full two-arm sawing episodes, and of bare PyBullet stepping of the same world.
+"""Real-time factor of full two-arm sawing episodes, as a ratio to bare PyBullet stepping of the
+same world measured right before and right after each episode.
 
-Two episodes run physics and both controllers at 1 kHz, shortened to 3 strokes: E2a
-(``configs/e2_constant_y.yaml``, constant stiffness) and E2b (``configs/e2_learned_y.yaml``,
-the learned ``gmr-cds`` stiffness, GMR at 100 Hz and its filter every tick). The bare run
-steps the identical world with zero torques for the same simulated time. Each figure is the
-best of ``REPEATS`` runs (this VM's speed varies up to 2× between runs; the best run is the
-one least disturbed). The ratios to bare stepping (measured in the same run) hold across
-hosts; the RTFs do not. Prints the figures, then one JSON line; ``rtf`` is E2a's.
+Three episodes run physics and both controllers at 1 kHz, shortened to 3 strokes: E2a
+(``configs/e2_constant_y.yaml``, constant stiffness), E2b (``configs/e2_learned_y.yaml``, the
+learned ``gmr-cds`` stiffness, GMR at 100 Hz and its filter every tick) and E2a under the
+paper's set-up (soft hands). The bare run steps the identical world with zero torques for
+``BARE_SECONDS`` of simulated time. This VM's speed drifts up to 2× within minutes, so the
+episodes and the bare runs are interleaved (bare, E2a, bare, E2b, bare, soft, bare, … for
+``ROUNDS`` rounds) and each episode's ratio is its real-time factor over the mean of the two
+bare runs beside it; the figure is the median over the rounds (their range beside it).
+
+Also measured: the share of each episode's wall time spent in PyBullet's ``stepSimulation``
+(the physics floor inside the episode itself: its arms held, fewer contacts than bare
+stepping, where the arms fall onto the wood). Prints the figures, then one JSON line.
 """
 
 from __future__ import annotations
 
 import json
+import statistics
 import time
 from pathlib import Path
 
 import numpy as np
 
 from framework.core.config import load_config
-from sim.episode import simulate
+from sim.episode import Episode
 from sim.setup import build_scene
 from sim.world import ROBOT_NAMES, SawingWorld
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 SHORT = ["task.strokes=3", "duration=10.0"]
-REPEATS = 3
+EPISODES = {
+    "E2a": "e2_constant_y.yaml",
+    "E2b": "e2_learned_y.yaml",
+    "soft_hands": "paper_e2_constant.yaml",
+}
+ROUNDS = 3
+BARE_SECONDS = 5.0  # [s] simulated
 
 
-def bare_rtf(loaded, seconds: float) -> float:
+def bare_rtf(loaded, seconds: float = BARE_SECONDS) -> float:
+    """Real-time factor of stepping ``loaded``'s world with zero torques for ``seconds``."""
     cfg = loaded.config
     scene = build_scene(cfg)
     world = SawingWorld(cfg, scene.saw_start, scene.initial_q)
@@ -44,52 +58,64 @@ def bare_rtf(loaded, seconds: float) -> float:
         world.close()
 
 
-def episode_rtf(config: str) -> float:
-    loaded = load_config(CONFIGS / config, SHORT)
-    simulate(loaded)  # first run: loads (or compiles) the Numba kernels
-    return max(simulate(loaded)[1]["real_time_factor"] for _ in range(REPEATS))
+def episode_rtf(loaded) -> tuple[float, float]:
+    """(real-time factor, share of the wall time in ``stepSimulation``) of one episode."""
+    episode = Episode(loaded)
+    pb = episode.world._pb
+    step = pb.stepSimulation
+    physics = [0.0]
+
+    def timed_step() -> None:
+        start = time.perf_counter()
+        step()
+        physics[0] += time.perf_counter() - start
+
+    pb.stepSimulation = timed_step
+    try:
+        _, metrics = episode.run()
+    finally:
+        episode.close()
+    return metrics["real_time_factor"], physics[0] / metrics["wall_time_s"]
 
 
 def main() -> None:
-    rtf = episode_rtf("e2_constant_y.yaml")
-    rtf_learned = episode_rtf("e2_learned_y.yaml")
-    rtf_soft = episode_rtf("paper_e2_constant.yaml")
-    loaded = load_config(CONFIGS / "e2_constant_y.yaml", SHORT)
-    bare = max(bare_rtf(loaded, 5.0) for _ in range(REPEATS))
-    tick = 1e6 * loaded.config.world.time_step
+    loaded = {name: load_config(CONFIGS / config, SHORT) for name, config in EPISODES.items()}
+    for config in loaded.values():
+        episode_rtf(config)  # first run: loads (or compiles) the Numba kernels
+    reference = loaded["E2a"]
+    rtf = {name: [] for name in EPISODES}
+    ratio = {name: [] for name in EPISODES}
+    physics = {name: [] for name in EPISODES}
+    bare = [bare_rtf(reference)]
+    for _ in range(ROUNDS):
+        for name, config in loaded.items():
+            episode, share = episode_rtf(config)
+            bare.append(bare_rtf(reference))
+            rtf[name].append(episode)
+            ratio[name].append(episode / (0.5 * (bare[-2] + bare[-1])))
+            physics[name].append(share)
+    tick = 1e6 * reference.config.world.time_step  # [µs]
     figures = {
-        "rtf": rtf,
-        "rtf_learned": rtf_learned,
-        "bare_rtf": bare,
-        "ratio_to_bare": rtf / bare,
-        "ratio_learned_to_bare": rtf_learned / bare,
-        "us_per_tick": tick / rtf,
-        "us_per_tick_learned": tick / rtf_learned,
-        "bare_us_per_tick": tick / bare,
-        "rtf_soft_hands": rtf_soft,
-        "ratio_soft_hands_to_bare": rtf_soft / bare,
-        "us_per_tick_soft_hands": tick / rtf_soft,
+        "bare_rtf": statistics.median(bare),
+        "bare_us_per_tick": tick / statistics.median(bare),
+        "bare_us_per_tick_range": [tick / max(bare), tick / min(bare)],
     }
+    for name in EPISODES:
+        figures[f"rtf_{name}"] = statistics.median(rtf[name])
+        figures[f"us_per_tick_{name}"] = tick / statistics.median(rtf[name])
+        figures[f"ratio_to_bare_{name}"] = statistics.median(ratio[name])
+        figures[f"ratio_to_bare_{name}_range"] = [min(ratio[name]), max(ratio[name])]
+        figures[f"physics_share_{name}"] = statistics.median(physics[name])
+        print(
+            f"{name:10s}: {statistics.median(ratio[name]):.2f} of bare stepping "
+            f"(rounds {min(ratio[name]):.2f}–{max(ratio[name]):.2f}); RTF "
+            f"{figures[f'rtf_{name}']:.2f} ({figures[f'us_per_tick_{name}']:.0f} µs per 1 ms "
+            f"tick), {100 * figures[f'physics_share_{name}']:.0f} % of it in stepSimulation"
+        )
     print(
-        f"E2a episode (constant K; physics + 2 controllers + FSM + log): RTF {rtf:.2f} "
-        f"({figures['us_per_tick']:.0f} µs per 1 ms tick)"
-    )
-    print(
-        f"E2b episode (learned K, GMR at 100 Hz):                      RTF {rtf_learned:.2f} "
-        f"({figures['us_per_tick_learned']:.0f} µs per tick)"
-    )
-    print(
-        f"E2a under the paper's set-up (soft hands, goal offsets):      RTF {rtf_soft:.2f} "
-        f"({figures['us_per_tick_soft_hands']:.0f} µs per tick)"
-    )
-    print(
-        f"bare PyBullet stepping of the same world:                    RTF {bare:.2f} "
-        f"({figures['bare_us_per_tick']:.0f} µs per tick)"
-    )
-    print(
-        f"ratio to bare: E2a {figures['ratio_to_bare']:.2f}, E2b "
-        f"{figures['ratio_learned_to_bare']:.2f}, E2a soft hands "
-        f"{figures['ratio_soft_hands_to_bare']:.2f}"
+        f"bare stepping of the same world (zero torques): RTF {figures['bare_rtf']:.2f} "
+        f"({figures['bare_us_per_tick']:.0f} µs per tick; "
+        "{:.0f}–{:.0f} over the {} runs)".format(*figures["bare_us_per_tick_range"], len(bare))
     )
     print(json.dumps(figures))
 
