@@ -148,20 +148,34 @@ def _radius_prior(
 ) -> tuple[dict[str, tuple[float, float]], tuple[str, ...]]:
     """The subject's radius priors and the constants held. Where the silhouettes gave a width
     (``radii``, :func:`~perception.extraction.limb_widths.measured_radii`), the radii are
-    those: the forearm's held — measured at its own site or the hand's, a width is the better
+    those: the forearm's held where it was measured at its own site — a width is the better
     evidence (within 1–3 % at 640×480; the depth's curvature across a limb moves a wrong
-    radius 44–99 % of the way at 3 m, through a 5 cm disparity step) —, the upper arm's held
+    radius 44–99 % of the way at 3 m, through a 5 cm disparity step) — and estimated about
+    its hand's (± :data:`HAND_STAND_IN_SIGMA`) where only the hand's was; the upper arm's held
     where it was measured and estimated where it is only the forearm's over the girth ratio
-    (in ``unmeasured``); where none was measured, both an adult's, estimated. (The forearm
-    estimated too, MediaPipe's misplaced keypoints on the shaded side view pulled A's from
-    its hand's 4.3 cm to 4.9, the drawn 4.0, and its wrists 5.0 → 5.2 cm median.)"""
+    (in ``unmeasured``); where none was measured, both an adult's, estimated. (A measured forearm estimated too, σ 5 mm, MediaPipe's misplaced keypoints on
+    the shaded side view pulled A's from 4.3 cm to 4.9, the drawn 4.0, and its wrists 5.0 →
+    5.2 cm median.)"""
     prior = dict(recording.settings.radius_prior)
     if radii is None:
         return prior, recording.settings.held
     for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
         prior[key] = (radii[part], prior[key][1])
-    held = {"forearm_radius"} | ({"upper_arm_radius"} if "upper_arm" not in unmeasured else set())
+    held = {"upper_arm_radius"} if "upper_arm" not in unmeasured else set()
+    if "forearm" in unmeasured:  # only its hand's width: estimated about it
+        prior["forearm_radius"] = (radii["forearm"], HAND_STAND_IN_SIGMA)
+    else:
+        held.add("forearm_radius")
     return prior, tuple(sorted({*recording.settings.held, *held}))
+
+
+#: σ [m] of the forearm's radius about its hand's where only the hand's width was measured.
+#: Held at the hand's (until session 23), drawn forearms came out up to 0.7 cm thick (drawn
+#: hands 0.95–1.2 × the forearm) and their wrists 1–1.5 cm off; estimated about it, drawn
+#: seeds 1–45 84 → 86 of 90 within 1 / 3 cm at σ 2.5, 3.5 and 5 mm alike, while MediaPipe's
+#: misplaced keypoints on the shaded side view pulled A's forearm from its hand's 4.3 cm
+#: further from the drawn 4.0 the larger σ (its wrists 4.8 → 4.9 / 5.0 / 5.2 cm median).
+HAND_STAND_IN_SIGMA = 0.0025
 
 
 def _fit(recording, dt, subject_quality, radii, plane=None, start=None, torso=None, others=()):

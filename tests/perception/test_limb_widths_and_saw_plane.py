@@ -118,11 +118,12 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_measured_radii_are_held_and_guessed_ones_estimated(seed):
     """The arm model's radius priors per subject: no width measured — an adult's radii, both
-    estimated; the forearm measured (or its hand) — held at it, the upper arm held where it was
-    measured too and estimated where it is only the forearm's over the girth ratio."""
+    estimated; the forearm measured — held at it; only its hand — estimated about the hand's
+    (± HAND_STAND_IN_SIGMA); the upper arm held where it was measured too and estimated where
+    it is only the forearm's over the girth ratio."""
     from perception.anthropometry import FOREARM_TO_UPPER_ARM
     from perception.arm_model import ArmRecording
-    from perception.extraction.arm_models import _radius_prior
+    from perception.extraction.arm_models import HAND_STAND_IN_SIGMA, _radius_prior
     from perception.extraction.limb_widths import measured_radii
 
     rng = np.random.default_rng(seed)
@@ -142,3 +143,8 @@ def test_measured_radii_are_held_and_guessed_ones_estimated(seed):
     radii, unmeasured = measured_radii(seen)
     _, held = _radius_prior(recording, radii, unmeasured)
     assert held == ("forearm_radius", "upper_arm_radius")
+    hand_only = [{**w, "forearm": np.nan} for w in seen]
+    radii, unmeasured = measured_radii(hand_only)
+    prior, held = _radius_prior(recording, radii, unmeasured)
+    assert held == ("upper_arm_radius",)
+    assert prior["forearm_radius"] == pytest.approx((forearm * 1.1, HAND_STAND_IN_SIGMA))
