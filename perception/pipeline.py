@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from framework.core.keypoint_tracks import KeypointTracks
+from framework.core.registry import POSE_BACKENDS
 from perception.anthropometry import HEIGHT_RANGE
 from perception.camera import load_camera_pose, read_yaml_mapping
 from perception.errors import PerceptionError
@@ -88,6 +89,11 @@ def _body(path: Path, name, body) -> dict[str, float] | None:
     return out
 
 
+def is_azure_kinect(path: Path) -> bool:
+    """An Azure Kinect recording: a Matroska file (``.mkv``), as k4arecorder writes them."""
+    return path.suffix.lower() == ".mkv"
+
+
 def is_bag(path: Path) -> bool:
     """A ROS1 ``.bag`` file, or a ROS2 bag folder (``metadata.yaml``)."""
     return path.suffix == ".bag" or (path.is_dir() and (path / "metadata.yaml").is_file())
@@ -104,21 +110,14 @@ def extract_recording(
     video: str | Path | None = None,
     backend_params: dict | None = None,
 ) -> tuple[KeypointTracks, ExtractionReport]:
-    """A recording folder or a bag → tracks. ``subjects``/``camera_pose`` override (bags: give
-    them) the folder's ``subjects.yaml``/``camera_pose.yaml``; ``topics`` = colour, depth, info;
-    ``backend_params`` the pose backend's own parameters (validated by its schema)."""
+    """A recording folder, a bag or an Azure Kinect ``.mkv`` → tracks. ``subjects``/
+    ``camera_pose`` override (bags: give them) the folder's ``subjects.yaml``/
+    ``camera_pose.yaml``; ``topics`` = colour, depth, info; ``backend_params`` the pose
+    backend's own parameters (validated by its schema)."""
     path = Path(path)
-    recording: Recording
-    if is_bag(path):
-        from perception.rosbag_reader import RosbagRecording
-
-        if topics is None or subjects is None:
-            raise PerceptionError(
-                f"{path}: a bag needs --topics COLOR DEPTH INFO and --subjects FILE"
-            )
-        recording = RosbagRecording(path, *topics)
-    else:
-        recording = RecordingFolder(path, video=video)
+    recording = _open_recording(
+        path, POSE_BACKENDS.get(backend).uses_color, topics, subjects, video
+    )
     if camera_pose is not None:
         recording.camera_pose = load_camera_pose(Path(camera_pose))
     detector = make_backend(backend, backend_params)
@@ -145,6 +144,34 @@ def extract_recording(
     report.dropped_frames = recording.dropped
     report.seeding = seeding
     return tracks, report
+
+
+def _open_recording(
+    path: Path,
+    uses_color: bool,
+    topics: tuple[str, str, str] | None,
+    subjects: str | Path | None,
+    video: str | Path | None,
+) -> Recording:
+    """The reader of ``path``: an Azure Kinect ``.mkv`` (its colour needed: no OpenPose JSON
+    comes with it), a bag (its topics and subjects needed) or a recording folder."""
+    if is_azure_kinect(path):
+        from perception.azure_kinect import AzureKinectRecording
+
+        if not uses_color:
+            raise PerceptionError(
+                f"{path}: an Azure Kinect recording has no OpenPose JSON: use --backend mediapipe"
+            )
+        return AzureKinectRecording(path)
+    if is_bag(path):
+        from perception.rosbag_reader import RosbagRecording
+
+        if topics is None or subjects is None:
+            raise PerceptionError(
+                f"{path}: a bag needs --topics COLOR DEPTH INFO and --subjects FILE"
+            )
+        return RosbagRecording(path, *topics)
+    return RecordingFolder(path, video=video)
 
 
 def _seed_from_first_frame(
