@@ -26,7 +26,6 @@ camera's, pinhole, at the colour resolution. There is no OpenPose JSON: use an i
 
 from __future__ import annotations
 
-import collections
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -38,7 +37,7 @@ from numba import njit
 from framework.core.pose_backend import Frame
 from perception.camera import Intrinsics
 from perception.errors import PerceptionError
-from perception.recording import pair_by_time
+from perception.recording import pair_by_time, paired_images
 
 #: The depth camera's modes by their image size: (binned resolution, crop offset) [px] of the
 #: 1024 × 1024 sensor (the SDK's ``transformation_get_mode_specific_depth_camera_calibration``).
@@ -291,38 +290,22 @@ class AzureKinectRecording:
         """The paired frames in time order: the colour image undistorted (always decoded: the
         backends that read it are the only ones a recording without OpenPose JSON can use) and
         the depth registered to it."""
-        wanted = {
-            COLOR_TRACK: {i for i, _ in self._pairs},
-            DEPTH_TRACK: {j for _, j in self._pairs},
-        }
-        users = collections.Counter(j for _, j in self._pairs)  # frames sharing a depth image
-        images: dict[tuple[str, int], np.ndarray] = {}
-        count = {COLOR_TRACK: 0, DEPTH_TRACK: 0}
         due = 0
         with self._open() as (container, streams):
-            for packet in container.demux(streams[COLOR_TRACK], streams[DEPTH_TRACK]):
-                if packet.pts is None or not packet.size:
-                    continue
-                track = packet.stream.metadata["title"]
-                n = count[track]
-                count[track] += 1
-                if n in wanted[track]:
-                    images[track, n] = self._decode(packet, track, n)
-                while due < len(self._pairs):
-                    i, j = self._pairs[due]
-                    if (COLOR_TRACK, i) not in images or (DEPTH_TRACK, j) not in images:
-                        break
-                    depth = images[DEPTH_TRACK, j]
-                    users[j] -= 1
-                    if users[j] == 0:
-                        del images[DEPTH_TRACK, j]
-                    yield Frame(due, float(self._times[i]), images.pop((COLOR_TRACK, i)), depth)
-                    due += 1
+            messages = (
+                (p.stream.metadata["title"], lambda n, p=p: self._decode(p, n))
+                for p in container.demux(streams[COLOR_TRACK], streams[DEPTH_TRACK])
+                if p.pts is not None and p.size
+            )
+            for colour, depth in paired_images(messages, self._pairs, (COLOR_TRACK, DEPTH_TRACK)):
+                yield Frame(due, float(self._times[self._pairs[due][0]]), colour, depth)
+                due += 1
         if due < len(self._pairs):
             raise PerceptionError(f"{self.path}: the recording ends before frame {due}")
 
-    def _decode(self, packet, track: str, n: int) -> np.ndarray:
+    def _decode(self, packet, n: int) -> np.ndarray:
         """Colour frame ``n`` undistorted (BGR), or depth frame ``n`` registered [m]."""
+        track = packet.stream.metadata["title"]
         frames = packet.decode()
         if not frames:
             raise PerceptionError(f"{self.path}: {track.lower()} frame {n} does not decode")

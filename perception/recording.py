@@ -31,7 +31,7 @@ import csv
 import dataclasses
 import functools
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Protocol
@@ -69,6 +69,40 @@ class Recording(Protocol):
     def __len__(self) -> int: ...
 
     def frames(self, color: bool = True) -> Iterator[Frame]: ...
+
+
+def paired_images(
+    messages: Iterable[tuple[str, Callable[[int], np.ndarray]]],
+    pairs: list[tuple[int, int]],
+    keys: tuple[str, str],
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """(colour, depth) images in the order of ``pairs`` — (colour index, depth index), as
+    :func:`pair_by_time` gives them — from a file's interleaved ``messages``: (stream, decode)
+    in file order, ``keys`` the (colour, depth) streams' names, ``decode(n)`` stream message
+    ``n``'s image. A message is decoded only when some pair needs it and kept until its pairs
+    are out (a depth image several colour frames share, until the last), so a long file never
+    fills memory. The caller checks that every pair came out."""
+    color_key, depth_key = keys
+    wanted = {color_key: {i for i, _ in pairs}, depth_key: {j for _, j in pairs}}
+    users = collections.Counter(j for _, j in pairs)
+    images: dict[tuple[str, int], np.ndarray] = {}
+    count = dict.fromkeys(keys, 0)
+    due = 0
+    for key, decode in messages:
+        n = count[key]
+        count[key] += 1
+        if n in wanted[key]:
+            images[key, n] = decode(n)
+        while due < len(pairs):
+            i, j = pairs[due]
+            if (color_key, i) not in images or (depth_key, j) not in images:
+                break
+            depth = images[depth_key, j]
+            users[j] -= 1
+            if users[j] == 0:
+                del images[depth_key, j]
+            yield images.pop((color_key, i)), depth
+            due += 1
 
 
 def pair_by_time(

@@ -14,7 +14,6 @@ decodes each image when its frame is due, keeping only the images of frames not 
 
 from __future__ import annotations
 
-import collections
 import contextlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,7 +23,7 @@ import numpy as np
 
 from perception.camera import Intrinsics
 from perception.errors import PerceptionError
-from perception.recording import Frame, pair_by_time
+from perception.recording import Frame, pair_by_time, paired_images
 
 
 def image_to_array(msg) -> np.ndarray:
@@ -121,31 +120,19 @@ class RosbagRecording:
     def frames(self, color: bool = True) -> Iterator[Frame]:
         """The bag's paired frames in time order (colour is always decoded: it comes with the
         messages)."""
-        color_topic, depth_topic = self._topics
-        needed = {
-            color_topic: {i for i, _, _ in self._pairs},
-            depth_topic: {j for _, j, _ in self._pairs},
-        }
-        users = collections.Counter(j for _, j, _ in self._pairs)  # frames sharing a depth image
-        images: dict[tuple[str, int], np.ndarray] = {}
-        count = {color_topic: 0, depth_topic: 0}
+        pairs = [(i, j) for i, j, _ in self._pairs]
         due = 0
         with self._reading() as (reader, connections):
-            for conn, _, raw in reader.messages(connections=connections):
-                n = count[conn.topic]
-                count[conn.topic] += 1
-                if n in needed[conn.topic]:
-                    images[conn.topic, n] = image_to_array(reader.deserialize(raw, conn.msgtype))
-                while due < len(self._pairs):
-                    i, j, t = self._pairs[due]
-                    if (color_topic, i) not in images or (depth_topic, j) not in images:
-                        break
-                    raw_depth = images[depth_topic, j]
-                    users[j] -= 1
-                    if users[j] == 0:
-                        del images[depth_topic, j]
-                    yield Frame(due, t, images.pop((color_topic, i)), self._depth(raw_depth))
-                    due += 1
+            messages = (
+                (
+                    conn.topic,
+                    lambda _, c=conn, r=raw: image_to_array(reader.deserialize(r, c.msgtype)),
+                )
+                for conn, _, raw in reader.messages(connections=connections)
+            )
+            for colour, depth in paired_images(messages, pairs, self._topics):
+                yield Frame(due, self._pairs[due][2], colour, self._depth(depth))
+                due += 1
         if due < len(self._pairs):
             raise PerceptionError(f"{self.path}: the bag changed while it was read")
 
