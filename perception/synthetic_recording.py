@@ -417,6 +417,26 @@ def draw_capsules(
         view_colour[closer] = np.asarray(colour_bgr, float) * shade[:, None]
 
 
+#: The shaded recordings' occlusion contour (:func:`occlusion_shading`): a pixel with a surface
+#: more than OCCLUSION_STEP [m] nearer within OCCLUSION_PX pixels takes OCCLUSION_SHADE of its
+#: light.
+OCCLUSION_STEP, OCCLUSION_PX, OCCLUSION_SHADE = 0.02, 3, 0.55
+
+
+def occlusion_shading(colour: np.ndarray, depth: np.ndarray) -> None:
+    """Darken (in place) the pixels just behind a nearer surface's outline: the contour and
+    contact shadow a limb in front of a torso (or a person before a wall) has in a real
+    image, where Lambert shading alone draws an arm in front of its own same-coloured shirt
+    as one flat surface. (Without it BlazePose saw the shaded side view's sawing arms in
+    45–47 % of the frames, A's wrists 4.9 cm median; with it 57–68 %, 3.7 cm.)"""
+    import cv2
+
+    finite = np.where(np.isfinite(depth), depth, 1e3).astype(np.float32)
+    size = 2 * OCCLUSION_PX + 1
+    nearest = cv2.erode(finite, np.ones((size, size), np.uint8))
+    colour[finite - nearest > OCCLUSION_STEP] *= OCCLUSION_SHADE
+
+
 def covered_fractions(spec: RenderSpec, every: int = 10) -> dict[str, float]:
     """How much of each subject the other hides in ``spec``'s recording: per subject, the
     mean over every ``every``-th frame of the fraction of its silhouette (its body's
@@ -478,6 +498,7 @@ def render_people_image(
         for part, a, b, r in _body_capsules(track, 0, BodyShape(), True, facing):
             objects.append((palettes[k % len(palettes)][part], a, b, r))
     draw_capsules(objects, intr, pose, rays, depth, colour, pose.rotation.T @ LIGHT)
+    occlusion_shading(colour, depth)
     return np.clip(colour, 0, 255).astype(np.uint8)
 
 
@@ -521,6 +542,8 @@ def write_synthetic_recording(
             ha, hb = tracks.subjects["A"].wrist[i], tracks.subjects["B"].wrist[i]
             objects.append(((120, 120, 120), ha, hb, 0.012))  # the saw's back
             draw_capsules(objects, intr, pose, rays, depth, colour, light if spec.shaded else None)
+            if spec.shaded:
+                occlusion_shading(colour, depth)
             if spec.sensor is None:
                 noisy = depth + spec.depth_noise * depth**2 * rng.normal(size=depth.shape)
             else:

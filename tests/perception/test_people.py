@@ -91,10 +91,11 @@ def test_subjects_are_seeded_from_the_first_frame_by_the_task_frame(shaded):
 
 def test_mediapipe_backend_end_to_end_on_a_shaded_recording(shaded):
     """MediaPipe seeds both subjects itself and finds them in every frame. Its accuracy on this
-    side view (docs/perception.md; session 22 on this host): wrists 4.8 / 2.3 cm median (A / B),
-    elbows 3.2 / 2.4 cm, shoulders 10.7 / 15.8 cm — it rates B's near arm half-hidden and
-    places side-view shoulders between the two; its landmarks are 5–45 px off, and A's wrists
-    have measured 4.7–5.4 cm with the hosts' BlazePose and the fit's changes (issue #23)."""
+    side view (docs/perception.md; session 23 on this host, the renders' occlusion contour
+    drawn): wrists 3.7 / 1.6 cm median (A / B), elbows 3.2 / 1.4 cm, shoulders 13.7 / 14.9 cm,
+    valid 0.68 / 0.57 — it places side-view shoulders toward the far one; its landmarks are
+    5–45 px off (without the contour A's wrists measured 4.7–5.4 cm with the hosts' BlazePose
+    and the fit's changes; issue #23)."""
     folder, truth = shaded
     tracks, report = extract_recording(folder, backend="mediapipe", progress=False)
     assert "A is the sawyer at −y" in report.seeding
