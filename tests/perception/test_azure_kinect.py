@@ -314,3 +314,105 @@ def test_bad_recordings_say_what_is_wrong(fault, tmp_path):
         else:
             AzureKinectRecording(path)
     assert str(path) in str(info.value)
+
+
+def test_extract_follows_two_people_through_an_azure_kinect_recording(tmp_path):
+    """The shaded sawing scene rendered through a colour camera (640×360) and, 3.2 cm beside
+    it, a depth camera (320×288; pinhole lenses), written as an Azure Kinect recording:
+    ``extract`` with MediaPipe, the colour camera's pose given, seeds both people itself,
+    finds them in every frame and places their joints within MediaPipe's side-view error
+    (measured on this host: valid 1.00 / 0.97, shoulders 16.3 / 6.0, elbows 4.1 / 4.6,
+    wrists 5.4 / 3.7 cm median, A / B; the recording folder of the same colour view with its
+    own depth: A 0.63, 11.9 / 3.0 / 4.0 cm) — a wrong depth unit, camera or pairing puts them
+    off by far more."""
+    import dataclasses
+
+    from framework.core.keypoint_tracks import load_tracks
+    from perception.camera import CameraPose, Intrinsics
+    from perception.synthetic_recording import RenderSpec, write_synthetic_recording
+
+    colour_intr = Intrinsics(420.0, 420.0, 319.5, 179.5, *COLOR_SIZE)
+    depth_intr = Intrinsics(210.0, 210.0, 159.5, 143.5, *DEPTH_SIZE)
+    base = RenderSpec()
+    motion = dataclasses.replace(base.motion, duration=2.0, rate=15.0)
+    colour_spec = dataclasses.replace(base, shaded=True, intrinsics=colour_intr, motion=motion)
+    t = np.array([-0.032, -0.002, 0.004])  # x_colour = x_depth + t
+    pose = CameraPose.looking_at(np.array(base.camera_eye), np.array(base.camera_target))
+    shift = pose.rotation @ -t  # the depth camera's centre in W, from the colour camera's
+    depth_spec = dataclasses.replace(
+        colour_spec,
+        intrinsics=depth_intr,
+        camera_eye=tuple(np.array(base.camera_eye) + shift),
+        camera_target=tuple(np.array(base.camera_target) + shift),
+    )
+    write_synthetic_recording(tmp_path / "colour", colour_spec, progress=False)
+    write_synthetic_recording(tmp_path / "depth", depth_spec, progress=False)
+    colours = [cv2.imread(str(p)) for p in sorted((tmp_path / "colour" / "color").glob("*.png"))]
+    depths = [
+        cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        for p in sorted((tmp_path / "depth" / "depth").glob("*.png"))
+    ]
+
+    def entry(location, intr, binned, crop, sensor, rotation, translation):
+        params = [
+            (intr.cx + crop[0] + 0.5) / binned[0],
+            (intr.cy + crop[1] + 0.5) / binned[1],
+            intr.fx / binned[0],
+            intr.fy / binned[1],
+            *([0.0] * 10),
+        ]
+        return {
+            "Location": location,
+            "SensorWidth": sensor[0],
+            "SensorHeight": sensor[1],
+            "Intrinsics": {
+                "ModelType": "CALIBRATION_LensDistortionModelBrownConrady",
+                "ModelParameterCount": 14,
+                "ModelParameters": params,
+            },
+            "Rt": {"Rotation": rotation, "Translation": translation},
+        }
+
+    identity = np.eye(3).ravel().tolist()
+    calibration = {
+        "CalibrationInformation": {
+            "Cameras": [
+                entry(
+                    "CALIBRATION_CameraLocationD0",
+                    depth_intr,
+                    (512, 512),
+                    (96, 90),
+                    (1024, 1024),
+                    identity,
+                    [0.0] * 3,
+                ),
+                entry(
+                    "CALIBRATION_CameraLocationPV0",
+                    colour_intr,
+                    (640, 480),
+                    (0, 60),
+                    COLOR_SENSOR,
+                    identity,
+                    t.tolist(),
+                ),
+            ]
+        }
+    }
+    times = [round(k / 15.0, 3) for k in range(len(colours))]
+    write_k4a(tmp_path / "sawing.mkv", calibration, colours, depths, times)
+    tracks, report = extract_recording(
+        tmp_path / "sawing.mkv",
+        backend="mediapipe",
+        progress=False,
+        camera_pose=tmp_path / "colour" / "camera_pose.yaml",
+    )
+    assert "A is the sawyer at −y" in report.seeding
+    truth = load_tracks(tmp_path / "colour" / "ground_truth.npz")
+    bounds = {"shoulder": 0.20, "elbow": 0.07, "wrist": 0.07}
+    for name in ("A", "B"):
+        s, g = tracks.subjects[name], truth.subjects[name]
+        assert report.subjects[name].detected >= 0.95 * report.subjects[name].frames
+        assert s.valid.mean() > 0.35, name
+        for joint, bound in bounds.items():
+            error = np.linalg.norm(getattr(s, joint)[s.valid] - getattr(g, joint)[s.valid], axis=1)
+            assert np.median(error) < bound, (name, joint, np.median(error))
