@@ -28,6 +28,24 @@ av = pytest.importorskip("av")
 DEPTH_SIZE, COLOR_SIZE = (320, 288), (640, 360)  # NFOV 2×2 binned; a 4:3 sensor cropped
 
 
+def camera_entry(location: str, params, sensor, rotation=None, translation=None) -> dict:
+    """One camera of a calibration.json: Brown–Conrady ``params`` (14: cx, cy, fx, fy unitized,
+    k₁…k₆, codx, cody, p₂, p₁), its sensor size and (with ``rotation``) its Rt."""
+    entry = {
+        "Location": location,
+        "SensorWidth": sensor[0],
+        "SensorHeight": sensor[1],
+        "Intrinsics": {
+            "ModelType": "CALIBRATION_LensDistortionModelBrownConrady",
+            "ModelParameterCount": 14,
+            "ModelParameters": [float(v) for v in params],
+        },
+    }
+    if rotation is not None:
+        entry["Rt"] = {"Rotation": list(rotation), "Translation": list(translation)}
+    return entry
+
+
 def drawn_calibration(rng: np.random.Generator) -> dict:
     """A calibration.json of drawn cameras: unitized intrinsics about a real device's, wide
     depth distortion (k₁ 0.3–0.6 with k₄ compensating), a colour lens of a real device's
@@ -37,17 +55,7 @@ def drawn_calibration(rng: np.random.Generator) -> dict:
     def camera(location, fx, fy, k, sensor):
         cx, cy = rng.uniform(0.49, 0.52, 2)
         p1, p2 = rng.normal(0, 1e-4, 2)
-        params = [cx, cy, fx, fy, *k, 0.0, 0.0, p2, p1]
-        return {
-            "Location": location,
-            "SensorWidth": sensor[0],
-            "SensorHeight": sensor[1],
-            "Intrinsics": {
-                "ModelType": "CALIBRATION_LensDistortionModelBrownConrady",
-                "ModelParameterCount": 14,
-                "ModelParameters": [float(v) for v in params],
-            },
-        }
+        return camera_entry(location, [cx, cy, fx, fy, *k, 0.0, 0.0, p2, p1], sensor)
 
     k1 = rng.uniform(0.3, 0.6)
     depth = camera(
@@ -107,7 +115,11 @@ class Scene:
     def __init__(self, rng):
         self.wall = rng.uniform(1.6, 2.4)
         self.centre = np.array(
-            [rng.uniform(-0.35, 0.35), rng.uniform(-0.15, 0.15), rng.uniform(0.9, 1.3)]
+            [
+                rng.choice([-1, 1]) * rng.uniform(0.25, 0.35),
+                rng.uniform(-0.15, 0.15),
+                rng.uniform(0.9, 1.3),
+            ]
         )
         self.radius = rng.uniform(0.12, 0.2)
 
@@ -254,11 +266,11 @@ def test_the_depth_is_registered_to_the_colour_camera(seed, tmp_path_factory):
         cv2.morphologyEx(drawn.astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
     )
     assert np.count_nonzero(found ^ drawn) < 1.5 * outline
-    # the colour image undistorted to the same camera: the white ball where the scene has it,
-    # its centre within 0.3 px (left distorted: 0.4–4.5 px on drawn seeds 0–7)
+    # the colour image undistorted to the same camera: the white ball (off the image's centre,
+    # where the lens moves it most) where the scene has it, its centre within 0.5 px
     white = frames[0].color[..., 0] > 200
     centre = [np.array([u[m].mean(), v[m].mean()]) for m in (white, on_ball)]
-    assert np.linalg.norm(centre[0] - centre[1]) < 0.3
+    assert np.linalg.norm(centre[0] - centre[1]) < 0.5
 
 
 def test_the_mode_intrinsics_follow_the_sdk():
@@ -361,17 +373,7 @@ def test_extract_follows_two_people_through_an_azure_kinect_recording(tmp_path):
             intr.fy / binned[1],
             *([0.0] * 10),
         ]
-        return {
-            "Location": location,
-            "SensorWidth": sensor[0],
-            "SensorHeight": sensor[1],
-            "Intrinsics": {
-                "ModelType": "CALIBRATION_LensDistortionModelBrownConrady",
-                "ModelParameterCount": 14,
-                "ModelParameters": params,
-            },
-            "Rt": {"Rotation": rotation, "Translation": translation},
-        }
+        return camera_entry(location, params, sensor, rotation, translation)
 
     identity = np.eye(3).ravel().tolist()
     calibration = {
