@@ -115,9 +115,7 @@ def extract_recording(
     ``camera_pose.yaml``; ``topics`` = colour, depth, info; ``backend_params`` the pose
     backend's own parameters (validated by its schema)."""
     path = Path(path)
-    recording = _open_recording(
-        path, POSE_BACKENDS.get(backend).uses_color, topics, subjects, video
-    )
+    recording = open_recording(path, POSE_BACKENDS.get(backend).uses_color, topics, subjects, video)
     if camera_pose is not None:
         recording.camera_pose = load_camera_pose(Path(camera_pose))
     detector = make_backend(backend, backend_params)
@@ -146,12 +144,12 @@ def extract_recording(
     return tracks, report
 
 
-def _open_recording(
+def open_recording(
     path: Path,
-    uses_color: bool,
-    topics: tuple[str, str, str] | None,
-    subjects: str | Path | None,
-    video: str | Path | None,
+    uses_color: bool = True,
+    topics: tuple[str, str, str] | None = None,
+    subjects: str | Path | None = None,
+    video: str | Path | None = None,
 ) -> Recording:
     """The reader of ``path``: an Azure Kinect ``.mkv`` (its colour needed: no OpenPose JSON
     comes with it), a bag (its topics and subjects needed) or a recording folder."""

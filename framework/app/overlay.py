@@ -51,10 +51,10 @@ def write_overlay(
 
     from learning.cds import cds_stiffness
     from perception.camera import load_camera_pose
-    from perception.recording import RecordingFolder
+    from perception.pipeline import open_recording
 
     av = import_extra("av", "video", "overlay", "PyAV")
-    recording = RecordingFolder(recording_path, video=video)
+    recording = open_recording(Path(recording_path), video=video)
     if camera_pose is not None:
         recording.camera_pose = load_camera_pose(Path(camera_pose))
     pose, intr = recording.camera_pose, recording.intrinsics

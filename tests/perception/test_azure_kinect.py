@@ -418,3 +418,10 @@ def test_extract_follows_two_people_through_an_azure_kinect_recording(tmp_path):
         for joint, bound in bounds.items():
             error = np.linalg.norm(getattr(s, joint)[s.valid] - getattr(g, joint)[s.valid], axis=1)
             assert np.median(error) < bound, (name, joint, np.median(error))
+    from framework.app.overlay import write_overlay  # the fitted joints over its frames
+
+    pose_file = tmp_path / "colour" / "camera_pose.yaml"
+    frames = write_overlay(
+        tmp_path / "sawing.mkv", tracks, tmp_path / "o.mp4", camera_pose=pose_file
+    )
+    assert frames == len(colours) and (tmp_path / "o.mp4").stat().st_size > 0
