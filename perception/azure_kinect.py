@@ -26,6 +26,7 @@ camera's, pinhole, at the colour resolution. There is no OpenPose JSON: use an i
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -161,9 +162,8 @@ class DepthToColor:
         good = (np.linalg.norm(back.reshape(h, w, 2) - pixels.reshape(h, w, 2), axis=-1) < 0.1) & (
             np.linalg.norm(normalized, axis=-1) < monotone_radius(depth.distortion)
         )
-        #: each depth pixel's ray (x_n, y_n, 1) in the depth camera (h, w, 3), NaN: none
-        self.rays = np.concatenate([normalized, np.ones((h, w, 1))], -1)
-        self.rays[~good] = np.nan
+        #: each depth pixel's ray (x_n, y_n, 1) in the depth camera (h, w, 3), and where it is one
+        self.rays, self.valid = np.concatenate([normalized, np.ones((h, w, 1))], -1), good
         # the camera a depth point lands in, relative to the depth camera: R, t
         self.R, self.t = color.R @ depth.R.T, color.t - color.R @ depth.R.T @ depth.t
         cw, ch = color.size
@@ -178,9 +178,9 @@ class DepthToColor:
 
     def depth(self, millimetres: np.ndarray) -> np.ndarray:
         """The depth image [mm, uint16, 0: none] registered to the colour camera [m, NaN: none]."""
-        z = millimetres.astype(np.float64) * 0.001
-        ok = (z > 0) & np.isfinite(self.rays[..., 0])
-        points = self.rays[ok] * z[ok, None] @ self.R.T + self.t
+        ok = (millimetres > 0) & self.valid
+        z = millimetres[ok].astype(np.float64) * 0.001
+        points = self.rays[ok] * z[:, None] @ self.R.T + self.t
         cw, ch = self.color.size
         out = np.full((ch, cw), np.inf)
         splat(points, self.color.K, out, SPLAT_PX)
@@ -248,11 +248,10 @@ class AzureKinectRecording:
         self._times = color_t
         self.dropped = len(color_t) - len(self._pairs)
 
+    @contextlib.contextmanager
     def _open(self):
         """The file open with its COLOR and DEPTH video tracks; an unreadable file or a missing
         track is one error naming the file."""
-        import contextlib
-
         try:
             import av
         except ImportError:
@@ -260,28 +259,23 @@ class AzureKinectRecording:
                 f"{self.path}: reading Azure Kinect recordings needs PyAV: "
                 "pip install 'stiffcast[video]'"
             ) from None
-
-        @contextlib.contextmanager
-        def opened():
-            try:
-                container = av.open(str(self.path))
-            except (av.error.FFmpegError, OSError) as exc:
-                raise PerceptionError(f"{self.path}: not a readable recording ({exc})") from None
-            try:
-                tracks = {s.metadata.get("title"): s for s in container.streams.video}
-                missing = [k for k in (COLOR_TRACK, DEPTH_TRACK) if k not in tracks]
-                if missing:
-                    raise PerceptionError(
-                        f"{self.path}: not an Azure Kinect recording (no {' or '.join(missing)} "
-                        f"track; tracks {sorted(str(k) for k in tracks)})"
-                    )
-                yield container, tracks
-            except av.error.FFmpegError as exc:
-                raise PerceptionError(f"{self.path}: corrupt recording ({exc})") from None
-            finally:
-                container.close()
-
-        return opened()
+        try:
+            container = av.open(str(self.path))
+        except (av.error.FFmpegError, OSError) as exc:
+            raise PerceptionError(f"{self.path}: not a readable recording ({exc})") from None
+        try:
+            tracks = {s.metadata.get("title"): s for s in container.streams.video}
+            missing = [k for k in (COLOR_TRACK, DEPTH_TRACK) if k not in tracks]
+            if missing:
+                raise PerceptionError(
+                    f"{self.path}: not an Azure Kinect recording (no {' or '.join(missing)} "
+                    f"track; tracks {sorted(str(k) for k in tracks)})"
+                )
+            yield container, tracks
+        except av.error.FFmpegError as exc:
+            raise PerceptionError(f"{self.path}: corrupt recording ({exc})") from None
+        finally:
+            container.close()
 
     def __len__(self) -> int:
         return len(self._pairs)
