@@ -21,6 +21,11 @@ ARM_KEYPOINTS = ("shoulder", "elbow", "wrist")
 
 def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray:
     """(3, 3) rows shoulder, elbow, wrist of (u, v, confidence); NaN u, v where missing."""
+    return _arm(_keypoints(person), side, threshold)
+
+
+def _keypoints(person: dict) -> np.ndarray:
+    """A ``people[]`` entry's keypoints (n, 3) u, v, c, checked: numbers only, finite."""
     if not isinstance(person, dict):
         raise PerceptionError(f"a people[] entry must be an object, got {type(person).__name__}")
     flat = person.get("pose_keypoints_2d", person.get("pose_keypoints"))  # ≥ 1.2, ≤ 1.0
@@ -28,11 +33,15 @@ def arm_keypoints(person: dict, side: str, threshold: float = 0.1) -> np.ndarray
         raise PerceptionError(
             "pose_keypoints_2d must be a flat x, y, c list of at least 8 keypoints"
         )
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in flat):
+    if not set(map(type, flat)) <= {int, float}:  # JSON's numbers (not true/false, strings)
         raise PerceptionError("pose_keypoints_2d must hold numbers only")
     kp = np.asarray(flat, dtype=float).reshape(-1, 3)
     if not np.all(np.isfinite(kp)):
         raise PerceptionError("pose_keypoints_2d holds NaN or infinite values")
+    return kp
+
+
+def _arm(kp: np.ndarray, side: str, threshold: float) -> np.ndarray:
     out = np.full((3, 3), np.nan)
     for row, name in enumerate(ARM_KEYPOINTS):
         u, v, c = kp[BODY25_ARM[side][name]]
@@ -60,7 +69,8 @@ def people_arms(frame_json: dict, threshold: float = 0.1) -> list[dict[str, np.n
         raise PerceptionError("an OpenPose frame must be an object with a 'people' list")
     people = []
     for p in frame_json["people"]:
-        arms: dict = {side: arm_keypoints(p, side, threshold) for side in BODY25_ARM}
+        kp = _keypoints(p)
+        arms: dict = {side: _arm(kp, side, threshold) for side in BODY25_ARM}
         key = person_id(p)
         if key is not None:
             arms["id"] = key

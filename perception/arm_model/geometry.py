@@ -51,6 +51,56 @@ def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
 
 
 @njit(cache=True, nogil=True)
+def _segment_distance(px, py, pz, qx, qy, qz):
+    """Distance [m] from the origin to the segment p–q."""
+    dx, dy, dz = qx - px, qy - py, qz - pz
+    dd = dx * dx + dy * dy + dz * dz
+    s = 0.0 if dd == 0.0 else min(max(-(px * dx + py * dy + pz * dz) / dd, 0.0), 1.0)
+    x, y, z = px + s * dx, py + s * dy, pz + s * dz
+    return np.sqrt(x * x + y * y + z * z)
+
+
+@njit(cache=True, nogil=True)
+def may_enter_swept(rx, ry, rz, fx, fy, fz, dx, dy, dz, near, far, radius) -> bool:
+    """Whether the ray (rx, ry, rz) from the camera may enter any capsule of ``radius`` from
+    the fixed joint f to a joint anywhere on the camera ray d (z = 1) between depths ``near``
+    and ``far`` [m] — False only where none can be entered. Every such capsule lies within
+    ``radius`` of the triangle T = (f, near·d, far·d); the ray is farther than that from T
+    where m·sin θ > radius, m the distance from the camera to T, θ the angle from the ray to
+    T's directions (the arc from f̂ to d̂ in their plane). A sphere about the moving joint
+    is the case f = near·d. A millimetre of margin beyond the exact entry test's rounding."""
+    ax, ay, az = near * dx, near * dy, near * dz
+    m = min(
+        np.sqrt(ax * ax + ay * ay + az * az),
+        _segment_distance(fx, fy, fz, ax, ay, az),
+        _segment_distance(fx, fy, fz, far * dx, far * dy, far * dz),
+    )
+    reach = radius + 1e-3
+    if m <= reach:
+        return True
+    uu = np.sqrt(rx * rx + ry * ry + rz * rz)
+    nx, ny, nz = fy * dz - fz * dy, fz * dx - fx * dz, fx * dy - fy * dx  # f × d
+    nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+    ff = np.sqrt(fx * fx + fy * fy + fz * fz)
+    dd = np.sqrt(dx * dx + dy * dy + dz * dz)
+    inside = False
+    if nn > 1e-9 * ff * dd:  # u between f and d seen from n: (f × u)·n ≥ 0, (u × d)·n ≥ 0
+        fu = (fy * rz - fz * ry) * nx + (fz * rx - fx * rz) * ny + (fx * ry - fy * rx) * nz
+        ud = (ry * dz - rz * dy) * nx + (rz * dx - rx * dz) * ny + (rx * dy - ry * dx) * nz
+        inside = fu >= 0.0 and ud >= 0.0
+    if inside:
+        sine = abs(rx * nx + ry * ny + rz * nz) / (uu * nn)
+    else:
+        cosine = max(
+            (rx * fx + ry * fy + rz * fz) / (uu * ff), (rx * dx + ry * dy + rz * dz) / (uu * dd)
+        )
+        if cosine <= 0.0:  # T behind the camera's side of the ray: farther than m
+            return False
+        sine = np.sqrt(max(1.0 - cosine * cosine, 0.0))
+    return m * sine <= reach
+
+
+@njit(cache=True, nogil=True)
 def entry_depth(ray: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """z [m] where each ray (N, 3) (camera at the origin, z = 1) enters the capsule of
     ``radius`` (N,) about the segment a–b (N, 3): the nearer of its side (within the

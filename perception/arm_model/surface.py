@@ -13,7 +13,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from perception.arm_model.geometry import _capsule_gradient, _capsule_z, _sphere_gradient, _sphere_z
+from perception.arm_model.geometry import (
+    _capsule_gradient,
+    _capsule_z,
+    _sphere_gradient,
+    _sphere_z,
+    may_enter_swept,
+)
 
 #: The shapes, in the order of a sample's ``part``: (first joint, second joint or −1, constant).
 SHAPES = ((0, 1, 2), (1, 2, 3), (0, -1, 4))
@@ -97,6 +103,21 @@ def surface_gradient(ray, part, frame, joints, radii, occluder):
 _HAS_JOINT = np.array([[k in (a, b) for a, b, _ in SHAPES] for k in range(3)])
 
 
+@njit(cache=True, nogil=True)
+def _sweep_reaches(rx, ry, rz, J, joint, d, near, far, radii) -> bool:
+    """Whether the ray may enter a shape that moves with ``joint`` (of the arm ``J``) as it
+    goes along the camera ray ``d`` from depth ``near`` to ``far`` (:func:`may_enter_swept`)."""
+    for k in range(2):  # the capsules k–(k+1) with the joint at one end
+        if joint == k or joint == k + 1:
+            f = J[k + 1] if joint == k else J[k]
+            if may_enter_swept(rx, ry, rz, f[0], f[1], f[2], d[0], d[1], d[2], near, far, radii[k]):
+                return True
+    if joint == 0:  # the shoulder's sphere: its centre sweeps the segment
+        a0, a1, a2 = near * d[0], near * d[1], near * d[2]
+        return may_enter_swept(rx, ry, rz, a0, a1, a2, d[0], d[1], d[2], near, far, radii[2])
+    return False
+
+
 @njit(cache=True, parallel=True, nogil=True)
 def ray_search_cost(
     ray, part, frame, depth, sigma_z, weight, joints, joint, candidates, radii, occluder
@@ -104,9 +125,12 @@ def ray_search_cost(
     """cost (T, K): Σ over each frame's samples of the robust depth cost w log(1 + r²),
     r = (ẑ − z)/σ_z (w = 1 for a reading behind the surface, else its silhouette ``weight``),
     with ``joint`` of that frame's arm ``joints`` (T, 3, 3) put at each of its ``candidates``
-    (T, K, 3) [m] and the others held; ``occluder`` as in :func:`surface_depth`. The shapes
-    without the joint are traced once per sample, those with it once per candidate; frames in
-    parallel."""
+    (T, K, 3) [m] (on one camera ray, depth increasing) and the others held; ``occluder`` as
+    in :func:`surface_depth`. Up to a constant of each frame — which the search's path does
+    not depend on: a sample whose own shape stays and whose ray enters no moving shape at any
+    candidate (:func:`_sweep_reaches`) costs the same at every candidate and is left out. The
+    shapes without the joint are traced once per sample, those with it once per candidate;
+    frames in parallel."""
     T, K = candidates.shape[0], candidates.shape[1]
     moved = _HAS_JOINT[joint]
     order = np.argsort(frame, kind="mergesort")
@@ -117,14 +141,18 @@ def ray_search_cost(
     cost = np.zeros((T, K))
     for t in prange(T):
         J = joints[t].copy()
+        near, far = candidates[t, 0, 2], candidates[t, K - 1, 2]
+        d = candidates[t, K - 1] / far if far > 0.0 else candidates[t, K - 1]
         for n in range(start[t], start[t + 1]):
             i = order[n]
             rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
+            own = part[i]
+            if not moved[own] and not _sweep_reaches(rx, ry, rz, J, joint, d, near, far, radii):
+                continue
             fixed = occluder[i]  # the nearest entry into a surface the candidates do not move
             for k in range(3):
                 if not moved[k]:
                     fixed = min(fixed, _shape_z(k, rx, ry, rz, J, radii, np.inf))
-            own = part[i]
             own_fixed = np.nan if moved[own] else _shape_z(own, rx, ry, rz, J, radii, np.nan)
             for c in range(K):
                 J[joint, 0] = candidates[t, c, 0]

@@ -8,6 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from perception.arm_model.geometry import may_enter_swept
 from perception.arm_model.solver import depth_cost
 from perception.arm_model.surface import ray_search_cost, surface_depth, surface_gradient
 from perception.synthetic_recording import _capsule_depth
@@ -149,11 +150,13 @@ def test_the_surfaces_derivative_is_its_depths(seed):
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_the_ray_searchs_cost_is_the_residuals_cost_at_each_candidate(seed):
-    """Each frame's cost of a joint moved to each candidate is Σ depth_cost of the samples'
-    residuals with the arm so moved, computed by :func:`surface_depth` one candidate at a
-    time."""
+    """Each frame's cost of a joint moved to each candidate on its camera ray is Σ
+    depth_cost of the samples' residuals with the arm so moved, computed by
+    :func:`surface_depth` one candidate at a time — up to a constant of each frame (the
+    samples no candidate changes are left out), and with the samples that some candidate
+    changes counted in full (their differences between candidates exact)."""
     rng = np.random.default_rng(seed)
-    T, K, n = 3, 5, 200
+    T, K, n = 3, 9, 200
     arms = [drawn_arm(rng) for _ in range(T)]
     joints = np.stack([a[0] for a in arms])
     radii = arms[0][1]
@@ -167,7 +170,9 @@ def test_the_ray_searchs_cost_is_the_residuals_cost_at_each_candidate(seed):
     sigma = rng.uniform(0.005, 0.03, n)
     weight = rng.uniform(0.0, 1.0, n)
     joint = int(rng.integers(0, 3))
-    cand = joints[:, joint][:, None] + rng.normal(scale=0.05, size=(T, K, 3))
+    # the search's candidates: along the joint's camera ray, from 10 cm before to 40 cm behind
+    z = joints[:, joint, 2:3] + np.linspace(-0.10, 0.40, K)[None]
+    cand = z[..., None] * (joints[:, joint] / joints[:, joint, 2:3])[:, None]
     # a surface the arm does not move (the torso) in front of the arm on some rays
     occluder = np.where(rng.uniform(size=n) < 0.3, rng.uniform(1.0, 3.0, n), np.inf)
     cost = ray_search_cost(
@@ -179,7 +184,37 @@ def test_the_ray_searchs_cost_is_the_residuals_cost_at_each_candidate(seed):
         J[:, joint] = cand[:, k]
         z, _ = surface_depth(ray, part, frame, J, radii, occluder)
         np.add.at(expected[:, k], frame, depth_cost((z - depth) / sigma, weight))
-    np.testing.assert_allclose(cost, expected, rtol=1e-9, atol=1e-12)
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(
+        cost - cost[:, :1], expected - expected[:, :1], rtol=1e-9, atol=1e-12 * scale
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_a_ray_said_to_miss_a_swept_capsule_misses_every_capsule_of_the_sweep(seed):
+    """:func:`may_enter_swept` says False only where no capsule from the fixed joint to the
+    moving one, anywhere on its camera ray between the two depths, is entered (checked on
+    400 capsules of the sweep by the renderer's own entry test); and it does say False for rays well
+    away from the sweep (the search's saving)."""
+    rng = np.random.default_rng(seed)
+    joints, radii = drawn_arm(rng)
+    fixed, moving, r = joints[1], joints[2], radii[1]
+    if rng.uniform() < 0.3:  # the shoulder's sphere: a sweep from its own near point
+        fixed, moving, r = None, joints[0], max(radii[2], 0.01)
+    d = moving / moving[2]
+    near, far = max(moving[2] - 0.10, 0.1), moving[2] + 0.40
+    f = near * d if fixed is None else fixed
+    ray, _ = rays_at(joints, radii, rng, 300)
+    ray = np.concatenate([ray, ray * (1 + rng.normal(scale=0.2, size=(300, 1)))])  # some far
+    ray[:, 2] = 1.0
+    entered = np.zeros(len(ray), bool)
+    for depth in np.linspace(near, far, 400):  # the renderer's capsule (NaN: missed)
+        b = depth * d
+        entered |= np.isfinite(_capsule_depth(ray[:, None], b if fixed is None else f, b, r)[:, 0])
+    said = np.array([may_enter_swept(*u, *f, *d, near, far, r) for u in ray])
+    assert not (entered & ~said).any()
+    assert (~said).any() or entered.all()
 
 
 @settings(max_examples=30, deadline=None)

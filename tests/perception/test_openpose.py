@@ -46,6 +46,15 @@ def test_malformed_frames_raise_a_perception_error(frame):
         people_arms(frame)
 
 
+@pytest.mark.parametrize("value", [True, "0.5", None, [1.0], float("nan"), float("inf")])
+def test_a_keypoint_that_is_not_a_finite_number_is_an_error(value):
+    """JSON's true/false would pass as 1/0 through NumPy; strings, nulls, lists, NaN too."""
+    flat = _flat({2: (10, 20, 0.9)}, 25)
+    flat[7] = value
+    with pytest.raises(PerceptionError, match="pose_keypoints_2d"):
+        people_arms({"people": [{"pose_keypoints_2d": flat}]})
+
+
 @pytest.mark.parametrize(
     ("person_id", "expected"), [([7], 7), (7, 7), ([-1], None), (-1, None), (None, None)]
 )
