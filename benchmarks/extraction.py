@@ -7,11 +7,14 @@
    region per person per frame on the colour images.
 2. A 60 s, 30 Hz recording (1800 frames) → keypoint tracks (``openpose``; each subject's arm
    model fitted to it) → the GMR models of both subjects: the time a user waits from a
-   recording to the models (the rendering of the synthetic recording itself is not counted).
+   recording to the models (the rendering of the synthetic recording itself is not counted),
+   two rounds, the better one the figure.
 
 Each speed is also given as a ratio to decoding the same recording's depth PNGs alone (one
-thread, measured in the same run, ``calibration.py``), and the recording-to-models time in
-units of that decode time: ratios hold across hosts. Prints the figures, then one JSON line.
+thread, OpenCV, ``calibration.py``, measured just before and just after each timed run; the
+extraction's own decoder, ``perception.depth_png``, is timed beside it), and the
+recording-to-models time in units of that decode time: ratios hold across hosts. Prints the
+figures, then one JSON line.
 """
 
 from __future__ import annotations
@@ -22,10 +25,12 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from calibration import png_decode_fps
 
 from framework.core.keypoint_tracks import save_tracks
 from learning.learn import learn_subject
+from perception.depth_png import read_depth_png
 from perception.pipeline import extract_recording
 from perception.synthetic_recording import RenderSpec, write_synthetic_recording
 
@@ -39,6 +44,29 @@ def render(folder: Path, seconds: float) -> Path:
     return folder
 
 
+def own_decode_fps(folder: Path) -> float:
+    """Depth PNGs of ``folder`` decoded per second by the extraction's own decoder (one
+    thread), beside the calibration's OpenCV."""
+    paths = sorted(folder.glob("*.png"))
+    start = time.perf_counter()
+    for path in paths:
+        read_depth_png(path)
+    return len(paths) / (time.perf_counter() - start)
+
+
+def bracketed(run, unit_folder: Path) -> tuple[object, float, float, float]:
+    """(``run()``'s result, its wall time [s], the OpenCV decode rate of ``unit_folder``'s PNGs
+    [frames/s] as the mean of one measurement just before and one just after, their spread
+    [%]): this host's speed drifts up to 2× within minutes, so the unit is taken beside each
+    timed run, not once for all."""
+    before = png_decode_fps(unit_folder, limit=300)
+    start = time.perf_counter()
+    result = run()
+    elapsed = time.perf_counter() - start
+    after = png_decode_fps(unit_folder, limit=300)
+    return result, elapsed, 0.5 * (before + after), 100 * abs(after - before) / (before + after)
+
+
 def main() -> None:
     figures = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -46,43 +74,53 @@ def main() -> None:
         warm = render(tmp / "warm-up", 1.0)
         short = render(tmp / "ten-seconds", 10.0)
         decode = max(png_decode_fps(short / "depth") for _ in range(2))
-        figures["png_decode_fps"] = decode
-        print(f"decoding its depth PNGs alone: {decode:.0f} frames/s (the unit below)")
+        own = max(own_decode_fps(short / "depth") for _ in range(2))
+        figures.update(png_decode_fps=decode, own_png_decode_fps=own)
+        print(f"decoding its depth PNGs alone (OpenCV): {decode:.0f} frames/s (the unit below)")
+        print(f"the same with stiffcast's decoder (perception.depth_png): {own:.0f} frames/s")
         for backend in ("openpose", "mediapipe"):
             extract_recording(warm, backend, progress=False)
-            start = time.perf_counter()
-            _, report = extract_recording(short, backend, progress=False)
-            elapsed = time.perf_counter() - start
+            (_, report), elapsed, unit, spread = bracketed(
+                lambda b=backend: extract_recording(short, b, progress=False), short / "depth"
+            )
             frames = report.subjects["A"].frames
             detected = sum(q.detected for q in report.subjects.values()) / (2 * frames)
             figures[f"fps_{backend}"] = frames / elapsed
-            figures[f"fps_{backend}_per_decode"] = frames / elapsed / decode
+            figures[f"fps_{backend}_per_decode"] = frames / elapsed / unit
             figures[f"detection_rate_{backend}"] = detected
             print(
                 f"{backend:9s}: {frames / elapsed:6.1f} frames/s at 640×480 ({frames} frames; "
-                f"{frames / elapsed / decode:.2f} of the decode rate), "
-                f"people found in {100 * detected:.0f} % of (frame, subject)"
+                f"{frames / elapsed / unit:.2f} of the decode rate beside it, {unit:.0f} frames/s "
+                f"± {spread:.0f} %), people found in {100 * detected:.0f} % of (frame, subject)"
             )
 
         long = render(tmp / "sixty-seconds", 60.0)
-        start = time.perf_counter()
-        tracks, report = extract_recording(long, "openpose", progress=False)
-        extracted = time.perf_counter() - start
-        save_tracks(tracks, tmp / "tracks.npz")
-        for subject in ("A", "B"):
-            learn_subject(tmp / "tracks.npz", subject, tmp / f"model_{subject}.npz")
-        total = time.perf_counter() - start
-        decode_long = report.subjects["A"].frames / decode  # [s] decoding its PNGs alone
+
+        def to_models() -> tuple[float, int]:
+            start = time.perf_counter()
+            tracks, report = extract_recording(long, "openpose", progress=False)
+            extracted = time.perf_counter() - start
+            save_tracks(tracks, tmp / "tracks.npz")
+            for subject in ("A", "B"):
+                learn_subject(tmp / "tracks.npz", subject, tmp / f"model_{subject}.npz")
+            return extracted, report.subjects["A"].frames
+
+        rounds, totals = [], []
+        for _ in range(2):
+            (extracted, frames), total, unit, spread = bracketed(to_models, long / "depth")
+            rounds.append(total / (frames / unit))  # in the time its PNGs take to decode
+            totals.append(total)
+            print(
+                f"60 s recording ({frames} frames) → tracks → models of A, B: {total:.1f} s "
+                f"(extraction {extracted:.1f} s, learning {total - extracted:.1f} s; "
+                f"{rounds[-1]:.2f}× the time its PNGs take to decode at {unit:.0f} frames/s "
+                f"± {spread:.0f} % beside it)"
+            )
+            figures.update(recording_extraction_s=extracted, recording_frames=frames)
         figures.update(
-            recording_to_models_s=total,
-            recording_to_models_per_decode=total / decode_long,
-            recording_extraction_s=extracted,
-            recording_frames=report.subjects["A"].frames,
-        )
-        print(
-            f"60 s recording ({report.subjects['A'].frames} frames) → tracks → models of A, B: "
-            f"{total:.1f} s (extraction {extracted:.1f} s, learning {total - extracted:.1f} s; "
-            f"{total / decode_long:.1f}× the time its PNGs take to decode)"
+            recording_to_models_s=totals[int(np.argmin(rounds))],
+            recording_to_models_per_decode=min(rounds),
+            recording_to_models_per_decode_rounds=rounds,
         )
     print(json.dumps(figures))
 
