@@ -135,52 +135,87 @@ def _body_capsules(
     track: SubjectTrack, i: int, body: BodyShape, whole: bool = False, facing: float = 1.0
 ) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
     """Torso, head, upper arm, forearm and hand of one person (``body``'s sizes); ``whole``
-    adds the neck, hair, face (eyes, nose, mouth toward ``facing`` = ±1 along y), the other arm
-    hanging and both legs."""
+    draws the whole person instead (:func:`_whole_person`)."""
     s, e, w = track.shoulder[i], track.elbow[i], track.wrist[i]
     centre = s - np.array([body.torso_axis, 0.0, 0.0])
+    if whole:
+        return _whole_person(s, e, w, centre, body, facing)
     hip = centre - np.array([0.0, 0.0, 0.55])
     head = centre + np.array([0, 0, 0.25])
     parts = [
         ("torso", centre - np.array([0, 0, 0.1]), hip, body.torso),
         ("head", head, head, 0.10),
-        ("arm" if not whole else "sleeve", s, e, body.upper_arm),
+        ("arm", s, e, body.upper_arm),
         ("arm", e, w, body.forearm),
         ("hand", w, w, body.hand),
     ]
     if body.shoulder > 0:
-        parts.append(("arm" if not whole else "sleeve", s, s, body.shoulder))  # the deltoid
-    if not whole:
-        return parts
-    f, up = np.array([0.0, facing, 0.0]), np.array([0.0, 0.0, 1.0])
-    hair = head + 0.03 * up - 0.03 * f
-    other = s - np.array([2.0 * body.torso_axis, 0.0, 0.0])  # the other shoulder
-    elbow, wrist = (
-        other + np.array([0, 0.05 * facing, -0.3]),
-        other + np.array([0, 0.15 * facing, -0.55]),
-    )
-    parts += [
-        ("neck", centre + 0.05 * up, head - 0.08 * up, 0.05),
-        ("hair", hair, hair, 0.095),
+        parts.append(("arm", s, s, body.shoulder))  # the deltoid
+    return parts
+
+
+def xyz(x: float, y: float, z: float) -> np.ndarray:
+    return np.array([x, y, z])
+
+
+#: A whole person's chest (:func:`_whole_person`): its front-to-back radius in the torso's,
+#: and the T-shirt sleeve's length in the upper arm's and radius in the arm's.
+CHEST_DEPTH, SLEEVE_LENGTH, SLEEVE_RADIUS = 0.7, 0.45, 1.1
+
+
+def _whole_person(
+    s: np.ndarray, e: np.ndarray, w: np.ndarray, centre: np.ndarray, body: BodyShape, facing: float
+) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
+    """A whole person for a person detector — the sawing arm's shoulder, elbow and wrist s, e,
+    w, the torso's axis at ``centre``, facing ``facing`` = ±1 along y: a chest wider across than deep (two
+    capsules side by side, the arms hanging beside it, and the shoulders' girdle above), a
+    T-shirt (sleeves over the upper arms' first part, skin below), hands that extend beyond
+    the wrists, the neck, a head with hair, eyes, ears, nose and mouth, the other arm hanging
+    and both legs. (With one round capsule for the torso, as wide from the side as from the
+    front, BlazePose took the side view for a three-quarter one, the near shoulder 30 px
+    ahead of the joint.)"""
+    f, up = xyz(0.0, facing, 0.0), xyz(0.0, 0.0, 1.0)
+    across = np.array([body.torso_axis, 0.0, 0.0])  # from the torso's axis to the shoulder
+    hip, head = centre - 0.55 * up, centre + 0.25 * up
+    depth = CHEST_DEPTH * body.torso
+    half = max(body.torso_axis - 0.8 * body.upper_arm - depth, 0.0) / body.torso_axis * across
+    other = s - 2.0 * across  # the other shoulder
+    elbow, wrist = other + xyz(0, 0.05 * facing, -0.3), other + xyz(0, 0.15 * facing, -0.55)
+    parts = [
+        ("torso", centre - 0.1 * up + half, hip + 0.5 * half, depth),
+        ("torso", centre - 0.1 * up - half, hip - 0.5 * half, depth),
+        ("torso", s - 0.3 * across - 0.02 * up, s - 1.7 * across - 0.02 * up, 0.06),  # girdle
+        ("neck", centre + 0.05 * up, head - 0.08 * up, 0.055),
+        ("head", head, head, 0.10),
+        ("hair", head + 0.045 * (up - f), head + 0.045 * (up - f), 0.09),
         ("nose", head + 0.1 * f, head + 0.1 * f - 0.02 * up, 0.018),
         (
             "mouth",
-            head + 0.09 * f - 0.045 * up - [0.02, 0, 0],
-            head + 0.09 * f - 0.045 * up + [0.02, 0, 0],
+            head + 0.09 * f - 0.045 * up - xyz(0.02, 0, 0),
+            head + 0.09 * f - 0.045 * up + xyz(0.02, 0, 0),
             0.008,
         ),
-        ("sleeve", other, elbow, body.upper_arm),
-        ("arm", elbow, wrist, body.forearm),
-        ("hand", wrist, wrist, body.hand),
     ]
-    for side in (-1.0, 1.0):
-        eye = head + 0.085 * f + np.array([0.035 * side, 0.0, 0.03])
-        joint = hip + np.array([0.09 * side, 0.0, 0.0])
-        knee = joint + np.array([0.0, 0.05 * facing, -0.45])
+    for a, b, hand in ((s, e, w), (other, elbow, wrist)):  # the sawing arm, the other one
+        along = (hand - b) / max(float(np.linalg.norm(hand - b)), 1e-9)
         parts += [
-            ("eye", eye, eye, 0.015),
+            ("arm", a, b, body.upper_arm),
+            ("sleeve", a, a + SLEEVE_LENGTH * (b - a), SLEEVE_RADIUS * body.upper_arm),
+            ("arm", b, hand, body.forearm),
+            ("hand", hand + 0.02 * along, hand + 0.06 * along, 0.85 * body.hand),
+        ]
+    if body.shoulder > 0:
+        parts.append(("sleeve", s, s, body.shoulder))  # the deltoid
+    for side in (-1.0, 1.0):
+        eye = head + 0.088 * f + xyz(0.035 * side, 0.0, 0.012)
+        ear = head + xyz(0.093 * side, -0.01 * facing, 0.0)
+        joint = hip + xyz(0.09 * side, 0.0, 0.0)
+        knee = joint + xyz(0.0, 0.05 * facing, -0.45)
+        parts += [
+            ("eye", eye, eye, 0.013),
+            ("nose", ear, ear - 0.03 * up, 0.016),  # the ear, its colour the nose's
             ("leg", joint, knee, 0.07),
-            ("leg", knee, knee + np.array([0.0, -0.02 * facing, -0.43]), 0.055),
+            ("leg", knee, knee + xyz(0.0, -0.02 * facing, -0.43), 0.055),
         ]
     return parts
 

@@ -333,10 +333,12 @@ def test_extract_follows_two_people_through_an_azure_kinect_recording(tmp_path):
     it, a depth camera (320×288; pinhole lenses), written as an Azure Kinect recording:
     ``extract`` with MediaPipe, the colour camera's pose given, seeds both people itself,
     finds them in every frame and places their joints within MediaPipe's side-view error
-    (measured on this host: valid 1.00 / 0.97, shoulders 16.3 / 6.0, elbows 4.1 / 4.6,
-    wrists 5.4 / 3.7 cm median, A / B; the recording folder of the same colour view with its
-    own depth: A 0.63, 11.9 / 3.0 / 4.0 cm) — a wrong depth unit, camera or pairing puts them
-    off by far more."""
+    (measured on this host, session 24: valid 1.00 / 1.00, shoulders 3.4 / 3.5, elbows
+    3.4 / 5.4, wrists 0.8 / 3.3 cm median, A / B; the recording folder of the same colour
+    view with its own depth: 4.3 / 3.3, 4.2 / 2.2, 1.8 / 2.0 cm) — a wrong depth unit, camera
+    or pairing puts them off by far more. (Until session 24 the depth camera was drawn on
+    the side opposite to its calibration's: the registered depth 6–8 px off the colour image,
+    A's shoulder 16–24 cm behind its joint.)"""
     import dataclasses
 
     from framework.core.keypoint_tracks import load_tracks
@@ -350,7 +352,7 @@ def test_extract_follows_two_people_through_an_azure_kinect_recording(tmp_path):
     colour_spec = dataclasses.replace(base, shaded=True, intrinsics=colour_intr, motion=motion)
     t = np.array([-0.032, -0.002, 0.004])  # x_colour = x_depth + t
     pose = CameraPose.looking_at(np.array(base.camera_eye), np.array(base.camera_target))
-    shift = pose.rotation @ -t  # the depth camera's centre in W, from the colour camera's
+    shift = pose.rotation @ t  # the depth camera's centre (x_colour = t there) in W
     depth_spec = dataclasses.replace(
         colour_spec,
         intrinsics=depth_intr,
@@ -410,11 +412,11 @@ def test_extract_follows_two_people_through_an_azure_kinect_recording(tmp_path):
     )
     assert "A is the sawyer at −y" in report.seeding
     truth = load_tracks(tmp_path / "colour" / "ground_truth.npz")
-    bounds = {"shoulder": 0.20, "elbow": 0.07, "wrist": 0.07}
+    bounds = {"shoulder": 0.08, "elbow": 0.07, "wrist": 0.07}
     for name in ("A", "B"):
         s, g = tracks.subjects[name], truth.subjects[name]
         assert report.subjects[name].detected >= 0.95 * report.subjects[name].frames
-        assert s.valid.mean() > 0.35, name
+        assert s.valid.mean() > 0.8, name
         for joint, bound in bounds.items():
             error = np.linalg.norm(getattr(s, joint)[s.valid] - getattr(g, joint)[s.valid], axis=1)
             assert np.median(error) < bound, (name, joint, np.median(error))

@@ -91,18 +91,18 @@ def test_subjects_are_seeded_from_the_first_frame_by_the_task_frame(shaded):
 
 def test_mediapipe_backend_end_to_end_on_a_shaded_recording(shaded):
     """MediaPipe seeds both subjects itself and finds them in every frame. Its accuracy on this
-    side view (docs/perception.md; session 23 on this host, the renders' occlusion contour
-    drawn): wrists 3.7 / 1.6 cm median (A / B), elbows 3.2 / 1.4 cm, shoulders 13.7 / 14.9 cm,
-    valid 0.68 / 0.57 — it places side-view shoulders toward the far one; its landmarks are
-    5–45 px off (without the contour A's wrists measured 4.7–5.4 cm with the hosts' BlazePose
-    and the fit's changes; issue #23)."""
+    side view (docs/perception.md; session 24 on this host, the whole people drawn with a
+    chest wider than deep, T-shirt sleeves, hands beyond the wrists, ears): valid 1.00 /
+    1.00, shoulders 3.3 / 3.1 cm median (A / B), elbows 3.6 / 3.3 cm, wrists 1.9 / 4.0 cm.
+    (With one round torso capsule BlazePose took the side view for a three-quarter one:
+    valid 0.68 / 0.57, shoulders 13.7 / 14.9 cm; issue #23 asks valid ≥ 0.9, ≤ 3 cm.)"""
     folder, truth = shaded
     tracks, report = extract_recording(folder, backend="mediapipe", progress=False)
     assert "A is the sawyer at −y" in report.seeding
     for name in ("A", "B"):
         quality = report.subjects[name]
         assert quality.detected >= 0.95 * quality.frames
-        assert tracks.subjects[name].valid.mean() > 0.35
+        assert tracks.subjects[name].valid.mean() > 0.8
         assert np.median(errors(tracks, truth, name, "wrist")) < 0.05
         assert np.median(errors(tracks, truth, name, "elbow")) < 0.07
-        assert np.median(errors(tracks, truth, name, "shoulder")) < 0.20
+        assert np.median(errors(tracks, truth, name, "shoulder")) < 0.08
