@@ -3,7 +3,8 @@ r"""``stiffcast view RECORDING|RUN -o out.rrd``: the whole chain on one Rerun ti
 Everything is logged in W (the task frame: z up, y along the saw) on the timeline ``time``
 [s], so a recording of people and a run of robots open in the same 3D view:
 
-* **a recording** (a recording folder; with ``--tracks`` the extraction's output): each frame's
+* **a recording** (a recording folder or an Azure Kinect ``.mkv``, its depth registered to the
+  colour camera; with ``--tracks`` the extraction's output): each frame's
   depth back-projected and taken into W by the camera pose, as a point cloud (every
   ``cloud_stride``-th pixel); each subject's shoulder, elbow and wrist and the two bones; its
   CDS (:func:`learning.cds.cds_stiffness`) as an ellipsoid about the wrist with semi-axes
@@ -49,16 +50,22 @@ def write_timeline(
     tracks: Path | None = None,
     spawn: bool = False,
     cloud_stride: int = 4,
+    camera_pose: Path | None = None,
     stiffness_scale: float = 0.004,
 ) -> int:
-    """Log ``source`` (a run folder or a recording folder) to ``output`` (.rrd) and/or a spawned
-    viewer; returns the number of time steps logged. Written to a temporary file renamed into
-    place, so a failure leaves no half-written recording."""
+    """Log ``source`` (a run folder, a recording folder or an Azure Kinect recording) to
+    ``output`` (.rrd) and/or a spawned viewer; returns the number of time steps logged.
+    Written to a temporary file renamed into place, so a failure leaves no half-written
+    recording. ``camera_pose`` (a recording's camera_pose.yaml) replaces the recording's own
+    pose (an Azure Kinect recording carries none: its cloud is then in the camera's frame)."""
+    from perception.pipeline import is_azure_kinect
+
     rr = import_extra("rerun", "view", "view", "rerun-sdk")
     is_run = (source / "log.npz").is_file()
-    if not is_run and not (source / "intrinsics.yaml").is_file():
+    if not (is_run or (source / "intrinsics.yaml").is_file() or is_azure_kinect(source)):
         raise StiffcastError(
-            f"{source}: neither a run folder (log.npz) nor a recording folder (intrinsics.yaml)"
+            f"{source}: neither a run folder (log.npz), a recording folder (intrinsics.yaml) "
+            "nor an Azure Kinect recording (.mkv)"
         )
     stream = rr.RecordingStream("stiffcast")
     if spawn:
@@ -72,7 +79,9 @@ def write_timeline(
             if is_run:
                 steps = _log_run(rr, stream, source, stiffness_scale)
             else:
-                steps = _log_recording(rr, stream, source, tracks, cloud_stride, stiffness_scale)
+                steps = _log_recording(
+                    rr, stream, source, tracks, cloud_stride, stiffness_scale, camera_pose
+                )
         finally:
             stream.flush()
             stream.disconnect()
@@ -154,13 +163,16 @@ def _quaternion(rotation: np.ndarray) -> np.ndarray:
 
 
 # -- a recording ------------------------------------------------------------------------------
-def _log_recording(rr, stream, folder: Path, tracks: Path | None, stride: int, scale) -> int:
+def _log_recording(
+    rr, stream, folder: Path, tracks: Path | None, stride: int, scale, camera_pose: Path | None
+) -> int:
     from framework.core.keypoint_tracks import load_tracks
     from learning.cds import cds_stiffness
-    from perception.recording import RecordingFolder
+    from perception.camera import load_camera_pose
+    from perception.pipeline import open_recording
 
-    recording = RecordingFolder(folder)
-    pose = recording.camera_pose
+    recording = open_recording(folder)
+    pose = load_camera_pose(camera_pose) if camera_pose is not None else recording.camera_pose
     intr = recording.intrinsics
     subjects = load_tracks(tracks).subjects if tracks is not None else {}
     cds = {n: cds_stiffness(s.shoulder, s.elbow, s.wrist) for n, s in subjects.items()}

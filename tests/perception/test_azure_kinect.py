@@ -341,7 +341,7 @@ def test_extract_follows_two_people_through_an_azure_kinect_recording(tmp_path):
     A's shoulder 16–24 cm behind its joint.)"""
     import dataclasses
 
-    from framework.core.keypoint_tracks import load_tracks
+    from framework.core.keypoint_tracks import load_tracks, save_tracks
     from perception.camera import CameraPose, Intrinsics
     from perception.synthetic_recording import RenderSpec, write_synthetic_recording
 
@@ -427,3 +427,10 @@ def test_extract_follows_two_people_through_an_azure_kinect_recording(tmp_path):
         tmp_path / "sawing.mkv", tracks, tmp_path / "o.mp4", camera_pose=pose_file
     )
     assert frames == len(colours) and (tmp_path / "o.mp4").stat().st_size > 0
+    from framework.app.timeline import write_timeline  # and on a 3D timeline, with its tracks
+
+    save_tracks(tracks, tmp_path / "tracks.npz")
+    logged = write_timeline(
+        tmp_path / "sawing.mkv", tmp_path / "t.rrd", tmp_path / "tracks.npz", camera_pose=pose_file
+    )
+    assert logged == len(colours) and (tmp_path / "t.rrd").stat().st_size > 0

@@ -244,7 +244,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
         raise StiffcastError("view: give -o out.rrd, --spawn, or both")
     tracks = Path(args.tracks) if args.tracks is not None else None
     output = Path(args.output) if args.output is not None else None
-    steps = write_timeline(Path(args.source), output, tracks, args.spawn, args.stride)
+    pose = Path(args.camera_pose) if args.camera_pose is not None else None
+    steps = write_timeline(Path(args.source), output, tracks, args.spawn, args.stride, pose)
     print(f"{steps} time steps logged" + (f" to {output}" if output is not None else ""))
     return 0
 
@@ -466,18 +467,31 @@ def _register_view(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "view",
         help="a recording or a run as a 3D timeline (Rerun)",
-        description="log a recording folder (its depth, with --tracks the subjects' joints and "
-        "CDS) or a run folder (robots, targets, forces, stiffness, saw, leader) to a Rerun "
-        "timeline; pip install 'stiffcast[view]'",
+        description="log a recording (a folder or an Azure Kinect .mkv: its depth, with --tracks "
+        "the subjects' joints and CDS) or a run folder (robots, targets, forces, stiffness, "
+        "saw, leader) to a Rerun timeline; pip install 'stiffcast[view]'",
     )
-    p.add_argument("source", type=_existing_folder, help="a run folder or a recording folder")
+    p.add_argument(
+        "source",
+        type=_existing_folder_or_mkv,
+        help="a run folder, a recording folder or an Azure Kinect recording (.mkv)",
+    )
     p.add_argument("-o", "--output", type=output_file_argument, help="Rerun file (.rrd)")
     p.add_argument("--tracks", help="a tracks file of the recording (stiffcast extract)")
+    p.add_argument(
+        "--camera-pose", help="camera_pose.yaml of a recording (default: the recording's own)"
+    )
     p.add_argument("--spawn", action="store_true", help="also open a Rerun viewer")
     p.add_argument(
         "--stride", type=positive_int, default=4, help="every Nth depth pixel in the cloud"
     )
     p.set_defaults(func=_cmd_view)
+
+
+def _existing_folder_or_mkv(text: str) -> str:
+    if Path(text).suffix.lower() == ".mkv" and Path(text).is_file():
+        return text
+    return _existing_folder(text)
 
 
 def _existing_folder(text: str) -> str:
