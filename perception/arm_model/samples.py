@@ -248,16 +248,28 @@ def around_shoulder(uv: np.ndarray, z: float, depth: np.ndarray, intr) -> tuple:
     seen at depth ``z`` [m] — 60 cm across, 10 cm above to 40 cm below it at that depth
     (:data:`_AROUND_ACROSS`, :data:`_AROUND_DOWN`) —, pixels without a reading dropped; none
     where the keypoint or its depth is missing. ``intr`` (fx, fy, cx, cy) [px]."""
-    fx, fy, cx, cy = intr
     if not (np.isfinite(uv).all() and np.isfinite(z)):
         return np.zeros((0, 3)), np.zeros(0)
+    return _around(float(uv[0]), float(uv[1]), float(z), depth, *intr, _AROUND_ACROSS, _AROUND_DOWN)
+
+
+@njit(cache=True, nogil=True)
+def _around(u0, v0, z, depth, fx, fy, cx, cy, across, down):
+    """:func:`around_shoulder`'s grid, row by row down the image (one compiled pass)."""
     step = 0.3 * fx / z
-    du, dv = np.meshgrid(_AROUND_ACROSS * step, _AROUND_DOWN * step)
-    u, v = uv[0] + du.ravel(), uv[1] + dv.ravel()
-    iu, iv = np.rint(u).astype(int), np.rint(v).astype(int)
-    inside = (iu >= 0) & (iv >= 0) & (iu < depth.shape[1]) & (iv < depth.shape[0])
-    reading = np.full(len(u), np.nan)
-    reading[inside] = depth[iv[inside], iu[inside]]
-    keep = np.isfinite(reading) & (reading > 0)
-    u, v, reading = u[keep], v[keep], reading[keep]
-    return np.column_stack([(u - cx) / fx, (v - cy) / fy, np.ones(len(u))]), reading
+    rays = np.empty((len(across) * len(down), 3))
+    reading = np.empty(len(across) * len(down))
+    n = 0
+    for dv in down:
+        v = v0 + dv * step
+        iv = int(np.rint(v))
+        for du in across:
+            u = u0 + du * step
+            iu = int(np.rint(u))
+            if 0 <= iu < depth.shape[1] and 0 <= iv < depth.shape[0]:
+                r = depth[iv, iu]
+                if np.isfinite(r) and r > 0:
+                    rays[n, 0], rays[n, 1], rays[n, 2] = (u - cx) / fx, (v - cy) / fy, 1.0
+                    reading[n] = r
+                    n += 1
+    return rays[:n].copy(), reading[:n].copy()

@@ -67,3 +67,36 @@ def test_the_torso_is_fitted_to_readings_it_is_not_told(seed):
     both = np.isfinite(z_fit) & seen
     assert np.median(np.abs(z_fit[both] - z_true[both])) <= 0.01
     assert abs(fitted.radius - truth.radius) <= 0.02, (fitted.radius, truth.radius)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_the_readings_around_a_shoulder_are_its_grids_pixels_with_depth(seed):
+    """:func:`around_shoulder`: the 7 × 6 grid 60 cm across and 10 cm above to 40 cm below the
+    shoulder keypoint at its depth, each kept pixel's ray through that pixel and its reading
+    the image's there; pixels outside the image or without a reading (NaN, 0) left out; none
+    at all without the keypoint or its depth."""
+    from perception.arm_model.samples import around_shoulder
+
+    rng = np.random.default_rng(seed)
+    intr = (rng.uniform(300, 900), rng.uniform(300, 900), rng.uniform(150, 450), 200.0)
+    depth = rng.uniform(0.5, 4.0, (400, 600))
+    depth[rng.random(depth.shape) < 0.2] = np.nan
+    depth[rng.random(depth.shape) < 0.05] = 0.0
+    uv, z = rng.uniform(-100, 700, 2), rng.uniform(0.8, 4.0)
+    rays, readings = around_shoulder(uv, z, depth, intr)
+    fx, fy, cx, cy = intr
+    step = 0.3 * fx / z
+    expected = []
+    for down in np.linspace(-1 / 3, 4 / 3, 6):
+        for across in np.linspace(-1.0, 1.0, 7):
+            u, v = uv[0] + across * step, uv[1] + down * step
+            iu, iv = int(np.rint(u)), int(np.rint(v))
+            if 0 <= iu < 600 and 0 <= iv < 400 and depth[iv, iu] > 0:
+                expected.append(((u - cx) / fx, (v - cy) / fy, depth[iv, iu]))
+    expected = np.array(expected).reshape(-1, 3)
+    np.testing.assert_allclose(rays[:, :2], expected[:, :2], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(rays[:, 2], 1.0)
+    np.testing.assert_array_equal(readings, expected[:, 2])
+    for missing in ((np.array([np.nan, uv[1]]), z), (uv, np.nan)):
+        assert len(around_shoulder(*missing, depth, intr)[1]) == 0
