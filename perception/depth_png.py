@@ -4,13 +4,14 @@ A 640×480 depth PNG is ≈ 0.6 MB of filtered rows behind one zlib stream; deco
 inflating that stream and undoing each row's filter (PNG §9: None, Sub, Up, Average, Paeth on
 bytes, two bytes a pixel), then the pixels' big-endian bytes to numbers. libdeflate inflates
 2–3× faster than the zlib inside libpng/OpenCV, and the row filters are one compiled loop,
-so a depth frame decodes in ≈ 0.4 of ``cv2.imread``'s time (``benchmarks/extraction.py``),
+so a depth frame decodes in 0.4–0.5 of ``cv2.imread``'s time (``benchmarks/extraction.py``),
 to the same values (tested against OpenCV on every filter type). Both release the GIL: the
 recording's reading threads decode side by side.
 
 Any other PNG (colour, palette, 8-bit, interlaced) is left to OpenCV; a file that is not a
-PNG or is damaged (a chunk's CRC, the stream's checksum or length, an unknown filter) is a
-:class:`~perception.errors.PerceptionError` naming it.
+PNG or is damaged (a chunk's CRC, the stream's checksum or length, an unknown filter) or
+claims more than :data:`MAX_PIXELS` is a :class:`~perception.errors.PerceptionError` naming
+it.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ from perception.errors import PerceptionError
 
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
 GREY16 = (16, 0, 0, 0, 0)  # IHDR's bit depth, colour type, compression, filter, interlace
+#: The largest image read: 8192 × 8192 (depth cameras give at most ≈ 1 Mpx; a damaged or
+#: hostile header's size is refused before anything that large is allocated).
+MAX_PIXELS = 1 << 26
 
 
 def read_depth_png(path: Path) -> np.ndarray:
@@ -47,6 +51,8 @@ def decode_depth_png(data: bytes, name: object) -> np.ndarray:
         raise PerceptionError(f"{name}: not a readable PNG (no PNG signature)")
     header, stream, transparency = _chunks(data, name)
     width, height = struct.unpack_from(">II", header)
+    if width * height > MAX_PIXELS:
+        raise PerceptionError(f"{name}: a {width}×{height} image, more than stiffcast reads")
     if tuple(header[8:13]) != GREY16 or transparency or width == 0 or height == 0:
         image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
         if image is None:
@@ -66,9 +72,9 @@ def decode_depth_png(data: bytes, name: object) -> np.ndarray:
 
 
 def _chunks(data: bytes, name: object) -> tuple[memoryview, memoryview | bytes, bool]:
-    """(IHDR's 13 bytes, the IDAT chunks' bytes, whether a tRNS chunk makes it two-channel
-    for OpenCV) of a PNG, every chunk's CRC checked; views into ``data``, joined only when
-    the image data spans several chunks."""
+    """(IHDR's 13 bytes, the IDAT chunks' bytes, whether it has a tRNS chunk — transparency,
+    left to OpenCV) of a PNG, every chunk's CRC checked; views into ``data``, joined only
+    when the image data spans several chunks."""
     view, header, idat, pos, transparency = memoryview(data), None, [], len(SIGNATURE), False
     while True:
         if pos + 12 > len(data):

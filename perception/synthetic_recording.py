@@ -154,7 +154,8 @@ def _body_capsules(
     return parts
 
 
-def xyz(x: float, y: float, z: float) -> np.ndarray:
+def _xyz(x: float, y: float, z: float) -> np.ndarray:
+    """A point or direction in W [m]."""
     return np.array([x, y, z])
 
 
@@ -174,13 +175,13 @@ def _whole_person(
     and both legs. (With one round capsule for the torso, as wide from the side as from the
     front, BlazePose took the side view for a three-quarter one, the near shoulder 30 px
     ahead of the joint.)"""
-    f, up = xyz(0.0, facing, 0.0), xyz(0.0, 0.0, 1.0)
+    f, up = _xyz(0.0, facing, 0.0), _xyz(0.0, 0.0, 1.0)
     across = np.array([body.torso_axis, 0.0, 0.0])  # from the torso's axis to the shoulder
     hip, head = centre - 0.55 * up, centre + 0.25 * up
     depth = CHEST_DEPTH * body.torso
     half = max(body.torso_axis - 0.8 * body.upper_arm - depth, 0.0) / body.torso_axis * across
     other = s - 2.0 * across  # the other shoulder
-    elbow, wrist = other + xyz(0, 0.05 * facing, -0.3), other + xyz(0, 0.15 * facing, -0.55)
+    elbow, wrist = other + _xyz(0, 0.05 * facing, -0.3), other + _xyz(0, 0.15 * facing, -0.55)
     parts = [
         ("torso", centre - 0.1 * up + half, hip + 0.5 * half, depth),
         ("torso", centre - 0.1 * up - half, hip - 0.5 * half, depth),
@@ -191,8 +192,8 @@ def _whole_person(
         ("nose", head + 0.1 * f, head + 0.1 * f - 0.02 * up, 0.018),
         (
             "mouth",
-            head + 0.09 * f - 0.045 * up - xyz(0.02, 0, 0),
-            head + 0.09 * f - 0.045 * up + xyz(0.02, 0, 0),
+            head + 0.09 * f - 0.045 * up - _xyz(0.02, 0, 0),
+            head + 0.09 * f - 0.045 * up + _xyz(0.02, 0, 0),
             0.008,
         ),
     ]
@@ -207,15 +208,15 @@ def _whole_person(
     if body.shoulder > 0:
         parts.append(("sleeve", s, s, body.shoulder))  # the deltoid
     for side in (-1.0, 1.0):
-        eye = head + 0.088 * f + xyz(0.035 * side, 0.0, 0.012)
-        ear = head + xyz(0.093 * side, -0.01 * facing, 0.0)
-        joint = hip + xyz(0.09 * side, 0.0, 0.0)
-        knee = joint + xyz(0.0, 0.05 * facing, -0.45)
+        eye = head + 0.088 * f + _xyz(0.035 * side, 0.0, 0.012)
+        ear = head + _xyz(0.093 * side, -0.01 * facing, 0.0)
+        joint = hip + _xyz(0.09 * side, 0.0, 0.0)
+        knee = joint + _xyz(0.0, 0.05 * facing, -0.45)
         parts += [
             ("eye", eye, eye, 0.013),
             ("nose", ear, ear - 0.03 * up, 0.016),  # the ear, its colour the nose's
             ("leg", joint, knee, 0.07),
-            ("leg", knee, knee + xyz(0.0, -0.02 * facing, -0.43), 0.055),
+            ("leg", knee, knee + _xyz(0.0, -0.02 * facing, -0.43), 0.055),
         ]
     return parts
 

@@ -157,6 +157,15 @@ def test_a_damaged_file_is_an_error_naming_it(tmp_path, what):
         read_depth_png(path)
 
 
+def test_an_absurd_size_is_refused_before_it_is_allocated(tmp_path):
+    header = struct.pack(">IIBBBBB", 1 << 20, 1 << 20, 16, 0, 0, 0, 0)  # 2^40 pixels
+    data = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0"))
+    path = tmp_path / "000001.png"
+    path.write_bytes(data + chunk(b"IEND", b""))
+    with pytest.raises(PerceptionError, match=r"000001\.png: a 1048576×1048576 image"):
+        read_depth_png(path)
+
+
 def test_a_missing_frame_is_an_error_naming_it(tmp_path):
     with pytest.raises(PerceptionError, match=r"000003\.png: missing frame"):
         read_depth_png(tmp_path / "000003.png")
