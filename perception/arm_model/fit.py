@@ -104,6 +104,18 @@ class ArmRecording:
         """Whether every joint has a depth reading in some frame (:meth:`fit` needs it)."""
         return bool(np.isfinite(np.array(self.lifts).reshape(-1, 3, 3)).any(axis=0).all())
 
+    def joint_readings(self) -> dict[str, tuple[int, int]]:
+        """For each joint (shoulder, elbow, wrist): the frames in which it had a keypoint, and
+        those in which its keypoint also had a depth reading (what :attr:`fittable` needs)."""
+        keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
+        lifts = np.array(self.lifts).reshape(-1, 3, 3)
+        seen = np.isfinite(keypoints[:, :, :2]).all(axis=-1).sum(axis=0)
+        read = np.isfinite(lifts).all(axis=-1).sum(axis=0)
+        return {
+            joint: (int(seen[j]), int(read[j]))
+            for j, joint in enumerate(("shoulder", "elbow", "wrist"))
+        }
+
     def torso(self, fit: ArmFit, up: np.ndarray, frames: int = 120) -> Torso:
         """The subject's torso (:func:`fit_torso`) given its arm ``fit``, from the depth samples
         of at most ``frames`` frames spread over the recording; ``up`` the vertical in the

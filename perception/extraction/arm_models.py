@@ -101,6 +101,8 @@ def _valid_joints(
     keypoint with a depth reading in the whole recording: nothing to fit)."""
     T = len(recording)
     if fit is None:
+        if T:
+            quality.unfitted = recording.joint_readings()
         return np.full((T, 3, 3), np.nan), np.zeros(T, bool)
     quality.model_constants = fit.constants
     quality.model_confidence = float(np.nanmean(fit.inlier_fraction))

@@ -38,6 +38,8 @@ class SubjectQuality:
     # the arm model's torso [m]: its radius and its axis's offset from the shoulder joint
     # (optical frame, :class:`perception.arm_model.torso.Torso`)
     torso: dict[str, float | list[float]] | None = None
+    # with no arm model fitted: frames in which each joint had a keypoint, and with a reading
+    unfitted: dict[str, tuple[int, int]] | None = None
 
     def _fused(self) -> dict[str, tuple[float, float]] | None:
         if self.segment_lengths is None or self.length_priors is None:
@@ -140,6 +142,15 @@ class SubjectQuality:
             text += f", keypoint noise {self.keypoint_noise:.1f} px"
         if self.torso is not None:
             text += f"; torso radius {100 * self.torso['radius']:.1f} cm"
+        if self.unfitted is not None:
+            never = [joint for joint, (_, read) in self.unfitted.items() if read == 0]
+            seen = ", ".join(f"{j} {k} / {r}" for j, (k, r) in self.unfitted.items())
+            text += (
+                f"; NO ARM MODEL: its {' and '.join(never)} never had a keypoint with a depth "
+                f"reading (frames with a keypoint / with its reading: {seen}) — is its arm's "
+                "side right? (subjects.yaml's side; a detector may label a side view's arms "
+                "the other way)"
+            )
         return text
 
     def _height_text(self) -> str:

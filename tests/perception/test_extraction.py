@@ -13,6 +13,7 @@ from perception.errors import PerceptionError
 from perception.extraction import SubjectSeed
 from perception.extraction.depth_sampling import window_depths
 from perception.extraction.identity import IdentityTracker
+from perception.openpose import BODY25_ARM
 from perception.pipeline import extract_recording
 from perception.recording import RecordingFolder
 
@@ -453,6 +454,39 @@ def test_extract_refuses_a_subject_valid_in_too_few_frames(
         assert "Traceback" not in result.stderr and not out.exists()
     else:
         assert out.is_file()
+
+
+def test_a_subject_without_an_arm_model_is_told_which_joint_was_never_read(recording, tmp_path):
+    """A's wrist keypoint dropped from every frame (a detector that labels the arm the other
+    way would do this): no arm model can be fitted, every frame of A is invalid, and its line
+    says which joint was never read, how often each was seen, and to check the side."""
+    import yaml
+
+    folder, _ = recording
+    copy = tmp_path / "rec"
+    shutil.copytree(folder, copy)
+    side = yaml.safe_load((copy / "subjects.yaml").read_text())["A"]["side"]
+    wrist = BODY25_ARM[side]["wrist"]
+    seed_u = yaml.safe_load((copy / "subjects.yaml").read_text())["A"]["seed_pixel"][0]
+    for path in (copy / "openpose").glob("*_keypoints.json"):
+        data = json.loads(path.read_text())
+        for person in data["people"]:
+            kp = np.asarray(person["pose_keypoints_2d"], float).reshape(-1, 3)
+            arm = kp[list(BODY25_ARM[side].values())]
+            present = arm[arm[:, 2] > 0]
+            if len(present) and abs(present[:, 0].mean() - seed_u) < 150:  # A's entry
+                kp[wrist] = 0.0
+                person["pose_keypoints_2d"] = kp.ravel().tolist()
+        path.write_text(json.dumps(data))
+    tracks, report = extract_recording(copy, progress=False)
+    assert not tracks.subjects["A"].valid.any() and tracks.subjects["B"].valid.mean() > 0.9
+    line = report.subjects["A"].line("A")
+    frames = report.subjects["A"].frames
+    assert "NO ARM MODEL: its wrist never had a keypoint with a depth reading" in line
+    assert "wrist 0 / 0" in line and "is its arm's side right?" in line
+    seen, read = report.subjects["A"].unfitted["shoulder"]
+    assert frames * 0.9 <= seen <= frames and 0 < read <= seen
+    assert "NO ARM MODEL" not in report.subjects["B"].line("B")
 
 
 def test_the_arm_models_summary_says_what_it_did(recording, tmp_path):
