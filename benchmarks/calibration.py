@@ -64,14 +64,17 @@ def gaussian_density_s(
     return best
 
 
-def png_decode_fps(folder: Path, limit: int | None = None) -> float:
-    """Depth PNGs of ``folder`` decoded per second (``cv2.IMREAD_UNCHANGED``, one thread)."""
+def png_decode_fps(folder: Path, limit: int | None = None, decode=None) -> float:
+    """Depth PNGs of ``folder`` decoded per second, one thread, by ``decode(path)`` (default:
+    OpenCV's ``cv2.IMREAD_UNCHANGED``, the calibration)."""
     paths = sorted(folder.glob("*.png"))[:limit]
     if not paths:
         raise FileNotFoundError(f"{folder}: no PNG files")
+    if decode is None:
+        decode = lambda path: cv2.imread(str(path), cv2.IMREAD_UNCHANGED)  # noqa: E731
     start = time.perf_counter()
     for path in paths:
-        cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        decode(path)
     return len(paths) / (time.perf_counter() - start)
 
 

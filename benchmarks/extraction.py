@@ -25,7 +25,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 from calibration import png_decode_fps
 
 from framework.core.keypoint_tracks import save_tracks
@@ -42,16 +41,6 @@ def render(folder: Path, seconds: float) -> Path:
     motion = dataclasses.replace(base.motion, duration=seconds, rate=RATE)
     write_synthetic_recording(folder, dataclasses.replace(base, motion=motion), progress=False)
     return folder
-
-
-def own_decode_fps(folder: Path) -> float:
-    """Depth PNGs of ``folder`` decoded per second by the extraction's own decoder (one
-    thread), beside the calibration's OpenCV."""
-    paths = sorted(folder.glob("*.png"))
-    start = time.perf_counter()
-    for path in paths:
-        read_depth_png(path)
-    return len(paths) / (time.perf_counter() - start)
 
 
 def bracketed(run, unit_folder: Path) -> tuple[object, float, float, float]:
@@ -74,7 +63,7 @@ def main() -> None:
         warm = render(tmp / "warm-up", 1.0)
         short = render(tmp / "ten-seconds", 10.0)
         decode = max(png_decode_fps(short / "depth") for _ in range(2))
-        own = max(own_decode_fps(short / "depth") for _ in range(2))
+        own = max(png_decode_fps(short / "depth", decode=read_depth_png) for _ in range(2))
         figures.update(png_decode_fps=decode, own_png_decode_fps=own)
         print(f"decoding its depth PNGs alone (OpenCV): {decode:.0f} frames/s (the unit below)")
         print(f"the same with stiffcast's decoder (perception.depth_png): {own:.0f} frames/s")
@@ -105,22 +94,23 @@ def main() -> None:
                 learn_subject(tmp / "tracks.npz", subject, tmp / f"model_{subject}.npz")
             return extracted, report.subjects["A"].frames
 
-        rounds, totals = [], []
+        rounds = []  # (in its PNGs' decode time, total [s], extraction [s], frames)
         for _ in range(2):
             (extracted, frames), total, unit, spread = bracketed(to_models, long / "depth")
-            rounds.append(total / (frames / unit))  # in the time its PNGs take to decode
-            totals.append(total)
+            rounds.append((total / (frames / unit), total, extracted, frames))
             print(
                 f"60 s recording ({frames} frames) → tracks → models of A, B: {total:.1f} s "
                 f"(extraction {extracted:.1f} s, learning {total - extracted:.1f} s; "
-                f"{rounds[-1]:.2f}× the time its PNGs take to decode at {unit:.0f} frames/s "
+                f"{rounds[-1][0]:.2f}× the time its PNGs take to decode at {unit:.0f} frames/s "
                 f"± {spread:.0f} % beside it)"
             )
-            figures.update(recording_extraction_s=extracted, recording_frames=frames)
+        ratio, total, extracted, frames = min(rounds)  # the better round, all of its figures
         figures.update(
-            recording_to_models_s=totals[int(np.argmin(rounds))],
-            recording_to_models_per_decode=min(rounds),
-            recording_to_models_per_decode_rounds=rounds,
+            recording_to_models_s=total,
+            recording_to_models_per_decode=ratio,
+            recording_to_models_per_decode_rounds=[r[0] for r in rounds],
+            recording_extraction_s=extracted,
+            recording_frames=frames,
         )
     print(json.dumps(figures))
 

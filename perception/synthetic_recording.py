@@ -168,15 +168,15 @@ def _whole_person(
     s: np.ndarray, e: np.ndarray, w: np.ndarray, centre: np.ndarray, body: BodyShape, facing: float
 ) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
     """A whole person for a person detector — the sawing arm's shoulder, elbow and wrist s, e,
-    w, the torso's axis at ``centre``, facing ``facing`` = ±1 along y: a chest wider across than deep (two
-    capsules side by side, the arms hanging beside it, and the shoulders' girdle above), a
-    T-shirt (sleeves over the upper arms' first part, skin below), hands that extend beyond
-    the wrists, the neck, a head with hair, eyes, ears, nose and mouth, the other arm hanging
-    and both legs. (With one round capsule for the torso, as wide from the side as from the
+    w, the torso's axis at ``centre``, facing ``facing`` = ±1 along y: a chest wider across
+    than deep (two capsules side by side, the arms hanging beside it, and the shoulders'
+    girdle above), a T-shirt (sleeves over the upper arms' first part, skin below), hands that
+    extend beyond the wrists, the neck, a head with hair, eyes, ears, nose and mouth, the other
+    arm hanging and both legs. (With one round capsule for the torso, as wide from the side as from the
     front, BlazePose took the side view for a three-quarter one, the near shoulder 30 px
     ahead of the joint.)"""
     f, up = _xyz(0.0, facing, 0.0), _xyz(0.0, 0.0, 1.0)
-    across = np.array([body.torso_axis, 0.0, 0.0])  # from the torso's axis to the shoulder
+    across = _xyz(body.torso_axis, 0.0, 0.0)  # from the torso's axis to the shoulder
     hip, head = centre - 0.55 * up, centre + 0.25 * up
     depth = CHEST_DEPTH * body.torso
     half = max(body.torso_axis - 0.8 * body.upper_arm - depth, 0.0) / body.torso_axis * across
@@ -214,7 +214,7 @@ def _whole_person(
         knee = joint + _xyz(0.0, 0.05 * facing, -0.45)
         parts += [
             ("eye", eye, eye, 0.013),
-            ("nose", ear, ear - 0.03 * up, 0.016),  # the ear, its colour the nose's
+            ("ear", ear, ear - 0.03 * up, 0.016),
             ("leg", joint, knee, 0.07),
             ("leg", knee, knee + _xyz(0.0, -0.02 * facing, -0.43), 0.055),
         ]
@@ -361,6 +361,7 @@ SHADED_COLOURS = {
         "head": _SKIN,
         "neck": _SKIN,
         "nose": tuple(0.95 * c for c in _SKIN),
+        "ear": tuple(0.95 * c for c in _SKIN),
         "hair": _HAIR,
         "eye": (40, 30, 30),
         "mouth": (60, 60, 140),

@@ -155,9 +155,9 @@ def _radius_prior(
     radius 44–99 % of the way at 3 m, through a 5 cm disparity step) — and estimated about
     its hand's (± :data:`HAND_STAND_IN_SIGMA`) where only the hand's was; the upper arm's held
     where it was measured and estimated where it is only the forearm's over the girth ratio
-    (in ``unmeasured``); where none was measured, both an adult's, estimated. (A measured forearm estimated too, σ 5 mm, MediaPipe's misplaced keypoints on
-    the shaded side view pulled A's from 4.3 cm to 4.9, the drawn 4.0, and its wrists 5.0 →
-    5.2 cm median.)"""
+    (in ``unmeasured``); where none was measured, both an adult's, estimated. (A measured
+    forearm estimated too, σ 5 mm, MediaPipe's misplaced keypoints on the shaded side view
+    pulled A's from 4.3 cm to 4.9, the drawn 4.0, and its wrists 5.0 → 5.2 cm median.)"""
     prior = dict(recording.settings.radius_prior)
     if radii is None:
         return prior, recording.settings.held

@@ -489,7 +489,9 @@ def _register_view(sub: argparse._SubParsersAction) -> None:
 
 
 def _existing_folder_or_mkv(text: str) -> str:
-    if Path(text).suffix.lower() == ".mkv" and Path(text).is_file():
+    from perception.pipeline import is_azure_kinect
+
+    if is_azure_kinect(Path(text)) and Path(text).is_file():
         return text
     return _existing_folder(text)
 
