@@ -7,6 +7,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip
 PYTEST_ARGS ?=
+# the suite on TEST_WORKERS processes (pytest-xdist), each test file on one of them: its
+# module fixtures (a rendered recording, an extraction) built once
+TEST_WORKERS ?= 2
 
 .PHONY: demo test lint format bench docs clean
 
@@ -30,7 +33,7 @@ demo: $(VENV)/.stamp-base
 	$(BIN)/stiffcast demo
 
 test: $(VENV)/.stamp-dev
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 lint: $(VENV)/.stamp-dev
 	$(BIN)/ruff check .
