@@ -148,8 +148,8 @@ class SubjectQuality:
             text += (
                 f"; NO ARM MODEL: its {' and '.join(never)} never had a keypoint with a depth "
                 f"reading (frames with a keypoint / with its reading: {seen}) — is its arm's "
-                "side right? (subjects.yaml's side; a detector may label a side view's arms "
-                "the other way)"
+                "side right, and does the detector find that arm? (subjects.yaml's side; a "
+                "detector may label a side view's arms the other way, or put them elsewhere)"
             )
         return text
 

@@ -483,7 +483,10 @@ def test_a_subject_without_an_arm_model_is_told_which_joint_was_never_read(recor
     line = report.subjects["A"].line("A")
     frames = report.subjects["A"].frames
     assert "NO ARM MODEL: its wrist never had a keypoint with a depth reading" in line
-    assert "wrist 0 / 0" in line and "is its arm's side right?" in line
+    assert (
+        "wrist 0 / 0" in line
+        and "is its arm's side right, and does the detector find that arm?" in line
+    )
     seen, read = report.subjects["A"].unfitted["shoulder"]
     assert frames * 0.9 <= seen <= frames and 0 < read <= seen
     assert "NO ARM MODEL" not in report.subjects["B"].line("B")
