@@ -39,6 +39,15 @@ from perception.synthetic_motion import SawingMotionSpec, SubjectSpec, synthesiz
 #: extractor does not assume them (it measures each subject's limbs in the depth images).
 DRAWN_LIMB_RADIUS = {"upper_arm": 0.05, "forearm": 0.04, "hand": 0.045}
 
+Radius = float | tuple[float, float]
+"""A drawn part's radius [m]: one (a capsule), or its radii at the segment's two ends (a
+round cone: the convex hull of the two end spheres, a limb that tapers)."""
+
+
+def _radii(r: Radius) -> tuple[float, float]:
+    """(radius at a, radius at b) [m] of a part's :data:`Radius`."""
+    return (r, r) if isinstance(r, float | int) else (float(r[0]), float(r[1]))
+
 
 @dataclass(frozen=True)
 class BodyShape:
@@ -52,6 +61,22 @@ class BodyShape:
     shoulder: float = 0.0
     torso: float = 0.16
     torso_axis: float = 0.18  # [m] across (x), behind the shoulder
+    #: the limbs' radii at their distal ends [m] (None: as at the proximal end, a capsule):
+    #: a real upper arm narrows toward the elbow, a forearm toward the wrist (round cones)
+    upper_arm_at_elbow: float | None = None
+    forearm_at_wrist: float | None = None
+
+    @property
+    def upper_arm_radii(self) -> Radius:
+        """The upper arm's radius, or its radii at the shoulder and the elbow [m]."""
+        end = self.upper_arm_at_elbow
+        return self.upper_arm if end is None else (self.upper_arm, end)
+
+    @property
+    def forearm_radii(self) -> Radius:
+        """The forearm's radius, or its radii at the elbow and the wrist [m]."""
+        end = self.forearm_at_wrist
+        return self.forearm if end is None else (self.forearm, end)
 
 
 @dataclass(frozen=True)
@@ -79,15 +104,19 @@ class RenderSpec:
     )
 
 
-def _capsule_depth(rays: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
+def _capsule_depth(rays: np.ndarray, a: np.ndarray, b: np.ndarray, r: Radius) -> np.ndarray:
     """Depth Z [m] where each ray (z = 1 in the optical frame, from the camera centre) first
-    meets the capsule a–b of radius r (NaN where it misses).
+    meets the capsule a–b of radius r (NaN where it misses); with two radii, the round cone
+    (:func:`_round_cone_depth`).
 
     Exact ray–capsule intersection: the cylinder's side first (the quadratic of
     |(t d̂ − a) × (b − a)|² = r² |b − a|², accepted where the hit projects inside the
     segment), else the nearer end sphere. A segment at angle θ to the ray is entered
     r/sin θ before its axis, not r.
     """
+    r, r_b = _radii(r)
+    if r_b != r:
+        return _round_cone_depth(rays, a, b, r, r_b)
     d = rays.reshape(-1, 3)
     norm = np.sqrt(np.einsum("ij,ij->i", d, d))
     rd = d / norm[:, None]
@@ -117,8 +146,46 @@ def _capsule_depth(rays: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> 
     return depth.reshape(rays.shape[:2])
 
 
-def _pixel_box(intr: Intrinsics, a: np.ndarray, b: np.ndarray, r: float):
+def _round_cone_depth(
+    rays: np.ndarray, a: np.ndarray, b: np.ndarray, r_a: float, r_b: float
+) -> np.ndarray:
+    """Depth Z [m] where each ray (z = 1, from the camera centre) first meets the round cone
+    of the spheres (a, r_a) and (b, r_b) (NaN where it misses): the cone tangent to both
+    (the quadratic of the entry through its side, accepted between the tangent circles),
+    else the nearer end sphere. With d = |b − a|² − (r_a − r_b)² > 0 (neither sphere inside
+    the other); the side's quadratic is Íñigo Quílez's ray–round-cone intersection."""
+    d = rays.reshape(-1, 3)
+    norm = np.sqrt(np.einsum("ij,ij->i", d, d))
+    rd = d / norm[:, None]
+    ba, oa, ob = b - a, -a, -b  # the ray's origin is the camera centre
+    rr = r_a - r_b
+    m0, m1, m5, m7 = float(ba @ ba), float(ba @ oa), float(oa @ oa), float(ob @ ob)
+    m2, m3, m6 = rd @ ba, rd @ oa, rd @ ob
+    d2 = m0 - rr * rr
+    if d2 <= 0.0:
+        raise ValueError("a round cone whose one sphere lies inside the other")
+    k2 = d2 - m2 * m2
+    k1 = d2 * m3 - m1 * m2 + m2 * rr * r_a
+    k0 = d2 * m5 - m1 * m1 + 2.0 * m1 * rr * r_a - m0 * r_a * r_a
+    t = np.full(len(d), np.inf)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h = k1 * k1 - k0 * k2
+        side = (-np.sqrt(h) - k1) / k2
+        y = m1 - r_a * rr + side * m2
+        body = (h >= 0) & (np.abs(k2) > 1e-12) & (y > 0) & (y < d2)
+        t[body] = side[body]
+        for closest, centre_squared, radius in ((m3, m5, r_a), (m6, m7, r_b)):  # the caps
+            hs = closest * closest - centre_squared + radius * radius
+            ts = -closest - np.sqrt(hs)
+            hit = ~body & (hs >= 0)
+            t[hit] = np.minimum(t[hit], ts[hit])
+    depth = np.where(np.isfinite(t) & (t > 0), t / norm, np.nan)
+    return depth.reshape(rays.shape[:2])
+
+
+def _pixel_box(intr: Intrinsics, a: np.ndarray, b: np.ndarray, r: Radius):
     """Pixel rectangle ((u0, u1), (v0, v1)) that contains the capsule's image, or None."""
+    r = max(_radii(r))
     z = min(a[2], b[2]) - r
     if z <= 0.05:
         return None
@@ -145,8 +212,8 @@ def _body_capsules(
     parts = [
         ("torso", centre - np.array([0, 0, 0.1]), hip, body.torso),
         ("head", head, head, 0.10),
-        ("arm", s, e, body.upper_arm),
-        ("arm", e, w, body.forearm),
+        ("arm", s, e, body.upper_arm_radii),
+        ("arm", e, w, body.forearm_radii),
         ("hand", w, w, body.hand),
     ]
     if body.shoulder > 0:
@@ -200,9 +267,9 @@ def _whole_person(
     for a, b, hand in ((s, e, w), (other, elbow, wrist)):  # the sawing arm, the other one
         along = (hand - b) / max(float(np.linalg.norm(hand - b)), 1e-9)
         parts += [
-            ("arm", a, b, body.upper_arm),
+            ("arm", a, b, body.upper_arm_radii),
             ("sleeve", a, a + SLEEVE_LENGTH * (b - a), SLEEVE_RADIUS * body.upper_arm),
-            ("arm", b, hand, body.forearm),
+            ("arm", b, hand, body.forearm_radii),
             ("hand", hand + 0.02 * along, hand + 0.06 * along, 0.85 * body.hand),
         ]
     if body.shoulder > 0:
@@ -281,20 +348,27 @@ def _draw_framing_camera(
     raise ValueError(f"no camera in {tries} draws sees both subjects' arms")
 
 
-def draw_render_spec(seed: int, duration: float = 4.0, hole_fraction: float = 0.2) -> RenderSpec:
+def draw_render_spec(
+    seed: int, duration: float = 4.0, hole_fraction: float = 0.2, tapered: bool = False
+) -> RenderSpec:
     """A recording none of whose sizes the extractor knows: per subject, the body and stance of
     :func:`draw_subject`, limb radii (upper arm 3–6 cm, forearm 70–90 % of it, hand about the
     forearm), the shoulder joint 4–8 cm behind the visible shoulder (the girdle), torso radius
     13–19 cm with its axis 0–4 cm further across than its radius; the camera 1.5–3 m from the
-    saw at 0.8–1.6 m height, turned ±30° about the vertical; holes in blobs of 4–12 px."""
+    saw at 0.8–1.6 m height, turned ±30° about the vertical; holes in blobs of 4–12 px.
+
+    ``tapered``: limbs that narrow as a person's do — the upper arm to 75–95 % of its radius
+    at the elbow, the forearm to 55–75 % at the wrist (adult wrist to forearm girths) — drawn
+    from a generator of their own, so that the rest of the recording is the untapered one's."""
     rng = np.random.default_rng(seed)
+    taper = np.random.default_rng([seed, 1]).uniform((0.75, 0.55), (0.95, 0.75), size=(2, 2))
     base = RenderSpec()
     motion = dataclasses.replace(base.motion, duration=duration, seed=seed)
     motion = dataclasses.replace(
         motion, subject_a=draw_subject(rng, -1.0, motion), subject_b=draw_subject(rng, 1.0, motion)
     )
     bodies = {}
-    for name in ("A", "B"):
+    for (upper_taper, forearm_taper), name in zip(taper, ("A", "B"), strict=True):
         upper = rng.uniform(0.03, 0.06)
         forearm = upper * rng.uniform(0.7, 0.9)
         torso = rng.uniform(0.13, 0.19)
@@ -305,6 +379,8 @@ def draw_render_spec(seed: int, duration: float = 4.0, hole_fraction: float = 0.
             max(upper, rng.uniform(0.04, 0.08)),
             torso,
             torso + rng.uniform(0.0, 0.04),
+            float(upper * upper_taper) if tapered else None,
+            float(forearm * forearm_taper) if tapered else None,
         )
     target = np.array([0.0, 0.0, 1.1])
     eye = _draw_framing_camera(rng, target, synthesize_sawing(motion), base.intrinsics)

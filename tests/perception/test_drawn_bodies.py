@@ -258,3 +258,20 @@ def test_one_person_covering_the_other(tmp_path_factory):
     tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "covering")
     bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
     assert_within(tracks, truth, bounds, f"covered {covered}")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="#22: limbs that taper (a forearm narrowing to 55-75 % at the wrist) are fitted "
+    "with one radius per segment: drawn seeds 301-306 tapered, 7 of 12 subjects within 1 cm "
+    "median (11 of 12 untapered), shoulders up to 1.5 cm, CDS up to 6.2 % (docs/perception.md)",
+)
+def test_limbs_that_taper_toward_the_wrist(tmp_path_factory):
+    """Drawn seed 304 with limbs that narrow as a person's do (``tapered``: the upper arm to
+    75–95 % of its radius at the elbow, the forearm to 55–75 % at the wrist; untapered, its
+    subjects are within 0.24–0.46 cm median): every joint within the issue's 1 cm median and
+    3 cm p95, at least 90 % of the frames valid, no identity swap."""
+    spec = draw_render_spec(304, duration=3.0, tapered=True)
+    tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "tapered")
+    bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
+    assert_within(tracks, truth, bounds, "tapered seed 304")

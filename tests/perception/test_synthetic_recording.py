@@ -10,6 +10,7 @@ from perception.synthetic_recording import (
     RenderSpec,
     _capsule_depth,
     covered_fractions,
+    draw_render_spec,
     turned_camera,
 )
 
@@ -38,6 +39,63 @@ def test_rendered_depth_is_the_first_point_of_the_capsule_on_each_ray(seed, r, s
     missed = rays[~hit]  # a missed ray stays outside everywhere in front of the camera
     for depth in np.linspace(1.0, 3.5, 60):
         assert (_segment_distance(depth * missed, a, b) > r - 1e-6).all()
+
+
+def _round_cone_excess(points, a, b, r_a, r_b, n=4001):
+    """min over λ ∈ [0, 1] of |p − c_λ| − r_λ, c_λ, r_λ the spheres between (a, r_a) and
+    (b, r_b): the round cone is their convex hull, the union of those spheres (a convex
+    combination of two balls is a ball); ≤ 0 inside. λ on a grid of ``n``."""
+    lam = np.linspace(0.0, 1.0, n)
+    centres = a + lam[:, None] * (b - a)
+    radii = r_a + lam * (r_b - r_a)
+    out = np.full(len(points), np.inf)
+    for centre, radius in zip(centres, radii, strict=True):
+        out = np.minimum(out, np.linalg.norm(points - centre, axis=1) - radius)
+    return out
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.02, 0.08), st.floats(0.3, 1.5))
+def test_a_tapered_limb_is_drawn_where_a_ray_first_meets_its_round_cone(seed, r, ratio):
+    """With two radii the drawn part is the convex hull of its end spheres: every hit lies on
+    it, the ray is outside before the hit, a missed ray stays outside; and near-equal radii
+    draw the capsule."""
+    rng = np.random.default_rng(seed)
+    a = np.array([0.0, 0.0, 2.0]) + rng.uniform(-0.2, 0.2, 3)
+    b = a + rng.uniform(-0.4, 0.4, 3)
+    if np.linalg.norm(b - a) < 0.1:  # a limb, not a sphere inside the other
+        b = b + np.array([0.15, 0.0, 0.0])
+    r_b = r * ratio
+    rays = np.concatenate([rng.uniform(-0.2, 0.2, (300, 2)), np.ones((300, 1))], axis=1)
+    z = _capsule_depth(rays[None], a, b, (r, r_b))[0]
+    hit = np.isfinite(z)
+    points = z[hit, None] * rays[hit]
+    # the λ grid overestimates the excess (a min over fewer spheres), by at most the sagitta
+    # of half a grid step over the smallest sphere
+    grid = (0.5 * np.linalg.norm(b - a) / 4000) ** 2 / min(r, r_b)
+    excess = _round_cone_excess(points, a, b, r, r_b)
+    assert (excess > -1e-12).all() and (excess < grid + 1e-12).all()
+    assert (_round_cone_excess(0.999 * points, a, b, r, r_b) > 0.0).all()
+    missed = rays[~hit][::5]
+    for depth in np.linspace(1.2, 3.0, 40):
+        assert (_round_cone_excess(depth * missed, a, b, r, r_b) > 0.0).all()
+    capsule = _capsule_depth(rays[None], a, b, r)[0]
+    near_capsule = _capsule_depth(rays[None], a, b, (r, r * (1 + 1e-9)))[0]
+    np.testing.assert_allclose(near_capsule, capsule, atol=1e-8)
+
+
+def test_a_tapered_recording_differs_from_its_untapered_twin_in_the_limbs_only():
+    """``tapered`` narrows each limb toward its distal joint and leaves the rest of the drawn
+    recording (people, stance, camera, the limbs' proximal radii) as it was."""
+    plain, tapered = draw_render_spec(11), draw_render_spec(11, tapered=True)
+    assert dataclasses.replace(tapered, bodies=plain.bodies) == plain
+    for name, body in tapered.bodies.items():
+        assert (
+            dataclasses.replace(body, upper_arm_at_elbow=None, forearm_at_wrist=None)
+            == plain.bodies[name]
+        )
+        assert 0.75 * body.upper_arm <= body.upper_arm_at_elbow <= 0.95 * body.upper_arm
+        assert 0.55 * body.forearm <= body.forearm_at_wrist <= 0.75 * body.forearm
 
 
 def test_one_subject_covers_the_other_only_where_the_camera_looks_along_the_saw():
