@@ -18,6 +18,7 @@ from perception.arm_model.scales import motion_acceleration_sigma
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.solver import constant_std, solve_irls
 from perception.arm_model.start import search_along_rays
+from perception.arm_model.surface import shape_radii
 from perception.arm_model.torso import Torso, arm_depth, fit_torso, torso_depth
 
 
@@ -33,6 +34,8 @@ class ArmFit:
         samples: (T,) depth samples per frame.
         cost: final cost; ``iterations``: function evaluations.
         pixel_sigma: σ_px [px] the keypoints were weighed with (:attr:`ArmProblem.pixel_sigma`).
+        taper: (τ_u, τ_f) the limbs' radii at their distal joints over the fitted ones
+            (``ArmFitSettings.taper``).
     """
 
     joints: np.ndarray
@@ -42,13 +45,15 @@ class ArmFit:
     cost: float
     iterations: int
     pixel_sigma: float
+    taper: tuple[float, float] = (1.0, 1.0)
 
     @property
     def radii(self) -> np.ndarray:
-        """(r_u, r_f, ρ_s) [m]: the fitted arm's shapes' radii (the shoulder's sphere's the
-        shoulder depth), as :func:`~perception.arm_model.torso.arm_depth` takes them."""
+        """The fitted arm's shapes' radii (5,) [m] (:func:`~perception.arm_model.surface.
+        shape_radii`: r_u, r_f, the shoulder depth ρ_s, τ_u r_u, τ_f r_f), as
+        :func:`~perception.arm_model.torso.arm_depth` takes them."""
         names = ("upper_arm_radius", "forearm_radius", "shoulder_depth")
-        return np.array([self.constants[n][0] for n in names])
+        return shape_radii([self.constants[n][0] for n in names], self.taper)
 
 
 class ArmRecording:
@@ -143,6 +148,7 @@ class ArmRecording:
         torso: Torso | None = None,
         others: tuple[tuple[ArmFit, Torso], ...] = (),
         held: tuple[str, ...] | None = None,
+        taper: tuple[float, float] | None = None,
     ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
@@ -158,9 +164,12 @@ class ArmRecording:
         occluder in front of the arm's shapes wherever it is nearer; ``others``, with
         ``start``, the other subjects' fits of the same frames and their torsos: occluders too
         (one person in front of the other, :func:`occluder_depth`); ``held`` the constants held
-        at their prior instead of the settings' (e.g. the radii measured from the silhouettes)."""
+        at their prior instead of the settings' (e.g. the radii measured from the silhouettes);
+        ``taper`` the limbs' (τ_u, τ_f) instead of the settings' (e.g. measured likewise)."""
         keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
         settings = self.settings if held is None else replace(self.settings, held=held)
+        if taper is not None:
+            settings = replace(settings, taper=tuple(float(t) for t in taper))
         if start is not None:
             sigma = motion_acceleration_sigma(start.joints, dt, settings)
             settings = replace(settings, acceleration_sigma=sigma)
@@ -197,6 +206,7 @@ class ArmRecording:
             float(result.cost),
             int(result.nfev),
             problem.pixel_sigma,
+            settings.taper,
         )
 
 

@@ -51,6 +51,61 @@ def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
 
 
 @njit(cache=True, nogil=True)
+def _axis_closest_z(rx, ry, rz, ax, ay, az, bx, by, bz):
+    """z of the ray's closest approach to the line a–b (what :func:`_capsule_z` returns for
+    a ray that misses)."""
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+    wx, wy, wz = dx / length, dy / length, dz / length
+    uw = rx * wx + ry * wy + rz * wz
+    aw = ax * wx + ay * wy + az * wz
+    px, py, pz = rx - uw * wx, ry - uw * wy, rz - uw * wz
+    qx, qy, qz = ax - aw * wx, ay - aw * wy, az - aw * wz
+    return (px * qx + py * qy + pz * qz) / max(px * px + py * py + pz * pz, 1e-12)
+
+
+@njit(cache=True, nogil=True)
+def _cone_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius_a, radius_b, miss=np.nan):
+    """z where the ray (z = 1) enters the round cone of the spheres (a, ``radius_a``) and
+    (b, ``radius_b``) — their convex hull, a limb that tapers —; the capsule
+    (:func:`_capsule_z`) where the radii are equal. Its side is the cone tangent to both
+    spheres, entered where the quadratic's first root lies between the tangent circles
+    (Íñigo Quílez's ray–round-cone intersection), else the nearer end sphere; where it
+    misses, ``miss`` (NaN: the ray's closest approach to the axis)."""
+    if radius_a == radius_b:
+        return _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius_a, miss)
+    norm = np.sqrt(rx * rx + ry * ry + rz * rz)
+    ux, uy, uz = rx / norm, ry / norm, rz / norm
+    bax, bay, baz = bx - ax, by - ay, bz - az
+    rr = radius_a - radius_b
+    m0 = bax * bax + bay * bay + baz * baz
+    d2 = m0 - rr * rr
+    hit = np.inf
+    if d2 > 0.0:  # else one sphere holds the other: the hull is the larger sphere
+        m1 = -(bax * ax + bay * ay + baz * az)  # (b − a)·(o − a), o = 0
+        m2 = bax * ux + bay * uy + baz * uz
+        m3 = -(ux * ax + uy * ay + uz * az)
+        m5 = ax * ax + ay * ay + az * az
+        k2 = d2 - m2 * m2
+        k1 = d2 * m3 - m1 * m2 + m2 * rr * radius_a
+        k0 = d2 * m5 - m1 * m1 + 2.0 * m1 * rr * radius_a - m0 * radius_a * radius_a
+        h = k1 * k1 - k0 * k2
+        if h >= 0.0 and k2 != 0.0:
+            t = (-np.sqrt(h) - k1) / k2
+            y = m1 - radius_a * rr + t * m2
+            if 0.0 < y < d2:
+                hit = t * uz
+    if not np.isfinite(hit):
+        hit = min(
+            _sphere_z(rx, ry, rz, ax, ay, az, radius_a, np.inf),
+            _sphere_z(rx, ry, rz, bx, by, bz, radius_b, np.inf),
+        )
+    if np.isfinite(hit):
+        return hit
+    return _axis_closest_z(rx, ry, rz, ax, ay, az, bx, by, bz) if np.isnan(miss) else miss
+
+
+@njit(cache=True, nogil=True)
 def _segment_distance(px, py, pz, qx, qy, qz):
     """Distance [m] from the origin to the segment p–q."""
     dx, dy, dz = qx - px, qy - py, qz - pz
@@ -180,6 +235,59 @@ def _capsule_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, g, p):
         _capsule_central_differences(rx, ry, rz, p, g, 1e-6)
     else:
         g[6] = r * inv
+    return zi
+
+
+@njit(cache=True, nogil=True)
+def _cone_central_differences(rx, ry, rz, p, taper, g, h):
+    """∂z/∂(a, b, r) of :func:`_cone_z` with radii (r, ``taper`` r) at ``p`` (7,) into ``g``
+    (7,), central differences of step ``h`` [m] (``p`` is restored)."""
+    for k in range(7):
+        p[k] += h
+        up = _cone_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6], taper * p[6])
+        p[k] -= 2 * h
+        down = _cone_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6], taper * p[6])
+        p[k] += h
+        g[k] = (up - down) / (2 * h)
+
+
+@njit(cache=True, nogil=True)
+def _cone_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, taper, g, p):
+    r"""z of :func:`_cone_z` with radii (r, ``taper`` r) at a and b, and ∂z/∂(a, b, r) into
+    ``g`` (7,) (``p`` (7,) scratch); the capsule's (:func:`_capsule_gradient`) at taper 1.
+
+    The round cone is the union of the spheres (c_λ, r_λ) = ((1 − λ) a + λ b, (1 − λ) r_a +
+    λ r_b), λ ∈ [0, 1], so its surface is F = min_λ |p − c_λ| − r_λ = 0 and, by the envelope
+    theorem, with λ* the touching sphere's (n·w = (r_a − r_b)/L along the axis w; clamped: a
+    cap) and e = zu − c_λ*: :math:`∂z/∂a = (1 - λ^*)\,e/(u·e)`, :math:`∂z/∂b = λ^* e/(u·e)`,
+    :math:`∂z/∂r = ((1 - λ^*) + λ^* τ)\,|e|/(u·e)`. Central differences where the ray
+    misses or grazes it."""
+    if taper == 1.0:
+        return _capsule_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, g, p)
+    r_b = taper * r
+    zi = _cone_z(rx, ry, rz, ax, ay, az, bx, by, bz, r, r_b)
+    g[:] = 0.0
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+    wx, wy, wz = dx / length, dy / length, dz / length
+    qx, qy, qz = zi * rx - ax, zi * ry - ay, zi * rz - az
+    along = qx * wx + qy * wy + qz * wz
+    cx, cy, cz = qx - along * wx, qy - along * wy, qz - along * wz
+    across = np.sqrt(cx * cx + cy * cy + cz * cz)
+    sine = min(max((r - r_b) / length, -0.999), 0.999)
+    lam = min(max((along - across * sine / np.sqrt(1.0 - sine * sine)) / length, 0.0), 1.0)
+    radius = r + lam * (r_b - r)
+    fx, fy, fz = ax + lam * dx, ay + lam * dy, az + lam * dz  # the touching sphere's centre
+    ex, ey, ez, inv = _entry_derivative(rx, ry, rz, zi, fx, fy, fz, radius)
+    if abs(ex * ex + ey * ey + ez * ez - radius * radius) > 1e-9 * radius * radius:
+        inv = np.nan  # not on the surface: a miss
+    if np.isnan(inv):
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6] = ax, ay, az, bx, by, bz, r
+        _cone_central_differences(rx, ry, rz, p, taper, g, 1e-6)
+        return zi
+    g[0], g[1], g[2] = ex * (1 - lam) * inv, ey * (1 - lam) * inv, ez * (1 - lam) * inv
+    g[3], g[4], g[5] = ex * lam * inv, ey * lam * inv, ez * lam * inv
+    g[6] = ((1 - lam) + lam * taper) * radius * inv
     return zi
 
 

@@ -10,7 +10,7 @@ from numba import njit
 from perception.arm_model.samples import DepthSamples
 from perception.arm_model.scales import keypoint_noise
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
-from perception.arm_model.surface import SHAPES, surface_depth, surface_gradient
+from perception.arm_model.surface import SHAPES, shape_radii, surface_depth, surface_gradient
 
 RowBlock = tuple[np.ndarray, np.ndarray, np.ndarray]
 """Rows of a sparse Jacobian with k entries each: their indices (m,), columns (m, k) and
@@ -134,7 +134,7 @@ class ArmProblem:
         r2d = (uv - np.nan_to_num(self.k[:, :, :2])) / self.pixel_sigma
         r2d = (r2d * self.weight[..., None]).ravel()
         # depth
-        zhat, _ = surface_depth(s.ray, s.part, s.frame, J, c[2:5], self.occluder)
+        zhat, _ = surface_depth(s.ray, s.part, s.frame, J, self.radii(c), self.occluder)
         rz = (zhat - s.depth) / self.sigma_z
         # bones
         lu = np.linalg.norm(J[:, 1] - J[:, 0], axis=-1) - c[0]
@@ -144,9 +144,22 @@ class ArmProblem:
         ra = ((J[2:] - 2 * J[1:-1] + J[:-2]) / self.acc).ravel()
         rp = (c - self.prior[:, 0]) / self.prior[:, 1]
         q, spread = self.settings.length_ratio_prior
-        g, g_spread = self.settings.radius_ratio_prior
+        g, g_spread = self.radius_ratio_prior
         rq = [(c[1] / (q * c[0]) - 1.0) / spread, (c[3] / (g * c[2]) - 1.0) / g_spread]
         return np.concatenate([rz, r2d, rb, ra, rp, rq, self.plane_residuals(J)])
+
+    def radii(self, c: np.ndarray) -> np.ndarray:
+        """The shapes' radii (:func:`~perception.arm_model.surface.shape_radii`) of the
+        constants ``c``, the limbs tapered by ``settings.taper``."""
+        return shape_radii(c[2:5], self.settings.taper)
+
+    @property
+    def radius_ratio_prior(self) -> tuple[float, float]:
+        """(ḡ', σ_g/ḡ) on r_f / r_u: the settings' ratio of the limbs' mid-radii r (1 + τ)/2
+        (the girths it is of) taken to their proximal radii, ḡ' = ḡ (1 + τ_u)/(1 + τ_f)."""
+        g, spread = self.settings.radius_ratio_prior
+        tau_u, tau_f = self.settings.taper
+        return g * (1.0 + tau_u) / (1.0 + tau_f), spread
 
     def plane_residuals(self, J: np.ndarray) -> np.ndarray:
         """(n·w_t − c)/σ_plane of every frame's wrist (T,); none without a plane."""
@@ -175,7 +188,7 @@ class ArmProblem:
         r0 += 5
         for (q, spread), (a, b) in (
             (self.settings.length_ratio_prior, (0, 1)),  # ∂/∂(L_u, L_f)
-            (self.settings.radius_ratio_prior, (2, 3)),  # ∂/∂(r_u, r_f)
+            (self.radius_ratio_prior, (2, 3)),  # ∂/∂(r_u, r_f)
         ):
             d_ratio = np.array([[-c[b] / c[a], 1.0]]) / (q * spread * c[a])
             blocks.append((np.array([r0]), 9 * T + np.array([[a, b]]), d_ratio))
@@ -203,7 +216,7 @@ class ArmProblem:
         (:func:`surface_gradient`): a capsule's two joints and radius (7 columns), or the
         shoulder's sphere: the shoulder and its depth behind the surface (4, padded with 0)."""
         s, T, f = self.s, self.T, self.s.frame
-        _, shape, g = surface_gradient(s.ray, s.part, f, J, c[2:5], self.occluder)
+        _, shape, g = surface_gradient(s.ray, s.part, f, J, self.radii(c), self.occluder)
         cc = _shape_columns(f, shape, T)
         return np.arange(len(f)), cc, g / self.sigma_z[:, None]
 

@@ -64,7 +64,7 @@ def _best_on_ray(
     its ``ray`` (T, 3) (z = 1), the rest of the arm ``J`` and the constants ``c`` held."""
     s, T = problem.s, problem.T
     cand = np.maximum(z, 0.1)[..., None] * ray[:, None, :]  # (T, K, 3)
-    radii = np.ascontiguousarray(c[2:5], dtype=float)
+    radii = problem.radii(c)
     cost = ray_search_cost(
         s.ray,
         s.part,

@@ -1,5 +1,6 @@
 r"""The arm's visible surface: the union of its three shapes — the shoulder's sphere (radius
-ρ_s about S), the upper arm's capsule (r_u about S–E) and the forearm's (r_f about E–W). A
+ρ_s about S), the upper arm's round cone (r_u at S, τ_u r_u at E) and the forearm's (r_f at
+E, τ_f r_f at W): limbs that narrow toward the wrist (τ = 1: capsules). A
 pixel's ray sees the nearest of them, so a reading sampled on one segment's 2D line can be of
 another: the deltoid bulging over the upper arm's first centimetres, an upper arm in front of
 the forearm folded behind it, a forearm across the shoulder.
@@ -14,8 +15,8 @@ import numpy as np
 from numba import njit, prange
 
 from perception.arm_model.geometry import (
-    _capsule_gradient,
-    _capsule_z,
+    _cone_gradient,
+    _cone_z,
     _sphere_gradient,
     _sphere_z,
     may_enter_swept,
@@ -23,6 +24,14 @@ from perception.arm_model.geometry import (
 
 #: The shapes, in the order of a sample's ``part``: (first joint, second joint or −1, constant).
 SHAPES = ((0, 1, 2), (1, 2, 3), (0, -1, 4))
+
+
+def shape_radii(radii, taper) -> np.ndarray:
+    """The shapes' radii as this module's functions take them (5,) [m]: r_u, r_f, ρ_s (the
+    constants ``radii``), then the limbs' at their distal joints, τ_u r_u and τ_f r_f
+    (``taper`` (τ_u, τ_f))."""
+    r_u, r_f, rho = (float(v) for v in radii)
+    return np.array([r_u, r_f, rho, taper[0] * r_u, taper[1] * r_f])
 
 
 @njit(cache=True, nogil=True)
@@ -33,7 +42,7 @@ def _shape_z(k, rx, ry, rz, joints, radii, miss):
         c = joints[0]
         return _sphere_z(rx, ry, rz, c[0], c[1], c[2], radii[2], miss)
     a, b = joints[k], joints[k + 1]
-    return _capsule_z(rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], miss)
+    return _cone_z(rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], radii[3 + k], miss)
 
 
 @njit(cache=True, nogil=True)
@@ -57,7 +66,7 @@ def _nearest_shape(part, rx, ry, rz, joints, radii, occluder):
 def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray, np.ndarray]:
     """(ẑ, shape) (N,) of every sample: ``ray`` (N, 3) (z = 1), ``part`` (N,) its own shape
     (0 upper arm, 1 forearm, 2 shoulder sphere), ``frame`` (N,) into ``joints`` (T, 3, 3)
-    [m]; ``radii`` (r_u, r_f, ρ_s) [m]; ``occluder`` (N,) the z [m] where the ray enters a
+    [m]; ``radii`` (5,) [m] (:func:`shape_radii`); ``occluder`` (N,) the z [m] where the ray enters a
     surface the arm's parameters do not move (the torso; inf: none) — nearer, it is seen
     (shape −1)."""
     n = len(ray)
@@ -73,7 +82,8 @@ def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray
 @njit(cache=True, nogil=True)
 def surface_gradient(ray, part, frame, joints, radii, occluder):
     """(ẑ, shape, ∂ẑ/∂θ) of :func:`surface_depth`: the derivative (N, 7) with respect to the
-    seen shape's own parameters — a capsule's two joints and radius, or the sphere's centre
+    seen shape's own parameters — a limb's two joints and radius r (its distal τ r moving
+    with it), or the sphere's centre
     (columns 0–2) and radius (column 6; 3–5 are 0); 0 where the occluder is seen (its shape
     reported as the sample's own ``part``, so its columns stay the arm's)."""
     n = len(ray)
@@ -93,8 +103,9 @@ def surface_gradient(ray, part, frame, joints, radii, occluder):
             g[i, 6], g[i, 3] = g[i, 3], 0.0  # the radius last, as a capsule's
         else:
             a, b = J[k], J[k + 1]
-            z[i] = _capsule_gradient(
-                rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], g[i], p
+            taper = radii[3 + k] / radii[k]
+            z[i] = _cone_gradient(
+                rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], taper, g[i], p
             )
     return z, shape, g
 
@@ -110,7 +121,8 @@ def _sweep_reaches(rx, ry, rz, J, joint, d, near, far, radii) -> bool:
     for k in range(2):  # the capsules k–(k+1) with the joint at one end
         if joint == k or joint == k + 1:
             f = J[k + 1] if joint == k else J[k]
-            if may_enter_swept(rx, ry, rz, f[0], f[1], f[2], d[0], d[1], d[2], near, far, radii[k]):
+            reach = max(radii[k], radii[3 + k])
+            if may_enter_swept(rx, ry, rz, f[0], f[1], f[2], d[0], d[1], d[2], near, far, reach):
                 return True
     if joint == 0:  # the shoulder's sphere: its centre sweeps the segment
         a0, a1, a2 = near * d[0], near * d[1], near * d[2]

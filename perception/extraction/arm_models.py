@@ -53,7 +53,9 @@ def fit_arm_models(
     A's wrists 5.8 cm median, the median 4.7.)"""
     dt = 1.0 / frame_rate(np.array(times))
     radii = {
-        name: _radius_prior(recording, body[name], quality[name].unmeasured_radii)
+        name: _radius_prior(
+            recording, body[name], quality[name].unmeasured_radii, quality[name].limb_taper
+        )
         for name, recording in models.items()
     }
     with ThreadPoolExecutor(max_workers=FIT_WORKERS) as pool:
@@ -146,9 +148,10 @@ def _others(fits: dict[str, ArmFit], torsos: dict, name: str) -> tuple:
 
 
 def _radius_prior(
-    recording: ArmRecording, radii: dict | None, unmeasured: list[str]
-) -> tuple[dict[str, tuple[float, float]], tuple[str, ...]]:
-    """The subject's radius priors and the constants held. Where the silhouettes gave a width
+    recording: ArmRecording, radii: dict | None, unmeasured: list[str], taper: dict | None
+) -> tuple[dict[str, tuple[float, float]], tuple[str, ...], tuple[float, float] | None]:
+    """The subject's radius priors, the constants held and the limbs' taper (None: the
+    settings'; the forearm's where its widths measured it). Where the silhouettes gave a width
     (``radii``, :func:`~perception.extraction.limb_widths.measured_radii`), the radii are
     those: the forearm's held where it was measured at its own site — a width is the better
     evidence (within 1–3 % at 640×480; the depth's curvature across a limb moves a wrong
@@ -160,7 +163,7 @@ def _radius_prior(
     pulled A's from 4.3 cm to 4.9, the drawn 4.0, and its wrists 5.0 → 5.2 cm median.)"""
     prior = dict(recording.settings.radius_prior)
     if radii is None:
-        return prior, recording.settings.held
+        return prior, recording.settings.held, None
     for part, key in (("upper_arm", "upper_arm_radius"), ("forearm", "forearm_radius")):
         prior[key] = (radii[part], prior[key][1])
     held = {"upper_arm_radius"} if "upper_arm" not in unmeasured else set()
@@ -168,7 +171,8 @@ def _radius_prior(
         prior["forearm_radius"] = (radii["forearm"], HAND_STAND_IN_SIGMA)
     else:
         held.add("forearm_radius")
-    return prior, tuple(sorted({*recording.settings.held, *held}))
+    tapers = None if taper is None else (taper.get("upper_arm", 1.0), taper.get("forearm", 1.0))
+    return prior, tuple(sorted({*recording.settings.held, *held})), tapers
 
 
 #: σ [m] of the forearm's radius about its hand's where only the hand's width was measured.
@@ -186,7 +190,7 @@ def _fit(recording, dt, subject_quality, radii, plane=None, start=None, torso=No
     depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
     if not recording.fittable:
         return None
-    radius_prior, held = radii
+    radius_prior, held, taper = radii
     return recording.fit(
-        dt, subject_quality.length_priors, radius_prior, plane, start, torso, others, held
+        dt, subject_quality.length_priors, radius_prior, plane, start, torso, others, held, taper
     )

@@ -76,6 +76,16 @@ _WIDTH_SITES = {"forearm": (1, 2, 0.5), "hand": (1, 2, 1.0)}
 UPPER_ARM_WIDTH_FRACTIONS = (0.4, 0.5, 0.6, 0.7)
 
 
+#: Fractions of the 2D segment elbow → wrist where the forearm's width is measured for its
+#: taper (clear of the elbow's bend and of the hand; the mid-forearm's site among them).
+FOREARM_TAPER_FRACTIONS = (0.25, 0.375, 0.5, 0.625, 0.75)
+
+
+#: The tapers a forearm can have (its radius at the wrist over its radius at the elbow; an
+#: adult's wrist girth is 0.55–0.75 of the forearm's largest): outside, not measured.
+PLAUSIBLE_TAPER = (0.4, 1.25)
+
+
 #: Holes (no depth) up to this many pixels wide are stepped over when measuring a width.
 MAX_MISSING_PX = 3
 
@@ -113,7 +123,15 @@ def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str
     upper = radii_across_segment(arm, depth, intr, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
     upper = upper[np.isfinite(upper)]
     out["upper_arm"] = float(np.median(upper)) if len(upper) else np.nan
+    along = radii_across_segment(arm, depth, intr, 1, 2, FOREARM_TAPER_FRACTIONS)
+    for fraction, radius in zip(FOREARM_TAPER_FRACTIONS, along, strict=True):
+        out[taper_site(fraction)] = float(radius)
     return out
+
+
+def taper_site(fraction: float) -> str:
+    """The per-frame radii's key of the forearm's width at ``fraction`` toward the wrist."""
+    return f"forearm_at_{fraction:g}"
 
 
 def radii_across_segment(
@@ -150,7 +168,7 @@ def plausible_site_radii(widths: list[dict[str, float]], name: str) -> np.ndarra
     """One site's per-frame radii [m] that can be a limb's (finite, within
     :data:`PLAUSIBLE_RADIUS`: wider is a silhouette merged with what is behind, narrower one cut
     by an occluder)."""
-    values = np.array([w[name] for w in widths], dtype=float)
+    values = np.array([w.get(name, np.nan) for w in widths], dtype=float)
     low, high = PLAUSIBLE_RADIUS
     return values[np.isfinite(values) & (values >= low) & (values <= high)]
 
@@ -171,6 +189,8 @@ def measured_radii(
     """One subject's limb radii [m] (``upper_arm``, ``forearm``, ``hand``), the medians of its
     per-frame radii, and the sites not measurable (:func:`measured_radius`), which take the
     other site's radius; (None, sites) with neither forearm nor hand measurable nor given.
+    Where the forearm's taper is measurable (:func:`forearm_taper`), ``forearm_taper`` τ and
+    ``forearm`` its radius at the elbow (the mid-forearm's is r (1 + τ)/2).
 
     The upper arm hangs beside the torso, whose depth is often within an edge step of it, so
     its silhouette merges with the torso's or is cut short by it: measured where enough frames
@@ -195,7 +215,37 @@ def measured_radii(
         upper = radii["forearm"] / FOREARM_TO_UPPER_ARM
         unmeasured.append("upper_arm")
     radii["upper_arm"] = upper
+    taper = None if "forearm" in unmeasured or "forearm" in given else forearm_taper(widths)
+    if taper is not None:  # the mid-forearm's radius is r (1 + τ)/2 of the one at the elbow
+        radii["forearm"] = 2.0 * radii["forearm"] / (1.0 + taper)
+        radii["forearm_taper"] = taper
     return radii, unmeasured
+
+
+def forearm_taper(widths: list[dict[str, float]]) -> float | None:
+    """τ = r(1)/r(0), the forearm's radius at the wrist over that at the elbow: the line
+    r(s) = r₀ + k s fitted by least squares to every frame's plausible radii at the
+    :data:`FOREARM_TAPER_FRACTIONS` s (those within :data:`MAX_RADIUS_SPREAD` of their
+    site's median: a width merged with what is beside the limb is not the limb's), τ =
+    (r₀ + k)/r₀. None with fewer than :data:`MIN_WIDTHS` of them at each end's half of the
+    sites, or τ outside :data:`PLAUSIBLE_TAPER`."""
+    s, r = [], []
+    for fraction in FOREARM_TAPER_FRACTIONS:
+        values = plausible_site_radii(widths, taper_site(fraction))
+        if len(values):
+            values = values[
+                np.abs(values - np.median(values)) <= MAX_RADIUS_SPREAD * np.median(values)
+            ]
+        s += [fraction] * len(values)
+        r += list(values)
+    s, r = np.array(s), np.array(r)
+    middle = np.median(FOREARM_TAPER_FRACTIONS)
+    if min((s < middle).sum(), (s > middle).sum()) < MIN_WIDTHS:
+        return None
+    slope, intercept = np.polyfit(s, r, 1)
+    taper = (intercept + slope) / intercept
+    low, high = PLAUSIBLE_TAPER
+    return float(taper) if low <= taper <= high else None
 
 
 def limb_radius_spread(widths: list[dict[str, float]], unmeasured: list[str]) -> dict[str, float]:

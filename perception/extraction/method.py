@@ -66,6 +66,8 @@ def _subject_bodies(
             if settings.body_model == "measured" or seed.body
             else (None, [])
         )
+        if body[name] is not None and "forearm_taper" in body[name]:
+            subject_quality.limb_taper = {"forearm": body[name].pop("forearm_taper")}
         subject_quality.limb_radii, subject_quality.given_radii = body[name], seed.body
         if body[name] is not None:
             subject_quality.limb_radii_spread = limb_radius_spread(

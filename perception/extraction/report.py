@@ -25,6 +25,9 @@ class SubjectQuality:
     longest_gap: int = 0
     limb_radii: dict[str, float] | None = None  # measured [m], None: an adult's were used
     limb_radii_spread: dict[str, float] | None = None  # robust std of the per-frame radii [m]
+    #: each limb's radius at its distal joint over the one at its proximal joint, where its
+    #: widths near either end measured it (limb_widths.forearm_taper; None: none measured)
+    limb_taper: dict[str, float] | None = None
     given_radii: dict[str, float] | None = None  # from subjects.yaml, replacing measured ones
     unmeasured_radii: list[str] = field(default_factory=list)  # not measurable (see line())
     segment_lengths: dict[str, tuple[float, float]] | None = None  # [m] (median, robust std)
@@ -59,6 +62,8 @@ class SubjectQuality:
             body["limb_radius_m"] = {
                 k: [v, spread.get(k, float("nan"))] for k, v in self.limb_radii.items()
             }
+        if self.limb_taper is not None:
+            body["limb_taper"] = dict(self.limb_taper)
         if self.segment_lengths is not None:
             body["segment_length_m"] = {k: list(v) for k, v in self.segment_lengths.items()}
             body["implied_height_m"] = implied_height(self.segment_lengths)
@@ -124,7 +129,11 @@ class SubjectQuality:
             f"{k} {100 * v:.1f} ± {100 * spread.get(k, np.nan):.1f} cm"
             for k, v in self.limb_radii.items()
         )
-        return "measured limb radii " + radii + given
+        taper = "".join(
+            f" ({limb} narrowing to {100 * t:.0f} % at its distal joint)"
+            for limb, t in (self.limb_taper or {}).items()
+        )
+        return "measured limb radii " + radii + given + taper
 
     def _lengths_text(self) -> str:
         text = ""

@@ -508,12 +508,14 @@ def test_a_hidden_wrist_stays_on_its_saws_plane(seed):
 
 def drawn_problem(seed: int, T: int = 6) -> tuple[ArmProblem, np.ndarray]:
     """An arm problem of ``T`` frames of a drawn arm seen by the sensor, its wrist near a
-    drawn plane, and parameters near the drawn arm."""
+    drawn plane, and parameters near the drawn arm; in half the problems the model's limbs
+    taper (to 55–100 % at their distal joints)."""
     rng = np.random.default_rng(seed)
     joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, 1 / 30)
     keypoints = project(joints, 1.0, rng)
     depths = [sensor_depth(joints[k], (r_u, r_f), rng, False) for k in range(T)]
-    s = ArmFitSettings()
+    tapers = np.random.default_rng([seed, 1]).uniform(0.55, 1.0, 3)
+    s = ArmFitSettings(taper=tuple(tapers[:2]) if tapers[2] < 0.775 else (1.0, 1.0))
     radius_px = np.full((T, 2), 4.0)
     samples = sample_depths(keypoints, depths, *INTR, s, radius_px)
     normal = rng.normal(size=3)

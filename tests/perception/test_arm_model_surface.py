@@ -10,7 +10,12 @@ from hypothesis import strategies as st
 
 from perception.arm_model.geometry import may_enter_swept
 from perception.arm_model.solver import depth_cost
-from perception.arm_model.surface import ray_search_cost, surface_depth, surface_gradient
+from perception.arm_model.surface import (
+    ray_search_cost,
+    shape_radii,
+    surface_depth,
+    surface_gradient,
+)
 from perception.synthetic_recording import _capsule_depth
 
 
@@ -21,12 +26,14 @@ def none(ray: np.ndarray) -> np.ndarray:
 
 def drawn_arm(rng: np.random.Generator):
     """An arm 1.5–3.5 m away in any pose (the forearm folded in front of or behind the upper
-    arm at times), limb radii 3–6 cm, the deltoid 0–9 cm."""
+    arm at times), limb radii 3–6 cm, the deltoid 0–9 cm; in half the arms the limbs taper
+    (to 50–110 % of their radius at the distal joint), in the others capsules."""
     S = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(1.5, 3.5)])
     E = S + rng.normal(size=3) / np.sqrt(3) * rng.uniform(0.25, 0.35)
     W = E + rng.normal(size=3) / np.sqrt(3) * rng.uniform(0.2, 0.3)
     r_u = rng.uniform(0.03, 0.06)
-    radii = np.array([r_u, r_u * rng.uniform(0.7, 0.95), rng.uniform(0.0, 0.09)])
+    taper = rng.uniform(0.5, 1.1, 2) if rng.uniform() < 0.5 else (1.0, 1.0)
+    radii = shape_radii([r_u, r_u * rng.uniform(0.7, 0.95), rng.uniform(0.0, 0.09)], taper)
     return np.stack([S, E, W]), radii
 
 
@@ -45,8 +52,12 @@ def zbuffer(ray, joints, radii) -> np.ndarray:
     """The renderer's depth (N, 3) of each of the three shapes along each ray (inf: missed)."""
     S, E, W = joints
     z = [
-        _capsule_depth(ray[:, None], a, b, r)[:, 0] if r > 0 else np.full(len(ray), np.nan)
-        for a, b, r in ((S, E, radii[0]), (E, W, radii[1]), (S, S, radii[2]))
+        _capsule_depth(ray[:, None], a, b, r)[:, 0] if np.min(r) > 0 else np.full(len(ray), np.nan)
+        for a, b, r in (
+            (S, E, tuple(radii[[0, 3]])),
+            (E, W, tuple(radii[[1, 4]])),
+            (S, S, radii[2]),
+        )
     ]
     return np.where(np.isnan(np.stack(z, 1)), np.inf, np.stack(z, 1))
 
@@ -75,7 +86,7 @@ def test_a_ray_that_misses_the_arm_is_pulled_onto_its_own_segment():
     """A ray past every shape reads its own segment's closest approach: continuous at the
     tangent, whatever the other shapes are."""
     joints = np.array([[0.0, 0.0, 2.0], [0.3, 0.0, 2.0], [0.55, 0.0, 2.0]])
-    radii = np.array([0.05, 0.04, 0.07])
+    radii = shape_radii([0.05, 0.04, 0.07], (1.0, 1.0))
     ray = np.array([[0.075, 0.2 / 2.0, 1.0], [0.2, 0.2 / 2.0, 1.0]])  # above each segment
     z, shape = surface_depth(
         ray, np.array([0, 1]), np.zeros(2, np.int64), joints[None], radii, none(ray)
@@ -90,7 +101,7 @@ def test_a_forearm_folded_behind_the_upper_arm_is_hidden_by_it():
     upper arm first (z − r_u), and the deltoid over the shoulder hides the upper arm's end."""
     S, E = np.array([0.0, 0.0, 2.0]), np.array([0.3, 0.0, 2.0])
     W = np.array([0.1, 0.0, 2.2])  # behind the upper arm
-    joints, radii = np.stack([S, E, W]), np.array([0.05, 0.04, 0.07])
+    joints, radii = np.stack([S, E, W]), shape_radii([0.05, 0.04, 0.07], (1.0, 1.0))
     ray = np.array([[0.15 / 2.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
     z, shape = surface_depth(
         ray, np.array([1, 0]), np.zeros(2, np.int64), joints[None], radii, none(ray)
@@ -102,7 +113,8 @@ def test_a_forearm_folded_behind_the_upper_arm_is_hidden_by_it():
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_the_surfaces_derivative_is_its_depths(seed):
-    """∂ẑ/∂θ of the seen shape (its joints and radius) against central differences of
+    """∂ẑ/∂θ of the seen shape (its joints and radius, a tapered limb's distal radius moving in
+    proportion) against central differences of
     :func:`surface_depth`, where a step of the difference does not change which shape is
     seen: equal to 1e-4 relative (the differences' own error near a grazing ray, where the
     derivative is unbounded) on 99 % of the rays."""
@@ -131,8 +143,11 @@ def test_the_surfaces_derivative_is_its_depths(seed):
                 J, R = joints.copy(), radii.copy()
                 if what[0] == "j":
                     J[what[1], what[2]] += sign * h
-                else:
+                elif what[1] == 2:
+                    R[2] += sign * h
+                else:  # the limb's radius r: its distal τ r moves with it
                     R[what[1]] += sign * h
+                    R[3 + what[1]] += sign * h * radii[3 + what[1]] / radii[what[1]]
                 zz, ss = surface_depth(
                     ray[i : i + 1], part[i : i + 1], frame[:1], J[None], R, none(ray[:1])
                 )

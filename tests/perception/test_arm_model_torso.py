@@ -57,7 +57,7 @@ def test_the_torso_is_fitted_to_readings_it_is_not_told(seed):
     ray, frame, depth, seen, shoulders, truth, upper_arm = drawn_scene(rng)
     away = np.array([0.0, 5.0, 0.0])  # elbow and wrist far below the picture
     joints = np.stack([shoulders, shoulders + away, shoulders + 2 * away], 1)
-    radii = np.array([1e-3, 1e-3, 1e-3])  # an arm no ray meets
+    radii = np.full(5, 1e-3)  # an arm no ray meets
     sigma = 0.005 + 0.003 * depth**2
     fitted = fit_torso(ray, frame, depth, sigma, joints, radii, upper_arm, truth.up)
     z_fit = torso_depth(fitted, ray, frame, shoulders)

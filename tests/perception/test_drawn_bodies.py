@@ -262,15 +262,16 @@ def test_one_person_covering_the_other(tmp_path_factory):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="#22: limbs that taper (a forearm narrowing to 55-75 % at the wrist) are fitted "
-    "with one radius per segment: drawn seeds 301-306 tapered, 7 of 12 subjects within 1 cm "
-    "median (11 of 12 untapered), shoulders up to 1.5 cm, CDS up to 6.2 % (docs/perception.md)",
+    reason="#22: on limbs that taper the shoulders of subjects whose upper arm is never seen "
+    "against a background (its radius from the forearm's over the girth ratio, its taper not "
+    "measured) are up to 1.5 cm off: drawn seeds 301-306 tapered, 8 of 12 subjects within 1 cm "
+    "median (7 with one radius per limb; 11 of 12 untapered) (docs/perception.md)",
 )
 def test_limbs_that_taper_toward_the_wrist(tmp_path_factory):
     """Drawn seed 304 with limbs that narrow as a person's do (``tapered``: the upper arm to
     75–95 % of its radius at the elbow, the forearm to 55–75 % at the wrist; untapered, its
-    subjects are within 0.24–0.46 cm median): every joint within the issue's 1 cm median and
-    3 cm p95, at least 90 % of the frames valid, no identity swap."""
+    subjects are within 0.24–0.46 cm median; tapered, A's shoulder 1.3 cm): every joint within
+    the issue's 1 cm median and 3 cm p95, at least 90 % of the frames valid, no identity swap."""
     spec = draw_render_spec(304, duration=3.0, tapered=True)
     tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "tapered")
     bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))

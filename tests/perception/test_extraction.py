@@ -5,10 +5,11 @@ import shutil
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from framework.core.keypoint_tracks import load_tracks
+from perception.anthropometry import FOREARM_TO_UPPER_ARM
 from perception.errors import PerceptionError
 from perception.extraction import SubjectSeed
 from perception.extraction.depth_sampling import window_depths
@@ -130,6 +131,43 @@ def test_limb_widths_of_an_arm_against_a_background_and_beside_a_torso(data):
     for radius in plausible_site_radii([radii], "upper_arm"):  # none, or the arm's: not the torso's
         assert radius == pytest.approx(upper, rel=0.05, abs=pixel)
     assert radii["forearm"] == pytest.approx(fore, rel=0.05, abs=pixel)
+
+
+@settings(max_examples=8, deadline=None)
+@given(data=st.data())
+def test_a_forearm_that_narrows_toward_the_wrist_is_measured_so(data):
+    """A forearm drawn as a round cone (its radius at the wrist 50–100 % of the one at the
+    elbow) against a wall, in ten frames: its widths near either end (each to a pixel,
+    2–3 % here) give its taper to 0.15 and its radius at the elbow to 10 %; the
+    mid-forearm's radius, r (1 + τ)/2, still gives the upper arm's over the girth ratio
+    where the upper arm's own width is not measurable."""
+    from perception.camera import TYPICAL_INTRINSICS as intr
+    from perception.extraction.limb_widths import (
+        FOREARM_TAPER_FRACTIONS,
+        PLAUSIBLE_RADIUS,
+        limb_radii,
+        measured_radii,
+    )
+
+    upper, fore, hand = _radii(data.draw)
+    taper = data.draw(st.floats(0.5, 1.0))
+    # a forearm thinner than an adult's near the wrist is not measured (PLAUSIBLE_RADIUS)
+    assume(fore * (1 + (taper - 1) * FOREARM_TAPER_FRACTIONS[-1]) > 1.1 * PLAUSIBLE_RADIUS[0])
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    widths = []
+    for _ in range(10):  # ten frames, the arm moved by a few cm: its pixels not the same
+        s, e, w = (joint + rng.uniform(-0.03, 0.03, 3) for joint in (S, E, W))
+        parts = [(s, e, upper), (e, w, (fore, taper * fore)), (w, w, 0.8 * hand)]
+        depth = _scene(parts)[1]
+        arm = np.column_stack([intr.project(np.stack([s, e, w])), np.ones(3)])
+        widths.append(limb_radii(arm, depth, intr))
+    radii, unmeasured = measured_radii(widths)
+    assert "forearm" not in unmeasured
+    assert radii["forearm_taper"] == pytest.approx(taper, abs=0.15)
+    assert radii["forearm"] == pytest.approx(fore, rel=0.1)
+    no_upper = measured_radii([{**w, "upper_arm": np.nan} for w in widths])[0]
+    mid = 0.5 * (1.0 + no_upper["forearm_taper"]) * no_upper["forearm"]
+    assert no_upper["upper_arm"] == pytest.approx(mid / FOREARM_TO_UPPER_ARM, rel=1e-12)
 
 
 def test_identities_follow_continuity_not_detection_order(extracted):

@@ -129,22 +129,22 @@ def test_measured_radii_are_held_and_guessed_ones_estimated(seed):
     rng = np.random.default_rng(seed)
     recording = ArmRecording((525.0, 525.0, 320.0, 240.0))
     adult = recording.settings.radius_prior
-    prior, held = _radius_prior(recording, None, ["forearm", "hand"])
+    prior, held, _ = _radius_prior(recording, None, ["forearm", "hand"], None)
     assert prior == adult and held == ()
     forearm = rng.uniform(0.025, 0.05)
     widths = [{"forearm": forearm, "hand": forearm * 1.1, "upper_arm": np.nan}] * 20
     radii, unmeasured = measured_radii(widths)
-    prior, held = _radius_prior(recording, radii, unmeasured)
+    prior, held, _ = _radius_prior(recording, radii, unmeasured, None)
     assert held == ("forearm_radius",)
     assert prior["forearm_radius"][0] == pytest.approx(forearm)
     assert prior["upper_arm_radius"][0] == pytest.approx(forearm / FOREARM_TO_UPPER_ARM)
     assert prior["upper_arm_radius"][1] == adult["upper_arm_radius"][1]
     seen = [{**w, "upper_arm": forearm / 0.85} for w in widths]
     radii, unmeasured = measured_radii(seen)
-    _, held = _radius_prior(recording, radii, unmeasured)
+    _, held, _ = _radius_prior(recording, radii, unmeasured, None)
     assert held == ("forearm_radius", "upper_arm_radius")
     hand_only = [{**w, "forearm": np.nan} for w in seen]
     radii, unmeasured = measured_radii(hand_only)
-    prior, held = _radius_prior(recording, radii, unmeasured)
+    prior, held, _ = _radius_prior(recording, radii, unmeasured, None)
     assert held == ("upper_arm_radius",)
     assert prior["forearm_radius"] == pytest.approx((forearm * 1.1, HAND_STAND_IN_SIGMA))
