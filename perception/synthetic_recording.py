@@ -65,6 +65,10 @@ class BodyShape:
     #: a real upper arm narrows toward the elbow, a forearm toward the wrist (round cones)
     upper_arm_at_elbow: float | None = None
     forearm_at_wrist: float | None = None
+    #: the forearm's cross-section, its width over its thickness (1: round): drawn as three
+    #: limbs of the thickness side by side, the width across it in the vertical plane through
+    #: it (a hand on a saw's handle, thumb up: radius and ulna one above the other)
+    forearm_flatness: float = 1.0
 
     @property
     def upper_arm_radii(self) -> Radius:
@@ -198,6 +202,26 @@ def _pixel_box(intr: Intrinsics, a: np.ndarray, b: np.ndarray, r: Radius):
     return None if u0 >= u1 or v0 >= v1 else ((u0, u1), (v0, v1))
 
 
+def _forearm_parts(e: np.ndarray, w: np.ndarray, body: BodyShape) -> list:
+    """The forearm from elbow ``e`` to wrist ``w``: [(a, b, radius)], one limb, or with
+    ``body.forearm_flatness`` κ > 1 three of 1/κ its radius side by side, their axes 0 and
+    ±(1 − 1/κ) r across it in the vertical plane (a cross-section 2r wide and 2r/κ thick,
+    about a stadium: between the axes it narrows by at most 3 % at κ = 1.5)."""
+    kappa = body.forearm_flatness
+    if kappa == 1.0:
+        return [(e, w, body.forearm_radii)]
+    axis = (w - e) / max(float(np.linalg.norm(w - e)), 1e-9)
+    side = np.cross(axis, _xyz(0.0, 0.0, 1.0))
+    side /= max(float(np.linalg.norm(side)), 1e-9)
+    up = np.cross(side, axis)
+    r_e, r_w = _radii(body.forearm_radii)
+    parts = []
+    for sign in (-1.0, 0.0, 1.0):
+        shift_e, shift_w = sign * (1 - 1 / kappa) * r_e * up, sign * (1 - 1 / kappa) * r_w * up
+        parts.append((e + shift_e, w + shift_w, (r_e / kappa, r_w / kappa)))
+    return parts
+
+
 def _body_capsules(
     track: SubjectTrack, i: int, body: BodyShape, whole: bool = False, facing: float = 1.0
 ) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
@@ -213,7 +237,7 @@ def _body_capsules(
         ("torso", centre - np.array([0, 0, 0.1]), hip, body.torso),
         ("head", head, head, 0.10),
         ("arm", s, e, body.upper_arm_radii),
-        ("arm", e, w, body.forearm_radii),
+        *(("arm", a, b, r) for a, b, r in _forearm_parts(e, w, body)),
         ("hand", w, w, body.hand),
     ]
     if body.shoulder > 0:
@@ -269,7 +293,7 @@ def _whole_person(
         parts += [
             ("arm", a, b, body.upper_arm_radii),
             ("sleeve", a, a + SLEEVE_LENGTH * (b - a), SLEEVE_RADIUS * body.upper_arm),
-            ("arm", b, hand, body.forearm_radii),
+            *(("arm", f, g, r) for f, g, r in _forearm_parts(b, hand, body)),
             ("hand", hand + 0.02 * along, hand + 0.06 * along, 0.85 * body.hand),
         ]
     if body.shoulder > 0:
@@ -349,7 +373,11 @@ def _draw_framing_camera(
 
 
 def draw_render_spec(
-    seed: int, duration: float = 4.0, hole_fraction: float = 0.2, tapered: bool = False
+    seed: int,
+    duration: float = 4.0,
+    hole_fraction: float = 0.2,
+    tapered: bool = False,
+    flat: bool = False,
 ) -> RenderSpec:
     """A recording none of whose sizes the extractor knows: per subject, the body and stance of
     :func:`draw_subject`, limb radii (upper arm 3–6 cm, forearm 70–90 % of it, hand about the
@@ -359,16 +387,19 @@ def draw_render_spec(
 
     ``tapered``: limbs that narrow as a person's do — the upper arm to 75–95 % of its radius
     at the elbow, the forearm to 55–75 % at the wrist (adult wrist to forearm girths) — drawn
-    from a generator of their own, so that the rest of the recording is the untapered one's."""
+    from a generator of their own, so that the rest of the recording is the untapered one's.
+    ``flat``: forearms 1.25–1.5 times as wide as they are thick (``BodyShape.forearm_flatness``;
+    an adult's mid-forearm is about 1.3), likewise from a generator of their own."""
     rng = np.random.default_rng(seed)
     taper = np.random.default_rng([seed, 1]).uniform((0.75, 0.55), (0.95, 0.75), size=(2, 2))
+    flatness = np.random.default_rng([seed, 2]).uniform(1.25, 1.5, size=2)
     base = RenderSpec()
     motion = dataclasses.replace(base.motion, duration=duration, seed=seed)
     motion = dataclasses.replace(
         motion, subject_a=draw_subject(rng, -1.0, motion), subject_b=draw_subject(rng, 1.0, motion)
     )
     bodies = {}
-    for (upper_taper, forearm_taper), name in zip(taper, ("A", "B"), strict=True):
+    for (upper_taper, forearm_taper), kappa, name in zip(taper, flatness, ("A", "B"), strict=True):
         upper = rng.uniform(0.03, 0.06)
         forearm = upper * rng.uniform(0.7, 0.9)
         torso = rng.uniform(0.13, 0.19)
@@ -381,6 +412,7 @@ def draw_render_spec(
             torso + rng.uniform(0.0, 0.04),
             float(upper * upper_taper) if tapered else None,
             float(forearm * forearm_taper) if tapered else None,
+            float(kappa) if flat else 1.0,
         )
     target = np.array([0.0, 0.0, 1.1])
     eye = _draw_framing_camera(rng, target, synthesize_sawing(motion), base.intrinsics)

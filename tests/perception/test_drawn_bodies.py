@@ -276,3 +276,21 @@ def test_limbs_that_taper_toward_the_wrist(tmp_path_factory):
     tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "tapered")
     bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
     assert_within(tracks, truth, bounds, "tapered seed 304")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="#22: a forearm wider than it is thick (flatness 1.25-1.5) is fitted as round, its "
+    "silhouette's half-width taken for its depth behind the surface: drawn seeds 301-306 flat, "
+    "9 of 12 subjects within 1 cm median (11 of 12 round), wrists up to 1.35 cm "
+    "(docs/perception.md)",
+)
+def test_forearms_wider_than_they_are_thick(tmp_path_factory):
+    """Drawn seed 302 with flat forearms (``flat``: 1.25–1.5 times as wide, in the vertical
+    plane through the forearm, as thick; round, its subjects are within 0.61 cm median; flat,
+    B's wrist 1.35 cm): every joint within the issue's 1 cm median and 3 cm p95, at least 90 %
+    of the frames valid, no identity swap."""
+    spec = draw_render_spec(302, duration=3.0, flat=True)
+    tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "flat")
+    bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
+    assert_within(tracks, truth, bounds, "flat seed 302")

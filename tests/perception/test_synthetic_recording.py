@@ -7,8 +7,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from perception.synthetic_recording import (
+    BodyShape,
     RenderSpec,
     _capsule_depth,
+    _forearm_parts,
     covered_fractions,
     draw_render_spec,
     turned_camera,
@@ -96,6 +98,38 @@ def test_a_tapered_recording_differs_from_its_untapered_twin_in_the_limbs_only()
         )
         assert 0.75 * body.upper_arm <= body.upper_arm_at_elbow <= 0.95 * body.upper_arm
         assert 0.55 * body.forearm <= body.forearm_at_wrist <= 0.75 * body.forearm
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1.0, 1.6))
+def test_a_flat_forearm_is_as_wide_as_its_radius_and_thinner_across(seed, kappa):
+    """A forearm of flatness κ: across its middle it spans 2r in the vertical plane through it
+    and 2r/κ horizontally (the limbs' union, sampled), whatever its direction."""
+    rng = np.random.default_rng(seed)
+    e = rng.uniform(-0.3, 0.3, 3)
+    w = e + rng.normal(size=3) * np.array([1.0, 1.0, 0.3])
+    w = e + 0.25 * (w - e) / np.linalg.norm(w - e)
+    r = rng.uniform(0.025, 0.05)
+    parts = _forearm_parts(e, w, BodyShape(forearm=r, forearm_flatness=kappa))
+    assert len(parts) == (1 if kappa == 1.0 else 3)
+    axis = (w - e) / np.linalg.norm(w - e)
+    side = np.cross(axis, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    up = np.cross(side, axis)
+    middle = 0.5 * (e + w)
+    offsets = np.linspace(-1.2 * r, 1.2 * r, 2401)
+
+    def extent(direction):
+        points = middle + offsets[:, None] * direction
+        inside = np.zeros(len(points), bool)
+        for a, b, radius in parts:
+            radius = radius[0] if isinstance(radius, tuple) else radius
+            inside |= _segment_distance(points, a, b) <= radius
+        return offsets[inside].max() - offsets[inside].min()
+
+    step = offsets[1] - offsets[0]
+    assert abs(extent(up) - 2 * r) <= 3 * step
+    assert abs(extent(side) - 2 * r / kappa) <= 3 * step
 
 
 def test_one_subject_covers_the_other_only_where_the_camera_looks_along_the_saw():
