@@ -112,8 +112,8 @@ class ArmFitSettings:
     )
     # (τ_u, τ_f): each limb's radius at its distal joint over its radius at the proximal one
     # (the radii above): a person's forearm narrows to ≈ 0.6 at the wrist. Not estimated: the
-    # extraction measures it from the limbs' widths near either end where it can
-    # (:func:`perception.extraction.limb_widths.measured_radii`), 1 (a capsule) elsewhere
+    # extraction measures the forearm's from its widths along it where it can
+    # (:func:`perception.extraction.limb_widths.forearm_taper`), 1 (a capsule) elsewhere
     taper: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:

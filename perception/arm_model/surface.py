@@ -66,9 +66,9 @@ def _nearest_shape(part, rx, ry, rz, joints, radii, occluder):
 def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray, np.ndarray]:
     """(ẑ, shape) (N,) of every sample: ``ray`` (N, 3) (z = 1), ``part`` (N,) its own shape
     (0 upper arm, 1 forearm, 2 shoulder sphere), ``frame`` (N,) into ``joints`` (T, 3, 3)
-    [m]; ``radii`` (5,) [m] (:func:`shape_radii`); ``occluder`` (N,) the z [m] where the ray enters a
-    surface the arm's parameters do not move (the torso; inf: none) — nearer, it is seen
-    (shape −1)."""
+    [m]; ``radii`` (5,) [m] (:func:`shape_radii`); ``occluder`` (N,) the z [m] where the ray
+    enters a surface the arm's parameters do not move (the torso; inf: none) — nearer, it is
+    seen (shape −1)."""
     n = len(ray)
     z = np.empty(n)
     shape = np.empty(n, dtype=np.int64)
@@ -83,9 +83,9 @@ def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray
 def surface_gradient(ray, part, frame, joints, radii, occluder):
     """(ẑ, shape, ∂ẑ/∂θ) of :func:`surface_depth`: the derivative (N, 7) with respect to the
     seen shape's own parameters — a limb's two joints and radius r (its distal τ r moving
-    with it), or the sphere's centre
-    (columns 0–2) and radius (column 6; 3–5 are 0); 0 where the occluder is seen (its shape
-    reported as the sample's own ``part``, so its columns stay the arm's)."""
+    with it), or the sphere's centre (columns 0–2) and radius (column 6; 3–5 are 0); 0 where
+    the occluder is seen (its shape reported as the sample's own ``part``, so its columns
+    stay the arm's)."""
     n = len(ray)
     z = np.empty(n)
     shape = np.empty(n, dtype=np.int64)

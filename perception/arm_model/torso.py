@@ -131,8 +131,8 @@ def fit_torso(
 ) -> Torso:
     """The torso (module docstring) that best explains the samples (``ray``, ``frame``,
     ``depth``, ``sigma`` their σ_z) given the fitted arm ``joints`` (T, 3, 3) and ``radii``
-    (5,) (:func:`~perception.arm_model.surface.shape_radii`): a grid over the axis's horizontal offset and the radius, then
-    Nelder–Mead from the best of it."""
+    (5,) (:func:`~perception.arm_model.surface.shape_radii`): a grid over the axis's
+    horizontal offset and the radius, then Nelder–Mead from the best of it."""
     up = np.asarray(up, float) / np.linalg.norm(up)
     e1 = np.cross(up, [0.0, 0.0, 1.0])
     if np.linalg.norm(e1) < 1e-6:

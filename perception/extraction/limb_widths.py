@@ -113,9 +113,10 @@ MAX_RADIUS_SPREAD = 0.15
 
 def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str, float]:
     """Each limb's radius [m] from its silhouette in this frame (NaN where not measurable,
-    :func:`radii_across_segment`). The upper
-    arm's is the median of its sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable —
-    where it is seen against a background, not merged with the torso beside it."""
+    :func:`radii_across_segment`). The upper arm's is the median of its sites
+    (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable — where it is seen against a
+    background, not merged with the torso beside it; the forearm's at each of
+    :data:`FOREARM_TAPER_FRACTIONS` too (:func:`taper_site`, for :func:`forearm_taper`)."""
     out = {
         name: float(radii_across_segment(arm, depth, intr, i, j, (f,))[0])
         for name, (i, j, f) in _WIDTH_SITES.items()
