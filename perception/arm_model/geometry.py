@@ -20,10 +20,9 @@ def _sphere_z(rx, ry, rz, cx, cy, cz, radius, miss):
 
 
 @njit(cache=True, nogil=True)
-def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
-    """z where the ray (z = 1) enters the capsule a–b of ``radius``: the nearer of its side
-    within the segment and its end spheres; where it misses, ``miss`` (NaN: the z of the
-    ray's closest approach to the segment's line, continuous at the tangent)."""
+def _across_axis(rx, ry, rz, ax, ay, az, bx, by, bz):
+    """The ray's direction p and the point a's position q without their components along the
+    axis w = (b − a)/L: (p, q, w, L)."""
     dx, dy, dz = bx - ax, by - ay, bz - az
     length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
     wx, wy, wz = dx / length, dy / length, dz / length
@@ -31,6 +30,15 @@ def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
     aw = ax * wx + ay * wy + az * wz
     px, py, pz = rx - uw * wx, ry - uw * wy, rz - uw * wz
     qx, qy, qz = ax - aw * wx, ay - aw * wy, az - aw * wz
+    return px, py, pz, qx, qy, qz, wx, wy, wz, length
+
+
+@njit(cache=True, nogil=True)
+def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
+    """z where the ray (z = 1) enters the capsule a–b of ``radius``: the nearer of its side
+    within the segment and its end spheres; where it misses, ``miss`` (NaN: the z of the
+    ray's closest approach to the segment's line, continuous at the tangent)."""
+    px, py, pz, qx, qy, qz, wx, wy, wz, length = _across_axis(rx, ry, rz, ax, ay, az, bx, by, bz)
     uu = max(px * px + py * py + pz * pz, 1e-12)
     ua = px * qx + py * qy + pz * qz
     disc = ua * ua - uu * (qx * qx + qy * qy + qz * qz - radius * radius)
@@ -54,13 +62,7 @@ def _capsule_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius, miss=np.nan):
 def _axis_closest_z(rx, ry, rz, ax, ay, az, bx, by, bz):
     """z of the ray's closest approach to the line a–b (what :func:`_capsule_z` returns for
     a ray that misses)."""
-    dx, dy, dz = bx - ax, by - ay, bz - az
-    length = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
-    wx, wy, wz = dx / length, dy / length, dz / length
-    uw = rx * wx + ry * wy + rz * wz
-    aw = ax * wx + ay * wy + az * wz
-    px, py, pz = rx - uw * wx, ry - uw * wy, rz - uw * wz
-    qx, qy, qz = ax - aw * wx, ay - aw * wy, az - aw * wz
+    px, py, pz, qx, qy, qz, _, _, _, _ = _across_axis(rx, ry, rz, ax, ay, az, bx, by, bz)
     return (px * qx + py * qy + pz * qz) / max(px * px + py * py + pz * pz, 1e-12)
 
 
