@@ -170,6 +170,19 @@ def test_a_forearm_that_narrows_toward_the_wrist_is_measured_so(data):
     assert no_upper["upper_arm"] == pytest.approx(mid / FOREARM_TO_UPPER_ARM, rel=1e-12)
 
 
+def test_a_measured_taper_is_said_and_kept_with_the_body():
+    """The summary line says how much a limb narrows where its taper was measured, and the
+    tracks file's body (``S_body``) keeps it; without one, neither mentions it."""
+    from perception.extraction.report import SubjectQuality
+
+    radii = {"forearm": 0.041, "hand": 0.04, "upper_arm": 0.05}
+    tapered = SubjectQuality(frames=10, limb_radii=radii, limb_taper={"forearm": 0.642})
+    assert "forearm narrowing to 64 % at its distal joint" in tapered.line("A")
+    assert tapered.body_estimates()["limb_taper"] == {"forearm": 0.642}
+    round_ = SubjectQuality(frames=10, limb_radii=radii)
+    assert "narrowing" not in round_.line("A") and "limb_taper" not in round_.body_estimates()
+
+
 def test_identities_follow_continuity_not_detection_order(extracted):
     tracks, _, truth = extracted
     # the JSON lists the people in random order; a swap would put A's wrist 1 m away
