@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -93,3 +94,22 @@ def test_stability_command():
     out = stiffcast("stability", "configs/e2_constant_y.yaml", "--samples", "3")
     assert out.returncode == 0, out.stderr
     assert "Λ_yy" in out.stdout and out.stdout.count("yes") == 3
+
+
+def test_synth_demo_draws_bodies_that_taper_and_flat_forearms(tmp_path):
+    """``--drawn --tapered --flat``: a recording of drawn people (their bodies, stance and the
+    camera from the seed), their limbs narrowing and their forearms flat; it says so, and its
+    depth is not the round bodies' of the same draw."""
+    from perception.recording import RecordingFolder
+
+    depths = {}
+    for name, shape in (("round", []), ("shaped", ["--tapered", "--flat"])):
+        folder = tmp_path / name
+        args = ["--drawn", *shape, "--seed", "3", "--duration", "0.3", "-q", "-o", str(folder)]
+        out = stiffcast("synth-demo", *args)
+        assert out.returncode == 0, out.stderr
+        assert (folder / "ground_truth.npz").is_file()
+        depths[name] = next(iter(RecordingFolder(folder).frames(color=False))).depth
+    assert "drawn bodies, tapered, flat forearms" in out.stdout
+    changed = ~np.isclose(depths["round"], depths["shaped"], equal_nan=True)
+    assert 0 < changed.mean() < 0.2  # the limbs, not the scene

@@ -623,6 +623,12 @@ CASES = [
         ["--holes"],
     ),
     (
+        "synth-demo --tapered without --drawn",
+        lambda t, r: ["synth-demo", "--tapered", "-o", str(t / "out" / "rec")],
+        2,
+        ["--tapered", "--drawn"],
+    ),
+    (
         "synth-demo --noise-px nan",
         lambda t, r: ["synth-demo", "--noise-px", "nan", "-o", str(t / "out" / "rec")],
         2,

@@ -19,9 +19,25 @@ from framework.app.arguments import (
 def _cmd_synth_demo(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from perception.synthetic_recording import RenderSpec, write_synthetic_recording
+    from framework.core.errors import StiffcastError
+    from perception.synthetic_recording import (
+        RenderSpec,
+        draw_render_spec,
+        write_synthetic_recording,
+    )
 
-    base = RenderSpec()
+    shaped = [flag for flag, on in (("--tapered", args.tapered), ("--flat", args.flat)) if on]
+    if shaped and not args.drawn:
+        raise StiffcastError(f"synth-demo: {' and '.join(shaped)} shape drawn bodies: add --drawn")
+    if args.drawn:  # bodies, stance and camera drawn from the seed
+        base = draw_render_spec(args.seed, args.duration, args.holes, args.tapered, args.flat)
+        bodies = "drawn bodies" + "".join(
+            f", {what}"
+            for what, on in (("tapered", args.tapered), ("flat forearms", args.flat))
+            if on
+        )
+    else:
+        base, bodies = RenderSpec(), "the default bodies"
     spec = dataclasses.replace(
         base,
         seed=args.seed,
@@ -32,7 +48,7 @@ def _cmd_synth_demo(args: argparse.Namespace) -> int:
     tracks = write_synthetic_recording(args.output, spec, progress=not args.quiet)
     print(
         f"synthetic recording of subjects {', '.join(tracks.subjects)} "
-        f"({len(tracks.subjects['A'].t)} frames) written to {args.output}, "
+        f"({len(tracks.subjects['A'].t)} frames, {bodies}) written to {args.output}, "
         f"ground truth in {Path(args.output) / 'ground_truth.npz'}"
     )
     return 0
@@ -252,6 +268,17 @@ def _register_synth_demo(sub: argparse._SubParsersAction) -> None:
         type=non_negative_float,
         default=2.0,
         help="OpenPose keypoint noise [px] (≥ 0)",
+    )
+    p.add_argument(
+        "--drawn",
+        action="store_true",
+        help="draw the people's bodies and stance and the camera from --seed (not told to extract)",
+    )
+    p.add_argument(
+        "--tapered", action="store_true", help="with --drawn: limbs narrowing toward the wrist"
+    )
+    p.add_argument(
+        "--flat", action="store_true", help="with --drawn: forearms wider than they are thick"
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_synth_demo)
