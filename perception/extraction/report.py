@@ -119,7 +119,8 @@ class SubjectQuality:
         )
         for site in sorted(self.unmeasured_radii):
             stand_in = (
-                f"the forearm's / {FOREARM_TO_UPPER_ARM}"
+                f"the {'mid-' if 'forearm' in (self.limb_taper or {}) else ''}forearm's / "
+                f"{FOREARM_TO_UPPER_ARM}"
                 if site == "upper_arm"
                 else "the other site's"
             )

@@ -176,11 +176,17 @@ def test_a_measured_taper_is_said_and_kept_with_the_body():
     from perception.extraction.report import SubjectQuality
 
     radii = {"forearm": 0.041, "hand": 0.04, "upper_arm": 0.05}
-    tapered = SubjectQuality(frames=10, limb_radii=radii, limb_taper={"forearm": 0.642})
+    tapered = SubjectQuality(
+        frames=10, limb_radii=radii, limb_taper={"forearm": 0.642}, unmeasured_radii=["upper_arm"]
+    )
     assert "forearm narrowing to 64 % at its distal joint" in tapered.line("A")
+    # the upper arm's stand-in is the mid-forearm's radius over the girth ratio, not the
+    # forearm's at the elbow that the line reports
+    assert "upper_arm not measurable: the mid-forearm's / 0.8" in tapered.line("A")
     assert tapered.body_estimates()["limb_taper"] == {"forearm": 0.642}
-    round_ = SubjectQuality(frames=10, limb_radii=radii)
+    round_ = SubjectQuality(frames=10, limb_radii=radii, unmeasured_radii=["upper_arm"])
     assert "narrowing" not in round_.line("A") and "limb_taper" not in round_.body_estimates()
+    assert "upper_arm not measurable: the forearm's / 0.8" in round_.line("A")
 
 
 def test_identities_follow_continuity_not_detection_order(extracted):
