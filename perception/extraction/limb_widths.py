@@ -67,8 +67,9 @@ def limb_width_px(
     return sides[0] + sides[1]
 
 
-#: Where each limb's width is measured: (from keypoint, to keypoint, fraction along it).
-_WIDTH_SITES = {"forearm": (1, 2, 0.5), "hand": (1, 2, 1.0)}
+#: Where the forearm's and the hand's widths are measured: the fraction of the 2D segment
+#: elbow → wrist.
+_WIDTH_SITES = {"forearm": 0.5, "hand": 1.0}
 
 
 #: Fractions of the 2D segment shoulder → elbow where the upper arm's width is measured (past
@@ -117,16 +118,14 @@ def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str
     (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable — where it is seen against a
     background, not merged with the torso beside it; the forearm's at each of
     :data:`FOREARM_TAPER_FRACTIONS` too (:func:`taper_site`, for :func:`forearm_taper`)."""
-    out = {
-        name: float(radii_across_segment(arm, depth, intr, i, j, (f,))[0])
-        for name, (i, j, f) in _WIDTH_SITES.items()
-    }
+    fractions = tuple(sorted({*_WIDTH_SITES.values(), *FOREARM_TAPER_FRACTIONS}))
+    radii = radii_across_segment(arm, depth, intr, 1, 2, fractions)  # elbow → wrist, one pass
+    along = dict(zip(fractions, radii, strict=True))
+    out = {name: float(along[f]) for name, f in _WIDTH_SITES.items()}
     upper = radii_across_segment(arm, depth, intr, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
     upper = upper[np.isfinite(upper)]
     out["upper_arm"] = float(np.median(upper)) if len(upper) else np.nan
-    along = radii_across_segment(arm, depth, intr, 1, 2, FOREARM_TAPER_FRACTIONS)
-    for fraction, radius in zip(FOREARM_TAPER_FRACTIONS, along, strict=True):
-        out[taper_site(fraction)] = float(radius)
+    out.update({taper_site(f): float(along[f]) for f in FOREARM_TAPER_FRACTIONS})
     return out
 
 
