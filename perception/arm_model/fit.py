@@ -49,10 +49,10 @@ class ArmFit:
 
     @property
     def radii(self) -> np.ndarray:
-        """The fitted arm's shapes' constants (6,) (:func:`~perception.arm_model.surface.
-        shape_radii`: r_u, r_f, the shoulder depth ρ_s, τ_u r_u, τ_f r_f [m], κ_f), as
+        """The fitted arm's shapes' radii (5,) [m] (:func:`~perception.arm_model.surface.
+        shape_radii`: r_u, r_f, the shoulder depth ρ_s, τ_u r_u, τ_f r_f), as
         :func:`~perception.arm_model.torso.arm_depth` takes them."""
-        names = ("upper_arm_radius", "forearm_radius", "shoulder_depth", "forearm_depth_ratio")
+        names = ("upper_arm_radius", "forearm_radius", "shoulder_depth")
         return shape_radii([self.constants[n][0] for n in names], self.taper)
 
 
@@ -70,7 +70,7 @@ class ArmRecording:
     ):
         self.intr = intr
         self.settings = settings or ArmFitSettings()
-        prior = self.settings.priors()
+        prior = {**self.settings.length_prior, **self.settings.radius_prior}
         self._c0 = np.array([prior[n][0] for n in CONSTANTS])
         self.keypoints: list[np.ndarray] = []
         self.lifts: list[np.ndarray] = []
@@ -164,20 +164,19 @@ class ArmRecording:
         occluder in front of the arm's shapes wherever it is nearer; ``others``, with
         ``start``, the other subjects' fits of the same frames and their torsos: occluders too
         (one person in front of the other, :func:`occluder_depth`); ``held`` the constants held
-        at their prior instead of the settings' (e.g. the radii measured from the silhouettes;
-        the forearm's depth ratio is estimated only where its radius is held: it is its depth
-        over its silhouette's width, which the depth alone does not tell apart from it);
+        at their prior instead of the settings' (e.g. the radii measured from the silhouettes);
         ``taper`` the limbs' (τ_u, τ_f) instead of the settings' (e.g. measured likewise)."""
         keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
         settings = self.settings if held is None else replace(self.settings, held=held)
-        if "forearm_radius" not in settings.held:  # κ_f is the depth over a known width
-            settings = replace(settings, held=(*settings.held, "forearm_depth_ratio"))
         if taper is not None:
             settings = replace(settings, taper=tuple(float(t) for t in taper))
         if start is not None:
             sigma = motion_acceleration_sigma(start.joints, dt, settings)
             settings = replace(settings, acceleration_sigma=sigma)
-        prior = settings.priors(length_prior, radius_prior)
+        prior = {
+            **(length_prior or settings.length_prior),
+            **(radius_prior or settings.radius_prior),
+        }
         c0 = np.array([prior[n][0] for n in CONSTANTS])
         J0 = np.array(self.lifts).reshape(-1, 3, 3)
         T = len(J0)
@@ -262,9 +261,9 @@ def _bounds(T: int, c0: np.ndarray, held: tuple[str, ...]) -> tuple[np.ndarray, 
     ones fixed at their value in ``c0``."""
     lower = np.full(9 * T + len(CONSTANTS), -np.inf)
     lower[2 : 9 * T : 3] = 0.1
-    lower[9 * T :] = [0.1, 0.1, 0.01, 0.01, c0[CONSTANTS.index("upper_arm_radius")], 0.5]
+    lower[9 * T :] = [0.1, 0.1, 0.01, 0.01, c0[CONSTANTS.index("upper_arm_radius")]]
     upper = np.full(len(lower), np.inf)
-    upper[9 * T :] = [0.6, 0.5, 0.12, 0.1, 0.2, 1.5]
+    upper[9 * T :] = [0.6, 0.5, 0.12, 0.1, 0.2]
     for i, name in enumerate(CONSTANTS):
         if name in held:
             lower[9 * T + i] = upper[9 * T + i] = c0[i]

@@ -108,21 +108,6 @@ def _cone_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius_a, radius_b, miss=np.nan)
 
 
 @njit(cache=True, nogil=True)
-def _squashed_cone_z(rx, ry, rz, ax, ay, az, bx, by, bz, radius_a, radius_b, depth_ratio, miss):
-    """z where the ray (z = 1) enters the round cone of :func:`_cone_z` squashed along the
-    optical axis by ``depth_ratio`` κ — a limb whose extent along the view is κ times its
-    extent across it (κ < 1: a forearm seen from the side, wider than thick). The limb is the
-    set of p whose image under M = diag(1, 1, 1/κ) lies in the round cone of M a, M b; the
-    ray z u maps to z M u, (κ rx, κ ry, 1) times z/κ, so z = κ z'' of that cone and ray
-    (``miss`` likewise: NaN, the closest approach there, inf). κ = 1: :func:`_cone_z`,
-    bit for bit."""
-    k = depth_ratio
-    return k * _cone_z(
-        k * rx, k * ry, rz, ax, ay, az / k, bx, by, bz / k, radius_a, radius_b, miss / k
-    )
-
-
-@njit(cache=True, nogil=True)
 def _segment_distance(px, py, pz, qx, qy, qz):
     """Distance [m] from the origin to the segment p–q."""
     dx, dy, dz = qx - px, qy - py, qz - pz
@@ -306,35 +291,6 @@ def _cone_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, taper, g, p):
     g[3], g[4], g[5] = ex * lam * inv, ey * lam * inv, ez * lam * inv
     g[6] = ((1 - lam) + lam * taper) * radius * inv
     return zi
-
-
-@njit(cache=True, nogil=True)
-def _squashed_cone_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, taper, depth_ratio, g, p):
-    r"""z of :func:`_squashed_cone_z` with radii (r, ``taper`` r) and depth ratio κ, and
-    ∂z/∂(a, b, r, κ) into ``g`` (8,) (``p`` (7,) scratch); at κ = 1 :func:`_cone_gradient`'s
-    z and ∂z/∂(a, b, r), bit for bit.
-
-    With z = κ z''(ρ, a'', b'', r) — ρ = (κ r_x, κ r_y, 1), a'' = (a_x, a_y, a_z/κ) —
-    ∂z/∂a_{x,y} = κ ∂z''/∂a''_{x,y}, ∂z/∂a_z = ∂z''/∂a''_z (b likewise), ∂z/∂r = κ ∂z''/∂r,
-    and, G = ∂z''/∂a'' + ∂z''/∂b'' the derivative of moving the whole limb (the entry
-    point z''ρ on F = 0: tilting the ray by ε moves it as the limb moved by −z''ε,
-    ∂z''/∂ρ = −z'' G), :math:`∂z/∂κ = z'' + κ(-z''(G_x r_x + G_y r_y)) - (g_{a_z} a_z +
-    g_{b_z} b_z)/κ`. Central differences in κ where the ray misses the limb."""
-    k = depth_ratio
-    zs = _cone_gradient(k * rx, k * ry, rz, ax, ay, az / k, bx, by, bz / k, r, taper, g, p)
-    if np.isfinite(
-        _cone_z(k * rx, k * ry, rz, ax, ay, az / k, bx, by, bz / k, r, taper * r, np.inf)
-    ):
-        gx, gy = g[0] + g[3], g[1] + g[4]
-        g[7] = zs - k * zs * (gx * rx + gy * ry) - (g[2] * az + g[5] * bz) / k
-    else:
-        h = 1e-6
-        up = _squashed_cone_z(rx, ry, rz, ax, ay, az, bx, by, bz, r, taper * r, k + h, np.nan)
-        down = _squashed_cone_z(rx, ry, rz, ax, ay, az, bx, by, bz, r, taper * r, k - h, np.nan)
-        g[7] = (up - down) / (2 * h)
-    for c in (0, 1, 3, 4, 6):
-        g[c] *= k
-    return k * zs
 
 
 @njit(cache=True, nogil=True)

@@ -22,22 +22,19 @@ _SHAPE_FIRST, _SHAPE_SECOND, _SHAPE_CONSTANT = (
     np.array(column)
     for column in zip(*((a, a if b < 0 else b, k) for a, b, k in SHAPES), strict=True)
 )
-_DEPTH_RATIO_CONSTANT = CONSTANTS.index("forearm_depth_ratio")
 
 
 @njit(cache=True, nogil=True)
 def _shape_columns(frame: np.ndarray, shape: np.ndarray, T: int) -> np.ndarray:
-    """The parameter columns (N, 8) of each sample's seen ``shape`` in its ``frame``: its
-    first joint's x, y, z, its second's, its constant (:data:`_SHAPE_FIRST` …), the
-    forearm's depth ratio (the surface's derivative by it is 0 but on the forearm)."""
-    out = np.empty((len(frame), 8), dtype=np.int64)
+    """The parameter columns (N, 7) of each sample's seen ``shape`` in its ``frame``: its
+    first joint's x, y, z, its second's, its constant (:data:`_SHAPE_FIRST` …)."""
+    out = np.empty((len(frame), 7), dtype=np.int64)
     for i in range(len(frame)):
         k = shape[i]
         a, b = 9 * frame[i] + 3 * _SHAPE_FIRST[k], 9 * frame[i] + 3 * _SHAPE_SECOND[k]
         for d in range(3):
             out[i, d], out[i, 3 + d] = a + d, b + d
         out[i, 6] = 9 * T + _SHAPE_CONSTANT[k]
-        out[i, 7] = 9 * T + _DEPTH_RATIO_CONSTANT
     return out
 
 
@@ -91,7 +88,7 @@ class ArmProblem:
         self.weight = np.sqrt(np.where(seen, np.clip(np.nan_to_num(keypoints[:, :, 2]), 0, 1), 0))
         self.dt = dt
         self.acc = settings.acceleration_sigma * dt**2
-        self.prior = np.array([priors[n] for n in CONSTANTS])  # (len(CONSTANTS), 2)
+        self.prior = np.array([priors[n] for n in CONSTANTS])  # (5, 2)
         self.plane = plane
         self.occluder = np.full(len(samples.depth), np.inf) if occluder is None else occluder
         # each keypoint's ray (x/z, y/z, 1) (T, 3, 3), NaN where it was not detected
@@ -154,7 +151,7 @@ class ArmProblem:
     def radii(self, c: np.ndarray) -> np.ndarray:
         """The shapes' radii (:func:`~perception.arm_model.surface.shape_radii`) of the
         constants ``c``, the limbs tapered by ``settings.taper``."""
-        return shape_radii(c[2:6], self.settings.taper)
+        return shape_radii(c[2:5], self.settings.taper)
 
     @property
     def radius_ratio_prior(self) -> tuple[float, float]:
@@ -187,9 +184,8 @@ class ArmProblem:
         if T > 2:
             blocks.append(self._smoothness_jacobian(r0))
             r0 += 9 * (T - 2)
-        n = len(CONSTANTS)
-        blocks.append((r0 + np.arange(n), 9 * T + np.arange(n)[:, None], 1.0 / self.prior[:, 1:]))
-        r0 += n
+        blocks.append((r0 + np.arange(5), 9 * T + np.arange(5)[:, None], 1.0 / self.prior[:, 1:]))
+        r0 += 5
         for (q, spread), (a, b) in (
             (self.settings.length_ratio_prior, (0, 1)),  # ∂/∂(L_u, L_f)
             (self.radius_ratio_prior, (2, 3)),  # ∂/∂(r_u, r_f)
@@ -217,8 +213,7 @@ class ArmProblem:
 
     def _depth_jacobian(self, J: np.ndarray, c: np.ndarray) -> RowBlock:
         """d(depth residual)/d(joints, constant) of the shape each sample's ray sees
-        (:func:`surface_gradient`): a limb's two joints, radius and the forearm's depth ratio
-        (8 columns; the ratio's 0 but on the forearm), or the
+        (:func:`surface_gradient`): a capsule's two joints and radius (7 columns), or the
         shoulder's sphere: the shoulder and its depth behind the surface (4, padded with 0)."""
         s, T, f = self.s, self.T, self.s.frame
         _, shape, g = surface_gradient(s.ray, s.part, f, J, self.radii(c), self.occluder)

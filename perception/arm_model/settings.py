@@ -6,17 +6,8 @@ from dataclasses import dataclass, field
 
 from perception.anthropometry import FOREARM_TO_UPPER_ARM, RATIO_SPREAD, SEGMENT_FRACTION
 
-#: Constants of the person, in the order of the parameter vector's tail: lengths, radii and
-#: the shoulder's depth [m], the forearm's depth ratio κ_f (its extent along the view over
-#: its extent across it: 1 round, < 1 wider than thick; dimensionless).
-CONSTANTS = (
-    "upper_arm",
-    "forearm",
-    "upper_arm_radius",
-    "forearm_radius",
-    "shoulder_depth",
-    "forearm_depth_ratio",
-)
+#: Constants of the person, in the order of the parameter vector's tail.
+CONSTANTS = ("upper_arm", "forearm", "upper_arm_radius", "forearm_radius", "shoulder_depth")
 
 
 @dataclass(frozen=True)
@@ -119,13 +110,6 @@ class ArmFitSettings:
             "shoulder_depth": (0.06, 0.015),
         }
     )
-    # (κ̄, σ_κ): the forearm's extent along the view over its extent across it (the
-    # silhouette's radius). Round (1) unless the depth says otherwise: an adult's forearm is
-    # ≈ 1.3 times as wide as it is thick, so seen from the side, the hand on a handle thumb
-    # up, κ ≈ 0.77; seen from above or end-on, ≈ 1. Bounded to 0.5–1.5; estimated only
-    # where the forearm's radius is held (measured from its silhouette: the ratio is of the
-    # depth to that width, and the readings alone hardly tell the two apart)
-    depth_ratio_prior: tuple[float, float] = (1.0, 0.2)
     # (τ_u, τ_f): each limb's radius at its distal joint over its radius at the proximal one
     # (the radii above): a person's forearm narrows to ≈ 0.6 at the wrist. Not estimated: the
     # extraction measures the forearm's from its widths along it where it can
@@ -142,22 +126,6 @@ class ArmFitSettings:
                 f"ArmFitSettings.pixel_sigma must be None (measured) or a positive number of "
                 f"pixels, got {self.pixel_sigma!r}"
             )
-
-    def priors(
-        self,
-        length_prior: dict[str, tuple[float, float]] | None = None,
-        radius_prior: dict[str, tuple[float, float]] | None = None,
-    ) -> dict[str, tuple[float, float]]:
-        """(value, std) of every constant of :data:`CONSTANTS`: the settings', the lengths and
-        the radii (and shoulder depth) replaced by ``length_prior`` / ``radius_prior``
-        where given."""
-        return {
-            **self.length_prior,
-            **self.radius_prior,
-            "forearm_depth_ratio": self.depth_ratio_prior,
-            **(length_prior or {}),
-            **(radius_prior or {}),
-        }
 
     def depth_sigma(self, depth):
         """σ_z = near + per_m2 · z² [m] of readings at ``depth`` [m] (structured-light and stereo

@@ -1,7 +1,6 @@
 r"""The arm's visible surface: the union of its three shapes — the shoulder's sphere (radius
 ρ_s about S), the upper arm's round cone (r_u at S, τ_u r_u at E) and the forearm's (r_f at
-E, τ_f r_f at W, its extent along the view κ_f times its extent across: a forearm wider
-than it is thick): limbs that narrow toward the wrist (τ = 1: capsules). A
+E, τ_f r_f at W): limbs that narrow toward the wrist (τ = 1: capsules). A
 pixel's ray sees the nearest of them, so a reading sampled on one segment's 2D line can be of
 another: the deltoid bulging over the upper arm's first centimetres, an upper arm in front of
 the forearm folded behind it, a forearm across the shoulder.
@@ -17,10 +16,9 @@ from numba import njit, prange
 
 from perception.arm_model.geometry import (
     _cone_gradient,
+    _cone_z,
     _sphere_gradient,
     _sphere_z,
-    _squashed_cone_gradient,
-    _squashed_cone_z,
     may_enter_swept,
 )
 
@@ -29,23 +27,11 @@ SHAPES = ((0, 1, 2), (1, 2, 3), (0, -1, 4))
 
 
 def shape_radii(radii, taper) -> np.ndarray:
-    """The shapes' constants as this module's functions take them (6,): r_u, r_f, ρ_s [m]
-    (the constants ``radii``), the limbs' radii at their distal joints, τ_u r_u and τ_f r_f
-    [m] (``taper`` (τ_u, τ_f)), and the forearm's depth ratio κ_f (the fourth of ``radii``;
-    1, round, where it has three)."""
-    r_u, r_f, rho, *rest = (float(v) for v in radii)
-    depth_ratio = rest[0] if rest else 1.0
-    return np.array([r_u, r_f, rho, taper[0] * r_u, taper[1] * r_f, depth_ratio])
-
-
-#: Index of the forearm's depth ratio κ_f in :func:`shape_radii`'s array.
-DEPTH_RATIO = 5
-
-
-@njit(cache=True, nogil=True)
-def _depth_ratio(k, radii) -> float:
-    """κ of limb ``k`` (0 upper arm: round; 1 forearm: κ_f)."""
-    return radii[DEPTH_RATIO] if k == 1 else 1.0
+    """The shapes' radii as this module's functions take them (5,) [m]: r_u, r_f, ρ_s (the
+    constants ``radii``), then the limbs' at their distal joints, τ_u r_u and τ_f r_f
+    (``taper`` (τ_u, τ_f))."""
+    r_u, r_f, rho = (float(v) for v in radii)
+    return np.array([r_u, r_f, rho, taper[0] * r_u, taper[1] * r_f])
 
 
 @njit(cache=True, nogil=True)
@@ -56,10 +42,7 @@ def _shape_z(k, rx, ry, rz, joints, radii, miss):
         c = joints[0]
         return _sphere_z(rx, ry, rz, c[0], c[1], c[2], radii[2], miss)
     a, b = joints[k], joints[k + 1]
-    ratio = _depth_ratio(k, radii)
-    return _squashed_cone_z(
-        rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], radii[3 + k], ratio, miss
-    )
+    return _cone_z(rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], radii[3 + k], miss)
 
 
 @njit(cache=True, nogil=True)
@@ -83,7 +66,7 @@ def _nearest_shape(part, rx, ry, rz, joints, radii, occluder):
 def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray, np.ndarray]:
     """(ẑ, shape) (N,) of every sample: ``ray`` (N, 3) (z = 1), ``part`` (N,) its own shape
     (0 upper arm, 1 forearm, 2 shoulder sphere), ``frame`` (N,) into ``joints`` (T, 3, 3)
-    [m]; ``radii`` (6,) (:func:`shape_radii`); ``occluder`` (N,) the z [m] where the ray
+    [m]; ``radii`` (5,) [m] (:func:`shape_radii`); ``occluder`` (N,) the z [m] where the ray
     enters a surface the arm's parameters do not move (the torso; inf: none) — nearer, it is
     seen (shape −1)."""
     n = len(ray)
@@ -98,15 +81,15 @@ def surface_depth(ray, part, frame, joints, radii, occluder) -> tuple[np.ndarray
 
 @njit(cache=True, nogil=True)
 def surface_gradient(ray, part, frame, joints, radii, occluder):
-    """(ẑ, shape, ∂ẑ/∂θ) of :func:`surface_depth`: the derivative (N, 8) with respect to the
+    """(ẑ, shape, ∂ẑ/∂θ) of :func:`surface_depth`: the derivative (N, 7) with respect to the
     seen shape's own parameters — a limb's two joints and radius r (its distal τ r moving
-    with it), or the sphere's centre (columns 0–2) and radius (column 6; 3–5 are 0) — and
-    the forearm's depth ratio κ_f (column 7; 0 but on the forearm); 0 where the occluder is
-    seen (its shape reported as the sample's own ``part``, so its columns stay the arm's)."""
+    with it), or the sphere's centre (columns 0–2) and radius (column 6; 3–5 are 0); 0 where
+    the occluder is seen (its shape reported as the sample's own ``part``, so its columns
+    stay the arm's)."""
     n = len(ray)
     z = np.empty(n)
     shape = np.empty(n, dtype=np.int64)
-    g = np.zeros((n, 8))
+    g = np.zeros((n, 7))
     p = np.empty(7)
     for i in range(n):
         rx, ry, rz = ray[i, 0], ray[i, 1], ray[i, 2]
@@ -121,27 +104,9 @@ def surface_gradient(ray, part, frame, joints, radii, occluder):
         else:
             a, b = J[k], J[k + 1]
             taper = radii[3 + k] / radii[k]
-            if k == 1:
-                z[i] = _squashed_cone_gradient(
-                    rx,
-                    ry,
-                    rz,
-                    a[0],
-                    a[1],
-                    a[2],
-                    b[0],
-                    b[1],
-                    b[2],
-                    radii[1],
-                    taper,
-                    radii[DEPTH_RATIO],
-                    g[i],
-                    p,
-                )
-            else:  # the upper arm: round, no depth ratio
-                z[i] = _cone_gradient(
-                    rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[0], taper, g[i], p
-                )
+            z[i] = _cone_gradient(
+                rx, ry, rz, a[0], a[1], a[2], b[0], b[1], b[2], radii[k], taper, g[i], p
+            )
     return z, shape, g
 
 
@@ -156,7 +121,7 @@ def _sweep_reaches(rx, ry, rz, J, joint, d, near, far, radii) -> bool:
     for k in range(2):  # the capsules k–(k+1) with the joint at one end
         if joint == k or joint == k + 1:
             f = J[k + 1] if joint == k else J[k]
-            reach = max(radii[k], radii[3 + k]) * max(1.0, _depth_ratio(k, radii))
+            reach = max(radii[k], radii[3 + k])
             if may_enter_swept(rx, ry, rz, f[0], f[1], f[2], d[0], d[1], d[2], near, far, reach):
                 return True
     if joint == 0:  # the shoulder's sphere: its centre sweeps the segment

@@ -99,7 +99,7 @@ def _arm_z(ray, frame, joints, radii) -> np.ndarray:
 
 def arm_depth(joints: np.ndarray, radii, ray: np.ndarray, frame: np.ndarray) -> np.ndarray:
     """z [m] where each ray (N, 3) (z = 1) enters its frame's (N,) arm — the union of the
-    shapes of ``joints`` (T, 3, 3) (NaN: no arm in that frame) with ``radii`` (6,)
+    shapes of ``joints`` (T, 3, 3) (NaN: no arm in that frame) with ``radii`` (5,) [m]
     (:func:`~perception.arm_model.surface.shape_radii`); inf where it enters none."""
     return _arm_z(ray, frame, np.nan_to_num(joints, nan=-1e3), np.asarray(radii, float))
 
@@ -131,7 +131,7 @@ def fit_torso(
 ) -> Torso:
     """The torso (module docstring) that best explains the samples (``ray``, ``frame``,
     ``depth``, ``sigma`` their σ_z) given the fitted arm ``joints`` (T, 3, 3) and ``radii``
-    (6,) (:func:`~perception.arm_model.surface.shape_radii`): a grid over the axis's
+    (5,) (:func:`~perception.arm_model.surface.shape_radii`): a grid over the axis's
     horizontal offset and the radius, then Nelder–Mead from the best of it."""
     up = np.asarray(up, float) / np.linalg.norm(up)
     e1 = np.cross(up, [0.0, 0.0, 1.0])

@@ -509,8 +509,7 @@ def test_a_hidden_wrist_stays_on_its_saws_plane(seed):
 def drawn_problem(seed: int, T: int = 6) -> tuple[ArmProblem, np.ndarray]:
     """An arm problem of ``T`` frames of a drawn arm seen by the sensor, its wrist near a
     drawn plane, and parameters near the drawn arm; in half the problems the model's limbs
-    taper (to 55–100 % at their distal joints), in about half its forearm is not round
-    (depth ratio 0.84–1.16)."""
+    taper (to 55–100 % at their distal joints)."""
     rng = np.random.default_rng(seed)
     joints, (L_u, L_f, r_u, r_f) = drawn_arm(rng, T, 1 / 30)
     keypoints = project(joints, 1.0, rng)
@@ -522,10 +521,13 @@ def drawn_problem(seed: int, T: int = 6) -> tuple[ArmProblem, np.ndarray]:
     normal = rng.normal(size=3)
     normal /= np.linalg.norm(normal)
     plane = (normal, float(np.mean(joints[:, 2] @ normal)))  # the wrist near a drawn plane
-    problem = ArmProblem(keypoints, samples, INTR, 1 / 30, s, s.priors(), plane)
-    ratio = tapers[2] / 0.775 if 0.65 < tapers[2] < 0.9 else 1.0  # forearms 0.84–1.16 deep
-    x = np.concatenate([joints.ravel(), [L_u, L_f, r_u, r_f, 0.05, ratio]])
-    return problem, x + rng.normal(0, 0.003, len(x))
+    problem = ArmProblem(
+        keypoints, samples, INTR, 1 / 30, s, {**s.length_prior, **s.radius_prior}, plane
+    )
+    x = np.concatenate([joints.ravel(), [L_u, L_f, r_u, r_f, 0.05]]) + rng.normal(
+        0, 0.003, 9 * T + 5
+    )
+    return problem, x
 
 
 @settings(max_examples=10, deadline=None)
@@ -545,7 +547,7 @@ def test_the_jacobian_is_the_residuals_derivative(seed):
 
 
 @settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), held=st.sets(st.integers(0, 5), max_size=3))
+@given(seed=st.integers(0, 2**31 - 1), held=st.sets(st.integers(0, 4), max_size=3))
 def test_the_normal_equations_are_the_jacobians(seed, held):
     """The normal equations accumulated row by row into the band (chained to ρ_s, the held
     constants left out) against JᵀWJ and JᵀWr of the sparse Jacobian with the held columns
@@ -673,7 +675,7 @@ def test_a_frame_without_its_keypoint_moves_with_its_neighbours():
     depths = [sensor_depth(joints[k], (r_u, r_f), rng, False) for k in range(T)]
     s = ArmFitSettings()
     samples = sample_depths(keypoints, depths, *INTR, s, np.full((T, 2), 4.0))
-    priors = s.priors()
+    priors = {**s.length_prior, **s.radius_prior}
     problem = ArmProblem(keypoints, samples, INTR, 1 / 30, s, priors)
     start = joints.copy()
     start[10:21, 2] += (0.0, 0.0, -0.25)
@@ -704,7 +706,6 @@ def test_the_other_person_in_front_is_an_occluder():
         "upper_arm_radius": (0.05, 0.0),
         "forearm_radius": (0.04, 0.0),
         "shoulder_depth": (0.05, 0.0),
-        "forearm_depth_ratio": (1.0, 0.0),
     }
     fit = ArmFit(other, constants, np.ones(T), np.ones(T), 0.0, 0, 2.0)
     far_torso = Torso(np.array([50.0, 0.0, 0.0]), 0.15, 0.5, np.array([0.0, -1.0, 0.0]), 0.0)

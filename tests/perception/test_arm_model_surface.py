@@ -27,15 +27,13 @@ def none(ray: np.ndarray) -> np.ndarray:
 def drawn_arm(rng: np.random.Generator):
     """An arm 1.5–3.5 m away in any pose (the forearm folded in front of or behind the upper
     arm at times), limb radii 3–6 cm, the deltoid 0–9 cm; in half the arms the limbs taper
-    (to 50–110 % of their radius at the distal joint), in the others capsules; in half the
-    forearm's depth along the view is 0.6–1.4 times its radius across (else round)."""
+    (to 50–110 % of their radius at the distal joint), in the others capsules."""
     S = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(1.5, 3.5)])
     E = S + rng.normal(size=3) / np.sqrt(3) * rng.uniform(0.25, 0.35)
     W = E + rng.normal(size=3) / np.sqrt(3) * rng.uniform(0.2, 0.3)
     r_u = rng.uniform(0.03, 0.06)
     taper = rng.uniform(0.5, 1.1, 2) if rng.uniform() < 0.5 else (1.0, 1.0)
-    ratio = rng.uniform(0.6, 1.4) if rng.uniform() < 0.5 else 1.0
-    radii = shape_radii([r_u, r_u * rng.uniform(0.7, 0.95), rng.uniform(0.0, 0.09), ratio], taper)
+    radii = shape_radii([r_u, r_u * rng.uniform(0.7, 0.95), rng.uniform(0.0, 0.09)], taper)
     return np.stack([S, E, W]), radii
 
 
@@ -46,75 +44,22 @@ def rays_at(joints, radii, rng, n: int):
     s = rng.uniform(0, 1, (n, 1))
     a = joints[np.minimum(part, 1)]
     b = np.where(part[:, None] == 2, joints[0], joints[np.minimum(part, 1) + 1])
-    points = a + s * (b - a) + rng.normal(scale=1.2 * radii[:5].max(), size=(n, 3))
+    points = a + s * (b - a) + rng.normal(scale=1.2 * radii.max(), size=(n, 3))
     return points / points[:, 2:3], part
 
 
 def zbuffer(ray, joints, radii) -> np.ndarray:
-    """The renderer's depth (N, 3) of each of the three shapes along each ray (inf: missed);
-    the forearm, of depth ratio κ, as the renderer's round one seen through the map
-    diag(1, 1, 1/κ) (its definition; :func:`test_a_squashed_limb_is_what_its_map_says`)."""
+    """The renderer's depth (N, 3) of each of the three shapes along each ray (inf: missed)."""
     S, E, W = joints
     z = [
-        squashed_depth(ray, a, b, r, k) if np.min(r) > 0 else np.full(len(ray), np.nan)
-        for a, b, r, k in (
-            (S, E, tuple(radii[[0, 3]]), 1.0),
-            (E, W, tuple(radii[[1, 4]]), radii[5]),
-            (S, S, radii[2], 1.0),
+        _capsule_depth(ray[:, None], a, b, r)[:, 0] if np.min(r) > 0 else np.full(len(ray), np.nan)
+        for a, b, r in (
+            (S, E, tuple(radii[[0, 3]])),
+            (E, W, tuple(radii[[1, 4]])),
+            (S, S, radii[2]),
         )
     ]
     return np.where(np.isnan(np.stack(z, 1)), np.inf, np.stack(z, 1))
-
-
-def squashed_depth(ray, a, b, r, ratio: float) -> np.ndarray:
-    """The renderer's depth (N,) of the round cone a–b of radii ``r`` squashed along the
-    optical axis by ``ratio`` κ: κ times its depth in the space z'' = z/κ, where the ray is
-    (κ x, κ y, 1)."""
-    squash = np.array([1.0, 1.0, 1.0 / ratio])
-    rays = np.asarray(ray) * np.array([ratio, ratio, 1.0])
-    return ratio * _capsule_depth(rays[:, None], a * squash, b * squash, r)[:, 0]
-
-
-@settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1))
-def test_a_squashed_limb_is_what_its_map_says(seed):
-    """A limb of depth ratio κ, marched along each ray (1 mm steps, then 10 µm): the first
-    point p whose image diag(1, 1, 1/κ) p is within the round cone's radius of its axis (the
-    cone as the union of the spheres between its end spheres) is where the renderer says the
-    ray enters it; seen from the side (the axis across the view) it reaches κ r in front of
-    its axis and r to either side of it."""
-    rng = np.random.default_rng(seed)
-    a = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2), rng.uniform(1.5, 3.0)])
-    b = a + rng.normal(size=3) / np.sqrt(3) * 0.25
-    r_a = rng.uniform(0.03, 0.05)
-    r_b, ratio = r_a * rng.uniform(0.5, 1.0), rng.uniform(0.6, 1.4)
-    ray = (a + b) / 2 + rng.normal(scale=r_a, size=(30, 3))
-    ray /= ray[:, 2:3]
-    got = squashed_depth(ray, a, b, (r_a, r_b), ratio)
-    squash = np.array([1.0, 1.0, 1.0 / ratio])
-    lam = np.linspace(0.0, 1.0, 201)
-    centres = (a + lam[:, None] * (b - a)) * squash
-    radius = r_a + lam * (r_b - r_a)
-
-    def first_inside(u, z):
-        p = (z[:, None] * u) * squash
-        inside = (np.linalg.norm(p[:, None] - centres[None], axis=-1) <= radius).any(1)
-        return z[np.argmax(inside)] if inside.any() else np.nan
-
-    for u, expected in zip(ray, got, strict=True):
-        coarse = first_inside(u, np.arange(a[2] - 0.5, a[2] + 0.5, 1e-3))
-        if np.isnan(coarse):
-            assert np.isnan(expected)
-            continue
-        fine = first_inside(u, np.arange(coarse - 1e-3, coarse + 1e-5, 1e-5))
-        assert abs(fine - expected) < 1e-4  # the steps, the grid of spheres along a grazing ray
-    side = np.array([0.0, 0.0, 2.0]), np.array([0.3, 0.0, 2.0])
-    front = squashed_depth(np.array([[0.075, 0.0, 1.0]]), *side, 0.04, ratio)[0]
-    np.testing.assert_allclose(front, 2.0 - ratio * 0.04, rtol=1e-9)
-    top = squashed_depth(
-        np.array([[0.075, 0.0399 / 2.0, 1.0], [0.075, 0.0401 / 2.0, 1.0]]), *side, 0.04, ratio
-    )
-    assert np.isfinite(top[0]) and np.isnan(top[1])
 
 
 @settings(max_examples=40, deadline=None)
@@ -169,7 +114,7 @@ def test_a_forearm_folded_behind_the_upper_arm_is_hidden_by_it():
 @given(seed=st.integers(0, 2**31 - 1))
 def test_the_surfaces_derivative_is_its_depths(seed):
     """∂ẑ/∂θ of the seen shape (its joints and radius, a tapered limb's distal radius moving in
-    proportion; the forearm's depth ratio) against central differences of
+    proportion) against central differences of
     :func:`surface_depth`, where a step of the difference does not change which shape is
     seen: equal to 1e-4 relative (the differences' own error near a grazing ray, where the
     derivative is unbounded) on 99 % of the rays."""
@@ -191,16 +136,15 @@ def test_the_surfaces_derivative_is_its_depths(seed):
         else:
             slots = [(("j", k, c), c) for c in range(3)]
             slots += [(("j", k + 1, c), 3 + c) for c in range(3)] + [(("r", k), 6)]
-            slots += [(("r", 5), 7)] if k == 1 else []
-        numeric, same = np.zeros(8), True
+        numeric, same = np.zeros(7), True
         for what, slot in slots:
             values = []
             for sign in (1, -1):
                 J, R = joints.copy(), radii.copy()
                 if what[0] == "j":
                     J[what[1], what[2]] += sign * h
-                elif what[1] in (2, 5):  # the sphere's radius, the forearm's depth ratio
-                    R[what[1]] += sign * h
+                elif what[1] == 2:
+                    R[2] += sign * h
                 else:  # the limb's radius r: its distal τ r moves with it
                     R[what[1]] += sign * h
                     R[3 + what[1]] += sign * h * radii[3 + what[1]] / radii[what[1]]
