@@ -36,6 +36,7 @@ class ArmFit:
         pixel_sigma: σ_px [px] the keypoints were weighed with (:attr:`ArmProblem.pixel_sigma`).
         taper: (τ_u, τ_f) the limbs' radii at their distal joints over the fitted ones
             (``ArmFitSettings.taper``).
+        occluded: whether the subject's torso was an occluder in the fit (``torso``).
     """
 
     joints: np.ndarray
@@ -46,6 +47,7 @@ class ArmFit:
     iterations: int
     pixel_sigma: float
     taper: tuple[float, float] = (1.0, 1.0)
+    occluded: bool = False
 
     @property
     def radii(self) -> np.ndarray:
@@ -207,14 +209,21 @@ class ArmRecording:
             int(result.nfev),
             problem.pixel_sigma,
             settings.taper,
+            torso is not None,
         )
 
 
 def _best_solution(problem: ArmProblem, J0: np.ndarray, c0: np.ndarray, start: ArmFit | None):
     """:func:`solve_irls` from the start found along the rays (:func:`search_along_rays`)
     from the first lifts ``J0`` and the priors ``c0``; with ``start``, from its joints (the
-    wrist searched again) and twice — its constants, and the length priors again with its
-    shoulder depth —, the solution of lower cost."""
+    wrist searched again) and from its constants; from a start fitted without the torso also
+    from the length priors again with its shoulder depth (a forearm hidden behind the torso
+    may have been shortened, pulled onto it), the solution of lower cost. (From a start
+    fitted with the torso — the plane's refit — the priors' start won by more than 0.1 % of
+    the cost in 1 of the 90 subjects of drawn seeds 1–45; left out, no joint's median moved
+    by more than 0.05 cm there, nor at the printed digit on the covering views, the drawn
+    Kinect v1 and the real Kinect recordings, and the fits of a 60 s recording took ≈ 10 %
+    less time.)"""
     settings = problem.settings
     if start is None:
         starts = [(search_along_rays(problem, J0, c0), c0)]
@@ -224,7 +233,7 @@ def _best_solution(problem: ArmProblem, J0: np.ndarray, c0: np.ndarray, start: A
         lengths_again = np.where([n == "shoulder_depth" for n in CONSTANTS], fitted, c0)
         starts = [
             (search_along_rays(problem, start.joints, c, 1, (2,), follow=True), c)
-            for c in (fitted, lengths_again)
+            for c in ((fitted,) if start.occluded else (fitted, lengths_again))
         ]
     lower, upper = _bounds(problem.T, c0, settings.held)
     tolerance = settings.joint_step_tolerance
