@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -164,10 +166,17 @@ def radii_across_segment(
     return out
 
 
+#: Every site whose width :func:`limb_radii` measures.
+_ALL_SITES = ("upper_arm", *_WIDTH_SITES, *(taper_site(f) for f in FOREARM_TAPER_FRACTIONS))
+
+
 def plausible_site_radii(widths: list[dict[str, float]], name: str) -> np.ndarray:
     """One site's per-frame radii [m] that can be a limb's (finite, within
     :data:`PLAUSIBLE_RADIUS`: wider is a silhouette merged with what is behind, narrower one cut
-    by an occluder)."""
+    by an occluder). A frame without the site measured reads as not measured; a site this
+    module does not measure is an error."""
+    if name not in _ALL_SITES:
+        raise ValueError(f"unknown width site {name!r} (the sites: {', '.join(_ALL_SITES)})")
     values = np.array([w.get(name, np.nan) for w in widths], dtype=float)
     low, high = PLAUSIBLE_RADIUS
     return values[np.isfinite(values) & (values >= low) & (values <= high)]
@@ -183,14 +192,25 @@ def measured_radius(values: np.ndarray) -> float | None:
     return median if spread <= MAX_RADIUS_SPREAD * median else None
 
 
+class MeasuredRadii(NamedTuple):
+    """One subject's limbs as their silhouettes measured them (:func:`measured_radii`)."""
+
+    #: ``upper_arm``, ``forearm`` (at the elbow where it tapers), ``hand`` [m]; None: none
+    radii: dict[str, float] | None
+    #: the sites not measurable, which took another's radius (or the girth ratio's)
+    unmeasured: list[str]
+    #: τ_f, the forearm's radius at the wrist over that at the elbow; None: not measured
+    forearm_taper: float | None = None
+
+
 def measured_radii(
     widths: list[dict[str, float]], given: dict[str, float] | None = None
-) -> tuple[dict[str, float] | None, list[str]]:
+) -> MeasuredRadii:
     """One subject's limb radii [m] (``upper_arm``, ``forearm``, ``hand``), the medians of its
     per-frame radii, and the sites not measurable (:func:`measured_radius`), which take the
-    other site's radius; (None, sites) with neither forearm nor hand measurable nor given.
-    Where the forearm's taper is measurable (:func:`forearm_taper`), ``forearm_taper`` τ and
-    ``forearm`` its radius at the elbow (the mid-forearm's is r (1 + τ)/2).
+    other site's radius; no radii with neither forearm nor hand measurable nor given.
+    Where the forearm's taper τ is measurable (:func:`forearm_taper`), ``forearm`` is its
+    radius at the elbow (the mid-forearm's is r (1 + τ)/2).
 
     The upper arm hangs beside the torso, whose depth is often within an edge step of it, so
     its silhouette merges with the torso's or is cut short by it: measured where enough frames
@@ -205,7 +225,7 @@ def measured_radii(
     }
     unmeasured = [name for name, radius in measured.items() if radius is None]
     if len(unmeasured) == len(_WIDTH_SITES):
-        return None, unmeasured
+        return MeasuredRadii(None, unmeasured)
     # one site not measurable: the distal arm's other site stands in for it, the nearest
     # thickness of the same subject (an adult's average is further)
     known = next(radius for radius in measured.values() if radius is not None)
@@ -218,8 +238,7 @@ def measured_radii(
     taper = None if "forearm" in unmeasured or "forearm" in given else forearm_taper(widths)
     if taper is not None:  # the mid-forearm's radius is r (1 + τ)/2 of the one at the elbow
         radii["forearm"] = 2.0 * radii["forearm"] / (1.0 + taper)
-        radii["forearm_taper"] = taper
-    return radii, unmeasured
+    return MeasuredRadii(radii, unmeasured, taper)
 
 
 def forearm_taper(widths: list[dict[str, float]]) -> float | None:

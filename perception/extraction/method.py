@@ -13,7 +13,7 @@ from perception.camera import CameraPose, Intrinsics
 from perception.errors import PerceptionError
 from perception.extraction.arm_models import fit_arm_models
 from perception.extraction.bones import segment_lengths
-from perception.extraction.limb_widths import limb_radius_spread, measured_radii
+from perception.extraction.limb_widths import MeasuredRadii, limb_radius_spread, measured_radii
 from perception.extraction.reading import FrameReader
 from perception.extraction.report import ExtractionReport
 from perception.extraction.saw_plane import task_frame_from_saw_line
@@ -61,13 +61,14 @@ def _subject_bodies(
         subject_quality.height = seed.height
         if seed.height is not None:
             subject_quality.length_priors = segment_length_priors(seed.height)
-        body[name], subject_quality.unmeasured_radii = (
+        measured = (
             measured_radii(reader.widths[name], seed.body)
             if settings.body_model == "measured" or seed.body
-            else (None, [])
+            else MeasuredRadii(None, [])
         )
-        if body[name] is not None and "forearm_taper" in body[name]:
-            subject_quality.limb_taper = {"forearm": body[name].pop("forearm_taper")}
+        body[name], subject_quality.unmeasured_radii = measured.radii, measured.unmeasured
+        if measured.forearm_taper is not None:
+            subject_quality.limb_taper = {"forearm": measured.forearm_taper}
         subject_quality.limb_radii, subject_quality.given_radii = body[name], seed.body
         if body[name] is not None:
             subject_quality.limb_radii_spread = limb_radius_spread(

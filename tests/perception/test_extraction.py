@@ -161,12 +161,12 @@ def test_a_forearm_that_narrows_toward_the_wrist_is_measured_so(data):
         depth = _scene(parts)[1]
         arm = np.column_stack([intr.project(np.stack([s, e, w])), np.ones(3)])
         widths.append(limb_radii(arm, depth, intr))
-    radii, unmeasured = measured_radii(widths)
+    radii, unmeasured, measured_taper = measured_radii(widths)
     assert "forearm" not in unmeasured
-    assert radii["forearm_taper"] == pytest.approx(taper, abs=0.15)
+    assert measured_taper == pytest.approx(taper, abs=0.15)
     assert radii["forearm"] == pytest.approx(fore, rel=0.1)
-    no_upper = measured_radii([{**w, "upper_arm": np.nan} for w in widths])[0]
-    mid = 0.5 * (1.0 + no_upper["forearm_taper"]) * no_upper["forearm"]
+    no_upper, _, no_upper_taper = measured_radii([{**w, "upper_arm": np.nan} for w in widths])
+    mid = 0.5 * (1.0 + no_upper_taper) * no_upper["forearm"]
     assert no_upper["upper_arm"] == pytest.approx(mid / FOREARM_TO_UPPER_ARM, rel=1e-12)
 
 

@@ -77,6 +77,7 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
         MAX_RADIUS_SPREAD,
         MIN_WIDTHS,
         measured_radii,
+        plausible_site_radii,
     )
 
     rng = np.random.default_rng(seed)
@@ -93,12 +94,12 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
     ]
     for w in widths[::5]:
         w["forearm"] = rng.choice([0.002, 0.15, np.nan])  # merged, cut or not found
-    radii, unmeasured = measured_radii(widths)
+    radii, unmeasured, _ = measured_radii(widths)
     assert radii["forearm"] == pytest.approx(forearm, rel=0.04) and not unmeasured
     assert radii["hand"] == pytest.approx(hand, rel=0.04)
     assert radii["upper_arm"] == pytest.approx(upper, rel=0.04)
     merged = [{**w, "upper_arm": np.nan} for w in widths]
-    radii, unmeasured = measured_radii(merged)
+    radii, unmeasured, _ = measured_radii(merged)
     assert unmeasured == ["upper_arm"]
     assert radii["upper_arm"] == pytest.approx(radii["forearm"] / FOREARM_TO_UPPER_ARM)
     scattered = [{**w, "hand": hand * rng.uniform(0.5, 2.0)} for w in widths]
@@ -106,13 +107,15 @@ def test_limb_radii_from_widths_that_are_the_limbs_and_not_others(seed):
         1.4826 * np.median(np.abs(np.log([w["hand"] / hand for w in scattered])))
         > MAX_RADIUS_SPREAD
     )
-    radii, unmeasured = measured_radii(scattered)
+    radii, unmeasured, _ = measured_radii(scattered)
     assert unmeasured == ["hand"] and radii["hand"] == radii["forearm"]
     few = widths[: MIN_WIDTHS - 1]
-    none, unmeasured = measured_radii([{**w, "hand": np.nan} for w in few])
+    none, unmeasured, _ = measured_radii([{**w, "hand": np.nan} for w in few])
     assert none is None and set(unmeasured) == {"forearm", "hand"}
-    given, unmeasured = measured_radii([{**w, "hand": np.nan} for w in few], {"forearm": 0.03})
+    given, unmeasured, _ = measured_radii([{**w, "hand": np.nan} for w in few], {"forearm": 0.03})
     assert given["forearm"] == given["hand"] == 0.03 and unmeasured == ["hand", "upper_arm"]
+    with pytest.raises(ValueError, match="unknown width site 'fore_arm'"):
+        plausible_site_radii(widths, "fore_arm")  # a misspelt site is not "never measured"
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -133,18 +136,18 @@ def test_measured_radii_are_held_and_guessed_ones_estimated(seed):
     assert prior == adult and held == ()
     forearm = rng.uniform(0.025, 0.05)
     widths = [{"forearm": forearm, "hand": forearm * 1.1, "upper_arm": np.nan}] * 20
-    radii, unmeasured = measured_radii(widths)
+    radii, unmeasured, _ = measured_radii(widths)
     prior, held, _ = _radius_prior(recording, radii, unmeasured, None)
     assert held == ("forearm_radius",)
     assert prior["forearm_radius"][0] == pytest.approx(forearm)
     assert prior["upper_arm_radius"][0] == pytest.approx(forearm / FOREARM_TO_UPPER_ARM)
     assert prior["upper_arm_radius"][1] == adult["upper_arm_radius"][1]
     seen = [{**w, "upper_arm": forearm / 0.85} for w in widths]
-    radii, unmeasured = measured_radii(seen)
+    radii, unmeasured, _ = measured_radii(seen)
     _, held, _ = _radius_prior(recording, radii, unmeasured, None)
     assert held == ("forearm_radius", "upper_arm_radius")
     hand_only = [{**w, "forearm": np.nan} for w in seen]
-    radii, unmeasured = measured_radii(hand_only)
+    radii, unmeasured, _ = measured_radii(hand_only)
     prior, held, _ = _radius_prior(recording, radii, unmeasured, None)
     assert held == ("upper_arm_radius",)
     assert prior["forearm_radius"] == pytest.approx((forearm * 1.1, HAND_STAND_IN_SIGMA))
