@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def window_depths(depth: np.ndarray, us: np.ndarray, vs: np.ndarray, window: int) -> np.ndarray:
     """Median of the valid depths [m] in the (2w+1)² window at each pixel (us[i], vs[i]) [px]
     (compiled): (N,), NaN where the window has none.

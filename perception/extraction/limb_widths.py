@@ -13,7 +13,7 @@ from perception.extraction.bones import median_and_spread
 from perception.extraction.depth_sampling import window_depths
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def limb_width_px(
     depth: np.ndarray, u: float, v: float, nu: float, nv: float, jump: float, max_px: int
 ) -> float:

@@ -41,7 +41,7 @@ MAX_KEYPOINT_RESIDUAL_PX = 8.0
 MIN_KEYPOINT_FIT = 5
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def smoothed_keypoints(window: np.ndarray) -> np.ndarray:
     """The centre frame of ``window`` (2h + 1, 3, 3) — one subject's arms u, v, c over
     consecutive frames, NaN rows where a keypoint was not detected — with each keypoint's u, v
