@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from framework.core.pose_backend import Frame
-from perception.camera import Intrinsics
+from perception.camera import Intrinsics, require_depth_image
 from perception.errors import PerceptionError
 from perception.recording import pair_by_time, paired_images
 
@@ -306,9 +306,7 @@ class AzureKinectRecording:
         frame = frames[0]
         if track == COLOR_TRACK:
             return self._registration.color_image(frame.to_ndarray(format="bgr24"))
-        raw = frame.to_ndarray()
-        if raw.dtype != np.uint16 or raw.ndim != 2:
-            raise PerceptionError(f"{self.path}: depth frame {n} is not 16-bit single-channel")
+        raw = require_depth_image(frame.to_ndarray(), f"{self.path}: depth frame {n}")
         return self._registration.depth(raw)
 
 

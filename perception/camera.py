@@ -25,6 +25,17 @@ def _metres(raw: np.ndarray, scale: float, out: np.ndarray) -> None:
         out[i] = raw[i] * scale if raw[i] else np.nan
 
 
+def require_depth_image(raw: np.ndarray, where: str) -> np.ndarray:
+    """``raw`` if it is a depth image — 16-bit, one channel (H, W) —, else a
+    :class:`PerceptionError` naming ``where`` (a file, a recording's frame) and what it is."""
+    if raw.dtype != np.uint16 or raw.ndim != 2:
+        raise PerceptionError(
+            f"{where}: depth must be a 16-bit single-channel image, not {raw.dtype} of shape "
+            f"{raw.shape}"
+        )
+    return raw
+
+
 @dataclass(frozen=True)
 class Intrinsics:
     fx: float  # [px]
@@ -54,9 +65,7 @@ class Intrinsics:
         """A 16-bit depth image (depth units) → Z = raw × ``depth_scale`` [m], float64, NaN
         where raw = 0 (no reading): one compiled pass (0.05 ms at 640×480; NumPy's multiply
         and mask, or a lookup table, take 1–3 ms there)."""
-        raw = np.asarray(raw)
-        if raw.dtype != np.uint16:
-            raise PerceptionError(f"a depth image must be 16-bit, not {raw.dtype}")
+        raw = require_depth_image(np.asarray(raw), "Intrinsics.depth_metres")
         out = np.empty(raw.shape, dtype=np.float64)
         _metres(raw.reshape(-1), self.depth_scale, out.reshape(-1))
         return out

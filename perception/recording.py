@@ -43,7 +43,13 @@ import yaml
 from framework.core.input_limits import parse_json, regular_file, short
 from framework.core.npz_io import atomic_folder
 from framework.core.pose_backend import Frame
-from perception.camera import CameraPose, Intrinsics, load_camera_pose, load_intrinsics
+from perception.camera import (
+    CameraPose,
+    Intrinsics,
+    load_camera_pose,
+    load_intrinsics,
+    require_depth_image,
+)
 from perception.depth_png import read_depth_png
 from perception.errors import PerceptionError
 from perception.openpose import people_arms
@@ -264,9 +270,7 @@ class RecordingFolder:
         elif self.video is None and self.has_color and not color_path.is_file():  # still required
             raise PerceptionError(f"{color_path}: missing frame")
         path = self.path / "depth" / f"{j:06d}.png"
-        raw = read_depth_png(path)
-        if raw.ndim != 2 or raw.dtype != np.uint16:
-            raise PerceptionError(f"{path}: depth must be 16-bit single-channel")
+        raw = require_depth_image(read_depth_png(path), str(path))
         self._check_size(i, raw)
         if image is not None:
             self._check_size(i, image)

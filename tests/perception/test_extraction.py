@@ -3,6 +3,7 @@ from __future__ import annotations
 import json
 import shutil
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -352,6 +353,10 @@ def test_a_gap_of_several_frames_is_filled_by_the_arm_model_and_marked(recording
             "not a readable PNG",
         ),
         (lambda d: (d / "color" / "000005.png").unlink(), "missing frame"),
+        (  # an 8-bit depth image: its millimetres cannot be read
+            lambda d: cv2.imwrite(str(d / "depth" / "000006.png"), np.zeros((480, 640), np.uint8)),
+            r"depth.000006\.png: depth must be a 16-bit single-channel image, not uint8",
+        ),
         (lambda d: (d / "intrinsics.yaml").write_text("fx: 1\\n"), "missing keys"),
     ],
 )
