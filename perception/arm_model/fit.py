@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from framework.core.keypoint_tracks import KEYPOINTS
 from perception.arm_model.problem import ArmProblem
 from perception.arm_model.samples import (
     DepthSamples,
@@ -118,10 +119,7 @@ class ArmRecording:
         lifts = np.array(self.lifts).reshape(-1, 3, 3)
         seen = np.isfinite(keypoints[:, :, :2]).all(axis=-1).sum(axis=0)
         read = np.isfinite(lifts).all(axis=-1).sum(axis=0)
-        return {
-            joint: (int(seen[j]), int(read[j]))
-            for j, joint in enumerate(("shoulder", "elbow", "wrist"))
-        }
+        return {joint: (int(seen[j]), int(read[j])) for j, joint in enumerate(KEYPOINTS)}
 
     def torso(self, fit: ArmFit, up: np.ndarray, frames: int = 120) -> Torso:
         """The subject's torso (:func:`fit_torso`) given its arm ``fit``, from the depth samples
