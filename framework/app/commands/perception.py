@@ -26,16 +26,13 @@ def _cmd_synth_demo(args: argparse.Namespace) -> int:
         write_synthetic_recording,
     )
 
-    shaped = [flag for flag, on in (("--tapered", args.tapered), ("--flat", args.flat)) if on]
+    shapes = {"--tapered": "tapered", "--flat": "flat forearms"}  # flag → what it draws
+    shaped = [flag for flag in shapes if getattr(args, flag[2:])]
     if shaped and not args.drawn:
         raise StiffcastError(f"synth-demo: {' and '.join(shaped)} shape drawn bodies: add --drawn")
     if args.drawn:  # bodies, stance and camera drawn from the seed
         base = draw_render_spec(args.seed, args.duration, args.holes, args.tapered, args.flat)
-        bodies = "drawn bodies" + "".join(
-            f", {what}"
-            for what, on in (("tapered", args.tapered), ("flat forearms", args.flat))
-            if on
-        )
+        bodies = "drawn bodies" + "".join(f", {shapes[flag]}" for flag in shaped)
     else:
         base, bodies = RenderSpec(), "the default bodies"
     spec = dataclasses.replace(
