@@ -149,7 +149,6 @@ class ArmRecording:
         others: tuple[tuple[ArmFit, Torso], ...] = (),
         held: tuple[str, ...] | None = None,
         taper: tuple[float, float] | None = None,
-        partner: tuple[np.ndarray, float] | None = None,
     ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
@@ -166,9 +165,7 @@ class ArmRecording:
         ``start``, the other subjects' fits of the same frames and their torsos: occluders too
         (one person in front of the other, :func:`occluder_depth`); ``held`` the constants held
         at their prior instead of the settings' (e.g. the radii measured from the silhouettes);
-        ``taper`` the limbs' (τ_u, τ_f) instead of the settings' (e.g. measured likewise);
-        ``partner`` (P, D) the other hand's wrist on the same saw (T, 3) [m] (NaN: not known)
-        and the wrists' distance on it [m] (:class:`ArmProblem`)."""
+        ``taper`` the limbs' (τ_u, τ_f) instead of the settings' (e.g. measured likewise)."""
         keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
         settings = self.settings if held is None else replace(self.settings, held=held)
         if taper is not None:
@@ -191,9 +188,7 @@ class ArmRecording:
                 J0[:, j, k] = np.interp(np.arange(T), np.flatnonzero(ok), J0[ok, j, k])
         samples = DepthSamples.concatenate(self._samples, list(range(len(self._samples))))
         occluder = None if start is None else occluder_depth(samples, start, torso, others)
-        problem = ArmProblem(
-            keypoints, samples, self.intr, dt, settings, prior, plane, occluder, partner
-        )
+        problem = ArmProblem(keypoints, samples, self.intr, dt, settings, prior, plane, occluder)
         result = _best_solution(problem, J0, c0, start)
         J, c = problem.unpack(result.x)
         rz = result.fun[: problem.n_depth]

@@ -47,11 +47,7 @@ class ArmProblem:
     """Residuals of the arm model and their Jacobian, for :func:`solve_irls`; ``priors`` the
     (value, std) [m] of every constant of :data:`CONSTANTS`; ``plane`` (n, c), when given, the
     plane n·p = c (n unit, optical frame) the wrist moves in — a hand on a saw runs in the
-    saw's kerf — with the residual (n·w_t − c)/σ_plane in every frame; ``partner`` (P, D),
-    when given, the other hand's wrist P_t (T, 3) on the same rigid saw (NaN: not known in
-    that frame) and the wrists' distance D [m] on it, with (|w_t − P_t| − D)/σ_saw wherever
-    P_t is known (a wrist hidden behind its own back, whose forearm's length only the priors
-    say, is where the saw's other end and its length put it). One residual ties the
+    saw's kerf — with the residual (n·w_t − c)/σ_plane in every frame. One residual ties the
     two lengths: (L_f / (q̄ L_u) − 1)/σ_q (``length_ratio_prior``), the forearm's length
     where the depth never shows it; one the two radii: (r_f / (ḡ r_u) − 1)/σ_g
     (``radius_ratio_prior``), an upper arm's thickness where it is seen only beside the
@@ -76,7 +72,6 @@ class ArmProblem:
         priors: dict[str, tuple[float, float]],
         plane: tuple[np.ndarray, float] | None = None,
         occluder: np.ndarray | None = None,
-        partner: tuple[np.ndarray, float] | None = None,
     ):
         self.T = len(keypoints)
         self.k = keypoints
@@ -95,13 +90,6 @@ class ArmProblem:
         self.acc = settings.acceleration_sigma * dt**2
         self.prior = np.array([priors[n] for n in CONSTANTS])  # (5, 2)
         self.plane = plane
-        self.partner = partner
-        #: the frames in which the partner's wrist is known
-        self.partner_frames = (
-            np.zeros(0, int)
-            if partner is None
-            else np.flatnonzero(np.isfinite(np.asarray(partner[0])).all(axis=1))
-        )
         self.occluder = np.full(len(samples.depth), np.inf) if occluder is None else occluder
         # each keypoint's ray (x/z, y/z, 1) (T, 3, 3), NaN where it was not detected
         self.keypoint_rays = np.stack(
@@ -158,9 +146,7 @@ class ArmProblem:
         q, spread = self.settings.length_ratio_prior
         g, g_spread = self.radius_ratio_prior
         rq = [(c[1] / (q * c[0]) - 1.0) / spread, (c[3] / (g * c[2]) - 1.0) / g_spread]
-        return np.concatenate(
-            [rz, r2d, rb, ra, rp, rq, self.plane_residuals(J), self.partner_residuals(J)]
-        )
+        return np.concatenate([rz, r2d, rb, ra, rp, rq, self.plane_residuals(J)])
 
     def radii(self, c: np.ndarray) -> np.ndarray:
         """The shapes' radii (:func:`~perception.arm_model.surface.shape_radii`) of the
@@ -181,14 +167,6 @@ class ArmProblem:
             return np.zeros(0)
         normal, offset = self.plane
         return (J[:, 2] @ normal - offset) / self.settings.plane_sigma
-
-    def partner_residuals(self, J: np.ndarray) -> np.ndarray:
-        """(|w_t − P_t| − D)/σ_saw in the frames the partner's wrist is known; none without."""
-        if self.partner is None:
-            return np.zeros(0)
-        t = self.partner_frames
-        P, distance = self.partner
-        return (np.linalg.norm(J[t, 2] - P[t], axis=1) - distance) / self.settings.saw_sigma
 
     def jacobian_rows(self, x: np.ndarray) -> list[RowBlock]:
         """The residuals' Jacobian block by block in the residuals' order (depth by local
@@ -218,12 +196,6 @@ class ArmProblem:
         if self.plane is not None:
             n = self.plane[0] / self.settings.plane_sigma
             blocks.append((r0 + np.arange(T), _columns(np.arange(T), 2), np.tile(n, (T, 1))))
-            r0 += T
-        if self.partner is not None:  # d|w − P|/dw = (w − P)/|w − P|
-            t = self.partner_frames
-            d = J[t, 2] - self.partner[0][t]
-            u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-            blocks.append((r0 + np.arange(len(t)), _columns(t, 2), u / self.settings.saw_sigma))
         return blocks
 
     def jacobian(self, x: np.ndarray) -> scipy.sparse.csr_matrix:

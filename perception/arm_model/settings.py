@@ -33,9 +33,6 @@ class ArmFitSettings:
     # σ_plane [m]: how far a wrist on a saw strays from the plane it moves in (the kerf's,
     # :func:`perception.extraction.saw_plane.saw_planes`), where the extraction gives one
     plane_sigma: float = 0.01
-    # σ_saw [m]: how far the two wrists' distance on a rigid saw strays from its known value
-    # (the hands flex on the handles), where the extraction is given one (``saw_length``)
-    saw_sigma: float = 0.01
     # σ_v [m/s]: how fast a joint is expected to move from frame to frame in the search for
     # the fit's start (:func:`perception.arm_model.start.smoothest_path`; a fast arm: 2 m/s)
     # (measured: 1, 2 and 4 m/s the same to 0.3 cm on the drawn and real recordings; each

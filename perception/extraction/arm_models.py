@@ -1,7 +1,7 @@
 """Step 2 of the extraction: each subject's arm model fitted to the recording, then its torso
 fitted beside it, and the arm fitted again with the torso in front of what it
 hides (and, with both subjects on one saw, a third time with their wrists in the saw's
-plane — and, its length given, at that distance from each other)."""
+plane)."""
 
 from __future__ import annotations
 
@@ -82,8 +82,7 @@ def fit_arm_models(
         def on_plane(name: str) -> ArmFit:
             p = planes[name]
             args = (dt, quality[name], radii[name], (p.normal, p.offset), second[name])
-            partner = _partner(second, name, settings)
-            return _fit(models[name], *args, torsos[name], _others(second, torsos, name), partner)
+            return _fit(models[name], *args, torsos[name], _others(second, torsos, name))
 
         fits.update(each(on_plane, planes))
     return {
@@ -143,20 +142,6 @@ def _side_by_side(pool: ThreadPoolExecutor, f: Callable, names) -> dict:
     return {name: future.result() for name, future in futures.items()}
 
 
-def _partner(
-    fits: dict[str, ArmFit], name: str, settings: ExtractionSettings
-) -> tuple[np.ndarray, float] | None:
-    """The other subject's wrists (T, 3) on the saw, NaN in the frames its fit explains less
-    than ``min_inlier_fraction`` of, and the wrists' distance ``saw_length``; None where the
-    saw's length is not given or there is no other subject."""
-    others = [fit for other, fit in fits.items() if other != name]
-    if settings.saw_length is None or len(others) != 1:
-        return None
-    wrists = others[0].joints[:, 2].copy()
-    wrists[~(np.nan_to_num(others[0].inlier_fraction) >= settings.min_inlier_fraction)] = np.nan
-    return wrists, settings.saw_length
-
-
 def _others(fits: dict[str, ArmFit], torsos: dict, name: str) -> tuple:
     """The other subjects' fits and torsos, occluders of subject ``name``'s arm."""
     return tuple((fits[o], torsos[o]) for o in fits if o != name)
@@ -199,17 +184,7 @@ def _radius_prior(
 HAND_STAND_IN_SIGMA = 0.0025
 
 
-def _fit(
-    recording,
-    dt,
-    subject_quality,
-    radii,
-    plane=None,
-    start=None,
-    torso=None,
-    others=(),
-    partner=None,
-):
+def _fit(recording, dt, subject_quality, radii, plane=None, start=None, torso=None, others=()):
     """:meth:`ArmRecording.fit` with the subject's length priors and ``radii`` — its radius
     priors and the constants held (:func:`_radius_prior`); None when one of its joints has a
     depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
@@ -217,14 +192,5 @@ def _fit(
         return None
     radius_prior, held, taper = radii
     return recording.fit(
-        dt,
-        subject_quality.length_priors,
-        radius_prior,
-        plane,
-        start,
-        torso,
-        others,
-        held,
-        taper,
-        partner=partner,
+        dt, subject_quality.length_priors, radius_prior, plane, start, torso, others, held, taper
     )

@@ -48,12 +48,6 @@ class ExtractionSettings(pydantic.BaseModel):
     # with both subjects, each wrist held to the plane it moves in, parallel to the saw's kerf
     # (:func:`saw_planes`, :func:`perception.extraction.arm_models.fit_arm_models`)
     saw_plane: bool = True
-    # [m] the two wrists' distance on the saw, where it is known (a two-person saw's handle to
-    # handle, measured by hand): with both subjects, each wrist held to it from the other's,
-    # beside its plane. A wrist hidden behind its own back (a near person seen from behind)
-    # has only the priors on its forearm's length otherwise (docs/perception.md); None: not
-    # known
-    saw_length: PositiveFloat | None = None
     # a frame is valid when its three keypoints were detected and at least this fraction of
     # its depth samples is explained by the model (within 3 σ)
     min_inlier_fraction: pydantic.confloat(ge=0.0, le=1.0) = 0.5
