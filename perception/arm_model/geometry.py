@@ -194,14 +194,15 @@ def _entry_derivative(rx, ry, rz, z, cx, cy, cz, radius):
 
 
 @njit(cache=True, nogil=True)
-def _capsule_central_differences(rx, ry, rz, p, g, h):
-    """∂z/∂(a, b, r) of :func:`_capsule_z` at ``p`` (7,) into ``g`` (7,), central
-    differences of step ``h`` [m] (``p`` is restored)."""
+def _cone_central_differences(rx, ry, rz, p, taper, g, h):
+    """∂z/∂(a, b, r) of :func:`_cone_z` with radii (r, ``taper`` r) at ``p`` (7,) into ``g``
+    (7,), central differences of step ``h`` [m] (``p`` is restored); at taper 1 the
+    capsule's (:func:`_cone_z` is :func:`_capsule_z` at equal radii)."""
     for k in range(7):
         p[k] += h
-        up = _capsule_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+        up = _cone_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6], taper * p[6])
         p[k] -= 2 * h
-        down = _capsule_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+        down = _cone_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6], taper * p[6])
         p[k] += h
         g[k] = (up - down) / (2 * h)
 
@@ -234,23 +235,10 @@ def _capsule_gradient(rx, ry, rz, ax, ay, az, bx, by, bz, r, g, p):
         g[3], g[4], g[5] = ex * s * inv, ey * s * inv, ez * s * inv
     if np.isnan(inv):
         p[0], p[1], p[2], p[3], p[4], p[5], p[6] = ax, ay, az, bx, by, bz, r
-        _capsule_central_differences(rx, ry, rz, p, g, 1e-6)
+        _cone_central_differences(rx, ry, rz, p, 1.0, g, 1e-6)
     else:
         g[6] = r * inv
     return zi
-
-
-@njit(cache=True, nogil=True)
-def _cone_central_differences(rx, ry, rz, p, taper, g, h):
-    """∂z/∂(a, b, r) of :func:`_cone_z` with radii (r, ``taper`` r) at ``p`` (7,) into ``g``
-    (7,), central differences of step ``h`` [m] (``p`` is restored)."""
-    for k in range(7):
-        p[k] += h
-        up = _cone_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6], taper * p[6])
-        p[k] -= 2 * h
-        down = _cone_z(rx, ry, rz, p[0], p[1], p[2], p[3], p[4], p[5], p[6], taper * p[6])
-        p[k] += h
-        g[k] = (up - down) / (2 * h)
 
 
 @njit(cache=True, nogil=True)
