@@ -61,11 +61,12 @@ class Intrinsics:
                 f"finite and positive, cx, cy finite, the size positive"
             )
 
-    def depth_metres(self, raw: np.ndarray) -> np.ndarray:
+    def depth_metres(self, raw: np.ndarray, where: str = "Intrinsics.depth_metres") -> np.ndarray:
         """A 16-bit depth image (depth units) → Z = raw × ``depth_scale`` [m], float64, NaN
         where raw = 0 (no reading): one compiled pass (0.05 ms at 640×480; NumPy's multiply
-        and mask, or a lookup table, take 1–3 ms there)."""
-        raw = require_depth_image(np.asarray(raw), "Intrinsics.depth_metres")
+        and mask, or a lookup table, take 1–3 ms there). Anything else is refused naming
+        ``where`` (:func:`require_depth_image`)."""
+        raw = require_depth_image(np.asarray(raw), where)
         out = np.empty(raw.shape, dtype=np.float64)
         _metres(raw.reshape(-1), self.depth_scale, out.reshape(-1))
         return out

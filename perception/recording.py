@@ -43,13 +43,7 @@ import yaml
 from framework.core.input_limits import parse_json, regular_file, short
 from framework.core.npz_io import atomic_folder
 from framework.core.pose_backend import Frame
-from perception.camera import (
-    CameraPose,
-    Intrinsics,
-    load_camera_pose,
-    load_intrinsics,
-    require_depth_image,
-)
+from perception.camera import CameraPose, Intrinsics, load_camera_pose, load_intrinsics
 from perception.depth_png import read_depth_png
 from perception.errors import PerceptionError
 from perception.openpose import people_arms
@@ -270,11 +264,11 @@ class RecordingFolder:
         elif self.video is None and self.has_color and not color_path.is_file():  # still required
             raise PerceptionError(f"{color_path}: missing frame")
         path = self.path / "depth" / f"{j:06d}.png"
-        raw = require_depth_image(read_depth_png(path), str(path))
+        raw = read_depth_png(path)
         self._check_size(i, raw)
         if image is not None:
             self._check_size(i, image)
-        depth = self.intrinsics.depth_metres(raw)  # float64 [m], NaN: none
+        depth = self.intrinsics.depth_metres(raw, str(path))  # float64 [m], NaN: none
         op = None
         if self.has_openpose:
             op = read_openpose_json(self.path / "openpose" / f"{i:06d}_keypoints.json")
