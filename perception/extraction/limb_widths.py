@@ -252,9 +252,8 @@ def forearm_taper(widths: list[dict[str, float]]) -> float | None:
     for fraction in FOREARM_TAPER_FRACTIONS:
         values = plausible_site_radii(widths, taper_site(fraction))
         if len(values):
-            values = values[
-                np.abs(values - np.median(values)) <= MAX_RADIUS_SPREAD * np.median(values)
-            ]
+            median = np.median(values)
+            values = values[np.abs(values - median) <= MAX_RADIUS_SPREAD * median]
         s += [fraction] * len(values)
         r += list(values)
     s, r = np.array(s), np.array(r)
