@@ -21,6 +21,8 @@ from perception.synthetic_recording import draw_render_spec, write_synthetic_rec
 
 pytestmark = pytest.mark.slow
 
+#: The issue's bounds [m]: every joint within 1 cm median and 3 cm p95.
+ISSUE_BOUNDS = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
 SEEDS = (1, 2, 3, 4)  # 4: its A's upper arm is seen against the wall often enough to measure
 
 
@@ -62,7 +64,7 @@ def assert_within(tracks, truth, bounds: dict[str, tuple[float, float]], label: 
 
 def test_keypoints_on_drawn_bodies_and_cameras(drawn):
     _, tracks, _, truth = drawn
-    assert_within(tracks, truth, dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03)))
+    assert_within(tracks, truth, ISSUE_BOUNDS)
 
 
 def test_the_limb_radii_are_measured_not_assumed(drawn):
@@ -256,8 +258,7 @@ def test_one_person_covering_the_other(tmp_path_factory):
     spec, covered = drawn
     assert max(covered.values()) >= 0.3
     tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "covering")
-    bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
-    assert_within(tracks, truth, bounds, f"covered {covered}")
+    assert_within(tracks, truth, ISSUE_BOUNDS, f"covered {covered}")
 
 
 @pytest.mark.xfail(
@@ -274,8 +275,7 @@ def test_limbs_that_taper_toward_the_wrist(tmp_path_factory):
     the issue's 1 cm median and 3 cm p95, at least 90 % of the frames valid, no identity swap."""
     spec = draw_render_spec(304, duration=3.0, tapered=True)
     tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "tapered")
-    bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
-    assert_within(tracks, truth, bounds, "tapered seed 304")
+    assert_within(tracks, truth, ISSUE_BOUNDS, "tapered seed 304")
 
 
 @pytest.mark.xfail(
@@ -292,5 +292,4 @@ def test_forearms_wider_than_they_are_thick(tmp_path_factory):
     of the frames valid, no identity swap."""
     spec = draw_render_spec(302, duration=3.0, flat=True)
     tracks, _, truth = drawn_and_extracted(spec, tmp_path_factory, "flat")
-    bounds = dict.fromkeys(("shoulder", "elbow", "wrist"), (0.01, 0.03))
-    assert_within(tracks, truth, bounds, "flat seed 302")
+    assert_within(tracks, truth, ISSUE_BOUNDS, "flat seed 302")
