@@ -13,7 +13,8 @@ saws with the left hand so that both sawing arms face the camera. Outputs:
   nose and mouth; skin, shirt and trouser colours) under Lambert shading in front of a
   textured wall — what a person detector needs (MediaPipe finds no one in the flat images);
 * OpenPose BODY_25 JSON: the true joints projected, with ``keypoint_noise_px`` pixel noise,
-  ``dropout`` probability per keypoint (written as 0, 0, 0) and the people in random order;
+  a detector's persistent error of ``keypoint_bias_px`` (:class:`DetectorBias`), ``dropout``
+  probability per keypoint (written as 0, 0, 0) and the people in random order;
 * ``ground_truth.npz``: the true keypoints (the keypoint-tracks contract), ``subjects.yaml``:
   each subject's arm side and image position at the first frame (the seed of the tracker).
 """
@@ -94,6 +95,8 @@ class RenderSpec:
     sensor: str | None = None
     hole_fraction: float = 0.20
     keypoint_noise_px: float = 2.0
+    # [px] RMS per axis of a detector's persistent keypoint error (:class:`DetectorBias`)
+    keypoint_bias_px: float = 0.0
     dropout: float = 0.03
     hole_blob_px: float = 0.0  # [px] size of the holes' blobs; 0 = independent pixels
     shaded: bool = False  # whole, Lambert-shaded people and a textured wall (module docstring)
@@ -508,6 +511,33 @@ def _textured_wall(shape: tuple[int, int], seed: int) -> np.ndarray:
     return np.array([150.0, 160.0, 160.0]) * (0.75 + 0.5 * texture[..., None])
 
 
+class DetectorBias:
+    """A pose detector's persistent error [px]: what one that smooths its keypoints over
+    frames gets wrong for seconds at a time (MediaPipe's side-view shoulders sit ≈ 10 px
+    ahead of the joint). Per subject, keypoint and image axis, a constant plus a slow swing
+    (period 2–6 s), each half the variance: RMS ``rms`` [px] per axis. Drawn from its own
+    generator (``seed``): a recording without it draws what it drew before."""
+
+    def __init__(self, names: tuple[str, ...], rms: float, seed: int):
+        rng = np.random.default_rng([seed, 0xB1A5])
+        self.rms = rms
+        self.drawn = {
+            name: (
+                rng.normal(size=(3, 2)),
+                rng.uniform(2.0, 6.0, (3, 2)),
+                rng.uniform(0.0, 2.0 * np.pi, (3, 2)),
+            )
+            for name in names
+        }
+
+    def at(self, name: str, t: float) -> np.ndarray:
+        """The offsets [px] (3, 2) of ``name``'s shoulder, elbow and wrist keypoints at ``t`` [s]:
+        rms √½ (c + √2 sin(2π t / T + φ))."""
+        constant, period, phase = self.drawn[name]
+        swing = np.sqrt(2.0) * np.sin(2.0 * np.pi * t / period + phase)
+        return self.rms * np.sqrt(0.5) * (constant + swing)
+
+
 def openpose_people(
     tracks: KeypointTracks,
     i: int,
@@ -516,13 +546,15 @@ def openpose_people(
     rng: np.random.Generator,
     noise_px: float,
     dropout: float,
+    bias: DetectorBias | None = None,
 ) -> dict:
     people = []
     for name in tracks.subjects:
         tr = tracks.subjects[name]
         arm = np.full((3, 3), np.nan)
+        off = np.zeros((3, 2)) if bias is None else bias.at(name, float(tr.t[i]))
         for row, kp in enumerate(BODY25_ARM[tr.side]):
-            uv = intr.project(pose.to_camera(getattr(tr, kp)[i]))
+            uv = intr.project(pose.to_camera(getattr(tr, kp)[i])) + off[row]
             if rng.random() < dropout:
                 continue
             uv = uv + noise_px * rng.normal(size=2)
@@ -673,6 +705,11 @@ def write_synthetic_recording(
     if spec.shaded:
         background = _textured_wall((intr.height, intr.width), spec.seed)
     light = pose.rotation.T @ LIGHT  # in the camera frame
+    bias = (
+        DetectorBias(tuple(tracks.subjects), spec.keypoint_bias_px, spec.seed)
+        if spec.keypoint_bias_px
+        else None
+    )
     with RecordingWriter(folder, intr, pose).open() as writer:
         n = len(tracks.subjects["A"].t)
         for i in tqdm(range(n), desc="render", unit="frame", disable=not progress):
@@ -696,7 +733,7 @@ def write_synthetic_recording(
             noisy[hole_mask(depth.shape, spec.hole_fraction, spec.hole_blob_px, rng)] = np.nan
             t = float(tracks.subjects["A"].t[i])
             people = openpose_people(
-                tracks, i, intr, pose, rng, spec.keypoint_noise_px, spec.dropout
+                tracks, i, intr, pose, rng, spec.keypoint_noise_px, spec.dropout, bias
             )
             writer.add(np.clip(colour, 0, 255).astype(np.uint8), noisy, t, t, people)
         seeds = {}

@@ -15,7 +15,7 @@ from perception.arm_model.samples import (
     sample_depths,
     surface_lift,
 )
-from perception.arm_model.scales import motion_acceleration_sigma
+from perception.arm_model.scales import keypoint_noise, motion_acceleration_sigma
 from perception.arm_model.settings import CONSTANTS, ArmFitSettings
 from perception.arm_model.solver import constant_std, solve_irls
 from perception.arm_model.start import search_along_rays
@@ -149,6 +149,7 @@ class ArmRecording:
         others: tuple[tuple[ArmFit, Torso], ...] = (),
         held: tuple[str, ...] | None = None,
         taper: tuple[float, float] | None = None,
+        keypoint_error: float | None = None,
     ) -> ArmFit:
         """Fit the arm model (module docstring) to every frame added; ``dt`` the frame period
         [s], ``length_prior`` segment-length priors (value, std) [m] replacing the adult
@@ -165,9 +166,16 @@ class ArmRecording:
         ``start``, the other subjects' fits of the same frames and their torsos: occluders too
         (one person in front of the other, :func:`occluder_depth`); ``held`` the constants held
         at their prior instead of the settings' (e.g. the radii measured from the silhouettes);
-        ``taper`` the limbs' (τ_u, τ_f) instead of the settings' (e.g. measured likewise)."""
+        ``taper`` the limbs' (τ_u, τ_f) instead of the settings' (e.g. measured likewise);
+        ``keypoint_error`` σ_px [px] of the keypoints measured elsewhere (their offsets from
+        the limbs' silhouettes, :func:`~perception.arm_model.scales.
+        silhouette_keypoint_noise`): unless the settings give σ_px, the keypoints are weighed
+        by the larger of it and their jitter's (:func:`keypoint_noise`)."""
         keypoints = np.array(self.keypoints).reshape(-1, 3, 3)
         settings = self.settings if held is None else replace(self.settings, held=held)
+        if keypoint_error is not None and settings.pixel_sigma is None:
+            sigma = max(keypoint_noise(keypoints), keypoint_error)
+            settings = replace(settings, pixel_sigma=sigma)
         if taper is not None:
             settings = replace(settings, taper=tuple(float(t) for t in taper))
         if start is not None:

@@ -4,6 +4,8 @@ motion of the fit it starts from."""
 
 from __future__ import annotations
 
+from statistics import NormalDist
+
 import numpy as np
 
 from perception.arm_model.settings import ArmFitSettings
@@ -47,6 +49,62 @@ def keypoint_noise(keypoints: np.ndarray) -> float:
         return KEYPOINT_NOISE_FLOOR
     sigma = 1.4826 * float(np.median(np.abs(fourth))) / np.sqrt(np.sum(FOURTH_DIFFERENCE**2))
     return max(sigma, KEYPOINT_NOISE_FLOOR)
+
+
+#: Fewest keypoint offsets from the limbs' silhouettes to measure σ_px from them.
+MIN_OFFSETS = 20
+
+#: Keypoint offsets beyond this many σ_px are another silhouette's (:func:`silhouette_keypoint_noise`).
+CLIP_SIGMAS = 3.0
+
+
+def _clipped_second_moment(z: float) -> float:
+    """E[o² | |o| ≤ z σ] / σ² for o ~ N(0, σ²): 1 − 2 z φ(z) / (2 Φ(z) − 1)."""
+    unit = NormalDist()
+    return 1.0 - 2.0 * z * unit.pdf(z) / (2.0 * unit.cdf(z) - 1.0)
+
+
+def persistent_part(offsets: np.ndarray, window: int) -> np.ndarray:
+    """Each column of ``offsets`` (T, k) [px] (NaN: not measured) as its running median over
+    ``window`` frames (odd), where at least a third of them (and 3) are measured; NaN
+    elsewhere. What a detector gets wrong for longer than the window stays; the noise from
+    frame to frame — the edges' whole pixels, the jitter its own smoothing left — goes."""
+    o = np.asarray(offsets, dtype=float)
+    half = window // 2
+    padded = np.pad(o, ((half, half), (0, 0)), constant_values=np.nan)
+    windows = np.lib.stride_tricks.sliding_window_view(padded, window, axis=0)  # (T, k, W)
+    enough = np.isfinite(windows).sum(axis=-1) >= max(3, window // 3)
+    out = np.full(o.shape, np.nan)
+    out[enough] = np.nanmedian(windows[enough], axis=-1)
+    return out
+
+
+def silhouette_keypoint_noise(offsets: np.ndarray, window: int) -> float | None:
+    """σ_px [px] of the detector's persistent keypoint error across the limbs, as the depth
+    images show it: from the offsets o [px] (T, k) of the keypoints' segments from the limbs'
+    axes at k sites over the recording (:func:`perception.extraction.limb_widths.
+    keypoint_offsets`, NaN: not measured), their :func:`persistent_part` over ``window``
+    frames, then the RMS of those within :data:`CLIP_SIGMAS` σ of 0 (σ from the RMS of the
+    previous set, all at first, until the set holds; a silhouette merged with another
+    limb's is off by its width), over its share of σ² for o ~ N(0, σ²)
+    (:func:`_clipped_second_moment`: 0.973). A detector that smooths its keypoints over
+    frames shows no jitter where it is off (MediaPipe's side-view shoulders, ≈ 10 px ahead
+    of the joint): the depth silhouette says where the limb is. (A median of o² moved in
+    steps — the edges are whole pixels —; a trimmed mean's Gaussian correction took a pure
+    bias for 1.27 × itself.) None with fewer than :data:`MIN_OFFSETS` measured."""
+    o = persistent_part(offsets, window).ravel()
+    o = np.abs(o[np.isfinite(o)])
+    if len(o) < MIN_OFFSETS:
+        return None
+    share = _clipped_second_moment(CLIP_SIGMAS)
+    kept = np.ones(len(o), dtype=bool)
+    for _ in range(len(o)):  # each pass keeps fewer or more; it ends when the set holds
+        sigma = float(np.sqrt(np.mean(o[kept] ** 2) / share))
+        within = o <= CLIP_SIGMAS * sigma
+        if (within == kept).all() or not within.any():
+            break
+        kept = within
+    return sigma
 
 
 def motion_acceleration_sigma(joints: np.ndarray, dt: float, settings: ArmFitSettings) -> float:

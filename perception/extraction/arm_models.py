@@ -13,7 +13,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numba
 import numpy as np
 
-from perception.arm_model import ArmFit, ArmRecording
+from perception.arm_model import ArmFit, ArmFitSettings, ArmRecording
+from perception.arm_model.scales import silhouette_keypoint_noise
+from perception.extraction.limb_widths import OFFSET_SITES
 from perception.extraction.report import SubjectQuality
 from perception.extraction.saw_plane import saw_planes
 from perception.extraction.settings import ExtractionSettings
@@ -27,6 +29,7 @@ def fit_arm_models(
     times: list[float],
     settings: ExtractionSettings,
     up: np.ndarray,
+    offsets: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Each subject's arm model fitted to the recording: its joints (T, 3, 3) in the optical
     frame, NaN in the frames it does not hold valid, and the frames the model filled (T,)
@@ -64,10 +67,15 @@ def fit_arm_models(
         fits = {name: fit for name, fit in fits.items() if fit is not None}
         torsos = each(lambda name: models[name].torso(fits[name], up), fits)
         first = dict(fits)
+        for name, fit in first.items():
+            if offsets is not None and name in offsets:
+                noise = silhouette_noise(fit, *offsets[name], dt, models[name].settings)
+                quality[name].silhouette_keypoint_noise = noise
+        error = {name: quality[name].silhouette_keypoint_noise for name in first}
 
         def with_torso(name: str) -> ArmFit:
             args = (dt, quality[name], radii[name], None, first[name], torsos[name])
-            return _fit(models[name], *args, _others(first, torsos, name))
+            return _fit(models[name], *args, _others(first, torsos, name), error[name])
 
         fits = each(with_torso, first)
         for name, torso in torsos.items():
@@ -82,7 +90,8 @@ def fit_arm_models(
         def on_plane(name: str) -> ArmFit:
             p = planes[name]
             args = (dt, quality[name], radii[name], (p.normal, p.offset), second[name])
-            return _fit(models[name], *args, torsos[name], _others(second, torsos, name))
+            others = _others(second, torsos, name)
+            return _fit(models[name], *args, torsos[name], others, error[name])
 
         fits.update(each(on_plane, planes))
     return {
@@ -184,13 +193,64 @@ def _radius_prior(
 HAND_STAND_IN_SIGMA = 0.0025
 
 
-def _fit(recording, dt, subject_quality, radii, plane=None, start=None, torso=None, others=()):
-    """:meth:`ArmRecording.fit` with the subject's length priors and ``radii`` — its radius
-    priors and the constants held (:func:`_radius_prior`); None when one of its joints has a
+def _fit(
+    recording,
+    dt,
+    subject_quality,
+    radii,
+    plane=None,
+    start=None,
+    torso=None,
+    others=(),
+    keypoint_error=None,
+):
+    """:meth:`ArmRecording.fit` with the subject's length priors, ``radii`` — its radius
+    priors and the constants held (:func:`_radius_prior`) — and ``keypoint_error`` (σ_px
+    of its keypoints off its limbs' silhouettes, :func:`silhouette_noise`); None when one of its joints has a
     depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
     if not recording.fittable:
         return None
     radius_prior, held, taper = radii
     return recording.fit(
-        dt, subject_quality.length_priors, radius_prior, plane, start, torso, others, held, taper
+        dt,
+        subject_quality.length_priors,
+        radius_prior,
+        plane,
+        start,
+        torso,
+        others,
+        held,
+        taper,
+        keypoint_error,
     )
+
+
+#: [s] how long a keypoint error must last to be the detector's (:func:`silhouette_noise`).
+PERSISTENT_SECONDS = 0.5
+
+
+def silhouette_noise(
+    fit: ArmFit, offsets: np.ndarray, depths: np.ndarray, dt: float, settings: ArmFitSettings
+) -> float | None:
+    """σ_px [px] of the subject's keypoints off its limbs' silhouettes
+    (:func:`~perception.arm_model.scales.silhouette_keypoint_noise` over
+    :data:`PERSISTENT_SECONDS`), from the offsets [px] and depths [m] (T, k) at the
+    :data:`~perception.extraction.limb_widths.OFFSET_SITES` of the sites whose depth the
+    subject's first ``fit`` explains: within ``inlier_sigmas`` σ_z of its limb's front
+    there (the axis' depth between the fitted joints, less the limb's radius at the site).
+    A site read on the person in front, or on something behind, is not this limb's outline
+    (drawn views along the saw: the covered person's keypoint lines crossing the near
+    person's arms put its σ_px at 11 px)."""
+    offsets = np.asarray(offsets, dtype=float).reshape(-1, len(OFFSET_SITES))
+    depths = np.asarray(depths, dtype=float).reshape(offsets.shape)
+    first, second, s = (np.array(column) for column in zip(*OFFSET_SITES, strict=True))
+    z = fit.joints[..., 2]
+    axis = (1.0 - s) * z[:, first] + s * z[:, second]  # (T, k)
+    r_u, r_f, _, r_u_end, r_f_end = fit.radii
+    radius = np.where(first == 0, r_u + s * (r_u_end - r_u), r_f + s * (r_f_end - r_f))
+    with np.errstate(invalid="ignore"):
+        explained = np.abs(depths - (axis - radius)) <= settings.inlier_sigmas * (
+            settings.depth_sigma(depths)
+        )
+    window = 2 * max(1, round(0.5 * PERSISTENT_SECONDS / dt)) + 1
+    return silhouette_keypoint_noise(np.where(explained, offsets, np.nan), window)

@@ -14,20 +14,22 @@ from perception.extraction.depth_sampling import window_depths
 
 
 @njit(cache=True, nogil=True)
-def limb_width_px(
+def silhouette_sides_px(
     depth: np.ndarray, u: float, v: float, nu: float, nv: float, jump: float, max_px: int
-) -> float:
-    """Width [px] of the depth silhouette through (u, v) along the unit direction (nu, nv):
-    pixels are walked both ways until the depth jumps by more than ``jump`` [m] from the last
-    valid pixel (an edge); single holes are stepped over. NaN when a hole wider than
-    :data:`MAX_MISSING_PX` pixels or the image border comes before an edge, or when the two
-    sides differ by more than :data:`MAX_SIDE_RATIO` (the silhouette merges with a surface
-    beside the limb on one side: a torso, a saw)."""
+) -> tuple[float, float, bool]:
+    """Distances [px] from (u, v) to the depth silhouette's edges along −(nu, nv) and
+    +(nu, nv) (a unit direction), and whether both edges step back (to something deeper:
+    the surface's own outline, not an occluder's in front of it): pixels are walked both
+    ways until the depth jumps by more than ``jump`` [m] from the last valid pixel (an
+    edge); single holes are stepped over. Both NaN when a hole wider than
+    :data:`MAX_MISSING_PX` pixels, the image border or ``max_px`` comes before an edge on
+    either side."""
     h, w = depth.shape
     iu, iv = int(np.rint(u)), int(np.rint(v))
     if not (0 <= iu < w and 0 <= iv < h) or not np.isfinite(depth[iv, iu]):
-        return np.nan
+        return np.nan, np.nan, False
     sides = np.zeros(2)
+    back = True
     for side in range(2):
         sign = -1.0 if side == 0 else 1.0
         last = depth[iv, iu]
@@ -36,12 +38,12 @@ def limb_width_px(
         for k in range(1, max_px):
             x, y = int(np.rint(u + sign * k * nu)), int(np.rint(v + sign * k * nv))
             if not (0 <= x < w and 0 <= y < h):
-                return np.nan
+                return np.nan, np.nan, False
             d = depth[y, x]
             if not np.isfinite(d):
                 missing += 1
                 if missing > MAX_MISSING_PX:
-                    return np.nan
+                    return np.nan, np.nan, False
                 continue
             missing = 0
             if abs(d - last) > jump:
@@ -58,15 +60,14 @@ def limb_width_px(
                     ) > jump
                 if beyond:
                     sides[side] = k - 0.5
+                    back = back and d > last
                     found = True
                     break
                 continue
             last = d
         if not found:
-            return np.nan
-    if max(sides[0], sides[1]) > MAX_SIDE_RATIO * min(sides[0], sides[1]):
-        return np.nan
-    return sides[0] + sides[1]
+            return np.nan, np.nan, False
+    return sides[0], sides[1], back
 
 
 #: Where the forearm's and the hand's widths are measured: the fraction of the 2D segment
@@ -115,20 +116,41 @@ MAX_RADIUS_SPREAD = 0.15
 
 
 def limb_radii(arm: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> dict[str, float]:
-    """Each limb's radius [m] from its silhouette in this frame (NaN where not measurable,
-    :func:`radii_across_segment`). The upper arm's is the median of its sites
-    (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable — where it is seen against a
-    background, not merged with the torso beside it; the forearm's at each of
-    :data:`FOREARM_TAPER_FRACTIONS` too (:func:`taper_site`, for :func:`forearm_taper`)."""
+    """Each limb's radius [m] from its silhouette in this frame (:func:`limb_silhouettes`)."""
+    return limb_silhouettes(arm, depth, intr)[0]
+
+
+def limb_silhouettes(
+    arm: np.ndarray, depth: np.ndarray, intr: Intrinsics
+) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
+    """The arm's limbs as their silhouettes show them in this frame, from one walk to their
+    edges across each segment's sites (:func:`silhouette_sides_px`):
+
+    * each limb's radius [m] (NaN where not measurable, :func:`site_radii`): the upper arm's
+      the median of its sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable —
+      where it is seen against a background, not merged with the torso beside it —; the
+      forearm's and the hand's at their sites, the forearm's at each of
+      :data:`FOREARM_TAPER_FRACTIONS` too (:func:`taper_site`, for :func:`forearm_taper`);
+    * at each of :data:`OFFSET_SITES`, the keypoints' offset from the limb's axis [px]
+      (:func:`keypoint_offsets`, NaN where not measurable) and the depth there [m]."""
     fractions = tuple(sorted({*_WIDTH_SITES.values(), *FOREARM_TAPER_FRACTIONS}))
-    radii = radii_across_segment(arm, depth, intr, 1, 2, fractions)  # elbow → wrist, one pass
-    along = dict(zip(fractions, radii, strict=True))
+    z, sides, back = _silhouette_across_segment(arm, depth, 1, 2, fractions)  # elbow → wrist
+    along = dict(zip(fractions, site_radii(z, sides, intr.fx), strict=True))
     out = {name: float(along[f]) for name, f in _WIDTH_SITES.items()}
-    upper = radii_across_segment(arm, depth, intr, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
+    z_u, sides_u, back_u = _silhouette_across_segment(arm, depth, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
+    upper = site_radii(z_u, sides_u, intr.fx)
     upper = upper[np.isfinite(upper)]
     out["upper_arm"] = float(np.median(upper)) if len(upper) else np.nan
     out.update({taper_site(f): float(along[f]) for f in FOREARM_TAPER_FRACTIONS})
-    return out
+    taper = np.isin(fractions, FOREARM_TAPER_FRACTIONS)
+    z_f, sides_f, back_f = z[taper], sides[taper], back[taper]
+    offsets = np.concatenate(
+        [
+            keypoint_offsets(z_u, sides_u, back_u, intr.fx, UPPER_ARM_WIDTH_FRACTIONS),
+            keypoint_offsets(z_f, sides_f, back_f, intr.fx, FOREARM_TAPER_FRACTIONS),
+        ]
+    )
+    return out, offsets, np.concatenate([z_u, z_f])
 
 
 def taper_site(fraction: float) -> str:
@@ -136,34 +158,76 @@ def taper_site(fraction: float) -> str:
     return f"forearm_at_{fraction:g}"
 
 
-def radii_across_segment(
-    arm: np.ndarray,
-    depth: np.ndarray,
-    intr: Intrinsics,
-    i: int,
-    j: int,
-    fractions: tuple[float, ...],
-) -> np.ndarray:
-    """The limb's radius [m] across the 2D segment keypoint i → j at each of ``fractions`` (NaN:
-    not measurable in this frame, :func:`limb_width_px`): a cylinder of radius r whose front is
-    at depth z spans w = 2 f r / (z + r) pixels — its outline is grazed at its axis' depth —,
-    so r = z h / (1 − h), h = w / 2f. (r = z h, the front's depth for the axis', came out
-    r / (z + r) short: 2 % for an arm at 2.4 m, drawn forearms 0.06–0.1 cm thin; a 5.1 cm
-    forearm before a wall measured 4.7 cm.)"""
+def _silhouette_across_segment(
+    arm: np.ndarray, depth: np.ndarray, i: int, j: int, fractions: tuple[float, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At each of ``fractions`` of the 2D segment keypoint i → j: the depth [m] there (a 3×3
+    window's median), the distances [px] to the silhouette's edges either side of the
+    segment (k, 2) and whether both step back (k,) (:func:`silhouette_sides_px`); NaN (and
+    False) where not measurable (a segment shorter than 4 px: all)."""
     (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
     du, dv = u1 - u0, v1 - v0
     norm = np.hypot(du, dv)
-    out = np.full(len(fractions), np.nan)
+    z = np.full(len(fractions), np.nan)
+    sides = np.full((len(fractions), 2), np.nan)
+    back = np.zeros(len(fractions), dtype=bool)
     if not (np.isfinite(norm) and norm > 4.0):
-        return out
+        return z, sides, back
     f = np.asarray(fractions, dtype=float)
     us, vs = u0 + f * du, v0 + f * dv
-    zs = window_depths(depth, us, vs, 1)
-    for k, (u, v, z) in enumerate(zip(us, vs, zs, strict=True)):
-        half = 0.5 * limb_width_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120) / intr.fx
-        if np.isfinite(half) and np.isfinite(z):
-            out[k] = z * half / (1.0 - half)  # h = r / (z + r)
-    return out
+    z = window_depths(depth, us, vs, 1)
+    for k, (u, v) in enumerate(zip(us, vs, strict=True)):
+        a, b, back[k] = silhouette_sides_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
+        sides[k] = a, b
+    return z, sides, back
+
+
+def _half_width_radius(z: np.ndarray, half_px: np.ndarray, fx: float) -> np.ndarray:
+    """The radius [m] of a cylinder whose front is at depth ``z`` [m] and whose silhouette is
+    2 ``half_px`` pixels wide: it spans w = 2 f r / (z + r) pixels — its outline is grazed
+    at its axis' depth —, so r = z h / (1 − h), h = w / 2f. (r = z h, the front's depth for
+    the axis', came out r / (z + r) short: 2 % for an arm at 2.4 m, drawn forearms
+    0.06–0.1 cm thin; a 5.1 cm forearm before a wall measured 4.7 cm.)"""
+    h = half_px / fx
+    return z * h / (1.0 - h)
+
+
+def site_radii(z: np.ndarray, sides: np.ndarray, fx: float) -> np.ndarray:
+    """The limb's radius [m] at each site from its depth ``z`` and silhouette ``sides``
+    (:func:`_silhouette_across_segment`, :func:`_half_width_radius`); NaN where not
+    measurable, or where the two sides differ by more than :data:`MAX_SIDE_RATIO` (the
+    silhouette merges with a surface beside the limb on one side: a torso, a saw)."""
+    a, b = sides[:, 0], sides[:, 1]
+    with np.errstate(invalid="ignore"):
+        even = np.maximum(a, b) <= MAX_SIDE_RATIO * np.minimum(a, b)
+    return np.where(even, _half_width_radius(z, 0.5 * (a + b), fx), np.nan)
+
+
+def keypoint_offsets(
+    z: np.ndarray, sides: np.ndarray, back: np.ndarray, fx: float, fractions: tuple[float, ...]
+) -> np.ndarray:
+    """How far [px] the 2D segment between two keypoints passes from the limb's axis at each
+    site — the middle of its silhouette, (b − a)/2 for edges a and b px either side —,
+    divided by √((1 − s)² + s²) at the site's fraction s: a point s of the way between two
+    keypoints each off by independent errors of σ px is off by σ √((1 − s)² + s²) across the
+    segment. NaN where not measurable or where the silhouette is no limb's own outline: an
+    edge steps forward (``back`` False: an occluder's edge, a person in front) or its
+    width's radius is outside :data:`PLAUSIBLE_RADIUS` (merged with a torso)."""
+    a, b = sides[:, 0], sides[:, 1]
+    radius = _half_width_radius(z, 0.5 * (a + b), fx)
+    low, high = PLAUSIBLE_RADIUS
+    s = np.asarray(fractions, dtype=float)
+    with np.errstate(invalid="ignore"):
+        limb = back & (radius >= low) & (radius <= high)
+    return np.where(limb, 0.5 * (b - a) / np.sqrt((1.0 - s) ** 2 + s**2), np.nan)
+
+
+#: Where :func:`limb_silhouettes` measures the keypoints' offsets from the limbs' axes, in
+#: its order: (first joint, second joint, fraction of the 2D segment between them).
+OFFSET_SITES = (
+    *((0, 1, f) for f in UPPER_ARM_WIDTH_FRACTIONS),
+    *((1, 2, f) for f in FOREARM_TAPER_FRACTIONS),
+)
 
 
 #: Every site whose width :func:`limb_radii` measures.

@@ -45,7 +45,13 @@ def extract_tracks(
         raise PerceptionError("the recording has no usable frames")
     body = _subject_bodies(reader, seeds, settings)
     up = np.array([0.0, -1.0, 0.0]) if camera_pose is None else camera_pose.rotation[2]
-    fitted = fit_arm_models(reader.models, body, reader.quality, reader.times, settings, up)
+    offsets = {
+        name: (np.array(reader.offsets[name]), np.array(reader.offset_depths[name]))
+        for name in seeds
+    }
+    fitted = fit_arm_models(
+        reader.models, body, reader.quality, reader.times, settings, up, offsets
+    )
     return _tracks(reader, fitted, camera_pose, seeds, source)
 
 

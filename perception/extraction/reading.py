@@ -8,7 +8,7 @@ import numpy as np
 from perception.arm_model import ArmRecording
 from perception.camera import Intrinsics
 from perception.extraction.identity import IdentityTracker
-from perception.extraction.limb_widths import limb_radii
+from perception.extraction.limb_widths import OFFSET_SITES, limb_silhouettes
 from perception.extraction.report import SubjectQuality
 from perception.extraction.settings import ExtractionSettings, SubjectSeed
 from perception.extraction.smoothing import RATE_FRAMES, keypoint_half_window, smoothed_keypoints
@@ -29,6 +29,10 @@ class FrameReader:
         self.quality = {n: SubjectQuality() for n in seeds}
         self.arms: dict[str, list] = {n: [] for n in seeds}  # per frame: 2D arm (3, 3), NaN: none
         self.widths: dict[str, list] = {n: [] for n in seeds}  # per frame: measured limb radii
+        #: per frame: the keypoints' offsets from the limbs' axes [px] and the depths [m] at
+        #: :data:`~perception.extraction.limb_widths.OFFSET_SITES` (NaN: not measured)
+        self.offsets: dict[str, list] = {n: [] for n in seeds}
+        self.offset_depths: dict[str, list] = {n: [] for n in seeds}
         self.models = {n: ArmRecording((intr.fx, intr.fy, intr.cx, intr.cy)) for n in seeds}
         self._unread: dict[int, np.ndarray] = {}  # depth images not read yet
         self._half: int | None = None  # half the keypoint-smoothing window, once the rate is known
@@ -75,12 +79,15 @@ class FrameReader:
 
     def _read(self, k: int) -> None:
         """Add frame k to each subject's arm model, its depth sampled at the (smoothed)
-        keypoints; measure its limbs' widths there."""
+        keypoints; measure its limbs' widths there and how far the keypoints are from their
+        silhouettes' axes."""
         depth, half, settings = self._unread.pop(k), self._half, self.settings
         for name in self.seeds:
             arms = self.arms[name]
             if not np.isfinite(arms[k][:, :2]).any():
                 self.models[name].add(arms[k], depth)
+                self.offsets[name].append(np.full(len(OFFSET_SITES), np.nan))
+                self.offset_depths[name].append(np.full(len(OFFSET_SITES), np.nan))
                 continue
             arm = arms[k]
             if half:
@@ -90,5 +97,8 @@ class FrameReader:
                 arm = smoothed_keypoints(window)
             # the model's 2D terms take the detections, its depth samples the smoothed keypoints
             self.models[name].add(arms[k], depth, sample_at=arm)
+            radii, offsets, offset_depths = limb_silhouettes(arm, depth, self.intr)
+            self.offsets[name].append(offsets)
+            self.offset_depths[name].append(offset_depths)
             if settings.body_model == "measured":
-                self.widths[name].append(limb_radii(arm, depth, self.intr))
+                self.widths[name].append(radii)

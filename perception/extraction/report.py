@@ -38,6 +38,8 @@ class SubjectQuality:
     model_constants: dict[str, tuple[float, float]] | None = None
     model_confidence: float | None = None
     keypoint_noise: float | None = None  # [px] σ_px the arm model weighed the keypoints with
+    # [px] σ_px of the keypoints' offsets from the limbs' silhouettes (None: too few measured)
+    silhouette_keypoint_noise: float | None = None
     # the arm model's torso [m]: its radius and its axis's offset from the shoulder joint
     # (optical frame, :class:`perception.arm_model.torso.Torso`)
     torso: dict[str, float | list[float]] | None = None
@@ -77,6 +79,7 @@ class SubjectQuality:
             body["arm_model_m"] = {k: list(v) for k, v in self.model_constants.items()}
             body["arm_model_inlier_fraction"] = self.model_confidence
             body["keypoint_noise_px"] = self.keypoint_noise
+            body["silhouette_keypoint_noise_px"] = self.silhouette_keypoint_noise
         if self.torso is not None:
             body["arm_model_torso_m"] = self.torso
         return body
@@ -150,6 +153,8 @@ class SubjectQuality:
             text += "; arm model " + _centimetres(self.model_constants)
             text += f", {100 * (self.model_confidence or 0):.0f} % of the depth samples explained"
             text += f", keypoint noise {self.keypoint_noise:.1f} px"
+            if self.silhouette_keypoint_noise is not None:
+                text += f" (off the limbs' silhouettes {self.silhouette_keypoint_noise:.1f} px)"
         if self.torso is not None:
             text += f"; torso radius {100 * self.torso['radius']:.1f} cm"
         if self.unfitted is not None:

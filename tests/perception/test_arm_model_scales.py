@@ -113,3 +113,57 @@ def test_a_refits_acceleration_prior_is_the_motions_own_scale(amplitude, frequen
     assert sigma == pytest.approx(max(expected, ACCELERATION_FLOOR), rel=0.03)
     capped = motion_acceleration_sigma(joints, dt, replace(settings, acceleration_sigma=0.7))
     assert capped == pytest.approx(min(0.7, max(expected, ACCELERATION_FLOOR)), rel=0.03)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    sigma=st.floats(0.8, 15.0),
+    bias=st.floats(0.0, 1.0),
+    white=st.floats(0.0, 3.0),
+    frames=st.integers(60, 900),
+)
+def test_the_keypoints_persistent_error_is_measured_from_their_offsets_off_the_silhouettes(
+    seed, sigma, bias, white, frames
+):
+    """Offsets at 9 sites over 60–900 frames (30 Hz), each a detector's persistent error of
+    σ px RMS — a constant bias of up to all of it, the rest a slow swing (periods 3–10 s) —
+    plus 0–3 px of noise from frame to frame (whole-pixel edges: steps of ½ px), a tenth
+    not measured (NaN): σ within 15 % (¼ px where σ is under 2, the edges' steps), the
+    frame-to-frame noise mostly gone (at most 0.4 of it left, the running median's
+    residue over 15 frames); also with 5 % of them a merged silhouette's, tens of pixels
+    and over 4 σ off; fewer than MIN_OFFSETS measured: None."""
+    from perception.arm_model.scales import MIN_OFFSETS, silhouette_keypoint_noise
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames)[:, None] / 30.0
+    period = rng.uniform(3.0, 10.0, 9)
+    swing = np.sqrt(2) * np.sin(2 * np.pi * t / period + rng.uniform(0, 2 * np.pi, 9))
+    persistent = sigma * (bias * rng.choice([-1.0, 1.0], 9) + np.sqrt(1 - bias**2) * swing)
+    o = np.round(2 * (persistent + white * rng.normal(size=persistent.shape))) / 2
+    o[rng.random(o.shape) < 0.1] = np.nan
+    rms = np.sqrt(np.mean(persistent**2))  # the swing's phases: near σ, not exactly it
+    low, high = 0.85 * rms - 0.25, 1.15 * np.hypot(rms, 0.4 * white) + 0.25
+    assert low <= silhouette_keypoint_noise(o, 15) <= high
+    merged = rng.random(o.shape) < 0.05
+    far = np.maximum(rng.uniform(20, 60, merged.sum()), rng.uniform(4, 8, merged.sum()) * sigma)
+    o[merged] = far * rng.choice([-1, 1], merged.sum())
+    assert low <= silhouette_keypoint_noise(o, 15) <= high
+    assert o[:2].size < MIN_OFFSETS and silhouette_keypoint_noise(o[:2], 15) is None
+    assert silhouette_keypoint_noise(np.full_like(o, np.nan), 15) is None
+
+
+def test_the_persistent_part_is_a_running_median_where_enough_is_measured():
+    """A constant stays itself, one frame thrown far off is gone, and where fewer than a third
+    of a window's frames (or 3) are measured there is nothing (NaN)."""
+    from perception.arm_model.scales import persistent_part
+
+    o = np.full((40, 2), 3.0)
+    o[20, 0] = 50.0
+    o[:, 1] = np.nan
+    o[::7, 1] = 1.0  # one frame in seven: under a third of 9
+    out = persistent_part(o, 9)
+    assert np.allclose(out[:, 0], 3.0)
+    assert np.isnan(out[:, 1]).all()
+    o[::2, 1] = 1.0  # every other frame: enough
+    assert np.allclose(persistent_part(o, 9)[4:-4, 1], 1.0)

@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from framework.core.keypoint_tracks import load_tracks
+from perception.camera import CameraPose
 from perception.pipeline import extract_recording
 from perception.synthetic_recording import draw_render_spec, write_synthetic_recording
 
@@ -218,6 +219,40 @@ def test_freshly_drawn_bodies_with_a_noisier_pose_detector(seed, noise, tmp_path
     for name in ("A", "B"):
         assert report.subjects[name].keypoint_noise == pytest.approx(noise, rel=0.15)
     assert_within(tracks, truth, NOISY_KEYPOINT_BOUNDS, f"{noise:.1f} px, seed {seed}")
+
+
+@settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(500, 2**31 - 1), bias=st.floats(4.0, 6.0))
+def test_freshly_drawn_bodies_with_a_pose_detector_off_for_seconds(seed, bias, tmp_path_factory):
+    """A recording drawn afresh whose keypoints carry a detector's persistent error of
+    ``bias`` px RMS per axis (:class:`~perception.synthetic_recording.DetectorBias`: what a
+    detector that smooths its keypoints gets wrong for seconds; their jitter stays 2 px):
+    the error is measured off the limbs' depth silhouettes (at least half the drawn RMS —
+    only its part across each limb shows —, and the keypoints weighed by it), at least 90 %
+    of the frames valid, and every joint's median within 1.3 × the error's own size at the
+    subject, √2 rms z / f (1.3 × the worst of 12 subjects: drawn seeds 61–66 at 5 px,
+    sizes 2.0–3.5 cm, the worst joint per subject 0.63–1.24 of it; weighed by the
+    jitter's 2 px instead, 0.79–1.54, beyond 1.3 × it in 5 of the 12)."""
+    import dataclasses
+
+    from perception.synthetic_recording import DetectorBias
+
+    spec = dataclasses.replace(draw_render_spec(seed, duration=6.0), keypoint_bias_px=bias)
+    tracks, report, truth = drawn_and_extracted(spec, tmp_path_factory, "biased")
+    drawn = DetectorBias(tuple(truth.subjects), bias, spec.seed)
+    pose = CameraPose.looking_at(np.array(spec.camera_eye), np.array(spec.camera_target))
+    for name in ("A", "B"):
+        g = truth.subjects[name]
+        offsets = np.array([drawn.at(name, float(t)) for t in g.t])
+        rms = float(np.sqrt(np.mean(offsets**2)))
+        quality = report.subjects[name]
+        assert quality.silhouette_keypoint_noise >= 0.5 * rms, (name, rms)
+        assert quality.keypoint_noise >= quality.silhouette_keypoint_noise
+        assert tracks.subjects[name].valid.mean() >= 0.9, name
+        size = np.sqrt(2) * rms * np.median(pose.to_camera(g.elbow)[:, 2]) / spec.intrinsics.fx
+        for keypoint in ("shoulder", "elbow", "wrist"):
+            median = np.median(errors(tracks, truth, name, keypoint))
+            assert median <= 1.3 * size, (seed, name, keypoint, median, size)
 
 
 def covering_spec(seed: int):

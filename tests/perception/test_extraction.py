@@ -171,6 +171,51 @@ def test_a_forearm_that_narrows_toward_the_wrist_is_measured_so(data):
     assert no_upper["upper_arm"] == pytest.approx(mid / FOREARM_TO_UPPER_ARM, rel=1e-12)
 
 
+@settings(max_examples=8, deadline=None)
+@given(data=st.data())
+def test_keypoints_off_the_limbs_are_measured_so_against_their_silhouettes(data):
+    """Keypoints moved together by d px (a detector's bias) off an arm seen against a wall:
+    at every site of the upper arm and the forearm the segment between them passes n·d from
+    the limb's axis (n the segment's normal), which the silhouette's edges give to a pixel
+    (each edge a whole pixel) — times 1 / √((1 − s)² + s²) at the site's fraction s, the
+    offset's share of two independent keypoint errors; keypoints on the joints: within a
+    pixel of 0; the depth given at each site is the scene's there."""
+    from perception.camera import TYPICAL_INTRINSICS as intr
+    from perception.extraction.limb_widths import (
+        FOREARM_TAPER_FRACTIONS,
+        OFFSET_SITES,
+        UPPER_ARM_WIDTH_FRACTIONS,
+        limb_silhouettes,
+    )
+
+    upper, fore, hand = _radii(data.draw)
+    arm, depth = _scene([(S, E, upper), (E, W, fore), (W, W, hand)])
+    half_px = intr.fx * fore / W[2]  # the thinner limb's half-width
+    angle = data.draw(st.floats(0.0, 2 * np.pi))
+    shift = data.draw(st.floats(0.0, 0.5)) * half_px * np.array([np.cos(angle), np.sin(angle)])
+    moved = arm.copy()
+    moved[:, :2] += shift
+    _, offsets, depths = limb_silhouettes(moved, depth, intr)
+    _, on_joints, _ = limb_silhouettes(arm, depth, intr)
+    across, share = [], []  # n·d at each site, and the offset's share of it
+    for (i, j), fractions in (
+        ((0, 1), UPPER_ARM_WIDTH_FRACTIONS),
+        ((1, 2), FOREARM_TAPER_FRACTIONS),
+    ):
+        du, dv = arm[j, :2] - arm[i, :2]
+        normal = np.array([-dv, du]) / np.hypot(du, dv)
+        s = np.asarray(fractions)
+        across += [-(normal @ shift)] * len(s)
+        share += list(np.sqrt((1 - s) ** 2 + s**2))
+    assert np.isfinite(offsets).all() and np.isfinite(on_joints).all()
+    assert offsets * np.array(share) == pytest.approx(np.array(across), abs=1.0)
+    assert np.abs(on_joints * np.array(share)).max() <= 1.0
+    # the depth at each site is the rendered surface's at that point of the moved segment
+    for k, (i, j, s) in enumerate(OFFSET_SITES):
+        u, v = np.rint((1 - s) * moved[i, :2] + s * moved[j, :2]).astype(int)
+        assert depths[k] == pytest.approx(depth[v, u], abs=0.005), k
+
+
 def test_a_measured_taper_is_said_and_kept_with_the_body():
     """The summary line says how much a limb narrows where its taper was measured, and the
     tracks file's body (``S_body``) keeps it; without one, neither mentions it."""

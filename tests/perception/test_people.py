@@ -90,19 +90,24 @@ def test_subjects_are_seeded_from_the_first_frame_by_the_task_frame(shaded):
 
 
 def test_mediapipe_backend_end_to_end_on_a_shaded_recording(shaded):
-    """MediaPipe seeds both subjects itself and finds them in every frame. Its accuracy on this
-    side view (docs/perception.md; session 24 on this host, the whole people drawn with a
-    chest wider than deep, T-shirt sleeves, hands beyond the wrists, ears): valid 1.00 /
-    1.00, shoulders 3.3 / 3.1 cm median (A / B), elbows 3.6 / 3.3 cm, wrists 1.9 / 4.0 cm.
+    """MediaPipe seeds both subjects itself and finds them in every frame, and on this side
+    view meets issue #23's bounds: valid ≥ 0.9, every joint within 3 cm median. BlazePose
+    smooths its landmarks over frames: they jitter under 0.5 px but sit 5–20 px off the
+    joints for seconds at a time (its side-view shoulders ahead of the joint); the
+    extraction measures that from the keypoints' offsets off the limbs' depth silhouettes
+    (6.5–8.3 px here) and weighs the keypoints by it. Measured on this host (session 28):
+    valid 1.00 / 1.00, shoulders 1.2 / 1.3 cm median (A / B), elbows 1.2 / 1.5, wrists
+    0.8 / 2.6 (weighed by the jitter's 2 px floor: 3.3 / 3.1, 3.6 / 3.3, 1.9 / 4.0 cm).
     (With one round torso capsule BlazePose took the side view for a three-quarter one:
-    valid 0.68 / 0.57, shoulders 13.7 / 14.9 cm; issue #23 asks valid ≥ 0.9, ≤ 3 cm.)"""
+    valid 0.68 / 0.57, shoulders 13.7 / 14.9 cm.)"""
     folder, truth = shaded
     tracks, report = extract_recording(folder, backend="mediapipe", progress=False)
     assert "A is the sawyer at −y" in report.seeding
     for name in ("A", "B"):
         quality = report.subjects[name]
         assert quality.detected >= 0.95 * quality.frames
-        assert tracks.subjects[name].valid.mean() > 0.8
-        assert np.median(errors(tracks, truth, name, "wrist")) < 0.05
-        assert np.median(errors(tracks, truth, name, "elbow")) < 0.07
-        assert np.median(errors(tracks, truth, name, "shoulder")) < 0.08
+        assert quality.silhouette_keypoint_noise > 4.0  # px: the detector's persistent error
+        assert quality.keypoint_noise == quality.silhouette_keypoint_noise
+        assert tracks.subjects[name].valid.mean() >= 0.9
+        for keypoint in ("shoulder", "elbow", "wrist"):
+            assert np.median(errors(tracks, truth, name, keypoint)) <= 0.03, (name, keypoint)
