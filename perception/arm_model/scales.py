@@ -83,7 +83,7 @@ def silhouette_keypoint_noise(offsets: np.ndarray, window: int) -> float | None:
     """σ_px [px] of the detector's persistent keypoint error across the limbs, as the depth
     images show it: from the offsets o [px] (T, k) of the keypoints' segments from the limbs'
     axes at k sites over the recording (:func:`perception.extraction.limb_widths.
-    keypoint_offsets`, NaN: not measured), their :func:`persistent_part` over ``window``
+    segment_sites`, NaN: not measured), their :func:`persistent_part` over ``window``
     frames, then the RMS of those within :data:`CLIP_SIGMAS` σ of 0 (σ from the RMS of the
     previous set, all at first, until the set holds; a silhouette merged with another
     limb's is off by its width), over its share of σ² for o ~ N(0, σ²)

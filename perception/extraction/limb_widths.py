@@ -85,6 +85,12 @@ UPPER_ARM_WIDTH_FRACTIONS = (0.4, 0.5, 0.6, 0.7)
 FOREARM_TAPER_FRACTIONS = (0.25, 0.375, 0.5, 0.625, 0.75)
 
 
+#: The forearm's sites :func:`limb_silhouettes` measures, toward the wrist, and which of them
+#: are :data:`FOREARM_TAPER_FRACTIONS`.
+_FOREARM_SITES = tuple(sorted({*_WIDTH_SITES.values(), *FOREARM_TAPER_FRACTIONS}))
+_FOREARM_TAPER_SITE = np.isin(_FOREARM_SITES, FOREARM_TAPER_FRACTIONS)
+
+
 #: The tapers a forearm can have (its radius at the wrist over its radius at the elbow; an
 #: adult's wrist girth is 0.55–0.75 of the forearm's largest): outside, not measured.
 PLAUSIBLE_TAPER = (0.4, 1.25)
@@ -124,33 +130,24 @@ def limb_silhouettes(
     arm: np.ndarray, depth: np.ndarray, intr: Intrinsics
 ) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
     """The arm's limbs as their silhouettes show them in this frame, from one walk to their
-    edges across each segment's sites (:func:`silhouette_sides_px`):
+    edges across each segment's sites (:func:`segment_sites`):
 
-    * each limb's radius [m] (NaN where not measurable, :func:`site_radii`): the upper arm's
-      the median of its sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable —
-      where it is seen against a background, not merged with the torso beside it —; the
-      forearm's and the hand's at their sites, the forearm's at each of
-      :data:`FOREARM_TAPER_FRACTIONS` too (:func:`taper_site`, for :func:`forearm_taper`);
-    * at each of :data:`OFFSET_SITES`, the keypoints' offset from the limb's axis [px]
-      (:func:`keypoint_offsets`, NaN where not measurable) and the depth there [m]."""
-    fractions = tuple(sorted({*_WIDTH_SITES.values(), *FOREARM_TAPER_FRACTIONS}))
-    z, sides, back = _silhouette_across_segment(arm, depth, 1, 2, fractions)  # elbow → wrist
-    along = dict(zip(fractions, site_radii(z, sides, intr.fx), strict=True))
+    * each limb's radius [m] (NaN where not measurable): the upper arm's the median of its
+      sites (:data:`UPPER_ARM_WIDTH_FRACTIONS`) that are measurable — where it is seen
+      against a background, not merged with the torso beside it —; the forearm's and the
+      hand's at their sites, the forearm's at each of :data:`FOREARM_TAPER_FRACTIONS` too
+      (:func:`taper_site`, for :func:`forearm_taper`);
+    * at each of :data:`OFFSET_SITES`, the keypoints' offset from the limb's axis [px] (NaN
+      where not measurable) and the depth there [m]."""
+    radii, offsets, z = segment_sites(arm, depth, intr.fx, 1, 2, _FOREARM_SITES)
+    along = dict(zip(_FOREARM_SITES, radii, strict=True))
     out = {name: float(along[f]) for name, f in _WIDTH_SITES.items()}
-    z_u, sides_u, back_u = _silhouette_across_segment(arm, depth, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
-    upper = site_radii(z_u, sides_u, intr.fx)
+    upper, offsets_u, z_u = segment_sites(arm, depth, intr.fx, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
     upper = upper[np.isfinite(upper)]
     out["upper_arm"] = float(np.median(upper)) if len(upper) else np.nan
     out.update({taper_site(f): float(along[f]) for f in FOREARM_TAPER_FRACTIONS})
-    taper = np.isin(fractions, FOREARM_TAPER_FRACTIONS)
-    z_f, sides_f, back_f = z[taper], sides[taper], back[taper]
-    offsets = np.concatenate(
-        [
-            keypoint_offsets(z_u, sides_u, back_u, intr.fx, UPPER_ARM_WIDTH_FRACTIONS),
-            keypoint_offsets(z_f, sides_f, back_f, intr.fx, FOREARM_TAPER_FRACTIONS),
-        ]
-    )
-    return out, offsets, np.concatenate([z_u, z_f])
+    taper = _FOREARM_TAPER_SITE
+    return out, np.concatenate([offsets_u, offsets[taper]]), np.concatenate([z_u, z[taper]])
 
 
 def taper_site(fraction: float) -> str:
@@ -158,68 +155,66 @@ def taper_site(fraction: float) -> str:
     return f"forearm_at_{fraction:g}"
 
 
-def _silhouette_across_segment(
-    arm: np.ndarray, depth: np.ndarray, i: int, j: int, fractions: tuple[float, ...]
+def segment_sites(
+    arm: np.ndarray, depth: np.ndarray, fx: float, i: int, j: int, fractions: tuple[float, ...]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """At each of ``fractions`` of the 2D segment keypoint i → j: the depth [m] there (a 3×3
-    window's median), the distances [px] to the silhouette's edges either side of the
-    segment (k, 2) and whether both step back (k,) (:func:`silhouette_sides_px`); NaN (and
-    False) where not measurable (a segment shorter than 4 px: all)."""
+    """At each of ``fractions`` s of the 2D segment keypoint i → j, from the silhouette's edges
+    a and b px either side of it (:func:`silhouette_sides_px`) and the depth z there (a 3×3
+    window's median) [m]:
+
+    * the limb's radius [m]: a cylinder whose front is at z spans w = 2 f r / (z + r)
+      pixels — its outline is grazed at its axis' depth —, so r = z h / (1 − h),
+      h = (a + b) / 2f (r = z h, the front's depth for the axis', came out r / (z + r)
+      short: 2 % for an arm at 2.4 m, drawn forearms 0.06–0.1 cm thin; a 5.1 cm forearm
+      before a wall measured 4.7 cm); NaN where not measurable or where the two sides
+      differ by more than :data:`MAX_SIDE_RATIO` (the silhouette merges with a surface
+      beside the limb on one side: a torso, a saw);
+    * how far [px] the segment passes from the limb's axis — the middle of its silhouette,
+      (b − a)/2 — divided by √((1 − s)² + s²): a point s of the way between two keypoints
+      each off by independent errors of σ px is off by σ √((1 − s)² + s²) across the
+      segment; NaN where the silhouette is no limb's own outline: an edge steps forward (an
+      occluder's, a person in front) or its radius is outside :data:`PLAUSIBLE_RADIUS`
+      (merged with a torso);
+    * z.
+
+    All NaN where the segment is shorter than 4 px."""
     (u0, v0), (u1, v1) = arm[i, :2], arm[j, :2]
     du, dv = u1 - u0, v1 - v0
     norm = np.hypot(du, dv)
-    z = np.full(len(fractions), np.nan)
-    sides = np.full((len(fractions), 2), np.nan)
-    back = np.zeros(len(fractions), dtype=bool)
     if not (np.isfinite(norm) and norm > 4.0):
-        return z, sides, back
+        nothing = np.full(len(fractions), np.nan)
+        return nothing, nothing.copy(), nothing.copy()
     f = np.asarray(fractions, dtype=float)
-    us, vs = u0 + f * du, v0 + f * dv
+    share = np.sqrt((1.0 - f) ** 2 + f**2)
+    return _segment_sites(depth, u0 + f * du, v0 + f * dv, -dv / norm, du / norm, fx, share)
+
+
+@njit(cache=True, nogil=True)
+def _segment_sites(
+    depth: np.ndarray,
+    us: np.ndarray,
+    vs: np.ndarray,
+    nu: float,
+    nv: float,
+    fx: float,
+    share: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`segment_sites` at the sites (us, vs) across (nu, nv)."""
     z = window_depths(depth, us, vs, 1)
-    for k, (u, v) in enumerate(zip(us, vs, strict=True)):
-        a, b, back[k] = silhouette_sides_px(depth, u, v, -dv / norm, du / norm, EDGE_JUMP, 120)
-        sides[k] = a, b
-    return z, sides, back
-
-
-def _half_width_radius(z: np.ndarray, half_px: np.ndarray, fx: float) -> np.ndarray:
-    """The radius [m] of a cylinder whose front is at depth ``z`` [m] and whose silhouette is
-    2 ``half_px`` pixels wide: it spans w = 2 f r / (z + r) pixels — its outline is grazed
-    at its axis' depth —, so r = z h / (1 − h), h = w / 2f. (r = z h, the front's depth for
-    the axis', came out r / (z + r) short: 2 % for an arm at 2.4 m, drawn forearms
-    0.06–0.1 cm thin; a 5.1 cm forearm before a wall measured 4.7 cm.)"""
-    h = half_px / fx
-    return z * h / (1.0 - h)
-
-
-def site_radii(z: np.ndarray, sides: np.ndarray, fx: float) -> np.ndarray:
-    """The limb's radius [m] at each site from its depth ``z`` and silhouette ``sides``
-    (:func:`_silhouette_across_segment`, :func:`_half_width_radius`); NaN where not
-    measurable, or where the two sides differ by more than :data:`MAX_SIDE_RATIO` (the
-    silhouette merges with a surface beside the limb on one side: a torso, a saw)."""
-    a, b = sides[:, 0], sides[:, 1]
-    with np.errstate(invalid="ignore"):
-        even = np.maximum(a, b) <= MAX_SIDE_RATIO * np.minimum(a, b)
-    return np.where(even, _half_width_radius(z, 0.5 * (a + b), fx), np.nan)
-
-
-def keypoint_offsets(
-    z: np.ndarray, sides: np.ndarray, back: np.ndarray, fx: float, fractions: tuple[float, ...]
-) -> np.ndarray:
-    """How far [px] the 2D segment between two keypoints passes from the limb's axis at each
-    site — the middle of its silhouette, (b − a)/2 for edges a and b px either side —,
-    divided by √((1 − s)² + s²) at the site's fraction s: a point s of the way between two
-    keypoints each off by independent errors of σ px is off by σ √((1 − s)² + s²) across the
-    segment. NaN where not measurable or where the silhouette is no limb's own outline: an
-    edge steps forward (``back`` False: an occluder's edge, a person in front) or its
-    width's radius is outside :data:`PLAUSIBLE_RADIUS` (merged with a torso)."""
-    a, b = sides[:, 0], sides[:, 1]
-    radius = _half_width_radius(z, 0.5 * (a + b), fx)
+    radius = np.full(len(us), np.nan)
+    offset = np.full(len(us), np.nan)
     low, high = PLAUSIBLE_RADIUS
-    s = np.asarray(fractions, dtype=float)
-    with np.errstate(invalid="ignore"):
-        limb = back & (radius >= low) & (radius <= high)
-    return np.where(limb, 0.5 * (b - a) / np.sqrt((1.0 - s) ** 2 + s**2), np.nan)
+    for k in range(len(us)):
+        a, b, back = silhouette_sides_px(depth, us[k], vs[k], nu, nv, EDGE_JUMP, 120)
+        if not (np.isfinite(a) and np.isfinite(z[k])):
+            continue
+        h = 0.5 * (a + b) / fx
+        r = z[k] * h / (1.0 - h)
+        if max(a, b) <= MAX_SIDE_RATIO * min(a, b):
+            radius[k] = r
+        if back and low <= r <= high:
+            offset[k] = 0.5 * (b - a) / share[k]
+    return radius, offset, z
 
 
 #: Where :func:`limb_silhouettes` measures the keypoints' offsets from the limbs' axes, in
