@@ -180,7 +180,8 @@ def _radius_prior(
         prior["forearm_radius"] = (radii["forearm"], HAND_STAND_IN_SIGMA)
     else:
         held.add("forearm_radius")
-    tapers = None if taper is None else (taper.get("upper_arm", 1.0), taper.get("forearm", 1.0))
+    # only the forearm's taper is measured (limb_widths.forearm_taper): the upper arm a capsule
+    tapers = None if taper is None else (1.0, taper["forearm"])
     return prior, tuple(sorted({*recording.settings.held, *held})), tapers
 
 
