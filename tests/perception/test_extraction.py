@@ -601,8 +601,11 @@ def test_a_subject_without_an_arm_model_is_told_which_joint_was_never_read(recor
 
 def test_the_arm_models_summary_says_what_it_did(recording, tmp_path):
     """The summary gives the radii taken from subjects.yaml, the fitted torso (also in
-    ``S_body``), and no counts of rules the model does not have (elbows placed on a line or
-    moved by the bones: those zeros would be claims)."""
+    ``S_body``), the keypoints' noise the fit weighed them by and their persistent error off
+    the limbs' silhouettes (also in ``S_body``: on these drawn keypoints, 2 px of white noise,
+    the silhouettes see less than the jitter, which weighs them), and no counts of rules the
+    model does not have (elbows placed on a line or moved by the bones: those zeros would be
+    claims)."""
     import yaml
 
     folder, _ = recording
@@ -619,6 +622,10 @@ def test_the_arm_models_summary_says_what_it_did(recording, tmp_path):
         torso = tracks.subjects[name].body["arm_model_torso_m"]
         assert 0.05 <= torso["radius"] <= 0.3 and len(torso["axis_offset"]) == 3
         assert f"torso radius {100 * torso['radius']:.1f} cm" in summary
+        body = tracks.subjects[name].body
+        off, used = body["silhouette_keypoint_noise_px"], body["keypoint_noise_px"]
+        assert 0.0 < off < used and used == pytest.approx(2.0, rel=0.15)
+        assert f"keypoint noise {used:.1f} px (off the limbs' silhouettes {off:.1f} px)" in summary
 
 
 def test_subjects_yaml_body_radii_replace_the_measured_ones(recording, tmp_path):
