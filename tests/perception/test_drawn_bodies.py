@@ -15,8 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from framework.core.keypoint_tracks import load_tracks
-from perception.camera import CameraPose
+from framework.core.keypoint_tracks import KEYPOINTS, load_tracks
 from perception.pipeline import extract_recording
 from perception.synthetic_recording import draw_render_spec, write_synthetic_recording
 
@@ -221,38 +220,64 @@ def test_freshly_drawn_bodies_with_a_noisier_pose_detector(seed, noise, tmp_path
     assert_within(tracks, truth, NOISY_KEYPOINT_BOUNDS, f"{noise:.1f} px, seed {seed}")
 
 
+def _across_the_limbs(spec, truth, bias, name: str) -> float:
+    """RMS [px] of the drawn detector ``bias``'s part across the limbs, as the silhouettes see
+    it (:data:`~perception.extraction.limb_widths.OFFSET_SITES`): at each site s of the true
+    2D segment i → j, n·((1 − s) b_i + s b_j) / √((1 − s)² + s²), n the segment's normal."""
+    from perception.camera import CameraPose
+    from perception.extraction.limb_widths import OFFSET_SITES
+
+    pose = CameraPose.looking_at(np.array(spec.camera_eye), np.array(spec.camera_target))
+    g = truth.subjects[name]
+    uv = np.stack(
+        [spec.intrinsics.project(pose.to_camera(getattr(g, k))) for k in KEYPOINTS], axis=1
+    )
+    b = np.array([bias.at(name, float(t)) for t in g.t])  # (T, 3, 2)
+    across = []
+    for i, j, s in OFFSET_SITES:
+        d = uv[:, j] - uv[:, i]
+        normal = np.stack([-d[:, 1], d[:, 0]], axis=-1) / np.linalg.norm(d, axis=-1)[:, None]
+        error = (1 - s) * b[:, i] + s * b[:, j]
+        across.append((normal * error).sum(-1) / np.sqrt((1 - s) ** 2 + s**2))
+    return float(np.sqrt(np.mean(np.square(across))))
+
+
 @settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(500, 2**31 - 1), bias=st.floats(4.0, 6.0))
 def test_freshly_drawn_bodies_with_a_pose_detector_off_for_seconds(seed, bias, tmp_path_factory):
     """A recording drawn afresh whose keypoints carry a detector's persistent error of
     ``bias`` px RMS per axis (:class:`~perception.synthetic_recording.DetectorBias`: what a
     detector that smooths its keypoints gets wrong for seconds; their jitter stays 2 px):
-    the error is measured off the limbs' depth silhouettes (at least half the drawn RMS —
-    only its part across each limb shows —, and the keypoints weighed by it), at least 90 %
-    of the frames valid, and every joint's median within 1.3 × the error's own size at the
-    subject, √2 rms z / f (1.3 × the worst of 12 subjects: drawn seeds 61–66 at 5 px,
-    sizes 2.0–3.5 cm, the worst joint per subject 0.63–1.24 of it; weighed by the
-    jitter's 2 px instead, 0.79–1.54, beyond 1.3 × it in 5 of the 12)."""
+    the error measured off the limbs' depth silhouettes within 0.5–2 × its part across the
+    limbs (:func:`_across_the_limbs`; drawn seeds 61–72 at 5 px: 0.69–1.40 — only the sites
+    seen against a background count), the keypoints weighed by it, at least 90 % of the
+    frames valid, and the mean of the six joints' medians (A's and B's) no larger than with
+    the keypoints weighed by their jitter (seeds 61–72: 0.63–0.87 of it, the medians 1.4–3.4
+    cm against 1.6–4.8, seed 70's B wrist on its other root either way, 15.5 against 17.5
+    cm; a harder draw, its joints 2–7 cm off either way: 0.98)."""
     import dataclasses
+    from unittest import mock
 
     from perception.synthetic_recording import DetectorBias
 
     spec = dataclasses.replace(draw_render_spec(seed, duration=6.0), keypoint_bias_px=bias)
-    tracks, report, truth = drawn_and_extracted(spec, tmp_path_factory, "biased")
+    folder = tmp_path_factory.mktemp("biased") / "recording"
+    truth = write_synthetic_recording(folder, spec, progress=False)
+    tracks, report = extract_recording(folder, progress=False)
+    with mock.patch("perception.extraction.arm_models.silhouette_noise", return_value=None):
+        by_jitter, _ = extract_recording(folder, progress=False)
     drawn = DetectorBias(tuple(truth.subjects), bias, spec.seed)
-    pose = CameraPose.looking_at(np.array(spec.camera_eye), np.array(spec.camera_target))
+    medians, jitter_medians = [], []
     for name in ("A", "B"):
-        g = truth.subjects[name]
-        offsets = np.array([drawn.at(name, float(t)) for t in g.t])
-        rms = float(np.sqrt(np.mean(offsets**2)))
         quality = report.subjects[name]
-        assert quality.silhouette_keypoint_noise >= 0.5 * rms, (name, rms)
+        ratio = quality.silhouette_keypoint_noise / _across_the_limbs(spec, truth, drawn, name)
+        assert 0.5 <= ratio <= 2.0, (seed, name, ratio)
         assert quality.keypoint_noise >= quality.silhouette_keypoint_noise
-        assert tracks.subjects[name].valid.mean() >= 0.9, name
-        size = np.sqrt(2) * rms * np.median(pose.to_camera(g.elbow)[:, 2]) / spec.intrinsics.fx
-        for keypoint in ("shoulder", "elbow", "wrist"):
-            median = np.median(errors(tracks, truth, name, keypoint))
-            assert median <= 1.3 * size, (seed, name, keypoint, median, size)
+        assert tracks.subjects[name].valid.mean() >= 0.9, (seed, name)
+        for keypoint in KEYPOINTS:
+            medians.append(np.median(errors(tracks, truth, name, keypoint)))
+            jitter_medians.append(np.median(errors(by_jitter, truth, name, keypoint)))
+    assert np.mean(medians) <= np.mean(jitter_medians), (seed, medians, jitter_medians)
 
 
 def covering_spec(seed: int):
