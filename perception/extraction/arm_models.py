@@ -207,8 +207,9 @@ def _fit(
 ):
     """:meth:`ArmRecording.fit` with the subject's length priors, ``radii`` — its radius
     priors and the constants held (:func:`_radius_prior`) — and ``keypoint_error`` (σ_px
-    of its keypoints off its limbs' silhouettes, :func:`silhouette_noise`); None when one of its joints has a
-    depth reading in no frame (nothing to fit: every frame of the subject is invalid)."""
+    of its keypoints off its limbs' silhouettes, :func:`silhouette_noise`); None when one
+    of its joints has a depth reading in no frame (nothing to fit: every frame of the
+    subject is invalid)."""
     if not recording.fittable:
         return None
     radius_prior, held, taper = radii
@@ -249,9 +250,7 @@ def silhouette_noise(
     axis = (1.0 - s) * z[:, first] + s * z[:, second]  # (T, k)
     r_u, r_f, _, r_u_end, r_f_end = fit.radii
     radius = np.where(first == 0, r_u + s * (r_u_end - r_u), r_f + s * (r_f_end - r_f))
-    with np.errstate(invalid="ignore"):
-        explained = np.abs(depths - (axis - radius)) <= settings.inlier_sigmas * (
-            settings.depth_sigma(depths)
-        )
+    front = axis - radius
+    explained = np.abs(depths - front) <= settings.inlier_sigmas * settings.depth_sigma(depths)
     window = 2 * max(1, round(0.5 * PERSISTENT_SECONDS / dt)) + 1
     return silhouette_keypoint_noise(np.where(explained, offsets, np.nan), window)
