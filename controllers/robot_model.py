@@ -133,3 +133,9 @@ class PandaModel:
         """oMf of the end-effector frame at ``q`` (forward kinematics) [m, rotation]."""
         pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).copy()
+
+    def end_effector_position(self, q: np.ndarray) -> np.ndarray:
+        """The end-effector frame's position [m] (3,) in W at ``q``, a new array (the
+        episode's every tick: no SE3 copied)."""
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation

@@ -35,19 +35,30 @@ from framework.core.controller import CartesianReference
 
 @njit(cache=True)
 def rigid_attachment_motion(
-    position, rotation, velocity, angular_velocity, offset, offset_rotation
+    position,
+    rotation,
+    velocity,
+    angular_velocity,
+    offset,
+    offset_rotation,
+    out_position,
+    out_rotation,
+    out_velocity,
 ):
-    """Pose and velocity of a point rigidly attached to a moving body (compiled: 1 kHz, per hand).
+    """Pose and velocity of a point rigidly attached to a moving body, into ``out_position``
+    (3,), ``out_rotation`` (3, 3) and ``out_velocity`` (3,) (compiled: 1 kHz, per hand; the
+    arrays passed in, as an array a compiled call returns costs more to box than the call).
 
     With r = R o: p + r [m], R R_o, v + ω × r [m/s] — o and R_o the point's placement in the
     body frame, (p, R, v, ω) the body's pose and twist in W.
     """
     r = rotation @ offset
     w = angular_velocity
-    cross = np.array(
-        [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
-    )
-    return position + r, rotation @ offset_rotation, velocity + cross
+    out_position[:] = position + r
+    out_rotation[:] = rotation @ offset_rotation
+    out_velocity[0] = velocity[0] + (w[1] * r[2] - w[2] * r[1])
+    out_velocity[1] = velocity[1] + (w[2] * r[0] - w[0] * r[2])
+    out_velocity[2] = velocity[2] + (w[0] * r[1] - w[1] * r[0])
 
 
 class Phase(enum.Enum):
@@ -114,19 +125,23 @@ class SawReference(NamedTuple):
     ) -> CartesianReference:
         """Reference of a hand rigidly holding the handle placed at (translation [m], rotation) in
         the saw frame, shifted by the robot's planner goal error ``goal_offset`` [m] (W)."""
-        position, rotation, velocity = rigid_attachment_motion(
+        position, hand_rotation, velocity = np.empty(3), np.empty((3, 3)), np.empty(3)
+        rigid_attachment_motion(
             self.position,
             self.rotation,
             self.velocity,
             self.angular_velocity,
             translation,
             rotation,
+            position,
+            hand_rotation,
+            velocity,
         )
         wrench = np.zeros(6)
         wrench[2] = self.force_z
         if goal_offset is not None:
-            position = position + goal_offset
-        return CartesianReference(position, rotation, velocity, self.angular_velocity, wrench)
+            position += goal_offset
+        return CartesianReference(position, hand_rotation, velocity, self.angular_velocity, wrench)
 
 
 @dataclass

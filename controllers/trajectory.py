@@ -37,13 +37,17 @@ def quintic_scaling(tau: float) -> tuple[float, float, float]:
 
 
 @njit(cache=True)
-def quintic_point(p0, delta, duration, start, t):
-    """(p, ṗ, p̈, s, ṡ) at t of p0 + s(τ) δ, τ = (t − start)/duration; held still outside."""
+def quintic_point(p0, delta, duration, start, t, position, velocity, acceleration):
+    """p0 + s(τ) δ at t, τ = (t − start)/duration, held still outside: its position,
+    velocity and acceleration into the (3,) arrays passed; returns (s, ṡ)."""
     s, ds, dds = quintic_scaling((t - start) / duration)
     if not start <= t <= start + duration:
         ds = dds = 0.0
     ds = ds / duration
-    return p0 + s * delta, ds * delta, (dds / duration**2) * delta, s, ds
+    position[:] = p0 + s * delta
+    velocity[:] = ds * delta
+    acceleration[:] = (dds / duration**2) * delta
+    return s, ds
 
 
 class PoseSample(NamedTuple):
@@ -85,8 +89,9 @@ class QuinticSegment:
         return self._end
 
     def sample(self, t: float) -> PoseSample:
-        position, velocity, acceleration, s, ds = quintic_point(
-            self._p0, self._delta, *self._timing, float(t)
+        position, velocity, acceleration = np.empty(3), np.empty(3), np.empty(3)
+        s, ds = quintic_point(
+            self._p0, self._delta, *self._timing, float(t), position, velocity, acceleration
         )
         if self._rotates:
             R = self._R0 @ pin.exp3(s * self._axis_angle)

@@ -250,8 +250,10 @@ class GmrCdsStiffness(StiffnessSource):
         self._last_t = t
         tau = self._filter_time_constant
         alpha = 1.0 if tau == 0 else min(1.0, dt / tau)
-        self._output = filter_step(self._output, self._target, alpha, self._max_increase_rate * dt)
-        return self._output
+        output = np.empty((3, 3))  # a new array each tick: the caller may keep the last
+        filter_step(self._output, self._target, alpha, self._max_increase_rate * dt, output)
+        self._output = output
+        return output
 
 
 @njit(cache=True)
@@ -271,8 +273,11 @@ def cholesky_diagonal_target(vec, gain, transferred, fixed, k_min, k_max):
 
 
 @njit(cache=True)
-def filter_step(output: np.ndarray, target: np.ndarray, alpha: float, limit: float) -> np.ndarray:
-    """K + min(α (K_target − K), limit) on the eigenvalues of the step (3, 3) [N/m].
+def filter_step(
+    output: np.ndarray, target: np.ndarray, alpha: float, limit: float, out: np.ndarray
+) -> None:
+    """K + min(α (K_target − K), limit) on the eigenvalues of the step (3, 3) [N/m], into
+    ``out`` (passed in: an array a compiled call returns costs more to box than the call).
 
     Increases are capped at ``limit`` [N/m], decreases pass. For a diagonal step the
     eigenvalues are its diagonal (no decomposition; compiled: it runs every tick).
@@ -284,9 +289,9 @@ def filter_step(output: np.ndarray, target: np.ndarray, alpha: float, limit: flo
             if i != j and step[i, j] != 0.0:
                 diagonal = False
     if diagonal:
-        out = output.copy()
+        out[:] = output
         for i in range(3):
             out[i, i] += min(step[i, i], limit)
-        return out
+        return
     w, V = np.linalg.eigh(0.5 * (step + step.T))
-    return output + (V * np.minimum(w, limit)) @ V.T
+    out[:] = output + (V * np.minimum(w, limit)) @ V.T

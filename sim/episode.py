@@ -385,7 +385,7 @@ class Episode:
             dq = sensed.dq
             if self.sensor_noise:
                 q, dq = self._sensed(q, dq)
-            x = arm.model.end_effector_placement(q).translation
+            x = arm.model.end_effector_position(q)
             if self.each_hand and arm.start_offset is None and reference.phase is Phase.SAW:
                 self._start_from_hand(arm, reference, x)
             hand = reference.hand(*arm.handle, arm.offset)
@@ -393,8 +393,24 @@ class Episode:
             torques[arm.name] = arm.tau = tau
             x_true = x
             if self.noisy_sensing:  # the error the framework judges is the true one
-                x_true = arm.model.end_effector_placement(q_true).translation
-            worst_error = max(worst_error, self._judge(arm, tau, q_true, x_true, x, hand, held))
+                x_true = arm.model.end_effector_position(q_true)
+            # the framework's own check of what reached the arm (also on a dropped tick): the
+            # violation counts, held += x − handle offset, the true TCP's tracking error [m]
+            error = check_arm(
+                self.violations,
+                tau,
+                arm.checked,
+                arm.safety.gravity_previous,
+                q_true,
+                arm.limits,
+                self.rate_step,
+                hand.position,
+                x_true,
+                x,
+                arm.handle_offset,
+                held,
+            )
+            worst_error = max(worst_error, error)
             if row is not None:
                 self._log_arm(row, arm, sensed, x_true, hand, dropped, world)
         self.held_saw = held / len(self.arms)
@@ -414,25 +430,6 @@ class Episode:
         return not stopped
 
     # -- the steps ----------------------------------------------------------------------------
-    def _judge(self, arm: _Arm, tau, q_true, x_true, x, hand: CartesianReference, held) -> float:
-        """The framework's own check of what reached ``arm`` this tick (:func:`check_arm`, also
-        on a dropped tick): its violation counts, ``held`` += x − handle offset; returns the
-        tracking error [m] of the true TCP ``x_true``."""
-        return check_arm(
-            self.violations,
-            tau,
-            arm.checked,
-            arm.safety.gravity_previous,
-            q_true,
-            arm.limits,
-            self.rate_step,
-            hand.position,
-            x_true,
-            x,
-            arm.handle_offset,
-            held,
-        )
-
     def _start_from_hand(self, arm: _Arm, reference: SawReference, x: np.ndarray) -> None:
         """The paper's planner: each robot's strokes start from its own measured TCP (plus its
         goal error), not from its share of the saw's level reference."""

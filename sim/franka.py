@@ -176,7 +176,7 @@ class FrankaBackend:
             f_ext = np.array(state.O_F_ext_hat_K)  # on the hand, in O
             wrench = np.concatenate([arm.base_rotation @ f_ext[:3], arm.base_rotation @ f_ext[3:]])
             external += wrench[:3]
-            tcp = arm.model.end_effector_placement(q).translation if detail else None
+            tcp = arm.model.end_effector_position(q) if detail else None
             arms[name] = ArmSensing(q, dq, -wrench, tcp)
         self._check_clocks()
         saw = self.held_saw.estimate({n: a.q for n, a in arms.items()}, external)

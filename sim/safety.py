@@ -85,8 +85,9 @@ def limit_torque(tau, tau_previous, tau_max, rate_step):
 
 
 @njit(cache=True)
-def filter_tick(tau, q, dq, gravity, previous, limits, rate_step, margin, safe_stop):
-    """Steps 1–4 of the module docstring for one tick: (τ to apply [N·m] (7,), code).
+def filter_tick(tau, q, dq, gravity, previous, limits, rate_step, margin, safe_stop, applied):
+    """Steps 1–4 of the module docstring for one tick: the τ to apply [N·m] into ``applied``
+    (7,) (passed in: an array a compiled call returns costs more to box); returns the code.
 
     ``previous`` (2, 7): the last applied torque and g(q) of the last tick [N·m], replaced by
     this tick's; ``limits`` (4, 7): τ_max, q_min, q_max, q̇_max. The rate's reference is
@@ -113,10 +114,11 @@ def filter_tick(tau, q, dq, gravity, previous, limits, rate_step, margin, safe_s
             if toward_high or toward_low or abs(dq[i]) > dq_max[i]:
                 command[i] = gravity[i] - SAFE_STOP_DAMPING * dq[i]
                 code |= GUARDED
-    applied, limited = limit_torque(command, reference, tau_max, rate_step)
+    limited_command, limited = limit_torque(command, reference, tau_max, rate_step)
+    applied[:] = limited_command
     previous[0] = applied
     previous[1] = gravity
-    return applied, code | limited
+    return code | limited
 
 
 @njit(cache=True)
@@ -203,7 +205,8 @@ class SafetyLayer:
         # data.g, not a copy: filter_tick copies it into _previous
         gravity = pin.computeGeneralizedGravity(self.robot.model, self._data, q)
         hold = tau is None or self.safe_stop
-        applied, code = filter_tick(
+        applied = np.empty(7)
+        code = filter_tick(
             _NO_COMMAND if hold else tau,
             q,
             dq,
@@ -213,6 +216,7 @@ class SafetyLayer:
             self.rate_step,
             self.guard_margin,
             hold,
+            applied,
         )
         if hold or code:
             self._count(code, hold)

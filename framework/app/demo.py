@@ -26,7 +26,7 @@ def _stage_robot_model(demo: DemoRun) -> str:
     from controllers.robot_model import NEUTRAL_Q, PandaModel, locked_panda_urdf
 
     robot = PandaModel.load()
-    p = robot.end_effector_placement(NEUTRAL_Q).translation
+    p = robot.end_effector_position(NEUTRAL_Q)
     return (
         f"Panda from {locked_panda_urdf()} — 7 joints, τ_max {robot.tau_max.tolist()} N·m, "
         f"TCP at neutral q = {np.round(p, 4).tolist()} m"

@@ -65,7 +65,7 @@ def _arm_lines(cfg, scene) -> tuple[list[str], list[str]]:
         worst = int(np.argmin(clearance))
         gravity = pin.computeGeneralizedGravity(model.model, model.model.createData(), q)
         load = np.abs(gravity) / model.tau_max
-        hand = model.end_effector_placement(q).translation
+        hand = model.end_effector_position(q)
         lines.append(
             f"robot {name} at {address}: start q = [{', '.join(f'{v:.3f}' for v in q)}] rad, "
             f"hand at ({hand[0]:.3f}, {hand[1]:.3f}, {hand[2]:.3f}) m; nearest joint limit: "

@@ -80,6 +80,17 @@ def test_neutral_fk_matches_independent_computation(panda):
     np.testing.assert_allclose(got.rotation[:, 2], [0, 0, -1], atol=1e-9)
 
 
+def test_end_effector_position_is_the_placements_and_its_own_array(panda):
+    """The episode's every-tick position equals the placement's translation, and a later
+    forward kinematics at another q does not change the array it returned."""
+    here = panda.end_effector_position(NEUTRAL_Q)
+    kept = here.copy()
+    np.testing.assert_array_equal(here, panda.end_effector_placement(NEUTRAL_Q).translation)
+    elsewhere = panda.end_effector_position(NEUTRAL_Q + 0.3)
+    np.testing.assert_array_equal(here, kept)
+    assert np.linalg.norm(elsewhere - kept) > 0.01
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.floats(-1.5, 1.5), min_size=7, max_size=7))
 def test_fk_matches_independent_computation_anywhere(q):

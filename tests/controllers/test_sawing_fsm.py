@@ -103,12 +103,19 @@ def test_rigid_attachment_velocity_is_the_derivative_of_its_position(seed):
     rng = np.random.default_rng(seed)
     p, v, w, offset = (rng.normal(size=3) for _ in range(4))
     R, R_o = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
-    position, rotation, velocity = rigid_attachment_motion(p, R, v, w, offset, R_o)
+
+    def attached(p, R):
+        """(position, rotation, velocity) of the point (offset, R_o) on the body at (p, R)."""
+        out = np.empty(3), np.empty((3, 3)), np.empty(3)
+        rigid_attachment_motion(p, R, v, w, offset, R_o, *out)
+        return out
+
+    position, rotation, velocity = attached(p, R)
     np.testing.assert_allclose(position, p + R @ offset)
     np.testing.assert_allclose(rotation, R @ R_o)
     h = 1e-5  # the body moves with twist (v, ω) in W for ±h seconds: a central difference
-    ahead, _, _ = rigid_attachment_motion(p + h * v, pin.exp3(h * w) @ R, v, w, offset, R_o)
-    behind, _, _ = rigid_attachment_motion(p - h * v, pin.exp3(-h * w) @ R, v, w, offset, R_o)
+    ahead, _, _ = attached(p + h * v, pin.exp3(h * w) @ R)
+    behind, _, _ = attached(p - h * v, pin.exp3(-h * w) @ R)
     # truncation O(h² |ω|³ |o|), rounding O(ε |p| / h): both far below 1e-7 of the magnitude
     scale = 1.0 + np.linalg.norm(v) + np.linalg.norm(w) ** 3 * np.linalg.norm(offset)
     np.testing.assert_allclose(velocity, (ahead - behind) / (2 * h), rtol=0, atol=1e-7 * scale)
