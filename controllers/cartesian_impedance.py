@@ -181,6 +181,9 @@ class _ImpedanceBase(Controller):
         self._tau: np.ndarray | None = None
         self._status = UNCONSTRAINED
         self._solution: QPSolution | None = None
+        #: the diagnostics of a tick without an energy tank or ProxQP's solution, by status:
+        #: its arrays are this controller's buffers, its flags the status's (built once each)
+        self._diagnostics_of_status: dict[int, ControllerDiagnostics] = {}
 
     def reset(self, state: RobotState) -> None:
         p = self.params
@@ -288,10 +291,19 @@ class _ImpedanceBase(Controller):
         if self._tau is None:
             return None
         status, solution, tank = self._status, self._solution, self.tank
+        if solution is None and tank is None:  # the record depends on the status alone
+            record = self._diagnostics_of_status.get(status)
+            if record is None:
+                record = self._diagnostics_of_status[status] = self._diagnostics(
+                    status == SOLVED, status == FALLBACK
+                )
+            return record
         if solution is not None:  # ProxQP's
-            solved, infeasible = solution.status == "solved", solution.infeasible
-        else:
-            solved, infeasible = status == SOLVED, status == FALLBACK
+            return self._diagnostics(solution.status == "solved", solution.infeasible)
+        return self._diagnostics(status == SOLVED, status == FALLBACK)
+
+    def _diagnostics(self, solved: bool, infeasible: bool) -> ControllerDiagnostics:
+        tank = self.tank
         return ControllerDiagnostics(  # positional: a NamedTuple's keywords cost 1 µs a tick
             self._reactive_force,  # reactive_force
             self._buffers.stiffness_previous,  # stiffness_applied

@@ -413,14 +413,16 @@ class Episode:
             worst_error = max(worst_error, error)
             if row is not None:
                 self._log_arm(row, arm, sensed, x_true, hand, dropped, world)
-        self.held_saw = held / len(self.arms)
+        held /= len(self.arms)
+        self.held_saw = held
         self._check(t, world.saw_position, world.tilt_deg, worst_error)
         if self.fault is not None and self.world.stop_on_fault:
             self.world.stop(self.fault)
             stopped = True
         else:
             try:
-                self.world.apply(torques, [f for t0, t1, f in self.impulses if t0 <= t < t1])
+                pushes = [f for t0, t1, f in self.impulses if t0 <= t < t1] if self.impulses else []
+                self.world.apply(torques, pushes)
                 stopped = False
             except RobotFault as exc:
                 self._set_fault(str(exc), "robot")

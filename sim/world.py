@@ -46,6 +46,18 @@ HAND_LINKS = (7, 8, 9, 10, 11)  # link8, hand, tcp, fingers: filtered against th
 ROBOT_NAMES = ("A", "B")
 
 
+def tilt_deg(quaternion: tuple[float, float, float, float]) -> float:
+    """Angle [deg] between a body's z axis and W's z, from its unit quaternion (x, y, z, w):
+    R₂₂ = 1 − 2(x² + y²) (no rotation matrix needed)."""
+    qx, qy = quaternion[0], quaternion[1]
+    return math.degrees(math.acos(min(max(1.0 - 2.0 * (qx * qx + qy * qy), -1.0), 1.0)))
+
+
+def rotation_matrix(quaternion: tuple[float, float, float, float]) -> np.ndarray:
+    """The rotation (3, 3) of PyBullet's unit quaternion (x, y, z, w)."""
+    return np.array(p.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
+
+
 def hand_rotation(base_yaw_deg: float) -> np.ndarray:
     """Orientation in W of a hand gripping a handle from above: R_z(yaw) R_x(π)."""
     return pin.rpy.rpyToMatrix(0.0, 0.0, np.deg2rad(base_yaw_deg)) @ pin.rpy.rpyToMatrix(
@@ -172,10 +184,11 @@ class SawingWorld:
         """The world at the start of a tick (:class:`~sim.backend.Sensing`)."""
         if self.held_saw is not None:
             return self._sense_with_hands()
-        saw_position, tilt = self.saw_position_and_tilt()
+        position, quaternion = self.saw_pose_quaternion()
+        tilt = tilt_deg(quaternion)
         if detail:
             normal, friction = self.floor_contact()
-            rotation = self.saw_rotation()
+            rotation = rotation_matrix(quaternion)
         else:
             normal, friction, rotation = self.floor_normal_force(), None, None
         self._normal_force = normal  # the cut advances by this tick's force (apply)
@@ -185,7 +198,7 @@ class SawingWorld:
             wrench = self.grasp_wrench(name) if detail else None
             tcp = self.tcp_position(name) if detail else None
             arms[name] = ArmSensing(q, dq, wrench, tcp)
-        return Sensing(arms, saw_position, tilt, rotation, normal, friction, self.cut_depth)
+        return Sensing(arms, position, tilt, rotation, normal, friction, self.cut_depth)
 
     def _sense_with_hands(self) -> Sensing:
         """The saw from the arms' joints and the hands' wrenches (:mod:`sim.saw_estimate`)."""
@@ -198,28 +211,24 @@ class SawingWorld:
         self._normal_force = self.floor_normal_force()  # the simulated cut advances by it
         return sensed_by_hands(arms, saw)
 
+    # The reads of every tick pass the client positionally (a bound partial's keyword costs
+    # ≈ 0.15 µs a call).
     def joint_state(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(q [rad], q̇ [rad/s]) of the arm's 7 joints."""
-        q, dq, _, _ = zip(*self._pb.getJointStates(self.robots[name], ARM_JOINTS), strict=False)
+        states = p.getJointStates(self.robots[name], ARM_JOINTS, self.client)
+        q, dq, _, _ = zip(*states, strict=False)
         return np.array(q), np.array(dq)
+
+    def saw_pose_quaternion(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+        """(position [m] of the saw frame in W, its orientation as PyBullet's unit quaternion
+        (x, y, z, w))."""
+        position, quaternion = p.getBasePositionAndOrientation(self.saw, self.client)
+        return np.array(position), quaternion
 
     def saw_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(position [m], rotation) of the saw frame in W."""
-        pos, quat = self._pb.getBasePositionAndOrientation(self.saw)
-        return np.array(pos), np.array(self._pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
-
-    def saw_position_and_tilt(self) -> tuple[np.ndarray, float]:
-        """(saw centre [m] in W, angle between the saw's z axis and W's z [deg]).
-
-        With the unit quaternion (x, y, z, w): R₂₂ = 1 − 2(x² + y²) (no rotation matrix needed).
-        """
-        pos, (qx, qy, _, _) = self._pb.getBasePositionAndOrientation(self.saw)
-        cos = min(max(1.0 - 2.0 * (qx * qx + qy * qy), -1.0), 1.0)
-        return np.array(pos), math.degrees(math.acos(cos))
-
-    def saw_rotation(self) -> np.ndarray:
-        """Orientation (3, 3) of the saw frame in W."""
-        return self.saw_pose()[1]
+        position, quaternion = self.saw_pose_quaternion()
+        return position, rotation_matrix(quaternion)
 
     def floor_normal_force(self) -> float:
         """Normal force [N] of the kerf floor on the blade (the sum over contact points)."""
@@ -258,7 +267,7 @@ class SawingWorld:
         for force in saw_forces:
             self.push_saw(force)
         self.step()
-        (_, sliding_speed, _), _ = self._pb.getBaseVelocity(self.saw)
+        (_, sliding_speed, _), _ = p.getBaseVelocity(self.saw, self.client)
         self.advance_cut(self._normal_force, sliding_speed)
 
     def apply_torques(self, name: str, tau: np.ndarray) -> None:
