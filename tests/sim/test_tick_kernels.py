@@ -1,15 +1,18 @@
 """The episode's compiled per-tick steps against plain NumPy: the framework's own check of an
-arm (:func:`sim.episode.check_arm`) and a robot's log row (:func:`sim.episode_log.write_robot_row`)."""
+arm (:func:`sim.episode.check_arm`), a robot's log row (:func:`sim.episode_log.write_robot_row`)
+and the saw's tilt and rotation from its quaternion (:mod:`sim.world`)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers.robot_model import PANDA_TORQUE_RATE_LIMIT
 from sim.episode import JOINT_TOLERANCE, LIMIT_TOLERANCE, check_arm
 from sim.episode_log import EpisodeLog, write_robot_row
+from sim.world import rotation_matrix, tilt_deg
 
 TAU_MAX = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 Q_MIN = np.array([-2.9, -1.76, -2.9, -3.07, -2.9, -0.02, -2.9])
@@ -103,3 +106,20 @@ def test_a_robots_log_row_is_read_back_by_key():
         arrays["B_stiffness_commanded"].shape == (3, 3, 3) and arrays["B_q"].flags["C_CONTIGUOUS"]
     )
     np.testing.assert_array_equal(arrays["B_q"][2], q)
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_the_saws_tilt_and_rotation_come_from_one_quaternion(seed):
+    """The world reads the saw's pose once a tick: its tilt (the angle between its z axis and
+    W's) and, on logged ticks, its rotation, both from PyBullet's quaternion (x, y, z, w) —
+    against Pinocchio's rotation of the same quaternion."""
+    rng = np.random.default_rng(seed)
+    quaternion = rng.normal(size=4)
+    quaternion /= np.linalg.norm(quaternion)
+    x, y, z, w = quaternion
+    expected = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    np.testing.assert_allclose(rotation_matrix(tuple(quaternion)), expected, atol=1e-12)
+    angle = np.degrees(np.arccos(np.clip(expected[2, 2], -1.0, 1.0)))
+    # acos near 0: a rounding of 1e-16 in R₂₂ is ≈ 1e-6 deg of angle
+    assert abs(tilt_deg(tuple(quaternion)) - angle) <= 1e-5 * (1.0 + angle)
