@@ -225,11 +225,6 @@ class SawingWorld:
         position, quaternion = p.getBasePositionAndOrientation(self.saw, self.client)
         return np.array(position), quaternion
 
-    def saw_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """(position [m], rotation) of the saw frame in W."""
-        position, quaternion = self.saw_pose_quaternion()
-        return position, rotation_matrix(quaternion)
-
     def floor_normal_force(self) -> float:
         """Normal force [N] of the kerf floor on the blade (the sum over contact points)."""
         normal = 0.0
