@@ -36,7 +36,6 @@ from controllers.spd_linalg import (
     cholesky_upper,
     congruence,
     matvec,
-    matvec_transposed,
     spd_inverse,
     spd_power,
     spd_sqrt,
@@ -133,8 +132,15 @@ def damping_kernel(stiffness, mobility, zeta, k_r):
 
 @njit(cache=True)
 def stiffness_moved(stiffness: np.ndarray, reference: np.ndarray, tolerance: float) -> bool:
-    """max|K − K_ref| > tolerance · max(max|K_ref|, 1e-9): K has moved since the damping design."""
-    return np.abs(stiffness - reference).max() > tolerance * max(np.abs(reference).max(), 1e-9)
+    """max|K − K_ref| > tolerance · max(max|K_ref|, 1e-9): K has moved since the damping design
+    (loops: no array allocated every tick)."""
+    moved = 0.0
+    scale = 0.0
+    for i in range(reference.shape[0]):
+        for j in range(reference.shape[1]):
+            moved = max(moved, abs(stiffness[i, j] - reference[i, j]))
+            scale = max(scale, abs(reference[i, j]))
+    return moved > tolerance * max(scale, 1e-9)
 
 
 @njit(cache=True)
@@ -163,18 +169,45 @@ def impedance_wrench_and_torque(
     """The law of this module on plain arrays (compiled); returns (τ, F, e_p, e_v).
 
     The null-space term is :math:`N^T τ_{ns} = τ_{ns} − J^T Λ J M^{-1} τ_{ns}`, evaluated with
-    one Cholesky solve of the mobility instead of forming the 7×7 projector.
+    one Cholesky solve of the mobility instead of forming the 7×7 projector. Written as loops
+    over the elements (each sum in :func:`~controllers.spd_linalg.matvec`'s order): an array
+    expression allocates its result, ≈ 300 instructions from allocation to free.
     """
-    e_p = position_desired - position
-    e_v = velocity_desired - twist[:3]
-    e_w = angular_velocity_desired - twist[3:]
+    n = q.shape[0]
+    e_p = np.empty(3)
+    e_v = np.empty(3)
     wrench = np.empty(6)
-    wrench[:3] = matvec(stiffness, e_p) + matvec(d_t, e_v) + wrench_ff[:3]
-    wrench[3:] = k_r * e_r + matvec(d_r, e_w) + wrench_ff[3:]
-    tau_ns = k_ns * (posture - q) - d_ns * dq
+    for i in range(3):
+        e_p[i] = position_desired[i] - position[i]
+        e_v[i] = velocity_desired[i] - twist[i]
+    e_w0 = angular_velocity_desired[0] - twist[3]
+    e_w1 = angular_velocity_desired[1] - twist[4]
+    e_w2 = angular_velocity_desired[2] - twist[5]
+    for i in range(3):
+        spring = 0.0
+        damper = 0.0
+        rotational = 0.0
+        for k in range(3):
+            spring += stiffness[i, k] * e_p[k]
+            damper += d_t[i, k] * e_v[k]
+        rotational += d_r[i, 0] * e_w0
+        rotational += d_r[i, 1] * e_w1
+        rotational += d_r[i, 2] * e_w2
+        wrench[i] = spring + damper + wrench_ff[i]
+        wrench[3 + i] = k_r * e_r[i] + rotational + wrench_ff[3 + i]
+    tau_ns = np.empty(n)
+    for i in range(n):
+        tau_ns[i] = k_ns * (posture[i] - q[i]) - d_ns * dq[i]
     projected = cholesky_solve(mobility_chol, matvec(J, matvec(M_inv, tau_ns)))
-    tau_ns = tau_ns - matvec_transposed(J, projected)
-    return matvec_transposed(J, wrench) + tau_ns + nle, wrench, e_p, e_v
+    tau = np.empty(n)
+    for i in range(n):
+        back = 0.0  # (Jᵀ projected)_i and (Jᵀ F)_i, as matvec_transposed sums them
+        task = 0.0
+        for k in range(6):
+            back += J[k, i] * projected[k]
+            task += J[k, i] * wrench[k]
+        tau[i] = task + (tau_ns[i] - back) + nle[i]
+    return tau, wrench, e_p, e_v
 
 
 def impedance_torque(

@@ -269,7 +269,9 @@ def impedance_tick(
         settings.nullspace_damping,
         joints[0],
     )
-    rate_reference = rate[0] + (gravity - rate[1])
+    rate_reference = np.empty(gravity.shape[0])  # τ_prev + (g(q) − g(q_prev))
+    for i in range(gravity.shape[0]):
+        rate_reference[i] = rate[0, i] + (gravity[i] - rate[1, i])
     rate[1] = gravity
     lb, ub = torque_box(joints[1], rate_reference, settings.torque_rate_limit * dt)
     accel_lower, accel_upper = acceleration_bounds(
@@ -286,7 +288,8 @@ def impedance_tick(
     g, lower, upper, feasible = qp_vectors(H, tau, M_inv, nle, accel_lower, accel_upper, lb, ub)
     out[_TAU : _TAU + 7] = tau
     out[_WRENCH : _WRENCH + 6] = wrench
-    out[_REACTIVE : _REACTIVE + 3] = wrench[:3] - wrench_ff[:3]
+    for i in range(3):
+        out[_REACTIVE + i] = wrench[i] - wrench_ff[i]
     out[_E_P : _E_P + 3] = e_p
     out[_E_V : _E_V + 3] = e_v
     out[_E_R : _E_R + 3] = e_r
