@@ -8,8 +8,8 @@ paper's set-up (soft hands). The bare run steps the identical world with zero to
 arms fall onto the wood), started anew every ``BARE_SECONDS`` of simulated time. This VM's
 speed drifts up to 2× within a second, so the episode and the bare world take turns:
 ``CHUNK`` ticks of the episode, then ``CHUNK`` bare steps, each timed, and the episode's
-ratio is the median over its chunks of (bare time / episode time) — a drift slower than a
-chunk (≈ 0.03 s) cancels. Each episode runs ``ROUNDS`` times; the figure is the median of
+ratio is its real-time factor over the bare world's in the same turns (the bare steps' total
+time over the episode's) — a drift slower than a chunk (≈ 0.03 s) cancels. Each episode runs ``ROUNDS`` times; the figure is the median of
 the rounds (their range beside it).
 
 Also measured: the share of each episode's wall time spent in PyBullet's ``stepSimulation``
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from framework.core.config import load_config
-from sim.episode import WARM_UP_TICKS, Episode
+from sim.episode import Episode
 from sim.setup import build_scene
 from sim.world import ROBOT_NAMES, SawingWorld
 
@@ -97,7 +97,8 @@ def interleaved_episode(loaded) -> dict[str, float]:
     pb.stepSimulation = timed_step
     episode_time = bare_time = 0.0
     try:
-        k = episode.start()
+        k = first = episode.start()  # the warm-up ticks are not timed
+        physics[0] = 0.0
         gc.freeze()  # as Episode.run
         while k < episode.n_ticks:
             ticks = min(CHUNK, episode.n_ticks - k)
@@ -109,16 +110,16 @@ def interleaved_episode(loaded) -> dict[str, float]:
             elapsed = time.perf_counter() - start
             episode_time += elapsed
             bare_time += bare.steps(ticks)
-        timed = (episode.n_ticks - WARM_UP_TICKS) * loaded.config.world.time_step
     finally:
         gc.unfreeze()
         episode.close()
         bare.close()
+    timed = episode.n_ticks - first
     return {
         "ratio": bare_time / episode_time,
-        "rtf": timed / episode_time,
+        "rtf": timed * loaded.config.world.time_step / episode_time,
         "physics_share": physics[0] / episode_time,
-        "bare_us": 1e6 * bare_time / (episode.n_ticks - WARM_UP_TICKS),
+        "bare_us": 1e6 * bare_time / timed,
     }
 
 

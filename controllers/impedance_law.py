@@ -171,7 +171,7 @@ def impedance_wrench_and_torque(
     The null-space term is :math:`N^T τ_{ns} = τ_{ns} − J^T Λ J M^{-1} τ_{ns}`, evaluated with
     one Cholesky solve of the mobility instead of forming the 7×7 projector. Written as loops
     over the elements (each sum in :func:`~controllers.spd_linalg.matvec`'s order): an array
-    expression allocates its result, ≈ 300 instructions from allocation to free.
+    expression allocates its result, ≈ 480 instructions from allocation to free.
     """
     n = q.shape[0]
     e_p = np.empty(3)
