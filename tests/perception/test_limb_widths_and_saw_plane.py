@@ -151,3 +151,59 @@ def test_measured_radii_are_held_and_guessed_ones_estimated(seed):
     prior, held, _ = _radius_prior(recording, radii, unmeasured, None)
     assert held == ("upper_arm_radius",)
     assert prior["forearm_radius"] == pytest.approx((forearm * 1.1, HAND_STAND_IN_SIGMA))
+
+
+@pytest.mark.parametrize(
+    ("seed", "angles"), [(0, (15.0, 35.0)), (1, (15.0, 35.0)), (2, (35.0, 90.0))]
+)
+def test_a_limb_seen_end_on_is_measured_to_its_outline(seed, angles):
+    """Forearms (capsules of 2.8–5.5 cm, drawn by exact ray casting) 1.2–3 m away in front of a
+    wall 15 cm–1 m behind them, at α (``angles``) to the camera's ray: the radii from their
+    silhouettes' widths are within 1.5 % on average and 6 % at the 95th percentile of the
+    drawn ones (a pixel's quantisation: a 3 cm forearm at 3 m is 12 px wide). Seen end-on a
+    limb's surface spans r / sin α in depth, so its last pixels before the outline step back
+    by more than an edge's jump too, and its front is r / sin α before its axis, not r:
+    measured to the first such step with α taken for 90°, forearms at 15–35° came out 4.9 %
+    thin on average, 10 % at the 95th percentile."""
+    from perception.camera import Intrinsics
+    from perception.extraction.limb_widths import segment_sites
+    from perception.synthetic_recording import _capsule_depth
+
+    intr = Intrinsics(615.0, 615.0, 320.0, 240.0, 640, 480, 0.001)
+    rays = intr.rays()
+    rng = np.random.default_rng(seed)
+    relative = []
+    for _ in range(40):
+        alpha = np.deg2rad(rng.uniform(*angles))
+        radius, distance = rng.uniform(0.028, 0.055), rng.uniform(1.2, 3.0)
+        middle = np.array([rng.uniform(-0.15, 0.15), 0.02, distance])
+        axis = np.array([0.0, np.sin(alpha), -np.cos(alpha)])  # its far end toward the camera
+        elbow, wrist = middle - 0.13 * axis, middle + 0.13 * axis
+        depth = _capsule_depth(rays, elbow, wrist, radius)
+        depth = np.where(np.isfinite(depth), depth, distance + rng.uniform(0.15, 1.0))
+        arm = np.array([[*intr.project(p), 1.0] for p in (elbow, elbow, wrist)])
+        radii, _, _ = segment_sites(arm, depth, intr, 1, 2, (0.4, 0.5, 0.6))
+        relative.append(np.nanmedian(radii) / radius - 1.0)
+    relative = np.array(relative)
+    assert abs(relative.mean()) <= 0.015, relative
+    assert np.percentile(np.abs(relative), 95) <= 0.06, relative
+
+
+@pytest.mark.parametrize("lost", [0, 1, 2])
+def test_an_outline_lost_in_a_hole_is_put_in_its_middle(lost):
+    """A depth step that the sensor lost ``lost`` pixels of (a structured-light camera drops the
+    pixels a step straddles): the outline is in the middle of the hole, so its width is the
+    drawn one on average whichever side of the step the lost pixels were (before: the hole
+    counted as the limb's, ``lost`` px too wide)."""
+    from perception.extraction.limb_widths import EDGE_JUMP, silhouette_sides_px
+
+    widths = []
+    for shift in range(lost + 1):  # the hole's pixels, from all on the limb to all behind it
+        row = np.full(40, 3.0)
+        row[10:26] = 2.0  # a limb 16 px wide: outlines at 9.5 and 25.5
+        row[26 - shift : 26 - shift + lost] = np.nan
+        depth = np.tile(row, (5, 1))
+        a, b, back = silhouette_sides_px(depth, 18.0, 2.0, 1.0, 0.0, EDGE_JUMP, 40)
+        assert back and a == 8.5
+        widths.append(a + b)
+    assert np.mean(widths) == pytest.approx(16.0)
