@@ -14,36 +14,6 @@ from perception.extraction.depth_sampling import window_depths
 
 
 @njit(cache=True, nogil=True)
-def _outline_in_run(
-    depth: np.ndarray, u: float, v: float, du: float, dv: float, k: int, step: float
-) -> int:
-    """The pixel (steps of (du, dv) from (u, v)) just past a silhouette's outline, from the
-    first, ``k``, whose depth stepped by ``step`` [m] from the last (an edge's jump): the
-    largest step of the :data:`OUTLINE_RUN_PX` that follow while the depth keeps going the
-    same way. A limb seen end-on steepens toward its outline — its visible surface spans
-    r / sin α in depth, α its axis's angle to the ray (12 cm for a 3.5 cm forearm at 17°) —,
-    so its last pixels step by more than an edge's jump too; the outline is where the depth
-    leaves the limb, the step to what is behind it, the largest. (Measured, drawn Kinect v1 at
-    320×240: the centroid of those steps instead, weighted by their size — a flying pixel's
-    own outline — 17 → 14 of 36 subjects within 1 / 3 cm, one person covering the other 8 →
-    6 of 24.)"""
-    h, w = depth.shape
-    edge, largest = k, abs(step)
-    x, y = int(np.rint(u + k * du)), int(np.rint(v + k * dv))
-    for j in range(k + 1, k + 1 + OUTLINE_RUN_PX):
-        x2, y2 = int(np.rint(u + j * du)), int(np.rint(v + j * dv))
-        if not (0 <= x2 < w and 0 <= y2 < h and np.isfinite(depth[y2, x2])):
-            break
-        following = depth[y2, x2] - depth[y, x]
-        if following * step <= 0.0:
-            break
-        if abs(following) > largest:
-            edge, largest = j, abs(following)
-        x, y = x2, y2
-    return edge
-
-
-@njit(cache=True, nogil=True)
 def silhouette_sides_px(
     depth: np.ndarray, u: float, v: float, nu: float, nv: float, jump: float, max_px: int
 ) -> tuple[float, float, bool]:
@@ -75,7 +45,7 @@ def silhouette_sides_px(
                 if missing > MAX_MISSING_PX:
                     return np.nan, np.nan, False
                 continue
-            gap, missing = missing, 0
+            missing = 0
             if abs(d - last) > jump:
                 # an edge persists: the next pixel is beyond the jump too, on the same side
                 # (a single pixel's noise, σ ≈ 1.4 cm at 3 m for a 1.5 mm·Z² sensor, is not)
@@ -89,10 +59,7 @@ def silhouette_sides_px(
                         depth[y2, x2] - last
                     ) > jump
                 if beyond:
-                    edge = _outline_in_run(depth, u, v, sign * nu, sign * nv, k, d - last)
-                    # pixels without depth just before the step: the outline is somewhere
-                    # in that hole (a sensor loses the pixels a depth step straddles)
-                    sides[side] = edge - 0.5 - (0.5 * gap if edge == k else 0.0)
+                    sides[side] = k - 0.5
                     back = back and d > last
                     found = True
                     break
@@ -127,10 +94,6 @@ _FOREARM_TAPER_SITE = np.isin(_FOREARM_SITES, FOREARM_TAPER_FRACTIONS)
 #: The tapers a forearm can have (its radius at the wrist over its radius at the elbow; an
 #: adult's wrist girth is 0.55–0.75 of the forearm's largest): outside, not measured.
 PLAUSIBLE_TAPER = (0.4, 1.25)
-
-
-#: [px] How far past an edge's first jump the outline is looked for (:func:`_outline_in_run`).
-OUTLINE_RUN_PX = 3
 
 
 #: Holes (no depth) up to this many pixels wide are stepped over when measuring a width.
@@ -176,10 +139,10 @@ def limb_silhouettes(
       (:func:`taper_site`, for :func:`forearm_taper`);
     * at each of :data:`OFFSET_SITES`, the keypoints' offset from the limb's axis [px] (NaN
       where not measurable) and the depth there [m]."""
-    radii, offsets, z = segment_sites(arm, depth, intr, 1, 2, _FOREARM_SITES)
+    radii, offsets, z = segment_sites(arm, depth, intr.fx, 1, 2, _FOREARM_SITES)
     along = dict(zip(_FOREARM_SITES, radii, strict=True))
     out = {name: float(along[f]) for name, f in _WIDTH_SITES.items()}
-    upper, offsets_u, z_u = segment_sites(arm, depth, intr, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
+    upper, offsets_u, z_u = segment_sites(arm, depth, intr.fx, 0, 1, UPPER_ARM_WIDTH_FRACTIONS)
     upper = upper[np.isfinite(upper)]
     out["upper_arm"] = float(np.median(upper)) if len(upper) else np.nan
     out.update({taper_site(f): float(along[f]) for f in FOREARM_TAPER_FRACTIONS})
@@ -193,26 +156,17 @@ def taper_site(fraction: float) -> str:
 
 
 def segment_sites(
-    arm: np.ndarray,
-    depth: np.ndarray,
-    intr: Intrinsics,
-    i: int,
-    j: int,
-    fractions: tuple[float, ...],
+    arm: np.ndarray, depth: np.ndarray, fx: float, i: int, j: int, fractions: tuple[float, ...]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """At each of ``fractions`` s of the 2D segment keypoint i → j, from the silhouette's edges
     a and b px either side of it (:func:`silhouette_sides_px`) and the depth z there (a 3×3
     window's median) [m]:
 
-    * the limb's radius [m]: its outline is grazed at its axis' depth, and a ray meets a
-      cylinder at angle α to it r / sin α before its axis, so the silhouette spans
-      w = 2 f r / (z + r / sin α) pixels: r = z h / (1 − h / sin α), h = (a + b) / 2f, α
-      between the site's ray and the limb's axis — the line through the sites' surface
-      points (:func:`_sines_to_rays`; seen side-on α = 90°: r = z h / (1 − h); r = z h, the
-      front's depth for the axis', came out r / (z + r) short: 2 % for an arm at 2.4 m,
-      drawn forearms 0.06–0.1 cm thin; a 5.1 cm forearm before a wall measured 4.7 cm;
-      with α taken for 90°, a forearm at 20° to the ray and 2 m away 7 % thin); NaN where
-      not measurable or where the two sides
+    * the limb's radius [m]: a cylinder whose front is at z spans w = 2 f r / (z + r)
+      pixels — its outline is grazed at its axis' depth —, so r = z h / (1 − h),
+      h = (a + b) / 2f (r = z h, the front's depth for the axis', came out r / (z + r)
+      short: 2 % for an arm at 2.4 m, drawn forearms 0.06–0.1 cm thin; a 5.1 cm forearm
+      before a wall measured 4.7 cm); NaN where not measurable or where the two sides
       differ by more than :data:`MAX_SIDE_RATIO` (the silhouette merges with a surface
       beside the limb on one side: a torso, a saw);
     * how far [px] the segment passes from the limb's axis — the middle of its silhouette,
@@ -232,54 +186,7 @@ def segment_sites(
         return nothing, nothing.copy(), nothing.copy()
     f = np.asarray(fractions, dtype=float)
     share = np.sqrt((1.0 - f) ** 2 + f**2)
-    us, vs = u0 + f * du, v0 + f * dv
-    z = window_depths(depth, us, vs, 1)
-    sines = _sines_to_rays(us, vs, z, f, f <= AXIS_SITES_UP_TO, intr.fx, intr.fy, intr.cx, intr.cy)
-    return _segment_sites(depth, us, vs, z, sines, -dv / norm, du / norm, intr.fx, share)
-
-
-#: The sites (fractions of the 2D segment) whose surface points give the limb's axis
-#: (:func:`_sines_to_rays`): the forearm's short of the hand.
-AXIS_SITES_UP_TO = 0.8
-
-
-@njit(cache=True, nogil=True)
-def _sines_to_rays(us, vs, z, f, on_axis, fx, fy, cx, cy) -> np.ndarray:
-    """sin α at each site (us, vs): α the angle between its ray and the limb's axis, the line
-    p(s) = c + s g fitted by least squares to the surface points z (x/z, y/z, 1) of the sites
-    ``on_axis`` at their fractions ``f`` (a cylinder's entry points along its 2D axis lie on a
-    line parallel to it). 1 (side-on) where fewer than three are finite or one lies more than
-    :data:`EDGE_JUMP` off the line (not one straight limb: an occluder, the background)."""
-    n = len(us)
-    sines = np.ones(n)
-    points = np.empty((n, 3))
-    for k in range(n):
-        points[k, 0] = (us[k] - cx) / fx * z[k]
-        points[k, 1] = (vs[k] - cy) / fy * z[k]
-        points[k, 2] = z[k]
-    use = on_axis & np.isfinite(z)
-    m = use.sum()
-    if m < 3:
-        return sines
-    s, p = f[use], points[use]
-    s_mean = s.mean()
-    ds = s - s_mean
-    g = np.zeros(3)
-    c = np.zeros(3)
-    for d in range(3):
-        c[d] = p[:, d].mean()
-        g[d] = (ds * (p[:, d] - c[d])).sum() / (ds * ds).sum()
-    for k in range(m):
-        off = p[k] - c - ds[k] * g
-        if np.sqrt((off * off).sum()) > EDGE_JUMP:
-            return sines
-    g /= np.sqrt((g * g).sum())
-    for k in range(n):
-        ray = np.array([(us[k] - cx) / fx, (vs[k] - cy) / fy, 1.0])
-        ray /= np.sqrt((ray * ray).sum())
-        cross = np.cross(g, ray)
-        sines[k] = np.sqrt((cross * cross).sum())
-    return sines
+    return _segment_sites(depth, u0 + f * du, v0 + f * dv, -dv / norm, du / norm, fx, share)
 
 
 @njit(cache=True, nogil=True)
@@ -287,15 +194,13 @@ def _segment_sites(
     depth: np.ndarray,
     us: np.ndarray,
     vs: np.ndarray,
-    z: np.ndarray,
-    sines: np.ndarray,
     nu: float,
     nv: float,
     fx: float,
     share: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`segment_sites` at the sites (us, vs), their depths ``z`` [m] and the sines of
-    their rays' angles to the limb, across (nu, nv)."""
+    """:func:`segment_sites` at the sites (us, vs) across (nu, nv)."""
+    z = window_depths(depth, us, vs, 1)
     radius = np.full(len(us), np.nan)
     offset = np.full(len(us), np.nan)
     low, high = PLAUSIBLE_RADIUS
@@ -304,9 +209,7 @@ def _segment_sites(
         if not (np.isfinite(a) and np.isfinite(z[k])):
             continue
         h = 0.5 * (a + b) / fx
-        if h >= sines[k]:
-            continue
-        r = z[k] * h / (1.0 - h / sines[k])
+        r = z[k] * h / (1.0 - h)
         if max(a, b) <= MAX_SIDE_RATIO * min(a, b):
             radius[k] = r
         if back and low <= r <= high:
