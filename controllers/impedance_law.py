@@ -180,9 +180,6 @@ def impedance_wrench_and_torque(
     for i in range(3):
         e_p[i] = position_desired[i] - position[i]
         e_v[i] = velocity_desired[i] - twist[i]
-    e_w0 = angular_velocity_desired[0] - twist[3]
-    e_w1 = angular_velocity_desired[1] - twist[4]
-    e_w2 = angular_velocity_desired[2] - twist[5]
     for i in range(3):
         spring = 0.0
         damper = 0.0
@@ -190,9 +187,7 @@ def impedance_wrench_and_torque(
         for k in range(3):
             spring += stiffness[i, k] * e_p[k]
             damper += d_t[i, k] * e_v[k]
-        rotational += d_r[i, 0] * e_w0
-        rotational += d_r[i, 1] * e_w1
-        rotational += d_r[i, 2] * e_w2
+            rotational += d_r[i, k] * (angular_velocity_desired[k] - twist[3 + k])
         wrench[i] = spring + damper + wrench_ff[i]
         wrench[3 + i] = k_r * e_r[i] + rotational + wrench_ff[3 + i]
     tau_ns = np.empty(n)
